@@ -1,0 +1,1 @@
+"""Bring-up, recording, batch sweeps and analysis of the ROV experiments."""
