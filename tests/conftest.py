@@ -1,0 +1,94 @@
+"""Shared fixtures. Every test graph gets its own ROS_DOMAIN_ID (claimed with a
+file lock, see rov_bringup.rosenv) and localhost-only discovery."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from rov_bringup.rosenv import claim_domain, graph_env
+
+
+@pytest.fixture
+def ros_domain():
+    """A claimed domain id, held for the test's lifetime."""
+    with claim_domain() as claim:
+        yield claim.domain_id
+
+
+@pytest.fixture
+def ros_env(ros_domain):
+    """Environment dict for subprocesses of this test's graph."""
+    return graph_env(ros_domain)
+
+
+@pytest.fixture
+def rclpy_context(ros_domain):
+    """An rclpy context in this process bound to the test's domain."""
+    import rclpy
+    from rclpy.context import Context
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    yield ctx
+    try:
+        rclpy.shutdown(context=ctx)
+    except Exception:
+        pass
+
+
+class Procs:
+    """Start processes of a test graph; all are stopped at teardown."""
+
+    def __init__(self, env):
+        self.env = env
+        self.procs = []
+
+    def start(self, args, **kw):
+        p = subprocess.Popen(args, env=kw.pop("env", self.env), stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True, start_new_session=True, **kw)
+        self.procs.append(p)
+        return p
+
+    def python(self, module, *args, **kw):
+        return self.start([sys.executable, "-m", module, *args], **kw)
+
+    def stop(self, p, sig=signal.SIGINT, timeout=10.0):
+        """Send sig, wait; returns (returncode, output)."""
+        if p.poll() is None:
+            try:
+                os.killpg(p.pid, sig)
+            except ProcessLookupError:
+                pass
+        try:
+            out, _ = p.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            out, _ = p.communicate()
+        return p.returncode, out
+
+    def close(self):
+        for p in self.procs:
+            if p.poll() is None:
+                self.stop(p, timeout=5.0)
+
+
+@pytest.fixture
+def procs(ros_env):
+    ps = Procs(ros_env)
+    yield ps
+    ps.close()
+
+
+def wait_for(pred, timeout=10.0, period=0.02):
+    """Poll pred() until truthy or timeout; returns its last value."""
+    end = time.monotonic() + timeout
+    while True:
+        v = pred()
+        if v or time.monotonic() > end:
+            return v
+        time.sleep(period)
