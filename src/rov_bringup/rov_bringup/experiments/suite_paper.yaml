@@ -1,0 +1,3 @@
+# All three experiments of the paper.
+suite: paper
+include: [A, B, C]

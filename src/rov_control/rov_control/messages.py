@@ -1,0 +1,99 @@
+"""Message <-> array conversions of the topic contract (docs/interfaces.md).
+
+Kept apart from the nodes so the batch engine writes bit-identical messages.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+DOFS = ("x", "y", "z", "roll", "pitch", "yaw")
+#: per-DOF quantities of /rov/controller/state, in this order
+STATE_QUANTITIES = ("e", "e_dot", "s", "reaching", "cv", "phase", "tau_raw")
+STATE_NAMES = [f"{q}.{d}" for q in STATE_QUANTITIES for d in DOFS] + ["saturated", "rejected"]
+
+
+def time_to_ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_time(ns: int) -> Time:
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def seconds_to_ns(t: float) -> int:
+    """Sim time in s -> integer ns (rounded, so k * 1 ms maps to k * 1e6 ns)."""
+    return int(round(t * 1e9))
+
+
+def all_finite(*arrays) -> bool:
+    return all(bool(np.all(np.isfinite(a))) for a in arrays)
+
+
+# ---- /rov/reference: trajectory_msgs/JointTrajectory ---------------------------
+def reference_to_msg(stamp_ns: int, eta_d, eta_d_dot, eta_d_ddot, frame_id="odom_ned") -> JointTrajectory:
+    msg = JointTrajectory()
+    msg.header.stamp = ns_to_time(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.joint_names = list(DOFS)
+    pt = JointTrajectoryPoint()
+    pt.positions = [float(v) for v in eta_d]
+    pt.velocities = [float(v) for v in eta_d_dot]
+    pt.accelerations = [float(v) for v in eta_d_ddot]
+    msg.points = [pt]
+    return msg
+
+
+class MessageError(ValueError):
+    """A message breaks the contract; the text says which field and why."""
+
+
+def reference_from_msg(msg: JointTrajectory):
+    """-> (stamp_ns, eta_d, eta_d_dot, eta_d_ddot); MessageError if malformed."""
+    if list(msg.joint_names) != list(DOFS):
+        raise MessageError(f"reference joint_names must be {list(DOFS)}, got {list(msg.joint_names)}")
+    if len(msg.points) != 1:
+        raise MessageError(f"reference must carry exactly one point, got {len(msg.points)}")
+    pt = msg.points[0]
+    arrs = []
+    for field in ("positions", "velocities", "accelerations"):
+        a = np.array(getattr(pt, field), dtype=float)
+        if a.shape != (6,):
+            raise MessageError(f"reference points[0].{field} must have 6 values, got {a.size}")
+        if not np.all(np.isfinite(a)):
+            raise MessageError(f"reference points[0].{field} holds NaN/Inf")
+        arrs.append(a)
+    return time_to_ns(msg.header.stamp), arrs[0], arrs[1], arrs[2]
+
+
+# ---- /rov/cmd_wrench ------------------------------------------------------------
+def wrench_to_msg(stamp_ns: int, tau, frame_id: str) -> WrenchStamped:
+    msg = WrenchStamped()
+    msg.header.stamp = ns_to_time(stamp_ns)
+    msg.header.frame_id = frame_id
+    f, m = msg.wrench.force, msg.wrench.torque
+    f.x, f.y, f.z, m.x, m.y, m.z = (float(v) for v in tau)
+    return msg
+
+
+def wrench_from_msg(msg: WrenchStamped) -> np.ndarray:
+    f, m = msg.wrench.force, msg.wrench.torque
+    return np.array([f.x, f.y, f.z, m.x, m.y, m.z])
+
+
+# ---- /rov/controller/state: sensor_msgs/JointState ---------------------------------
+def state_to_msg(stamp_ns: int, out, rejected: int, frame_id: str = "") -> JointState:
+    """ControlOutput -> JointState with name '<quantity>.<dof>' and values in position[]."""
+    msg = JointState()
+    msg.header.stamp = ns_to_time(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.name = STATE_NAMES
+    vals = np.concatenate([np.asarray(getattr(out, q), dtype=float) for q in STATE_QUANTITIES])
+    vals = [v if math.isfinite(v) else float("nan") for v in vals.tolist()]
+    msg.position = vals + [1.0 if out.saturated else 0.0, float(rejected)]
+    return msg
