@@ -181,12 +181,21 @@ class VehicleModel:
     """
 
     def __init__(self, vehicle, M=None, D_lin=None, D_quad=None, W=None, B=None,
-                 r_g=None, r_b=None):
+                 r_g=None, r_b=None, *, M_A=None, C_scale=1.0):
         """Nominal model of ``vehicle``; any term can be overridden (the plant's
-        parametric uncertainty uses this)."""
+        parametric uncertainty uses this).
+
+        ``M_A`` is the added-mass part of ``M`` (default: the vehicle's); it only
+        matters with a water current, where C_A and D act on the relative
+        velocity (``nu_dot_current_f``). ``M_RB = M - M_A``. ``C_scale``
+        multiplies the Coriolis-centripetal vector C(nu) nu (formed from M).
+        """
         self.vehicle = vehicle
         self.M = np.array(vehicle.M if M is None else M, dtype=float)
         self.M_inv = np.linalg.inv(self.M)
+        self.M_A = np.array(vehicle.M_A if M_A is None else M_A, dtype=float)
+        self.M_RB = self.M - self.M_A
+        self.C_scale = float(C_scale)
         self.D_lin = np.array(vehicle.D_lin if D_lin is None else D_lin, dtype=float)
         self.D_quad = np.array(vehicle.D_quad if D_quad is None else D_quad, dtype=float)
         self.W = float(vehicle.W if W is None else W)
@@ -196,13 +205,15 @@ class VehicleModel:
         # g = -[(W-B) e3 ; (W r_g - B r_b) x e3] with e3 = R^T [0 0 1]
         self._WB = self.W - self.B
         self._rW = (self.W * self.r_g - self.B * self.r_b).tolist()
+        self.nu_dot_f, self.nu_dot_current_f = _make_scalar_nu_dot(self)
 
     # ---- eq. (2), body frame -------------------------------------------------
     def coriolis(self, nu) -> np.ndarray:
         """C(nu) nu = [nu2 x a ; nu1 x a + nu2 x b], [a; b] = M nu (Fossen, Thm 3.2)."""
+        nu = np.asarray(nu, dtype=float)
         a0, a1, a2, b0, b1, b2 = (self.M @ nu).tolist()
         u, v, w, p, q, r = nu.tolist()
-        return np.array([
+        return self.C_scale * np.array([
             q * a2 - r * a1, r * a0 - p * a2, p * a1 - q * a0,
             v * a2 - w * a1 + q * b2 - r * b1,
             w * a0 - u * a2 + r * b0 - p * b2,
@@ -211,6 +222,7 @@ class VehicleModel:
 
     def damping(self, nu) -> np.ndarray:
         """D(nu) nu with D(nu) = D_lin + D_quad |nu|."""
+        nu = np.asarray(nu, dtype=float)
         return (self.D_lin + self.D_quad * np.abs(nu)) * nu
 
     def restoring(self, R) -> np.ndarray:
@@ -225,7 +237,9 @@ class VehicleModel:
 
     def nu_dot(self, R, nu, tau) -> np.ndarray:
         """Eq. (2) solved for nu_dot: M^-1 (tau - C(nu) nu - D(nu) nu - g)."""
-        return self.M_inv @ (tau - self.coriolis(nu) - self.damping(nu) - self.restoring(R))
+        nu = np.asarray(nu, dtype=float)
+        return self.M_inv @ (np.asarray(tau, dtype=float) - self.coriolis(nu)
+                             - self.damping(nu) - self.restoring(R))
 
     # ---- eq. (4), Earth-fixed -------------------------------------------------
     def tau_earth(self, eta, eta_dot, eta_ddot) -> np.ndarray:
@@ -235,6 +249,9 @@ class VehicleModel:
         nu = J^-1 eta_dot and nu_dot = J^-1 eta_ddot + d(J^-1)/dt eta_dot
         (eq. 3), which equals eqs. (5)-(7) term by term and needs no J.
         """
+        eta = np.asarray(eta, dtype=float)
+        eta_dot = np.asarray(eta_dot, dtype=float)
+        eta_ddot = np.asarray(eta_ddot, dtype=float)
         phi, theta, psi = float(eta[3]), float(eta[4]), float(eta[5])
         cf, sf = math.cos(phi), math.sin(phi)
         ct, st = math.cos(theta), math.sin(theta)
@@ -263,3 +280,111 @@ class VehicleModel:
               + (-st * cf * dtheta - ct * sf * dphi) * dpsi)
         nu_dot = np.array(lin + [pd, qd, rd])
         return self.M @ nu_dot + self.coriolis(nu) + self.damping(nu) + self.restoring(R)
+
+
+def _make_scalar_nu_dot(model):
+    """Eq. (2) solved for nu_dot, on Python floats (no numpy call per evaluation).
+
+    Returns two closures over the model's constants:
+
+    ``nu_dot_f(e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N)`` ->
+    (u_dot, ..., r_dot): M^-1 (tau - C(nu) nu - D(nu) nu - g), where
+    (e0, e1, e2) = R^T [0 0 1] is the last row of the rotation body -> NED.
+
+    ``nu_dot_current_f(..., uc, vc, wc)``: the same with an irrotational water
+    current of body-frame velocity nu_c = [uc vc wc 0 0 0] = [R^T v_c; 0]
+    (Fossen 2011, sec. 10.3, constant v_c in NED):
+        M_RB nu_dot + C_RB(nu) nu + M_A nu_r_dot + C_A(nu_r) nu_r + D(nu_r) nu_r + g = tau,
+        nu_r = nu - nu_c, nu_c_dot = [-(omega x R^T v_c); 0],
+    solved as M nu_dot = tau - C_RB nu - C_A nu_r - D nu_r - g + M_A nu_c_dot.
+    With C from Fossen's Thm 3.2 and c = M_RB nu + M_A nu_r, b = M_A nu_r:
+        C_RB(nu) nu + C_A(nu_r) nu_r = [w x c1 ; v1 x c1 - v_c x b1 + w x c2].
+    The tests hold both to the textbook matrices (C_from_M, D, g).
+    """
+    (m00, m01, m02, m03, m04, m05, m10, m11, m12, m13, m14, m15,
+     m20, m21, m22, m23, m24, m25, m30, m31, m32, m33, m34, m35,
+     m40, m41, m42, m43, m44, m45, m50, m51, m52, m53, m54, m55) = model.M.ravel().tolist()
+    (n00, n01, n02, n03, n04, n05, n10, n11, n12, n13, n14, n15,
+     n20, n21, n22, n23, n24, n25, n30, n31, n32, n33, n34, n35,
+     n40, n41, n42, n43, n44, n45, n50, n51, n52, n53, n54, n55) = model.M_inv.ravel().tolist()
+    # M_A[:, :3] (the columns that multiply a linear velocity)
+    (h00, h01, h02, h10, h11, h12, h20, h21, h22,
+     h30, h31, h32, h40, h41, h42, h50, h51, h52) = model.M_A[:, :3].ravel().tolist()
+    # M_A[:3, 3:] (linear rows, angular columns)
+    j00, j01, j02, j10, j11, j12, j20, j21, j22 = model.M_A[:3, 3:].ravel().tolist()
+    dl0, dl1, dl2, dl3, dl4, dl5 = model.D_lin.tolist()
+    dq0, dq1, dq2, dq3, dq4, dq5 = model.D_quad.tolist()
+    k = model._WB
+    gx, gy, gz = model._rW
+    cs = model.C_scale
+
+    def nu_dot_f(e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N):
+        # [a; b] = M nu
+        a0 = m00 * u + m01 * v + m02 * w + m03 * p + m04 * q + m05 * r
+        a1 = m10 * u + m11 * v + m12 * w + m13 * p + m14 * q + m15 * r
+        a2 = m20 * u + m21 * v + m22 * w + m23 * p + m24 * q + m25 * r
+        b0 = m30 * u + m31 * v + m32 * w + m33 * p + m34 * q + m35 * r
+        b1 = m40 * u + m41 * v + m42 * w + m43 * p + m44 * q + m45 * r
+        b2 = m50 * u + m51 * v + m52 * w + m53 * p + m54 * q + m55 * r
+        # f = tau - C(nu) nu - D(nu) nu - g
+        f0 = X - cs * (q * a2 - r * a1) - (dl0 + dq0 * abs(u)) * u + k * e0
+        f1 = Y - cs * (r * a0 - p * a2) - (dl1 + dq1 * abs(v)) * v + k * e1
+        f2 = Z - cs * (p * a1 - q * a0) - (dl2 + dq2 * abs(w)) * w + k * e2
+        f3 = (K - cs * (v * a2 - w * a1 + q * b2 - r * b1) - (dl3 + dq3 * abs(p)) * p
+              + (gy * e2 - gz * e1))
+        f4 = (M - cs * (w * a0 - u * a2 + r * b0 - p * b2) - (dl4 + dq4 * abs(q)) * q
+              + (gz * e0 - gx * e2))
+        f5 = (N - cs * (u * a1 - v * a0 + p * b1 - q * b0) - (dl5 + dq5 * abs(r)) * r
+              + (gx * e1 - gy * e0))
+        return (n00 * f0 + n01 * f1 + n02 * f2 + n03 * f3 + n04 * f4 + n05 * f5,
+                n10 * f0 + n11 * f1 + n12 * f2 + n13 * f3 + n14 * f4 + n15 * f5,
+                n20 * f0 + n21 * f1 + n22 * f2 + n23 * f3 + n24 * f4 + n25 * f5,
+                n30 * f0 + n31 * f1 + n32 * f2 + n33 * f3 + n34 * f4 + n35 * f5,
+                n40 * f0 + n41 * f1 + n42 * f2 + n43 * f3 + n44 * f4 + n45 * f5,
+                n50 * f0 + n51 * f1 + n52 * f2 + n53 * f3 + n54 * f4 + n55 * f5)
+
+    def nu_dot_current_f(e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N, uc, vc, wc):
+        ur, vr, wr = u - uc, v - vc, w - wc
+        # M_A nu_c (nu_c has no angular part)
+        g0 = h00 * uc + h01 * vc + h02 * wc
+        g1 = h10 * uc + h11 * vc + h12 * wc
+        g2 = h20 * uc + h21 * vc + h22 * wc
+        g3 = h30 * uc + h31 * vc + h32 * wc
+        g4 = h40 * uc + h41 * vc + h42 * wc
+        g5 = h50 * uc + h51 * vc + h52 * wc
+        # c = M_RB nu + M_A nu_r = M nu - M_A nu_c
+        a0 = m00 * u + m01 * v + m02 * w + m03 * p + m04 * q + m05 * r - g0
+        a1 = m10 * u + m11 * v + m12 * w + m13 * p + m14 * q + m15 * r - g1
+        a2 = m20 * u + m21 * v + m22 * w + m23 * p + m24 * q + m25 * r - g2
+        b0 = m30 * u + m31 * v + m32 * w + m33 * p + m34 * q + m35 * r - g3
+        b1 = m40 * u + m41 * v + m42 * w + m43 * p + m44 * q + m45 * r - g4
+        b2 = m50 * u + m51 * v + m52 * w + m53 * p + m54 * q + m55 * r - g5
+        # first three rows of M_A nu_r
+        c0 = h00 * ur + h01 * vr + h02 * wr + j00 * p + j01 * q + j02 * r
+        c1 = h10 * ur + h11 * vr + h12 * wr + j10 * p + j11 * q + j12 * r
+        c2 = h20 * ur + h21 * vr + h22 * wr + j20 * p + j21 * q + j22 * r
+        # M_A nu_c_dot, nu_c_dot = -(omega x nu_c) = nu_c x omega
+        z0, z1, z2 = vc * r - wc * q, wc * p - uc * r, uc * q - vc * p
+        f0 = (X - cs * (q * a2 - r * a1) - (dl0 + dq0 * abs(ur)) * ur + k * e0
+              + h00 * z0 + h01 * z1 + h02 * z2)
+        f1 = (Y - cs * (r * a0 - p * a2) - (dl1 + dq1 * abs(vr)) * vr + k * e1
+              + h10 * z0 + h11 * z1 + h12 * z2)
+        f2 = (Z - cs * (p * a1 - q * a0) - (dl2 + dq2 * abs(wr)) * wr + k * e2
+              + h20 * z0 + h21 * z1 + h22 * z2)
+        f3 = (K - cs * (v * a2 - w * a1 - (vc * c2 - wc * c1) + q * b2 - r * b1)
+              - (dl3 + dq3 * abs(p)) * p + (gy * e2 - gz * e1)
+              + h30 * z0 + h31 * z1 + h32 * z2)
+        f4 = (M - cs * (w * a0 - u * a2 - (wc * c0 - uc * c2) + r * b0 - p * b2)
+              - (dl4 + dq4 * abs(q)) * q + (gz * e0 - gx * e2)
+              + h40 * z0 + h41 * z1 + h42 * z2)
+        f5 = (N - cs * (u * a1 - v * a0 - (uc * c1 - vc * c0) + p * b1 - q * b0)
+              - (dl5 + dq5 * abs(r)) * r + (gx * e1 - gy * e0)
+              + h50 * z0 + h51 * z1 + h52 * z2)
+        return (n00 * f0 + n01 * f1 + n02 * f2 + n03 * f3 + n04 * f4 + n05 * f5,
+                n10 * f0 + n11 * f1 + n12 * f2 + n13 * f3 + n14 * f4 + n15 * f5,
+                n20 * f0 + n21 * f1 + n22 * f2 + n23 * f3 + n24 * f4 + n25 * f5,
+                n30 * f0 + n31 * f1 + n32 * f2 + n33 * f3 + n34 * f4 + n35 * f5,
+                n40 * f0 + n41 * f1 + n42 * f2 + n43 * f3 + n44 * f4 + n45 * f5,
+                n50 * f0 + n51 * f1 + n52 * f2 + n53 * f3 + n54 * f4 + n55 * f5)
+
+    return nu_dot_f, nu_dot_current_f

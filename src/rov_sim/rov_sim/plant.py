@@ -1,0 +1,408 @@
+"""The true plant: 6-DOF ROV dynamics, fixed-step RK4, uncertainty, disturbance.
+
+State ``x = [p_n(3), q(4), nu(6)]`` (13 floats): NED position of the body
+origin (CO), unit quaternion ``[w x y z]`` body FRD -> NED, body velocity
+``nu = [u v w p q r]`` (docs/architecture.md).
+
+Dynamics (the paper's eqs. 1-2, Fossen form):
+
+* kinematics, eq. (1) written with a quaternion instead of J(eta) (the
+  paper's reference drives pitch through +-90 deg, where the Euler form is
+  singular; the quaternion form is not):
+  p_dot = R(q) nu1,  q_dot = 1/2 q (x) (0, omega),  omega = nu2;
+* kinetics, eq. (2): M_true nu_dot + C_true(nu) nu + D_true(nu) nu + g_true
+  = tau_applied + tau_d(t), evaluated by ``rov_description.model.VehicleModel``.
+
+Parametric uncertainty (``Uncertainty``, relative errors of the true plant
+against the nominal vehicle, the paper's Delta M, Delta C, Delta D, Delta g
+of eq. 2): M_true = (1 + dM) M, C_true = (1 + dC) C(nu) (C formed from the
+nominal M), D_true = (1 + dD) D(nu), g_true = (1 + dg) g.
+
+Disturbance (``Disturbance``, Assumption 1: bounded with bounded derivative):
+tau_d(t) = constant + amplitude * sin(2 pi f t + phase), body frame, added to
+the applied wrench; and a constant irrotational water current v_c (NED),
+handled in the hydrodynamics: C_A and D act on nu_r = nu - [R^T v_c; 0], plus
+the term M_A nu_c_dot with nu_c_dot = [-(omega x R^T v_c); 0] (Fossen 2011,
+sec. 10.3). With dM != 0 the added mass in that term is scaled as well.
+
+Integration: classic RK4 with step dt, the wrench held constant over the
+step; the quaternion is renormalised after every step. Time is
+t = t0 + k * dt with an integer step counter k (no drift from summing dt).
+
+Two implementations of the same dynamics: ``Plant`` (Python floats, the one
+that runs) and ``ReferencePlant`` (textbook 6x6 matrices from
+``rov_description.model``, numpy; for tests and the benchmark). They agree
+to rounding (tests/test_plant.py).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rov_description import model as _model
+from rov_description.frames import euler_to_quat, quat_mul, quat_to_R
+from rov_description.model import VehicleModel
+
+#: |nu| (any component) above this counts as diverged (m/s, rad/s).
+NU_LIMIT = 1e6
+#: |p| (any component) above this counts as diverged (m).
+POSITION_LIMIT = 1e9
+
+
+class PlantDiverged(RuntimeError):
+    """The state became non-finite or absurdly large."""
+
+
+def _vector(name: str, value, n: int) -> np.ndarray:
+    try:
+        a = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: must be {n} numbers, got {value!r}") from None
+    if a.shape != (n,):
+        raise ValueError(f"{name}: must be {n} numbers, got {a.size}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: every entry must be finite, got {a.tolist()}")
+    return a
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """Relative errors of the true plant vs the nominal model (eq. 2's Delta terms).
+
+    Each must be finite and > -1 (the true term is (1 + d) times the nominal one,
+    so it keeps its sign; M_true stays positive definite).
+    """
+    dM: float = 0.0
+    dC: float = 0.0
+    dD: float = 0.0
+    dg: float = 0.0
+
+    def __post_init__(self):
+        for name in ("dM", "dC", "dD", "dg"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
+                raise ValueError(f"Uncertainty.{name}: must be a number, got {v!r}")
+            v = float(v)
+            if not math.isfinite(v) or v <= -1.0:
+                raise ValueError(
+                    f"Uncertainty.{name} = {v}: must be finite and > -1 (relative error; "
+                    f"the true term is (1 + {name}) times the nominal one)")
+            object.__setattr__(self, name, v)
+
+    @property
+    def is_zero(self) -> bool:
+        return self.dM == 0.0 and self.dC == 0.0 and self.dD == 0.0 and self.dg == 0.0
+
+
+def _zeros6():
+    return np.zeros(6)
+
+
+def _zeros3():
+    return np.zeros(3)
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """External disturbance (Assumption 1: bounded, bounded derivative).
+
+    tau_d(t) = constant + amplitude * sin(2 pi frequency_hz t + phase), body
+    frame [X Y Z K M N] (N, N m; Hz; rad), and a constant irrotational water
+    current ``current_ned`` (m/s, NED) that enters the hydrodynamics.
+    """
+    constant: np.ndarray = field(default_factory=_zeros6)
+    amplitude: np.ndarray = field(default_factory=_zeros6)
+    frequency_hz: np.ndarray = field(default_factory=_zeros6)
+    phase: np.ndarray = field(default_factory=_zeros6)
+    current_ned: np.ndarray = field(default_factory=_zeros3)
+
+    def __post_init__(self):
+        for name, n in (("constant", 6), ("amplitude", 6), ("frequency_hz", 6),
+                        ("phase", 6), ("current_ned", 3)):
+            a = _vector(f"Disturbance.{name}", getattr(self, name), n)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+        if np.any(self.frequency_hz < 0):
+            raise ValueError(f"Disturbance.frequency_hz: every entry must be >= 0, "
+                             f"got {self.frequency_hz.tolist()}")
+        if np.any(self.amplitude < 0):
+            raise ValueError(f"Disturbance.amplitude: every entry must be >= 0 "
+                             f"(use phase for the sign), got {self.amplitude.tolist()}")
+
+    @property
+    def has_wrench(self) -> bool:
+        return bool(np.any(self.constant != 0) or np.any(self.amplitude != 0))
+
+    @property
+    def has_current(self) -> bool:
+        return bool(np.any(self.current_ned != 0))
+
+    def tau_d(self, t: float) -> np.ndarray:
+        """Disturbance wrench at time t (body frame)."""
+        return self.constant + self.amplitude * np.sin(
+            2.0 * math.pi * self.frequency_hz * t + self.phase)
+
+    def bound(self) -> np.ndarray:
+        """|tau_d| <= bound, per axis (Assumption 1)."""
+        return np.abs(self.constant) + self.amplitude
+
+    def rate_bound(self) -> np.ndarray:
+        """|d tau_d / dt| <= rate_bound, per axis (Assumption 1)."""
+        return self.amplitude * 2.0 * math.pi * self.frequency_hz
+
+
+class Plant:
+    """The true vehicle, integrated with fixed-step RK4 (module docstring)."""
+
+    def __init__(self, vehicle, dt: float = 0.001, uncertainty: Uncertainty | None = None,
+                 disturbance: Disturbance | None = None, saturate: bool = False):
+        dt = float(dt)
+        if not math.isfinite(dt) or not 0.0 < dt <= 1.0:
+            raise ValueError(f"dt = {dt}: must be in (0, 1] s")
+        if uncertainty is not None and not isinstance(uncertainty, Uncertainty):
+            raise TypeError("uncertainty: must be an rov_sim.plant.Uncertainty or None")
+        if disturbance is not None and not isinstance(disturbance, Disturbance):
+            raise TypeError("disturbance: must be an rov_sim.plant.Disturbance or None")
+        self.vehicle = vehicle
+        self.dt = dt
+        self.uncertainty = uncertainty or Uncertainty()
+        self.disturbance = disturbance or Disturbance()
+        self.saturate = bool(saturate)
+        self.tau_max = np.array(vehicle.tau_max, dtype=float)
+        u = self.uncertainty
+        # The true plant's eq. (2), as a VehicleModel with the Delta terms folded in.
+        self.model = VehicleModel(
+            vehicle, M=(1.0 + u.dM) * vehicle.M, M_A=(1.0 + u.dM) * vehicle.M_A,
+            D_lin=(1.0 + u.dD) * vehicle.D_lin, D_quad=(1.0 + u.dD) * vehicle.D_quad,
+            W=(1.0 + u.dg) * vehicle.W, B=(1.0 + u.dg) * vehicle.B,
+            C_scale=(1.0 + u.dC) / (1.0 + u.dM))  # C(M_true) = (1 + dM) C(M)
+        self._tmax = self.tau_max.tolist()
+        d = self.disturbance
+        self._dist_on = d.has_wrench
+        self._dist = (d.constant.tolist(), d.amplitude.tolist(),
+                      (2.0 * math.pi * d.frequency_hz).tolist(), d.phase.tolist())
+        self._current = d.current_ned.tolist() if d.has_current else None
+        self.last_tau_applied = np.zeros(6)
+        self.last_tau_commanded = np.zeros(6)
+        self.reset(np.zeros(6))
+
+    # ---- state ---------------------------------------------------------------
+    def reset(self, eta0, nu0=None, t0: float = 0.0) -> None:
+        """Start at pose eta0 = [x y z phi theta psi] (NED, ZYX; any real angles)
+        and body velocity nu0 (default zero) at time t0."""
+        eta0 = _vector("eta0", eta0, 6)
+        nu0 = np.zeros(6) if nu0 is None else _vector("nu0", nu0, 6)
+        t0 = float(t0)
+        if not math.isfinite(t0):
+            raise ValueError(f"t0 = {t0}: must be finite")
+        q = euler_to_quat(*eta0[3:])
+        self._x = eta0[:3].tolist() + q.tolist() + nu0.tolist()
+        self._t0 = t0
+        self._k = 0
+        self.last_tau_applied = np.zeros(6)
+        self.last_tau_commanded = np.zeros(6)
+
+    @property
+    def t(self) -> float:
+        return self._t0 + self._k * self.dt
+
+    @property
+    def steps(self) -> int:
+        """Number of RK4 steps since reset."""
+        return self._k
+
+    @property
+    def x(self) -> np.ndarray:
+        return np.array(self._x)
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.array(self._x[0:3])
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        return np.array(self._x[3:7])
+
+    @property
+    def nu(self) -> np.ndarray:
+        return np.array(self._x[7:13])
+
+    @property
+    def R(self) -> np.ndarray:
+        return quat_to_R(self._x[3:7])
+
+    # ---- inputs ----------------------------------------------------------------
+    def saturated(self, tau) -> np.ndarray:
+        """tau clipped per axis to +-vehicle.tau_max when saturation is on."""
+        tau = np.asarray(tau, dtype=float)
+        return np.clip(tau, -self.tau_max, self.tau_max) if self.saturate else tau.copy()
+
+    def tau_d(self, t: float) -> np.ndarray:
+        return self.disturbance.tau_d(t) if self._dist_on else np.zeros(6)
+
+    def _tau_d_f(self, t):
+        c, a, w, ph = self._dist
+        sin = math.sin
+        return [c[i] + a[i] * sin(w[i] * t + ph[i]) for i in range(6)]
+
+    # ---- dynamics --------------------------------------------------------------
+    def derivative(self, t: float, x, tau) -> np.ndarray:
+        """x_dot (13,) at time t for state x and commanded wrench tau (saturated
+        here if saturation is on; the disturbance at t is added)."""
+        x = np.asarray(x, dtype=float)
+        tau = self.saturated(_vector("tau", tau, 6)).tolist()
+        if self._dist_on:
+            tau = [a + b for a, b in zip(tau, self._tau_d_f(float(t)))]
+        return np.array(self._f(x.tolist(), tau))
+
+    def _f(self, x, tau):
+        """x_dot on Python floats; tau already saturated and disturbed."""
+        px, py, pz, qw, qx, qy, qz, u, v, w, p, q, r = x
+        # R(q), body -> NED (frames.quat_to_R written out)
+        xx, yy, zz = qx * qx, qy * qy, qz * qz
+        xy, xz, yz = qx * qy, qx * qz, qy * qz
+        wx, wy, wz = qw * qx, qw * qy, qw * qz
+        r00, r01, r02 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
+        r10, r11, r12 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
+        r20, r21, r22 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+        X, Y, Z, K, M, N = tau
+        if self._current is None:
+            ud, vd, wd, pd, qd, rd = self.model.nu_dot_f(
+                r20, r21, r22, u, v, w, p, q, r, X, Y, Z, K, M, N)
+        else:
+            cn, ce, cd = self._current  # nu_c1 = R^T v_c
+            ud, vd, wd, pd, qd, rd = self.model.nu_dot_current_f(
+                r20, r21, r22, u, v, w, p, q, r, X, Y, Z, K, M, N,
+                r00 * cn + r10 * ce + r20 * cd, r01 * cn + r11 * ce + r21 * cd,
+                r02 * cn + r12 * ce + r22 * cd)
+        return (
+            # eq. (1), linear part: p_dot = R nu1
+            r00 * u + r01 * v + r02 * w,
+            r10 * u + r11 * v + r12 * w,
+            r20 * u + r21 * v + r22 * w,
+            # q_dot = 1/2 q (x) (0, omega)
+            -0.5 * (qx * p + qy * q + qz * r),
+            0.5 * (qw * p + qy * r - qz * q),
+            0.5 * (qw * q - qx * r + qz * p),
+            0.5 * (qw * r + qx * q - qy * p),
+            ud, vd, wd, pd, qd, rd,
+        )
+
+    def step(self, tau, n_steps: int = 1) -> None:
+        """Advance n_steps RK4 steps of dt with tau (body wrench, commanded)
+        held constant (saturated first if saturation is on)."""
+        tau_c = _vector("tau", tau, 6)
+        if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 0:
+            raise ValueError(f"n_steps = {n_steps!r}: must be an integer >= 0")
+        tau_a = self.saturated(tau_c)
+        self.last_tau_commanded = tau_c
+        self.last_tau_applied = tau_a
+        tau_l = tau_a.tolist()
+        f = self._f
+        h = self.dt
+        h2 = 0.5 * h
+        h6 = h / 6.0
+        dist = self._dist_on
+        x = self._x
+        for _ in range(int(n_steps)):
+            if dist:
+                t = self._t0 + self._k * h
+                d0, dm, d1 = self._tau_d_f(t), self._tau_d_f(t + h2), self._tau_d_f(t + h)
+                ta = [a + b for a, b in zip(tau_l, d0)]
+                tm = [a + b for a, b in zip(tau_l, dm)]
+                tb = [a + b for a, b in zip(tau_l, d1)]
+            else:
+                ta = tm = tb = tau_l
+            k1 = f(x, ta)
+            k2 = f([a + h2 * b for a, b in zip(x, k1)], tm)
+            k3 = f([a + h2 * b for a, b in zip(x, k2)], tm)
+            k4 = f([a + h * b for a, b in zip(x, k3)], tb)
+            x = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4)
+                 for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
+            qw, qx, qy, qz = x[3], x[4], x[5], x[6]
+            n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+            # one comparison catches NaN (always False), Inf and huge values
+            if not (max(abs(x[7]), abs(x[8]), abs(x[9]), abs(x[10]), abs(x[11]),
+                        abs(x[12])) < NU_LIMIT
+                    and max(abs(x[0]), abs(x[1]), abs(x[2])) < POSITION_LIMIT
+                    and 0.5 < n < 2.0):
+                self._diverged(x, tau_c, tau_a)
+            x[3], x[4], x[5], x[6] = qw / n, qx / n, qy / n, qz / n
+            self._k += 1
+            self._x = x
+
+    def _diverged(self, x, tau_c, tau_a):
+        t = self._t0 + (self._k + 1) * self.dt
+        raise PlantDiverged(
+            f"plant state diverged at t = {t:.6f} s (state {np.array(x).tolist()}); "
+            f"last commanded tau = {tau_c.tolist()}, applied tau = {tau_a.tolist()}")
+
+    # ---- convenience -------------------------------------------------------------
+    @property
+    def eta(self) -> np.ndarray:
+        """Principal ZYX Euler pose [x y z phi theta psi] (angles wrapped)."""
+        from rov_description.frames import quat_to_euler
+        return np.concatenate([self.position, quat_to_euler(self._x[3:7])])
+
+    def kinetic_energy(self) -> float:
+        """1/2 nu^T M_true nu."""
+        nu = self.nu
+        return 0.5 * float(nu @ self.model.M @ nu)
+
+
+class ReferencePlant(Plant):
+    """The same plant, written with the textbook matrices of rov_description.model
+    (C_from_M, D, g, 6x6 numpy products, np.linalg.solve) and a numpy RK4.
+
+    Slow and plain: the yardstick for ``Plant`` in tests and benchmarks.
+    """
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        veh, u = self.vehicle, self.uncertainty
+        self._M_true = (1.0 + u.dM) * veh.M
+        self._M_A_true = (1.0 + u.dM) * veh.M_A
+
+    def _f(self, x, tau):
+        veh, unc = self.vehicle, self.uncertainty
+        x = np.asarray(x, dtype=float)
+        tau = np.asarray(tau, dtype=float)
+        q = x[3:7]
+        nu = x[7:13]
+        R = quat_to_R(q)
+        v_c = self.disturbance.current_ned
+        nu_c = np.concatenate([R.T @ v_c, np.zeros(3)])
+        nu_r = nu - nu_c
+        omega = nu[3:]
+        nu_c_dot = np.concatenate([-np.cross(omega, R.T @ v_c), np.zeros(3)])
+        C_nu = (1.0 + unc.dC) * (_model.C_from_M(veh.M_RB, nu) @ nu
+                                 + _model.C_from_M(veh.M_A, nu_r) @ nu_r)
+        D_nu = (1.0 + unc.dD) * (_model.D(veh.D_lin, veh.D_quad, nu_r) @ nu_r)
+        g_ = (1.0 + unc.dg) * _model.g(veh.W, veh.B, veh.r_g, veh.r_b, R)
+        rhs = tau - C_nu - D_nu - g_ + self._M_A_true @ nu_c_dot
+        nu_dot = np.linalg.solve(self._M_true, rhs)  # eq. (2)
+        p_dot = R @ nu[:3]  # eq. (1)
+        q_dot = 0.5 * quat_mul(q, np.concatenate([[0.0], omega]))
+        return np.concatenate([p_dot, q_dot, nu_dot])
+
+    def step(self, tau, n_steps: int = 1) -> None:
+        tau_c = _vector("tau", tau, 6)
+        tau_a = self.saturated(tau_c)
+        self.last_tau_commanded = tau_c
+        self.last_tau_applied = tau_a
+        h = self.dt
+        x = np.array(self._x)
+        for _ in range(int(n_steps)):
+            t = self._t0 + self._k * h
+            k1 = self._f(x, tau_a + self.tau_d(t))
+            k2 = self._f(x + 0.5 * h * k1, tau_a + self.tau_d(t + 0.5 * h))
+            k3 = self._f(x + 0.5 * h * k2, tau_a + self.tau_d(t + 0.5 * h))
+            k4 = self._f(x + h * k3, tau_a + self.tau_d(t + h))
+            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            if not np.all(np.isfinite(x)) or np.abs(x[7:]).max() >= NU_LIMIT:
+                self._diverged(x, tau_c, tau_a)
+            x[3:7] /= np.linalg.norm(x[3:7])
+            self._k += 1
+            self._x = x.tolist()
