@@ -1,0 +1,273 @@
+"""One experiment through the real ROS 2 graph, recorded to a rosbag2 bag.
+
+The simulator, trajectory and controller nodes run as separate processes
+(the real graph over DDS, in a domain of their own, localhost discovery
+only). The recorder runs in this process. The run folder holds:
+
+    <run>/bag/         the rosbag2 bag (metadata.yaml + bag_0.mcap)
+    <run>/params.yaml  the parameters every node was started with
+    <run>/logs/        each node's output
+    <run>/stats/       each node's published/received/rejected counts
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from .rosenv import claim_domain, graph_env
+from .runrecord import resolved_gains, run_record
+
+TOPICS = {
+    "/clock": "rosgraph_msgs/msg/Clock",
+    "/rov/odom": "nav_msgs/msg/Odometry",
+    "/rov/reference": "trajectory_msgs/msg/JointTrajectory",
+    "/rov/cmd_wrench": "geometry_msgs/msg/WrenchStamped",
+    "/rov/controller/state": "sensor_msgs/msg/JointState",
+}
+NODES = {  # name -> (module, published topics)
+    "sim_node": ("rov_sim.sim_node", ("/clock", "/rov/odom")),
+    "trajectory_node": ("rov_control.trajectory_node", ("/rov/reference",)),
+    "controller_node": ("rov_control.controller_node", ("/rov/cmd_wrench", "/rov/controller/state")),
+}
+
+
+class RunFailed(RuntimeError):
+    """A node died or stalled; the message names it and says why."""
+
+
+@dataclass
+class RunResult:
+    label: str
+    run_dir: Path
+    bag_dir: Path
+    ok: bool
+    message: str
+    wall_s: float
+    sim_s: float
+    counts: dict = field(default_factory=dict)
+    node_stats: dict = field(default_factory=dict)
+
+
+def node_parameters(exp: dict, gains: dict, stats_dir: Path) -> dict:
+    """The params file (rcl YAML) for the three nodes of a lockstep run."""
+    d, u = exp["disturbance"], exp["uncertainty"]
+    sim = {
+        "vehicle": exp["vehicle"], "dt": exp["dt"], "control_period": exp["control_period"],
+        "initial_eta": [float(v) for v in exp["initial_state"]],
+        "initial_nu": [float(v) for v in exp["initial_velocity"]],
+        "uncertainty": {k: float(v) for k, v in u.items()},
+        "disturbance": {k: [float(x) for x in v] for k, v in d.items()},
+        "saturate": exp["saturate"], "lockstep": True, "duration": exp["duration"],
+        "min_odom_subscribers": 2,  # the controller and the recorder
+        "stats_file": str(stats_dir / "sim_node.json"),
+    }
+    traj = {"trajectory": exp["trajectory"], "lockstep": True, "use_sim_time": True,
+            "stats_file": str(stats_dir / "trajectory_node.json")}
+    if exp["trajectory_params"]:
+        traj[exp["trajectory"]] = dict(exp["trajectory_params"])
+    ctrl = {"controller": exp["controller"], "lockstep": True, "use_sim_time": True,
+            "vehicle": exp["controller_vehicle"] or exp["vehicle"],
+            "euler_seed": [float(v) for v in exp["initial_state"][3:]],
+            exp["controller"]: gains, "stats_file": str(stats_dir / "controller_node.json")}
+    return {"sim_node": {"ros__parameters": sim},
+            "trajectory_node": {"ros__parameters": traj},
+            "controller_node": {"ros__parameters": ctrl}}
+
+
+class _Progress:
+    def __init__(self, label, duration, stream=sys.stderr):
+        self.label, self.duration, self.stream = label, duration, stream
+        self.tty = stream.isatty()
+        self.t0 = time.monotonic()
+        self.last = 0.0
+
+    def update(self, sim_t):
+        if not self.tty:
+            return
+        now = time.monotonic()
+        if now - self.last < 0.5:
+            return
+        self.last = now
+        wall = now - self.t0
+        rtf = sim_t / wall if wall > 0 else 0.0
+        left = (self.duration - sim_t) / rtf if rtf > 0 else float("inf")
+        self.stream.write(f"\r{self.label}: sim {sim_t:7.2f}/{self.duration:.1f} s  "
+                          f"RTF {rtf:5.2f}  ~{left:5.0f} s left ")
+        self.stream.flush()
+
+    def done(self):
+        if self.tty:
+            self.stream.write("\n")
+
+
+def _start(name, module, params_file, env, log_dir):
+    log = open(log_dir / f"{name}.log", "w")
+    p = subprocess.Popen([sys.executable, "-m", module, "--ros-args", "--params-file", str(params_file)],
+                         env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    p._log = log  # noqa: SLF001 - closed in _stop
+    return p
+
+
+def _stop(p, timeout=10.0):
+    if p.poll() is None:
+        try:
+            os.killpg(p.pid, signal.SIGINT)
+        except ProcessLookupError:
+            pass
+        try:
+            p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    p._log.close()
+    return p.returncode
+
+
+def _tail(path: Path, n=8) -> str:
+    try:
+        lines = path.read_text(errors="replace").strip().splitlines()
+    except OSError:
+        return ""
+    return "\n".join("    " + ln for ln in lines[-n:])
+
+
+def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
+              startup_timeout: float = 60.0, stall_timeout: float = 30.0,
+              domain_id: int | None = None) -> RunResult:
+    """Run one experiment through the graph; always leaves a finalised bag."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from .bag.writer import BagWriter
+    from .recorder import Recorder
+
+    gains = resolved_gains(exp)  # validates before anything starts
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=False)
+    logs, stats = run_dir / "logs", run_dir / "stats"
+    logs.mkdir()
+    stats.mkdir()
+    params_file = run_dir / "params.yaml"
+    params_file.write_text(yaml.safe_dump(node_parameters(exp, gains, stats), sort_keys=True))
+    bag_dir = run_dir / "bag"
+
+    claim = claim_domain(domain_id)
+    env = graph_env(claim.domain_id)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=claim.domain_id)
+    node = rclpy.create_node("rov_recorder", context=ctx,
+                             parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)])
+    writer = BagWriter(bag_dir)
+    recorder = Recorder(node, writer, TOPICS)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    spin = threading.Thread(target=executor.spin, daemon=True)
+    spin.start()
+
+    procs: dict[str, subprocess.Popen] = {}
+    t_start = time.monotonic()
+    ok, message = False, ""
+    progress = _Progress(label, exp["duration"])
+    interrupted = False
+    try:
+        # Subscribers first, the simulator last: it waits for its subscribers,
+        # and every publisher must already be matched to the recorder.
+        for name in ("trajectory_node", "controller_node"):
+            procs[name] = _start(name, NODES[name][0], params_file, env, logs)
+        _wait_matched(node, procs, logs, ("/rov/reference", "/rov/cmd_wrench", "/rov/controller/state"),
+                      startup_timeout)
+        procs["sim_node"] = _start("sim_node", NODES["sim_node"][0], params_file, env, logs)
+        last_t, last_change = -1.0, time.monotonic()
+        first_deadline = time.monotonic() + startup_timeout
+        while True:
+            sim = procs["sim_node"]
+            t = recorder.last_clock_s() if hasattr(recorder, "last_clock_s") else 0.0
+            if t != last_t:
+                last_t, last_change = t, time.monotonic()
+            progress.update(max(t, 0.0))
+            rc = sim.poll()
+            if rc is not None:
+                if rc != 0:
+                    raise RunFailed(f"sim_node exited with code {rc}:\n{_tail(logs / 'sim_node.log')}")
+                break
+            for name in ("trajectory_node", "controller_node"):
+                rc = procs[name].poll()
+                if rc is not None:
+                    raise RunFailed(f"{name} died (exit code {rc}) at sim time {max(t, 0):.3f} s:\n"
+                                    f"{_tail(logs / (name + '.log'))}")
+            limit = stall_timeout if last_t > 0 else max(stall_timeout, first_deadline - last_change)
+            if time.monotonic() - last_change > limit:
+                raise RunFailed(f"the graph stalled: no sim-time progress for {limit:.0f} s at "
+                                f"t = {max(t, 0):.3f} s (logs in {logs})")
+            time.sleep(0.05)
+        # let the controller answer the final state before stopping it
+        _quiesce(recorder)
+        ok, message = True, "duration reached"
+    except RunFailed as exc:
+        message = str(exc)
+    except KeyboardInterrupt:
+        message, interrupted = "interrupted (Ctrl-C)", True
+    finally:
+        progress.done()
+        for name in ("sim_node", "controller_node", "trajectory_node"):
+            if name in procs:
+                _stop(procs[name])
+        node_stats = {}
+        for f in sorted(stats.glob("*.json")):
+            try:
+                node_stats[f.stem] = json.loads(f.read_text())
+            except (OSError, ValueError):
+                node_stats[f.stem] = {"error": "unreadable stats file"}
+        try:
+            writer.add_metadata("rov_run", run_record(exp, label, suite, "graph", gains, node_stats))
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+            rclpy.shutdown(context=ctx)
+            writer.close()
+            claim.close()
+    res = RunResult(label, run_dir, bag_dir, ok, message, time.monotonic() - t_start,
+                    max(last_t, 0.0) if "last_t" in locals() else 0.0,
+                    dict(recorder.counts), node_stats)
+    if interrupted:
+        raise KeyboardInterrupt
+    return res
+
+
+def _wait_matched(node, procs, logs, topics, timeout):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        for name, p in procs.items():
+            if p.poll() is not None:
+                raise RunFailed(f"{name} exited during start-up (code {p.returncode}):\n"
+                                f"{_tail(logs / (name + '.log'))}")
+        if all(node.count_publishers(t) >= 1 for t in topics):
+            time.sleep(0.2)  # discovery -> matching
+            return
+        time.sleep(0.05)
+    missing = [t for t in topics if node.count_publishers(t) < 1]
+    raise RunFailed(f"start-up timed out after {timeout:.0f} s: no publisher on {', '.join(missing)}")
+
+
+def _quiesce(recorder, quiet=0.3, limit=5.0):
+    """Wait until no message arrived for ``quiet`` s (at most ``limit`` s)."""
+    end = time.monotonic() + limit
+    last = sum(recorder.counts.values())
+    last_change = time.monotonic()
+    while time.monotonic() < end:
+        time.sleep(0.05)
+        n = sum(recorder.counts.values())
+        if n != last:
+            last, last_change = n, time.monotonic()
+        elif time.monotonic() - last_change > quiet:
+            return

@@ -1,0 +1,160 @@
+"""rov-bringup: run experiments through the ROS 2 graph (or the batch engine).
+
+    rov-bringup run [EXPERIMENT] [--controller NAME] [--tc S]
+                    [--initial-state X Y Z PHI THETA PSI] [--duration S]
+                    [--param NAME=VALUE]... [--out DIR] [--engine graph|batch]
+    rov-bringup suite A|B|C|paper|FILE --out DIR [--engine graph|batch]
+    rov-bringup sweep FILE --out DIR [--jobs N]
+    rov-bringup list
+
+EXPERIMENT is a shipped name (``rov-bringup list``) or a YAML path. Every
+input is validated before anything starts; an existing output folder is
+refused, never overwritten.
+"""
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+from .experiment import (ExperimentError, load_experiment, load_suite, shipped_experiments,
+                         shipped_suites, with_overrides)
+from .runrecord import resolved_gains
+
+
+def _param(text: str):
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"--param wants NAME=VALUE, got {text!r}")
+    k, v = text.split("=", 1)
+    if not k:
+        raise argparse.ArgumentTypeError(f"--param wants NAME=VALUE, got {text!r}")
+    return k, yaml.safe_load(v) if v else ""
+
+
+def _overrides(args) -> dict:
+    o = {}
+    if getattr(args, "controller", None):
+        o["controller"] = args.controller
+    if getattr(args, "tc", None) is not None:
+        o["tc"] = args.tc
+    if getattr(args, "initial_state", None) is not None:
+        o["initial_state"] = args.initial_state
+    if getattr(args, "duration", None) is not None:
+        o["duration"] = args.duration
+    if getattr(args, "param", None):
+        o["gains"] = dict(args.param)
+    return o
+
+
+def _run_dir_name(label: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.=-]+", "_", label.split("/", 1)[-1]) or "run"
+
+
+def _execute(runs, out: Path, suite: str, engine: str, single: bool) -> int:
+    """runs: [(label, experiment)] -> exit code."""
+    for label, exp in runs:  # validate everything before starting anything
+        resolved_gains(exp)
+    if out.exists():
+        raise ExperimentError(f"output folder {out} already exists: choose a new one "
+                              "(runs never share or overwrite a folder)")
+    if engine == "batch":
+        from .batch import run_batch
+        results = run_batch(runs, out, suite=suite, single=single)
+    else:
+        from .graph import run_graph
+        results = []
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if not single:
+            out.mkdir()
+        for label, exp in runs:
+            run_dir = out if single else out / _run_dir_name(label)
+            print(f"[{label}] {exp['controller']}, {exp['duration']:g} s -> {run_dir}", flush=True)
+            res = run_graph(exp, run_dir, label, suite)
+            results.append(res)
+            status = "ok" if res.ok else "FAILED"
+            rtf = res.sim_s / res.wall_s if res.wall_s > 0 else 0.0
+            print(f"[{label}] {status}: {res.message.splitlines()[0] if res.message else ''} "
+                  f"({res.wall_s:.1f} s wall, RTF {rtf:.2f}); bag: {res.bag_dir}", flush=True)
+            if not res.ok:
+                print(res.message, file=sys.stderr)
+    failed = [r for r in results if not r.ok]
+    if failed:
+        print(f"{len(failed)} of {len(results)} runs failed: {', '.join(r.label for r in failed)}",
+              file=sys.stderr)
+        return 1
+    print(f"all {len(results)} runs done; bags under {out}")
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="rov-bringup", description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    def common(p):
+        p.add_argument("--duration", type=float, help="s, overrides the experiment's duration")
+        p.add_argument("--param", action="append", type=_param, metavar="NAME=VALUE",
+                       help="set one controller gain (repeatable), e.g. cv_mode=tight")
+        p.add_argument("--engine", choices=("graph", "batch"), default="graph",
+                       help="graph: ROS 2 nodes over DDS in lockstep (default); batch: in-process")
+
+    r = sub.add_parser("run", help="run one experiment")
+    r.add_argument("experiment", nargs="?", default="paper_base")
+    r.add_argument("--controller")
+    r.add_argument("--tc", type=float, help="s, predefined time Tc")
+    r.add_argument("--initial-state", type=float, nargs=6, metavar=("X", "Y", "Z", "PHI", "THETA", "PSI"))
+    r.add_argument("--out", type=Path, help="run folder (default results/<name>-<time>)")
+    common(r)
+    s = sub.add_parser("suite", help="run a suite of experiments (A, B, C, paper)")
+    s.add_argument("suite")
+    s.add_argument("--out", type=Path, required=True)
+    common(s)
+    w = sub.add_parser("sweep", help="expand an experiment file with lists into runs; batch engine")
+    w.add_argument("file")
+    w.add_argument("--out", type=Path, required=True)
+    w.add_argument("--jobs", type=int, default=0, help="worker processes (default: all cores)")
+    sub.add_parser("list", help="list shipped experiments and suites")
+    args = ap.parse_args(argv)
+
+    try:
+        if args.cmd == "list":
+            print("experiments:", ", ".join(shipped_experiments()))
+            print("suites:", ", ".join(shipped_suites()))
+            return 0
+        if args.cmd == "run":
+            exp = with_overrides(load_experiment(args.experiment), _overrides(args))
+            out = args.out or Path("results") / f"{exp['name']}-{time.strftime('%Y%m%d-%H%M%S')}"
+            return _execute([(exp["name"], exp)], out, "", args.engine, single=True)
+        if args.cmd == "suite":
+            name, runs = load_suite(args.suite)
+            ov = _overrides(args)
+            if ov:
+                runs = [(lab, with_overrides(e, ov)) for lab, e in runs]
+            return _execute(runs, args.out, name, args.engine, single=False)
+        if args.cmd == "sweep":
+            from .batch import expand_sweep, run_batch
+            runs = expand_sweep(args.file)
+            for _, exp in runs:
+                resolved_gains(exp)
+            if args.out.exists():
+                raise ExperimentError(f"output folder {args.out} already exists")
+            results = run_batch(runs, args.out, suite="sweep", jobs=args.jobs or None)
+            bad = [r for r in results if not r.ok]
+            for r_ in bad:
+                print(f"[{r_.label}] FAILED: {r_.message}", file=sys.stderr)
+            print(f"{len(results) - len(bad)} of {len(results)} runs done; bags under {args.out}")
+            return 1 if bad else 0
+    except ExperimentError as exc:
+        print(f"rov-bringup: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rov-bringup: interrupted; bags recorded so far are finalised", file=sys.stderr)
+        return 130
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,77 @@
+"""The ``rov_run`` record every bag carries (docs/architecture.md), shared by
+the graph launcher and the batch engine so their bags say the same things."""
+from __future__ import annotations
+
+import json
+import platform
+from importlib import metadata
+
+from rov_control.controllers import default_params, load_controller
+from rov_control.controllers.base import ControllerConfigError
+from rov_description.model import VehicleModel
+from rov_description.vehicle import load_vehicle
+
+from .experiment import ExperimentError, to_yaml
+
+_DISTS = ("rov_description", "rov_sim", "rov_control", "rov_bringup", "numpy", "mcap",
+          "ros-jazzy-rclpy", "PyYAML", "matplotlib")
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version()}
+    for d in _DISTS:
+        try:
+            out[d] = metadata.version(d)
+        except metadata.PackageNotFoundError:
+            out[d] = ""
+    return out
+
+
+def resolved_gains(exp: dict) -> dict:
+    """The controller's full gain set for an experiment: shipped defaults,
+    then ``tc`` (where the controller has a Tc), then ``gains``; validated by
+    configuring the plugin (raises ExperimentError naming the gain)."""
+    name = exp["controller"]
+    try:
+        cls = load_controller(name)
+    except (KeyError, ValueError, LookupError) as exc:
+        raise ExperimentError(f"experiment {exp['name']!r}: field 'controller': {exc}") from None
+    gains = dict(default_params(name))
+    if exp.get("tc") is not None and "Tc" in cls.PARAMS:
+        gains["Tc"] = float(exp["tc"])
+    unknown = set(exp["gains"]) - set(cls.PARAMS)
+    if unknown:
+        raise ExperimentError(f"experiment {exp['name']!r}: field 'gains': controller '{name}' has no "
+                              f"gain '{sorted(unknown)[0]}' (gains: {', '.join(sorted(cls.PARAMS))})")
+    gains.update(exp["gains"])
+    for k, spec in cls.PARAMS.items():   # YAML 1 for a float gain -> 1.0, as ROS wants
+        if getattr(spec, "kind", "") == "float" and isinstance(gains.get(k), int) \
+                and not isinstance(gains.get(k), bool):
+            gains[k] = float(gains[k])
+    vehicle = load_vehicle(exp["controller_vehicle"] or exp["vehicle"])
+    try:
+        cls(VehicleModel(vehicle), gains)
+    except ControllerConfigError as exc:
+        raise ExperimentError(f"experiment {exp['name']!r}: field 'gains': {exc}") from None
+    return gains
+
+
+def run_record(exp: dict, label: str, suite: str, engine: str, gains: dict,
+               node_stats: dict | None = None) -> dict:
+    cls = load_controller(exp["controller"])
+    vehicle = load_vehicle(exp["vehicle"])
+    return {
+        "label": label,
+        "suite": suite,
+        "experiment_yaml": to_yaml(exp),
+        "controller": exp["controller"],
+        "gains_json": json.dumps(gains, sort_keys=True),
+        "tc": repr(float(gains["Tc"])) if "Tc" in cls.PARAMS else "",
+        "initial_state_json": json.dumps(exp["initial_state"]),
+        "trajectory": exp["trajectory"],
+        "vehicle_json": json.dumps(vehicle.to_dict(), sort_keys=True),
+        "control_period": repr(float(exp["control_period"])),
+        "engine": engine,
+        "versions_json": json.dumps(versions(), sort_keys=True),
+        "node_stats_json": json.dumps(node_stats or {}, sort_keys=True),
+    }

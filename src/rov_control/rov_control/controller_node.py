@@ -1,0 +1,292 @@
+"""controller_node: runs one controller plugin between odometry and the wrench.
+
+``ros2 run rov_control controller_node --ros-args -p controller:=ptnftsmc``
+
+Subscribes odometry (``/rov/odom``) and the reference (``/rov/reference``),
+publishes the body wrench (``/rov/cmd_wrench``, in the odometry's body frame)
+and the controller's internals (``/rov/controller/state``). The plugin is
+chosen by name (entry-point group ``rov_control.controllers``, the Nav2
+controller-server pattern); every gain is the ROS parameter
+``<controller>.<gain>``. Topics, frames, QoS and timeouts: docs/interfaces.md.
+"""
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from rov_description import frames
+from rov_description.model import VehicleModel
+from rov_description.vehicle import VehicleError, load_vehicle
+
+from .controllers import available_controllers, default_params, load_controller
+from .controllers.base import ControllerConfigError, Reference
+from .measurement import AttitudeUnwrapper, measurement_from_state
+from .messages import (MessageError, reference_from_msg, state_to_msg, time_to_ns,
+                       wrench_to_msg)
+from .rosparams import declare_plugin_params
+
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class StartupError(RuntimeError):
+    """The node cannot start: the message says which parameter and why."""
+
+
+def _desc(text, read_only=False):
+    return ParameterDescriptor(description=text, read_only=read_only)
+
+
+class ControllerNode(Node):
+    def __init__(self, **kw):
+        super().__init__("controller_node", **kw)
+        dp = self.declare_parameter
+        name = dp("controller", "ptnftsmc", _desc(
+            "controller plugin, by entry-point name: " + ", ".join(available_controllers()),
+            read_only=True)).value
+        vehicle = dp("vehicle", "bluerov2_heavy", _desc(
+            "nominal vehicle model (shipped name or YAML path)", read_only=True)).value
+        self.lockstep = dp("lockstep", True, _desc(
+            "true: compute once per odometry stamp with the reference for exactly that stamp; "
+            "false: real time, latest reference", read_only=True)).value
+        self.timeout = dp("timeout", 0.5, _desc(
+            "s; odometry or reference older than this -> zero wrench (sim time in lockstep, "
+            "wall/ROS time otherwise)")).value
+        seed = list(dp("euler_seed", [0.0], _desc(
+            "initial Euler angles [phi, theta, psi] used to pick the unwrapped branch at the "
+            "first sample (e.g. the experiment's initial state); [] or one value = none",
+            read_only=True)).value)
+        topics = {k: dp(f"{k}_topic", v, _desc(f"{k} topic", read_only=True)).value for k, v in (
+            ("odom", "/rov/odom"), ("reference", "/rov/reference"),
+            ("cmd", "/rov/cmd_wrench"), ("state", "/rov/controller/state"))}
+        self.stats_file = dp("stats_file", "", _desc(
+            "if set, write published/received/rejected counts here (JSON) on exit",
+            read_only=True)).value
+
+        try:
+            cls = load_controller(name)
+        except (KeyError, ValueError, LookupError) as exc:
+            raise StartupError(f"parameter 'controller': {exc}") from None
+        try:
+            model = VehicleModel(load_vehicle(vehicle))
+        except VehicleError as exc:
+            raise StartupError(f"parameter 'vehicle': {exc}") from None
+        self.prefix = name
+        try:
+            gains = declare_plugin_params(self, name, cls.PARAMS, default_params(name))
+        except Exception as exc:  # rclpy refuses out-of-range declarations
+            raise StartupError(f"controller '{name}': {exc}") from None
+        try:
+            self.ctrl = cls(model, gains)
+        except ControllerConfigError as exc:
+            raise StartupError(f"controller '{name}': {exc}") from None
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.unwrapper = AttitudeUnwrapper(seed=seed if len(seed) == 3 else None)
+        self.pub_cmd = self.create_publisher(WrenchStamped, topics["cmd"], QOS)
+        self.pub_state = self.create_publisher(JointState, topics["state"], QOS)
+        self.create_subscription(Odometry, topics["odom"], self._on_odom, QOS)
+        self.create_subscription(JointTrajectory, topics["reference"], self._on_reference, QOS)
+        self.refs: dict[int, Reference] = {}  # lockstep: stamp ns -> reference for it
+        self.pending = None                  # lockstep: odometry waiting for its reference
+        self.latest_ref = None               # (stamp ns, Reference, wall ns received)
+        self.last_stamp = None               # stamp of the last odometry we answered
+        self.last_odom_wall = None
+        self.last_body_frame = "base_link_frd"
+        self.last_safe_tau = np.zeros(6)
+        self.zeroed = False
+        self.published = {topics["cmd"]: 0, topics["state"]: 0}
+        self.received = {topics["odom"]: 0, topics["reference"]: 0}
+        self.rejected: dict[str, int] = {}
+        self.topics = topics
+        # the staleness watchdog runs on the node clock (sim time in lockstep)
+        self.create_timer(max(self.timeout / 4.0, 0.01), self._watchdog)
+        self.get_logger().info(
+            f"controller '{name}' on {topics['odom']} + {topics['reference']} -> {topics['cmd']} "
+            f"({'lockstep' if self.lockstep else 'real time'})")
+
+    # ---- parameters -------------------------------------------------------------
+    def _on_set_parameters(self, params):
+        changes = {}
+        for p in params:
+            if p.name.startswith(self.prefix + "."):
+                changes[p.name[len(self.prefix) + 1:]] = p.value
+            elif p.name == "timeout":
+                if not (isinstance(p.value, float) and p.value > 0):
+                    return SetParametersResult(successful=False,
+                                               reason=f"timeout must be a float > 0 s, got {p.value!r}")
+        if changes:
+            try:
+                self.ctrl.configure(changes)   # atomic: all or nothing
+            except ControllerConfigError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        for p in params:
+            if p.name == "timeout":
+                self.timeout = p.value
+        return SetParametersResult(successful=True)
+
+    # ---- inputs -------------------------------------------------------------------
+    def _reject(self, reason: str, detail: str):
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+        self.get_logger().warn(f"rejected input ({reason}): {detail}", throttle_duration_sec=2.0)
+
+    def _on_reference(self, msg: JointTrajectory):
+        self.received[self.topics["reference"]] += 1
+        try:
+            stamp, eta_d, eta_d_dot, eta_d_ddot = reference_from_msg(msg)
+        except MessageError as exc:
+            self._reject("reference", str(exc))
+            return
+        ref = Reference(eta_d, eta_d_dot, eta_d_ddot)
+        self.latest_ref = (stamp, ref, self._now_ns())
+        if self.lockstep:
+            self.refs[stamp] = ref
+            if self.pending is not None and self.pending[0] == stamp:
+                self._compute(*self.pending)
+
+    def _on_odom(self, msg: Odometry):
+        self.received[self.topics["odom"]] += 1
+        try:
+            world = frames.world_convention(msg.header.frame_id)
+            body = frames.body_convention(msg.child_frame_id)
+        except ValueError as exc:
+            self._reject("frame_id", str(exc))
+            return
+        p, o = msg.pose.pose.position, msg.pose.pose.orientation
+        t, w = msg.twist.twist.linear, msg.twist.twist.angular
+        pos = np.array([p.x, p.y, p.z])
+        quat = np.array([o.w, o.x, o.y, o.z])
+        nu = np.array([t.x, t.y, t.z, w.x, w.y, w.z])
+        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quat)) and np.all(np.isfinite(nu))):
+            self._reject("non_finite", "odometry holds NaN/Inf")
+            self._publish_hold(msg.header.stamp)
+            return
+        qn = float(quat @ quat)
+        if not 0.5 < qn < 2.0:
+            self._reject("quaternion", f"orientation is not a unit quaternion (|q|^2 = {qn:.3g})")
+            self._publish_hold(msg.header.stamp)
+            return
+        pos, quat = frames.pose_to_ned_frd(pos, quat / np.sqrt(qn), world, body)
+        nu = frames.twist_to_frd(nu, body)
+        stamp = time_to_ns(msg.header.stamp)
+        if self.lockstep and stamp == self.last_stamp:
+            return  # a re-published state we already answered
+        self.last_body_frame = msg.child_frame_id
+        self.last_odom_wall = self._now_ns()
+        item = (stamp, pos, quat, nu, body)
+        if self.lockstep:
+            if stamp in self.refs:
+                self._compute(*item)
+            else:
+                self.pending = item
+        else:
+            self._compute(*item)
+
+    # ---- the step ---------------------------------------------------------------------
+    def _compute(self, stamp, pos, quat, nu, body):
+        self.pending = None
+        if self.lockstep:
+            ref = self.refs.pop(stamp)
+            for k in [k for k in self.refs if k < stamp]:
+                del self.refs[k]
+        else:
+            ref = self.latest_ref[1] if self.latest_ref is not None else None
+            if ref is None or self._stale(self.latest_ref[2]):
+                return  # the watchdog sends zeros
+        meas = measurement_from_state(pos, quat, nu, self.unwrapper)
+        out = self.ctrl.compute(meas, ref)
+        tau = np.asarray(out.tau, dtype=float)
+        if not np.all(np.isfinite(tau)):  # the plugins guarantee this; belt and braces
+            self._reject("controller_output", "controller returned NaN/Inf; holding last safe output")
+            tau = self.last_safe_tau
+        self.last_safe_tau = tau
+        self.last_stamp = stamp
+        self.zeroed = False
+        self._publish(stamp, frames.wrench_from_frd(tau, body))
+        self.pub_state.publish(state_to_msg(stamp, out, sum(self.rejected.values()),
+                                            self.last_body_frame))
+        self.published[self.topics["state"]] += 1
+
+    def _publish(self, stamp_ns, tau):
+        self.pub_cmd.publish(wrench_to_msg(stamp_ns, tau, self.last_body_frame))
+        self.published[self.topics["cmd"]] += 1
+
+    def _publish_hold(self, stamp):
+        """Keep the last safe output after a rejected input."""
+        body = frames.body_convention(self.last_body_frame)
+        self._publish(time_to_ns(stamp) if self.lockstep else self._now_ns(),
+                      frames.wrench_from_frd(self.last_safe_tau, body))
+
+    # ---- staleness --------------------------------------------------------------------
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _stale(self, t_ns) -> bool:
+        return t_ns is None or (self._now_ns() - t_ns) > self.timeout * 1e9
+
+    def _watchdog(self):
+        if self.last_odom_wall is None and self.latest_ref is None:
+            return  # nothing yet: nothing to stop
+        odom_stale = self._stale(self.last_odom_wall)
+        ref_stale = self.latest_ref is None or self._stale(self.latest_ref[2])
+        if odom_stale or ref_stale:
+            if not self.zeroed:
+                what = "odometry" if odom_stale else "reference"
+                self.get_logger().warn(f"{what} older than {self.timeout} s: commanding zero wrench")
+            self.zeroed = True
+            self.last_safe_tau = np.zeros(6)
+            self._publish(self._now_ns(), np.zeros(6))
+
+    def write_stats(self, exit_reason: str):
+        if not self.stats_file:
+            return
+        with open(self.stats_file, "w") as fh:
+            json.dump({"node": "controller_node", "published": self.published,
+                       "received": self.received, "rejected": self.rejected,
+                       "exit": exit_reason}, fh)
+
+
+def main(argv=None):
+    rclpy.init(args=argv)
+    node = None
+    reason = "shutdown"
+    code = 0
+    try:
+        try:
+            node = ControllerNode()
+        except StartupError as exc:
+            print(f"controller_node: error: {exc}", file=sys.stderr)
+            code = 2
+            return code
+        try:
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        except ImportError:  # pragma: no cover - older rclpy
+            from rclpy.executors import SingleThreadedExecutor
+            executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except KeyboardInterrupt:
+        reason = "SIGINT"
+    except rclpy.executors.ExternalShutdownException:
+        reason = "external shutdown"
+    finally:
+        if node is not None:
+            node.write_stats(reason)
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

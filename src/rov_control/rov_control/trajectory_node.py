@@ -1,0 +1,134 @@
+"""trajectory_node: publishes the reference eta_d, eta_d_dot, eta_d_ddot.
+
+``ros2 run rov_control trajectory_node --ros-args -p trajectory:=spiral36``
+
+Lockstep (default): one sample per ``/clock`` tick, stamped with that sim
+time, so the controller gets the reference for exactly the odometry's time.
+Real time: a wall-clock timer at ``rate`` Hz. Message layout: docs/interfaces.md.
+"""
+from __future__ import annotations
+
+import json
+import sys
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from trajectory_msgs.msg import JointTrajectory
+
+from .controllers.base import ControllerConfigError
+from .messages import reference_to_msg, time_to_ns
+from .reference import TRAJECTORIES, make_trajectory
+from .rosparams import declare_plugin_params
+
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _desc(text, read_only=False):
+    return ParameterDescriptor(description=text, read_only=read_only)
+
+
+class StartupError(RuntimeError):
+    pass
+
+
+class TrajectoryNode(Node):
+    def __init__(self, **kw):
+        super().__init__("trajectory_node", **kw)
+        dp = self.declare_parameter
+        name = dp("trajectory", "spiral36", _desc(
+            "reference: " + ", ".join(TRAJECTORIES), read_only=True)).value
+        self.lockstep = dp("lockstep", True, _desc(
+            "true: one sample per /clock tick; false: wall-clock timer at 'rate'", read_only=True)).value
+        rate = dp("rate", 50.0, _desc("Hz, publication rate in real-time mode", read_only=True)).value
+        self.frame_id = dp("frame_id", "odom_ned", _desc("world frame of eta_d", read_only=True)).value
+        topic = dp("topic", "/rov/reference", _desc("reference topic", read_only=True)).value
+        self.stats_file = dp("stats_file", "", _desc("write counts here (JSON) on exit", read_only=True)).value
+        if name not in TRAJECTORIES:
+            raise StartupError(f"parameter 'trajectory': unknown trajectory {name!r} "
+                               f"(available: {', '.join(TRAJECTORIES)})")
+        if not rate > 0:
+            raise StartupError(f"parameter 'rate' must be > 0 Hz, got {rate}")
+        cls = TRAJECTORIES[name]
+        try:
+            values = declare_plugin_params(self, name, cls.PARAMS, {})
+            self.traj = make_trajectory(name, values)
+        except (ControllerConfigError, ValueError) as exc:
+            raise StartupError(f"trajectory '{name}': {exc}") from None
+        self.prefix = name
+        self.add_on_set_parameters_callback(self._on_set)
+        self.pub = self.create_publisher(JointTrajectory, topic, QOS)
+        self.topic = topic
+        self.published = {topic: 0}
+        self.received = {"/clock": 0}
+        if self.lockstep:
+            self.create_subscription(Clock, "/clock", self._on_clock, QOS)
+        else:
+            self.create_timer(1.0 / rate, self._on_timer)
+        self.get_logger().info(f"trajectory '{name}' on {topic} ({'lockstep' if self.lockstep else f'{rate} Hz'})")
+
+    def _on_set(self, params):
+        changes = {p.name[len(self.prefix) + 1:]: p.value for p in params
+                   if p.name.startswith(self.prefix + ".")}
+        if changes:
+            try:
+                self.traj = make_trajectory(self.prefix, {**self.traj.params, **changes})
+            except (ControllerConfigError, ValueError) as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def publish_at(self, t_ns: int):
+        r = self.traj.sample(t_ns * 1e-9)
+        self.pub.publish(reference_to_msg(t_ns, r.eta_d, r.eta_d_dot, r.eta_d_ddot, self.frame_id))
+        self.published[self.topic] += 1
+
+    def _on_clock(self, msg: Clock):
+        self.received["/clock"] += 1
+        self.publish_at(time_to_ns(msg.clock))
+
+    def _on_timer(self):
+        self.publish_at(self.get_clock().now().nanoseconds)
+
+    def write_stats(self, exit_reason):
+        if self.stats_file:
+            with open(self.stats_file, "w") as fh:
+                json.dump({"node": "trajectory_node", "published": self.published,
+                           "received": self.received, "rejected": {}, "exit": exit_reason}, fh)
+
+
+def main(argv=None):
+    rclpy.init(args=argv)
+    node = None
+    reason = "shutdown"
+    code = 0
+    try:
+        try:
+            node = TrajectoryNode()
+        except StartupError as exc:
+            print(f"trajectory_node: error: {exc}", file=sys.stderr)
+            return 2
+        try:
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        except ImportError:  # pragma: no cover
+            from rclpy.executors import SingleThreadedExecutor
+            executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except KeyboardInterrupt:
+        reason = "SIGINT"
+    except rclpy.executors.ExternalShutdownException:
+        reason = "external shutdown"
+    finally:
+        if node is not None:
+            node.write_stats(reason)
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
