@@ -31,7 +31,7 @@ rov_setup() {
         "$py" -m venv "$ROV_VENV" || { echo "error: '$py -m venv' failed (on Debian: apt-get install python3-venv)" >&2; return 1; }
     fi
     # Reinstall only when a requirement or package definition changed.
-    local stamp="$ROV_VENV/.rov-installed"
+    local stamp="$ROV_VENV/.rov-installed${want[*]:+-${want[*]// /-}}"
     local sum
     sum="$(cat "$ROV_ROOT/requirements.txt" "${want[@]/#/$ROV_ROOT/}" \
            "$ROV_ROOT"/src/*/setup.py "$ROV_ROOT"/src/*/setup.cfg 2>/dev/null | sha256sum | cut -d' ' -f1)"
