@@ -31,8 +31,8 @@ from rov_description.vehicle import VehicleError, load_vehicle
 from .controllers import available_controllers, default_params, load_controller
 from .controllers.base import ControllerConfigError, Reference
 from .measurement import AttitudeUnwrapper, measurement_from_state
-from .messages import (MessageError, reference_from_msg, state_to_msg, time_to_ns,
-                       wrench_to_msg)
+from .messages import (FrameError, MessageError, odometry_arrays, odometry_to_ned_frd, reference_from_msg,
+                       state_to_msg, time_to_ns, wrench_to_msg)
 from .rosparams import declare_plugin_params
 
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -156,27 +156,15 @@ class ControllerNode(Node):
     def _on_odom(self, msg: Odometry):
         self.received[self.topics["odom"]] += 1
         try:
-            world = frames.world_convention(msg.header.frame_id)
-            body = frames.body_convention(msg.child_frame_id)
-        except ValueError as exc:
+            _, pos, quat, nu, world, body = odometry_arrays(msg)
+            pos, quat, nu = odometry_to_ned_frd(pos, quat, nu, world, body)
+        except FrameError as exc:
             self._reject("frame_id", str(exc))
             return
-        p, o = msg.pose.pose.position, msg.pose.pose.orientation
-        t, w = msg.twist.twist.linear, msg.twist.twist.angular
-        pos = np.array([p.x, p.y, p.z])
-        quat = np.array([o.w, o.x, o.y, o.z])
-        nu = np.array([t.x, t.y, t.z, w.x, w.y, w.z])
-        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quat)) and np.all(np.isfinite(nu))):
-            self._reject("non_finite", "odometry holds NaN/Inf")
+        except MessageError as exc:
+            self._reject("odometry", str(exc))
             self._publish_hold(msg.header.stamp)
             return
-        qn = float(quat @ quat)
-        if not 0.5 < qn < 2.0:
-            self._reject("quaternion", f"orientation is not a unit quaternion (|q|^2 = {qn:.3g})")
-            self._publish_hold(msg.header.stamp)
-            return
-        pos, quat = frames.pose_to_ned_frd(pos, quat / np.sqrt(qn), world, body)
-        nu = frames.twist_to_frd(nu, body)
         stamp = time_to_ns(msg.header.stamp)
         if self.lockstep and stamp == self.last_stamp:
             return  # a re-published state we already answered

@@ -53,6 +53,10 @@ class MessageError(ValueError):
     """A message breaks the contract; the text says which field and why."""
 
 
+class FrameError(MessageError):
+    """A frame id that is not one of the accepted conventions (never guessed)."""
+
+
 def reference_from_msg(msg: JointTrajectory):
     """-> (stamp_ns, eta_d, eta_d_dot, eta_d_ddot); MessageError if malformed."""
     if list(msg.joint_names) != list(DOFS):
@@ -97,3 +101,38 @@ def state_to_msg(stamp_ns: int, out, rejected: int, frame_id: str = "") -> Joint
     vals = [v if math.isfinite(v) else float("nan") for v in vals.tolist()]
     msg.position = vals + [1.0 if out.saturated else 0.0, float(rejected)]
     return msg
+
+
+# ---- /rov/odom: nav_msgs/Odometry -------------------------------------------------
+def odometry_arrays(msg):
+    """Odometry -> (stamp_ns, position, quat_wxyz, twist, world, body) as sent.
+
+    MessageError for an unknown frame id (never guessed) or NaN/Inf values."""
+    from rov_description import frames
+
+    try:
+        world = frames.world_convention(msg.header.frame_id)
+        body = frames.body_convention(msg.child_frame_id)
+    except ValueError as exc:
+        raise FrameError(str(exc)) from None
+    p, o = msg.pose.pose.position, msg.pose.pose.orientation
+    t, w = msg.twist.twist.linear, msg.twist.twist.angular
+    pos = np.array([p.x, p.y, p.z])
+    quat = np.array([o.w, o.x, o.y, o.z])
+    nu = np.array([t.x, t.y, t.z, w.x, w.y, w.z])
+    if not all_finite(pos, quat, nu):
+        raise MessageError("odometry holds NaN/Inf")
+    return time_to_ns(msg.header.stamp), pos, quat, nu, world, body
+
+
+def odometry_to_ned_frd(pos, quat, nu, world: str, body: str):
+    """Odometry arrays in any accepted convention -> NED/FRD (pos, unit quat, nu).
+
+    The one conversion the controller node and the batch engine share."""
+    from rov_description import frames
+
+    qn = float(quat @ quat)
+    if not 0.5 < qn < 2.0:
+        raise MessageError(f"orientation is not a unit quaternion (|q|^2 = {qn:.3g})")
+    pos, quat = frames.pose_to_ned_frd(pos, quat / math.sqrt(qn), world, body)
+    return pos, quat, frames.twist_to_frd(nu, body)
