@@ -145,6 +145,7 @@ def vehicle_from_dict(data, source: str = "<dict>") -> Vehicle:
         raise err("volume", "give exactly one of 'volume' (m^3) or 'buoyancy' (N)")
 
     def scalar(key, positive=True, d=data, prefix=""):
+        key = str(key)
         v = d[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise err(prefix + key, f"must be a number, got {v!r}")
@@ -157,7 +158,10 @@ def vehicle_from_dict(data, source: str = "<dict>") -> Vehicle:
 
     def vector(key, n, nonneg=False, positive=False, d=data, prefix=""):
         v = d[key]
+        key = str(key)  # list index for thruster rows
         if not isinstance(v, (list, tuple)) or len(v) != n:
+            raise err(prefix + key, f"must be a list of {n} numbers, got {v!r}")
+        if any(isinstance(x, bool) for x in v):
             raise err(prefix + key, f"must be a list of {n} numbers, got {v!r}")
         try:
             a = np.array([float(x) for x in v])
@@ -185,9 +189,10 @@ def vehicle_from_dict(data, source: str = "<dict>") -> Vehicle:
     th = data["thrusters"]
     if not isinstance(th, dict):
         raise err("thrusters", "must be a mapping")
-    bad = set(th) ^ THRUSTER_KEYS
-    if bad:
-        raise err("thrusters." + sorted(bad)[0], f"thrusters needs exactly the keys {sorted(THRUSTER_KEYS)}")
+    for k in sorted(set(th) - THRUSTER_KEYS):
+        raise err("thrusters." + str(k), f"unknown key (allowed: {', '.join(sorted(THRUSTER_KEYS))})")
+    for k in sorted(THRUSTER_KEYS - set(th)):
+        raise err("thrusters." + k, "missing (required)")
     pos, dirs = th["positions"], th["directions"]
     if not isinstance(pos, list) or not isinstance(dirs, list) or len(pos) != len(dirs) or not pos:
         raise err("thrusters.positions", "positions and directions must be non-empty lists of equal length")
