@@ -1,0 +1,310 @@
+"""The batch engine: an experiment in-process, with no middleware, many at once.
+
+It runs exactly the code the nodes run, in the same order, on the same
+numbers (the lockstep protocol of docs/architecture.md without DDS):
+
+    state x_k at t_k  --(the sim node's odometry)-->  controller side:
+    odometry_to_ned_frd -> measurement_from_state -> Controller.compute
+    with Trajectory.sample(t_k) -> wrench -> Plant.step(tau, n_sub)
+
+so its bags agree with a graph run to the last bit (tests/test_batch.py
+holds it to 1e-9). Runs are independent; they are spread over processes, one
+per core. Each run writes the same kind of bag as a graph run: the same
+topics, types, stamps and ``rov_run`` record (``engine: batch``). Messages
+are serialised by ``cdr.py`` (fixed layouts written with ``struct``, checked
+against rclpy's serializer in the tests), which is what makes a run cheap.
+"""
+from __future__ import annotations
+
+import copy
+import itertools
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .experiment import ExperimentError, _read_yaml, _resolve, load_experiment, validate, with_overrides
+from .graph import TOPICS, RunResult
+from .runrecord import resolved_gains, run_record
+
+
+def _stamp_ns(k: int, period_ns: int) -> int:
+    return k * period_ns
+
+
+@dataclass
+class Trace:
+    """What one run produced, step by step (for tests and in-memory use)."""
+    t_ns: list = field(default_factory=list)
+    x: list = field(default_factory=list)
+    tau: list = field(default_factory=list)
+    eta_d: list = field(default_factory=list)
+
+
+def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace | None = None,
+             progress=None) -> tuple[str, float]:
+    """Run one experiment; -> (exit message, final sim time). Writes every
+    message a graph run would record to ``writer`` (a BagWriter) if given."""
+    from rov_control.controllers import load_controller
+    from rov_control.measurement import AttitudeUnwrapper, measurement_from_state
+    from rov_control.messages import odometry_to_ned_frd
+    from rov_control.reference import make_trajectory
+    from rov_description.model import VehicleModel
+    from rov_description.vehicle import load_vehicle
+    from rov_sim.plant import Disturbance, Plant, PlantDiverged, Uncertainty
+
+    from . import cdr
+
+    gains = resolved_gains(exp) if gains is None else gains
+    plant = Plant(load_vehicle(exp["vehicle"]), dt=exp["dt"],
+                  uncertainty=Uncertainty(**exp["uncertainty"]),
+                  disturbance=Disturbance(**exp["disturbance"]), saturate=exp["saturate"])
+    plant.reset(exp["initial_state"], exp["initial_velocity"], 0.0)
+    ctrl = load_controller(exp["controller"])(
+        VehicleModel(load_vehicle(exp["controller_vehicle"] or exp["vehicle"])), gains)
+    traj = make_trajectory(exp["trajectory"], exp["trajectory_params"] or None)
+    unwrapper = AttitudeUnwrapper(seed=list(exp["initial_state"][3:]))
+    n_sub = int(round(exp["control_period"] / exp["dt"]))
+    period_ns = int(round(exp["control_period"] * 1e9))
+    K = int(round(exp["duration"] / exp["control_period"]))
+    world, body = "odom_ned", "base_link_frd"
+    rec = None
+    if writer is not None:
+        rec = cdr.Encoder(world, body)
+        for topic, typ in TOPICS.items():
+            writer.add_topic(topic, typ)
+    message, t_end = "duration reached", 0.0
+    for k in range(K + 1):
+        t_ns = _stamp_ns(k, period_ns)
+        pos, quat, nu = plant.position, plant.quaternion, plant.nu
+        r = traj.sample(t_ns * 1e-9)
+        if rec is not None:
+            writer.write("/clock", rec.clock(t_ns), t_ns, t_ns)
+            writer.write("/rov/odom", rec.odometry(t_ns, pos, quat, nu), t_ns, t_ns)
+            writer.write("/rov/reference", rec.reference(t_ns, r), t_ns, t_ns)
+        # the controller side, as controller_node does it
+        p_c, q_c, nu_c = odometry_to_ned_frd(pos, quat, nu, "ned", "frd")
+        out = ctrl.compute(measurement_from_state(p_c, q_c, nu_c, unwrapper), r)
+        tau = out.tau
+        if rec is not None:
+            writer.write("/rov/cmd_wrench", rec.wrench(t_ns, tau), t_ns, t_ns)
+            writer.write("/rov/controller/state", rec.state(t_ns, out), t_ns, t_ns)
+        if trace is not None:
+            trace.t_ns.append(t_ns)
+            trace.x.append(plant.x.copy())
+            trace.tau.append(np.array(tau))
+            trace.eta_d.append(np.array(r.eta_d))
+        t_end = t_ns * 1e-9
+        if k == K:
+            break
+        try:
+            plant.step(tau, n_sub)
+        except PlantDiverged as exc:
+            message = f"error: {exc}"
+            break
+        if progress is not None and k % 1000 == 0:
+            progress(k)
+    return message, t_end
+
+
+def _run_one(label, exp, gains, run_dir, suite, counter=None):
+    from .bag.writer import BagWriter
+
+    t0 = time.monotonic()
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=False)
+    bag_dir = run_dir / "bag"
+    writer = BagWriter(bag_dir)
+    ok, message, t_end = False, "", 0.0
+
+    def progress(k):
+        if counter is not None:
+            with counter.get_lock():
+                counter.value += 1000
+
+    try:
+        message, t_end = simulate(exp, gains, writer=writer, progress=progress)
+        ok = not message.startswith("error")
+    except Exception as exc:  # report, never lose the bag
+        message = f"error: {type(exc).__name__}: {exc}"
+    finally:
+        stats = {"batch": {"exit": message}}
+        writer.add_metadata("rov_run", run_record(exp, label, suite, "batch", gains, stats))
+        writer.close()
+    return RunResult(label, run_dir, bag_dir, ok, message, time.monotonic() - t0, t_end)
+
+
+_COUNTER = None
+
+
+def _init_worker(counter):
+    global _COUNTER
+    _COUNTER = counter
+
+
+def _worker(args):
+    return _run_one(*args, counter=_COUNTER)
+
+
+def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int | None = None,
+              stream=sys.stderr) -> list[RunResult]:
+    """Run [(label, experiment)] in-process on ``jobs`` worker processes."""
+    from .launcher import _run_dir_name
+    import multiprocessing as mp
+
+    out = Path(out)
+    if out.exists():
+        raise ExperimentError(f"output folder {out} already exists")
+    work = []
+    for label, exp in runs:
+        run_dir = out if single else out / _run_dir_name(label)
+        work.append((label, exp, resolved_gains(exp), str(run_dir), suite))
+    if not single:
+        out.mkdir(parents=True)
+    total_steps = sum(int(round(e["duration"] / e["control_period"])) for _, e, *_ in work)
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(work)))
+    results = []
+    t0 = time.monotonic()
+    if jobs == 1:
+        counter = None
+        for w in work:
+            res = _run_one(*w)
+            results.append(res)
+            _report(res, stream)
+        return results
+    ctx = mp.get_context("spawn")  # rclpy and forked DDS state do not mix
+    counter = ctx.Value("q", 0)
+    bar = _Bar(len(work), total_steps, stream)
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
+                             initargs=(counter,)) as pool:
+        futs = [pool.submit(_worker, w) for w in work]
+        pending = set(futs)
+        while pending:
+            done = {f for f in pending if f.done()}
+            for f in done:
+                res = f.result()
+                results.append(res)
+                bar.done_runs += 1
+                if not bar.tty:
+                    _report(res, stream)
+            pending -= done
+            bar.update(counter.value, time.monotonic() - t0)
+            time.sleep(0.2)
+    bar.finish()
+    order = {lab: i for i, (lab, *_) in enumerate(work)}
+    results.sort(key=lambda r: order[r.label])
+    if bar.tty:
+        for res in results:
+            _report(res, stream)
+    return results
+
+
+def _report(res, stream):
+    status = "ok" if res.ok else "FAILED"
+    print(f"[{res.label}] {status}: {res.message} ({res.wall_s:.1f} s wall); bag: {res.bag_dir}",
+          file=stream, flush=True)
+
+
+class _Bar:
+    def __init__(self, runs, steps, stream):
+        self.runs, self.steps, self.stream = runs, max(steps, 1), stream
+        self.tty = stream.isatty()
+        self.done_runs = 0
+
+    def update(self, steps_done, wall):
+        if not self.tty:
+            return
+        frac = min(1.0, steps_done / self.steps)
+        rate = steps_done / wall if wall > 0 else 0.0
+        left = (self.steps - steps_done) / rate if rate > 0 else float("inf")
+        n = int(frac * 30)
+        self.stream.write(f"\r[{'#' * n}{'.' * (30 - n)}] runs {self.done_runs}/{self.runs}  "
+                          f"{rate:,.0f} steps/s  ~{left:,.0f} s left ")
+        self.stream.flush()
+
+    def finish(self):
+        if self.tty:
+            self.stream.write("\n")
+
+
+# ---- sweep files ------------------------------------------------------------------
+def _expand_values(field_name, spec, src):
+    if isinstance(spec, dict):
+        if set(spec) == {"range"}:
+            args = spec["range"]
+            if not (isinstance(args, list) and 1 <= len(args) <= 3):
+                raise ExperimentError(f"{src}: sweep.{field_name}: range wants [stop], [start, stop] or [start, stop, step]")
+            return list(np.arange(*args).tolist())
+        if set(spec) == {"linspace"}:
+            a = spec["linspace"]
+            if not (isinstance(a, list) and len(a) == 3 and int(a[2]) == a[2] and a[2] >= 1):
+                raise ExperimentError(f"{src}: sweep.{field_name}: linspace wants [start, stop, count]")
+            return np.linspace(a[0], a[1], int(a[2])).tolist()
+        raise ExperimentError(f"{src}: sweep.{field_name}: a list, {{range: [...]}} or {{linspace: [...]}}")
+    if not isinstance(spec, list) or not spec:
+        raise ExperimentError(f"{src}: sweep.{field_name}: must be a non-empty list of values")
+    return spec
+
+
+def expand_sweep(path) -> list[tuple[str, dict]]:
+    """A sweep file: ``base`` (an experiment name/path or mapping), ``sweep``
+    (field -> list of values, ``{range: [a, b, step]}`` or ``{linspace: [a, b, n]}``;
+    ``gains.<name>`` sweeps one gain; ``disturbance.<name>``/``uncertainty.<name>``
+    one entry), ``mode`` (``product``, default, or ``zip``), optional ``name``."""
+    p = _resolve(path)
+    data = _read_yaml(p)
+    src = str(p)
+    bad = set(data) - {"name", "base", "sweep", "mode"}
+    if bad:
+        raise ExperimentError(f"{src}: unknown field '{sorted(bad)[0]}' (allowed: base, mode, name, sweep)")
+    base = data.get("base", {})
+    base_exp = validate(base, src) if isinstance(base, dict) else load_experiment(base)
+    sweep = data.get("sweep")
+    if not isinstance(sweep, dict) or not sweep:
+        raise ExperimentError(f"{src}: field 'sweep' must map fields to lists of values")
+    keys = list(sweep)
+    values = [_expand_values(k, sweep[k], src) for k in keys]
+    mode = data.get("mode", "product")
+    if mode == "product":
+        combos = list(itertools.product(*values))
+    elif mode == "zip":
+        if len({len(v) for v in values}) != 1:
+            raise ExperimentError(f"{src}: mode 'zip' needs lists of equal length")
+        combos = list(zip(*values))
+    else:
+        raise ExperimentError(f"{src}: field 'mode' must be 'product' or 'zip', got {mode!r}")
+    name = str(data.get("name", p.stem))
+    runs = []
+    for combo in combos:
+        ov: dict = {}
+        parts = []
+        for k, v in zip(keys, combo):
+            head, _, sub = k.partition(".")
+            if head in ("gains", "uncertainty", "disturbance") and sub:
+                d = ov.setdefault(head, copy.deepcopy(base_exp[head]) if head != "gains" else {})
+                d[sub] = v
+            elif sub:
+                raise ExperimentError(f"{src}: sweep field '{k}': only gains.*, uncertainty.* "
+                                      "and disturbance.* take a sub-field")
+            else:
+                ov[k] = v
+            parts.append(f"{k.split('.')[-1]}={_short(v)}")
+        label = f"{name}/{','.join(parts)}"
+        exp = with_overrides(base_exp, ov, f"{src} ({label})")
+        exp["name"] = label
+        runs.append((label, exp))
+    return runs
+
+
+def _short(v):
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, list):
+        return "[" + " ".join(_short(x) for x in v) + "]"
+    return str(v)
