@@ -433,8 +433,8 @@ class BagReader:
                 f"{nchunks} chunks; dropped {size - pos} bytes from {cut}")
         elif not self._footer_ok:
             self.truncated = True
-            self.notes.append(f"MCAP file ends without summary and footer after {total} messages "
-                              f"in {nchunks} chunks (nothing was cut inside a record)")
+            self.notes.append(f"MCAP file is truncated: it ends without summary and footer after "
+                              f"{total} messages in {nchunks} chunks (no record was cut)")
         self._stats = _Stats(total, start or 0, end or 0, counts)
 
     def _finish(self):
