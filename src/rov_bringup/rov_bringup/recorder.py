@@ -1,0 +1,195 @@
+"""The in-graph recorder: subscribe to topics and write what arrives to a bag.
+
+``Recorder(node, writer, topics)`` subscribes on ``node`` to every topic of
+``topics`` (topic -> ``pkg/msg/Type``) with ``raw=True``: the callback gets
+the serialised CDR bytes, which go into the bag as they are (no
+deserialisation cost), and the rmw's message info.
+
+Times, as rosbag2's recorder (Jazzy) sets them:
+
+* ``log_time`` = receive time. When the node's clock runs on ROS time fed by
+  ``/clock`` (``use_sim_time``), it is the node's clock ``now()`` at the
+  callback, i.e. sim time (rosbag2: ``node->now()``); otherwise the rmw's
+  ``received_timestamp`` (wall clock).
+  Under sim time the recorder's clock follows its own ``/clock`` subscription
+  (rclpy's time source), so a message published right after ``/clock = t_k``
+  may be logged at ``t_{k-1}`` if it is taken first; rosbag2 behaves the
+  same. The message's own ``header.stamp`` is the exact sample time.
+* ``publish_time`` = the rmw's ``source_timestamp`` (the publisher's wall
+  clock at publication), as rosbag2 writes it.
+* The MCAP ``sequence`` is the publisher's ``publication_sequence_number``
+  (mod 2**32), so gaps would show dropped samples.
+
+QoS: the subscriptions are reliable, volatile, keep_last ``depth`` (default
+1000; the graph's publishers are reliable keep_last 100, docs/architecture.md,
+``/clock`` included), so no sample a reliable publisher delivers is
+overwritten before it is taken. A topic is added to the bag at its first
+message, with the offered QoS of its publishers at that time
+(``node.get_publishers_info_by_topic``); ``stop()`` adds the topics that got
+no message, so every requested topic is in the bag.
+
+The owner closes the bag: ``recorder.stop(); writer.close()`` in a
+``finally`` (see ``rov_bringup.bag.writer`` on signals).
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+from rclpy.clock import ClockType
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .bag import qos as _qos
+from .bag.errors import BagError
+from .bag.reader import message_class
+from .bag.schema import full_type
+
+#: The run's topics (docs/architecture.md).
+GRAPH_TOPICS = {
+    "/clock": "rosgraph_msgs/msg/Clock",
+    "/rov/odom": "nav_msgs/msg/Odometry",
+    "/rov/reference": "trajectory_msgs/msg/JointTrajectory",
+    "/rov/cmd_wrench": "geometry_msgs/msg/WrenchStamped",
+    "/rov/controller/state": "sensor_msgs/msg/JointState",
+}
+
+
+def recorder_qos(depth: int = 1000) -> QoSProfile:
+    """Reliable, volatile, keep_last ``depth``."""
+    if isinstance(depth, bool) or not isinstance(depth, int) or depth < 1:
+        raise ValueError(f"recorder QoS depth = {depth!r}, must be an integer >= 1")
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+class Recorder:
+    """Record ``topics`` seen by ``node`` into ``writer`` (a BagWriter).
+
+    ``qos``: None (``recorder_qos()``), one QoSProfile for all topics, or a
+    dict topic -> QoSProfile. ``flush_period``: wall seconds after which the
+    open chunk is written even if not full (bounds what a hard kill of this
+    process loses); None to write chunks only when full.
+    """
+
+    def __init__(self, node, writer, topics: dict[str, str], qos=None, *,
+                 callback_group=None, flush_period: float | None = 1.0):
+        if not isinstance(topics, dict) or not topics:
+            raise ValueError("topics must be a non-empty dict topic -> 'pkg/msg/Type'")
+        if flush_period is not None and not (isinstance(flush_period, (int, float))
+                                             and flush_period > 0):
+            raise ValueError(f"flush_period = {flush_period!r}, must be > 0 seconds or None")
+        self.node = node
+        self.writer = writer
+        self._flush_period = flush_period
+        self._last_flush = time.monotonic()
+        self._lock = threading.Lock()
+        self._types: dict[str, str] = {}
+        for topic, type_str in topics.items():
+            try:
+                t = full_type(type_str)
+                message_class(t)
+            except BagError as exc:
+                raise ValueError(f"topic {topic!r}: {exc}") from None
+            self._types[topic] = t
+        self.counts: dict[str, int] = {t: 0 for t in self._types}
+        self.dropped: dict[str, int] = {t: 0 for t in self._types}
+        self._added: set[str] = set()
+        self._stopped = False
+        self._clock = node.get_clock()
+        self._subs = []
+        for topic, t in self._types.items():
+            q = qos.get(topic, recorder_qos()) if isinstance(qos, dict) else (qos or recorder_qos())
+            self._subs.append(node.create_subscription(
+                message_class(t), topic, self._callback_for(topic), q, raw=True,
+                callback_group=callback_group))
+
+    # ------------------------------------------------------------------
+    def _callback_for(self, topic: str):
+        def on_message(data, info):
+            self._record(topic, data, info)
+        return on_message
+
+    def _log_time(self, info) -> int:
+        clock = self._clock
+        if clock.clock_type == ClockType.ROS_TIME and clock.ros_time_is_active:
+            return clock.now().nanoseconds
+        t = info.get("received_timestamp") or 0
+        return t if t > 0 else time.time_ns()
+
+    def _record(self, topic, data, info):
+        if self._stopped:
+            return
+        log = self._log_time(info)
+        pub = info.get("source_timestamp") or 0
+        seq = info.get("publication_sequence_number") or 0
+        try:
+            if topic not in self._added:
+                self._add_topic(topic)
+            self.writer.write(topic, data, log, pub if pub > 0 else 0, seq)
+        except BagError as exc:
+            first = not any(self.dropped.values())
+            self.dropped[topic] += 1
+            if first:
+                self.node.get_logger().error(f"recorder: message on {topic} not recorded: {exc}")
+            return
+        self.counts[topic] += 1
+        if self._flush_period is not None:
+            now = time.monotonic()
+            if now - self._last_flush >= self._flush_period:
+                self._last_flush = now
+                self.writer.flush()
+
+    def offered_qos(self, topic: str) -> list[dict]:
+        """The QoS profiles the topic's publishers offer now (rosbag2 format)."""
+        out = []
+        for e in self.node.get_publishers_info_by_topic(topic):
+            if e.topic_type == self._types[topic]:
+                out.append(_qos.from_rclpy(e.qos_profile))
+        return out
+
+    def _add_topic(self, topic: str):
+        offered = self.offered_qos(topic)
+        with self._lock:
+            if topic not in self._added:
+                self.writer.add_topic(topic, self._types[topic], offered)
+                self._added.add(topic)
+
+    # ------------------------------------------------------------------
+    @property
+    def topics(self) -> dict[str, str]:
+        return dict(self._types)
+
+    def stop(self) -> None:
+        """Unsubscribe and add the topics that got no message. Idempotent."""
+        if self._stopped:
+            return
+        self._stopped = True
+        for sub in self._subs:
+            try:
+                self.node.destroy_subscription(sub)
+            except Exception:  # node or context already gone
+                pass
+        self._subs = []
+        for topic in self._types:
+            if topic in self._added:
+                continue
+            try:
+                offered = self.offered_qos(topic)
+            except Exception as exc:  # graph query on a shut-down context
+                offered = []
+                self.node.get_logger().warning(
+                    f"recorder: offered QoS of {topic} unknown at stop ({exc})")
+            try:
+                with self._lock:
+                    if topic not in self._added:
+                        self.writer.add_topic(topic, self._types[topic], offered)
+                        self._added.add(topic)
+            except BagError as exc:  # the bag was closed already
+                self.node.get_logger().warning(f"recorder: {topic} not added to the bag: {exc}")
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
