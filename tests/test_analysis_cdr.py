@@ -61,7 +61,7 @@ def test_same_length_different_frame_ids_are_told_apart():
     rng = np.random.default_rng(2)
     msgs = [_odom(rng, "odom" if i % 2 else "map_", "base_link") for i in range(10)]
     d = cdr.decode_many(cdr.ODOMETRY, [serialize_message(m) for m in msgs])
-    assert d.info("frame_id") == [m.header.frame_id for m in msgs]
+    assert d.info("frame_id").tolist() == [m.header.frame_id for m in msgs]
 
 
 def test_wrench_and_clock_match_rclpy():

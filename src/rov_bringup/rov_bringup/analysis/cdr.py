@@ -235,13 +235,11 @@ class Decoded:
             out[idx] = _rows_stamp(A, lay["stamp"], fmt)
         return out
 
-    def info(self, key: str) -> list:
-        """A string field per row (e.g. frame_id) as a list."""
-        out = [None] * self.n
+    def info(self, key: str) -> np.ndarray:
+        """A string field per row (e.g. frame_id), as an object array."""
+        out = np.full(self.n, None, dtype=object)
         for idx, lay, info, fmt, A in self.groups:
-            v = info.get(key)
-            for i in idx:
-                out[i] = v
+            out[idx] = info.get(key)
         return out
 
     def infos(self, key: str) -> list:
@@ -292,25 +290,33 @@ def decode_many(type_str: str, datas: list) -> Decoded:
     dec = Decoded(type_str, n)
     if n == 0:
         return dec
-    lengths = np.fromiter((len(d) for d in datas), dtype=np.int64, count=n)
-    for L in np.unique(lengths):
-        idx_all = np.flatnonzero(lengths == L)
-        A_all = np.frombuffer(b"".join(bytes(datas[i]) for i in idx_all),
-                              dtype=np.uint8).reshape(idx_all.size, int(L))
+    datas = [d if isinstance(d, bytes) else bytes(d) for d in datas]
+    lengths = np.fromiter(map(len, datas), dtype=np.int64, count=n)
+    uniq = np.unique(lengths)
+    for L in uniq:
+        if uniq.size == 1:
+            idx_all = np.arange(n)
+            blob = b"".join(datas)
+        else:
+            idx_all = np.flatnonzero(lengths == L)
+            blob = b"".join([datas[i] for i in idx_all])
+        A_all = np.frombuffer(blob, dtype=np.uint8).reshape(idx_all.size, int(L))
         pending = np.ones(idx_all.size, dtype=bool)
         while pending.any():
             rows = np.flatnonzero(pending)
-            A = A_all[rows]
+            A = A_all if rows.size == idx_all.size else A_all[rows]
             try:
-                lay, info, fmt, spans = walk(type_str, bytes(datas[idx_all[rows[0]]]))
+                lay, info, fmt, spans = walk(type_str, datas[idx_all[rows[0]]])
             except CdrError as exc:
                 dec.bad.append((int(idx_all[rows[0]]), str(exc)))
                 dec.valid[idx_all[rows[0]]] = False
                 pending[rows[0]] = False
                 continue
-            same = np.ones(rows.size, dtype=bool)
-            for a, b in spans:
-                same &= (A[:, a:b] == A[0, a:b]).all(axis=1)
-            dec.groups.append((idx_all[rows[same]], lay, info, fmt, A[same]))
+            # every byte that fixes the layout, compared in one go
+            cols = np.concatenate([np.arange(a, b) for a, b in spans])
+            ref = A[0, cols]
+            same = (A[:, cols] == ref).all(axis=1)
+            dec.groups.append((idx_all[rows[same]], lay, info, fmt,
+                               A if same.all() else A[same]))
             pending[rows[same]] = False
     return dec

@@ -1,0 +1,79 @@
+"""``rov-analyze PATH... [--out DIR] [--band X]``: analyse recorded runs.
+
+PATH: bag directories, or folders holding them (a suite's output, nested or
+not). Writes metrics.json, metrics.csv, report.md and PNG figures into DIR and
+prints where they went. Exit status 0 if at least one run was analysed (bags
+that could not be are listed in the report with the reason), 1 if none, 2 for
+bad arguments.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+from .metrics import Settings
+
+
+def _positive(name):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number > 0, got {text!r}") from None
+        if not math.isfinite(v) or v <= 0:
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {text!r}")
+        return v
+    return conv
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="rov-analyze",
+        description="Metrics, a comparison report and the paper's figures from recorded runs "
+                    "(rosbag2 MCAP bags).")
+    p.add_argument("paths", nargs="+", metavar="PATH",
+                   help="bag directory, or a folder of bag directories (searched recursively)")
+    p.add_argument("--out", default="analysis", metavar="DIR",
+                   help="output folder (created if missing; files in it are replaced) [analysis]")
+    p.add_argument("--band", type=_positive("--band"), default=None, metavar="X",
+                   help="convergence band for every DOF, m and rad [0.05]")
+    p.add_argument("--band-pos", type=_positive("--band-pos"), default=None, metavar="M",
+                   help="convergence band of x, y, z in m (overrides --band)")
+    p.add_argument("--band-att", type=_positive("--band-att"), default=None, metavar="RAD",
+                   help="convergence band of the angles in rad (overrides --band)")
+    p.add_argument("--f-hf", type=_positive("--f-hf"), default=10.0, metavar="HZ",
+                   help="chattering: report the share of the wrench's power above this frequency [10]")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    base = Settings()
+    band = args.band
+    s = Settings(band_pos=args.band_pos or band or base.band_pos,
+                 band_att=args.band_att or band or base.band_att,
+                 f_hf=args.f_hf)
+    from .report import analyse
+    t0 = time.perf_counter()
+    a = analyse(args.paths, args.out, s, figures=not args.no_figures)
+    dt = time.perf_counter() - t0
+    for p, why in a.skipped:
+        print(f"skipped {p}: {why}", file=sys.stderr)
+    if not a.runs:
+        print(f"rov-analyze: nothing could be analysed ({len(a.skipped)} path(s) skipped); "
+              f"report: {a.files['report']}", file=sys.stderr)
+        return 1
+    print(f"analysed {len(a.runs)} run(s) ({a.messages_decoded} messages) in {dt:.1f} s"
+          + (f", skipped {len(a.skipped)}" if a.skipped else ""))
+    print(f"report:  {a.files['report']}")
+    print(f"metrics: {a.files['json']}, {a.files['csv']}")
+    for _cap, p in a.figures:
+        print(f"figure:  {p}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

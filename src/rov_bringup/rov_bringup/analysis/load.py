@@ -1,0 +1,479 @@
+"""Bags -> Run objects: the time series and configuration of one run.
+
+Everything comes from the bag: the topics of docs/architecture.md and the
+``rov_run`` metadata record. Time base: header stamps (sim time in lockstep),
+seconds from the first odometry stamp. Frames: odometry in ``odom_ned`` /
+``base_link_frd`` is used as is; ``odom`` / ``base_link`` (ENU/FLU, a real
+vehicle's MAVROS bag) is converted to NED/FRD with the fixed rotations of
+rov_description.frames (the same maps, vectorised).
+
+A bag that cannot be analysed raises ``SkipBag`` with a message that says
+what is missing; ``load_many`` collects those and goes on with the rest.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rov_description import frames
+
+from . import cdr
+from .metrics import ATT_DOFS, DOFS, euler_nearest, quat_mul_v, quat_to_euler_v, wrap_angle
+
+TOPIC_ODOM = "/rov/odom"
+TOPIC_REFERENCE = "/rov/reference"
+TOPIC_WRENCH = "/rov/cmd_wrench"
+TOPIC_STATE = "/rov/controller/state"
+TOPIC_CLOCK = "/clock"
+
+#: topic -> (type, required?)
+CONTRACT = {
+    TOPIC_ODOM: (cdr.ODOMETRY, True),
+    TOPIC_REFERENCE: (cdr.JOINT_TRAJECTORY, True),
+    TOPIC_WRENCH: (cdr.WRENCH_STAMPED, False),
+    TOPIC_STATE: (cdr.JOINT_STATE, False),
+}
+RUN_RECORD = "rov_run"
+
+
+class SkipBag(Exception):
+    """This bag cannot be analysed; str() says why, naming what is missing."""
+
+
+@dataclass
+class Run:
+    path: str
+    label: str
+    suite: str
+    controller: str
+    tc: float | None
+    initial_state: list | None
+    trajectory: str
+    engine: str
+    record: dict                 # the rov_run record as stored (strings)
+    gains: dict
+    node_stats: dict
+    t: np.ndarray                # (N,) s, samples where odometry and reference meet
+    eta: np.ndarray              # (N, 6) NED position and ZYX Euler angles (branch of e)
+    eta_d: np.ndarray            # (N, 6)
+    e: np.ndarray                # (N, 6) eta - eta_d (eq. 17)
+    q: np.ndarray                # (N, 4) measured orientation [w x y z], body FRD -> NED
+    nu: np.ndarray               # (N, 6) body FRD twist
+    t_tau: np.ndarray            # (M,) s
+    tau: np.ndarray              # (M, 6) commanded body FRD wrench
+    t_state: np.ndarray          # (K,) s
+    state: dict                  # name -> (K,) controller state values
+    t0_ns: int = 0
+    e_source: dict = field(default_factory=dict)   # dof -> where its error came from
+    counts: dict = field(default_factory=dict)     # topic -> messages read
+    warnings: list = field(default_factory=list)
+    truncated: bool = False
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0]) if self.t.size else 0.0
+
+    @property
+    def n_decoded(self) -> int:
+        return int(sum(self.counts.values()))
+
+
+# ---- finding bags -----------------------------------------------------------
+
+def is_bag_dir(p: Path) -> bool:
+    return p.is_dir() and ((p / "metadata.yaml").is_file() or any(p.glob("*.mcap")))
+
+
+def find_bags(path) -> list[Path]:
+    """A bag directory -> [it]; a folder -> every bag directory below it
+    (a suite's output, possibly nested), sorted; nothing found -> []."""
+    p = Path(path)
+    if is_bag_dir(p):
+        return [p]
+    found = []
+    for root, dirs, _files in os.walk(p):
+        dirs.sort()
+        r = Path(root)
+        if r != p and is_bag_dir(r):
+            found.append(r)
+            dirs[:] = []
+    return sorted(found)
+
+
+# ---- helpers ----------------------------------------------------------------
+
+def _float_or_none(s):
+    if s is None or s == "":
+        return None
+    try:
+        v = float(s)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def _json_or(s, default):
+    if not s:
+        return default
+    try:
+        return json.loads(s)
+    except (TypeError, ValueError):
+        return default
+
+
+def _dedupe(stamps: np.ndarray):
+    """Indices that sort by stamp and keep the first message of each stamp
+    (the simulator re-publishes the same state at start-up, see the lockstep
+    protocol), and the number of duplicates dropped."""
+    order = np.argsort(stamps, kind="stable")
+    s = stamps[order]
+    keep = np.ones(s.size, dtype=bool)
+    keep[1:] = s[1:] != s[:-1]
+    return order[keep], int(s.size - keep.sum())
+
+
+def _match(src_stamps: np.ndarray, dst_stamps: np.ndarray):
+    """For each dst stamp, the index in (sorted, unique) src with that exact
+    stamp, or -1."""
+    k = np.searchsorted(src_stamps, dst_stamps)
+    k = np.clip(k, 0, max(src_stamps.size - 1, 0))
+    ok = src_stamps.size > 0
+    hit = (src_stamps[k] == dst_stamps) if ok else np.zeros(dst_stamps.size, bool)
+    return np.where(hit, k, -1)
+
+
+def _describe_topics(topics: dict) -> str:
+    if not topics:
+        return "no topics at all"
+    return ", ".join(f"{n} ({getattr(ti, 'type', '?')})" for n, ti in sorted(topics.items()))
+
+
+def _frame_conventions(frame_ids, kind: str, topic: str) -> np.ndarray:
+    """Per row 'ned'/'enu' (world) or 'frd'/'flu' (body); SkipBag names an
+    unknown frame id."""
+    frame_ids = np.asarray(frame_ids, dtype=object)
+    conv = np.empty(frame_ids.size, dtype=object)
+    for f in dict.fromkeys(frame_ids.tolist()):
+        try:
+            c = frames.world_convention(f) if kind == "world" else frames.body_convention(f)
+        except ValueError as exc:
+            raise SkipBag(f"{topic}: {exc}") from None
+        conv[frame_ids == f] = c
+    return conv
+
+
+# ---- one bag ----------------------------------------------------------------
+
+def _truncation_note(reader) -> str:
+    notes = [n for n in getattr(reader, "notes", []) if "truncat" in n or "footer" in n]
+    return notes[-1] if notes else "not finalised, e.g. the recorder was killed"
+
+
+def _open_reader(bag_dir: Path):
+    from rov_bringup.bag import BagError, BagReader
+    try:
+        return BagReader(str(bag_dir)), BagError
+    except BagError as exc:
+        raise SkipBag(f"cannot read the bag: {exc}") from None
+    except (OSError, ValueError) as exc:
+        raise SkipBag(f"cannot read the bag: {type(exc).__name__}: {exc}") from None
+
+
+def load_run(bag_dir) -> Run:
+    """Read one bag directory into a Run; raises SkipBag with the reason."""
+    bag_dir = Path(bag_dir)
+    reader, BagError = _open_reader(bag_dir)
+    try:
+        return _load(bag_dir, reader, BagError)
+    except SkipBag as exc:
+        if getattr(reader, "truncated", False):
+            raise SkipBag(f"truncated bag ({_truncation_note(reader)}); what survives cannot be "
+                          f"analysed: {exc}") from None
+        raise
+    finally:
+        close = getattr(reader, "close", None)
+        if close is not None:
+            close()
+
+
+def _load(bag_dir: Path, reader, BagError) -> Run:
+    warnings: list[str] = []
+    topics = dict(reader.topics)
+
+    contract_present = [t for t in CONTRACT if t in topics]
+    if not contract_present:
+        raise SkipBag("not a bag of this toolkit's ROV run: it has none of the topics "
+                      f"{', '.join(f'{t} ({ty})' for t, (ty, _) in CONTRACT.items())}; "
+                      f"it holds {_describe_topics(topics)}")
+    missing, wrong = [], []
+    for t, (ty, required) in CONTRACT.items():
+        ti = topics.get(t)
+        if ti is None:
+            if required:
+                missing.append(f"{t} ({ty})")
+            else:
+                warnings.append(f"topic {t} ({ty}) is not in the bag: "
+                                + ("command metrics and force figures unavailable"
+                                   if t == TOPIC_WRENCH else
+                                   "Euler errors from odometry vs reference, no saturation/rejection counts"))
+            continue
+        if ti.type != ty:
+            wrong.append(f"{t} has type {ti.type}, expected {ty}")
+    if wrong:
+        raise SkipBag("; ".join(wrong))
+    if missing:
+        raise SkipBag(f"missing topic(s) {', '.join(missing)}; the bag holds "
+                      f"{_describe_topics(topics)}")
+
+    truncated = bool(getattr(reader, "truncated", False))
+    wanted = [t for t in CONTRACT if t in topics]
+    raw: dict[str, list] = {t: [] for t in wanted}
+    try:
+        for topic, _log, _pub, data in reader.messages(topics=wanted):
+            lst = raw.get(topic)
+            if lst is not None:
+                lst.append(data)
+    except BagError as exc:
+        truncated = True
+        warnings.append(f"reading stopped early: {exc}")
+    if truncated:
+        warnings.append(f"the bag is truncated ({_truncation_note(reader)}): analysed the "
+                        "messages recorded up to the cut")
+    counts = {t: len(v) for t, v in raw.items()}
+    for t in (TOPIC_ODOM, TOPIC_REFERENCE):
+        if counts.get(t, 0) == 0:
+            raise SkipBag(f"topic {t} is in the bag but holds no message"
+                          + (" (the bag is truncated)" if truncated else ""))
+
+    dec = {t: cdr.decode_many(CONTRACT[t][0], raw[t]) for t in wanted}
+    raw.clear()
+    for t, d in dec.items():
+        if d.bad:
+            i, why = d.bad[0]
+            warnings.append(f"{t}: {len(d.bad)} message(s) could not be decoded "
+                            f"(first, #{i}: {why}); ignored")
+
+    # -- odometry
+    od = dec[TOPIC_ODOM]
+    st = od.stamp_ns()
+    idx, dup = _dedupe(np.where(od.valid, st, np.iinfo(np.int64).max))
+    idx = idx[od.valid[idx]]
+    if dup > 1:
+        warnings.append(f"{TOPIC_ODOM}: {dup} duplicate stamp(s) dropped (re-published states)")
+    t_od = st[idx]
+    pos = od.f64("position", 3)[idx]
+    qxyzw = od.f64("orientation", 4)[idx]
+    q = qxyzw[:, [3, 0, 1, 2]]
+    lin = od.f64("linear", 3)[idx]
+    ang = od.f64("angular", 3)[idx]
+    world = _frame_conventions(od.info("frame_id")[idx], "world", TOPIC_ODOM)
+    body = _frame_conventions(od.info("child_frame_id")[idx], "body", TOPIC_ODOM)
+    enu = world == "enu"
+    if enu.any():
+        p = pos[enu]
+        pos[enu] = np.stack([p[:, 1], p[:, 0], -p[:, 2]], axis=1)     # frames.ned_to_enu_vec
+        q[enu] = quat_mul_v(frames.Q_ENU_NED, q[enu])
+        warnings.append(f"{TOPIC_ODOM}: world frame ENU converted to NED")
+    flu = body == "flu"
+    if flu.any():
+        q[flu] = quat_mul_v(q[flu], frames.Q_FRD_FLU)
+        sgn = np.array([1.0, -1.0, -1.0])                               # frames.frd_to_flu_vec
+        lin[flu] *= sgn
+        ang[flu] *= sgn
+        warnings.append(f"{TOPIC_ODOM}: body frame FLU converted to FRD")
+    qn = np.linalg.norm(q, axis=1)
+    good = np.isfinite(pos).all(1) & np.isfinite(q).all(1) & (qn > 0.5)
+    if not good.all():
+        warnings.append(f"{TOPIC_ODOM}: {int((~good).sum())} sample(s) with non-finite or "
+                        "non-unit pose ignored")
+        t_od, pos, q, lin, ang, qn = t_od[good], pos[good], q[good], lin[good], ang[good], qn[good]
+    if t_od.size == 0:
+        raise SkipBag(f"{TOPIC_ODOM}: no usable sample")
+    q = q / qn[:, None]
+
+    # -- reference
+    rf = dec[TOPIC_REFERENCE]
+    rst = rf.stamp_ns()
+    ridx, rdup = _dedupe(np.where(rf.valid, rst, np.iinfo(np.int64).max))
+    ridx = ridx[rf.valid[ridx]]
+    t_rf = rst[ridx]
+    eta_d_all = rf.named("positions", "joint_names", DOFS)[ridx]
+    names_seen = rf.infos("joint_names")
+    if np.isnan(eta_d_all).all():
+        raise SkipBag(f"{TOPIC_REFERENCE}: no point with joint_names {list(DOFS)} "
+                      f"(saw {[list(n) for n in names_seen if n is not None][:3]})")
+    enu_ref = [f for f in rf.infos("frame_id") if f in frames.ENU_WORLD_FRAMES]
+    if enu_ref:
+        raise SkipBag(f"{TOPIC_REFERENCE}: reference in the ENU frame {enu_ref[0]!r}; this "
+                      "toolkit's reference is NED ('odom_ned', docs/architecture.md)")
+    keep = np.isfinite(eta_d_all).all(1)
+    t_rf, eta_d_all = t_rf[keep], eta_d_all[keep]
+    if t_rf.size == 0:
+        raise SkipBag(f"{TOPIC_REFERENCE}: no sample with all six positions finite")
+
+    # align: exact stamps (lockstep), else linear interpolation onto odometry
+    k = _match(t_rf, t_od)
+    if (k >= 0).mean() >= 0.9:
+        sel = k >= 0
+        t_ns = t_od[sel]
+        eta_d = eta_d_all[k[sel]]
+        pos, q, lin, ang = pos[sel], q[sel], lin[sel], ang[sel]
+        if (~sel).sum() > 1:
+            warnings.append(f"{int((~sel).sum())} odometry sample(s) without a reference of the "
+                            "same stamp ignored")
+    else:
+        inside = (t_od >= t_rf[0]) & (t_od <= t_rf[-1])
+        if inside.sum() < 2:
+            raise SkipBag("odometry and reference stamps do not overlap "
+                          f"(odometry {t_od[0]}..{t_od[-1]} ns, reference {t_rf[0]}..{t_rf[-1]} ns)")
+        t_ns = t_od[inside]
+        x = (t_rf - t_rf[0]).astype(float)
+        xi = (t_ns - t_rf[0]).astype(float)
+        eta_d = np.stack([np.interp(xi, x, eta_d_all[:, j]) for j in range(6)], axis=1)
+        pos, q, lin, ang = pos[inside], q[inside], lin[inside], ang[inside]
+        warnings.append("odometry and reference stamps differ (not lockstep): reference "
+                        "interpolated linearly onto the odometry stamps")
+    t0 = int(t_ns[0])
+    t = (t_ns - t0) * 1e-9
+
+    # -- errors (eq. 17); Euler angles on the branch nearest the reference
+    att = euler_nearest(quat_to_euler_v(q), eta_d[:, 3:])
+    e = np.empty((t.size, 6))
+    e[:, :3] = pos - eta_d[:, :3]
+    e[:, 3:] = att - eta_d[:, 3:]
+    e_source = {d: "odometry - reference" for d in DOFS}
+    for d in ATT_DOFS:
+        e_source[d] = "odometry - reference (nearest 2 pi branch / ZYX twin)"
+
+    # -- controller state
+    t_state = np.zeros(0)
+    state: dict = {}
+    if TOPIC_STATE in dec and dec[TOPIC_STATE].n:
+        sd = dec[TOPIC_STATE]
+        sst = sd.stamp_ns()
+        sidx, _ = _dedupe(np.where(sd.valid, sst, np.iinfo(np.int64).max))
+        sidx = sidx[sd.valid[sidx]]
+        names = []
+        for nm in sd.infos("name"):
+            for n in nm or ():
+                if n not in names:
+                    names.append(n)
+        vals = sd.named("position", "name", tuple(names))[sidx]
+        s_ns = sst[sidx]
+        t_state = (s_ns - t0) * 1e-9
+        state = {n: vals[:, j] for j, n in enumerate(names)}
+        k = _match(s_ns, t_ns)
+        hit = k >= 0
+        for i, d in enumerate(DOFS):
+            if i < 3:
+                continue
+            col = state.get(f"e.{d}")
+            if col is None:
+                continue
+            v = np.where(hit, col[np.maximum(k, 0)], np.nan)
+            ok = np.isfinite(v)
+            if ok.any():
+                # the controller's unwrapped error where it has one; between
+                # them the odometry error, moved to the nearest branch of it
+                e[ok, i] = v[ok]
+                if (~ok).any() and ok.any():
+                    ref = np.interp(t[~ok], t[ok], v[ok])
+                    e[~ok, i] = ref + wrap_angle(e[~ok, i] - ref)
+                e_source[d] = ("controller state e." + d
+                               + ("" if ok.all() else f" ({int(ok.sum())} of {ok.size} samples)"))
+        if not any(f"e.{d}" in state for d in ATT_DOFS):
+            warnings.append(f"{TOPIC_STATE} has no 'e.<angle>' values: Euler errors from "
+                            "odometry vs reference")
+    eta = eta_d + e
+    eta[:, :3] = pos
+
+    # -- wrench
+    t_tau = np.zeros(0)
+    tau = np.zeros((0, 6))
+    if TOPIC_WRENCH in dec and dec[TOPIC_WRENCH].n:
+        wd = dec[TOPIC_WRENCH]
+        wst = wd.stamp_ns()
+        widx, _ = _dedupe(np.where(wd.valid, wst, np.iinfo(np.int64).max))
+        widx = widx[wd.valid[widx]]
+        tau = np.hstack([wd.f64("force", 3), wd.f64("torque", 3)])[widx]
+        wbody = _frame_conventions(wd.info("frame_id")[widx], "body", TOPIC_WRENCH)
+        wflu = wbody == "flu"
+        if wflu.any():
+            tau[wflu] *= np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])   # frames.wrench_to_frd
+        bad = ~np.isfinite(tau).all(1)
+        if bad.any():
+            warnings.append(f"{TOPIC_WRENCH}: {int(bad.sum())} non-finite wrench(es) ignored")
+        tau = tau[~bad]
+        t_tau = (wst[widx][~bad] - t0) * 1e-9
+    elif TOPIC_WRENCH in dec:
+        warnings.append(f"topic {TOPIC_WRENCH} holds no message: command metrics unavailable")
+
+    # -- configuration
+    meta = getattr(reader, "metadata", {}) or {}
+    rec = dict(meta.get(RUN_RECORD) or {})
+    if not rec:
+        warnings.append(f"no '{RUN_RECORD}' metadata record: label from the folder name, "
+                        "configuration unknown")
+    label = rec.get("label") or bag_dir.name
+    if label in ("bag",) and bag_dir.parent.name:
+        label = bag_dir.parent.name
+    gains = _json_or(rec.get("gains_json"), {})
+    tc = _float_or_none(rec.get("tc"))
+    return Run(
+        path=str(bag_dir), label=label, suite=rec.get("suite", ""),
+        controller=rec.get("controller", ""), tc=tc,
+        initial_state=_json_or(rec.get("initial_state_json"), None),
+        trajectory=rec.get("trajectory", ""), engine=rec.get("engine", ""),
+        record=rec, gains=gains if isinstance(gains, dict) else {},
+        node_stats=_json_or(rec.get("node_stats_json"), {}),
+        t=t, eta=eta, eta_d=eta_d, e=e, q=q, nu=np.hstack([lin, ang]),
+        t_tau=t_tau, tau=tau, t_state=t_state, state=state, t0_ns=t0,
+        e_source=e_source, counts=counts, warnings=warnings, truncated=truncated)
+
+
+@dataclass
+class Batch:
+    runs: list                 # [Run]
+    skipped: list              # [(path, reason)]
+
+
+def load_many(paths) -> Batch:
+    """Every bag under the given paths; bags that cannot be analysed are
+    listed in ``skipped`` with the reason, the rest are loaded."""
+    runs, skipped, seen = [], [], set()
+    for p in paths:
+        p = Path(p)
+        if not p.exists():
+            skipped.append((str(p), "no such file or directory"))
+            continue
+        bags = find_bags(p)
+        if not bags:
+            skipped.append((str(p), "no bag directory (metadata.yaml or *.mcap) found in it"))
+            continue
+        for b in bags:
+            key = str(b.resolve())
+            if key in seen:
+                continue
+            seen.add(key)
+            try:
+                runs.append(load_run(b))
+            except SkipBag as exc:
+                skipped.append((str(b), str(exc)))
+            except Exception as exc:  # noqa: BLE001 - one bad bag must not stop a batch
+                skipped.append((str(b), f"unexpected error while reading: "
+                                        f"{type(exc).__name__}: {exc}"))
+    # labels must tell runs apart in a report
+    n = {}
+    for r in runs:
+        n[r.label] = n.get(r.label, 0) + 1
+    for lab, c in n.items():
+        if c > 1:
+            for r in runs:
+                if r.label == lab:
+                    r.label = f"{lab} [{Path(r.path).parent.name}/{Path(r.path).name}]"
+    return Batch(runs, skipped)

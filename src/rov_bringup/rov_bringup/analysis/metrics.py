@@ -1,0 +1,477 @@
+"""Metrics of one run, pure numpy (no ROS, no bag).
+
+Every metric is defined here once; report.py copies the definitions
+(``DEFINITIONS``) into the report so the reader sees exactly what was
+computed. Times are seconds from the run's first odometry sample.
+
+Integration rules (stated because they change the last digits):
+- integrals of the error (IAE) use the trapezoid rule, since e is a sampled
+  continuous signal;
+- integrals of the command (control energy, time in saturation) use a
+  zero-order hold, ``sum_k f(tau_k) (t_{k+1} - t_k)``, since the wrench
+  stamped t_k is what the actuators hold over [t_k, t_{k+1}) (the lockstep
+  protocol, docs/architecture.md); the last sample is held for the median
+  period.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+DOFS = ("x", "y", "z", "roll", "pitch", "yaw")
+POS_DOFS = DOFS[:3]
+ATT_DOFS = DOFS[3:]
+AXES = ("X", "Y", "Z", "K", "M", "N")          # body wrench components
+FORCE_AXES = AXES[:3]
+MOMENT_AXES = AXES[3:]
+DOF_UNIT = {"x": "m", "y": "m", "z": "m", "roll": "rad", "pitch": "rad", "yaw": "rad"}
+AXIS_UNIT = {"X": "N", "Y": "N", "Z": "N", "K": "N m", "M": "N m", "N": "N m"}
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What the metrics depend on besides the data (all written to the report)."""
+    band_pos: float = 0.05      # m, convergence band of x, y, z
+    band_att: float = 0.05      # rad, convergence band of the angles and the geodesic error
+    f_hf: float = 10.0          # Hz, chattering: share of tau's power above this frequency
+    coarse_factor: float = 10.0  # coarse band = coarse_factor x band (the paper's "smaller range")
+
+    def __post_init__(self):
+        for name in ("band_pos", "band_att", "f_hf", "coarse_factor"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+
+    def band(self, dof: str) -> float:
+        return self.band_pos if dof in POS_DOFS else self.band_att
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+# ---- angles and quaternions, vectorised -------------------------------------
+
+def wrap_angle(a):
+    """Wrap to (-pi, pi]."""
+    a = np.asarray(a, dtype=float)
+    w = np.mod(a + np.pi, 2 * np.pi) - np.pi
+    return np.where(w == -np.pi, np.pi, w)
+
+
+def euler_to_quat_v(E) -> np.ndarray:
+    """(N, 3) ZYX Euler [phi theta psi] -> (N, 4) quaternions [w x y z].
+
+    Same formula as rov_description.frames.euler_to_quat (tested equal)."""
+    E = np.asarray(E, dtype=float)
+    cr, sr = np.cos(E[:, 0] / 2), np.sin(E[:, 0] / 2)
+    cp, sp = np.cos(E[:, 1] / 2), np.sin(E[:, 1] / 2)
+    cy, sy = np.cos(E[:, 2] / 2), np.sin(E[:, 2] / 2)
+    return np.stack([
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ], axis=1)
+
+
+def quat_to_euler_v(Q) -> np.ndarray:
+    """(N, 4) [w x y z] -> (N, 3) principal ZYX Euler angles (as frames.quat_to_euler)."""
+    Q = np.asarray(Q, dtype=float)
+    w, x, y, z = Q[:, 0], Q[:, 1], Q[:, 2], Q[:, 3]
+    phi = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    theta = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    psi = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.stack([phi, theta, psi], axis=1)
+
+
+def quat_mul_v(a, b) -> np.ndarray:
+    """Hamilton product, broadcasting over rows ([w x y z])."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    aw, ax, ay, az = (a[..., i] for i in range(4))
+    bw, bx, by, bz = (b[..., i] for i in range(4))
+    return np.stack([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ], axis=-1)
+
+
+def quat_angle_between_v(A, B) -> np.ndarray:
+    """Geodesic angle (rad, [0, pi]) between rows of two quaternion arrays
+    (as frames.quat_angle_between, 2 acos |<a, b>| of the normalised rows),
+    computed as 2 atan2(|vec(a* b)|, |w(a* b)|), which keeps its precision
+    near 0 where acos loses half the digits (acos(1 - 1e-16) ~ 1.5e-8)."""
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    A = A / np.linalg.norm(A, axis=1)[:, None]
+    B = B / np.linalg.norm(B, axis=1)[:, None]
+    conj = A * np.array([1.0, -1.0, -1.0, -1.0])
+    r = quat_mul_v(conj, B)
+    return 2.0 * np.arctan2(np.linalg.norm(r[:, 1:], axis=1), np.abs(r[:, 0]))
+
+
+def attitude_error_angle(q, eta_d_att) -> np.ndarray:
+    """Geodesic angle between the actual orientation q (N, 4) and the desired
+    one built from the reference Euler angles eta_d (N, 3); free of the
+    Euler-angle singularity at theta = +-pi/2 and of 2 pi branches."""
+    return quat_angle_between_v(q, euler_to_quat_v(eta_d_att))
+
+
+def euler_nearest(E, E_ref) -> np.ndarray:
+    """The ZYX Euler triple of the same orientation as E that is nearest to E_ref.
+
+    A rotation has two ZYX triples, (phi, theta, psi) and
+    (phi + pi, pi - theta, psi + pi), and each angle any 2 pi branch. For each
+    row both triples are moved to the 2 pi branch nearest E_ref angle by angle
+    and the one with the smaller squared distance is kept. This is what makes
+    an error computed from odometry comparable with a reference such as
+    theta_d = t, which leaves [-pi/2, pi/2] (eq. 36).
+    """
+    E = np.asarray(E, dtype=float)
+    R = np.asarray(E_ref, dtype=float)
+    alt = np.stack([E[:, 0] + np.pi, np.pi - E[:, 1], E[:, 2] + np.pi], axis=1)
+    c1 = R + wrap_angle(E - R)
+    c2 = R + wrap_angle(alt - R)
+    d1 = np.sum((c1 - R) ** 2, axis=1)
+    d2 = np.sum((c2 - R) ** 2, axis=1)
+    return np.where((d2 < d1)[:, None], c2, c1)
+
+
+# ---- time helpers -----------------------------------------------------------
+
+def hold_dt(t) -> np.ndarray:
+    """Zero-order-hold durations t_{k+1} - t_k; the last sample gets the median."""
+    t = np.asarray(t, dtype=float)
+    if t.size == 0:
+        return np.zeros(0)
+    if t.size == 1:
+        return np.zeros(1)
+    d = np.diff(t)
+    return np.append(d, np.median(d))
+
+
+def _window(t, t_from=None, t_to=None) -> np.ndarray:
+    t = np.asarray(t, dtype=float)
+    m = np.ones(t.shape, dtype=bool)
+    if t_from is not None:
+        m &= t >= t_from
+    if t_to is not None:
+        m &= t <= t_to
+    return m
+
+
+def _f(x):
+    """float or None (JSON-friendly, NaN -> None)."""
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+# ---- error metrics ----------------------------------------------------------
+
+def convergence_time(t, e, band: float):
+    """First time after which |e| <= band for the rest of the run.
+
+    Returns t[0] if |e| never leaves the band, None if |e| is outside the band
+    at the last sample (never converged). NaN counts as outside the band.
+    """
+    t = np.asarray(t, dtype=float)
+    e = np.asarray(e, dtype=float)
+    if t.size == 0:
+        return None
+    inside = np.abs(e) <= band          # False for NaN
+    if inside.all():
+        return float(t[0])
+    last_out = int(np.flatnonzero(~inside)[-1])
+    if last_out == t.size - 1:
+        return None
+    return float(t[last_out + 1])
+
+
+def latest(times):
+    """Max of convergence times, None if any is None (the slowest one rules)."""
+    times = list(times)
+    if not times or any(v is None for v in times):
+        return None
+    return float(max(times))
+
+
+def ratio(a, b):
+    if a is None or b is None or b == 0:
+        return None
+    return float(a) / float(b)
+
+
+def rms(x) -> float | None:
+    x = np.asarray(x, dtype=float)
+    if x.size == 0:
+        return None
+    return _f(np.sqrt(np.mean(x * x)))
+
+
+def max_abs(x) -> float | None:
+    x = np.asarray(x, dtype=float)
+    if x.size == 0:
+        return None
+    return _f(np.max(np.abs(x)))
+
+
+def iae(t, e) -> float | None:
+    """Integral of |e| dt over the run (trapezoid rule)."""
+    t = np.asarray(t, dtype=float)
+    e = np.asarray(e, dtype=float)
+    if t.size < 2:
+        return None
+    return _f(np.trapezoid(np.abs(e), t))
+
+
+# ---- command metrics --------------------------------------------------------
+
+def control_energy(t, tau) -> float | None:
+    """Integral of ||tau||^2 dt (zero-order hold), units N^2 s (+ (N m)^2 s)."""
+    tau = np.asarray(tau, dtype=float)
+    if tau.shape[0] == 0:
+        return None
+    return _f(np.sum(np.sum(tau * tau, axis=1) * hold_dt(t)))
+
+
+def peak_abs(t, x):
+    """(max |x|, the time it happened) of a 1-D series; (None, None) if empty."""
+    x = np.asarray(x, dtype=float)
+    if x.size == 0 or not np.isfinite(x).any():
+        return None, None
+    k = int(np.nanargmax(np.abs(x)))
+    return _f(abs(x[k])), _f(np.asarray(t, dtype=float)[k])
+
+
+def total_variation_rate(t, x, t_from=None, t_to=None) -> float | None:
+    """Total variation sum |x_{k+1} - x_k| over the window, per second of it."""
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    m = _window(t, t_from, t_to)
+    tw, xw = t[m], x[m]
+    if tw.size < 2 or tw[-1] <= tw[0]:
+        return None
+    return _f(np.sum(np.abs(np.diff(xw))) / (tw[-1] - tw[0]))
+
+
+def _uniform(t, x):
+    """Samples on a uniform grid (the median period) if t is not uniform."""
+    d = np.diff(t)
+    dt = float(np.median(d))
+    if dt <= 0:
+        return None, None
+    if np.max(np.abs(d - dt)) <= 0.01 * dt:
+        return x, dt
+    n = int(math.floor((t[-1] - t[0]) / dt)) + 1
+    tu = t[0] + dt * np.arange(n)
+    return np.interp(tu, t, x), dt
+
+
+def high_frequency_share(t, x, f_hf: float, t_from=None, t_to=None):
+    """Share of the power of x above f_hf, and the RMS of that part.
+
+    The window's samples (resampled to a uniform grid if needed) minus their
+    least-squares line, times a Hann taper (so the slow, large motion of a
+    tracking command does not leak into the high frequencies through the
+    window's edges), are transformed (real FFT); share = power at f > f_hf /
+    power at f > 0; hf_rms = sqrt(power at f > f_hf) in the units of x
+    (Parseval, corrected for the taper's mean square). Returns (None, None)
+    when the window is too short to resolve f_hf or the Nyquist frequency is
+    not above it.
+    """
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    m = _window(t, t_from, t_to)
+    tw, xw = t[m], x[m]
+    if tw.size < 8 or not np.isfinite(xw).all():
+        return None, None
+    xw, dt = _uniform(tw, xw)
+    if xw is None or 0.5 / dt <= f_hf or xw.size * dt * f_hf < 2:
+        return None, None
+    n = xw.size
+    k = np.arange(n, dtype=float)
+    A = np.vstack([k, np.ones(n)]).T
+    coef, *_ = np.linalg.lstsq(A, xw, rcond=None)
+    w = np.hanning(n)
+    r = (xw - A @ coef) * w
+    X = np.fft.rfft(r)
+    f = np.fft.rfftfreq(n, dt)
+    # one-sided power, so that sum(P) = mean(r^2) (Parseval), then / mean(w^2)
+    P = np.abs(X) ** 2 / n ** 2
+    P[1:] *= 2
+    if n % 2 == 0:
+        P[-1] /= 2
+    P /= float(np.mean(w * w))
+    total = float(P[f > 0].sum())
+    hf = float(P[f > f_hf].sum())
+    if total <= 0:
+        return 0.0, 0.0
+    return _f(hf / total), _f(math.sqrt(hf))
+
+
+def time_in(t, flag) -> float | None:
+    """Time (zero-order hold) during which flag > 0.5."""
+    flag = np.asarray(flag, dtype=float)
+    if flag.size == 0:
+        return None
+    return _f(np.sum(hold_dt(t) * (flag > 0.5)))
+
+
+# ---- all metrics of a run ---------------------------------------------------
+
+def run_metrics(run, s: Settings) -> dict:
+    """Every metric of one run (see DEFINITIONS). ``run`` needs the arrays of
+    load.Run: t, e (N, 6), q (N, 4), eta_d (N, 6), t_tau, tau (M, 6),
+    t_state, state (name -> array), tc, duration."""
+    t = run.t
+    out: dict = {"duration_s": _f(t[-1] - t[0]) if t.size else None,
+                 "samples": int(t.size),
+                 "control_period_s": _f(np.median(np.diff(t))) if t.size > 1 else None}
+    geo = attitude_error_angle(run.q, run.eta_d[:, 3:]) if t.size else np.zeros(0)
+    series = {d: run.e[:, i] for i, d in enumerate(DOFS)}
+    series["attitude"] = geo
+    band = {d: s.band(d) for d in DOFS}
+    band["attitude"] = s.band_att
+
+    conv = {k: convergence_time(t, v, band[k]) for k, v in series.items()}
+    conv["position"] = latest(conv[d] for d in POS_DOFS)
+    conv["euler"] = latest(conv[d] for d in ATT_DOFS)
+    conv["all"] = latest([conv["position"], conv["euler"]])
+    out["convergence_s"] = conv
+    out["convergence_over_tc"] = {k: ratio(v, run.tc) for k, v in conv.items()} if run.tc else None
+    coarse = {k: convergence_time(t, v, band[k] * s.coarse_factor) for k, v in series.items()}
+    coarse["position"] = latest(coarse[d] for d in POS_DOFS)
+    coarse["euler"] = latest(coarse[d] for d in ATT_DOFS)
+    coarse["all"] = latest([coarse["position"], coarse["euler"]])
+    out["coarse_convergence_s"] = coarse
+    out["initial_error"] = {k: _f(v[0]) if v.size else None for k, v in series.items()}
+
+    after_rms, after_max = {}, {}
+    for k, v in series.items():
+        c = conv[k]
+        if c is None:
+            after_rms[k] = after_max[k] = None
+        else:
+            m = t >= c
+            after_rms[k], after_max[k] = rms(v[m]), max_abs(v[m])
+    out["rms_after_convergence"] = after_rms
+    out["max_after_convergence"] = after_max
+    out["iae"] = {k: iae(t, v) for k, v in series.items()}
+
+    # a window common to every run of a comparison: the second half
+    t_half = t[0] + 0.5 * (t[-1] - t[0]) if t.size else 0.0
+    pos_norm = np.linalg.norm(run.e[:, :3], axis=1) if t.size else np.zeros(0)
+    late = {"position_norm": pos_norm, "attitude": geo}
+    m = t >= t_half
+    out["second_half"] = {
+        "from_s": _f(t_half),
+        "rms": {**{d: rms(series[d][m]) for d in DOFS},
+                **{k: rms(v[m]) for k, v in late.items()}},
+        "max": {**{d: max_abs(series[d][m]) for d in DOFS},
+                **{k: max_abs(v[m]) for k, v in late.items()}},
+        "t_of_max": {k: peak_abs(t[m], v[m])[1] for k, v in late.items()},
+    }
+
+    # command
+    tt, tau = run.t_tau, run.tau
+    if tt.size:
+        out["control_energy"] = {
+            "total": control_energy(tt, tau),
+            "force": control_energy(tt, tau[:, :3]),
+            "moment": control_energy(tt, tau[:, 3:]),
+        }
+        peaks = {}
+        for i, a in enumerate(AXES):
+            v, tp = peak_abs(tt, tau[:, i])
+            peaks[a] = {"value": v, "t": tp}
+        out["peak_tau"] = peaks
+        early = tt <= tt[0] + 0.3 if tt.size else np.zeros(0, bool)
+        later = tt >= tt[0] + 1.0
+        out["peak_tau_windows"] = {
+            "first_0.3s": {a: max_abs(tau[early, i]) for i, a in enumerate(AXES)},
+            "after_1s": {a: max_abs(tau[later, i]) for i, a in enumerate(AXES)},
+        }
+        c_all = conv["all"]
+        if c_all is not None and tt[-1] - c_all >= 1.0:
+            w0, basis = c_all, "after convergence (all DOFs)"
+        else:
+            w0, basis = tt[0] + 0.5 * (tt[-1] - tt[0]), "second half of the run (no convergence, or less than 1 s after it)"
+        ch = {"from_s": _f(w0), "to_s": _f(tt[-1]), "basis": basis, "f_hf_hz": s.f_hf,
+              "tv_per_s": {}, "hf_share": {}, "hf_rms": {}, "hf_rms_rel": {}}
+        win = tt >= w0
+        for i, a in enumerate(AXES):
+            ch["tv_per_s"][a] = total_variation_rate(tt, tau[:, i], w0)
+            share, hf_rms = high_frequency_share(tt, tau[:, i], s.f_hf, w0)
+            ch["hf_share"][a] = share
+            ch["hf_rms"][a] = hf_rms
+            ch["hf_rms_rel"][a] = ratio(hf_rms, rms(tau[win, i])) if hf_rms is not None else None
+        tv = ch["tv_per_s"]
+        ch["tv_per_s_force_sum"] = (_f(sum(tv[a] for a in FORCE_AXES))
+                                    if all(tv[a] is not None for a in FORCE_AXES) else None)
+        ch["tv_per_s_moment_sum"] = (_f(sum(tv[a] for a in MOMENT_AXES))
+                                     if all(tv[a] is not None for a in MOMENT_AXES) else None)
+        out["chattering"] = ch
+    else:
+        out["control_energy"] = None
+        out["peak_tau"] = None
+        out["peak_tau_windows"] = None
+        out["chattering"] = None
+
+    st = run.state
+    if "saturated" in st:
+        ts = run.t_state
+        tsat = time_in(ts, st["saturated"])
+        span = float(np.sum(hold_dt(ts))) if ts.size else 0.0
+        out["saturation"] = {"time_s": tsat, "fraction": ratio(tsat, span) if span else None}
+    else:
+        out["saturation"] = None
+    out["rejected_by_controller"] = (int(np.nanmax(st["rejected"]))
+                                     if "rejected" in st and np.isfinite(st["rejected"]).any()
+                                     else None)
+    return out
+
+
+#: (metric key, definition) as printed in the report.
+DEFINITIONS = [
+    ("convergence_s", "Convergence time of a DOF: the first time after which |e| stays "
+     "within the band for the rest of the run (band {band_pos} m for x, y, z; {band_att} rad "
+     "for roll, pitch, yaw and for the geodesic attitude error). 'never' if |e| is outside "
+     "the band at the end. 'position' / 'euler' / 'all' = the latest of the DOFs they cover. "
+     "Time is from the run's first odometry sample."),
+    ("convergence_over_tc", "Convergence time divided by the controller's predefined time Tc "
+     "(rov_run 'tc'); only for controllers that have one."),
+    ("coarse_convergence_s", "The same with a band {coarse_factor} x wider ({coarse_pos} m / "
+     "{coarse_att} rad): when the error has come 'within a smaller range' (the paper's words "
+     "for FTSMC at ~3 s)."),
+    ("attitude", "Attitude error as the geodesic angle 2 acos|<q, q_d>| between the measured "
+     "orientation q (odometry) and q_d built from the reference Euler angles (ZYX); it has "
+     "no Euler singularity and no 2 pi branches."),
+    ("e", "Tracking error e = eta - eta_d (eq. 17), NED/FRD. Euler-angle errors are the "
+     "controller's own (recorded 'e.<dof>' of /rov/controller/state, unwrapped angles) where "
+     "recorded, else odometry vs reference on the 2 pi branch (and ZYX twin) nearest the "
+     "reference."),
+    ("rms_after_convergence / max_after_convergence", "RMS and max of |e| from the DOF's "
+     "convergence time to the end."),
+    ("second_half", "RMS and max of e over the second half of the run, the same window for "
+     "every controller (used to compare accuracy); position_norm = ||e_xyz||."),
+    ("iae", "Integral of |e| dt over the whole run (trapezoid rule), m s or rad s."),
+    ("control_energy", "Integral of ||tau||^2 dt over the run (zero-order hold of the "
+     "commanded body wrench /rov/cmd_wrench); force part in N^2 s, moment part in (N m)^2 s, "
+     "total = their sum."),
+    ("peak_tau", "Largest |tau| per body axis X Y Z (N) and K M N (N m), and when."),
+    ("chattering", "Total variation of tau per second, sum_k |tau_(k+1) - tau_k| / window "
+     "length, in the window after convergence of every DOF (else the second half); and the "
+     "share of tau's power (FFT of the window minus its linear trend, Hann taper) above "
+     "{f_hf} Hz, with the RMS of that high-frequency part (also relative to the RMS of the "
+     "component in the window)."),
+    ("saturation", "Time during which the controller reported 'saturated' = 1 (its |tau| "
+     "bound acted), and the fraction of the run."),
+    ("rejected", "Samples the controller reported as rejected (largest 'rejected' count in "
+     "/rov/controller/state), and per-node counts from rov_run 'node_stats_json'."),
+]
