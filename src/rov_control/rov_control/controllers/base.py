@@ -1,0 +1,304 @@
+"""The controller plugin interface (pure Python, no ROS).
+
+A controller maps the measured state and the reference to a body-frame wrench:
+
+    compute(Measurement(eta, nu, eta_dot), Reference(eta_d, eta_d_dot, eta_d_ddot))
+        -> ControlOutput(tau, tau_raw, e, e_dot, s, reaching, cv, phase, saturated)
+
+Every controller of the paper has the same structure (eqs. 22, 37, 39 and the
+NFTSMC law of Section IV-C): a law for the Earth-fixed acceleration command
+eta_ddot_cmd, then the model-based wrench of eq. (4)
+
+    tau = M_T eta_ddot_cmd + C_T eta_dot + D_T eta_dot + g,
+
+evaluated by ``rov_description.model.VehicleModel.tau_earth`` (nominal model,
+bounded at theta = +-pi/2). Subclasses implement ``_law``; this module does
+the validation, the |tau| bound, the optional output saturation and the
+NaN/Inf guard, identically for all of them.
+
+Gains are described by ``Param`` (enough for a ROS ParameterDescriptor and for
+the error message) and validated atomically by ``configure``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+
+class ControllerConfigError(ValueError):
+    """A gain broke its rule; the message names the gain, its value and the rule."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """One gain or option: default, description, type and allowed range.
+
+    ``kind`` is 'float', 'int', 'bool' or 'str'. Numeric bounds are ``lo`` /
+    ``hi`` (None = unbounded) with ``lo_open`` / ``hi_open`` saying whether the
+    bound itself is excluded. ``choices`` restricts a 'str' (or any) value.
+    """
+    default: Any
+    description: str
+    kind: str = "float"
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    choices: tuple | None = None
+    unit: str = ""
+
+    def rule(self) -> str:
+        """The allowed range in words, e.g. '0 < value < 1' or 'one of: sign, sat'."""
+        if self.choices:
+            return "one of: " + ", ".join(map(str, self.choices))
+        if self.kind in ("float", "int"):
+            parts = []
+            if self.lo is not None:
+                parts.append(f"{self.lo:g} {'<' if self.lo_open else '<='} ")
+            parts.append("value")
+            if self.hi is not None:
+                parts.append(f" {'<' if self.hi_open else '<='} {self.hi:g}")
+            text = "".join(parts)
+            kind = "a finite float" if self.kind == "float" else "an integer"
+            return kind if text == "value" else f"{kind}, {text}"
+        return {"bool": "true or false", "str": "a string"}.get(self.kind, "")
+
+    def check(self, name: str, value, what: str = "gain") -> Any:
+        """The value, coerced to the kind (int -> float for a float); raises
+        ControllerConfigError naming the gain, the value and the rule."""
+        def bad():
+            return ControllerConfigError(
+                f"{what} '{name}' = {value!r} is invalid: must be {self.rule()}")
+
+        if self.kind == "float":
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise bad()
+            v = float(value)
+            if not math.isfinite(v):
+                raise bad()
+        elif self.kind == "int":
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise bad()
+            v = int(value)
+        elif self.kind == "bool":
+            if not isinstance(value, (bool, np.bool_)):
+                raise bad()
+            v = bool(value)
+        elif self.kind == "str":
+            if not isinstance(value, str):
+                raise bad()
+            v = value
+        else:  # pragma: no cover - a programming error in a PARAMS table
+            raise TypeError(f"Param kind {self.kind!r} unknown")
+        if self.kind in ("float", "int"):
+            if self.lo is not None and (v < self.lo or (self.lo_open and v == self.lo)):
+                raise bad()
+            if self.hi is not None and (v > self.hi or (self.hi_open and v == self.hi)):
+                raise bad()
+        if self.choices and v not in self.choices:
+            raise bad()
+        return v
+
+
+def validate_params(params_spec: dict, current: dict, changes: dict, what: str = "gain") -> dict:
+    """Check every entry of ``changes`` against ``params_spec`` and return the
+    merged dict (``current`` updated); raises before changing anything."""
+    if not isinstance(changes, dict):
+        raise ControllerConfigError(f"{what}s must be a mapping of name -> value, got {changes!r}")
+    unknown = sorted(set(changes) - set(params_spec))
+    if unknown:
+        raise ControllerConfigError(
+            f"{what} '{unknown[0]}' is unknown (known: {', '.join(sorted(params_spec)) or 'none'})")
+    merged = dict(current)
+    for k, v in changes.items():
+        merged[k] = params_spec[k].check(k, v, what)
+    return merged
+
+
+class Measurement(NamedTuple):
+    """Measured state: eta = [x y z phi theta psi] with UNWRAPPED Euler angles
+    (rov_control.measurement), nu body FRD, eta_dot = J(eta) nu (eq. 1)."""
+    eta: np.ndarray
+    nu: np.ndarray
+    eta_dot: np.ndarray
+
+
+class Reference(NamedTuple):
+    """Desired pose and its first two time derivatives (Earth-fixed)."""
+    eta_d: np.ndarray
+    eta_d_dot: np.ndarray
+    eta_d_ddot: np.ndarray
+
+
+@dataclass
+class ControlOutput:
+    """One control step.
+
+    tau       body wrench sent to the vehicle, always finite
+    tau_raw   the model-based wrench of the law before the |tau| bound / saturation
+    e, e_dot  tracking error eta - eta_d (eq. 17) and its rate (eq. 18)
+    s         sliding variable
+    reaching  the reaching term of the law (the commanded s_dot)
+    cv        the active Cv of eq. (16) per DOF (0 for controllers without one)
+    phase     per DOF: 1 far from the equilibrium (V_i = s_i^2/2 > 1), 0 near
+    saturated True when the |tau| bound, the output saturation or the
+              non-finite guard changed tau
+    """
+    tau: np.ndarray
+    tau_raw: np.ndarray
+    e: np.ndarray
+    e_dot: np.ndarray
+    s: np.ndarray
+    reaching: np.ndarray
+    cv: np.ndarray
+    phase: np.ndarray
+    saturated: bool
+
+
+#: gains every sliding-mode controller here has
+COMMON_PARAMS: dict[str, Param] = {
+    "tau_bound": Param(
+        1.0e7, "per-axis bound on |tau| (N, N m), a last-resort guard that keeps the "
+        "wrench finite when the sampled loop demands absurd values; it is large so it "
+        "does not act on the paper's runs with ideal actuators (it is reported in "
+        "ControlOutput.saturated when it acts)", lo=0.0, lo_open=True, unit="N"),
+    "switching": Param(
+        "sign", "switching function of the reaching law: 'sign' as printed, or the "
+        "chattering suppression of Remark 4: 'sat' (s/boundary_layer clipped to [-1, 1]) "
+        "or 'tanh' (tanh(s/boundary_layer))", kind="str", choices=("sign", "sat", "tanh")),
+    "boundary_layer": Param(
+        0.01, "boundary layer width of the 'sat' / 'tanh' switching (units of s)",
+        lo=0.0, lo_open=True),
+    "output_saturation": Param(
+        False, "clip tau per axis to the vehicle's thruster-derived tau_max "
+        "(rov_description Vehicle.tau_max)", kind="bool"),
+}
+
+
+def sig(x: np.ndarray, a: float) -> np.ndarray:
+    """|x|^a sgn(x) element-wise, for a > 0 (continuous, 0 at x = 0, no 0^negative)."""
+    return np.abs(x) ** a * np.sign(x)
+
+
+class Controller:
+    """Base class of the controller plugins (module docstring).
+
+    Subclasses set ``name``, ``PARAMS`` (including ``COMMON_PARAMS``), and
+    implement ``_law(e, e_dot, ref) -> (eta_ddot_cmd, s, reaching, cv, phase)``
+    and, if they precompute constants, ``_apply()`` and ``_check_combined``.
+    """
+
+    name: str = "controller"
+    PARAMS: dict[str, Param] = dict(COMMON_PARAMS)
+
+    def __init__(self, model, params: dict | None = None):
+        self.model = model
+        self.tau_max = np.array(model.vehicle.tau_max, dtype=float)
+        self.params: dict = {k: p.default for k, p in self.PARAMS.items()}
+        self.n_bounded = 0        # steps where the bound / saturation / guard acted
+        self.n_steps = 0
+        self.configure(params or {})
+        self.reset()
+
+    # ---- configuration ----------------------------------------------------------
+    def configure(self, params: dict) -> None:
+        """Validate every entry first (atomic: all or nothing), then merge over the
+        current values. Unknown gain or broken rule -> ControllerConfigError."""
+        merged = validate_params(self.PARAMS, self.params, params)
+        self._check_combined(merged)
+        old = self.params
+        self.params = merged
+        try:
+            self._apply()
+        except Exception:
+            self.params = old
+            self._apply()
+            raise
+        p = self.params
+        self._bound = p["tau_bound"]
+        self._sat_out = p["output_saturation"]
+        self._switching = p["switching"]
+        self._phi = p["boundary_layer"]
+
+    def _check_combined(self, params: dict) -> None:
+        """Rules between gains (single-gain ranges are in PARAMS)."""
+
+    def _apply(self) -> None:
+        """Precompute constants from self.params."""
+
+    def reset(self) -> None:
+        """Forget per-run state (these laws are static; the counters are reset)."""
+        self.n_bounded = 0
+        self.n_steps = 0
+
+    # ---- helpers ------------------------------------------------------------------
+    def switch(self, s: np.ndarray) -> np.ndarray:
+        """sgn(s) as printed, or sat / tanh of s over the boundary layer (Remark 4)."""
+        if self._switching == "sign":
+            return np.sign(s)
+        if self._switching == "sat":
+            return np.clip(s / self._phi, -1.0, 1.0)
+        return np.tanh(s / self._phi)
+
+    # ---- the step -----------------------------------------------------------------
+    def compute(self, meas: Measurement, ref: Reference) -> ControlOutput:
+        """tau for the measured state and the reference; raises ValueError for a
+        non-finite or mis-shaped input, never returns a non-finite tau."""
+        eta, nu, eta_dot, eta_d, eta_d_dot, eta_d_ddot = _inputs(meas, ref)
+        e = eta - eta_d              # eq. (17)
+        e_dot = eta_dot - eta_d_dot  # eq. (18)
+        with np.errstate(all="ignore"):  # overflow -> inf/NaN, caught by _limit
+            eta_ddot_cmd = None
+            if self._law_fast is not None:
+                try:
+                    eta_ddot_cmd, s, reaching, cv, phase = self._law_fast(e, e_dot, eta_d_ddot)
+                except (OverflowError, ZeroDivisionError):
+                    eta_ddot_cmd = None  # absurd inputs: the array form gives inf/NaN instead
+            if eta_ddot_cmd is None:
+                eta_ddot_cmd, s, reaching, cv, phase = self._law(e, e_dot, eta_d_ddot)
+            tau_raw = self.model.tau_earth(eta, eta_dot, eta_ddot_cmd)  # eq. (4)
+        tau, acted = self._limit(tau_raw)
+        self.n_steps += 1
+        if acted:
+            self.n_bounded += 1
+        return ControlOutput(tau, tau_raw, e, e_dot, s, reaching, cv, phase, acted)
+
+    #: optional float implementation of _law (same results; faster for 6 entries)
+    _law_fast = None
+
+    def _limit(self, tau_raw: np.ndarray):
+        """|tau_i| <= tau_bound, NaN -> 0, then the optional thruster saturation."""
+        b = self._bound
+        tau = tau_raw
+        acted = False
+        if not (np.abs(tau) <= b).all():  # also catches NaN (comparison is False)
+            acted = True
+            tau = np.where(np.isnan(tau), 0.0, np.clip(tau, -b, b))
+        if self._sat_out:
+            clipped = np.clip(tau, -self.tau_max, self.tau_max)
+            if (clipped != tau).any():
+                acted = True
+            tau = clipped
+        return tau, acted
+
+    def _law(self, e, e_dot, eta_d_ddot):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+_INPUT_NAMES = ("measurement.eta", "measurement.nu", "measurement.eta_dot",
+                "reference.eta_d", "reference.eta_d_dot", "reference.eta_d_ddot")
+
+
+def _inputs(meas, ref):
+    arrs = [np.asarray(v, dtype=float) for v in (*meas, *ref)]
+    flat = np.concatenate(arrs) if all(a.ndim == 1 for a in arrs) else None
+    if flat is None or flat.shape != (36,) or not np.isfinite(flat).all():
+        for n, a in zip(_INPUT_NAMES, arrs):
+            if a.shape != (6,):
+                raise ValueError(f"{n}: must have 6 entries, got shape {a.shape}")
+            if not np.isfinite(a).all():
+                raise ValueError(f"{n}: every entry must be finite, got {a.tolist()}")
+    return arrs

@@ -1,0 +1,55 @@
+"""NFTSMC: nonsingular fast terminal sliding mode control, ref. [42] of the paper,
+with the control law printed in Section IV-C of Yu et al. (2022):
+
+    s = e + 1/alpha |e|^p sign(e) + 1/beta |e_dot|^q sign(e_dot),   p > 1, 0 < q < 1
+    tau = M_T [ beta/q |e_dot|^(1-q) ( -k1 s - k2 sign(s) - e_dot - p/alpha |e|^(p-1) e_dot )
+                + eta_d_ddot ] + C_T eta_dot + D_T eta_dot + g
+
+With plant = model and e_dot != 0 this gives s_dot = -k1 s - k2 sign(s): finite-
+time reaching in (1/k1) ln(1 + k1 |s0| / k2), which grows with the initial
+state (the point of the comparison). The same surface and nonsingular factor
+as PTNFTSMC, so the same notes apply (ptnftsmc.py): |x|^a sign(x) for
+non-integer powers, the factor |e_dot|^(1-q) vanishing at e_dot = 0.
+
+Table 5 (the gains the paper used) was lost; the defaults are this project's
+choice for the BlueROV2 Heavy, recorded with the procedure in
+config/controllers.yaml and docs/controllers.md.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .base import COMMON_PARAMS, Controller, Param
+
+
+class NFTSMC(Controller):
+    name = "nftsmc"
+    PARAMS = {
+        "alpha": Param(76.0, "alpha of the sliding surface", lo=0.0, lo_open=True),
+        "beta": Param(11.5, "beta of the sliding surface", lo=0.0, lo_open=True),
+        "p": Param(3.0, "p of the sliding surface, p > 1", lo=1.0, lo_open=True),
+        "q": Param(0.5, "q of the sliding surface, 0 < q < 1",
+                   lo=0.0, hi=1.0, lo_open=True, hi_open=True),
+        "k1": Param(1.0, "k1 of the reaching law s_dot = -k1 s - k2 sign(s), > 0",
+                    lo=0.0, lo_open=True),
+        "k2": Param(0.5, "k2 of the reaching law s_dot = -k1 s - k2 sign(s), > 0",
+                    lo=0.0, lo_open=True),
+        **COMMON_PARAMS,
+    }
+
+    def _apply(self):
+        p = self.params
+        self.alpha, self.beta, self.p, self.q = p["alpha"], p["beta"], p["p"], p["q"]
+        self.k1, self.k2 = p["k1"], p["k2"]
+        self._c_edot = self.beta / self.q
+        self._c_e = self.p / self.alpha
+
+    def _law(self, e, e_dot, eta_d_ddot):
+        ae = np.abs(e)
+        aed = np.abs(e_dot)
+        s = e + ae ** self.p * np.sign(e) / self.alpha + aed ** self.q * np.sign(e_dot) / self.beta
+        reaching = -self.k1 * s - self.k2 * self.switch(s)
+        bracket = reaching - e_dot - self._c_e * ae ** (self.p - 1.0) * e_dot
+        eta_ddot_cmd = self._c_edot * aed ** (1.0 - self.q) * bracket + eta_d_ddot
+        phase = (0.5 * s * s > 1.0).astype(float)
+        return eta_ddot_cmd, s, reaching, np.zeros(6), phase

@@ -1,0 +1,48 @@
+"""PTSMC: predefined-time sliding mode control, ref. [30] of the paper, eq. (39):
+
+    s = c e + e_dot,   p > 1, 0 < q < 1, alpha, beta, c > 0
+    tau = M_T [ -(Cv/Tc)(alpha/2^p |s|^(2p-1) + beta/2^q |s|^(2q-1)) sign(s)
+                + eta_d_ddot - c e_dot ] + C_T eta_dot + D_T eta_dot + g       (39)
+
+"the expression of Cv is the same as (16)": the same Cv (cv_mode 'paper' or
+'tight', per DOF) as PTNFTSMC, with k1, k2, p2, q2 -> alpha, beta, p, q
+(predefined_time.py). With V = s^2/2: V_dot = -(Cv/Tc)(alpha V^p + beta V^q).
+The predefined time bounds only the reaching of s = 0; on s = 0 the error
+decays as exp(-c t), which is why the paper measures ~14 s for Tc = 10 s.
+
+Table 5 was lost: the defaults are this project's choice (config/controllers.yaml).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .base import COMMON_PARAMS, Controller, Param
+from .predefined_time import PredefinedTimeReaching
+
+
+class PTSMC(Controller):
+    name = "ptsmc"
+    PARAMS = {
+        "Tc": Param(10.0, "predefined time Tc of eq. (39) (s)", lo=0.0, lo_open=True, unit="s"),
+        "c": Param(2.0, "c of the sliding surface s = c e + e_dot, > 0", lo=0.0, lo_open=True),
+        "alpha": Param(0.4, "alpha of the reaching law (39), > 0", lo=0.0, lo_open=True),
+        "beta": Param(0.1, "beta of the reaching law (39), > 0", lo=0.0, lo_open=True),
+        "p": Param(1.5, "p of the reaching law (39), p > 1", lo=1.0, lo_open=True),
+        "q": Param(0.5, "q of the reaching law (39), 0 < q < 1",
+                   lo=0.0, hi=1.0, lo_open=True, hi_open=True),
+        "cv_mode": Param("paper", "Cv of eq. (16), as for PTNFTSMC: 'paper' or 'tight'",
+                         kind="str", choices=("paper", "tight")),
+        **COMMON_PARAMS,
+    }
+
+    def _apply(self):
+        p = self.params
+        self.c = p["c"]
+        self.reach = PredefinedTimeReaching(p["alpha"], p["beta"], p["p"], p["q"], p["Tc"],
+                                            p["cv_mode"])
+
+    def _law(self, e, e_dot, eta_d_ddot):
+        s = self.c * e + e_dot
+        reaching, cv, phase = self.reach.term(s, self.switch(s))
+        eta_ddot_cmd = reaching + eta_d_ddot - self.c * e_dot            # eq. (39)
+        return eta_ddot_cmd, s, reaching, cv, phase
