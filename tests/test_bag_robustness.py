@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from rov_bringup.bag import BagReader, deserialize
+from rov_bringup.bag import BagReader, deserialize, needs_recovery, recover
 
 WRITER = r'''
 import signal, struct, sys
@@ -91,7 +91,9 @@ def test_signal_during_writes_leaves_a_finalised_complete_bag(tmp_path, mode, si
         assert sum(1 for _ in rb.messages()) == len(got)
 
 
-def test_sigkill_leaves_a_truncated_bag_with_every_flushed_message(tmp_path):
+def test_sigkill_leaves_a_truncated_bag_with_every_flushed_message_and_recover_finalises_it(
+        tmp_path):
+    from rosbags.rosbag2 import Reader
     bag = tmp_path / "killed"
     p = _start(bag, "kill")
     flushed = 0
@@ -111,3 +113,18 @@ def test_sigkill_leaves_a_truncated_bag_with_every_flushed_message(tmp_path):
     got = _payloads(r)
     assert got == list(range(len(got))) and len(got) >= flushed
     assert r.topics["/n"].type == "std_msgs/msg/UInt64" and r.topics["/n"].count == len(got)
+    r.close()
+
+    # recover(): a finalised copy of exactly those messages, the cut file kept
+    assert needs_recovery(bag)
+    assert recover(bag) == {"/n": len(got)}
+    assert not needs_recovery(bag)
+    assert (bag / "killed_0.mcap.truncated").is_file() and (bag / "metadata.yaml").is_file()
+    with BagReader(bag) as r2:
+        assert not r2.truncated and r2.notes == []
+        assert _payloads(r2) == got
+        assert [seq for _, _, _, seq, _ in r2.records()] == got  # sequence numbers kept
+        assert r2.schemas == r.schemas and r2.topics == r.topics
+    with Reader(bag) as rb:
+        assert rb.message_count == len(got)
+    assert recover(bag) == {"/n": len(got)}  # a complete bag is left alone

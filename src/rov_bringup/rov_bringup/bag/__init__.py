@@ -2,9 +2,10 @@
 from .errors import BagError, SchemaError
 from .qos import qos_profile
 from .reader import Attachment, BagReader, TopicInfo, deserialize, message_class, read_topic
+from .repair import needs_recovery, recover
 from .schema import ros2msg_schema, type_hash
 from .writer import BagWriter
 
 __all__ = ["BagError", "SchemaError", "BagWriter", "BagReader", "TopicInfo", "Attachment",
            "deserialize", "message_class", "read_topic", "ros2msg_schema", "type_hash",
-           "qos_profile"]
+           "qos_profile", "recover", "needs_recovery"]

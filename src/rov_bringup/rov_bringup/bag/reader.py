@@ -466,6 +466,12 @@ class BagReader:
     # ------------------------------------------------------------- messages
     def messages(self, topics=None) -> Iterator[tuple[str, int, int, bytes]]:
         """Yield ``(topic, log_time_ns, publish_time_ns, data)`` in file order."""
+        for topic, log, pub, _, data in self.records(topics):
+            yield topic, log, pub, data
+
+    def records(self, topics=None) -> Iterator[tuple[str, int, int, int, bytes]]:
+        """Like ``messages()`` with the MCAP sequence number:
+        ``(topic, log_time_ns, publish_time_ns, sequence, data)``."""
         if isinstance(topics, str):
             topics = [topics]
         if topics is None:
@@ -483,9 +489,9 @@ class BagReader:
             if len(rec) < length:
                 raise BagError(f"{str(self.mcap_path)!r} changed while reading (short read at {off})")
             if kind == "msg":
-                ch, _, log, pub = _MSG.unpack_from(rec, 9)
+                ch, seq, log, pub = _MSG.unpack_from(rec, 9)
                 if want is None or ch in want:
-                    yield topic_of.get(ch, ""), log, pub, rec[9 + 22:]
+                    yield topic_of.get(ch, ""), log, pub, seq, rec[9 + 22:]
                 continue
             records = _chunk_records(memoryview(rec)[9:])
             pos, n = 0, len(records)
@@ -494,9 +500,9 @@ class BagReader:
                 op = records[pos]
                 (ln,) = unpack_q(records, pos + 1)
                 if op == OP_MESSAGE:
-                    ch, _, log, pub = unpack_msg(records, pos + 9)
+                    ch, seq, log, pub = unpack_msg(records, pos + 9)
                     if want is None or ch in want:
-                        yield topic_of.get(ch, ""), log, pub, records[pos + 31:pos + 9 + ln]
+                        yield topic_of.get(ch, ""), log, pub, seq, records[pos + 31:pos + 9 + ln]
                 pos += 9 + ln
 
     def decoded(self, topics=None):

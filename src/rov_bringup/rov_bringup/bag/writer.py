@@ -155,7 +155,7 @@ class BagWriter:
     """
 
     def __init__(self, bag_dir, *, chunk_size: int = 1 << 20, compression: str = "zstd",
-                 custom_data: dict | None = None):
+                 custom_data: dict | None = None, _mcap_name: str | None = None):
         if compression not in COMPRESSIONS:
             raise BagError(f"compression = {compression!r}, allowed {list(COMPRESSIONS)}")
         if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or not (
@@ -185,7 +185,7 @@ class BagWriter:
                            "overwrite it: choose a new output directory") from None
         except OSError as exc:
             raise BagError(f"cannot create bag directory {str(self.path)!r}: {exc}") from None
-        self.mcap_name = f"{self.path.name}_0.mcap"
+        self.mcap_name = _mcap_name or f"{self.path.name}_0.mcap"
         self.mcap_path = self.path / self.mcap_name
         self.metadata_path = self.path / "metadata.yaml"
         self._fd = os.open(self.mcap_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_APPEND, 0o644)
@@ -213,17 +213,23 @@ class BagWriter:
     def topics(self) -> dict[str, TopicRecord]:
         return dict(self._topics)
 
-    def add_topic(self, name: str, msg_type: str, qos_profiles: list | None = None) -> int:
+    def add_topic(self, name: str, msg_type: str, qos_profiles: list | None = None, *,
+                  schema_text: str | None = None, topic_type_hash: str | None = None) -> int:
         """Register a topic; returns its MCAP channel id.
 
         ``msg_type`` as ``pkg/msg/Type``; its schema is built from the
         installed .msg files. ``qos_profiles``: the publishers' offered QoS
         (see ``bag.qos``), stored in metadata.yaml and the channel metadata.
+        ``schema_text``/``topic_type_hash``: use these instead of the
+        installed definitions (to copy a topic from another bag).
         """
         if not isinstance(name, str) or not _TOPIC_RE.match(name) or name == "/":
             raise BagError(f"topic name {name!r} must be an absolute ROS topic name like '/rov/odom'")
         t = full_type(msg_type)
         profiles = _qos.check_profiles(qos_profiles, f"topic {name}: offered_qos_profiles")
+        for what, v in (("schema_text", schema_text), ("topic_type_hash", topic_type_hash)):
+            if v is not None and not isinstance(v, str):
+                raise BagError(f"topic {name}: {what} must be a str, got {type(v).__name__}")
         with self._lock:
             self._check_open()
             if name in self._topics:
@@ -232,14 +238,17 @@ class BagWriter:
             schema = self._schemas.get(t)
             blob = b""
             if schema is None:
-                text = ros2msg_schema(t)  # SchemaError names the type
+                text = ros2msg_schema(t) if schema_text is None else schema_text
                 schema = Schema(id=len(self._schemas) + 1, name=t, encoding="ros2msg",
                                 data=text.encode("utf-8"))
                 blob += _record(schema)
-            try:
-                h = type_hash(t)
-            except SchemaError:
-                h = ""  # allowed by rosbag2 ("" when unknown)
+            if topic_type_hash is not None:
+                h = topic_type_hash
+            else:
+                try:
+                    h = type_hash(t)
+                except SchemaError:
+                    h = ""  # allowed by rosbag2 ("" when unknown)
             channel = Channel(id=len(self._channels) + 1, topic=name, message_encoding="cdr",
                               schema_id=schema.id,
                               metadata={"offered_qos_profiles": _qos.dump_profiles(profiles),
