@@ -39,7 +39,6 @@ import os
 import re
 import struct
 import threading
-import time
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -511,7 +510,10 @@ class BagWriter:
             if e.offset + e.size > size:
                 view = memoryview(e.blob)[size - e.offset:]
                 while len(view):
-                    n = os.write(self._fd, view)
+                    try:
+                        n = os.write(self._fd, view)
+                    except OSError as exc:  # e.g. disk full; a later drain resumes
+                        raise BagError(f"cannot write {str(self.mcap_path)!r}: {exc}") from None
                     view = view[n:]
                     size += n
             e.blob = None
@@ -585,7 +587,3 @@ class BagWriter:
                                 summary_offset_start=summary_offset_start, summary_crc=crc))
         return data_end + summary + footer + MCAP_MAGIC
 
-
-def now_ns() -> int:
-    """Wall-clock time in ns (for attachments' create time)."""
-    return time.time_ns()
