@@ -107,6 +107,7 @@ def test_recorder_records_every_published_message(tmp_path, recorder_node, procs
     # published == recorded, per topic
     assert {t: int(k) for t, k in published.items()} == rec.counts == {t: N for t in TOPICS}
     assert rec.dropped == {t: 0 for t in TOPICS}
+    assert rec.last_clock_ns == 10**9 + (N - 1) * 10**6  # progress of sim time, for the launcher
 
     r = BagReader(bag)
     assert not r.truncated and r.notes == []

@@ -33,6 +33,7 @@ The owner closes the bag: ``recorder.stop(); writer.close()`` in a
 """
 from __future__ import annotations
 
+import struct
 import threading
 import time
 
@@ -95,6 +96,8 @@ class Recorder:
         self.counts: dict[str, int] = {t: 0 for t in self._types}
         self.dropped: dict[str, int] = {t: 0 for t in self._types}
         self._added: set[str] = set()
+        self._clock_topics = {t for t, ty in self._types.items() if ty == "rosgraph_msgs/msg/Clock"}
+        self._last_clock_ns = 0
         self._stopped = False
         self._clock = node.get_clock()
         self._subs = []
@@ -134,6 +137,10 @@ class Recorder:
                 self.node.get_logger().error(f"recorder: message on {topic} not recorded: {exc}")
             return
         self.counts[topic] += 1
+        if topic in self._clock_topics and len(data) >= 12:
+            # rosgraph_msgs/Clock in CDR: 4-byte header, int32 sec, uint32 nanosec
+            sec, nsec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+            self._last_clock_ns = sec * 1_000_000_000 + nsec
         if self._flush_period is not None:
             now = time.monotonic()
             if now - self._last_flush >= self._flush_period:
@@ -156,6 +163,14 @@ class Recorder:
                 self._added.add(topic)
 
     # ------------------------------------------------------------------
+    def last_clock_s(self) -> float:
+        """The latest recorded ``/clock`` time in seconds (0.0 before the first)."""
+        return self._last_clock_ns * 1e-9
+
+    @property
+    def last_clock_ns(self) -> int:
+        return self._last_clock_ns
+
     @property
     def topics(self) -> dict[str, str]:
         return dict(self._types)
