@@ -257,7 +257,8 @@ def test_figures_and_report_for_a_multi_run_set(tmp_path):
     by = {c["id"]: c for c in a.claims}
     assert by["C1a"]["verdict"] == "reproduced"
     assert by["C1b"]["verdict"] == "reproduced"
-    assert by["C4c"]["verdict"] == "reproduced"       # NFTSMC given the largest square wave
+    assert by["C4c"]["verdict"] == "not comparable"   # 6 s runs: no steady state
+    assert "too short" in by["C4c"]["why"]
     assert by["C4d"]["verdict"] == "not comparable"   # one NFTSMC initial state only
     for fig in names:
         assert f"]({fig})" in rep

@@ -24,6 +24,11 @@ Criteria (the numbers in them are this project's reading of the paper's
   RMS, and clearly visible in a plot like Fig. 8);
 - "strongest chattering": the largest total variation per second, summed
   over the force axes and over the moment axes, both.
+
+A run too short to show what a claim is about (shorter than the upper end of
+the claim's range plus MARGIN_S, or than 20 s for claims about the steady
+state, 59 s for "near 55 s") makes the claim "not comparable", never
+"not reproduced": a 2 s run cannot refute a 14 s convergence time.
 """
 from __future__ import annotations
 
@@ -47,6 +52,18 @@ NEAR_55 = (50.0, 60.0)
 PEAK_WINDOW = 0.3      # s
 PEAK_FACTOR = 2.0
 CHATTER_REL_RMS = 0.01
+MARGIN_S = 1.0         # s a run must last beyond the latest time a claim allows
+STEADY_S = 20.0        # s a run must last for claims about the steady state
+
+
+def _too_short(rs, need_s):
+    """The note for runs shorter than need_s, or None."""
+    short = [r for r in rs if r.duration < need_s]
+    if not short:
+        return None
+    return (f"run(s) too short for this claim: " + ", ".join(f"{r.label} lasts {r.duration:.3g} s"
+                                                          for r in short)
+            + f" (needs at least {need_s:.3g} s)")
 
 
 def _fmt(v, unit="", nd=3):
@@ -132,6 +149,9 @@ def _c1_initial_states(runs, M, s):
         return _claim("C1a", text, crit, NOT_COMPARABLE, "—",
                       "no Tc with PTNFTSMC runs from two or more initial states (suite A)")
     tc, rs = best
+    short = _too_short(rs, (1 + ABOUT) * tc + MARGIN_S)
+    if short:
+        return _claim("C1a", text, crit, NOT_COMPARABLE, f"Tc = {tc:g} s, {len(rs)} runs", short)
     bad, lines, worst = [], [], (math.inf, -math.inf)
     for r in rs:
         m = M[id(r)]
@@ -177,6 +197,12 @@ def _c1_sweep(runs, M):
         return _claim("C1b", text, crit, NOT_COMPARABLE, "—",
                       "no initial state with PTNFTSMC runs at two or more Tc (suite B)")
     rs = sorted(best, key=lambda r: r.tc)
+    short = [r for r in rs if r.duration < (1 + ABOUT) * r.tc + MARGIN_S]
+    if short:
+        return _claim("C1b", text, crit, NOT_COMPARABLE,
+                      ", ".join(f"Tc {r.tc:g} s" for r in rs),
+                      "run(s) shorter than 1.2 Tc + 1 s: " + ", ".join(
+                          f"{r.label} ({r.duration:.3g} s for Tc = {r.tc:g} s)" for r in short))
     pairs, bad = [], []
     for r in rs:
         c = M[id(r)]["convergence_s"]["all"]
@@ -206,6 +232,9 @@ def _c2_ptsmc(runs, comp, M):
     r = rs[0]
     c = M[id(r)]["convergence_s"]["all"]
     measured = f"{r.label}: {_fmt(c, 's')}"
+    short = _too_short([r], hi + MARGIN_S)
+    if short and (c is None or c > hi):
+        return _claim("C2", text, crit, NOT_COMPARABLE, measured, short)
     if c is None:
         return _claim("C2", text, crit, NOT_REPRODUCED, measured,
                       "PTSMC never stayed within the band")
@@ -247,7 +276,10 @@ def _c3_ftsmc(runs, comp, M):
     fine = m["convergence_s"]["all"]
     meas = (f"{r.label}: coarse {_fmt(coarse, 's')}, fine {_fmt(fine, 's')}, eq. (38) estimate "
             f"{_fmt(est, 's')}" + ("" if est is None else f" (p = {r.gains.get('p')}, q = {r.gains.get('q')})"))
-    if coarse is None:
+    short_a = _too_short([r], hi + MARGIN_S)
+    if short_a and (coarse is None or coarse > hi):
+        out.append(_claim("C3a", text_a, crit_a, NOT_COMPARABLE, meas, short_a))
+    elif coarse is None:
         out.append(_claim("C3a", text_a, crit_a, NOT_REPRODUCED, meas,
                           "the error never stayed within the coarse band"))
     elif est is None:
@@ -265,7 +297,10 @@ def _c3_ftsmc(runs, comp, M):
         out.append(_claim("C3a", text_a, crit_a, NOT_REPRODUCED, meas, "; ".join(why)))
 
     pw = m["peak_tau_windows"]
-    if pw is None:
+    short_b = _too_short([r], 1.0 + MARGIN_S)
+    if short_b:
+        out.append(_claim("C3b", text_b, crit_b, NOT_COMPARABLE, "—", short_b))
+    elif pw is None:
         out.append(_claim("C3b", text_b, crit_b, NOT_COMPARABLE, "—", "no wrench recorded"))
     else:
         early = max(pw["first_0.3s"][a] or 0.0 for a in FORCE_AXES)
@@ -294,7 +329,10 @@ def _c3_ftsmc(runs, comp, M):
                                                            if others else
                                                            " (no other controller to compare)")))
     meas_c = f"{r.label}: {_fmt(fine, 's')}"
-    if fine is not None and lo_c <= fine <= hi_c:
+    short_c = _too_short([r], hi_c + MARGIN_S)
+    if short_c and (fine is None or fine > hi_c):
+        out.append(_claim("C3c", text_c, crit_c, NOT_COMPARABLE, meas_c, short_c))
+    elif fine is not None and lo_c <= fine <= hi_c:
         out.append(_claim("C3c", text_c, crit_c, REPRODUCED, meas_c,
                           f"within {lo_c:g}..{hi_c:g} s"))
     else:
@@ -310,12 +348,12 @@ def _c4_nftsmc(runs, comp, M, s):
     out = []
     text_a = ("NFTSMC: the worst accuracy of the four, about two orders of magnitude worse "
               "than PTNFTSMC (Fig. 7).")
-    crit_a = (f"In the comparison (suite C), the RMS over the second half of the run of the "
+    crit_a = (f"In the comparison (suite C), the RMS over the last third of the run of the "
               f"position error norm and of the geodesic attitude error: NFTSMC's is the largest "
               f"of the controllers and NFTSMC / PTNFTSMC lies in {ORDERS_LO:.3g}..{ORDERS_HI:.3g}, "
               "for both.")
     text_b = "NFTSMC: the largest error fluctuation of the four, near 55 s (Fig. 7)."
-    crit_b = (f"In the comparison, the largest position error norm over the second half: "
+    crit_b = (f"In the comparison, the largest position error norm over the last third: "
               f"NFTSMC's is the largest of the controllers and occurs within "
               f"{NEAR_55[0]:g}..{NEAR_55[1]:g} s.")
     text_c = "NFTSMC: the strongest chattering of the four (Fig. 8)."
@@ -334,7 +372,7 @@ def _c4_nftsmc(runs, comp, M, s):
     else:
         nf = _by_controller(comp, "nftsmc")[0]
         pt = _by_controller(comp, "ptnftsmc")[0]
-        sh = {id(r): M[id(r)]["second_half"] for r in comp}
+        sh = {id(r): M[id(r)]["last_third"] for r in comp}
         # (a)
         parts, fails = [], []
         for key, unit, name in (("position_norm", "m", "position"), ("attitude", "rad", "attitude")):
@@ -348,9 +386,10 @@ def _c4_nftsmc(runs, comp, M, s):
             if rt is None or not ORDERS_LO <= rt <= ORDERS_HI:
                 fails.append(f"{name} ratio {_fmt(rt)} is not about 100")
         meas = "; ".join(parts)
-        if nf.duration < 20 or pt.duration < 20:
+        short = _too_short(comp, STEADY_S)
+        if short:
             out.append(_claim("C4a", text_a, crit_a, NOT_COMPARABLE, meas,
-                              "runs shorter than 20 s: no steady state to compare"))
+                              short + ": no steady state to compare"))
         else:
             out.append(_claim("C4a", text_a, crit_a, NOT_REPRODUCED if fails else REPRODUCED,
                               meas, "; ".join(fails) if fails else "worst in both, ratio about 100"))
@@ -359,9 +398,10 @@ def _c4_nftsmc(runs, comp, M, s):
                                        sh[id(r)]["t_of_max"]["position_norm"]) for r in comp}
         vn, tn = vals[nf.controller.upper()]
         meas = ", ".join(f"{k} {_fmt(v, 'm')} at {_fmt(t, 's')}" for k, (v, t) in vals.items())
-        if nf.duration < NEAR_55[1] - 1:
+        short = _too_short(comp, NEAR_55[1] - 1)
+        if short:
             out.append(_claim("C4b", text_b, crit_b, NOT_COMPARABLE, meas,
-                              f"the NFTSMC run lasts {nf.duration:.3g} s, less than the paper's 60 s"))
+                              short + " (the paper's runs last 60 s)"))
         else:
             fails = []
             if vn is None or any(v is not None and v > vn for v, _ in vals.values()):
@@ -372,9 +412,13 @@ def _c4_nftsmc(runs, comp, M, s):
                               meas, "; ".join(fails) if fails else "largest, near 55 s"))
         # (c)
         chs = {r.controller.upper(): M[id(r)]["chattering"] for r in comp}
+        short = _too_short(comp, STEADY_S)
         if any(c is None for c in chs.values()):
             out.append(_claim("C4c", text_c, crit_c, NOT_COMPARABLE, "—",
                               "a run of the comparison has no wrench recorded"))
+        elif short:
+            out.append(_claim("C4c", text_c, crit_c, NOT_COMPARABLE, "—",
+                              short + ": no steady state to compare"))
         else:
             meas = "; ".join(f"{k} {_fmt(c['tv_per_s_force_sum'], 'N/s')}, "
                              f"{_fmt(c['tv_per_s_moment_sum'], 'N m/s')}" for k, c in chs.items())
@@ -424,6 +468,10 @@ def _c5_chatter(runs, comp, M, s):
         return _claim("C5", text, crit, NOT_COMPARABLE, "—", "no PTNFTSMC run with a recorded wrench")
     r = rs[0]
     ch = M[id(r)]["chattering"]
+    if M[id(r)]["convergence_s"]["all"] is None or not ch["basis"].startswith("after convergence"):
+        return _claim("C5", text, crit, NOT_COMPARABLE, f"{r.label}: no convergence "
+                      f"(all DOFs: {_fmt(M[id(r)]['convergence_s']['all'], 's')})",
+                      "the claim is about the command after convergence")
     rel = {a: v for a, v in ch["hf_rms_rel"].items() if v is not None}
     if not rel:
         return _claim("C5", text, crit, NOT_COMPARABLE, "—",

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 
@@ -66,12 +67,16 @@ def main(argv=None) -> int:
         print(f"rov-analyze: nothing could be analysed ({len(a.skipped)} path(s) skipped); "
               f"report: {a.files['report']}", file=sys.stderr)
         return 1
-    print(f"analysed {len(a.runs)} run(s) ({a.messages_decoded} messages) in {dt:.1f} s"
-          + (f", skipped {len(a.skipped)}" if a.skipped else ""))
-    print(f"report:  {a.files['report']}")
-    print(f"metrics: {a.files['json']}, {a.files['csv']}")
-    for _cap, p in a.figures:
-        print(f"figure:  {p}")
+    try:
+        print(f"analysed {len(a.runs)} run(s) ({a.messages_decoded} messages) in {dt:.1f} s"
+              + (f", skipped {len(a.skipped)}" if a.skipped else ""))
+        print(f"report:  {a.files['report']}")
+        print(f"metrics: {a.files['json']}, {a.files['csv']}")
+        for _cap, p in a.figures:
+            print(f"figure:  {p}")
+        sys.stdout.flush()
+    except BrokenPipeError:  # e.g. piped into head: the outputs are written anyway
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0
 
 

@@ -156,10 +156,10 @@ def fig_errors(runs, kind: str, title: str, path: Path, log: bool = False, tc_li
             ax.set_yscale("log")
         ax.grid(True, alpha=0.3)
         for tc in tc_lines or ():
-            ax.axvline(tc, color="0.5", ls=":", lw=0.8)
+            ax.axvline(tc, color="0.4", ls=":", lw=1.0, label=f"Tc = {tc:g} s" if i == 0 else None)
     for ax in axs[-1]:
         ax.set_xlabel("time t [s]")
-    fig.legend(loc="outside lower center", ncol=min(len(runs), 3), fontsize=9)
+    fig.legend(loc="outside lower center", ncol=min(len(runs) + bool(tc_lines), 3), fontsize=9)
     return _save(fig, path)
 
 

@@ -206,6 +206,8 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
     topics = dict(reader.topics)
 
     contract_present = [t for t in CONTRACT if t in topics]
+    if not topics:
+        raise SkipBag("the bag is empty: no topic and no message was recorded")
     if not contract_present:
         raise SkipBag("not a bag of this toolkit's ROV run: it has none of the topics "
                       f"{', '.join(f'{t} ({ty})' for t, (ty, _) in CONTRACT.items())}; "

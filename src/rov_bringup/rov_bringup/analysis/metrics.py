@@ -26,6 +26,7 @@ ATT_DOFS = DOFS[3:]
 AXES = ("X", "Y", "Z", "K", "M", "N")          # body wrench components
 FORCE_AXES = AXES[:3]
 MOMENT_AXES = AXES[3:]
+LATE_FROM = 2.0 / 3.0    # the late window starts at this fraction of the run
 DOF_UNIT = {"x": "m", "y": "m", "z": "m", "roll": "rad", "pitch": "rad", "yaw": "rad"}
 AXIS_UNIT = {"X": "N", "Y": "N", "Z": "N", "K": "N m", "M": "N m", "N": "N m"}
 
@@ -364,13 +365,14 @@ def run_metrics(run, s: Settings) -> dict:
     out["max_after_convergence"] = after_max
     out["iae"] = {k: iae(t, v) for k, v in series.items()}
 
-    # a window common to every run of a comparison: the second half
-    t_half = t[0] + 0.5 * (t[-1] - t[0]) if t.size else 0.0
+    # a window common to every run of a comparison: the last third (40-60 s
+    # of the paper's 60 s runs, after every convergence time the paper states)
+    t_late = t[0] + LATE_FROM * (t[-1] - t[0]) if t.size else 0.0
     pos_norm = np.linalg.norm(run.e[:, :3], axis=1) if t.size else np.zeros(0)
     late = {"position_norm": pos_norm, "attitude": geo}
-    m = t >= t_half
-    out["second_half"] = {
-        "from_s": _f(t_half),
+    m = t >= t_late
+    out["last_third"] = {
+        "from_s": _f(t_late),
         "rms": {**{d: rms(series[d][m]) for d in DOFS},
                 **{k: rms(v[m]) for k, v in late.items()}},
         "max": {**{d: max_abs(series[d][m]) for d in DOFS},
@@ -401,7 +403,8 @@ def run_metrics(run, s: Settings) -> dict:
         if c_all is not None and tt[-1] - c_all >= 1.0:
             w0, basis = c_all, "after convergence (all DOFs)"
         else:
-            w0, basis = tt[0] + 0.5 * (tt[-1] - tt[0]), "second half of the run (no convergence, or less than 1 s after it)"
+            w0 = tt[0] + LATE_FROM * (tt[-1] - tt[0])
+            basis = "last third of the run (no convergence, or less than 1 s after it)"
         ch = {"from_s": _f(w0), "to_s": _f(tt[-1]), "basis": basis, "f_hf_hz": s.f_hf,
               "tv_per_s": {}, "hf_share": {}, "hf_rms": {}, "hf_rms_rel": {}}
         win = tt >= w0
@@ -458,7 +461,8 @@ DEFINITIONS = [
      "reference."),
     ("rms_after_convergence / max_after_convergence", "RMS and max of |e| from the DOF's "
      "convergence time to the end."),
-    ("second_half", "RMS and max of e over the second half of the run, the same window for "
+    ("last_third", "RMS and max of e over the last third of the run (40-60 s of a 60 s run, "
+     "after every convergence time the paper states), the same window for "
      "every controller (used to compare accuracy); position_norm = ||e_xyz||."),
     ("iae", "Integral of |e| dt over the whole run (trapezoid rule), m s or rad s."),
     ("control_energy", "Integral of ||tau||^2 dt over the run (zero-order hold of the "
@@ -466,7 +470,7 @@ DEFINITIONS = [
      "total = their sum."),
     ("peak_tau", "Largest |tau| per body axis X Y Z (N) and K M N (N m), and when."),
     ("chattering", "Total variation of tau per second, sum_k |tau_(k+1) - tau_k| / window "
-     "length, in the window after convergence of every DOF (else the second half); and the "
+     "length, in the window after convergence of every DOF (else the last third); and the "
      "share of tau's power (FFT of the window minus its linear trend, Hann taper) above "
      "{f_hf} Hz, with the RMS of that high-frequency part (also relative to the RMS of the "
      "component in the window)."),

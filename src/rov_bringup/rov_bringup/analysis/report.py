@@ -163,7 +163,7 @@ def unit_of(key: str) -> str:
         return "N/s"
     if last == "tv_per_s_moment_sum":
         return "N m/s"
-    if head in ("rms_after_convergence", "max_after_convergence", "initial_error", "second_half"):
+    if head in ("rms_after_convergence", "max_after_convergence", "initial_error", "last_third"):
         if last in DOF_UNIT:
             return DOF_UNIT[last]
         return {"position_norm": "m", "attitude": "rad"}.get(last, "")
@@ -221,12 +221,12 @@ def _side_by_side(runs, M, s: Settings) -> list[str]:
     row("RMS e after conv. x / y / z [m]", lambda r, m: _triple(m["rms_after_convergence"], POS_DOFS))
     row("RMS e after conv. φ / θ / ψ [rad]", lambda r, m: _triple(m["rms_after_convergence"], ATT_DOFS))
     row("max |e| after conv. x / y / z [m]", lambda r, m: _triple(m["max_after_convergence"], POS_DOFS))
-    row("RMS ‖e_xyz‖, 2nd half [m]", lambda r, m: fmt(m["second_half"]["rms"]["position_norm"]))
-    row("RMS geodesic attitude error, 2nd half [rad]",
-        lambda r, m: fmt(m["second_half"]["rms"]["attitude"]))
-    row("max ‖e_xyz‖, 2nd half [m] (at [s])",
-        lambda r, m: f"{fmt(m['second_half']['max']['position_norm'])} "
-                     f"({fmt(m['second_half']['t_of_max']['position_norm'])})")
+    row("RMS ‖e_xyz‖, last third [m]", lambda r, m: fmt(m["last_third"]["rms"]["position_norm"]))
+    row("RMS geodesic attitude error, last third [rad]",
+        lambda r, m: fmt(m["last_third"]["rms"]["attitude"]))
+    row("max ‖e_xyz‖, last third [m] (at [s])",
+        lambda r, m: f"{fmt(m['last_third']['max']['position_norm'])} "
+                     f"({fmt(m['last_third']['t_of_max']['position_norm'])})")
     row("IAE x / y / z [m s]", lambda r, m: _triple(m["iae"], POS_DOFS))
     row("IAE φ / θ / ψ [rad s]", lambda r, m: _triple(m["iae"], ATT_DOFS))
     row("control energy ∫‖τ‖²dt: force [N² s] / moment [(N m)² s]",
