@@ -12,15 +12,22 @@ from rosgraph_msgs.msg import Clock
 from rov_bringup.cdr import Encoder
 from rov_control import messages as M
 
+from rosbags.typesys import Stores, get_typestore
+
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 rng = np.random.default_rng(7)
 
 
 def _same(msg, data):
-    """Same message after decoding, and the same length (padding bytes are not
-    initialised by Fast CDR, so bytes are compared through the decoder)."""
+    """rclpy decodes our bytes to the same message, and they are byte for byte
+    what the independent rosbags serializer writes for it (rclpy's own output
+    cannot be compared bytewise: Fast CDR leaves padding uninitialised)."""
     back = deserialize_message(data, type(msg))
     assert back == msg
-    assert len(serialize_message(msg)) == len(data)
+    typ = type(msg).__module__.split(".")[0] + "/msg/" + type(msg).__name__
+    ours = TYPESTORE.deserialize_cdr(data, typ)   # strict: rejects trailing bytes
+    assert TYPESTORE.serialize_cdr(ours, typ) == data
+    assert len(serialize_message(msg)) >= len(data)
 
 
 @pytest.mark.parametrize("t_ns", [0, 1_000_000, 12_345_678_901, 59_999_000_000])

@@ -11,8 +11,9 @@ Layout rules used (OMG CDR, as Fast CDR writes ROS 2 messages): a 4-byte
 encapsulation header ``00 01 00 00`` (CDR_LE), then the fields in order;
 every primitive aligned to its own size relative to the end of the header;
 a string is a uint32 length (with the NUL), its bytes and a NUL; a sequence
-a uint32 count and its elements (an empty float64 sequence is still followed
-by the padding to 8); fixed arrays have no count.
+a uint32 count and its elements; fixed arrays have no count. (rclpy's
+``serialize_message`` leaves a few uninitialised bytes after the last field
+of types with sequences; these bytes are exact, as rosbags writes them.)
 """
 from __future__ import annotations
 
@@ -56,9 +57,8 @@ class _Layout:
         return consts
 
     def empty_f64_seq(self):
-        """An empty float64[]: Fast CDR still aligns to 8 after the count."""
+        """An empty float64[]: just its count (no padding: there is no element)."""
         self.prim("I")
-        self._align(8)
 
     def compile(self):
         return struct.Struct("".join(self.fmt))

@@ -191,7 +191,7 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
         first_deadline = time.monotonic() + startup_timeout
         while True:
             sim = procs["sim_node"]
-            t = recorder.last_clock_s() if hasattr(recorder, "last_clock_s") else 0.0
+            t = recorder.last_clock_s()
             if t != last_t:
                 last_t, last_change = t, time.monotonic()
             progress.update(max(t, 0.0))
@@ -229,12 +229,13 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
             except (OSError, ValueError):
                 node_stats[f.stem] = {"error": "unreadable stats file"}
         try:
+            executor.shutdown(timeout_sec=2.0)
+            recorder.stop()  # adds the topics that never got a message
             writer.add_metadata("rov_run", run_record(exp, label, suite, "graph", gains, node_stats))
         finally:
-            executor.shutdown()
+            writer.close()
             node.destroy_node()
             rclpy.shutdown(context=ctx)
-            writer.close()
             claim.close()
     res = RunResult(label, run_dir, bag_dir, ok, message, time.monotonic() - t_start,
                     max(last_t, 0.0) if "last_t" in locals() else 0.0,

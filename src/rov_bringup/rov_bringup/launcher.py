@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import signal
 import sys
 import time
 from pathlib import Path
@@ -90,7 +91,13 @@ def _execute(runs, out: Path, suite: str, engine: str, single: bool) -> int:
     return 0
 
 
+def _sigterm(signum, frame):
+    # SIGTERM unwinds like Ctrl-C, so every open bag is finalised.
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
+    signal.signal(signal.SIGTERM, _sigterm)
     ap = argparse.ArgumentParser(prog="rov-bringup", description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
 

@@ -16,6 +16,7 @@ import sys
 
 import numpy as np
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -255,12 +256,9 @@ def main(argv=None):
             print(f"controller_node: error: {exc}", file=sys.stderr)
             code = 2
             return code
-        try:
-            from rclpy.experimental import EventsExecutor
-            executor = EventsExecutor()
-        except ImportError:  # pragma: no cover - older rclpy
-            from rclpy.executors import SingleThreadedExecutor
-            executor = SingleThreadedExecutor()
+        # SingleThreadedExecutor: rclpy's EventsExecutor stalled in our ping-pong
+        # measurement with these wheels (no callbacks within 40 s).
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except KeyboardInterrupt:

@@ -12,6 +12,7 @@ import json
 import sys
 
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -109,12 +110,9 @@ def main(argv=None):
         except StartupError as exc:
             print(f"trajectory_node: error: {exc}", file=sys.stderr)
             return 2
-        try:
-            from rclpy.experimental import EventsExecutor
-            executor = EventsExecutor()
-        except ImportError:  # pragma: no cover
-            from rclpy.executors import SingleThreadedExecutor
-            executor = SingleThreadedExecutor()
+        # SingleThreadedExecutor: rclpy's EventsExecutor stalled in our ping-pong
+        # measurement with these wheels (no callbacks within 40 s).
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except KeyboardInterrupt:
