@@ -272,3 +272,24 @@ def test_figures_and_report_for_a_multi_run_set(tmp_path):
     b = analyse([tmp_path / "runs" / "C", tmp_path / "runs2"], tmp_path / "analysis2", figures=False)
     labels = [r.label for r in b.runs]
     assert len(set(labels)) == len(labels) == 5
+
+
+def test_an_mcap_file_and_a_bag_without_run_record(tmp_path):
+    """A bag from elsewhere: no rov_run record (label from the folder), odd
+    values in a record (NaN gain) still give valid JSON; a .mcap file path
+    is accepted as well as its folder."""
+    t = np.arange(0.0, 1.0, 0.01)
+    eta_d = synth.spiral36(t)
+    synth.write_run_bag(tmp_path / "vehicle_2024" / "bag", t, eta_d, eta_d, np.ones((t.size, 6)), None,
+                        None)
+    rec = synth.run_record("odd")
+    rec["gains_json"] = '{"k1": NaN}'
+    synth.write_run_bag(tmp_path / "odd", t, eta_d, eta_d, np.ones((t.size, 6)), None, rec)
+    mcap = next((tmp_path / "odd").glob("*.mcap"))
+    a = analyse([tmp_path / "vehicle_2024", mcap], tmp_path / "out", figures=False)
+    assert sorted(r.label for r in a.runs) == ["odd", "vehicle_2024"]
+    anon = next(r for r in a.runs if r.label == "vehicle_2024")
+    assert any("no 'rov_run' metadata record" in w for w in anon.warnings)
+    doc = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    odd = next(r for r in doc["runs"] if r["label"] == "odd")
+    assert odd["gains"] == {"k1": None}

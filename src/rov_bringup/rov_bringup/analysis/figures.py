@@ -26,6 +26,7 @@ DOF_LABEL = {"x": "x", "y": "y", "z": "z", "roll": "φ (roll)", "pitch": "θ (pi
              "yaw": "ψ (yaw)"}
 AXIS_LABEL = {"X": "X (surge force)", "Y": "Y (sway force)", "Z": "Z (heave force)",
               "K": "K (roll moment)", "M": "M (pitch moment)", "N": "N (yaw moment)"}
+PAPER_ORDER = ["ptnftsmc", "nftsmc", "ftsmc", "ptsmc"]
 MAX_POINTS = 3000   # per line; min/max envelope decimation keeps chattering visible
 
 
@@ -96,6 +97,10 @@ def group_runs(runs) -> list[Group]:
             kind = "single"
         if kind == "tc":
             rs = sorted(rs, key=lambda r: (r.tc is None, r.tc or 0.0))
+        elif kind == "controllers":   # the paper's order, then any other
+            rs = sorted(rs, key=lambda r: (PAPER_ORDER.index(r.controller)
+                                           if r.controller in PAPER_ORDER else len(PAPER_ORDER),
+                                           r.controller, r.label))
         groups.append(Group(key, kind, rs))
     return groups
 
@@ -207,7 +212,7 @@ def fig_path3d(runs, kind: str, title: str, path: Path) -> Path:
     return _save(fig, path)
 
 
-def fig_convergence_vs_tc(rows, path: Path, band_text: str) -> Path:
+def fig_convergence_vs_tc(rows, path: Path, band_text: str, about: float = 0.2) -> Path:
     """Measured convergence time against Tc, with the identity line.
 
     rows: [(controller, tc, t_position, t_all)] (t may be None = never)."""
@@ -216,8 +221,8 @@ def fig_convergence_vs_tc(rows, path: Path, band_text: str) -> Path:
     tcs = [r[1] for r in rows]
     hi = max(tcs + [v for r in rows for v in r[2:] if v is not None]) * 1.1
     ax.plot([0, hi], [0, hi], "k-", lw=1, label="identity: t_conv = Tc")
-    ax.fill_between([0, hi], [0, 0.85 * hi], [0, 1.10 * hi], color="0.85",
-                    label="0.85 Tc … 1.10 Tc")
+    ax.fill_between([0, hi], [0, (1 - about) * hi], [0, (1 + about) * hi], color="0.85",
+                    label=f"'about Tc': {1 - about:.2g} Tc … {1 + about:.2g} Tc")
     ctrls = sorted({r[0] for r in rows})
     markers = "osD^v<>"
     for j, c in enumerate(ctrls):
@@ -243,7 +248,8 @@ def fig_convergence_vs_tc(rows, path: Path, band_text: str) -> Path:
     return _save(fig, path)
 
 
-def make_figures(runs, metrics_by_run: dict, out: Path, band_text: str) -> list[tuple[str, Path]]:
+def make_figures(runs, metrics_by_run: dict, out: Path, band_text: str,
+                 about: float = 0.2) -> list[tuple[str, Path]]:
     """Draw every figure the runs support; returns [(caption, path)]."""
     out = Path(out)
     made: list[tuple[str, Path]] = []
@@ -300,5 +306,6 @@ def make_figures(runs, metrics_by_run: dict, out: Path, band_text: str) -> list[
                      m["convergence_s"]["all"]))
     if rows:
         made.append(("Measured convergence time against Tc, with the identity line",
-                     fig_convergence_vs_tc(rows, out / "convergence_vs_tc.png", band_text)))
+                     fig_convergence_vs_tc(rows, out / "convergence_vs_tc.png", band_text,
+                                                           about)))
     return made

@@ -93,7 +93,7 @@ def find_bags(path) -> list[Path]:
     """A bag directory -> [it]; a folder -> every bag directory below it
     (a suite's output, possibly nested), sorted; nothing found -> []."""
     p = Path(path)
-    if is_bag_dir(p):
+    if is_bag_dir(p) or (p.is_file() and p.suffix == ".mcap"):
         return [p]
     found = []
     for root, dirs, _files in os.walk(p):
@@ -421,9 +421,9 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
     if not rec:
         warnings.append(f"no '{RUN_RECORD}' metadata record: label from the folder name, "
                         "configuration unknown")
-    label = rec.get("label") or bag_dir.name
-    if label in ("bag",) and bag_dir.parent.name:
-        label = bag_dir.parent.name
+    name = bag_dir.stem if bag_dir.is_file() else bag_dir.name
+    label = rec.get("label") or (bag_dir.parent.name if name == "bag" and bag_dir.parent.name
+                                 else name)
     gains = _json_or(rec.get("gains_json"), {})
     tc = _float_or_none(rec.get("tc"))
     return Run(

@@ -54,7 +54,7 @@ def analyse(paths, out, settings: Settings | None = None, figures: bool = True) 
     out.mkdir(parents=True, exist_ok=True)
     t2 = time.perf_counter()
     if figures and batch.runs:
-        a.figures = make_figures(batch.runs, M, out, band_text(s))
+        a.figures = make_figures(batch.runs, M, out, band_text(s), _claims.ABOUT)
     tm["figures_s"] = time.perf_counter() - t2
     t3 = time.perf_counter()
     a.files["json"] = write_json(a, out / "metrics.json")
@@ -117,6 +117,24 @@ def _run_entry(r, m) -> dict:
     }
 
 
+def _clean(v):
+    """JSON-safe: NaN/Inf -> None, numpy scalars -> Python, tuples -> lists."""
+    if isinstance(v, dict):
+        return {str(k): _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    if hasattr(v, "item") and not isinstance(v, (str, bytes)):
+        try:
+            v = v.item()
+        except (TypeError, ValueError):
+            return str(v)
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if v is None or isinstance(v, (bool, int, float, str)):
+        return v
+    return str(v)
+
+
 def write_json(a: Analysis, path: Path) -> Path:
     doc = {
         "tool": TOOL,
@@ -126,7 +144,7 @@ def write_json(a: Analysis, path: Path) -> Path:
         "claims": a.claims,
         "figures": [{"caption": c, "file": Path(p).name} for c, p in a.figures],
     }
-    path.write_text(json.dumps(doc, indent=1, allow_nan=False, default=str) + "\n", encoding="utf-8")
+    path.write_text(json.dumps(_clean(doc), indent=1, allow_nan=False) + "\n", encoding="utf-8")
     return path
 
 
