@@ -3,10 +3,13 @@ file lock, see rov_bringup.rosenv) and localhost-only discovery."""
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import time
+
+from pathlib import Path
 
 import pytest
 
@@ -92,3 +95,22 @@ def wait_for(pred, timeout=10.0, period=0.02):
         if v or time.monotonic() > end:
             return v
         time.sleep(period)
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session")
+def colcon_install(tmp_path_factory):
+    """The four packages built with colcon (from pip) into a temporary install space."""
+    colcon = shutil.which("colcon") or str(Path(sys.executable).with_name("colcon"))
+    if not os.path.exists(colcon):
+        pytest.fail("colcon is not installed (requirements-test.txt installs colcon-common-extensions)")
+    base = tmp_path_factory.mktemp("colcon")
+    r = subprocess.run(
+        [colcon, "--log-base", str(base / "log"), "build", "--base-paths", str(ROOT / "src"),
+         "--build-base", str(base / "build"), "--install-base", str(base / "install")],
+        cwd=base, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert "4 packages finished" in r.stdout, r.stdout[-2000:]
+    return base / "install"

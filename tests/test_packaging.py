@@ -3,9 +3,6 @@ land where `ros2 run PKG EXE` looks: <install>/<pkg>/lib/<pkg>/<exe>."""
 from __future__ import annotations
 
 import os
-import shutil
-import subprocess
-import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -18,21 +15,6 @@ PACKAGES = {
     "rov_control": ["controller_node", "trajectory_node"],
     "rov_bringup": ["rov-bringup", "rov-analyze"],
 }
-
-
-@pytest.fixture(scope="module")
-def colcon_install(tmp_path_factory):
-    colcon = shutil.which("colcon") or str(Path(sys.executable).with_name("colcon"))
-    if not os.path.exists(colcon):
-        pytest.fail("colcon is not installed (requirements-test.txt installs colcon-common-extensions)")
-    base = tmp_path_factory.mktemp("colcon")
-    r = subprocess.run(
-        [colcon, "--log-base", str(base / "log"), "build", "--base-paths", str(ROOT / "src"),
-         "--build-base", str(base / "build"), "--install-base", str(base / "install")],
-        cwd=base, capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-    assert "4 packages finished" in r.stdout, r.stdout[-2000:]
-    return base / "install"
 
 
 @pytest.mark.parametrize("pkg", sorted(PACKAGES))

@@ -1,0 +1,269 @@
+"""controller_node and trajectory_node through a real graph (issue 5).
+
+Each test starts the node processes it needs in its own ROS domain and stops
+them; an in-process node plays the vehicle driver."""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from trajectory_msgs.msg import JointTrajectory
+
+from conftest import wait_for
+from rov_control.messages import reference_to_msg
+from rov_control.reference import make_trajectory
+from rov_description import frames
+
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+BIN = Path(sys.executable).parent
+
+
+class Driver:
+    """An in-process node: publishes odometry and reference, collects commands."""
+
+    def __init__(self, ctx, name="fake_driver", reference=True):
+        self.node = rclpy.create_node(name, context=ctx)
+        self.pub_odom = self.node.create_publisher(Odometry, "/rov/odom", QOS)
+        self.pub_ref = (self.node.create_publisher(JointTrajectory, "/rov/reference", QOS)
+                        if reference else None)
+        self.cmds: list[tuple[float, WrenchStamped]] = []
+        self.lock = threading.Lock()
+        self.node.create_subscription(WrenchStamped, "/rov/cmd_wrench", self._on_cmd, QOS)
+        self.ex = SingleThreadedExecutor(context=ctx)
+        self.ex.add_node(self.node)
+        self.thread = threading.Thread(target=self.ex.spin, daemon=True)
+        self.thread.start()
+
+    def _on_cmd(self, msg):
+        with self.lock:
+            self.cmds.append((time.monotonic(), msg))
+
+    def commands(self):
+        with self.lock:
+            return list(self.cmds)
+
+    def matched(self):
+        return (self.pub_odom.get_subscription_count() >= 1 and self.pub_ref.get_subscription_count() >= 1
+                and self.node.count_publishers("/rov/cmd_wrench") >= 1)
+
+    def close(self):
+        self.ex.shutdown(timeout_sec=2.0)
+        self.node.destroy_node()
+
+
+def odom_msg(stamp, pos, quat_wxyz, nu, world="odom_ned", body="base_link_frd"):
+    m = Odometry()
+    m.header.stamp = stamp
+    m.header.frame_id, m.child_frame_id = world, body
+    p, o = m.pose.pose.position, m.pose.pose.orientation
+    p.x, p.y, p.z = (float(v) for v in pos)
+    o.w, o.x, o.y, o.z = (float(v) for v in quat_wxyz)
+    t, w = m.twist.twist.linear, m.twist.twist.angular
+    t.x, t.y, t.z, w.x, w.y, w.z = (float(v) for v in nu)
+    return m
+
+
+def wrench(msg):
+    f, t = msg.wrench.force, msg.wrench.torque
+    return np.array([f.x, f.y, f.z, t.x, t.y, t.z])
+
+
+def controller_args(*extra, lockstep="false", stats=None):
+    args = [str(BIN / "controller_node"), "--ros-args", "-p", f"lockstep:={lockstep}",
+            "-p", "timeout:=0.4", *extra]
+    if stats:
+        args += ["-p", f"stats_file:={stats}"]
+    return args
+
+
+@pytest.fixture
+def driver(rclpy_context):
+    d = Driver(rclpy_context)
+    yield d
+    d.close()
+
+
+# ---- start/stop ----------------------------------------------------------------------
+@pytest.mark.parametrize("exe", ["controller_node", "trajectory_node", "sim_node"])
+def test_console_script_starts_and_stops_on_sigint(procs, exe):
+    p = procs.start([str(BIN / exe)])
+    time.sleep(3.0)
+    assert p.poll() is None, p.communicate()[0]
+    rc, out = procs.stop(p)
+    assert rc == 0, out
+    assert "Traceback" not in out, out
+
+
+def test_colcon_executables_start(procs, colcon_install):
+    env = dict(procs.env)
+    sp = [str(p) for p in colcon_install.glob("*/lib/python3*/site-packages")]
+    env["PYTHONPATH"] = ":".join(sp + [env.get("PYTHONPATH", "")])
+    for pkg, exe in (("rov_control", "controller_node"), ("rov_control", "trajectory_node"),
+                     ("rov_sim", "sim_node")):
+        path = colcon_install / pkg / "lib" / pkg / exe
+        p = procs.start([str(path)], env=env)
+        time.sleep(2.5)
+        assert p.poll() is None, p.communicate()[0]
+        rc, out = procs.stop(p)
+        assert rc == 0, out
+
+
+# ---- parameters ------------------------------------------------------------------------
+@pytest.mark.parametrize("args, words", [
+    (["-p", "ptnftsmc.p1:=0.5"], ["p1", "0.5"]),
+    (["-p", "ptnftsmc.Tc:=-1.0"], ["Tc", "-1"]),
+    (["-p", "controller:=pid"], ["pid", "ptnftsmc", "nftsmc", "ftsmc", "ptsmc"]),
+    (["-p", "controller:=ftsmc", "-p", "ftsmc.q:=1.5"], ["q", "1.5"]),
+])
+def test_startup_refuses_bad_parameters(procs, args, words):
+    p = procs.start(controller_args(*args))
+    try:
+        out, _ = p.communicate(timeout=30)
+    except Exception:
+        pytest.fail("controller_node did not exit on a bad parameter")
+    assert p.returncode == 2, out
+    for w in words:
+        assert w in out, out
+    assert "Traceback" not in out
+
+
+def _param_client(node, srv_type, name):
+    c = node.create_client(srv_type, f"/controller_node/{name}")
+    assert c.wait_for_service(timeout_sec=20.0)
+    return c
+
+
+def _call(node, client, req):
+    fut = client.call_async(req)
+    end = time.monotonic() + 10
+    while not fut.done() and time.monotonic() < end:
+        time.sleep(0.02)
+    assert fut.done()
+    return fut.result()
+
+
+def test_runtime_parameter_changes(procs, driver):
+    p = procs.start(controller_args("-p", "controller:=ptsmc"))
+    node = driver.node
+    setp = _param_client(node, SetParameters, "set_parameters")
+    getp = _param_client(node, GetParameters, "get_parameters")
+
+    def set_one(name, value):
+        v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+        return _call(node, setp, SetParameters.Request(parameters=[ParameterMsg(name=name, value=v)])).results[0]
+
+    bad = set_one("ptsmc.Tc", -2.0)
+    assert not bad.successful
+    assert "Tc" in bad.reason and "-2" in bad.reason
+    good = set_one("ptsmc.Tc", 4.0)
+    assert good.successful, good.reason
+    got = _call(node, getp, GetParameters.Request(names=["ptsmc.Tc"])).values[0].double_value
+    assert got == 4.0
+    assert p.poll() is None
+
+
+def test_unknown_plugin_refused_and_each_plugin_selected_by_name(procs):
+    for name in ("ptnftsmc", "nftsmc", "ftsmc", "ptsmc"):
+        p = procs.start(controller_args("-p", f"controller:={name}"))
+        time.sleep(2.0)
+        assert p.poll() is None
+        rc, out = procs.stop(p)
+        assert rc == 0 and f"controller '{name}'" in out, out
+
+
+# ---- safety: NaN, unknown frame, stale --------------------------------------------------
+def test_nan_unknown_frame_and_stale_odometry(procs, driver, tmp_path):
+    stats = tmp_path / "ctrl.json"
+    p = procs.start(controller_args(stats=stats))
+    assert wait_for(driver.matched, 20.0), "controller did not connect"
+    time.sleep(0.5)
+    traj = make_trajectory("setpoint", {"x": 1.0, "y": 0.0, "z": 0.5, "roll": 0.0, "pitch": 0.0, "yaw": 0.3})
+    clock = driver.node.get_clock()
+
+    nu = np.array([0.1, -0.05, 0.02, 0.01, 0.01, -0.02])  # e_dot != 0: see docs/controllers.md
+
+    def send(pos=(0, 0, 0), quat=(1, 0, 0, 0), world="odom_ned", body="base_link_frd"):
+        now = clock.now()
+        r = traj.sample(0.0)
+        driver.pub_ref.publish(reference_to_msg(now.nanoseconds, r.eta_d, r.eta_d_dot, r.eta_d_ddot))
+        driver.pub_odom.publish(odom_msg(now.to_msg(), pos, quat, nu, world, body))
+
+    for _ in range(5):
+        send()
+        time.sleep(0.02)
+    assert wait_for(lambda: len(driver.commands()) >= 5, 5.0)
+    good = wrench(driver.commands()[-1][1])
+    assert np.all(np.isfinite(good)) and np.linalg.norm(good) > 0
+    n0 = len(driver.commands())
+    send(pos=(math.nan, 0, 0))                        # NaN: rejected, last safe output held
+    assert wait_for(lambda: len(driver.commands()) > n0, 3.0)
+    held = wrench(driver.commands()[-1][1])
+    assert np.array_equal(held, good)
+    send(world="map_enu_typo")                        # unknown frame: refused, never guessed
+    send(body="base_footprint")
+    time.sleep(0.2)
+    # stale: stop publishing -> zero wrench within the timeout (0.4 s) plus a watchdog period
+    t_stop = time.monotonic()
+    assert wait_for(lambda: any(t > t_stop and not wrench(m).any() for t, m in driver.commands()), 3.0)
+    t_zero = min(t for t, m in driver.commands() if t > t_stop and not wrench(m).any())
+    assert t_zero - t_stop < 0.4 + 0.3
+    for _, m in driver.commands():
+        assert np.all(np.isfinite(wrench(m)))
+    send()                                            # fresh data: resumes
+    time.sleep(0.05)
+    send()
+    assert wait_for(lambda: np.linalg.norm(wrench(driver.commands()[-1][1])) > 0, 3.0)
+    rc, out = procs.stop(p)
+    assert rc == 0, out
+    st = json.loads(stats.read_text())
+    assert st["rejected"].get("odometry", 0) == 1
+    assert st["rejected"].get("frame_id", 0) == 2
+
+
+# ---- a real driver in place of the simulator ------------------------------------------------
+def test_real_driver_enu_flu_50hz(procs, rclpy_context):
+    """ENU/FLU odometry at 50 Hz with noise, no /clock; commands come back in
+    base_link, finite; stopping the driver sends the commands to zero."""
+    driver = Driver(rclpy_context, reference=False)
+    ctrl = procs.start(controller_args("-p", "controller:=ptnftsmc", "-p", "ptnftsmc.output_saturation:=true"))
+    traj = procs.start([str(BIN / "trajectory_node"), "--ros-args", "-p", "lockstep:=false",
+                        "-p", "trajectory:=helix", "-p", "rate:=50.0"])
+    node = driver.node
+    assert wait_for(lambda: driver.pub_odom.get_subscription_count() >= 1
+                    and node.count_publishers("/rov/cmd_wrench") >= 1
+                    and node.count_publishers("/rov/reference") >= 1, 20.0)
+    rng = np.random.default_rng(1)
+    pos_ned = np.array([10.0, 5.0, 0.5])
+    q_ned = frames.euler_to_quat(0.0, 0.0, 0.3)
+    t_end = time.monotonic() + 2.0
+    while time.monotonic() < t_end:
+        p_enu, q_enu = frames.pose_from_ned_frd(pos_ned + rng.normal(0, 0.01, 3), q_ned, "enu", "flu")
+        nu = frames.twist_from_frd(rng.normal(0, 0.01, 6), "flu")
+        driver.pub_odom.publish(odom_msg(node.get_clock().now().to_msg(), p_enu, q_enu, nu,
+                                         "odom", "base_link"))
+        time.sleep(0.02)
+    cmds = driver.commands()
+    assert len(cmds) >= 50, len(cmds)
+    assert all(m.header.frame_id == "base_link" for _, m in cmds)
+    assert all(np.all(np.isfinite(wrench(m))) for _, m in cmds)
+    assert any(np.linalg.norm(wrench(m)) > 0 for _, m in cmds)
+    t_stop = time.monotonic()
+    assert wait_for(lambda: any(t > t_stop and not wrench(m).any() for t, m in driver.commands()), 3.0)
+    for p in (ctrl, traj):
+        rc, out = procs.stop(p)
+        assert rc == 0, out
+    driver.close()
