@@ -98,3 +98,15 @@ def test_ptnftsmc_initial_states_and_sweep():
     # too short for Tc = 30 s
     runs[-1] = make_run("B/tc=30", "ptnftsmc", 30.0, 28.0, 20.0)
     assert verdicts(runs)["C1b"]["verdict"] == "not comparable"
+
+
+def test_judge_short_runs_decide_only_what_is_final():
+    from rov_bringup.analysis.claims import judge
+    assert judge(14.0, 60.0, 11.2, 16.8) == "in"
+    assert judge(5.0, 60.0, 11.2, 16.8) == "out"       # too fast
+    assert judge(None, 60.0, 11.2, 16.8) == "out"      # never
+    assert judge(5.0, 6.0, 11.2, 16.8) == "open"       # might still leave the band
+    assert judge(None, 6.0, 11.2, 16.8) == "open"      # might converge later
+    assert judge(14.0, 16.9, 11.2, 16.8) == "open"     # not 1 s past the range
+    assert judge(17.5, 17.6, 11.2, 16.8) == "out"      # already later than the range
+    assert judge(None, 17.0, 11.2, 16.8) == "out"      # not converged by 17 s: final

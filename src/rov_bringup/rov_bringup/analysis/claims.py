@@ -27,8 +27,11 @@ Criteria (the numbers in them are this project's reading of the paper's
 
 A run too short to show what a claim is about (shorter than the upper end of
 the claim's range plus MARGIN_S, or than 20 s for claims about the steady
-state, 59 s for "near 55 s") makes the claim "not comparable", never
-"not reproduced": a 2 s run cannot refute a 14 s convergence time.
+state, 59 s for "near 55 s") makes the claim "not comparable": a 2 s run
+cannot refute a 14 s convergence time. The one exception is a convergence
+time already past the range (or no convergence by then): a measured
+convergence time is a lower bound of what a longer run would give, so that
+outcome is final ("not reproduced"); see ``judge``.
 """
 from __future__ import annotations
 
@@ -54,6 +57,24 @@ PEAK_FACTOR = 2.0
 CHATTER_REL_RMS = 0.01
 MARGIN_S = 1.0         # s a run must last beyond the latest time a claim allows
 STEADY_S = 20.0        # s a run must last for claims about the steady state
+
+
+def judge(c, duration, lo, hi):
+    """'in', 'out' or 'open': a convergence time c (None = never) measured in
+    a run of the given duration, against the range [lo, hi].
+
+    A convergence time measured in a run is a lower bound of what a longer run
+    would give (the error may still leave the band later), and 'never' means
+    'later than the run's end'. So a run shorter than hi + MARGIN_S decides
+    only when that lower bound is already past hi ('out'); otherwise it is
+    'open' (not comparable)."""
+    bound = c if c is not None else duration
+    long_enough = duration >= hi + MARGIN_S
+    if bound > hi:
+        return "out"
+    if not long_enough:
+        return "open"
+    return "in" if (c is not None and lo <= c) else "out"
 
 
 def _too_short(rs, need_s):
@@ -149,10 +170,8 @@ def _c1_initial_states(runs, M, s):
         return _claim("C1a", text, crit, NOT_COMPARABLE, "—",
                       "no Tc with PTNFTSMC runs from two or more initial states (suite A)")
     tc, rs = best
-    short = _too_short(rs, (1 + ABOUT) * tc + MARGIN_S)
-    if short:
-        return _claim("C1a", text, crit, NOT_COMPARABLE, f"Tc = {tc:g} s, {len(rs)} runs", short)
-    bad, lines, worst = [], [], (math.inf, -math.inf)
+    lo, hi = (1 - ABOUT) * tc, (1 + ABOUT) * tc
+    bad, open_, lines, worst = [], [], [], (math.inf, -math.inf)
     for r in rs:
         m = M[id(r)]
         parts = []
@@ -165,8 +184,11 @@ def _c1_initial_states(runs, M, s):
             c = m["convergence_s"][d]
             rt = None if c is None else c / tc
             parts.append(f"{d} {_fmt(rt)}")
-            if rt is None or not (1 - ABOUT <= rt <= 1 + ABOUT):
+            j = judge(c, r.duration, lo, hi)
+            if j == "out":
                 bad.append(f"{r.label} {d}: {_fmt(c, 's')}")
+            elif j == "open":
+                open_.append(r)
             if rt is not None:
                 worst = (min(worst[0], rt), max(worst[1], rt))
         lines.append(f"{r.label}: t/Tc = " + ", ".join(parts))
@@ -176,6 +198,9 @@ def _c1_initial_states(runs, M, s):
         return _claim("C1a", text, crit, NOT_REPRODUCED, measured,
                       f"{len(bad)} DOF(s) outside the range: " + ", ".join(bad[:8])
                       + (" …" if len(bad) > 8 else ""))
+    if open_:
+        return _claim("C1a", text, crit, NOT_COMPARABLE, measured,
+                      _too_short(open_, hi + MARGIN_S))
     return _claim("C1a", text, crit, REPRODUCED, measured,
                   "every DOF of every initial state converged within the range")
 
@@ -197,18 +222,15 @@ def _c1_sweep(runs, M):
         return _claim("C1b", text, crit, NOT_COMPARABLE, "—",
                       "no initial state with PTNFTSMC runs at two or more Tc (suite B)")
     rs = sorted(best, key=lambda r: r.tc)
-    short = [r for r in rs if r.duration < (1 + ABOUT) * r.tc + MARGIN_S]
-    if short:
-        return _claim("C1b", text, crit, NOT_COMPARABLE,
-                      ", ".join(f"Tc {r.tc:g} s" for r in rs),
-                      "run(s) shorter than 1.2 Tc + 1 s: " + ", ".join(
-                          f"{r.label} ({r.duration:.3g} s for Tc = {r.tc:g} s)" for r in short))
-    pairs, bad = [], []
+    pairs, bad, open_ = [], [], []
     for r in rs:
         c = M[id(r)]["convergence_s"]["all"]
         pairs.append((r.tc, c))
-        if c is None or not (1 - ABOUT <= c / r.tc <= 1 + ABOUT):
+        j = judge(c, r.duration, (1 - ABOUT) * r.tc, (1 + ABOUT) * r.tc)
+        if j == "out":
             bad.append(f"Tc = {r.tc:g} s: {_fmt(c, 's')}")
+        elif j == "open":
+            open_.append(r)
     ok = [(a, b) for a, b in pairs if b is not None]
     slope = (sum(a * b for a, b in ok) / sum(a * a for a, _ in ok)) if ok else None
     measured = ("; ".join(f"Tc {a:g} s → {_fmt(b, 's')}" + (f" ({b / a:.2f} Tc)" if b else "")
@@ -216,6 +238,10 @@ def _c1_sweep(runs, M):
     if bad:
         return _claim("C1b", text, crit, NOT_REPRODUCED, measured,
                       "outside the range: " + ", ".join(bad))
+    if open_:
+        return _claim("C1b", text, crit, NOT_COMPARABLE, measured,
+                      "run(s) shorter than 1.2 Tc + 1 s: " + ", ".join(
+                          f"{r.label} ({r.duration:.3g} s for Tc = {r.tc:g} s)" for r in open_))
     return _claim("C1b", text, crit, REPRODUCED, measured, "every Tc within the range")
 
 
@@ -232,13 +258,13 @@ def _c2_ptsmc(runs, comp, M):
     r = rs[0]
     c = M[id(r)]["convergence_s"]["all"]
     measured = f"{r.label}: {_fmt(c, 's')}"
-    short = _too_short([r], hi + MARGIN_S)
-    if short and (c is None or c > hi):
-        return _claim("C2", text, crit, NOT_COMPARABLE, measured, short)
+    j = judge(c, r.duration, lo, hi)
+    if j == "open":
+        return _claim("C2", text, crit, NOT_COMPARABLE, measured, _too_short([r], hi + MARGIN_S))
     if c is None:
         return _claim("C2", text, crit, NOT_REPRODUCED, measured,
-                      "PTSMC never stayed within the band")
-    if lo <= c <= hi:
+                      f"PTSMC never stayed within the band in {r.duration:.3g} s")
+    if j == "in":
         return _claim("C2", text, crit, REPRODUCED, measured,
                       f"{c:.3g} s is within {lo:g}..{hi:g} s and above Tc")
     side = "slower than Tc as the paper says, but" if c > 10.0 else "faster than Tc, and"
@@ -276,16 +302,17 @@ def _c3_ftsmc(runs, comp, M):
     fine = m["convergence_s"]["all"]
     meas = (f"{r.label}: coarse {_fmt(coarse, 's')}, fine {_fmt(fine, 's')}, eq. (38) estimate "
             f"{_fmt(est, 's')}" + ("" if est is None else f" (p = {r.gains.get('p')}, q = {r.gains.get('q')})"))
-    short_a = _too_short([r], hi + MARGIN_S)
-    if short_a and (coarse is None or coarse > hi):
-        out.append(_claim("C3a", text_a, crit_a, NOT_COMPARABLE, meas, short_a))
+    j = judge(coarse, r.duration, lo, hi)
+    if j == "open":
+        out.append(_claim("C3a", text_a, crit_a, NOT_COMPARABLE, meas,
+                          _too_short([r], hi + MARGIN_S)))
     elif coarse is None:
         out.append(_claim("C3a", text_a, crit_a, NOT_REPRODUCED, meas,
                           "the error never stayed within the coarse band"))
     elif est is None:
         out.append(_claim("C3a", text_a, crit_a, NOT_COMPARABLE, meas,
                           "gains p, q not in the run record: no eq. (38) estimate"))
-    elif lo <= coarse <= hi and coarse < est:
+    elif j == "in" and coarse < est:
         out.append(_claim("C3a", text_a, crit_a, REPRODUCED, meas,
                           f"{coarse:.3g} s within {lo:g}..{hi:g} s, below the {est:.3g} s estimate"))
     else:
@@ -329,10 +356,11 @@ def _c3_ftsmc(runs, comp, M):
                                                            if others else
                                                            " (no other controller to compare)")))
     meas_c = f"{r.label}: {_fmt(fine, 's')}"
-    short_c = _too_short([r], hi_c + MARGIN_S)
-    if short_c and (fine is None or fine > hi_c):
-        out.append(_claim("C3c", text_c, crit_c, NOT_COMPARABLE, meas_c, short_c))
-    elif fine is not None and lo_c <= fine <= hi_c:
+    j = judge(fine, r.duration, lo_c, hi_c)
+    if j == "open":
+        out.append(_claim("C3c", text_c, crit_c, NOT_COMPARABLE, meas_c,
+                          _too_short([r], hi_c + MARGIN_S)))
+    elif j == "in":
         out.append(_claim("C3c", text_c, crit_c, REPRODUCED, meas_c,
                           f"within {lo_c:g}..{hi_c:g} s"))
     else:
