@@ -24,7 +24,7 @@ class PTSMC(Controller):
     name = "ptsmc"
     PARAMS = {
         "Tc": Param(10.0, "predefined time Tc of eq. (39) (s)", lo=0.0, lo_open=True, unit="s"),
-        "c": Param(2.0, "c of the sliding surface s = c e + e_dot, > 0", lo=0.0, lo_open=True),
+        "c": Param(4.0, "c of the sliding surface s = c e + e_dot, > 0", lo=0.0, lo_open=True),
         "alpha": Param(0.4, "alpha of the reaching law (39), > 0", lo=0.0, lo_open=True),
         "beta": Param(0.1, "beta of the reaching law (39), > 0", lo=0.0, lo_open=True),
         "p": Param(1.5, "p of the reaching law (39), p > 1", lo=1.0, lo_open=True),
