@@ -160,3 +160,15 @@ def test_settings_are_validated():
         M.Settings(f_hf=float("nan"))
     assert M.Settings(band_pos=0.1).band("x") == 0.1
     assert M.Settings(band_att=0.2).band("yaw") == 0.2
+
+
+def test_fluctuation_finds_a_bump_not_a_slow_decay():
+    t = np.arange(0.0, 60.0, DT)
+    decay = 0.01 * np.exp(-t / 20.0)                      # largest at the window start
+    bump = 2e-4 * np.exp(-0.5 * ((t - 55.0) / 0.2) ** 2)
+    v, tv = M.fluctuation(t, decay + bump, 40.0)
+    assert tv == pytest.approx(55.0, abs=0.01)
+    assert v == pytest.approx(2e-4 * (1 - 0.2 * math.sqrt(2 * math.pi) / 2.0), rel=0.05)
+    assert M.peak_abs(t[t >= 40], (decay + bump)[t >= 40])[1] == pytest.approx(40.0)
+    mm = M.moving_mean(t, np.full(t.size, 3.0), 2.0)
+    assert np.allclose(mm, 3.0)

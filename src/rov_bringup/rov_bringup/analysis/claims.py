@@ -381,9 +381,9 @@ def _c4_nftsmc(runs, comp, M, s):
               f"of the controllers and NFTSMC / PTNFTSMC lies in {ORDERS_LO:.3g}..{ORDERS_HI:.3g}, "
               "for both.")
     text_b = "NFTSMC: the largest error fluctuation of the four, near 55 s (Fig. 7)."
-    crit_b = (f"In the comparison, the largest position error norm over the last third: "
-              f"NFTSMC's is the largest of the controllers and occurs within "
-              f"{NEAR_55[0]:g}..{NEAR_55[1]:g} s.")
+    crit_b = (f"In the comparison, the largest fluctuation of the position error norm over the "
+              f"last third (|‖e_xyz‖ - its centred 2 s moving average|): NFTSMC's is the largest "
+              f"of the controllers and occurs within {NEAR_55[0]:g}..{NEAR_55[1]:g} s.")
     text_c = "NFTSMC: the strongest chattering of the four (Fig. 8)."
     crit_c = ("In the comparison, the total variation of the wrench per second after "
               "convergence, summed over X, Y, Z and over K, M, N: NFTSMC's is the largest of the "
@@ -422,8 +422,8 @@ def _c4_nftsmc(runs, comp, M, s):
             out.append(_claim("C4a", text_a, crit_a, NOT_REPRODUCED if fails else REPRODUCED,
                               meas, "; ".join(fails) if fails else "worst in both, ratio about 100"))
         # (b)
-        vals = {r.controller.upper(): (sh[id(r)]["max"]["position_norm"],
-                                       sh[id(r)]["t_of_max"]["position_norm"]) for r in comp}
+        vals = {r.controller.upper(): (sh[id(r)]["fluctuation"]["position_norm"]["value"],
+                                       sh[id(r)]["fluctuation"]["position_norm"]["t"]) for r in comp}
         vn, tn = vals[nf.controller.upper()]
         meas = ", ".join(f"{k} {_fmt(v, 'm')} at {_fmt(t, 's')}" for k, (v, t) in vals.items())
         short = _too_short(comp, NEAR_55[1] - 1)
@@ -435,7 +435,7 @@ def _c4_nftsmc(runs, comp, M, s):
             if vn is None or any(v is not None and v > vn for v, _ in vals.values()):
                 fails.append("NFTSMC's fluctuation is not the largest")
             if tn is None or not NEAR_55[0] <= tn <= NEAR_55[1]:
-                fails.append(f"its largest error is at {_fmt(tn, 's')}, not near 55 s")
+                fails.append(f"its largest fluctuation is at {_fmt(tn, 's')}, not near 55 s")
             out.append(_claim("C4b", text_b, crit_b, NOT_REPRODUCED if fails else REPRODUCED,
                               meas, "; ".join(fails) if fails else "largest, near 55 s"))
         # (c)

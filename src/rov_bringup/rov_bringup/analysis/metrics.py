@@ -27,6 +27,7 @@ AXES = ("X", "Y", "Z", "K", "M", "N")          # body wrench components
 FORCE_AXES = AXES[:3]
 MOMENT_AXES = AXES[3:]
 LATE_FROM = 2.0 / 3.0    # the late window starts at this fraction of the run
+FLUCT_WIDTH_S = 2.0      # s, moving average that "fluctuation" is measured against
 DOF_UNIT = {"x": "m", "y": "m", "z": "m", "roll": "rad", "pitch": "rad", "yaw": "rad"}
 AXIS_UNIT = {"X": "N", "Y": "N", "Z": "N", "K": "N m", "M": "N m", "N": "N m"}
 
@@ -316,6 +317,37 @@ def high_frequency_share(t, x, f_hf: float, t_from=None, t_to=None):
     return _f(hf / total), _f(math.sqrt(hf))
 
 
+def moving_mean(t, x, width_s: float) -> np.ndarray:
+    """Centred moving average of x over width_s seconds (by sample count at
+    the median period; near the ends, over the samples there are)."""
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    if x.size < 3:
+        return x.copy()
+    dt = float(np.median(np.diff(t)))
+    h = max(1, int(round(0.5 * width_s / dt))) if dt > 0 else 1
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    i = np.arange(x.size)
+    lo = np.clip(i - h, 0, x.size)
+    hi = np.clip(i + h + 1, 0, x.size)
+    return (c[hi] - c[lo]) / (hi - lo)
+
+
+def fluctuation(t, x, t_from=None, width_s: float = FLUCT_WIDTH_S):
+    """Largest |x - its centred moving average over width_s| from t_from on
+    (to width_s/2 before the end), and when: a bump or burst, not a slow
+    decay. (None, None) if empty."""
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    if t.size == 0:
+        return None, None
+    d = x - moving_mean(t, x, width_s)
+    # only where the whole averaging window fits (a one-sided average at the
+    # ends would turn any trend into a "fluctuation")
+    m = _window(t, t_from, t[-1] - 0.5 * width_s) & (t >= t[0] + 0.5 * width_s)
+    return peak_abs(t[m], d[m])
+
+
 def time_in(t, flag) -> float | None:
     """Time (zero-order hold) during which flag > 0.5."""
     flag = np.asarray(flag, dtype=float)
@@ -378,6 +410,8 @@ def run_metrics(run, s: Settings) -> dict:
         "max": {**{d: max_abs(series[d][m]) for d in DOFS},
                 **{k: max_abs(v[m]) for k, v in late.items()}},
         "t_of_max": {k: peak_abs(t[m], v[m])[1] for k, v in late.items()},
+        "fluctuation": {k: dict(zip(("value", "t"), fluctuation(t, v, t_late)))
+                        for k, v in late.items()},
     }
 
     # command
@@ -462,7 +496,9 @@ DEFINITIONS = [
     ("rms_after_convergence / max_after_convergence", "RMS and max of |e| from the DOF's "
      "convergence time to the end."),
     ("last_third", "RMS and max of e over the last third of the run (40-60 s of a 60 s run, "
-     "after every convergence time the paper states), the same window for "
+     "after every convergence time the paper states), and the largest fluctuation there, "
+     "|x - its centred 2 s moving average| (a bump, not a slow decay), with its time; the "
+     "same window for "
      "every controller (used to compare accuracy); position_norm = ||e_xyz||."),
     ("iae", "Integral of |e| dt over the whole run (trapezoid rule), m s or rad s."),
     ("control_energy", "Integral of ||tau||^2 dt over the run (zero-order hold of the "

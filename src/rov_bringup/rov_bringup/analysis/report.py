@@ -166,6 +166,8 @@ def unit_of(key: str) -> str:
     if head in ("convergence_s", "coarse_convergence_s", "duration_s", "control_period_s") or \
             last in ("from_s", "to_s", "t", "time_s") or ".t_of_max." in f".{key}.":
         return "s"
+    if ".fluctuation." in f".{key}." and last == "value":
+        return "m" if ".position_norm." in f".{key}." else "rad"
     if head == "convergence_over_tc" or last in ("fraction",) or \
             any(f".{k}." in f".{key}." for k in ("hf_share", "hf_rms_rel")):
         return "1"
@@ -245,6 +247,9 @@ def _side_by_side(runs, M, s: Settings) -> list[str]:
     row("max ‖e_xyz‖, last third [m] (at [s])",
         lambda r, m: f"{fmt(m['last_third']['max']['position_norm'])} "
                      f"({fmt(m['last_third']['t_of_max']['position_norm'])})")
+    row("largest fluctuation of ‖e_xyz‖, last third [m] (at [s])",
+        lambda r, m: f"{fmt(m['last_third']['fluctuation']['position_norm']['value'])} "
+                     f"({fmt(m['last_third']['fluctuation']['position_norm']['t'])})")
     row("IAE x / y / z [m s]", lambda r, m: _triple(m["iae"], POS_DOFS))
     row("IAE φ / θ / ψ [rad s]", lambda r, m: _triple(m["iae"], ATT_DOFS))
     row("control energy ∫‖τ‖²dt: force [N² s] / moment [(N m)² s]",
