@@ -72,7 +72,8 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
     unwrapper = AttitudeUnwrapper(seed=list(exp["initial_state"][3:]))
     n_sub = int(round(exp["control_period"] / exp["dt"]))
     period_ns = int(round(exp["control_period"] * 1e9))
-    K = int(round(exp["duration"] / exp["control_period"]))
+    # the run ends at the first control instant at or after duration (as sim_node)
+    K = math.ceil(exp["duration"] / exp["control_period"] - 1e-9)
     world, body = "odom_ned", "base_link_frd"
     rec = None
     if writer is not None:

@@ -1,0 +1,128 @@
+"""The batch engine (issue 8): same code as the graph, no middleware."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from rov_bringup.bag.reader import BagReader, deserialize
+from rov_bringup.batch import Trace, expand_sweep, simulate
+from rov_bringup.experiment import ExperimentError, load_experiment, with_overrides
+
+X0 = [11.0, 6.0, 1.0, 0.2, 0.1, -0.1]
+
+
+def _series(bag_dir, topic):
+    """stamp ns -> message (first one per stamp: the graph may re-publish a state)."""
+    b = BagReader(bag_dir)
+    typ = b.topics[topic].type
+    out = {}
+    for t, _, _, data in b.messages([topic]):
+        m = deserialize(typ, data)
+        st = m.clock if topic == "/clock" else m.header.stamp
+        out.setdefault(st.sec * 10**9 + st.nanosec, m)
+    return out
+
+
+def _odom_vec(m):
+    p, o, v, w = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist.linear, m.twist.twist.angular
+    return np.array([p.x, p.y, p.z, o.w, o.x, o.y, o.z, v.x, v.y, v.z, w.x, w.y, w.z])
+
+
+def _wrench_vec(m):
+    f, t = m.wrench.force, m.wrench.torque
+    return np.array([f.x, f.y, f.z, t.x, t.y, t.z])
+
+
+def _ref_vec(m):
+    pt = m.points[0]
+    return np.array(list(pt.positions) + list(pt.velocities) + list(pt.accelerations))
+
+
+@pytest.mark.parametrize("controller", ["ptnftsmc", "ftsmc"])
+def test_graph_and_batch_agree_at_every_step(tmp_path, controller):
+    """One experiment through the ROS graph in lockstep and through the batch
+    engine: recorded state, reference and wrench agree to 1e-9 at every step."""
+    args = ["smoke", "--duration", "0.3", "--controller", controller,
+            "--initial-state", *map(str, X0)]
+    runs = {}
+    for engine in ("graph", "batch"):
+        out = tmp_path / engine
+        r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", *args, "--engine", engine,
+                            "--out", str(out)], capture_output=True, text=True, timeout=240)
+        assert r.returncode == 0, r.stdout + r.stderr
+        runs[engine] = out / "bag"
+    for topic, vec in (("/rov/odom", _odom_vec), ("/rov/reference", _ref_vec),
+                       ("/rov/cmd_wrench", _wrench_vec)):
+        g, b = _series(runs["graph"], topic), _series(runs["batch"], topic)
+        assert sorted(g) == sorted(b) and len(g) == 301, (topic, len(g), len(b))
+        worst = max(np.max(np.abs(vec(g[k]) - vec(b[k]))) for k in g)
+        assert worst <= 1e-9, (topic, worst)
+    rec = {e: BagReader(runs[e]).metadata["rov_run"] for e in runs}
+    assert rec["batch"]["engine"] == "batch" and rec["graph"]["engine"] == "graph"
+    for key in ("controller", "gains_json", "initial_state_json", "tc", "trajectory", "vehicle_json"):
+        assert rec["batch"][key] == rec["graph"][key], key
+
+
+def test_batch_bag_has_the_graph_topics_and_types(tmp_path):
+    out = tmp_path / "b"
+    r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", "smoke", "--duration", "0.2",
+                        "--engine", "batch", "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    from rosbags.rosbag2 import Reader
+    with Reader(out / "bag") as rd:
+        assert {c.topic: c.msgtype for c in rd.connections} == {
+            "/clock": "rosgraph_msgs/msg/Clock", "/rov/odom": "nav_msgs/msg/Odometry",
+            "/rov/reference": "trajectory_msgs/msg/JointTrajectory",
+            "/rov/cmd_wrench": "geometry_msgs/msg/WrenchStamped",
+            "/rov/controller/state": "sensor_msgs/msg/JointState"}
+        assert all(c.msgcount == 201 for c in rd.connections)
+
+
+def test_simulate_is_deterministic_and_tracks():
+    exp = with_overrides(load_experiment("smoke"), {"duration": 1.5})
+    a, b = Trace(), Trace()
+    simulate(exp, trace=a)
+    simulate(exp, trace=b)
+    assert np.array_equal(np.array(a.tau), np.array(b.tau))
+    x = np.array(a.x)
+    e0 = np.abs(x[0, :3] - np.array(a.eta_d[0][:3])).max()
+    e1 = np.abs(x[-1, :3] - np.array(a.eta_d[-1][:3])).max()
+    assert e1 < 0.05 < e0   # Tc = 1 s: converged within 1.5 s
+
+
+def test_sweep_expansion(tmp_path):
+    f = tmp_path / "sw.yaml"
+    f.write_text("base: smoke\nsweep:\n  tc: [1.0, 2.0]\n  controller: [ptnftsmc, ptsmc]\n"
+                 "  gains.k1: {linspace: [0.2, 0.4, 3]}\n")
+    runs = expand_sweep(f)
+    assert len(runs) == 2 * 2 * 3
+    labels = [lab for lab, _ in runs]
+    assert len(set(labels)) == len(labels)
+    assert {e["gains"]["k1"] for _, e in runs} == {0.2, 0.30000000000000004, 0.4} or \
+        np.allclose(sorted({e["gains"]["k1"] for _, e in runs}), [0.2, 0.3, 0.4])
+    f.write_text("base: smoke\nmode: zip\nsweep:\n  tc: [1.0, 2.0]\n  seed: [1, 2, 3]\n")
+    with pytest.raises(ExperimentError, match="equal length"):
+        expand_sweep(f)
+    f.write_text("base: smoke\nsweep:\n  tc: [1.0, -2.0]\n")
+    with pytest.raises(ExperimentError, match="'tc'"):
+        expand_sweep(f)
+
+
+def test_sweep_command_runs_on_all_cores(tmp_path):
+    f = tmp_path / "sw.yaml"
+    f.write_text("base: smoke\nsweep:\n  duration: [0.2]\n  tc: [1.0, 2.0, 3.0]\n")
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "sweep", str(f), "--out", str(out)],
+                       capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stdout + r.stderr
+    bags = sorted(out.glob("*/bag"))
+    assert len(bags) == 3
+    tcs = sorted(float(BagReader(b).metadata["rov_run"]["tc"]) for b in bags)
+    assert tcs == [1.0, 2.0, 3.0]
+    for b in bags:
+        assert json.loads(BagReader(b).metadata["rov_run"]["node_stats_json"])["batch"]["exit"] == \
+            "duration reached"
