@@ -77,6 +77,10 @@ def test_ptnftsmc_defaults_are_the_papers_gains():
 def test_ftsmc_estimate_of_eq38_is_the_papers_8_s():
     c = make("ftsmc")
     assert c.estimate_eq38() == pytest.approx(8.0)
+    assert c.convergence_estimate() == pytest.approx(8.0)
+    assert make("ptnftsmc", Tc=7.0).convergence_estimate() == 7.0
+    assert make("ptsmc").convergence_estimate() == 10.0
+    assert make("nftsmc").convergence_estimate() is None
     assert c.estimate_eq14() == pytest.approx(4.0)
     assert c.reaching_time_bound() == pytest.approx(math.pi, rel=1e-12)
 

@@ -215,3 +215,35 @@ def test_too_large_initial_error_diverges_in_the_plant_with_finite_bounded_comma
     assert np.isfinite(taus).all()
     assert np.abs(taus).max() <= default_params("ptnftsmc").get("tau_bound", 1e7)
     assert any(flags)  # the bound acted and was reported
+
+
+# ---- a trajectory a real ROV can follow, within the thrusters' limits -------------------
+@pytest.mark.parametrize("name", ["ptnftsmc", "nftsmc", "ftsmc", "ptsmc"])
+def test_helix_is_tracked_with_output_saturation_at_the_thruster_limits(name):
+    ctrl = load_controller(name)(MODEL, {**default_params(name), "output_saturation": True})
+    traj = make_trajectory("helix")
+    eta0 = traj.sample(0.0).eta_d            # at rest at the start point; the helix moves off at once
+    plant = Plant(VEH, dt=DT)
+    plant.reset(eta0)
+    unw = AttitudeUnwrapper(seed=eta0[3:])
+    T = 12.0
+    n = int(round(T / DT))
+    e = np.empty((n + 1, 6))
+    geo = np.empty(n + 1)
+    saturated = 0
+    for k in range(n + 1):
+        ref = traj.sample(k * DT)
+        out = ctrl.compute(measurement_from_state(plant.position, plant.quaternion, plant.nu, unw), ref)
+        assert (np.abs(out.tau) <= VEH.tau_max).all()
+        saturated += out.saturated
+        e[k] = out.e
+        geo[k] = quat_angle_between(plant.quaternion, euler_to_quat(*ref.eta_d[3:]))
+        if k < n:
+            plant.step(out.tau)
+    t = np.arange(n + 1) * DT
+    t_pos = max(convergence_time(t, e[:, i], TOL_POS) for i in range(3))
+    print(f"\n{name} on the helix, thruster limits: max |e_pos| {np.abs(e[:, :3]).max():.3f} m, "
+          f"within 0.05 m from {t_pos:.2f} s, max attitude error {geo.max():.3f} rad, "
+          f"saturated in {saturated} steps")
+    assert t_pos < 5.0 and geo.max() < TOL_ATT and np.abs(e[:, :3]).max() < 0.25
+    assert np.abs(e[t > T - 2.0, :3]).max() < 1e-3

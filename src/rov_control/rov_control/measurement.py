@@ -38,14 +38,14 @@ Deviation (measured, docs/controllers.md): ``measurement_from_state`` forms
 eta_dot with |cos theta| clamped at ``COS_THETA_MIN_MEAS`` = 1e-2 (0.57 deg
 from the pole) instead of rov_description's 1e-9. Without it, the one 1 ms
 sample that falls within ~1e-5 rad of the pole while tracking the spiral
-(theta_d = t) sees |e_dot| of several rad/s from a body-rate error of 1e-4
+(theta_d = t) sees |e_dot| of several rad/s from a body-rate error of 5e-5
 rad/s; the sliding variable gets a kick that the predefined-time reaching law
 then removes only slowly, and the geodesic attitude error jumped from 0.002 to
 0.085 rad after one of the crossings in a 60 s run. With the clamp the
-largest error after convergence was 0.009 rad (and 0.003 after the second
-turn of theta). Inside the 0.57 deg window the Euler rates of the free
-combination are under-estimated by |cos theta| / 1e-2; eq. (36) has
-psi_d_dot = 0 there.
+largest error after convergence was 0.009 rad (at the first crossing, while
+the error was still decaying; at most 0.004 rad at every later one). Inside
+the 0.57 deg window the Euler rates of the free combination are
+under-estimated by |cos theta| / 1e-2; eq. (36) has psi_d_dot = 0 there.
 """
 from __future__ import annotations
 

@@ -229,6 +229,12 @@ class Controller:
     def _apply(self) -> None:
         """Precompute constants from self.params."""
 
+    def convergence_estimate(self) -> float | None:
+        """The controller's own a-priori bound on its reaching time (s), if its
+        design gives one (Tc for the predefined-time laws, eq. 38 for FTSMC);
+        None if it depends on the initial state (NFTSMC)."""
+        return None
+
     def reset(self) -> None:
         """Forget per-run state (these laws are static; the counters are reset)."""
         self.n_bounded = 0

@@ -58,6 +58,10 @@ class FTSMC(Controller):
         """Least upper bound of the reaching time of V_dot = -(V^p + V^q) (s)."""
         return cv_tight(1.0, 1.0, self.p, self.q)
 
+    def convergence_estimate(self) -> float:
+        """Eq. (38) as printed (the paper's 8 s for p = 1.5, q = 0.5)."""
+        return self.estimate_eq38()
+
     def _law(self, e, e_dot, eta_d_ddot):
         s = self.c * e + e_dot
         a = np.abs(s)

@@ -16,6 +16,9 @@ Decisions on the printed text (see the shared reading notes):
 * Exponents. Theorem 1 states 0 < p2 < 1, q2 > 1; the proof (eqs. 29-34)
   and the simulation (p2 = 1.5, q2 = 0.5) use p2 > 1 > q2 > 0. We follow the
   proof and the simulation.
+  Remark 3 (far: k2 V^q2 dominates, near: k1 V^p2) uses the theorem's
+  naming; with p2 > 1 > q2 it is k1 V^p2 far from and k2 V^q2 near the
+  equilibrium, as in the proof.
 * Sign in eq. (16). For V > 1 the printed Cv contains 1/(1 - p2) < 0 when
   p2 > 1; its magnitude is meant (a negative Cv would make the law unstable).
 * Per DOF. Eq. (16) does not say whether V is the whole vector's or each

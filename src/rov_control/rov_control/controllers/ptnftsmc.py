@@ -85,6 +85,11 @@ class PTNFTSMC(Controller):
         self._c_edot = self.beta / self.q1          # beta/q1 of (22)
         self._c_e = self.p1 / self.alpha            # p1/alpha of (21), (22)
 
+    def convergence_estimate(self) -> float:
+        """Tc: the predefined time the paper claims (with cv_mode 'paper' the printed
+        law only guarantees predefined_time.paper_bound(...) * Tc, see there)."""
+        return self.params["Tc"]
+
     def _law(self, e, e_dot, eta_d_ddot):
         ae = np.abs(e)
         aed = np.abs(e_dot)

@@ -14,8 +14,6 @@ Table 5 was lost: the defaults are this project's choice (config/controllers.yam
 """
 from __future__ import annotations
 
-import numpy as np
-
 from .base import COMMON_PARAMS, Controller, Param
 from .predefined_time import PredefinedTimeReaching
 
@@ -40,6 +38,10 @@ class PTSMC(Controller):
         self.c = p["c"]
         self.reach = PredefinedTimeReaching(p["alpha"], p["beta"], p["p"], p["q"], p["Tc"],
                                             p["cv_mode"])
+
+    def convergence_estimate(self) -> float:
+        """Tc, the predefined bound on the reaching of s = 0 (eq. 39 with Cv of eq. 16)."""
+        return self.params["Tc"]
 
     def _law(self, e, e_dot, eta_d_ddot):
         s = self.c * e + e_dot
