@@ -1,0 +1,33 @@
+# sim_node parameters (docs/sim.md). ROS 2 params file:
+#   python -m rov_sim.sim_node --ros-args --params-file sim.yaml
+# Floats are written as floats (ROS refuses 1 for a double parameter).
+/**:
+  ros__parameters:
+    vehicle: bluerov2_heavy          # shipped name or path to a vehicle YAML (the TRUE plant)
+    dt: 0.001                        # s, RK4 step
+    control_period: 0.001            # s, integer multiple of dt; wrench held over it
+    initial_eta: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # x y z (m, NED) phi theta psi (rad, ZYX)
+    initial_nu: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]    # u v w (m/s) p q r (rad/s), body FRD
+    uncertainty:                     # relative errors of the true plant, each > -1
+      dM: 0.0
+      dC: 0.0
+      dD: 0.0
+      dg: 0.0
+    disturbance:                     # tau_d = constant + amplitude sin(2 pi f t + phase), body
+      constant: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      amplitude: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      frequency_hz: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      phase: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      current_ned: [0.0, 0.0, 0.0]   # m/s, constant irrotational water current
+    saturate: false                  # clip the wrench per axis to the thruster limits
+    lockstep: true                   # sim time + /clock; false = real time (wall clock)
+    duration: 0.0                    # sim s; 0 = run until stopped
+    command_timeout: 5.0             # wall s
+    startup_timeout: 60.0            # wall s
+    republish_period: 0.5            # wall s
+    world_frame: odom_ned
+    body_frame: base_link_frd
+    odom_topic: /rov/odom
+    cmd_topic: /rov/cmd_wrench
+    min_odom_subscribers: 1
+    stats_file: ""
