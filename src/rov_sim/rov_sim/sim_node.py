@@ -114,6 +114,9 @@ PARAMS = {
         "lockstep: matched odometry subscribers (and >= 1 command publisher) to wait for "
         "before the first publication", ilo=0, ihi=1000)),
     "stats_file": ("", _desc("if set, JSON counts written here on exit")),
+    "executor": ("events", _desc(
+        "rclpy executor: 'events' (rclpy.experimental.EventsExecutor, the faster one) or "
+        "'single' (SingleThreadedExecutor)")),
 }
 
 
@@ -162,6 +165,8 @@ def build_config(values: dict) -> dict:
         c["body"] = frames.body_convention(c["body_frame"])
     except ValueError as exc:
         raise StartupError(f"parameter 'body_frame': {exc}") from None
+    if c["executor"] not in ("events", "single"):
+        raise StartupError(f"parameter 'executor' = {c['executor']!r}: must be 'events' or 'single'")
     for name in ("odom_topic", "cmd_topic"):
         if not c[name] or not c[name].startswith("/"):
             raise StartupError(f"parameter '{name}' = {c[name]!r}: must be an absolute topic name")
@@ -413,15 +418,18 @@ class SimNode(Node):
                 json.dump(self.stats(), fh, indent=1)
 
 
-def make_executor(context=None):
+def make_executor(kind: str = "events", context=None):
     """rclpy's EventsExecutor (measured faster than SingleThreadedExecutor for the
-    lockstep loop, benchmarks/bench_sim_node.py); SingleThreadedExecutor if absent."""
-    try:
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
-    except ImportError:  # pragma: no cover - older rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        return SingleThreadedExecutor(context=context)
+    lockstep loop, benchmarks/bench_sim_node.py); SingleThreadedExecutor on request
+    or if absent."""
+    if kind == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor(context=context)
+        except ImportError:  # pragma: no cover - older rclpy
+            pass
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor(context=context)
 
 
 def main(argv=None):
@@ -434,7 +442,7 @@ def main(argv=None):
         except StartupError as exc:
             print(f"sim_node: error: {exc}", file=sys.stderr)
             return 2
-        executor = make_executor()
+        executor = make_executor(node.cfg["executor"])
         executor.add_node(node)
         # Deviation from the obvious spin_until_future_complete(done): rclpy 7.1.6's
         # EventsExecutor never returns from it without a timeout (measured), so poll.
