@@ -190,3 +190,12 @@ def test_thruster_rpy_points_cylinder_axis_along_direction():
         np.testing.assert_allclose(Rz @ Ry @ [0, 0, 1], d / np.linalg.norm(d), atol=1e-12)
     # the FLU -> FRD joint is a rotation by pi about x
     np.testing.assert_allclose(quat_to_R([0, 1, 0, 0]), np.diag([1, -1, -1]), atol=1e-15)
+
+
+def test_vehicle_arrays_are_read_only():
+    v = load_vehicle()
+    for a in (v.M, v.M_inv, v.D_lin, v.D_quad, v.r_g, v.thrusters.positions):
+        with pytest.raises(ValueError, match="read-only"):
+            a[0] = 1.0
+    assert v == v and v != load_vehicle()  # identity comparison, no array truth-value error
+    assert isinstance(hash(v), int)

@@ -28,12 +28,25 @@ class VehicleError(ValueError):
     """A vehicle file broke a rule; the message names file, key and rule."""
 
 
-@dataclass(frozen=True)
+def _freeze(obj):
+    """Make every numpy array attribute read-only (a frozen dataclass only stops
+    re-assignment; an in-place edit would silently change every user's model)."""
+    for k, v in vars(obj).items():
+        if isinstance(v, np.ndarray):
+            v.setflags(write=False)
+
+
+# eq=False: identity comparison and hashing (the generated __eq__/__hash__ would
+# compare or hash numpy arrays, which raises)
+@dataclass(frozen=True, eq=False)
 class Thrusters:
     positions: np.ndarray      # (n, 3) m, body FRD
     directions: np.ndarray     # (n, 3) unit vectors, body FRD
     max_forward: float         # N
     max_reverse: float         # N
+
+    def __post_init__(self):
+        _freeze(self)
 
     @property
     def B(self) -> np.ndarray:
@@ -51,7 +64,7 @@ class Thrusters:
         return np.abs(self.B).sum(axis=1) * f
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Vehicle:
     name: str
     citation: str
@@ -81,6 +94,7 @@ class Vehicle:
         object.__setattr__(self, "M_A", M_A)
         object.__setattr__(self, "M", M)
         object.__setattr__(self, "M_inv", np.linalg.inv(M))
+        _freeze(self)
 
     @property
     def tau_max(self) -> np.ndarray:
@@ -109,6 +123,8 @@ def vehicle_path(name_or_path: str | Path) -> Path:
     """Resolve a shipped vehicle name (``bluerov2_heavy``) or a file path."""
     p = Path(name_or_path)
     if p.suffix in (".yaml", ".yml") or p.exists():
+        if p.is_dir():
+            raise VehicleError(f"vehicle file {p}: is a directory, not a file")
         if not p.is_file():
             raise VehicleError(f"vehicle file {p}: not found")
         return p

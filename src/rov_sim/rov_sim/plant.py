@@ -104,7 +104,7 @@ def _zeros3():
     return np.zeros(3)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Disturbance:
     """External disturbance (Assumption 1: bounded, bounded derivative).
 
