@@ -3,7 +3,7 @@
 Quaternions are ``[w, x, y, z]`` (Hamilton), rotating body vectors into the
 world frame. ROS messages store ``x, y, z, w``; convert at the message edge.
 
-Frame ids (REP-103/105 and marine practice, see docs/architecture.md):
+Frame ids (REP-103/105 and marine practice, see docs/interfaces.md):
 world ``odom_ned`` (NED) / ``odom`` (ENU); body ``base_link_frd`` (FRD) /
 ``base_link`` (FLU).
 """
