@@ -70,11 +70,14 @@ def node_parameters(exp: dict, gains: dict, stats_dir: Path) -> dict:
         "min_odom_subscribers": 2,  # the controller and the recorder
         "stats_file": str(stats_dir / "sim_node.json"),
     }
-    traj = {"trajectory": exp["trajectory"], "lockstep": True, "use_sim_time": True,
+    # Lockstep: neither node needs a ROS clock (the trajectory answers /clock
+    # messages, the controller matches stamps), so no TimeSource callback per step.
+    traj = {"trajectory": exp["trajectory"], "lockstep": True, "period": exp["control_period"],
+            "lookahead": 1,
             "stats_file": str(stats_dir / "trajectory_node.json")}
     if exp["trajectory_params"]:
         traj[exp["trajectory"]] = dict(exp["trajectory_params"])
-    ctrl = {"controller": exp["controller"], "lockstep": True, "use_sim_time": True,
+    ctrl = {"controller": exp["controller"], "lockstep": True,
             "vehicle": exp["controller_vehicle"] or exp["vehicle"],
             "euler_seed": [float(v) for v in exp["initial_state"][3:]],
             exp["controller"]: gains, "stats_file": str(stats_dir / "controller_node.json")}
@@ -169,6 +172,8 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
                              parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)])
     writer = BagWriter(bag_dir)
     recorder = Recorder(node, writer, TOPICS)
+    # The recorder's raw subscriptions get nothing under rclpy's EventsExecutor
+    # (measured: 0 messages recorded), so it keeps the SingleThreadedExecutor.
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     spin = threading.Thread(target=executor.spin, daemon=True)

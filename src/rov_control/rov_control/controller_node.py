@@ -16,7 +16,6 @@ import sys
 
 import numpy as np
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -30,6 +29,7 @@ from rov_description.model import VehicleModel
 from rov_description.vehicle import VehicleError, load_vehicle
 
 from .controllers import available_controllers, default_params, load_controller
+from .executors import make_executor, spin
 from .controllers.base import ControllerConfigError, Reference
 from .measurement import AttitudeUnwrapper, measurement_from_state
 from .messages import (FrameError, MessageError, odometry_arrays, odometry_to_ned_frd, reference_from_msg,
@@ -60,8 +60,8 @@ class ControllerNode(Node):
             "true: compute once per odometry stamp with the reference for exactly that stamp; "
             "false: real time, latest reference", read_only=True)).value
         self.timeout = dp("timeout", 0.5, _desc(
-            "s; odometry or reference older than this -> zero wrench (sim time in lockstep, "
-            "wall/ROS time otherwise)")).value
+            "s; real time: odometry or reference older than this -> zero wrench "
+            "(node clock)")).value
         seed = list(dp("euler_seed", [0.0], _desc(
             "initial Euler angles [phi, theta, psi] used to pick the unwrapped branch at the "
             "first sample (e.g. the experiment's initial state); [] or one value = none",
@@ -109,8 +109,11 @@ class ControllerNode(Node):
         self.received = {topics["odom"]: 0, topics["reference"]: 0}
         self.rejected: dict[str, int] = {}
         self.topics = topics
-        # the staleness watchdog runs on the node clock (sim time in lockstep)
-        self.create_timer(max(self.timeout / 4.0, 0.01), self._watchdog)
+        # Real time: a staleness watchdog on the node clock. Lockstep has none: a
+        # command is computed only for odometry and reference of the same stamp,
+        # and a missing one stops the simulator (its command_timeout).
+        if not self.lockstep:
+            self.create_timer(max(self.timeout / 4.0, 0.01), self._watchdog)
         self.get_logger().info(
             f"controller '{name}' on {topics['odom']} + {topics['reference']} -> {topics['cmd']} "
             f"({'lockstep' if self.lockstep else 'real time'})")
@@ -256,11 +259,9 @@ def main(argv=None):
             print(f"controller_node: error: {exc}", file=sys.stderr)
             code = 2
             return code
-        # SingleThreadedExecutor: rclpy's EventsExecutor stalled in our ping-pong
-        # measurement with these wheels (no callbacks within 40 s).
-        executor = SingleThreadedExecutor()
+        executor = make_executor(node.lockstep)
         executor.add_node(node)
-        executor.spin()
+        spin(executor)
     except KeyboardInterrupt:
         reason = "SIGINT"
     except rclpy.executors.ExternalShutdownException:

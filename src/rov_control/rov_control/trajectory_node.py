@@ -12,13 +12,13 @@ import json
 import sys
 
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
+from .executors import make_executor, spin
 from .controllers.base import ControllerConfigError
 from .messages import reference_to_msg, time_to_ns
 from .reference import TRAJECTORIES, make_trajectory
@@ -44,6 +44,14 @@ class TrajectoryNode(Node):
         self.lockstep = dp("lockstep", True, _desc(
             "true: one sample per /clock tick; false: wall-clock timer at 'rate'", read_only=True)).value
         rate = dp("rate", 50.0, _desc("Hz, publication rate in real-time mode", read_only=True)).value
+        self.period_ns = int(round(dp("period", 0.0, _desc(
+            "s, lockstep: the control period; with lookahead > 0 the samples for the next "
+            "ticks are published ahead (0 = learn it from consecutive /clock ticks)",
+            read_only=True)).value * 1e9))
+        self.lookahead = dp("lookahead", 1, _desc(
+            "lockstep: also publish the samples of this many following ticks, so the "
+            "reference is waiting when the odometry arrives (takes this node off the "
+            "critical path of the lockstep loop)", read_only=True)).value
         self.frame_id = dp("frame_id", "odom_ned", _desc("world frame of eta_d", read_only=True)).value
         topic = dp("topic", "/rov/reference", _desc("reference topic", read_only=True)).value
         self.stats_file = dp("stats_file", "", _desc("write counts here (JSON) on exit", read_only=True)).value
@@ -52,6 +60,8 @@ class TrajectoryNode(Node):
                                f"(available: {', '.join(TRAJECTORIES)})")
         if not rate > 0:
             raise StartupError(f"parameter 'rate' must be > 0 Hz, got {rate}")
+        if self.period_ns < 0 or not 0 <= self.lookahead <= 100:
+            raise StartupError("parameter 'period' must be >= 0 s and 'lookahead' in 0..100")
         cls = TRAJECTORIES[name]
         try:
             values = declare_plugin_params(self, name, cls.PARAMS, {})
@@ -85,9 +95,27 @@ class TrajectoryNode(Node):
         self.pub.publish(reference_to_msg(t_ns, r.eta_d, r.eta_d_dot, r.eta_d_ddot, self.frame_id))
         self.published[self.topic] += 1
 
+    last_tick_ns = None
+    last_sent_ns = -1
+
     def _on_clock(self, msg: Clock):
+        """One sample per tick, stamped with the tick's time; plus the next
+        ``lookahead`` ticks ahead when the period is known. A re-published tick
+        (the simulator waiting for a command) is not answered twice."""
         self.received["/clock"] += 1
-        self.publish_at(time_to_ns(msg.clock))
+        t = time_to_ns(msg.clock)
+        if self.period_ns <= 0 and self.last_tick_ns is not None and t > self.last_tick_ns:
+            self.period_ns = t - self.last_tick_ns
+        self.last_tick_ns = t
+        if t > self.last_sent_ns:
+            self.publish_at(t)
+            self.last_sent_ns = t
+        if self.period_ns > 0:
+            for j in range(1, self.lookahead + 1):
+                tj = t + j * self.period_ns
+                if tj > self.last_sent_ns:
+                    self.publish_at(tj)
+                    self.last_sent_ns = tj
 
     def _on_timer(self):
         self.publish_at(self.get_clock().now().nanoseconds)
@@ -110,11 +138,9 @@ def main(argv=None):
         except StartupError as exc:
             print(f"trajectory_node: error: {exc}", file=sys.stderr)
             return 2
-        # SingleThreadedExecutor: rclpy's EventsExecutor stalled in our ping-pong
-        # measurement with these wheels (no callbacks within 40 s).
-        executor = SingleThreadedExecutor()
+        executor = make_executor(node.lockstep)
         executor.add_node(node)
-        executor.spin()
+        spin(executor)
     except KeyboardInterrupt:
         reason = "SIGINT"
     except rclpy.executors.ExternalShutdownException:
