@@ -58,8 +58,10 @@ def test_graph_and_batch_agree_at_every_step(tmp_path, controller):
     for topic, vec in (("/rov/odom", _odom_vec), ("/rov/reference", _ref_vec),
                        ("/rov/cmd_wrench", _wrench_vec)):
         g, b = _series(runs["graph"], topic), _series(runs["batch"], topic)
-        assert sorted(g) == sorted(b) and len(g) == 301, (topic, len(g), len(b))
-        worst = max(np.max(np.abs(vec(g[k]) - vec(b[k]))) for k in g)
+        assert len(b) == 301 and set(b) <= set(g), (topic, len(g), len(b))
+        # the trajectory node publishes one tick ahead: at most one sample past the end
+        assert all(k > max(b) for k in set(g) - set(b)) and len(g) - len(b) <= 1, topic
+        worst = max(np.max(np.abs(vec(g[k]) - vec(b[k]))) for k in b)
         assert worst <= 1e-9, (topic, worst)
     rec = {e: BagReader(runs[e]).metadata["rov_run"] for e in runs}
     assert rec["batch"]["engine"] == "batch" and rec["graph"]["engine"] == "graph"

@@ -168,12 +168,10 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
     env = graph_env(claim.domain_id)
     ctx = Context()
     rclpy.init(context=ctx, domain_id=claim.domain_id)
-    node = rclpy.create_node("rov_recorder", context=ctx,
-                             parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)])
+    node = rclpy.create_node("rov_recorder", context=ctx)
     writer = BagWriter(bag_dir)
-    recorder = Recorder(node, writer, TOPICS)
-    # The recorder's raw subscriptions get nothing under rclpy's EventsExecutor
-    # (measured: 0 messages recorded), so it keeps the SingleThreadedExecutor.
+    # log/publish time = the message's stamp (sim time in lockstep), see recorder.py
+    recorder = Recorder(node, writer, TOPICS, times="stamp")
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     spin = threading.Thread(target=executor.spin, daemon=True)

@@ -28,6 +28,17 @@ message, with the offered QoS of its publishers at that time
 (``node.get_publishers_info_by_topic``); ``stop()`` adds the topics that got
 no message, so every requested topic is in the bag.
 
+Stamp mode (``times="stamp"``, what the lockstep launcher uses): both
+times are the message's own stamp (``header.stamp``, or ``clock`` of a
+Clock; every run topic starts with it), read from the CDR bytes, and the
+sequence is 0. Deviation from rosbag2: in lockstep the stamp *is* the sim
+time the sample belongs to, so a player schedules it exactly (receive
+times lag by up to a tick, above), and the recorder needs no sim-time
+clock of its own. The callback then takes no message info, so it also
+works under rclpy's EventsExecutor (raw callbacks *with* message info crash
+there with "SystemError: null argument to internal routine" in rclpy 7.1.6,
+measured); the launcher still uses the SingleThreadedExecutor, as fast here.
+
 The owner closes the bag: ``recorder.stop(); writer.close()`` in a
 ``finally`` (see ``rov_bringup.bag.writer`` on signals).
 """
@@ -74,12 +85,15 @@ class Recorder:
     """
 
     def __init__(self, node, writer, topics: dict[str, str], qos=None, *,
-                 callback_group=None, flush_period: float | None = 1.0):
+                 callback_group=None, flush_period: float | None = 1.0, times: str = "receive"):
         if not isinstance(topics, dict) or not topics:
             raise ValueError("topics must be a non-empty dict topic -> 'pkg/msg/Type'")
         if flush_period is not None and not (isinstance(flush_period, (int, float))
                                              and flush_period > 0):
             raise ValueError(f"flush_period = {flush_period!r}, must be > 0 seconds or None")
+        if times not in ("receive", "stamp"):
+            raise ValueError(f"times = {times!r}, must be 'receive' (rosbag2) or 'stamp'")
+        self._stamp_times = times == "stamp"
         self.node = node
         self.writer = writer
         self._flush_period = flush_period
@@ -109,9 +123,22 @@ class Recorder:
 
     # ------------------------------------------------------------------
     def _callback_for(self, topic: str):
+        if self._stamp_times:
+            def on_stamped(data):
+                self._record(topic, data, None)
+            return on_stamped
+
         def on_message(data, info):
             self._record(topic, data, info)
         return on_message
+
+    @staticmethod
+    def _stamp_of(data) -> int:
+        """The leading builtin_interfaces/Time of the CDR message (sec, nanosec)."""
+        if len(data) < 12:
+            return 0
+        sec, nsec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+        return max(0, sec * 1_000_000_000 + nsec)
 
     def _log_time(self, info) -> int:
         clock = self._clock
@@ -123,9 +150,13 @@ class Recorder:
     def _record(self, topic, data, info):
         if self._stopped:
             return
-        log = self._log_time(info)
-        pub = info.get("source_timestamp") or 0
-        seq = info.get("publication_sequence_number") or 0
+        if info is None:  # stamp mode
+            log = pub = self._stamp_of(data)
+            seq = 0
+        else:
+            log = self._log_time(info)
+            pub = info.get("source_timestamp") or 0
+            seq = info.get("publication_sequence_number") or 0
         try:
             if topic not in self._added:
                 self._add_topic(topic)

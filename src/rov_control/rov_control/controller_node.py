@@ -261,7 +261,7 @@ def main(argv=None):
             return code
         executor = make_executor(node.lockstep)
         executor.add_node(node)
-        spin(executor)
+        spin(executor, logger=node.get_logger())
     except KeyboardInterrupt:
         reason = "SIGINT"
     except rclpy.executors.ExternalShutdownException:

@@ -26,7 +26,25 @@ def make_executor(lockstep: bool, context=None):
     return lockstep_executor(context) if lockstep else SingleThreadedExecutor(context=context)
 
 
-def spin(executor, context=None, period: float = 0.1) -> None:
-    """Spin until the context shuts down (SIGINT raises KeyboardInterrupt here)."""
+def spin(executor, context=None, period: float = 0.1, logger=None) -> int:
+    """Spin until the context shuts down (SIGINT raises KeyboardInterrupt here).
+
+    A message that rclpy cannot take is dropped, logged and counted instead of
+    killing the node: seen once in ~10 runs of tests/test_nodes.py, rclpy
+    7.1.6's ``take_message`` raised "RuntimeError: Unable to convert call
+    argument '0' to Python object" for one odometry sample. Only that error is
+    absorbed; 100 in a row still stop the node. Returns the count."""
+    dropped = consecutive = 0
     while rclpy.ok(context=context):
-        executor.spin_once(timeout_sec=period)
+        try:
+            executor.spin_once(timeout_sec=period)
+            consecutive = 0
+        except RuntimeError as exc:
+            if "Unable to convert call argument" not in str(exc) or consecutive >= 100:
+                raise
+            dropped += 1
+            consecutive += 1
+            if logger is not None:
+                logger.error(f"a message could not be taken and was dropped ({exc})",
+                             throttle_duration_sec=2.0)
+    return dropped

@@ -251,10 +251,6 @@ class SimNode(Node):
     def _publish_state(self, ns: int):
         x = self.plant._x  # noqa: SLF001 - list of 13 floats, read only
         st = self._stamp(ns)
-        if self.pub_clock is not None:
-            self._clock_msg.clock = st
-            self.pub_clock.publish(self._clock_msg)
-            self.published[CLOCK_TOPIC] += 1
         m = self._odom
         m.header.stamp = st
         pp, o = m.pose.pose.position, m.pose.pose.orientation
@@ -272,6 +268,14 @@ class SimNode(Node):
             tl.x, tl.y, tl.z, ta.x, ta.y, ta.z = (float(v) for v in tw)
         self.pub_odom.publish(m)
         self.published[self.odom_topic] += 1
+        # /clock after the odometry: the odometry is on the critical path of the
+        # lockstep loop (the controller answers it), the tick is not (the
+        # trajectory node publishes its samples one tick ahead). Measured: +4 %
+        # steps/s (652 -> 676). Nodes on sim time see the tick just after the odometry.
+        if self.pub_clock is not None:
+            self._clock_msg.clock = st
+            self.pub_clock.publish(self._clock_msg)
+            self.published[CLOCK_TOPIC] += 1
         self.t_pub = time.monotonic()
 
     # ---- input ----------------------------------------------------------------------
