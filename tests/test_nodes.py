@@ -202,17 +202,23 @@ def test_nan_unknown_frame_and_stale_odometry(procs, driver, tmp_path):
         driver.pub_ref.publish(reference_to_msg(now.nanoseconds, r.eta_d, r.eta_d_dot, r.eta_d_ddot))
         driver.pub_odom.publish(odom_msg(now.to_msg(), pos, quat, nu, world, body))
 
+    def computed():
+        return [wrench(m) for _, m in driver.commands() if wrench(m).any()]
+
     for _ in range(5):
         send()
         time.sleep(0.02)
-    assert wait_for(lambda: len(driver.commands()) >= 5, 5.0)
-    good = wrench(driver.commands()[-1][1])
+    # (before both odometry and reference arrived the watchdog may send zeros)
+    assert wait_for(lambda: len(computed()) >= 3, 5.0)
+    good = computed()[-1]
     assert np.all(np.isfinite(good)) and np.linalg.norm(good) > 0
+    time.sleep(0.05)
     n0 = len(driver.commands())
+    last = wrench(driver.commands()[-1][1])
     send(pos=(math.nan, 0, 0))                        # NaN: rejected, last safe output held
     assert wait_for(lambda: len(driver.commands()) > n0, 3.0)
-    held = wrench(driver.commands()[-1][1])
-    assert np.array_equal(held, good)
+    held = wrench(driver.commands()[n0][1])
+    assert np.array_equal(held, last)
     send(world="map_enu_typo")                        # unknown frame: refused, never guessed
     send(body="base_footprint")
     time.sleep(0.2)

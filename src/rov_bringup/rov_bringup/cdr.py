@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import struct
 
+import numpy as np
+
 from rov_control.messages import DOFS, STATE_NAMES, STATE_QUANTITIES
 
 _HEADER = b"\x00\x01\x00\x00"
@@ -154,9 +156,7 @@ class Encoder:
             6, *(float(v) for v in ref.eta_d_ddot), 0, 0, 0)
 
     def state(self, t_ns: int, out, rejected: int = 0) -> bytes:
-        vals = []
-        for q in STATE_QUANTITIES:
-            vals += [float(v) for v in getattr(out, q)]
+        vals = np.concatenate([getattr(out, q) for q in STATE_QUANTITIES]).tolist()
         vals += [1.0 if out.saturated else 0.0, float(rejected)]
         return _HEADER + self._state.pack(
             *self._time(t_ns), *self._state_c, len(STATE_NAMES), *self._state_names,

@@ -1,0 +1,72 @@
+"""Batch engine speed against the graph in lockstep, measured in one script.
+
+    python benchmarks/bench_batch.py [--graph-duration S] [--one-duration S]
+                                     [--runs N] [--sweep-duration S] [--jobs J]
+
+Prints: the graph's lockstep steps/s (bench_graph.run, no observer), one
+batch run's steps/s with its bag written, their ratio (target >= 20x), and a
+sweep of N runs of the paper's setting (default 100 x 60 s at 1 kHz =
+6 million steps; target < 5 minutes) with every bag written.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--graph-duration", type=float, default=5.0)
+    ap.add_argument("--one-duration", type=float, default=20.0)
+    ap.add_argument("--runs", type=int, default=100)
+    ap.add_argument("--sweep-duration", type=float, default=60.0)
+    ap.add_argument("--jobs", type=int, default=0)
+    args = ap.parse_args(argv)
+
+    from bench_graph import run as graph_run
+
+    from rov_bringup.bag.writer import BagWriter
+    from rov_bringup.batch import run_batch, simulate
+    from rov_bringup.experiment import load_experiment, with_overrides
+
+    g = graph_run(args.graph_duration, "ptnftsmc", observer=False)
+    print(f"graph, lockstep over DDS:   {g['steps_per_s']:9.0f} steps/s ({g['steps']} steps)")
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench_batch_"))
+    exp = with_overrides(load_experiment("paper_base"), {"duration": args.one_duration})
+    w = BagWriter(tmp / "one")
+    t0 = time.perf_counter()
+    simulate(exp, writer=w)
+    w.close()
+    dt = time.perf_counter() - t0
+    steps = int(round(args.one_duration / exp["control_period"]))
+    one = steps / dt
+    t0 = time.perf_counter()
+    simulate(exp)
+    nobag = steps / (time.perf_counter() - t0)
+    print(f"batch, one run, bag written: {one:9.0f} steps/s  ({one / g['steps_per_s']:.1f}x the graph; "
+          f"target >= 20x)")
+    print(f"batch, one run, no bag:      {nobag:9.0f} steps/s  ({nobag / g['steps_per_s']:.1f}x the graph)")
+
+    base = load_experiment("paper_base")
+    runs = []
+    for i in range(args.runs):
+        tc = 1.0 + 29.0 * i / max(1, args.runs - 1)
+        runs.append((f"bench/tc={tc:.3f}", with_overrides(base, {"tc": tc, "duration": args.sweep_duration})))
+    t0 = time.perf_counter()
+    res = run_batch(runs, tmp / "sweep", suite="bench", jobs=args.jobs or None, stream=open("/dev/null", "w"))
+    dt = time.perf_counter() - t0
+    total = args.runs * int(round(args.sweep_duration / base["control_period"]))
+    ok = sum(r.ok for r in res)
+    print(f"sweep: {args.runs} runs x {args.sweep_duration:g} s = {total:,} steps in {dt:.1f} s "
+          f"({total / dt:,.0f} steps/s, {ok} ok; target < 300 s for 100 x 60 s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
