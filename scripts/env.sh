@@ -9,8 +9,9 @@ ROV_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 ROV_VENV="${ROV_VENV:-$ROV_ROOT/.venv}"
 
 _rov_find_python() {
-    local c
-    for c in ${ROV_PYTHON:-} python3.13 python3.12 python3.11 python3.10 python3; do
+    local c cands
+    if [ -n "${ROV_PYTHON:-}" ]; then cands="$ROV_PYTHON"; else cands="python3.13 python3.12 python3.11 python3.10 python3"; fi
+    for c in $cands; do
         if command -v "$c" >/dev/null 2>&1 &&
            "$c" -c 'import sys; sys.exit(0 if (3, 10) <= sys.version_info[:2] <= (3, 13) else 1)' 2>/dev/null; then
             echo "$c"; return 0
@@ -24,7 +25,7 @@ rov_setup() {
     if [ ! -x "$ROV_VENV/bin/python" ]; then
         local py
         if ! py="$(_rov_find_python)"; then
-            echo "error: this project needs CPython 3.10-3.13 (python3.10 ... python3.13 on PATH, or ROV_PYTHON=/path/to/python); none was found." >&2
+            echo "error: this project needs CPython 3.10-3.13 (python3.10 ... python3.13 on PATH, or ROV_PYTHON=/path/to/python); ${ROV_PYTHON:+ROV_PYTHON=$ROV_PYTHON is not one, }none was found." >&2
             return 1
         fi
         echo "creating virtual environment $ROV_VENV with $($py --version 2>&1)" >&2

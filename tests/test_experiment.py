@@ -87,3 +87,15 @@ def test_suites_expand():
     assert len(runs) >= 5 and len({tuple(e["initial_state"]) for _, e in runs}) == len(runs)
     _, runs = load_suite("paper")
     assert len(runs) == 5 + 6 + 4
+
+
+def test_seed_draws_the_disturbance_phases():
+    a = validate({"seed": 3, "disturbance": {"amplitude": [1.0] * 6, "frequency_hz": [0.1] * 6}})
+    b = validate({"seed": 3, "disturbance": {"amplitude": [1.0] * 6, "frequency_hz": [0.1] * 6}})
+    c = validate({"seed": 4})
+    assert a["disturbance"]["phase"] == b["disturbance"]["phase"] != c["disturbance"]["phase"]
+    assert all(0.0 <= p < 6.2832 for p in a["disturbance"]["phase"])
+    assert validate({})["disturbance"]["phase"] == [0.0] * 6
+    assert validate(a)["disturbance"]["phase"] == a["disturbance"]["phase"]  # re-validation is stable
+    with pytest.raises(ExperimentError, match="disturbance.phase"):
+        validate({"seed": 3, "disturbance": {"phase": [1.0] * 6}})

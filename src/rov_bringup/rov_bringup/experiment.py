@@ -13,6 +13,7 @@ import math
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 DEFAULTS = {
@@ -162,6 +163,16 @@ def validate(data: dict, src: str = "<experiment>") -> dict:
     if not isinstance(e["saturate"], bool):
         raise ExperimentError(f"{src}: field 'saturate' must be true or false, got {e['saturate']!r}")
     e["seed"] = _num(src, "seed", e["seed"], lo=0, integer=True)
+    if e["seed"] > 0:
+        # seed > 0 draws the phases of the sinusoidal disturbance (one per axis,
+        # uniform in [0, 2 pi)), so a sweep over seeds varies the disturbance
+        # realisation; the drawn phases are stored in the resolved experiment.
+        drawn = np.random.default_rng(e["seed"]).uniform(0.0, 2.0 * math.pi, 6).tolist()
+        given = data.get("disturbance", {}).get("phase") if isinstance(data.get("disturbance"), dict) else None
+        if given is not None and [float(x) for x in given] not in ([0.0] * 6, drawn):
+            raise ExperimentError(f"{src}: field 'disturbance.phase' must be zeros (or omitted) "
+                                  f"when 'seed' > 0: the seed draws the phases")
+        d["phase"] = drawn
     return e
 
 
