@@ -22,12 +22,11 @@ import math
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from .experiment import ExperimentError, _read_yaml, _resolve, load_experiment, validate, with_overrides
 from .graph import TOPICS, RunResult

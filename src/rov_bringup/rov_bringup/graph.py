@@ -23,16 +23,9 @@ from pathlib import Path
 
 import yaml
 
+from .recorder import GRAPH_TOPICS as TOPICS  # the run's topics
 from .rosenv import claim_domain, graph_env
 from .runrecord import resolved_gains, run_record
-
-TOPICS = {
-    "/clock": "rosgraph_msgs/msg/Clock",
-    "/rov/odom": "nav_msgs/msg/Odometry",
-    "/rov/reference": "trajectory_msgs/msg/JointTrajectory",
-    "/rov/cmd_wrench": "geometry_msgs/msg/WrenchStamped",
-    "/rov/controller/state": "sensor_msgs/msg/JointState",
-}
 NODES = {  # name -> (module, published topics)
     "sim_node": ("rov_sim.sim_node", ("/clock", "/rov/odom")),
     "trajectory_node": ("rov_control.trajectory_node", ("/rov/reference",)),

@@ -15,7 +15,6 @@ import json
 import sys
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -29,8 +28,8 @@ from rov_description.model import VehicleModel
 from rov_description.vehicle import VehicleError, load_vehicle
 
 from .controllers import available_controllers, default_params, load_controller
-from .executors import make_executor, spin
 from .controllers.base import ControllerConfigError, Reference
+from .executors import run_node
 from .measurement import AttitudeUnwrapper, measurement_from_state
 from .messages import (FrameError, MessageError, odometry_arrays, odometry_to_ned_frd, reference_from_msg,
                        state_to_msg, time_to_ns, wrench_to_msg)
@@ -248,31 +247,7 @@ class ControllerNode(Node):
 
 
 def main(argv=None):
-    rclpy.init(args=argv)
-    node = None
-    reason = "shutdown"
-    code = 0
-    try:
-        try:
-            node = ControllerNode()
-        except StartupError as exc:
-            print(f"controller_node: error: {exc}", file=sys.stderr)
-            code = 2
-            return code
-        executor = make_executor(node.lockstep)
-        executor.add_node(node)
-        spin(executor, logger=node.get_logger())
-    except KeyboardInterrupt:
-        reason = "SIGINT"
-    except rclpy.executors.ExternalShutdownException:
-        reason = "external shutdown"
-    finally:
-        if node is not None:
-            node.write_stats(reason)
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return code
+    return run_node(ControllerNode, StartupError, "controller_node", argv)
 
 
 if __name__ == "__main__":

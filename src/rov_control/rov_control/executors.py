@@ -11,6 +11,7 @@ depends on their watchdog timers, keep the SingleThreadedExecutor.
 from __future__ import annotations
 
 import rclpy
+import rclpy.executors
 from rclpy.executors import SingleThreadedExecutor
 
 
@@ -48,3 +49,35 @@ def spin(executor, context=None, period: float = 0.1, logger=None) -> int:
                 logger.error(f"a message could not be taken and was dropped ({exc})",
                              throttle_duration_sec=2.0)
     return dropped
+
+
+def run_node(factory, startup_errors, name: str, argv=None) -> int:
+    """``main`` of a node: init, build (a startup error -> one line, exit 2),
+    spin until SIGINT or shutdown, write the node's stats, exit 0.
+
+    ``factory()`` returns a node with ``lockstep`` and ``write_stats(reason)``."""
+    import sys
+
+    rclpy.init(args=argv)
+    node = None
+    reason = "shutdown"
+    try:
+        try:
+            node = factory()
+        except startup_errors as exc:
+            print(f"{name}: error: {exc}", file=sys.stderr)
+            return 2
+        executor = make_executor(node.lockstep)
+        executor.add_node(node)
+        spin(executor, logger=node.get_logger())
+    except KeyboardInterrupt:
+        reason = "SIGINT"
+    except rclpy.executors.ExternalShutdownException:
+        reason = "external shutdown"
+    finally:
+        if node is not None:
+            node.write_stats(reason)
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0

@@ -11,15 +11,14 @@ from __future__ import annotations
 import json
 import sys
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
-from .executors import make_executor, spin
 from .controllers.base import ControllerConfigError
+from .executors import run_node
 from .messages import reference_to_msg, time_to_ns
 from .reference import TRAJECTORIES, make_trajectory
 from .rosparams import declare_plugin_params
@@ -128,30 +127,7 @@ class TrajectoryNode(Node):
 
 
 def main(argv=None):
-    rclpy.init(args=argv)
-    node = None
-    reason = "shutdown"
-    code = 0
-    try:
-        try:
-            node = TrajectoryNode()
-        except StartupError as exc:
-            print(f"trajectory_node: error: {exc}", file=sys.stderr)
-            return 2
-        executor = make_executor(node.lockstep)
-        executor.add_node(node)
-        spin(executor, logger=node.get_logger())
-    except KeyboardInterrupt:
-        reason = "SIGINT"
-    except rclpy.executors.ExternalShutdownException:
-        reason = "external shutdown"
-    finally:
-        if node is not None:
-            node.write_stats(reason)
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return code
+    return run_node(TrajectoryNode, StartupError, "trajectory_node", argv)
 
 
 if __name__ == "__main__":

@@ -82,7 +82,7 @@ def _too_short(rs, need_s):
     short = [r for r in rs if r.duration < need_s]
     if not short:
         return None
-    return (f"run(s) too short for this claim: " + ", ".join(f"{r.label} lasts {r.duration:.3g} s"
+    return ("run(s) too short for this claim: " + ", ".join(f"{r.label} lasts {r.duration:.3g} s"
                                                           for r in short)
             + f" (needs at least {need_s:.3g} s)")
 

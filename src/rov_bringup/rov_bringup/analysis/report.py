@@ -321,7 +321,7 @@ def _run_details(r, m, s: Settings) -> list[str]:
     L = [f"### {r.label}", "", f"- bag: `{r.path}`",
          f"- controller `{r.controller or '?'}`, Tc {fmt(r.tc)} s, trajectory `{r.trajectory or '?'}`, "
          f"engine `{r.engine or '?'}`",
-         f"- messages read: " + ", ".join(f"{k} {v}" for k, v in r.counts.items()),
+         "- messages read: " + ", ".join(f"{k} {v}" for k, v in r.counts.items()),
          "- Euler-angle errors from: " + "; ".join(f"{d}: {r.e_source.get(d, '?')}" for d in ATT_DOFS)]
     if r.truncated:
         L.append("- **truncated bag**: analysed what was recorded before the cut")
