@@ -65,6 +65,9 @@ def main(argv=None):
     ok = sum(r.ok for r in res)
     print(f"sweep: {args.runs} runs x {args.sweep_duration:g} s = {total:,} steps in {dt:.1f} s "
           f"({total / dt:,.0f} steps/s, {ok} ok; target < 300 s for 100 x 60 s)")
+    for r in res:
+        if not r.ok:
+            print(f"  failed: {r.label}: {r.message}")
     return 0
 
 
