@@ -139,21 +139,22 @@ class Encoder:
         return _HEADER + self._clock.pack(*self._time(t_ns))
 
     def odometry(self, t_ns: int, pos, quat_wxyz, nu) -> bytes:
-        w, x, y, z = (float(v) for v in quat_wxyz)
+        w, x, y, z = np.asarray(quat_wxyz, dtype=float).tolist()
         return _HEADER + self._odom.pack(
             *self._time(t_ns), *self._odom_c1, *self._odom_c2,
-            float(pos[0]), float(pos[1]), float(pos[2]), x, y, z, w, *self._zeros36,
-            *(float(v) for v in nu), *self._zeros36)
+            *np.asarray(pos, dtype=float).tolist(), x, y, z, w, *self._zeros36,
+            *np.asarray(nu, dtype=float).tolist(), *self._zeros36)
 
     def wrench(self, t_ns: int, tau) -> bytes:
         return _HEADER + self._wrench.pack(*self._time(t_ns), *self._wrench_c,
-                                           *(float(v) for v in tau))
+                                           *np.asarray(tau, dtype=float).tolist())
 
     def reference(self, t_ns: int, ref) -> bytes:
         return _HEADER + self._ref.pack(
             *self._time(t_ns), *self._ref_c, len(DOFS), *self._ref_names, 1,
-            6, *(float(v) for v in ref.eta_d), 6, *(float(v) for v in ref.eta_d_dot),
-            6, *(float(v) for v in ref.eta_d_ddot), 0, 0, 0)
+            6, *np.asarray(ref.eta_d, dtype=float).tolist(),
+            6, *np.asarray(ref.eta_d_dot, dtype=float).tolist(),
+            6, *np.asarray(ref.eta_d_ddot, dtype=float).tolist(), 0, 0, 0)
 
     def state(self, t_ns: int, out, rejected: int = 0) -> bytes:
         vals = np.concatenate([getattr(out, q) for q in STATE_QUANTITIES]).tolist()
