@@ -175,6 +175,7 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
     ok, message = False, ""
     progress = _Progress(label, exp["duration"])
     interrupted = False
+    last_t = -1.0  # latest recorded /clock, s
     try:
         # Subscribers first, the simulator last: it waits for its subscribers,
         # and every publisher must already be matched to the recorder.
@@ -183,8 +184,7 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
         _wait_matched(node, procs, logs, ("/rov/reference", "/rov/cmd_wrench", "/rov/controller/state"),
                       startup_timeout)
         procs["sim_node"] = _start("sim_node", NODES["sim_node"][0], params_file, env, logs)
-        last_t, last_change = -1.0, time.monotonic()
-        first_deadline = time.monotonic() + startup_timeout
+        last_change = time.monotonic()
         while True:
             sim = procs["sim_node"]
             t = recorder.last_clock_s()
@@ -201,7 +201,7 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
                 if rc is not None:
                     raise RunFailed(f"{name} died (exit code {rc}) at sim time {max(t, 0):.3f} s:\n"
                                     f"{_tail(logs / (name + '.log'))}")
-            limit = stall_timeout if last_t > 0 else max(stall_timeout, first_deadline - last_change)
+            limit = stall_timeout if last_t > 0 else max(stall_timeout, startup_timeout)
             if time.monotonic() - last_change > limit:
                 raise RunFailed(f"the graph stalled: no sim-time progress for {limit:.0f} s at "
                                 f"t = {max(t, 0):.3f} s (logs in {logs})")
@@ -234,8 +234,7 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
             rclpy.shutdown(context=ctx)
             claim.close()
     res = RunResult(label, run_dir, bag_dir, ok, message, time.monotonic() - t_start,
-                    max(last_t, 0.0) if "last_t" in locals() else 0.0,
-                    dict(recorder.counts), node_stats)
+                    max(last_t, 0.0), dict(recorder.counts), node_stats)
     if interrupted:
         raise KeyboardInterrupt
     return res
