@@ -6,7 +6,7 @@ nav_msgs/Odometry (``/rov/odom``: pose in the world frame, twist in the body
 frame) and, in lockstep, ``/clock``. Parameters, topics, frames and the
 lockstep protocol: docs/sim.md and docs/architecture.md.
 
-Lockstep (sim time): publish /clock = t_k, then odometry stamped t_k; wait
+Lockstep (sim time): publish odometry stamped t_k, then /clock = t_k; wait
 for the wrench stamped t_k (in the body frame); integrate one control period;
 repeat. Real time: a wall-clock timer at the control period, the last command
 held, a stale command zeroed; no /clock.
