@@ -273,3 +273,49 @@ def test_real_driver_enu_flu_50hz(procs, rclpy_context):
         rc, out = procs.stop(p)
         assert rc == 0, out
     driver.close()
+
+
+def test_trajectory_lockstep_one_tick_ahead_and_no_double_answers(procs, rclpy_context):
+    """Each /clock tick t_k is answered with the samples for t_k and t_k + period
+    (lookahead 1), a re-published tick is not answered again, and the values
+    are eq. (36) at the stamped times."""
+    from rosgraph_msgs.msg import Clock
+
+    from rov_control.messages import ns_to_time, reference_from_msg
+
+    node = rclpy.create_node("fake_sim", context=rclpy_context)
+    pub = node.create_publisher(Clock, "/clock", QOS)
+    got = []
+    lock = threading.Lock()
+
+    def on_ref(m):
+        with lock:
+            got.append(reference_from_msg(m))
+
+    node.create_subscription(JointTrajectory, "/rov/reference", on_ref, QOS)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(node)
+    th = threading.Thread(target=ex.spin, daemon=True)
+    th.start()
+    p = procs.start([str(BIN / "trajectory_node"), "--ros-args", "-p", "period:=0.001"])
+    try:
+        assert wait_for(lambda: pub.get_subscription_count() >= 1
+                        and node.count_publishers("/rov/reference") >= 1, 20.0)
+        time.sleep(0.5)
+        for k in (0, 1, 1, 2):          # tick 1 re-published once
+            pub.publish(Clock(clock=ns_to_time(k * 1_000_000)))
+            time.sleep(0.05)
+        assert wait_for(lambda: len(got) >= 4, 5.0)
+        time.sleep(0.3)
+        with lock:
+            stamps = [s for s, *_ in got]
+        assert stamps == [0, 1_000_000, 2_000_000, 3_000_000], stamps
+        traj = make_trajectory("spiral36")
+        for s, eta_d, eta_d_dot, eta_d_ddot in got:
+            r = traj.sample(s * 1e-9)
+            assert np.array_equal(eta_d, r.eta_d) and np.array_equal(eta_d_ddot, r.eta_d_ddot)
+    finally:
+        rc, out = procs.stop(p)
+        ex.shutdown(timeout_sec=2.0)
+        node.destroy_node()
+    assert rc == 0, out
