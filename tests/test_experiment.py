@@ -99,3 +99,18 @@ def test_seed_draws_the_disturbance_phases():
     assert validate(a)["disturbance"]["phase"] == a["disturbance"]["phase"]  # re-validation is stable
     with pytest.raises(ExperimentError, match="disturbance.phase"):
         validate({"seed": 3, "disturbance": {"phase": [1.0] * 6}})
+
+
+def test_trajectory_params_validated_before_start_and_floats_for_ros(tmp_path):
+    from rov_bringup.runrecord import resolved_trajectory_params
+
+    exp = validate({"trajectory": "helix", "trajectory_params": {"radius": 5}})
+    tp = resolved_trajectory_params(exp)
+    assert tp == {"radius": 5.0} and isinstance(tp["radius"], float)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("trajectory: helix\ntrajectory_params: {radius: -1.0}\n")
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", str(bad), "--out", str(out)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "radius" in r.stderr and "trajectory_params" in r.stderr, r.stderr
+    assert not out.exists()

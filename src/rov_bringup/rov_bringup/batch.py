@@ -28,13 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .experiment import ExperimentError, _read_yaml, _resolve, load_experiment, validate, with_overrides
+from .experiment import (ExperimentError, _read_yaml, _resolve, load_experiment, run_dir_name,
+                         validate, with_overrides)
 from .graph import TOPICS, RunResult
 from .runrecord import resolved_gains, run_record
-
-
-def _stamp_ns(k: int, period_ns: int) -> int:
-    return k * period_ns
 
 
 @dataclass
@@ -81,7 +78,7 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
             writer.add_topic(topic, typ)
     message, t_end = "duration reached", 0.0
     for k in range(K + 1):
-        t_ns = _stamp_ns(k, period_ns)
+        t_ns = k * period_ns  # as sim_node stamps its states
         pos, quat, nu = plant.position, plant.quaternion, plant.nu
         r = traj.sample(t_ns * 1e-9)
         if rec is not None:
@@ -155,7 +152,6 @@ def _worker(args):
 def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int | None = None,
               stream=sys.stderr) -> list[RunResult]:
     """Run [(label, experiment)] in-process on ``jobs`` worker processes."""
-    from .launcher import _run_dir_name
     import multiprocessing as mp
 
     out = Path(out)
@@ -163,7 +159,7 @@ def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int 
         raise ExperimentError(f"output folder {out} already exists")
     work = []
     for label, exp in runs:
-        run_dir = out if single else out / _run_dir_name(label)
+        run_dir = out if single else out / run_dir_name(label)
         work.append((label, exp, resolved_gains(exp), str(run_dir), suite))
     if not single:
         out.mkdir(parents=True)
@@ -172,7 +168,6 @@ def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int 
     results = []
     t0 = time.monotonic()
     if jobs == 1:
-        counter = None
         for w in work:
             res = _run_one(*w)
             results.append(res)

@@ -62,6 +62,12 @@ class _Layout:
         """An empty float64[]: just its count (no padding: there is no element)."""
         self.prim("I")
 
+    def header(self, frame_id: str):
+        """std_msgs/Header: builtin_interfaces/Time stamp, then frame_id."""
+        self.prim("i")
+        self.prim("I")
+        return self.string(frame_id)
+
     def compile(self):
         return struct.Struct("".join(self.fmt))
 
@@ -78,9 +84,7 @@ class Encoder:
 
         # nav_msgs/Odometry
         lay = _Layout()
-        lay.prim("i")
-        lay.prim("I")
-        self._odom_c1 = lay.string(world_frame)
+        self._odom_c1 = lay.header(world_frame)
         self._odom_c2 = lay.string(body_frame)
         lay.prim("d", 7)    # position, orientation x y z w
         lay.prim("d", 36)   # pose covariance
@@ -91,17 +95,13 @@ class Encoder:
 
         # geometry_msgs/WrenchStamped
         lay = _Layout()
-        lay.prim("i")
-        lay.prim("I")
-        self._wrench_c = lay.string(body_frame)
+        self._wrench_c = lay.header(body_frame)
         lay.prim("d", 6)
         self._wrench = lay.compile()
 
         # trajectory_msgs/JointTrajectory with one point
         lay = _Layout()
-        lay.prim("i")
-        lay.prim("I")
-        self._ref_c = lay.string(world_frame)
+        self._ref_c = lay.header(world_frame)
         lay.prim("I")  # joint_names count
         self._ref_names = []
         for n in DOFS:
@@ -117,9 +117,7 @@ class Encoder:
 
         # sensor_msgs/JointState
         lay = _Layout()
-        lay.prim("i")
-        lay.prim("I")
-        self._state_c = lay.string(body_frame)
+        self._state_c = lay.header(body_frame)
         lay.prim("I")
         self._state_names = []
         for n in STATE_NAMES:

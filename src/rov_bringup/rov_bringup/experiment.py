@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from importlib import resources
 from pathlib import Path
 
@@ -228,6 +229,11 @@ def load_suite(name_or_path) -> tuple[str, list[tuple[str, dict]]]:
     if dup:
         raise ExperimentError(f"{src}: duplicate run label {sorted(dup)[0]!r}")
     return name, runs
+
+
+def run_dir_name(label: str) -> str:
+    """A suite run's folder name from its label ('C/ptnftsmc' -> 'ptnftsmc')."""
+    return re.sub(r"[^A-Za-z0-9_.=-]+", "_", label.split("/", 1)[-1]) or "run"
 
 
 def to_yaml(exp: dict) -> str:

@@ -25,7 +25,7 @@ import yaml
 
 from .recorder import GRAPH_TOPICS as TOPICS  # the run's topics
 from .rosenv import claim_domain, graph_env
-from .runrecord import resolved_gains, run_record
+from .runrecord import resolved_gains, resolved_trajectory_params, run_record
 NODES = {  # name -> (module, published topics)
     "sim_node": ("rov_sim.sim_node", ("/clock", "/rov/odom")),
     "trajectory_node": ("rov_control.trajectory_node", ("/rov/reference",)),
@@ -68,8 +68,9 @@ def node_parameters(exp: dict, gains: dict, stats_dir: Path) -> dict:
     traj = {"trajectory": exp["trajectory"], "lockstep": True, "period": exp["control_period"],
             "lookahead": 1,
             "stats_file": str(stats_dir / "trajectory_node.json")}
-    if exp["trajectory_params"]:
-        traj[exp["trajectory"]] = dict(exp["trajectory_params"])
+    tp = resolved_trajectory_params(exp)
+    if tp:
+        traj[exp["trajectory"]] = tp
     ctrl = {"controller": exp["controller"], "lockstep": True,
             "vehicle": exp["controller_vehicle"] or exp["vehicle"],
             "euler_seed": [float(v) for v in exp["initial_state"][3:]],

@@ -14,7 +14,6 @@ refused, never overwritten.
 from __future__ import annotations
 
 import argparse
-import re
 import signal
 import sys
 import time
@@ -22,9 +21,9 @@ from pathlib import Path
 
 import yaml
 
-from .experiment import (ExperimentError, load_experiment, load_suite, shipped_experiments,
-                         shipped_suites, with_overrides)
-from .runrecord import resolved_gains
+from .experiment import (ExperimentError, load_experiment, load_suite, run_dir_name,
+                         shipped_experiments, shipped_suites, with_overrides)
+from .runrecord import resolved_gains, resolved_trajectory_params
 
 
 def _param(text: str):
@@ -51,14 +50,11 @@ def _overrides(args) -> dict:
     return o
 
 
-def _run_dir_name(label: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.=-]+", "_", label.split("/", 1)[-1]) or "run"
-
-
 def _execute(runs, out: Path, suite: str, engine: str, single: bool) -> int:
     """runs: [(label, experiment)] -> exit code."""
     for label, exp in runs:  # validate everything before starting anything
         resolved_gains(exp)
+        resolved_trajectory_params(exp)
     if out.exists():
         raise ExperimentError(f"output folder {out} already exists: choose a new one "
                               "(runs never share or overwrite a folder)")
@@ -72,7 +68,7 @@ def _execute(runs, out: Path, suite: str, engine: str, single: bool) -> int:
         if not single:
             out.mkdir()
         for label, exp in runs:
-            run_dir = out if single else out / _run_dir_name(label)
+            run_dir = out if single else out / run_dir_name(label)
             print(f"[{label}] {exp['controller']}, {exp['duration']:g} s -> {run_dir}", flush=True)
             res = run_graph(exp, run_dir, label, suite)
             results.append(res)

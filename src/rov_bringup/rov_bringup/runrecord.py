@@ -56,6 +56,19 @@ def resolved_gains(exp: dict) -> dict:
     return gains
 
 
+def resolved_trajectory_params(exp: dict) -> dict:
+    """The trajectory's parameters as the node declares them (floats as floats:
+    ROS refuses an int for a double), validated by building the trajectory."""
+    from rov_control.reference import TRAJECTORIES, make_trajectory
+
+    cls = TRAJECTORIES[exp["trajectory"]]
+    try:
+        traj = make_trajectory(exp["trajectory"], exp["trajectory_params"] or None)
+    except ValueError as exc:
+        raise ExperimentError(f"experiment {exp['name']!r}: field 'trajectory_params': {exc}") from None
+    return {k: traj.params[k] for k in exp["trajectory_params"] if k in cls.PARAMS}
+
+
 def run_record(exp: dict, label: str, suite: str, engine: str, gains: dict,
                node_stats: dict | None = None) -> dict:
     cls = load_controller(exp["controller"])

@@ -100,7 +100,7 @@ class ControllerNode(Node):
         self.pending = None                  # lockstep: odometry waiting for its reference
         self.latest_ref = None               # (stamp ns, Reference, wall ns received)
         self.last_stamp = None               # stamp of the last odometry we answered
-        self.last_odom_wall = None
+        self.last_odom_ns = None
         self.last_body_frame = "base_link_frd"
         self.last_safe_tau = np.zeros(6)
         self.zeroed = False
@@ -172,7 +172,7 @@ class ControllerNode(Node):
         if self.lockstep and stamp == self.last_stamp:
             return  # a re-published state we already answered
         self.last_body_frame = msg.child_frame_id
-        self.last_odom_wall = self._now_ns()
+        self.last_odom_ns = self._now_ns()
         item = (stamp, pos, quat, nu, body)
         if self.lockstep:
             if stamp in self.refs:
@@ -225,9 +225,9 @@ class ControllerNode(Node):
         return t_ns is None or (self._now_ns() - t_ns) > self.timeout * 1e9
 
     def _watchdog(self):
-        if self.last_odom_wall is None and self.latest_ref is None:
+        if self.last_odom_ns is None and self.latest_ref is None:
             return  # nothing yet: nothing to stop
-        odom_stale = self._stale(self.last_odom_wall)
+        odom_stale = self._stale(self.last_odom_ns)
         ref_stale = self.latest_ref is None or self._stale(self.latest_ref[2])
         if odom_stale or ref_stale:
             if not self.zeroed:

@@ -98,8 +98,7 @@ def state_to_msg(stamp_ns: int, out, rejected: int, frame_id: str = "") -> Joint
     msg.header.frame_id = frame_id
     msg.name = STATE_NAMES
     vals = np.concatenate([np.asarray(getattr(out, q), dtype=float) for q in STATE_QUANTITIES])
-    vals = [v if math.isfinite(v) else float("nan") for v in vals.tolist()]
-    msg.position = vals + [1.0 if out.saturated else 0.0, float(rejected)]
+    msg.position = vals.tolist() + [1.0 if out.saturated else 0.0, float(rejected)]
     return msg
 
 

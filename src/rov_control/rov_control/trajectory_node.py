@@ -71,6 +71,8 @@ class TrajectoryNode(Node):
         self.add_on_set_parameters_callback(self._on_set)
         self.pub = self.create_publisher(JointTrajectory, topic, QOS)
         self.topic = topic
+        self.last_tick_ns = None   # lockstep: the latest /clock tick
+        self.last_sent_ns = -1     # lockstep: the latest stamp published
         self.published = {topic: 0}
         self.received = {"/clock": 0}
         if self.lockstep:
@@ -93,9 +95,6 @@ class TrajectoryNode(Node):
         r = self.traj.sample(t_ns * 1e-9)
         self.pub.publish(reference_to_msg(t_ns, r.eta_d, r.eta_d_dot, r.eta_d_ddot, self.frame_id))
         self.published[self.topic] += 1
-
-    last_tick_ns = None
-    last_sent_ns = -1
 
     def _on_clock(self, msg: Clock):
         """One sample per tick, stamped with the tick's time; plus the next

@@ -266,27 +266,18 @@ def _side_by_side(runs, M, s: Settings) -> list[str]:
     row("chattering: TV/s of moments (ΣK,M,N) [N m/s]",
         lambda r, m: fmt(m["chattering"]["tv_per_s_moment_sum"]) if m["chattering"] else "—")
 
-    def hf(r, m):
-        ch = m["chattering"]
-        if not ch:
-            return "—"
-        v = {a: x for a, x in ch["hf_share"].items() if x is not None}
-        if not v:
-            return "—"
-        a = max(v, key=v.get)
-        return f"{v[a]:.2%} ({a})"
-    row(f"largest power share above {s.f_hf:g} Hz", hf)
-
-    def hf_rel(r, m):
-        ch = m["chattering"]
-        if not ch:
-            return "—"
-        v = {a: x for a, x in ch["hf_rms_rel"].items() if x is not None}
-        if not v:
-            return "—"
-        a = max(v, key=v.get)
-        return f"{v[a]:.2%} ({a})"
-    row(f"largest RMS above {s.f_hf:g} Hz / RMS", hf_rel)
+    def largest(key):
+        """Cell: the largest per-axis value of chattering[key], with its axis."""
+        def cell(r, m):
+            ch = m["chattering"]
+            v = {a: x for a, x in ch[key].items() if x is not None} if ch else {}
+            if not v:
+                return "—"
+            a = max(v, key=v.get)
+            return f"{v[a]:.2%} ({a})"
+        return cell
+    row(f"largest power share above {s.f_hf:g} Hz", largest("hf_share"))
+    row(f"largest RMS above {s.f_hf:g} Hz / RMS", largest("hf_rms_rel"))
     row("chattering window [s]", lambda r, m: f"{fmt(m['chattering']['from_s'])}–"
                                               f"{fmt(m['chattering']['to_s'])}"
         if m["chattering"] else "—")
