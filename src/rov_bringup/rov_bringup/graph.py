@@ -143,7 +143,6 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
     """Run one experiment through the graph; always leaves a finalised bag."""
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
 
     from .bag.writer import BagWriter
     from .recorder import Recorder
@@ -162,13 +161,22 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
     env = graph_env(claim.domain_id)
     ctx = Context()
     rclpy.init(context=ctx, domain_id=claim.domain_id)
-    node = rclpy.create_node("rov_recorder", context=ctx)
+    # no executor spins this node (parameter services would go unanswered)
+    node = rclpy.create_node("rov_recorder", context=ctx, start_parameter_services=False)
     writer = BagWriter(bag_dir)
     # log/publish time = the message's stamp (sim time in lockstep), see recorder.py
     recorder = Recorder(node, writer, TOPICS, times="stamp")
-    executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-    spin = threading.Thread(target=executor.spin, daemon=True)
+    # the recorder's own drain loop: ~x less CPU per message than an executor (recorder.py)
+    stop_rec = threading.Event()
+    rec_errors: list = []
+
+    def _record():
+        try:
+            recorder.spin_drain(stop_rec)
+        except Exception as exc:  # surfaced by the main loop
+            rec_errors.append(exc)
+
+    spin = threading.Thread(target=_record, name="recorder", daemon=True)
     spin.start()
 
     procs: dict[str, subprocess.Popen] = {}
@@ -202,6 +210,9 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
                 if rc is not None:
                     raise RunFailed(f"{name} died (exit code {rc}) at sim time {max(t, 0):.3f} s:\n"
                                     f"{_tail(logs / (name + '.log'))}")
+            if rec_errors:
+                raise RunFailed(f"the recorder failed: {type(rec_errors[0]).__name__}: "
+                                f"{rec_errors[0]}")
             limit = stall_timeout if last_t > 0 else max(stall_timeout, startup_timeout)
             if time.monotonic() - last_change > limit:
                 raise RunFailed(f"the graph stalled: no sim-time progress for {limit:.0f} s at "
@@ -226,7 +237,8 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
             except (OSError, ValueError):
                 node_stats[f.stem] = {"error": "unreadable stats file"}
         try:
-            executor.shutdown(timeout_sec=2.0)
+            stop_rec.set()
+            spin.join(timeout=2.0)
             recorder.stop()  # adds the topics that never got a message
             writer.add_metadata("rov_run", run_record(exp, label, suite, "graph", gains, node_stats))
         finally:

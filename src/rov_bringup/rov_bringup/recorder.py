@@ -39,6 +39,19 @@ works under rclpy's EventsExecutor (raw callbacks *with* message info crash
 there with "SystemError: null argument to internal routine" in rclpy 7.1.6,
 measured); the launcher still uses the SingleThreadedExecutor, as fast here.
 
+Spinning. The subscriptions are ordinary rclpy subscriptions, so any
+executor spinning ``node`` records. ``spin_drain(stop)`` is the cheaper way
+the launcher uses: a wait set of just these subscriptions, and at each
+wake-up every ready subscription is drained (all queued samples taken in
+one go) instead of one callback per executor iteration. Measured in a
+lockstep run (this machine, 1 kHz): the SingleThreadedExecutor cost the
+recorder ~166 us of CPU per message, which made it the graph's largest
+consumer (as much CPU as the controller node) and held the run to a
+real-time factor of ~0.6; figures for the drain loop are in
+docs/bags.md. It serves nothing else of the node (no timers, services or
+``/clock`` time source), so it requires stamp times or a node on system
+time.
+
 The owner closes the bag: ``recorder.stop(); writer.close()`` in a
 ``finally`` (see ``rov_bringup.bag.writer`` on signals).
 """
@@ -162,10 +175,7 @@ class Recorder:
                 self._add_topic(topic)
             self.writer.write(topic, data, log, pub if pub > 0 else 0, seq)
         except BagError as exc:
-            first = not any(self.dropped.values())
-            self.dropped[topic] += 1
-            if first:
-                self.node.get_logger().error(f"recorder: message on {topic} not recorded: {exc}")
+            self._drop(topic, exc)
             return
         self.counts[topic] += 1
         if topic in self._clock_topics and len(data) >= 12:
@@ -177,6 +187,62 @@ class Recorder:
             if now - self._last_flush >= self._flush_period:
                 self._last_flush = now
                 self.writer.flush()
+
+    def spin_drain(self, stop, timeout: float = 0.1) -> int:
+        """Take and record messages until ``stop`` (a threading.Event) is set or
+        the context shuts down; -> messages recorded. See the module docstring.
+
+        A sample rclpy cannot take ("Unable to convert call argument", rare in
+        rclpy 7.1.6, see rov_control.executors.spin) is counted in ``dropped``
+        and logged once; any other error ends the loop by raising."""
+        from contextlib import ExitStack
+
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+        clock = self._clock
+        if not self._stamp_times and clock.clock_type == ClockType.ROS_TIME:
+            raise ValueError("spin_drain serves no /clock time source: use times='stamp' or a "
+                             "node without use_sim_time")
+        context = self.node.context
+        subs = [(topic, sub) for topic, sub in zip(self._types, self._subs)]
+        n = 0
+        wait_set = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, context.handle)
+        timeout_ns = int(timeout * 1e9)
+        with ExitStack() as stack:
+            for _, sub in subs:
+                stack.enter_context(sub.handle)
+            stack.enter_context(context.handle)
+            while not stop.is_set() and context.ok() and not self._stopped:
+                wait_set.clear_entities()
+                for _, sub in subs:
+                    wait_set.add_subscription(sub.handle)
+                wait_set.wait(timeout_ns)
+                ready = wait_set.get_ready_entities("subscription")
+                if not ready:
+                    continue
+                for topic, sub in subs:
+                    if sub.handle.pointer not in ready:
+                        continue
+                    take, typ, raw = sub.handle.take_message, sub.msg_type, sub.raw
+                    while True:
+                        try:
+                            got = take(typ, raw)
+                        except RuntimeError as exc:
+                            if "Unable to convert call argument" not in str(exc):
+                                raise
+                            self._drop(topic, f"rclpy could not take it ({exc})")
+                            continue
+                        if got is None:
+                            break
+                        self._record(topic, got[0], None if self._stamp_times else got[1])
+                        n += 1
+        return n
+
+    def _drop(self, topic, why):
+        first = not any(self.dropped.values())
+        self.dropped[topic] += 1
+        if first:
+            self.node.get_logger().error(f"recorder: message on {topic} not recorded: {why}")
 
     def offered_qos(self, topic: str) -> list[dict]:
         """The QoS profiles the topic's publishers offer now (rosbag2 format)."""
