@@ -11,8 +11,8 @@ so its bags agree with a graph run to the last bit (tests/test_batch.py
 holds it to 1e-9). Runs are independent; they are spread over processes, one
 per core. Each run writes the same kind of bag as a graph run: the same
 topics, types, stamps and ``rov_run`` record (``engine: batch``). Messages
-are serialised by ``cdr.py`` (fixed layouts written with ``struct``, checked
-against rclpy's serializer in the tests), which is what makes a run cheap.
+are serialised by ``rov_description.cdr`` (fixed layouts written with
+``struct``), the encoder the nodes publish with, so the bytes are the same.
 """
 from __future__ import annotations
 
@@ -49,13 +49,11 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
     message a graph run would record to ``writer`` (a BagWriter) if given."""
     from rov_control.controllers import load_controller
     from rov_control.measurement import AttitudeUnwrapper, measurement_from_state
-    from rov_control.messages import odometry_to_ned_frd
+    from rov_control.messages import odometry_to_ned_frd, run_encoder, state_values
     from rov_control.reference import make_trajectory
     from rov_description.model import VehicleModel
     from rov_description.vehicle import load_vehicle
     from rov_sim.plant import Disturbance, Plant, PlantDiverged, Uncertainty
-
-    from . import cdr
 
     gains = resolved_gains(exp) if gains is None else gains
     plant = Plant(load_vehicle(exp["vehicle"]), dt=exp["dt"],
@@ -73,7 +71,7 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
     world, body = "odom_ned", "base_link_frd"
     rec = None
     if writer is not None:
-        rec = cdr.Encoder(world, body)
+        rec = run_encoder(world, body)
         for topic, typ in TOPICS.items():
             writer.add_topic(topic, typ)
     message, t_end = "duration reached", 0.0
@@ -91,7 +89,7 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
         tau = out.tau
         if rec is not None:
             writer.write("/rov/cmd_wrench", rec.wrench(t_ns, tau), t_ns, t_ns)
-            writer.write("/rov/controller/state", rec.state(t_ns, out), t_ns, t_ns)
+            writer.write("/rov/controller/state", rec.state(t_ns, state_values(out, 0)), t_ns, t_ns)
         if trace is not None:
             trace.t_ns.append(t_ns)
             trace.x.append(plant.x.copy())

@@ -31,8 +31,8 @@ from .controllers import available_controllers, default_params, load_controller
 from .controllers.base import ControllerConfigError, Reference
 from .executors import run_node
 from .measurement import AttitudeUnwrapper, measurement_from_state
-from .messages import (FrameError, MessageError, odometry_arrays, odometry_to_ned_frd, reference_from_msg,
-                       state_to_msg, time_to_ns, wrench_to_msg)
+from .messages import (FrameError, MessageError, NonFiniteError, odometry_from_cdr, odometry_to_ned_frd,
+                       reference_from_cdr, run_encoder, state_values)
 from .rosparams import declare_plugin_params
 
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -94,8 +94,11 @@ class ControllerNode(Node):
         self.unwrapper = AttitudeUnwrapper(seed=seed if len(seed) == 3 else None)
         self.pub_cmd = self.create_publisher(WrenchStamped, topics["cmd"], QOS)
         self.pub_state = self.create_publisher(JointState, topics["state"], QOS)
-        self.create_subscription(Odometry, topics["odom"], self._on_odom, QOS)
-        self.create_subscription(JointTrajectory, topics["reference"], self._on_reference, QOS)
+        # raw CDR in and out (rov_description.cdr: a third of the step was message
+        # objects); the bytes are those rclpy would send for the same values
+        self.create_subscription(Odometry, topics["odom"], self._on_odom, QOS, raw=True)
+        self.create_subscription(JointTrajectory, topics["reference"], self._on_reference, QOS,
+                                 raw=True)
         self.refs: dict[int, Reference] = {}  # lockstep: stamp ns -> reference for it
         self.pending = None                  # lockstep: odometry waiting for its reference
         self.latest_ref = None               # (stamp ns, Reference, wall ns received)
@@ -142,10 +145,10 @@ class ControllerNode(Node):
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
         self.get_logger().warn(f"rejected input ({reason}): {detail}", throttle_duration_sec=2.0)
 
-    def _on_reference(self, msg: JointTrajectory):
+    def _on_reference(self, data: bytes):
         self.received[self.topics["reference"]] += 1
         try:
-            stamp, eta_d, eta_d_dot, eta_d_ddot = reference_from_msg(msg)
+            stamp, eta_d, eta_d_dot, eta_d_ddot = reference_from_cdr(data)
         except MessageError as exc:
             self._reject("reference", str(exc))
             return
@@ -156,22 +159,29 @@ class ControllerNode(Node):
             if self.pending is not None and self.pending[0] == stamp:
                 self._compute(*self.pending)
 
-    def _on_odom(self, msg: Odometry):
+    def _on_odom(self, data: bytes):
         self.received[self.topics["odom"]] += 1
         try:
-            _, pos, quat, nu, world, body = odometry_arrays(msg)
-            pos, quat, nu = odometry_to_ned_frd(pos, quat, nu, world, body)
+            stamp, pos, quat, nu, world, body, _, child = odometry_from_cdr(data)
         except FrameError as exc:
             self._reject("frame_id", str(exc))
             return
+        except NonFiniteError as exc:  # NaN/Inf: keep the last safe output
+            self._reject("odometry", str(exc))
+            self._publish_hold(exc.stamp_ns)
+            return
+        except MessageError as exc:  # malformed bytes: no stamp to answer
+            self._reject("odometry", str(exc))
+            return
+        try:
+            pos, quat, nu = odometry_to_ned_frd(pos, quat, nu, world, body)
         except MessageError as exc:
             self._reject("odometry", str(exc))
-            self._publish_hold(msg.header.stamp)
+            self._publish_hold(stamp)
             return
-        stamp = time_to_ns(msg.header.stamp)
         if self.lockstep and stamp == self.last_stamp:
             return  # a re-published state we already answered
-        self.last_body_frame = msg.child_frame_id
+        self.last_body_frame = child
         self.last_odom_ns = self._now_ns()
         item = (stamp, pos, quat, nu, body)
         if self.lockstep:
@@ -203,18 +213,18 @@ class ControllerNode(Node):
         self.last_stamp = stamp
         self.zeroed = False
         self._publish(stamp, frames.wrench_from_frd(tau, body))
-        self.pub_state.publish(state_to_msg(stamp, out, sum(self.rejected.values()),
-                                            self.last_body_frame))
+        self.pub_state.publish(run_encoder(body_frame=self.last_body_frame).state(
+            stamp, state_values(out, sum(self.rejected.values()))))
         self.published[self.topics["state"]] += 1
 
     def _publish(self, stamp_ns, tau):
-        self.pub_cmd.publish(wrench_to_msg(stamp_ns, tau, self.last_body_frame))
+        self.pub_cmd.publish(run_encoder(body_frame=self.last_body_frame).wrench(stamp_ns, tau))
         self.published[self.topics["cmd"]] += 1
 
-    def _publish_hold(self, stamp):
+    def _publish_hold(self, stamp_ns):
         """Keep the last safe output after a rejected input."""
         body = frames.body_convention(self.last_body_frame)
-        self._publish(time_to_ns(stamp) if self.lockstep else self._now_ns(),
+        self._publish(stamp_ns if self.lockstep else self._now_ns(),
                       frames.wrench_from_frd(self.last_safe_tau, body))
 
     # ---- staleness --------------------------------------------------------------------

@@ -19,7 +19,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from .controllers.base import ControllerConfigError
 from .executors import run_node
-from .messages import reference_to_msg, time_to_ns
+from .messages import MessageError, clock_from_cdr, run_encoder
 from .reference import TRAJECTORIES, make_trajectory
 from .rosparams import declare_plugin_params
 
@@ -76,7 +76,8 @@ class TrajectoryNode(Node):
         self.published = {topic: 0}
         self.received = {"/clock": 0}
         if self.lockstep:
-            self.create_subscription(Clock, "/clock", self._on_clock, QOS)
+            # raw CDR in and out (rov_description.cdr says why)
+            self.create_subscription(Clock, "/clock", self._on_clock, QOS, raw=True)
         else:
             self.create_timer(1.0 / rate, self._on_timer)
         self.get_logger().info(f"trajectory '{name}' on {topic} ({'lockstep' if self.lockstep else f'{rate} Hz'})")
@@ -93,15 +94,19 @@ class TrajectoryNode(Node):
 
     def publish_at(self, t_ns: int):
         r = self.traj.sample(t_ns * 1e-9)
-        self.pub.publish(reference_to_msg(t_ns, r.eta_d, r.eta_d_dot, r.eta_d_ddot, self.frame_id))
+        self.pub.publish(run_encoder(self.frame_id).reference(t_ns, r))
         self.published[self.topic] += 1
 
-    def _on_clock(self, msg: Clock):
+    def _on_clock(self, data: bytes):
         """One sample per tick, stamped with the tick's time; plus the next
         ``lookahead`` ticks ahead when the period is known. A re-published tick
         (the simulator waiting for a command) is not answered twice."""
         self.received["/clock"] += 1
-        t = time_to_ns(msg.clock)
+        try:
+            t = clock_from_cdr(data)
+        except MessageError as exc:
+            self.get_logger().warn(f"/clock sample ignored: {exc}", throttle_duration_sec=2.0)
+            return
         if self.period_ns <= 0 and self.last_tick_ns is not None and t > self.last_tick_ns:
             self.period_ns = t - self.last_tick_ns
         self.last_tick_ns = t

@@ -23,7 +23,6 @@ import time
 
 import numpy as np
 import rclpy
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -32,7 +31,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
-from rov_description import frames
+from rov_description import cdr, frames
 from rov_description.vehicle import VehicleError, load_vehicle
 
 from .plant import Disturbance, Plant, PlantDiverged, Uncertainty
@@ -177,10 +176,6 @@ def build_config(values: dict) -> dict:
     return c
 
 
-def stamp_ns(stamp) -> int:
-    return stamp.sec * NS + stamp.nanosec
-
-
 class SimNode(Node):
     def __init__(self, **kw):
         super().__init__("sim_node", **kw)
@@ -212,7 +207,8 @@ class SimNode(Node):
 
         self.pub_odom = self.create_publisher(Odometry, self.odom_topic, QOS)
         self.pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, QOS) if self.lockstep else None
-        self.create_subscription(WrenchStamped, self.cmd_topic, self._on_cmd, QOS)
+        # raw CDR in and out (rov_description.cdr says why)
+        self.create_subscription(WrenchStamped, self.cmd_topic, self._on_cmd, QOS, raw=True)
         self.published = {self.odom_topic: 0}
         if self.lockstep:
             self.published[CLOCK_TOPIC] = 0
@@ -229,10 +225,9 @@ class SimNode(Node):
         self.started = False
         self.t_start = time.monotonic()
         self.t_pub = self.t_wait = self.t_start
-        self._odom = Odometry()
-        self._odom.header.frame_id = self.world_frame
-        self._odom.child_frame_id = self.body_frame
-        self._clock_msg = Clock()
+        # odometry and /clock as CDR bytes; the reference and state names are unused here
+        self._enc = cdr.Encoder(self.world_frame, self.body_frame, (), ())
+        self._wrench = cdr.Decoder(cdr.WRENCH_STAMPED)
         if self.lockstep:
             wd = min(0.05, c["republish_period"] / 2.0, c["command_timeout"] / 4.0)
             self.create_timer(wd, self._watchdog)
@@ -245,36 +240,22 @@ class SimNode(Node):
             f"duration {c['duration'] or 'forever'}")
 
     # ---- output -------------------------------------------------------------------
-    def _stamp(self, ns: int) -> Time:
-        return Time(sec=ns // NS, nanosec=ns % NS)
-
     def _publish_state(self, ns: int):
         x = self.plant._x  # noqa: SLF001 - list of 13 floats, read only
-        st = self._stamp(ns)
-        m = self._odom
-        m.header.stamp = st
-        pp, o = m.pose.pose.position, m.pose.pose.orientation
-        tl, ta = m.twist.twist.linear, m.twist.twist.angular
         if self.ned_frd:
-            pp.x, pp.y, pp.z = x[0], x[1], x[2]
-            o.w, o.x, o.y, o.z = x[3], x[4], x[5], x[6]
-            tl.x, tl.y, tl.z = x[7], x[8], x[9]
-            ta.x, ta.y, ta.z = x[10], x[11], x[12]
+            data = self._enc.odometry(ns, x[0:3], x[3:7], x[7:13])
         else:
             p, q = frames.pose_from_ned_frd(x[0:3], x[3:7], self.cfg["world"], self.cfg["body"])
             tw = frames.twist_from_frd(x[7:13], self.cfg["body"])
-            pp.x, pp.y, pp.z = (float(v) for v in p)
-            o.w, o.x, o.y, o.z = (float(v) for v in q)
-            tl.x, tl.y, tl.z, ta.x, ta.y, ta.z = (float(v) for v in tw)
-        self.pub_odom.publish(m)
+            data = self._enc.odometry(ns, p, q, tw)
+        self.pub_odom.publish(data)
         self.published[self.odom_topic] += 1
         # /clock after the odometry: the odometry is on the critical path of the
         # lockstep loop (the controller answers it), the tick is not (the
         # trajectory node publishes its samples one tick ahead). Measured: +4 %
         # steps/s (652 -> 676). Nodes on sim time see the tick just after the odometry.
         if self.pub_clock is not None:
-            self._clock_msg.clock = st
-            self.pub_clock.publish(self._clock_msg)
+            self.pub_clock.publish(self._enc.clock(ns))
             self.published[CLOCK_TOPIC] += 1
         self.t_pub = time.monotonic()
 
@@ -284,18 +265,21 @@ class SimNode(Node):
         self.get_logger().warn(f"command rejected ({reason}): {text} "
                                f"[{self.rejected[reason]} so far]", throttle_duration_sec=1.0)
 
-    def _on_cmd(self, msg: WrenchStamped):
+    def _on_cmd(self, data: bytes):
         self.received[self.cmd_topic] += 1
         if self.done.done():
             return
-        if msg.header.frame_id != self.body_frame:
-            return self._reject("wrong_frame", f"frame_id {msg.header.frame_id!r}, "
+        try:
+            values, info = self._wrench.decode(data)
+        except cdr.CdrError as exc:
+            return self._reject("malformed", f"wrench: {exc}")
+        if info["frame_id"] != self.body_frame:
+            return self._reject("wrong_frame", f"frame_id {info['frame_id']!r}, "
                                 f"expected {self.body_frame!r}")
-        f, m = msg.wrench.force, msg.wrench.torque
-        tau = (f.x, f.y, f.z, m.x, m.y, m.z)
+        tau = values["force"] + values["torque"]
         if not math.isfinite(sum(tau)) or not all(math.isfinite(v) for v in tau):
             return self._reject("non_finite", f"wrench {list(tau)} holds NaN/Inf")
-        ns = stamp_ns(msg.header.stamp)
+        ns = values["stamp"]
         if ns == self.last_applied_ns:
             self.duplicates += 1  # an answer to a re-published state: already applied
             return
