@@ -174,3 +174,39 @@ def test_ctrl_c_leaves_a_finalised_bag(tmp_path):
     # no node process is left behind
     left = subprocess.run(["pgrep", "-f", f"{out}/params.yaml"], capture_output=True, text=True)
     assert left.stdout.strip() == "", left.stdout
+
+
+def test_suite_runs_concurrently_with_jobs(short_run, tmp_path):
+    """--jobs 2: two graphs at once, each in its own domain; every run's bag is
+    complete (published == recorded) and a run gives bit for bit the wrenches
+    it gives alone (lockstep does not depend on timing or neighbours)."""
+    suite = tmp_path / "two.yaml"
+    suite.write_text(
+        "suite: two\nbase: smoke\nruns:\n"
+        f"  - {{label: same, duration: 0.4, initial_state: {X0}}}\n"
+        f"  - {{label: other, duration: 0.3, controller: ptsmc, initial_state: {X0}}}\n")
+    out = tmp_path / "par"
+    r = bringup("suite", str(suite), "--jobs", "2", "--out", str(out))
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "2 runs, 2 at a time" in r.stdout, r.stdout
+    for run in ("same", "other"):
+        _, _, counts = read_all(out / run / "bag")
+        published = {}
+        for f in (out / run / "stats").glob("*.json"):
+            for topic, n in json.loads(f.read_text())["published"].items():
+                published[topic] = published.get(topic, 0) + n
+        assert counts == published, (run, counts, published)
+    assert read_all(out / "other" / "bag")[2]["/rov/cmd_wrench"] == 301
+
+    def wrenches(bag):
+        msgs, _, _ = read_all(bag)
+        return sorted({(w.header.stamp.sec * 10**9 + w.header.stamp.nanosec,
+                        w.wrench.force.x, w.wrench.torque.z) for _, w in msgs["/rov/cmd_wrench"]})
+
+    assert wrenches(out / "same" / "bag") == wrenches(short_run[0] / "bag")
+
+
+def test_negative_jobs_refused(tmp_path):
+    r = bringup("suite", "C", "--jobs", "-1", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and "--jobs" in r.stderr and ">= 0" in r.stderr
+    assert not (tmp_path / "x").exists()

@@ -139,8 +139,11 @@ def _tail(path: Path, n=8) -> str:
 
 def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
               startup_timeout: float = 60.0, stall_timeout: float = 30.0,
-              domain_id: int | None = None) -> RunResult:
-    """Run one experiment through the graph; always leaves a finalised bag."""
+              domain_id: int | None = None, progress=None) -> RunResult:
+    """Run one experiment through the graph; always leaves a finalised bag.
+
+    ``progress``: an object with ``update(sim_t)`` and ``done()`` (default: a
+    progress line on stderr when it is a terminal)."""
     import rclpy
     from rclpy.context import Context
 
@@ -182,7 +185,7 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
     procs: dict[str, subprocess.Popen] = {}
     t_start = time.monotonic()
     ok, message = False, ""
-    progress = _Progress(label, exp["duration"])
+    progress = progress or _Progress(label, exp["duration"])
     interrupted = False
     last_t = -1.0  # latest recorded /clock, s
     try:
@@ -280,3 +283,91 @@ def _quiesce(recorder, quiet=0.3, limit=5.0):
             last, last_change = n, time.monotonic()
         elif time.monotonic() - last_change > quiet:
             return
+
+
+# ---- several graph runs at once ---------------------------------------------------
+class _SharedProgress:
+    """A worker's progress: its run's sim time into one slot of a shared array."""
+
+    def __init__(self, slot, array):
+        self.slot, self.array = slot, array
+
+    def update(self, sim_t):
+        self.array[self.slot] = sim_t
+
+    def done(self):
+        pass
+
+
+_SLOTS = None
+
+
+def _init_worker(slots):
+    global _SLOTS
+    _SLOTS = slots
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides: SIGTERM below
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _graph_worker(i, exp, run_dir, label, suite):
+    try:
+        return run_graph(exp, Path(run_dir), label, suite, progress=_SharedProgress(i, _SLOTS))
+    except KeyboardInterrupt:  # the bag is finalised by run_graph's finally
+        return RunResult(label, Path(run_dir), Path(run_dir) / "bag", False,
+                         "interrupted", 0.0, float(_SLOTS[i]))
+
+
+def run_graphs(work, jobs: int, on_result, stream=sys.stderr) -> list[RunResult]:
+    """Run [(exp, run_dir, label, suite)] through the graph, ``jobs`` at a time.
+
+    Each run is a worker process with its own recorder, nodes and DDS domain
+    (rosenv.claim_domain), so concurrent runs never see each other. Measured
+    on this 2-core machine: one lockstep graph uses ~1.3 cores and waits on
+    DDS wake-ups the rest of the time, so two at once finish ~1.3x sooner
+    than one after the other (docs/bags.md). ``on_result(res)`` is called as
+    runs finish; the results come back in ``work`` order. Ctrl-C / SIGTERM
+    stops every run; each leaves a finalised bag."""
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    ctx = mp.get_context("spawn")  # rclpy and forked DDS state do not mix
+    slots = ctx.Array("d", len(work), lock=False)
+    total = sum(float(w[0]["duration"]) for w in work)
+    tty = stream.isatty()
+    results: dict[int, RunResult] = {}
+    t0 = time.monotonic()
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
+                               initargs=(slots,))
+    futs = {pool.submit(_graph_worker, i, *w): i for i, w in enumerate(work)}
+    try:
+        pending = set(futs)
+        while pending:
+            done, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+            for f in done:
+                i = futs[f]
+                results[i] = f.result()
+                if tty:
+                    stream.write("\n")
+                on_result(results[i])
+            if tty and pending:
+                sim = sum(slots[:])
+                wall = time.monotonic() - t0
+                rtf = sim / wall if wall > 0 else 0.0
+                left = (total - sim) / rtf if rtf > 0 else float("inf")
+                stream.write(f"\rruns {len(results)}/{len(work)} ({jobs} at a time): sim "
+                             f"{sim:7.1f}/{total:.0f} s  RTF {rtf:4.2f} overall  ~{left:4.0f} s left ")
+                stream.flush()
+    except KeyboardInterrupt:
+        for p in list(getattr(pool, "_processes", {}).values()):
+            try:
+                p.terminate()  # SIGTERM: the worker's run finalises its bag
+            except Exception:  # noqa: BLE001 - already gone
+                pass
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+    return [results[i] for i in range(len(work))]

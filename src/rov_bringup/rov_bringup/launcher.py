@@ -3,7 +3,7 @@
     rov-bringup run [EXPERIMENT] [--controller NAME] [--tc S]
                     [--initial-state X Y Z PHI THETA PSI] [--duration S]
                     [--param NAME=VALUE]... [--out DIR] [--engine graph|batch]
-    rov-bringup suite A|B|C|paper|FILE --out DIR [--engine graph|batch]
+    rov-bringup suite A|B|C|paper|FILE --out DIR [--engine graph|batch] [--jobs N]
     rov-bringup sweep FILE --out DIR [--jobs N]
     rov-bringup list
 
@@ -50,8 +50,9 @@ def _overrides(args) -> dict:
     return o
 
 
-def _execute(runs, out: Path, suite: str, engine: str, single: bool) -> int:
-    """runs: [(label, experiment)] -> exit code."""
+def _execute(runs, out: Path, suite: str, engine: str, single: bool, jobs: int | None = None) -> int:
+    """runs: [(label, experiment)] -> exit code. jobs: runs at once; None = 1 for the
+    graph, one per core for the batch engine; 0 = one per core."""
     for label, exp in runs:  # validate everything before starting anything
         resolved_gains(exp)
         resolved_trajectory_params(exp)
@@ -60,24 +61,43 @@ def _execute(runs, out: Path, suite: str, engine: str, single: bool) -> int:
                               "(runs never share or overwrite a folder)")
     if engine == "batch":
         from .batch import run_batch
-        results = run_batch(runs, out, suite=suite, single=single)
+        results = run_batch(runs, out, suite=suite, single=single, jobs=jobs or None)
     else:
-        from .graph import run_graph
-        results = []
-        out.parent.mkdir(parents=True, exist_ok=True)
-        if not single:
-            out.mkdir()
-        for label, exp in runs:
-            run_dir = out if single else out / run_dir_name(label)
-            print(f"[{label}] {exp['controller']}, {exp['duration']:g} s -> {run_dir}", flush=True)
-            res = run_graph(exp, run_dir, label, suite)
-            results.append(res)
+        import os
+
+        from .graph import run_graph, run_graphs
+
+        def report(res):
             status = "ok" if res.ok else "FAILED"
             rtf = res.sim_s / res.wall_s if res.wall_s > 0 else 0.0
-            print(f"[{label}] {status}: {res.message.splitlines()[0] if res.message else ''} "
+            print(f"[{res.label}] {status}: {res.message.splitlines()[0] if res.message else ''} "
                   f"({res.wall_s:.1f} s wall, RTF {rtf:.2f}); bag: {res.bag_dir}", flush=True)
             if not res.ok:
                 print(res.message, file=sys.stderr)
+
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if not single:
+            out.mkdir()
+        work = []
+        for label, exp in runs:
+            run_dir = out if single else out / run_dir_name(label)
+            print(f"[{label}] {exp['controller']}, {exp['duration']:g} s -> {run_dir}", flush=True)
+            work.append((exp, run_dir, label, suite))
+        jobs = 1 if jobs is None else (jobs or os.cpu_count() or 1)
+        jobs = max(1, min(jobs, len(work)))
+        t0 = time.monotonic()
+        if jobs == 1:
+            results = []
+            for w in work:
+                results.append(run_graph(*w))
+                report(results[-1])
+        else:
+            results = run_graphs(work, jobs, report)
+        if len(work) > 1:
+            wall = time.monotonic() - t0
+            sim = sum(r.sim_s for r in results)
+            print(f"{len(work)} runs, {jobs} at a time: {sim:.1f} s sim in {wall:.1f} s wall "
+                  f"(real-time factor {sim / wall:.2f} overall)", flush=True)
     failed = [r for r in results if not r.ok]
     if failed:
         print(f"{len(failed)} of {len(results)} runs failed: {', '.join(r.label for r in failed)}",
@@ -114,6 +134,10 @@ def main(argv=None) -> int:
     s = sub.add_parser("suite", help="run a suite of experiments (A, B, C, paper)")
     s.add_argument("suite")
     s.add_argument("--out", type=Path, required=True)
+    s.add_argument("--jobs", type=int, default=None,
+                   help="runs at once, 0 = one per core. graph: each run its own nodes and DDS "
+                        "domain, default 1 (2 finish a suite ~1.3x sooner on 2 cores); batch: "
+                        "worker processes, default one per core")
     common(s)
     w = sub.add_parser("sweep", help="expand an experiment file with lists into runs; batch engine")
     w.add_argument("file")
@@ -136,7 +160,9 @@ def main(argv=None) -> int:
             ov = _overrides(args)
             if ov:
                 runs = [(lab, with_overrides(e, ov)) for lab, e in runs]
-            return _execute(runs, args.out, name, args.engine, single=False)
+            if args.jobs is not None and args.jobs < 0:
+                raise ExperimentError(f"--jobs = {args.jobs}: must be >= 0 (0 = one per core)")
+            return _execute(runs, args.out, name, args.engine, single=False, jobs=args.jobs)
         if args.cmd == "sweep":
             from .batch import expand_sweep, run_batch
             runs = expand_sweep(args.file)
