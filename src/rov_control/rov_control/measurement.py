@@ -94,7 +94,7 @@ class AttitudeUnwrapper:
         self.prev = None
 
     def update(self, q_wxyz) -> tuple[float, float, float]:
-        w, x, y, z = (float(v) for v in q_wxyz)
+        w, x, y, z = _list(q_wxyz)
         n = math.sqrt(w * w + x * x + y * y + z * z)
         if not (math.isfinite(n) and n > 0.0):
             raise ValueError(f"quaternion {list(q_wxyz)!r}: must be finite and non-zero")
@@ -141,17 +141,18 @@ def measurement_from_state(position_ned, q_wxyz, nu_frd, unwrapper: AttitudeUnwr
     docstring; rov_description.model.COS_THETA_MIN = 1e-9 gives J(eta) itself).
     """
     cmin = COS_THETA_MIN_MEAS if cos_theta_min is None else float(cos_theta_min)
-    p = np.asarray(position_ned, dtype=float).reshape(-1)
-    nu = np.asarray(nu_frd, dtype=float).reshape(-1)
-    if p.shape != (3,) or not np.isfinite(p).all():
+    p = _list(position_ned)
+    nu_l = _list(nu_frd)
+    isf = math.isfinite
+    if len(p) != 3 or not all(map(isf, p)):
         raise ValueError(f"position_ned: must be 3 finite numbers, got {position_ned!r}")
-    if nu.shape != (6,) or not np.isfinite(nu).all():
+    if len(nu_l) != 6 or not all(map(isf, nu_l)):
         raise ValueError(f"nu_frd: must be 6 finite numbers, got {nu_frd!r}")
     phi, theta, psi = unwrapper.update(q_wxyz)
-    w, x, y, z = (float(v) for v in q_wxyz)
-    n2 = w * w + x * x + y * y + z * z
-    w, x, y, z = (v / math.sqrt(n2) for v in (w, x, y, z))
-    u, v, ww, pp, qq, rr = nu.tolist()
+    w, x, y, z = _list(q_wxyz)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    u, v, ww, pp, qq, rr = nu_l
     # p_dot = R nu1 (frames.quat_to_R written out)
     pdot = [
         (1 - 2 * (y * y + z * z)) * u + 2 * (x * y - w * z) * v + 2 * (x * z + w * y) * ww,
@@ -164,5 +165,14 @@ def measurement_from_state(position_ned, q_wxyz, nu_frd, unwrapper: AttitudeUnwr
         ct = math.copysign(cmin, ct)
     tt = st / ct
     eta2dot = [pp + sf * tt * qq + cf * tt * rr, cf * qq - sf * rr, (sf * qq + cf * rr) / ct]
-    eta = np.array(p.tolist() + [phi, theta, psi])
-    return Measurement(eta, nu, np.array(pdot + eta2dot))
+    return Measurement(np.array(p + [phi, theta, psi]), np.array(nu_l), np.array(pdot + eta2dot))
+
+
+def _list(v) -> list:
+    """A flat sequence of numbers as a list of Python floats (ValueError if it is not one)."""
+    if isinstance(v, np.ndarray) and v.dtype == np.float64 and v.ndim == 1:
+        return v.tolist()
+    try:
+        return [float(x) for x in np.asarray(v, dtype=float).reshape(-1)]
+    except (TypeError, ValueError):
+        raise ValueError(f"must be a sequence of numbers, got {v!r}") from None

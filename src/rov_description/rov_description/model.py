@@ -206,6 +206,8 @@ class VehicleModel:
         self._WB = self.W - self.B
         self._rW = (self.W * self.r_g - self.B * self.r_b).tolist()
         self.nu_dot_f, self.nu_dot_current_f = _make_scalar_nu_dot(self)
+        self._M_rows = tuple(tuple(row) for row in self.M.tolist())   # for tau_earth
+        self._Dl, self._Dq = self.D_lin.tolist(), self.D_quad.tolist()
 
     # ---- eq. (2), body frame -------------------------------------------------
     def coriolis(self, nu) -> np.ndarray:
@@ -249,37 +251,61 @@ class VehicleModel:
         nu = J^-1 eta_dot and nu_dot = J^-1 eta_ddot + d(J^-1)/dt eta_dot
         (eq. 3), which equals eqs. (5)-(7) term by term and needs no J.
         """
-        eta = np.asarray(eta, dtype=float)
-        eta_dot = np.asarray(eta_dot, dtype=float)
-        eta_ddot = np.asarray(eta_ddot, dtype=float)
-        phi, theta, psi = float(eta[3]), float(eta[4]), float(eta[5])
+        # On Python floats (measured: 12 us -> ~5 us per call with numpy 6-vectors);
+        # the same products and sums, written out.
+        phi, theta, psi = _floats(eta)[3:]
         cf, sf = math.cos(phi), math.sin(phi)
         ct, st = math.cos(theta), math.sin(theta)
         cp, sp = math.cos(psi), math.sin(psi)
-        R = np.array([
-            [cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st],
-            [sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf],
-            [-st, ct * sf, ct * cf],
-        ])
-        xd, yd, zd, dphi, dtheta, dpsi = eta_dot.tolist()
-        ax, ay, az, aphi, atheta, apsi = eta_ddot.tolist()
-        # nu = J^-1 eta_dot
-        v1 = (R.T @ eta_dot[:3]).tolist()
+        # R(Theta) body -> NED, by rows
+        r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
+        r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
+        r20, r21, r22 = -st, ct * sf, ct * cf
+        xd, yd, zd, dphi, dtheta, dpsi = _floats(eta_dot)
+        ax, ay, az, aphi, atheta, apsi = _floats(eta_ddot)
+        # nu = J^-1 eta_dot (eq. 1 inverted): v1 = R^T p_dot
+        u = r00 * xd + r10 * yd + r20 * zd
+        v = r01 * xd + r11 * yd + r21 * zd
+        w = r02 * xd + r12 * yd + r22 * zd
         p = dphi - st * dpsi
         q = cf * dtheta + ct * sf * dpsi
         r = -sf * dtheta + ct * cf * dpsi
-        nu = np.array(v1 + [p, q, r])
-        # nu_dot = J^-1 eta_ddot + d(J^-1)/dt eta_dot
-        a1 = (R.T @ eta_ddot[:3]).tolist()
-        u, v, w = v1
-        lin = [a1[0] + (v * r - w * q), a1[1] + (w * p - u * r), a1[2] + (u * q - v * p)]
-        pd = aphi - st * apsi - ct * dtheta * dpsi
-        qd = (cf * atheta + ct * sf * apsi - sf * dphi * dtheta
+        # nu_dot = J^-1 eta_ddot + d(J^-1)/dt eta_dot (eq. 3)
+        n0 = (r00 * ax + r10 * ay + r20 * az) + (v * r - w * q)
+        n1 = (r01 * ax + r11 * ay + r21 * az) + (w * p - u * r)
+        n2 = (r02 * ax + r12 * ay + r22 * az) + (u * q - v * p)
+        n3 = aphi - st * apsi - ct * dtheta * dpsi
+        n4 = (cf * atheta + ct * sf * apsi - sf * dphi * dtheta
               + (-st * sf * dtheta + ct * cf * dphi) * dpsi)
-        rd = (-sf * atheta + ct * cf * apsi - cf * dphi * dtheta
+        n5 = (-sf * atheta + ct * cf * apsi - cf * dphi * dtheta
               + (-st * cf * dtheta - ct * sf * dphi) * dpsi)
-        nu_dot = np.array(lin + [pd, qd, rd])
-        return self.M @ nu_dot + self.coriolis(nu) + self.damping(nu) + self.restoring(R)
+        Mnd = [m0 * n0 + m1 * n1 + m2 * n2 + m3 * n3 + m4 * n4 + m5 * n5
+               for m0, m1, m2, m3, m4, m5 in self._M_rows]
+        # C(nu) nu = [nu2 x a ; nu1 x a + nu2 x b], [a; b] = M nu (as coriolis())
+        a0, a1, a2, b0, b1, b2 = [m0 * u + m1 * v + m2 * w + m3 * p + m4 * q + m5 * r
+                                  for m0, m1, m2, m3, m4, m5 in self._M_rows]
+        cs = self.C_scale
+        dl, dq = self._Dl, self._Dq
+        k = self._WB
+        gx, gy, gz = self._rW
+        return np.array((
+            Mnd[0] + cs * (q * a2 - r * a1) + (dl[0] + dq[0] * abs(u)) * u + -k * r20,
+            Mnd[1] + cs * (r * a0 - p * a2) + (dl[1] + dq[1] * abs(v)) * v + -k * r21,
+            Mnd[2] + cs * (p * a1 - q * a0) + (dl[2] + dq[2] * abs(w)) * w + -k * r22,
+            Mnd[3] + cs * (v * a2 - w * a1 + q * b2 - r * b1) + (dl[3] + dq[3] * abs(p)) * p
+            + -(gy * r22 - gz * r21),
+            Mnd[4] + cs * (w * a0 - u * a2 + r * b0 - p * b2) + (dl[4] + dq[4] * abs(q)) * q
+            + -(gz * r20 - gx * r22),
+            Mnd[5] + cs * (u * a1 - v * a0 + p * b1 - q * b0) + (dl[5] + dq[5] * abs(r)) * r
+            + -(gx * r21 - gy * r20),
+        ))
+
+
+def _floats(v) -> list:
+    """6 numbers (numpy array, list, tuple) as a list of Python floats."""
+    if isinstance(v, np.ndarray) and v.dtype == np.float64:
+        return v.tolist()
+    return [float(x) for x in v]
 
 
 def _make_scalar_nu_dot(model):

@@ -293,13 +293,21 @@ class Plant:
     def step(self, tau, n_steps: int = 1) -> None:
         """Advance n_steps RK4 steps of dt with tau (body wrench, commanded)
         held constant (saturated first if saturation is on)."""
-        tau_c = _vector("tau", tau, 6)
+        if (type(tau) is np.ndarray and tau.shape == (6,) and tau.dtype == np.float64
+                and all(map(math.isfinite, tau_l := tau.tolist()))):
+            tau_c = tau.copy()  # the common case, checked without building new arrays
+        else:
+            tau_c = _vector("tau", tau, 6)
+            tau_l = tau_c.tolist()
         if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 0:
             raise ValueError(f"n_steps = {n_steps!r}: must be an integer >= 0")
-        tau_a = self.saturated(tau_c)
         self.last_tau_commanded = tau_c
+        if self.saturate:
+            tau_a = self.saturated(tau_c)
+            tau_l = tau_a.tolist()
+        else:
+            tau_a = tau_c
         self.last_tau_applied = tau_a
-        tau_l = tau_a.tolist()
         f = self._f
         h = self.dt
         h2 = 0.5 * h

@@ -256,16 +256,17 @@ class Controller:
         eta, nu, eta_dot, eta_d, eta_d_dot, eta_d_ddot = _inputs(meas, ref)
         e = eta - eta_d              # eq. (17)
         e_dot = eta_dot - eta_d_dot  # eq. (18)
-        with np.errstate(all="ignore"):  # overflow -> inf/NaN, caught by _limit
-            eta_ddot_cmd = None
-            if self._law_fast is not None:
-                try:
-                    eta_ddot_cmd, s, reaching, cv, phase = self._law_fast(e, e_dot, eta_d_ddot)
-                except (OverflowError, ZeroDivisionError):
-                    eta_ddot_cmd = None  # absurd inputs: the array form gives inf/NaN instead
-            if eta_ddot_cmd is None:
+        eta_ddot_cmd = None
+        if self._law_fast is not None:
+            try:
+                eta_ddot_cmd, s, reaching, cv, phase = self._law_fast(e, e_dot, eta_d_ddot)
+            except (OverflowError, ZeroDivisionError):
+                eta_ddot_cmd = None  # absurd inputs: the array form gives inf/NaN instead
+        if eta_ddot_cmd is None:
+            with np.errstate(all="ignore"):  # overflow -> inf/NaN, caught by _limit
                 eta_ddot_cmd, s, reaching, cv, phase = self._law(e, e_dot, eta_d_ddot)
-            tau_raw = self.model.tau_earth(eta, eta_dot, eta_ddot_cmd)  # eq. (4)
+        # eq. (4); on Python floats, where overflow gives inf/NaN without raising
+        tau_raw = self.model.tau_earth(eta, eta_dot, eta_ddot_cmd)
         tau, acted = self._limit(tau_raw)
         self.n_steps += 1
         if acted:
@@ -299,12 +300,18 @@ _INPUT_NAMES = ("measurement.eta", "measurement.nu", "measurement.eta_dot",
 
 
 def _inputs(meas, ref):
-    arrs = [np.asarray(v, dtype=float) for v in (*meas, *ref)]
-    flat = np.concatenate(arrs) if all(a.ndim == 1 for a in arrs) else None
+    """The six input vectors as float arrays (views of one concatenation);
+    ValueError naming the first one that is mis-shaped or not finite."""
+    try:
+        flat = np.concatenate((*meas, *ref)).astype(float, copy=False)
+    except (ValueError, TypeError):
+        flat = None
     if flat is None or flat.shape != (36,) or not np.isfinite(flat).all():
-        for n, a in zip(_INPUT_NAMES, arrs):
+        for n, v in zip(_INPUT_NAMES, (*meas, *ref)):
+            a = np.asarray(v, dtype=float)
             if a.shape != (6,):
                 raise ValueError(f"{n}: must have 6 entries, got shape {a.shape}")
             if not np.isfinite(a).all():
                 raise ValueError(f"{n}: every entry must be finite, got {a.tolist()}")
-    return arrs
+        raise ValueError("measurement/reference: must be six vectors of 6 finite entries")
+    return flat[0:6], flat[6:12], flat[12:18], flat[18:24], flat[24:30], flat[30:36]
