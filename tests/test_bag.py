@@ -469,3 +469,27 @@ def test_reader_errors_are_clear(tmp_path):
         deserialize("nosuch_msgs/msg/X", b"\x00\x01\x00\x00")
     with pytest.raises(BagError, match="cannot deserialise"):
         deserialize("nav_msgs/msg/Odometry", b"\x00\x01")
+
+
+def test_message_index_bytes_are_the_mcap_package_records():
+    import numpy as np
+    from mcap.records import MessageIndex
+
+    from rov_bringup.bag.writer import _message_index, _record
+
+    pairs = [(5, 0), (7, 123), (2**63, 2**40)]
+    want = _record(MessageIndex(channel_id=3, records=pairs))
+    assert _message_index(3, pairs) == want
+    assert _message_index(3, np.array(pairs, dtype=np.uint64)) == want
+    assert _message_index(1, []) == _record(MessageIndex(channel_id=1, records=[]))
+
+
+def test_write_block_refuses_unknown_channels(tmp_path):
+    from rov_bringup.bag.errors import BagError
+    from rov_bringup.bag.writer import BagWriter
+
+    w = BagWriter(tmp_path / "b")
+    w.add_topic("/x", "std_msgs/msg/String")
+    with pytest.raises(BagError, match="channel ids"):
+        w.write_block(b"\x05", {99: [(0, 0)]}, 0, 0)
+    w.close()

@@ -84,6 +84,58 @@ def test_batch_bag_has_the_graph_topics_and_types(tmp_path):
         assert all(c.msgcount == 201 for c in rd.connections)
 
 
+@pytest.mark.parametrize("block", [7, 512])
+def test_block_written_bag_is_the_message_by_message_bag(tmp_path, block):
+    """StepBlocks + BagWriter.write_block write, record for record, what
+    writer.write() of each encoded message writes: same topics, order, times,
+    sequence and bytes; both bags read with the independent mcap reader too."""
+    from mcap.reader import make_reader
+
+    from rov_bringup.bag.writer import BagWriter
+
+    exp = with_overrides(load_experiment("smoke"), {"duration": 0.25, "initial_state": X0})
+    bags = {}
+    for name, steps in (("messages", 0), ("blocks", block)):
+        w = BagWriter(tmp_path / name)
+        simulate(exp, writer=w, block_steps=steps)
+        w.close()
+        bags[name] = list(BagReader(tmp_path / name).records())
+        with open(w.mcap_path, "rb") as fh:   # the mcap package's own reader, with its index
+            got = [(c.topic, m.log_time, m.data) for _, c, m in make_reader(fh).iter_messages()]
+        assert [(t, log, d) for t, log, _, _, d in bags[name]] == got
+    assert len(bags["blocks"]) == 5 * 251
+    assert bags["blocks"] == bags["messages"]
+
+
+def test_block_writing_keeps_what_an_exception_cut_short(tmp_path, monkeypatch):
+    """An error inside a step (here the controller raising at t = 0.1 s) leaves
+    the blocks written so far and that step's first three messages, as the
+    message-by-message path does."""
+    from rov_bringup.bag.writer import BagWriter
+    from rov_control.controllers.base import Controller
+
+    exp = with_overrides(load_experiment("smoke"), {"duration": 0.25})
+    real = Controller.compute
+    calls = {"n": 0}
+
+    def failing(self, meas, ref):
+        calls["n"] += 1
+        if calls["n"] > 100:
+            raise RuntimeError("boom")
+        return real(self, meas, ref)
+
+    monkeypatch.setattr(Controller, "compute", failing)
+    got = {}
+    for name, steps in (("messages", 0), ("blocks", 16)):
+        calls["n"] = 0
+        w = BagWriter(tmp_path / name)
+        with pytest.raises(RuntimeError, match="boom"):
+            simulate(exp, writer=w, block_steps=steps)
+        w.close()
+        got[name] = list(BagReader(tmp_path / name).records())
+    assert got["blocks"] == got["messages"] and len(got["blocks"]) == 5 * 100 + 3
+
+
 def test_simulate_is_deterministic_and_tracks():
     exp = with_overrides(load_experiment("smoke"), {"duration": 1.5})
     a, b = Trace(), Trace()

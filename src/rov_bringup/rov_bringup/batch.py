@@ -43,13 +43,114 @@ class Trace:
     eta_d: list = field(default_factory=list)
 
 
+class StepBlocks:
+    """The MCAP records of the run's five topics, built for many steps at once.
+
+    Every control step records the same five messages (``/clock``,
+    odometry, reference, wrench, controller state), each of a fixed CDR
+    layout once the frame ids are fixed. So one step is one fixed-size row of
+    bytes: the records with their headers, taken from a template made by the
+    ``Encoder`` (the nodes' encoder), where only the stamps, times and
+    doubles change. ``add`` keeps a step's numbers; every ``steps`` steps
+    they are written into a (steps x row) uint8 array through strided numpy
+    views and handed to ``BagWriter.write_block`` as one chunk. The bytes are
+    those of ``writer.write(topic, encoder.<type>(...), t, t)`` message by
+    message (tests/test_batch.py compares the two bags), at ~1/5 of the cost
+    (measured, docs/bags.md).
+    """
+
+    TOPICS = ("/clock", "/rov/odom", "/rov/reference", "/rov/cmd_wrench", "/rov/controller/state")
+    #: per topic: the walker's fields filled from a step's numbers, in row order
+    FIELDS = {
+        "/clock": (),
+        "/rov/odom": (("position", 3), ("orientation", 4), ("linear", 3), ("angular", 3)),
+        "/rov/reference": (("positions", 6), ("velocities", 6), ("accelerations", 6)),
+        "/rov/cmd_wrench": (("force", 3), ("torque", 3)),
+        "/rov/controller/state": (("position", None),),
+    }
+
+    def __init__(self, writer, encoder, n_state: int, steps: int = 512):
+        from rov_control.controllers.base import Reference
+        from rov_description import cdr
+
+        from .bag.writer import _MSG_HEAD
+
+        self.writer, self.steps = writer, int(steps)
+        z6 = [0.0] * 6
+        payloads = {
+            "/clock": encoder.clock(0),
+            "/rov/odom": encoder.odometry(0, z6[:3], [1.0, 0.0, 0.0, 0.0], z6),
+            "/rov/reference": encoder.reference(0, Reference(z6, z6, z6)),
+            "/rov/cmd_wrench": encoder.wrench(0, z6),
+            "/rov/controller/state": encoder.state(0, [0.0] * n_state),
+        }
+        row = b""
+        self._stamps, self._times, self._doubles, self._index = [], [], [], []
+        col = 0
+        for topic in self.TOPICS:
+            data = payloads[topic]
+            lay, _, fmt, _ = cdr.walk(writer.topics[topic].type, data)
+            assert fmt == "<"
+            ch = writer.topics[topic].channel_id
+            o = len(row)
+            self._index.append((ch, o))
+            # record: opcode u8, length u64, channel u16, sequence u32, log_time u64,
+            # publish_time u64 (31 bytes), then the CDR payload
+            self._times.append(o + 15)
+            self._stamps.append(o + 31 + lay["stamp"])
+            for name, n in self.FIELDS[topic]:
+                off, cnt = lay[name]
+                n = cnt if n is None else n
+                self._doubles.append((o + 31 + off, n, col))
+                col += n
+            row += _MSG_HEAD.pack(5, 22 + len(data), ch, 0, 0, 0) + data
+        self.row = np.frombuffer(row, dtype=np.uint8)
+        self.width = col
+        self._t: list[int] = []
+        self._v: list[list] = []
+
+    def add(self, t_ns: int, values: list) -> None:
+        """One step: its stamp and its doubles in FIELDS order (``width`` of them)."""
+        self._t.append(t_ns)
+        self._v.append(values)
+        if len(self._t) >= self.steps:
+            self.flush()
+
+    def flush(self) -> None:
+        if not self._t:
+            return
+        T = np.array(self._t, dtype=np.uint64)
+        V = np.array(self._v, dtype=np.float64)
+        if V.shape != (T.size, self.width):
+            raise ValueError(f"StepBlocks: {V.shape[1:]} values per step, expected {self.width}")
+        B, S = T.size, self.row.size
+        buf = np.empty((B, S), dtype=np.uint8)
+        buf[:] = self.row
+        sec = (T // 1_000_000_000).astype("<i4")
+        nsec = (T % 1_000_000_000).astype("<u4")
+        for o in self._times:
+            buf[:, o:o + 8].view("<u8")[:, 0] = T
+            buf[:, o + 8:o + 16].view("<u8")[:, 0] = T
+        for o in self._stamps:
+            buf[:, o:o + 4].view("<i4")[:, 0] = sec
+            buf[:, o + 4:o + 8].view("<u4")[:, 0] = nsec
+        for o, n, c in self._doubles:
+            buf[:, o:o + 8 * n].view("<f8")[:] = V[:, c:c + n]
+        base = np.arange(B, dtype=np.uint64) * np.uint64(S)
+        indexes = {ch: np.stack([T, base + np.uint64(o)], axis=1) for ch, o in self._index}
+        self._t, self._v = [], []
+        self.writer.write_block(buf.tobytes(), indexes, int(T[0]), int(T[-1]))
+
+
 def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace | None = None,
-             progress=None) -> tuple[str, float]:
+             progress=None, block_steps: int = 512) -> tuple[str, float]:
     """Run one experiment; -> (exit message, final sim time). Writes every
-    message a graph run would record to ``writer`` (a BagWriter) if given."""
+    message a graph run would record to ``writer`` (a BagWriter) if given:
+    ``block_steps`` steps at a time (``StepBlocks``), or message by message
+    with ``block_steps=0``."""
     from rov_control.controllers import load_controller
     from rov_control.measurement import AttitudeUnwrapper, measurement_from_state
-    from rov_control.messages import odometry_to_ned_frd, run_encoder, state_values
+    from rov_control.messages import STATE_NAMES, odometry_to_ned_frd, run_encoder, state_values
     from rov_control.reference import make_trajectory
     from rov_description.model import VehicleModel
     from rov_description.vehicle import load_vehicle
@@ -69,42 +170,63 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
     # the run ends at the first control instant at or after duration (as sim_node)
     K = math.ceil(exp["duration"] / exp["control_period"] - 1e-9)
     world, body = "odom_ned", "base_link_frd"
-    rec = None
+    rec = blocks = None
     if writer is not None:
         rec = run_encoder(world, body)
         for topic, typ in TOPICS.items():
             writer.add_topic(topic, typ)
+        if block_steps:
+            blocks = StepBlocks(writer, rec, len(STATE_NAMES), block_steps)
     message, t_end = "duration reached", 0.0
-    for k in range(K + 1):
-        t_ns = k * period_ns  # as sim_node stamps its states
-        pos, quat, nu = plant.position, plant.quaternion, plant.nu
-        r = traj.sample(t_ns * 1e-9)
-        if rec is not None:
-            writer.write("/clock", rec.clock(t_ns), t_ns, t_ns)
-            writer.write("/rov/odom", rec.odometry(t_ns, pos, quat, nu), t_ns, t_ns)
-            writer.write("/rov/reference", rec.reference(t_ns, r), t_ns, t_ns)
-        # the controller side, as controller_node does it
-        p_c, q_c, nu_c = odometry_to_ned_frd(pos, quat, nu, "ned", "frd")
-        out = ctrl.compute(measurement_from_state(p_c, q_c, nu_c, unwrapper), r)
-        tau = out.tau
-        if rec is not None:
-            writer.write("/rov/cmd_wrench", rec.wrench(t_ns, tau), t_ns, t_ns)
-            writer.write("/rov/controller/state", rec.state(t_ns, state_values(out, 0)), t_ns, t_ns)
-        if trace is not None:
-            trace.t_ns.append(t_ns)
-            trace.x.append(plant.x.copy())
-            trace.tau.append(np.array(tau))
-            trace.eta_d.append(np.array(r.eta_d))
-        t_end = t_ns * 1e-9
-        if k == K:
-            break
-        try:
-            plant.step(tau, n_sub)
-        except PlantDiverged as exc:
-            message = f"error: {exc}"
-            break
-        if progress is not None and k % 1000 == 0:
-            progress(k)
+    head = None  # a step's first three messages, until its wrench and state are known
+    try:
+        for k in range(K + 1):
+            t_ns = k * period_ns  # as sim_node stamps its states
+            pos, quat, nu = plant.position, plant.quaternion, plant.nu
+            r = traj.sample(t_ns * 1e-9)
+            if blocks is not None:
+                head = (t_ns, pos, quat, nu, r)
+            elif rec is not None:
+                writer.write("/clock", rec.clock(t_ns), t_ns, t_ns)
+                writer.write("/rov/odom", rec.odometry(t_ns, pos, quat, nu), t_ns, t_ns)
+                writer.write("/rov/reference", rec.reference(t_ns, r), t_ns, t_ns)
+            # the controller side, as controller_node does it
+            p_c, q_c, nu_c = odometry_to_ned_frd(pos, quat, nu, "ned", "frd")
+            out = ctrl.compute(measurement_from_state(p_c, q_c, nu_c, unwrapper), r)
+            tau = out.tau
+            if blocks is not None:
+                x = plant._x  # noqa: SLF001 - the 13 floats behind pos, quat, nu
+                blocks.add(t_ns, x[0:3] + x[4:7] + x[3:4] + x[7:13] + r.eta_d.tolist()
+                           + r.eta_d_dot.tolist() + r.eta_d_ddot.tolist() + tau.tolist()
+                           + state_values(out, 0))
+                head = None
+            elif rec is not None:
+                writer.write("/rov/cmd_wrench", rec.wrench(t_ns, tau), t_ns, t_ns)
+                writer.write("/rov/controller/state", rec.state(t_ns, state_values(out, 0)),
+                             t_ns, t_ns)
+            if trace is not None:
+                trace.t_ns.append(t_ns)
+                trace.x.append(plant.x.copy())
+                trace.tau.append(np.array(tau))
+                trace.eta_d.append(np.array(r.eta_d))
+            t_end = t_ns * 1e-9
+            if k == K:
+                break
+            try:
+                plant.step(tau, n_sub)
+            except PlantDiverged as exc:
+                message = f"error: {exc}"
+                break
+            if progress is not None and k % 1000 == 0:
+                progress(k)
+    finally:
+        if blocks is not None:
+            blocks.flush()
+            if head is not None:  # the step an exception cut short: what a graph run records
+                t_ns, pos, quat, nu, r = head
+                writer.write("/clock", rec.clock(t_ns), t_ns, t_ns)
+                writer.write("/rov/odom", rec.odometry(t_ns, pos, quat, nu), t_ns, t_ns)
+                writer.write("/rov/reference", rec.reference(t_ns, r), t_ns, t_ns)
     return message, t_end
 
 

@@ -43,6 +43,7 @@ import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import yaml
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -77,6 +78,18 @@ def _record(rec) -> bytes:
     b = RecordBuilder()
     rec.write(b)
     return b.end()
+
+
+def _message_index(channel_id: int, records) -> bytes:
+    """A MessageIndex record (what ``_record(MessageIndex(...))`` writes, tests):
+    opcode, record length, channel id, byte length of the (log_time, offset) pairs,
+    the pairs as uint64. ``records``: a list of pairs or an (n, 2) uint64 array."""
+    if isinstance(records, np.ndarray):
+        pairs = np.ascontiguousarray(records, dtype="<u8").tobytes()
+    else:
+        pairs = struct.pack(f"<{2 * len(records)}Q", *(v for pair in records for v in pair))
+    return struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(pairs), channel_id,
+                       len(pairs)) + pairs
 
 
 def _check_u64(value, name: str) -> int:
@@ -295,6 +308,32 @@ class BagWriter:
             if self._pending_bytes >= self._chunk_size:
                 self._commit_chunk()
 
+    def write_block(self, data: bytes, indexes: dict, start: int, end: int) -> None:
+        """Append a block of ready-made MCAP Message records as one chunk.
+
+        For writers that build many messages at once (the batch engine, with
+        numpy): ``data`` is the concatenated Message records (opcode 0x05,
+        length, channel id, sequence, log time, publish time, payload);
+        ``indexes`` maps a channel id (``topics[name].channel_id``) to its
+        (log_time, offset in ``data``) pairs, in log-time order, as a list or an
+        (n, 2) uint64 array; ``start``/``end`` are the least and greatest log
+        times. Messages written before with ``write()`` go first, into a chunk
+        of their own. The caller vouches for the records; nothing is parsed."""
+        counts = {ch: len(v) for ch, v in indexes.items() if len(v)}
+        indexes = {ch: v for ch, v in indexes.items() if len(v)}
+        known = {t.channel_id for t in self._topics.values()}
+        if set(indexes) - known:
+            raise BagError(f"write_block: channel ids {sorted(set(indexes) - known)} are not "
+                           f"topics of this bag")
+        if not data or not counts:
+            return
+        with self._lock:
+            self._check_open()
+            self._commit_chunk()
+            self._commit_chunk_data(bytes(data), indexes, counts, int(start), int(end),
+                                    _ChunkInfo(None, counts, int(start), int(end)))
+            self._drain()
+
     def add_metadata(self, name: str, data: dict) -> None:
         """Add an MCAP Metadata record (name, str -> str map)."""
         if not isinstance(name, str) or not name:
@@ -478,25 +517,35 @@ class BagWriter:
                 end = t
         for recs in indexes.values():
             recs.sort(key=lambda r: r[0])  # the spec orders index entries by log time
+        self._commit_chunk_data(data, indexes, counts, start, end, _ChunkInfo(
+            None, counts, start, end, first=items[0], n=n))
+        self._repair()  # consumes the committed items from _pending
+        self._drain()
+
+    def _commit_chunk_data(self, data: bytes, indexes: dict, counts: dict, start: int, end: int,
+                           info: _ChunkInfo) -> None:
+        """Commit one chunk of message records plus its message indexes."""
         compressed = self._compress(data) if self._compress else data
         chunk_rec = _record(Chunk(compression=self._compression, data=compressed,
                                   message_start_time=start, message_end_time=end,
                                   uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data)))
         off = self._end()
-        idx_blob = b""
+        idx = []
         idx_offsets = {}
+        pos = off + len(chunk_rec)
         for ch in sorted(indexes):
-            idx_offsets[ch] = off + len(chunk_rec) + len(idx_blob)
-            idx_blob += _record(MessageIndex(channel_id=ch, records=indexes[ch]))
-        ci = ChunkIndex(message_start_time=start, message_end_time=end, chunk_start_offset=off,
-                        chunk_length=len(chunk_rec), message_index_offsets=idx_offsets,
-                        message_index_length=len(idx_blob), compression=self._compression,
-                        compressed_size=len(compressed), uncompressed_size=len(data))
+            idx_offsets[ch] = pos
+            idx.append(_message_index(ch, indexes[ch]))
+            pos += len(idx[-1])
+        idx_blob = b"".join(idx)
+        info.index = ChunkIndex(message_start_time=start, message_end_time=end,
+                                chunk_start_offset=off, chunk_length=len(chunk_rec),
+                                message_index_offsets=idx_offsets,
+                                message_index_length=len(idx_blob),
+                                compression=self._compression, compressed_size=len(compressed),
+                                uncompressed_size=len(data))
         blob = chunk_rec + idx_blob
-        self._commit(_Entry("chunk", off, len(blob), blob,
-                            _ChunkInfo(ci, counts, start, end, first=items[0], n=n)))
-        self._repair()  # consumes the committed items from _pending
-        self._drain()
+        self._commit(_Entry("chunk", off, len(blob), blob, info))
 
     def _drain(self) -> None:
         """Append to the file whatever committed bytes it does not hold yet."""
