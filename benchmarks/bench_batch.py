@@ -63,8 +63,12 @@ def main(argv=None):
     dt = time.perf_counter() - t0
     total = args.runs * int(round(args.sweep_duration / base["control_period"]))
     ok = sum(r.ok for r in res)
+    done = sum(int(round(r.sim_s / base["control_period"])) for r in res)
     print(f"sweep: {args.runs} runs x {args.sweep_duration:g} s = {total:,} steps in {dt:.1f} s "
           f"({total / dt:,.0f} steps/s, {ok} ok; target < 300 s for 100 x 60 s)")
+    if done != total:
+        print(f"  of these {done:,} steps were integrated ({total - done:,} not: runs that "
+              f"diverged stop early): {done / dt:,.0f} steps/s integrated")
     for r in res:
         if not r.ok:
             print(f"  failed: {r.label}: {r.message}")
