@@ -210,3 +210,24 @@ def test_negative_jobs_refused(tmp_path):
     r = bringup("suite", "C", "--jobs", "-1", "--out", str(tmp_path / "x"))
     assert r.returncode == 2 and "--jobs" in r.stderr and ">= 0" in r.stderr
     assert not (tmp_path / "x").exists()
+
+
+def test_ctrl_c_with_jobs_finalises_running_bags_and_starts_nothing_new(tmp_path):
+    out = tmp_path / "par_int"
+    p = subprocess.Popen([sys.executable, "-m", "rov_bringup.launcher", "suite", "C", "--jobs", "2",
+                          "--duration", "60", "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert _wait_progress(out / "ptnftsmc", 1.0, 90.0) and _wait_progress(out / "nftsmc", 1.0, 90.0)
+        p.send_signal(signal.SIGINT)
+        _, stderr = p.communicate(timeout=90)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, stderr
+    for run in ("ptnftsmc", "nftsmc"):   # the two running: finalised, readable
+        b = BagReader(out / run / "bag")
+        assert not b.truncated and b.topics["/rov/odom"].count > 100
+    assert not (out / "ftsmc").exists() and not (out / "ptsmc").exists()
+    left = subprocess.run(["pgrep", "-f", f"{out}/"], capture_output=True, text=True)
+    assert left.stdout.strip() == "", left.stdout

@@ -299,12 +299,12 @@ class _SharedProgress:
         pass
 
 
-_SLOTS = None
+_SLOTS = _STOP = None
 
 
-def _init_worker(slots):
-    global _SLOTS
-    _SLOTS = slots
+def _init_worker(slots, stop):
+    global _SLOTS, _STOP
+    _SLOTS, _STOP = slots, stop
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides: SIGTERM below
     signal.signal(signal.SIGTERM, _raise_interrupt)
 
@@ -314,6 +314,9 @@ def _raise_interrupt(signum, frame):
 
 
 def _graph_worker(i, exp, run_dir, label, suite):
+    if _STOP.value:  # interrupted before this run began: it is not started at all
+        return RunResult(label, Path(run_dir), Path(run_dir) / "bag", False,
+                         "not started (interrupted)", 0.0, 0.0)
     try:
         return run_graph(exp, Path(run_dir), label, suite, progress=_SharedProgress(i, _SLOTS))
     except KeyboardInterrupt:  # the bag is finalised by run_graph's finally
@@ -336,12 +339,13 @@ def run_graphs(work, jobs: int, on_result, stream=sys.stderr) -> list[RunResult]
 
     ctx = mp.get_context("spawn")  # rclpy and forked DDS state do not mix
     slots = ctx.Array("d", len(work), lock=False)
+    stop = ctx.Value("b", 0, lock=False)
     total = sum(float(w[0]["duration"]) for w in work)
     tty = stream.isatty()
     results: dict[int, RunResult] = {}
     t0 = time.monotonic()
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
-                               initargs=(slots,))
+                               initargs=(slots, stop))
     futs = {pool.submit(_graph_worker, i, *w): i for i, w in enumerate(work)}
     try:
         pending = set(futs)
@@ -362,6 +366,9 @@ def run_graphs(work, jobs: int, on_result, stream=sys.stderr) -> list[RunResult]
                              f"{sim:7.1f}/{total:.0f} s  RTF {rtf:4.2f} overall  ~{left:4.0f} s left ")
                 stream.flush()
     except KeyboardInterrupt:
+        stop.value = 1  # queued runs return at once; running ones get SIGTERM
+        for f in futs:
+            f.cancel()
         for p in list(getattr(pool, "_processes", {}).values()):
             try:
                 p.terminate()  # SIGTERM: the worker's run finalises its bag
