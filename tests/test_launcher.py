@@ -156,18 +156,25 @@ def test_node_killed_mid_run(tmp_path):
     assert counts["/rov/cmd_wrench"] > 100
 
 
-def test_ctrl_c_leaves_a_finalised_bag(tmp_path):
-    out = tmp_path / "interrupted"
-    p = subprocess.Popen([sys.executable, "-m", "rov_bringup.launcher", "run", "smoke", "--duration", "60",
-                          "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def _interrupt(args, ready, timeout=90):
+    """Start rov-bringup with args, SIGINT it once ready() holds; -> (returncode, stderr)."""
+    p = subprocess.Popen([sys.executable, "-m", "rov_bringup.launcher", *args],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        assert _wait_progress(out, 1.0, 90.0)
+        assert ready(), "the run did not progress"
         p.send_signal(signal.SIGINT)
-        _, stderr = p.communicate(timeout=60)
+        _, stderr = p.communicate(timeout=timeout)
     finally:
         if p.poll() is None:
             p.kill()
-    assert p.returncode == 130, stderr
+    return p.returncode, stderr
+
+
+def test_ctrl_c_leaves_a_finalised_bag(tmp_path):
+    out = tmp_path / "interrupted"
+    rc, stderr = _interrupt(["run", "smoke", "--duration", "60", "--out", str(out)],
+                            lambda: _wait_progress(out, 1.0, 90.0))
+    assert rc == 130, stderr
     b = BagReader(out / "bag")
     assert not b.truncated and b.topics["/rov/odom"].count > 100
     read_all(out / "bag")  # rosbags opens it too
@@ -214,20 +221,23 @@ def test_negative_jobs_refused(tmp_path):
 
 def test_ctrl_c_with_jobs_finalises_running_bags_and_starts_nothing_new(tmp_path):
     out = tmp_path / "par_int"
-    p = subprocess.Popen([sys.executable, "-m", "rov_bringup.launcher", "suite", "C", "--jobs", "2",
-                          "--duration", "60", "--out", str(out)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        assert _wait_progress(out / "ptnftsmc", 1.0, 90.0) and _wait_progress(out / "nftsmc", 1.0, 90.0)
-        p.send_signal(signal.SIGINT)
-        _, stderr = p.communicate(timeout=90)
-    finally:
-        if p.poll() is None:
-            p.kill()
-    assert p.returncode == 130, stderr
+    rc, stderr = _interrupt(["suite", "C", "--jobs", "2", "--duration", "60", "--out", str(out)],
+                            lambda: _wait_progress(out / "ptnftsmc", 1.0, 90.0)
+                            and _wait_progress(out / "nftsmc", 1.0, 90.0))
+    assert rc == 130, stderr
     for run in ("ptnftsmc", "nftsmc"):   # the two running: finalised, readable
         b = BagReader(out / run / "bag")
         assert not b.truncated and b.topics["/rov/odom"].count > 100
     assert not (out / "ftsmc").exists() and not (out / "ptsmc").exists()
     left = subprocess.run(["pgrep", "-f", f"{out}/"], capture_output=True, text=True)
     assert left.stdout.strip() == "", left.stdout
+
+
+def test_missing_messages_compares_recorded_with_published():
+    from rov_bringup.graph import missing_messages
+
+    stats = {"sim_node": {"published": {"/rov/odom": 10, "/clock": 10}},
+             "controller_node": {"published": {"/rov/cmd_wrench": 10}}, "broken": {"error": "x"}}
+    assert missing_messages(stats, {"/rov/odom": 10, "/clock": 10, "/rov/cmd_wrench": 10}) == {}
+    assert missing_messages(stats, {"/rov/odom": 9, "/clock": 10, "/rov/cmd_wrench": 10}) == {
+        "/rov/odom": (9, 10)}

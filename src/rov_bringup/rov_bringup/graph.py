@@ -249,11 +249,28 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
             node.destroy_node()
             rclpy.shutdown(context=ctx)
             claim.close()
+    if ok:
+        missing = missing_messages(node_stats, recorder.counts)
+        if missing:
+            ok = False
+            message = ("the bag misses messages the nodes published (recorded / published): "
+                       + ", ".join(f"{t} {r} / {p}" for t, (r, p) in missing.items()))
     res = RunResult(label, run_dir, bag_dir, ok, message, time.monotonic() - t_start,
                     max(last_t, 0.0), dict(recorder.counts), node_stats)
     if interrupted:
         raise KeyboardInterrupt
     return res
+
+
+def missing_messages(node_stats: dict, recorded: dict) -> dict:
+    """Topics whose recorded count is below what the nodes' stats say they
+    published: topic -> (recorded, published)."""
+    published: dict[str, int] = {}
+    for st in node_stats.values():
+        for topic, n in (st.get("published") or {}).items():
+            published[topic] = published.get(topic, 0) + int(n)
+    return {t: (recorded.get(t, 0), n) for t, n in sorted(published.items())
+            if t in recorded and recorded.get(t, 0) < n}
 
 
 def _wait_matched(node, procs, logs, topics, timeout):
@@ -305,6 +322,13 @@ _SLOTS = _STOP = None
 def _init_worker(slots, stop):
     global _SLOTS, _STOP
     _SLOTS, _STOP = slots, stop
+    # A session of its own: with the kernel's autogroup scheduling, every session
+    # gets a fair share of the CPU, and each node process already has its own
+    # (graph._start); workers sharing the parent's session would share one share.
+    try:
+        os.setsid()
+    except OSError:  # already a session leader
+        pass
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides: SIGTERM below
     signal.signal(signal.SIGTERM, _raise_interrupt)
 

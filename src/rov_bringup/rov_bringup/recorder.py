@@ -21,9 +21,11 @@ Times, as rosbag2's recorder (Jazzy) sets them:
   (mod 2**32), so gaps would show dropped samples.
 
 QoS: the subscriptions are reliable, volatile, keep_last ``depth`` (default
-1000; the graph's publishers are reliable keep_last 100, docs/architecture.md,
-``/clock`` included), so no sample a reliable publisher delivers is
-overwritten before it is taken. A topic is added to the bag at its first
+10000; the graph's publishers are reliable keep_last 5000, docs/architecture.md
+says why, ``/clock`` included), so no sample a reliable publisher delivers
+is overwritten before it is taken (10000 is ~7 s of a 1 kHz lockstep run).
+The launcher also checks every run's recorded counts against what the nodes
+published (graph.missing_messages) and fails a run whose bag misses any. A topic is added to the bag at its first
 message, with the offered QoS of its publishers at that time
 (``node.get_publishers_info_by_topic``); ``stop()`` adds the topics that got
 no message, so every requested topic is in the bag.
@@ -79,7 +81,7 @@ GRAPH_TOPICS = {
 }
 
 
-def recorder_qos(depth: int = 1000) -> QoSProfile:
+def recorder_qos(depth: int = 10000) -> QoSProfile:
     """Reliable, volatile, keep_last ``depth``."""
     if isinstance(depth, bool) or not isinstance(depth, int) or depth < 1:
         raise ValueError(f"recorder QoS depth = {depth!r}, must be an integer >= 1")

@@ -35,7 +35,7 @@ from .messages import (FrameError, MessageError, NonFiniteError, odometry_from_c
                        reference_from_cdr, run_encoder, state_values)
 from .rosparams import declare_plugin_params
 
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class StartupError(RuntimeError):

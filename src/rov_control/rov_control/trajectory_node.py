@@ -23,7 +23,7 @@ from .messages import MessageError, clock_from_cdr, run_encoder
 from .reference import TRAJECTORIES, make_trajectory
 from .rosparams import declare_plugin_params
 
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def _desc(text, read_only=False):

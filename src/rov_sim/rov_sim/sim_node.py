@@ -36,8 +36,9 @@ from rov_description.vehicle import VehicleError, load_vehicle
 
 from .plant import Disturbance, Plant, PlantDiverged, Uncertainty
 
-#: every topic of the sim: reliable, keep_last 100 (docs/architecture.md)
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+#: every topic of the sim: reliable, keep_last 5000 (docs/architecture.md: the depth is
+#: the window in which a reliable subscriber that lost a sample still gets it resent)
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 CLOCK_TOPIC = "/clock"
 NS = 1_000_000_000

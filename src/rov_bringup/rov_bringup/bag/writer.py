@@ -48,7 +48,7 @@ import yaml
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd,
-                          Footer, Header, MessageIndex, Metadata, MetadataIndex, Schema,
+                          Footer, Header, Metadata, MetadataIndex, Schema,
                           Statistics, SummaryOffset)
 
 from . import qos as _qos
