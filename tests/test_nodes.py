@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
+from rclpy.serialization import serialize_message
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import Parameter as ParameterMsg
@@ -238,6 +239,28 @@ def test_nan_unknown_frame_and_stale_odometry(procs, driver, tmp_path):
     st = json.loads(stats.read_text())
     assert st["rejected"].get("odometry", 0) == 1
     assert st["rejected"].get("frame_id", 0) == 2
+
+
+def test_malformed_cdr_is_rejected_and_counted(procs, driver, tmp_path):
+    """The nodes read raw CDR: bytes that do not hold the type (truncated,
+    garbage) are rejected and counted, never crash the node or reach tau."""
+    stats = tmp_path / "ctrl.json"
+    p = procs.start(controller_args(stats=stats))
+    assert wait_for(driver.matched, 20.0), "controller did not connect"
+    time.sleep(0.5)
+    good = serialize_message(odom_msg(driver.node.get_clock().now().to_msg(), (0, 0, 0),
+                                      (1, 0, 0, 0), np.zeros(6)))
+    for data in (good[:60], b"\x00\x01\x00\x00" + b"\xff" * 40, b"\x00\x01"):
+        driver.pub_odom.publish(data)
+    driver.pub_ref.publish(b"\x00\x01\x00\x00\x01\x00")
+    time.sleep(1.0)
+    assert p.poll() is None
+    rc, out = procs.stop(p)
+    assert rc == 0 and "Traceback" not in out, out
+    st = json.loads(stats.read_text())
+    assert st["rejected"].get("odometry", 0) == 3, st
+    assert st["rejected"].get("reference", 0) == 1, st
+    assert st["received"]["/rov/odom"] == 3
 
 
 # ---- a real driver in place of the simulator ------------------------------------------------

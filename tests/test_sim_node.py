@@ -181,6 +181,7 @@ def test_bad_commands_rejected_counted_never_integrated(procs, rclpy_context, tm
                wrench(ns + cp_ns, [500, 0, 0, 0, 0, 0])]               # not the awaited stamp
         if k > 1:  # (ns - cp_ns is the last applied stamp: a duplicate, ignored)
             bad.append(wrench(ns - 2 * cp_ns, [500, 0, 0, 0, 0, 0]))   # from the past
+        bad.append(b"\x00\x01\x00\x00\x07")                             # malformed CDR
         return bad + [wrench(ns, good[k]), wrench(ns, [900, 0, 0, 0, 0, 0])]  # + duplicate
 
     tester = GraphTester(rclpy_context, answer=answer)
@@ -194,7 +195,7 @@ def test_bad_commands_rejected_counted_never_integrated(procs, rclpy_context, tm
         tester.close()
     s = json.loads(stats.read_text())
     assert s["rejected"] == {"non_finite": 2 * K, "wrong_frame": K, "not_awaited_stamp": K,
-                             "stamp_in_past": K - 2}
+                             "stamp_in_past": K - 2, "malformed": K}
     assert s["duplicates"] == K - 1  # the last one arrives after the run ended
     # only the good commands were integrated
     assert_matches_plant(tester.odom, sim_plant(), good, n_sub=5, cp_ns=cp_ns)
