@@ -4,7 +4,9 @@
                                      [--runs N] [--sweep-duration S] [--jobs J]
 
 Prints: the graph's lockstep steps/s (bench_graph.run, no observer), one
-batch run's steps/s with its bag written, their ratio (target >= 20x), and a
+batch run's steps/s with its bag written, their ratio (target >= 20x), the
+same experiment through the graph with its bag recorded (run_graph, like
+with like, start-up included), and a
 sweep of N runs of the paper's setting (default 100 x 60 s at 1 kHz =
 6 million steps; target < 5 minutes) with every bag written.
 """
@@ -52,6 +54,12 @@ def main(argv=None):
     print(f"batch, one run, bag written: {one:9.0f} steps/s  ({one / g['steps_per_s']:.1f}x the graph; "
           f"target >= 20x)")
     print(f"batch, one run, no bag:      {nobag:9.0f} steps/s  ({nobag / g['steps_per_s']:.1f}x the graph)")
+    # like with like: the same experiment through the graph with its bag recorded
+    from rov_bringup.graph import run_graph
+    res = run_graph(exp, tmp / "graph_run", "bench/graph", "")
+    rec = steps / res.wall_s
+    print(f"graph run with its bag:      {rec:9.0f} steps/s over {res.wall_s:.1f} s incl. start-up "
+          f"({'ok' if res.ok else res.message}); batch one run = {one / rec:.1f}x that")
 
     base = load_experiment("paper_base")
     runs = []
