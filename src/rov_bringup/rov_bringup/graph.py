@@ -169,7 +169,7 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
     writer = BagWriter(bag_dir)
     # log/publish time = the message's stamp (sim time in lockstep), see recorder.py
     recorder = Recorder(node, writer, TOPICS, times="stamp")
-    # the recorder's own drain loop: ~x less CPU per message than an executor (recorder.py)
+    # the recorder's own drain loop: ~1/3 of an executor's CPU per message (recorder.py)
     stop_rec = threading.Event()
     rec_errors: list = []
 

@@ -39,7 +39,7 @@ times lag by up to a tick, above), and the recorder needs no sim-time
 clock of its own. The callback then takes no message info, so it also
 works under rclpy's EventsExecutor (raw callbacks *with* message info crash
 there with "SystemError: null argument to internal routine" in rclpy 7.1.6,
-measured); the launcher still uses the SingleThreadedExecutor, as fast here.
+measured); the launcher uses neither, but the drain loop below.
 
 Spinning. The subscriptions are ordinary rclpy subscriptions, so any
 executor spinning ``node`` records. ``spin_drain(stop)`` is the cheaper way
