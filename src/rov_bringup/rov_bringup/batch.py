@@ -182,7 +182,8 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
     try:
         for k in range(K + 1):
             t_ns = k * period_ns  # as sim_node stamps its states
-            pos, quat, nu = plant.position, plant.quaternion, plant.nu
+            x = plant._x  # noqa: SLF001 - the 13 floats of the state, read once per step
+            pos, quat, nu = np.array(x[0:3]), np.array(x[3:7]), np.array(x[7:13])
             r = traj.sample(t_ns * 1e-9)
             if blocks is not None:
                 head = (t_ns, pos, quat, nu, r)
@@ -195,10 +196,10 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
             out = ctrl.compute(measurement_from_state(p_c, q_c, nu_c, unwrapper), r)
             tau = out.tau
             if blocks is not None:
-                x = plant._x  # noqa: SLF001 - the 13 floats behind pos, quat, nu
-                blocks.add(t_ns, x[0:3] + x[4:7] + x[3:4] + x[7:13] + r.eta_d.tolist()
-                           + r.eta_d_dot.tolist() + r.eta_d_ddot.tolist() + tau.tolist()
-                           + state_values(out, 0))
+                # in StepBlocks.FIELDS order; the quaternion as the message has it, x y z w
+                blocks.add(t_ns, [*x[0:3], *x[4:7], x[3], *x[7:13], *r.eta_d.tolist(),
+                                  *r.eta_d_dot.tolist(), *r.eta_d_ddot.tolist(), *tau.tolist(),
+                                  *state_values(out, 0)])
                 head = None
             elif rec is not None:
                 writer.write("/rov/cmd_wrench", rec.wrench(t_ns, tau), t_ns, t_ns)
@@ -206,9 +207,9 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
                              t_ns, t_ns)
             if trace is not None:
                 trace.t_ns.append(t_ns)
-                trace.x.append(plant.x.copy())
-                trace.tau.append(np.array(tau))
-                trace.eta_d.append(np.array(r.eta_d))
+                trace.x.append(np.array(x))
+                trace.tau.append(tau)
+                trace.eta_d.append(r.eta_d)
             t_end = t_ns * 1e-9
             if k == K:
                 break

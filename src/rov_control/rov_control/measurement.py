@@ -86,6 +86,7 @@ class AttitudeUnwrapper:
                                  f"got {seed!r}")
             self.seed = tuple(a.tolist())
         self.prev: tuple[float, float, float] | None = None
+        self.q_unit: tuple[float, float, float, float] | None = None  # last sample, normalised
 
     def reset(self, seed=None) -> None:
         """Start over (the next sample is taken near ``seed``, or the constructor's)."""
@@ -99,6 +100,7 @@ class AttitudeUnwrapper:
         if not (math.isfinite(n) and n > 0.0):
             raise ValueError(f"quaternion {list(q_wxyz)!r}: must be finite and non-zero")
         w, x, y, z = w / n, x / n, y / n, z / n
+        self.q_unit = (w, x, y, z)  # the normalised sample, for measurement_from_state
         ref = self.prev if self.prev is not None else self.seed
         phi, theta, psi = quat_to_euler((w, x, y, z))
         if ref is None:
@@ -149,9 +151,7 @@ def measurement_from_state(position_ned, q_wxyz, nu_frd, unwrapper: AttitudeUnwr
     if len(nu_l) != 6 or not all(map(isf, nu_l)):
         raise ValueError(f"nu_frd: must be 6 finite numbers, got {nu_frd!r}")
     phi, theta, psi = unwrapper.update(q_wxyz)
-    w, x, y, z = _list(q_wxyz)
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    w, x, y, z = w / n, x / n, y / n, z / n
+    w, x, y, z = unwrapper.q_unit  # normalised once, there
     u, v, ww, pp, qq, rr = nu_l
     # p_dot = R nu1 (frames.quat_to_R written out)
     pdot = [

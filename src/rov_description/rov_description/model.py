@@ -303,6 +303,8 @@ class VehicleModel:
 
 def _floats(v) -> list:
     """6 numbers (numpy array, list, tuple) as a list of Python floats."""
+    if type(v) is list:  # already floats (e.g. a controller's Python-float law)
+        return v
     if isinstance(v, np.ndarray) and v.dtype == np.float64:
         return v.tolist()
     return [float(x) for x in v]

@@ -91,10 +91,6 @@ class Uncertainty:
                     f"the true term is (1 + {name}) times the nominal one)")
             object.__setattr__(self, name, v)
 
-    @property
-    def is_zero(self) -> bool:
-        return self.dM == 0.0 and self.dC == 0.0 and self.dD == 0.0 and self.dg == 0.0
-
 
 def _zeros6():
     return np.zeros(6)
@@ -185,7 +181,6 @@ class Plant:
                       (2.0 * math.pi * d.frequency_hz).tolist(), d.phase.tolist())
         self._current = d.current_ned.tolist() if d.has_current else None
         self.last_tau_applied = np.zeros(6)
-        self.last_tau_commanded = np.zeros(6)
         self.reset(np.zeros(6))
 
     # ---- state ---------------------------------------------------------------
@@ -202,7 +197,6 @@ class Plant:
         self._t0 = t0
         self._k = 0
         self.last_tau_applied = np.zeros(6)
-        self.last_tau_commanded = np.zeros(6)
 
     @property
     def t(self) -> float:
@@ -301,7 +295,6 @@ class Plant:
             tau_l = tau_c.tolist()
         if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 0:
             raise ValueError(f"n_steps = {n_steps!r}: must be an integer >= 0")
-        self.last_tau_commanded = tau_c
         if self.saturate:
             tau_a = self.saturated(tau_c)
             tau_l = tau_a.tolist()
@@ -398,7 +391,6 @@ class ReferencePlant(Plant):
     def step(self, tau, n_steps: int = 1) -> None:
         tau_c = _vector("tau", tau, 6)
         tau_a = self.saturated(tau_c)
-        self.last_tau_commanded = tau_c
         self.last_tau_applied = tau_a
         h = self.dt
         x = np.array(self._x)

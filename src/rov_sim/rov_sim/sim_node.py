@@ -278,7 +278,7 @@ class SimNode(Node):
             return self._reject("wrong_frame", f"frame_id {info['frame_id']!r}, "
                                 f"expected {self.body_frame!r}")
         tau = values["force"] + values["torque"]
-        if not math.isfinite(sum(tau)) or not all(math.isfinite(v) for v in tau):
+        if not all(map(math.isfinite, tau)):
             return self._reject("non_finite", f"wrench {list(tau)} holds NaN/Inf")
         ns = values["stamp"]
         if ns == self.last_applied_ns:
@@ -303,7 +303,7 @@ class SimNode(Node):
         self.last_applied_ns = ns
         self.last_tau = np.array(tau)
         try:
-            self._advance(tau)
+            self._advance(self.last_tau)
         except PlantDiverged as exc:
             return self._finish(1, f"error: {exc}")
         if self.k_end and self.k >= self.k_end:

@@ -135,4 +135,5 @@ class PTNFTSMC(Controller):
             RE.append(r)
             CV.append(cv)
             PH.append(1.0 if far else 0.0)
-        return np.array(CMD), np.array(S), np.array(RE), np.array(CV), np.array(PH)
+        # the command stays a list of floats: only tau_earth reads it
+        return CMD, np.array(S), np.array(RE), np.array(CV), np.array(PH)
