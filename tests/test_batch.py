@@ -156,8 +156,7 @@ def test_sweep_expansion(tmp_path):
     assert len(runs) == 2 * 2 * 3
     labels = [lab for lab, _ in runs]
     assert len(set(labels)) == len(labels)
-    assert {e["gains"]["k1"] for _, e in runs} == {0.2, 0.30000000000000004, 0.4} or \
-        np.allclose(sorted({e["gains"]["k1"] for _, e in runs}), [0.2, 0.3, 0.4])
+    assert np.allclose(sorted({e["gains"]["k1"] for _, e in runs}), [0.2, 0.3, 0.4])
     f.write_text("base: smoke\nmode: zip\nsweep:\n  tc: [1.0, 2.0]\n  seed: [1, 2, 3]\n")
     with pytest.raises(ExperimentError, match="equal length"):
         expand_sweep(f)

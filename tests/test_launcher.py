@@ -33,13 +33,15 @@ def bringup(*args, timeout=240, **kw):
 
 
 def read_all(bag_dir):
-    """-> {topic: [(log_ns, msg)]} read with the independent rosbags reader."""
+    """-> ({topic: [(log_ns, msg)]}, {topic: type}, {topic: messages read}) with the
+    independent rosbags reader; the counts are of the messages actually read (rosbags'
+    own msgcount comes from metadata.yaml, compared separately)."""
     out = {}
     with Reader(bag_dir) as r:
         for conn, t, raw in r.messages():
             out.setdefault(conn.topic, []).append((t, TYPESTORE.deserialize_cdr(raw, conn.msgtype)))
         types = {c.topic: c.msgtype for c in r.connections}
-        counts = {c.topic: c.msgcount for c in r.connections}
+    counts = {t: len(out.get(t, [])) for t in types}
     return out, types, counts
 
 
