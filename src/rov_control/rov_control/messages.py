@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import functools
 import math
-import struct
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -31,15 +30,6 @@ def time_to_ns(stamp) -> int:
 
 def ns_to_time(ns: int) -> Time:
     return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
-
-
-def seconds_to_ns(t: float) -> int:
-    """Sim time in s -> integer ns (rounded, so k * 1 ms maps to k * 1e6 ns)."""
-    return int(round(t * 1e9))
-
-
-def all_finite(*arrays) -> bool:
-    return all(bool(np.all(np.isfinite(a))) for a in arrays)
 
 
 # ---- /rov/reference: trajectory_msgs/JointTrajectory ---------------------------
@@ -72,22 +62,49 @@ class FrameError(MessageError):
     """A frame id that is not one of the accepted conventions (never guessed)."""
 
 
+# ---- the contract's rules, one place for both forms (message objects, raw CDR) --------
+def _conventions(frame_id: str, child_frame_id: str):
+    """(world, body) conventions of an odometry's frame ids; FrameError if unknown."""
+    from rov_description import frames
+
+    try:
+        return frames.world_convention(frame_id), frames.body_convention(child_frame_id)
+    except ValueError as exc:
+        raise FrameError(str(exc)) from None
+
+
+def _odometry_checked(stamp_ns, position, orientation_wxyz, twist):
+    """Three arrays, or NonFiniteError (with the stamp) for NaN/Inf values."""
+    vals = (*position, *orientation_wxyz, *twist)
+    if not all(map(math.isfinite, vals)):
+        raise NonFiniteError("odometry holds NaN/Inf", stamp_ns)
+    return np.array(position), np.array(orientation_wxyz), np.array(twist)
+
+
+def _reference_checked(joint_names, n_points: int, positions, velocities, accelerations):
+    """The reference's three vectors as arrays; MessageError naming the broken rule."""
+    if tuple(joint_names) != DOFS:
+        raise MessageError(f"reference joint_names must be {list(DOFS)}, got {list(joint_names)}")
+    if n_points != 1:
+        raise MessageError(f"reference must carry exactly one point, got {n_points}")
+    arrs = []
+    for field, vals in (("positions", positions), ("velocities", velocities),
+                        ("accelerations", accelerations)):
+        if len(vals) != 6:
+            raise MessageError(f"reference points[0].{field} must have 6 values, got {len(vals)}")
+        if not all(map(math.isfinite, vals)):
+            raise MessageError(f"reference points[0].{field} holds NaN/Inf")
+        arrs.append(np.array(vals, dtype=float))
+    return arrs
+
+
 def reference_from_msg(msg: JointTrajectory):
     """-> (stamp_ns, eta_d, eta_d_dot, eta_d_ddot); MessageError if malformed."""
-    if list(msg.joint_names) != list(DOFS):
-        raise MessageError(f"reference joint_names must be {list(DOFS)}, got {list(msg.joint_names)}")
-    if len(msg.points) != 1:
-        raise MessageError(f"reference must carry exactly one point, got {len(msg.points)}")
-    pt = msg.points[0]
-    arrs = []
-    for field in ("positions", "velocities", "accelerations"):
-        a = np.array(getattr(pt, field), dtype=float)
-        if a.shape != (6,):
-            raise MessageError(f"reference points[0].{field} must have 6 values, got {a.size}")
-        if not np.all(np.isfinite(a)):
-            raise MessageError(f"reference points[0].{field} holds NaN/Inf")
-        arrs.append(a)
-    return time_to_ns(msg.header.stamp), arrs[0], arrs[1], arrs[2]
+    pt = msg.points[0] if len(msg.points) == 1 else None
+    fields = [list(getattr(pt, f)) for f in ("positions", "velocities", "accelerations")] \
+        if pt is not None else [[]] * 3
+    return (time_to_ns(msg.header.stamp),
+            *_reference_checked(msg.joint_names, len(msg.points), *fields))
 
 
 # ---- /rov/cmd_wrench ------------------------------------------------------------
@@ -100,11 +117,6 @@ def wrench_to_msg(stamp_ns: int, tau, frame_id: str) -> WrenchStamped:
     return msg
 
 
-def wrench_from_msg(msg: WrenchStamped) -> np.ndarray:
-    f, m = msg.wrench.force, msg.wrench.torque
-    return np.array([f.x, f.y, f.z, m.x, m.y, m.z])
-
-
 # ---- /rov/controller/state: sensor_msgs/JointState ---------------------------------
 def state_to_msg(stamp_ns: int, out, rejected: int, frame_id: str = "") -> JointState:
     """ControlOutput -> JointState with name '<quantity>.<dof>' and values in position[]."""
@@ -112,8 +124,7 @@ def state_to_msg(stamp_ns: int, out, rejected: int, frame_id: str = "") -> Joint
     msg.header.stamp = ns_to_time(stamp_ns)
     msg.header.frame_id = frame_id
     msg.name = STATE_NAMES
-    vals = np.concatenate([np.asarray(getattr(out, q), dtype=float) for q in STATE_QUANTITIES])
-    msg.position = vals.tolist() + [1.0 if out.saturated else 0.0, float(rejected)]
+    msg.position = state_values(out, rejected)
     return msg
 
 
@@ -121,22 +132,14 @@ def state_to_msg(stamp_ns: int, out, rejected: int, frame_id: str = "") -> Joint
 def odometry_arrays(msg):
     """Odometry -> (stamp_ns, position, quat_wxyz, twist, world, body) as sent.
 
-    MessageError for an unknown frame id (never guessed) or NaN/Inf values."""
-    from rov_description import frames
-
-    try:
-        world = frames.world_convention(msg.header.frame_id)
-        body = frames.body_convention(msg.child_frame_id)
-    except ValueError as exc:
-        raise FrameError(str(exc)) from None
+    FrameError for an unknown frame id (never guessed), NonFiniteError for NaN/Inf."""
+    world, body = _conventions(msg.header.frame_id, msg.child_frame_id)
     p, o = msg.pose.pose.position, msg.pose.pose.orientation
     t, w = msg.twist.twist.linear, msg.twist.twist.angular
-    pos = np.array([p.x, p.y, p.z])
-    quat = np.array([o.w, o.x, o.y, o.z])
-    nu = np.array([t.x, t.y, t.z, w.x, w.y, w.z])
-    if not all_finite(pos, quat, nu):
-        raise MessageError("odometry holds NaN/Inf")
-    return time_to_ns(msg.header.stamp), pos, quat, nu, world, body
+    stamp = time_to_ns(msg.header.stamp)
+    pos, quat, nu = _odometry_checked(stamp, (p.x, p.y, p.z), (o.w, o.x, o.y, o.z),
+                                      (t.x, t.y, t.z, w.x, w.y, w.z))
+    return stamp, pos, quat, nu, world, body
 
 
 def odometry_to_ned_frd(pos, quat, nu, world: str, body: str):
@@ -177,29 +180,19 @@ _CLOCK = cdr.Decoder(cdr.CLOCK)
 def _decode(dec, data, what):
     try:
         return dec.decode(data)
-    except (cdr.CdrError, struct.error) as exc:
+    except cdr.CdrError as exc:  # (the walker checks every length before reading)
         raise MessageError(f"{what}: malformed CDR ({exc})") from None
 
 
 def odometry_from_cdr(data: bytes):
     """CDR Odometry -> (stamp_ns, position, quat_wxyz, twist, world, body,
     frame_id, child_frame_id); the checks of ``odometry_arrays``."""
-    from rov_description import frames
-
     v, info = _decode(_ODOM, data, "odometry")
     fid, cid = info["frame_id"], info["child_frame_id"]
-    try:
-        world = frames.world_convention(fid)
-        body = frames.body_convention(cid)
-    except ValueError as exc:
-        raise FrameError(str(exc)) from None
+    world, body = _conventions(fid, cid)
     x, y, z, w = v["orientation"]
-    pos = np.array(v["position"])
-    quat = np.array((w, x, y, z))
-    nu = np.array(v["linear"] + v["angular"])
-    isf = math.isfinite
-    if not all(isf(a) for a in (*v["position"], *v["orientation"], *v["linear"], *v["angular"])):
-        raise NonFiniteError("odometry holds NaN/Inf", v["stamp"])
+    pos, quat, nu = _odometry_checked(v["stamp"], v["position"], (w, x, y, z),
+                                      v["linear"] + v["angular"])
     return v["stamp"], pos, quat, nu, world, body, fid, cid
 
 
@@ -207,20 +200,8 @@ def reference_from_cdr(data: bytes):
     """CDR JointTrajectory -> (stamp_ns, eta_d, eta_d_dot, eta_d_ddot); the
     checks of ``reference_from_msg``."""
     v, info = _decode(_REF, data, "reference")
-    if info["joint_names"] != DOFS:
-        raise MessageError(f"reference joint_names must be {list(DOFS)}, "
-                           f"got {list(info['joint_names'])}")
-    if info["n_points"] != 1:
-        raise MessageError(f"reference must carry exactly one point, got {info['n_points']}")
-    arrs = []
-    for field in ("positions", "velocities", "accelerations"):
-        vals = v[field]
-        if len(vals) != 6:
-            raise MessageError(f"reference points[0].{field} must have 6 values, got {len(vals)}")
-        if not all(map(math.isfinite, vals)):
-            raise MessageError(f"reference points[0].{field} holds NaN/Inf")
-        arrs.append(np.array(vals))
-    return v["stamp"], arrs[0], arrs[1], arrs[2]
+    fields = [v.get(f, ()) for f in ("positions", "velocities", "accelerations")]
+    return (v["stamp"], *_reference_checked(info["joint_names"], info["n_points"], *fields))
 
 
 def wrench_from_cdr(data: bytes):
