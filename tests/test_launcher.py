@@ -243,3 +243,28 @@ def test_missing_messages_compares_recorded_with_published():
     assert missing_messages(stats, {"/rov/odom": 10, "/clock": 10, "/rov/cmd_wrench": 10}) == {}
     assert missing_messages(stats, {"/rov/odom": 9, "/clock": 10, "/rov/cmd_wrench": 10}) == {
         "/rov/odom": (9, 10)}
+
+
+def test_progress_line_on_a_terminal_only_throttled_with_time_left():
+    import io
+
+    from rov_bringup.graph import ProgressLine
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    quiet = io.StringIO()
+    line = ProgressLine(quiet)
+    line.show(1, 2, "half")
+    line.newline()
+    assert quiet.getvalue() == ""          # not a terminal: nothing
+    tty = Tty()
+    line = ProgressLine(tty, period=60.0)
+    time.sleep(0.05)
+    line.show(1.0, 3.0, "a third")          # rate ~20/s -> 2 left at that rate: ~0 s
+    line.show(2.0, 3.0, "two thirds")      # within the period: not written
+    line.newline()
+    out = tty.getvalue()
+    assert out.startswith("\ra third  ~") and " s left " in out and "two thirds" not in out
+    assert out.endswith("\n")

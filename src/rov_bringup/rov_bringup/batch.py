@@ -30,7 +30,7 @@ import numpy as np
 
 from .experiment import (ExperimentError, _read_yaml, _resolve, load_experiment, run_dir_name,
                          validate, with_overrides)
-from .graph import TOPICS, RunResult
+from .graph import TOPICS, ProgressLine, RunResult
 from .runrecord import resolved_gains, run_record
 
 
@@ -59,8 +59,7 @@ class StepBlocks:
     (measured, docs/bags.md).
     """
 
-    TOPICS = ("/clock", "/rov/odom", "/rov/reference", "/rov/cmd_wrench", "/rov/controller/state")
-    #: per topic: the walker's fields filled from a step's numbers, in row order
+    #: per topic, in row order: the walker's fields filled from a step's numbers
     FIELDS = {
         "/clock": (),
         "/rov/odom": (("position", 3), ("orientation", 4), ("linear", 3), ("angular", 3)),
@@ -73,7 +72,8 @@ class StepBlocks:
         from rov_control.controllers.base import Reference
         from rov_description import cdr
 
-        from .bag.writer import _MSG_HEAD
+        from .bag.writer import (MESSAGE_DATA_AT, MESSAGE_LOG_TIME_AT, MESSAGE_PUBLISH_TIME_AT,
+                                 message_record)
 
         self.writer, self.steps = writer, int(steps)
         z6 = [0.0] * 6
@@ -87,23 +87,21 @@ class StepBlocks:
         row = b""
         self._stamps, self._times, self._doubles, self._index = [], [], [], []
         col = 0
-        for topic in self.TOPICS:
+        for topic in self.FIELDS:
             data = payloads[topic]
             lay, _, fmt, _ = cdr.walk(writer.topics[topic].type, data)
             assert fmt == "<"
             ch = writer.topics[topic].channel_id
             o = len(row)
             self._index.append((ch, o))
-            # record: opcode u8, length u64, channel u16, sequence u32, log_time u64,
-            # publish_time u64 (31 bytes), then the CDR payload
-            self._times.append(o + 15)
-            self._stamps.append(o + 31 + lay["stamp"])
+            self._times.append((o + MESSAGE_LOG_TIME_AT, o + MESSAGE_PUBLISH_TIME_AT))
+            self._stamps.append(o + MESSAGE_DATA_AT + lay["stamp"])
             for name, n in self.FIELDS[topic]:
                 off, cnt = lay[name]
                 n = cnt if n is None else n
-                self._doubles.append((o + 31 + off, n, col))
+                self._doubles.append((o + MESSAGE_DATA_AT + off, n, col))
                 col += n
-            row += _MSG_HEAD.pack(5, 22 + len(data), ch, 0, 0, 0) + data
+            row += message_record(ch, data, 0, 0)
         self.row = np.frombuffer(row, dtype=np.uint8)
         self.width = col
         self._t: list[int] = []
@@ -128,9 +126,9 @@ class StepBlocks:
         buf[:] = self.row
         sec = (T // 1_000_000_000).astype("<i4")
         nsec = (T % 1_000_000_000).astype("<u4")
-        for o in self._times:
-            buf[:, o:o + 8].view("<u8")[:, 0] = T
-            buf[:, o + 8:o + 16].view("<u8")[:, 0] = T
+        for o_log, o_pub in self._times:
+            buf[:, o_log:o_log + 8].view("<u8")[:, 0] = T
+            buf[:, o_pub:o_pub + 8].view("<u8")[:, 0] = T
         for o in self._stamps:
             buf[:, o:o + 4].view("<i4")[:, 0] = sec
             buf[:, o + 4:o + 8].view("<u4")[:, 0] = nsec
@@ -287,7 +285,6 @@ def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int 
     total_steps = sum(int(round(e["duration"] / e["control_period"])) for _, e, *_ in work)
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(work)))
     results = []
-    t0 = time.monotonic()
     if jobs == 1:
         for w in work:
             res = _run_one(*w)
@@ -296,7 +293,7 @@ def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int 
         return results
     ctx = mp.get_context("spawn")  # rclpy and forked DDS state do not mix
     counter = ctx.Value("q", 0)
-    bar = _Bar(len(work), total_steps, stream)
+    line = ProgressLine(stream, period=0.2)
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
                              initargs=(counter,)) as pool:
         futs = [pool.submit(_worker, w) for w in work]
@@ -306,16 +303,18 @@ def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int 
             for f in done:
                 res = f.result()
                 results.append(res)
-                bar.done_runs += 1
-                if not bar.tty:
+                if not line.tty:
                     _report(res, stream)
             pending -= done
-            bar.update(counter.value, time.monotonic() - t0)
+            steps = counter.value
+            frac = min(1.0, steps / max(total_steps, 1))
+            line.show(steps, total_steps, f"[{'#' * int(frac * 30):.<30}] runs {len(results)}/"
+                      f"{len(work)}  {line.rate(steps):,.0f} steps/s")
             time.sleep(0.2)
-    bar.finish()
+    line.newline()
     order = {lab: i for i, (lab, *_) in enumerate(work)}
     results.sort(key=lambda r: order[r.label])
-    if bar.tty:
+    if line.tty:
         for res in results:
             _report(res, stream)
     return results
@@ -325,28 +324,6 @@ def _report(res, stream):
     status = "ok" if res.ok else "FAILED"
     print(f"[{res.label}] {status}: {res.message} ({res.wall_s:.1f} s wall); bag: {res.bag_dir}",
           file=stream, flush=True)
-
-
-class _Bar:
-    def __init__(self, runs, steps, stream):
-        self.runs, self.steps, self.stream = runs, max(steps, 1), stream
-        self.tty = stream.isatty()
-        self.done_runs = 0
-
-    def update(self, steps_done, wall):
-        if not self.tty:
-            return
-        frac = min(1.0, steps_done / self.steps)
-        rate = steps_done / wall if wall > 0 else 0.0
-        left = (self.steps - steps_done) / rate if rate > 0 else float("inf")
-        n = int(frac * 30)
-        self.stream.write(f"\r[{'#' * n}{'.' * (30 - n)}] runs {self.done_runs}/{self.runs}  "
-                          f"{rate:,.0f} steps/s  ~{left:,.0f} s left ")
-        self.stream.flush()
-
-    def finish(self):
-        if self.tty:
-            self.stream.write("\n")
 
 
 # ---- sweep files ------------------------------------------------------------------

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from rov_control.reference import TRAJECTORIES as _REFERENCES
 
 DEFAULTS = {
     "name": "experiment",
@@ -39,7 +40,7 @@ DEFAULTS = {
     "saturate": False,
     "seed": 0,
 }
-TRAJECTORIES = ("spiral36", "helix", "setpoint")
+TRAJECTORIES = tuple(_REFERENCES)  # rov_control.reference's trajectories, by name
 
 
 class ExperimentError(ValueError):

@@ -12,6 +12,7 @@ only). The recorder runs in this process. The run folder holds:
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -80,30 +81,50 @@ def node_parameters(exp: dict, gains: dict, stats_dir: Path) -> dict:
             "controller_node": {"ros__parameters": ctrl}}
 
 
-class _Progress:
-    def __init__(self, label, duration, stream=sys.stderr):
-        self.label, self.duration, self.stream = label, duration, stream
+class ProgressLine:
+    """One progress line rewritten in place on a terminal (at most every ``period``
+    s), silent when the stream is not a terminal. ``show(done, total, text)``:
+    ``text`` is the caller's figures, this adds the time left at the mean rate."""
+
+    def __init__(self, stream=sys.stderr, period: float = 0.5):
+        self.stream, self.period = stream, period
         self.tty = stream.isatty()
         self.t0 = time.monotonic()
-        self.last = 0.0
+        self.last = -math.inf
 
-    def update(self, sim_t):
-        if not self.tty:
-            return
+    def show(self, done: float, total: float, text: str) -> None:
         now = time.monotonic()
-        if now - self.last < 0.5:
+        if not self.tty or now - self.last < self.period:
             return
         self.last = now
-        wall = now - self.t0
-        rtf = sim_t / wall if wall > 0 else 0.0
-        left = (self.duration - sim_t) / rtf if rtf > 0 else float("inf")
-        self.stream.write(f"\r{self.label}: sim {sim_t:7.2f}/{self.duration:.1f} s  "
-                          f"RTF {rtf:5.2f}  ~{left:5.0f} s left ")
+        rate = done / (now - self.t0) if now > self.t0 else 0.0
+        left = (total - done) / rate if rate > 0 else math.inf
+        self.stream.write(f"\r{text}  ~{left:,.0f} s left ")
         self.stream.flush()
 
-    def done(self):
+    def rate(self, done: float) -> float:
+        wall = time.monotonic() - self.t0
+        return done / wall if wall > 0 else 0.0
+
+    def newline(self) -> None:
         if self.tty:
             self.stream.write("\n")
+            self.stream.flush()
+
+
+class _Progress:
+    """One graph run: sim time and real-time factor."""
+
+    def __init__(self, label, duration, stream=sys.stderr):
+        self.label, self.duration = label, duration
+        self.line = ProgressLine(stream)
+
+    def update(self, sim_t):
+        self.line.show(sim_t, self.duration, f"{self.label}: sim {sim_t:7.2f}/{self.duration:.1f} s  "
+                       f"RTF {self.line.rate(sim_t):5.2f}")
+
+    def done(self):
+        self.line.newline()
 
 
 def _start(name, module, params_file, env, log_dir):
@@ -193,8 +214,7 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
         # and every publisher must already be matched to the recorder.
         for name in ("trajectory_node", "controller_node"):
             procs[name] = _start(name, NODES[name][0], params_file, env, logs)
-        _wait_matched(node, procs, logs, ("/rov/reference", "/rov/cmd_wrench", "/rov/controller/state"),
-                      startup_timeout)
+        _wait_matched(node, procs, logs, [t for n in procs for t in NODES[n][1]], startup_timeout)
         procs["sim_node"] = _start("sim_node", NODES["sim_node"][0], params_file, env, logs)
         last_change = time.monotonic()
         while True:
@@ -365,9 +385,8 @@ def run_graphs(work, jobs: int, on_result, stream=sys.stderr) -> list[RunResult]
     slots = ctx.Array("d", len(work), lock=False)
     stop = ctx.Value("b", 0, lock=False)
     total = sum(float(w[0]["duration"]) for w in work)
-    tty = stream.isatty()
+    line = ProgressLine(stream)
     results: dict[int, RunResult] = {}
-    t0 = time.monotonic()
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
                                initargs=(slots, stop))
     futs = {pool.submit(_graph_worker, i, *w): i for i, w in enumerate(work)}
@@ -378,17 +397,12 @@ def run_graphs(work, jobs: int, on_result, stream=sys.stderr) -> list[RunResult]
             for f in done:
                 i = futs[f]
                 results[i] = f.result()
-                if tty:
-                    stream.write("\n")
+                line.newline()
                 on_result(results[i])
-            if tty and pending:
+            if pending:
                 sim = sum(slots[:])
-                wall = time.monotonic() - t0
-                rtf = sim / wall if wall > 0 else 0.0
-                left = (total - sim) / rtf if rtf > 0 else float("inf")
-                stream.write(f"\rruns {len(results)}/{len(work)} ({jobs} at a time): sim "
-                             f"{sim:7.1f}/{total:.0f} s  RTF {rtf:4.2f} overall  ~{left:4.0f} s left ")
-                stream.flush()
+                line.show(sim, total, f"runs {len(results)}/{len(work)} ({jobs} at a time): sim "
+                          f"{sim:7.1f}/{total:.0f} s  RTF {line.rate(sim):4.2f} overall")
     except KeyboardInterrupt:
         stop.value = 1  # queued runs return at once; running ones get SIGTERM
         for f in futs:

@@ -166,14 +166,10 @@ def main(argv=None) -> int:
         if args.cmd == "sweep":
             from .batch import expand_sweep, run_batch
             runs = expand_sweep(args.file)
-            for _, exp in runs:
-                resolved_gains(exp)
-            if args.out.exists():
-                raise ExperimentError(f"output folder {args.out} already exists")
+            # run_batch validates every run and refuses an existing folder before it starts,
+            # and reports each run (FAILED ones with their message)
             results = run_batch(runs, args.out, suite="sweep", jobs=args.jobs or None)
             bad = [r for r in results if not r.ok]
-            for r_ in bad:
-                print(f"[{r_.label}] FAILED: {r_.message}", file=sys.stderr)
             print(f"{len(results) - len(bad)} of {len(results)} runs done; bags under {args.out}")
             return 1 if bad else 0
     except ExperimentError as exc:

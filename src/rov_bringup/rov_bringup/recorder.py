@@ -180,10 +180,9 @@ class Recorder:
             self._drop(topic, exc)
             return
         self.counts[topic] += 1
-        if topic in self._clock_topics and len(data) >= 12:
-            # rosgraph_msgs/Clock in CDR: 4-byte header, int32 sec, uint32 nanosec
-            sec, nsec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
-            self._last_clock_ns = sec * 1_000_000_000 + nsec
+        if topic in self._clock_topics:
+            # rosgraph_msgs/Clock is one builtin_interfaces/Time, read like a header stamp
+            self._last_clock_ns = log if info is None else self._stamp_of(data)
         if self._flush_period is not None:
             now = time.monotonic()
             if now - self._last_flush >= self._flush_period:

@@ -53,8 +53,6 @@ def claim_domain(preferred: int | None = None) -> DomainClaim:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             os.close(fd)
-            if preferred is not None and i == 0:
-                continue
             continue
         return DomainClaim(d, fd)
     raise RuntimeError(f"no free ROS_DOMAIN_ID in {DOMAIN_MIN}..{DOMAIN_MAX}")
@@ -79,8 +77,3 @@ def graph_env(domain_id: int, base: dict | None = None) -> dict:
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env["PYTHONUNBUFFERED"] = "1"
     return env
-
-
-def apply_graph_env(domain_id: int) -> None:
-    """Set the graph environment in this process (before rclpy.init)."""
-    os.environ.update(graph_env(domain_id))

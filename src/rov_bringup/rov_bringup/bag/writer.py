@@ -65,6 +65,8 @@ NO_MESSAGES_START = 2**63 - 1
 ROSBAG2_METADATA_NAME = "rosbag2"
 _U64 = 2**64
 _MSG_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log_time, publish_time
+#: byte offsets in a Message record: log_time, publish_time, the payload
+MESSAGE_LOG_TIME_AT, MESSAGE_PUBLISH_TIME_AT, MESSAGE_DATA_AT = 15, 23, _MSG_HEAD.size
 _TOPIC_RE = re.compile(r"^/[A-Za-z0-9_~{}/]*$")
 
 try:  # the version of this package, for the MCAP header's library field
@@ -78,6 +80,13 @@ def _record(rec) -> bytes:
     b = RecordBuilder()
     rec.write(b)
     return b.end()
+
+
+def message_record(channel_id: int, data, log_time_ns: int, publish_time_ns: int,
+                   sequence: int = 0) -> bytes:
+    """One MCAP Message record (opcode 0x05): the header, then the payload."""
+    return _MSG_HEAD.pack(Opcode.MESSAGE, 22 + len(data), channel_id, sequence & 0xFFFFFFFF,
+                          log_time_ns, publish_time_ns) + data
 
 
 def _message_index(channel_id: int, records) -> bytes:
@@ -294,8 +303,7 @@ class BagWriter:
             publish_time_ns = _check_u64(publish_time_ns, "publish_time_ns")
         if type(sequence) is not int or sequence < 0:
             sequence = _check_u64(sequence, "sequence")
-        rec = _MSG_HEAD.pack(Opcode.MESSAGE, 22 + len(data), ch, sequence & 0xFFFFFFFF,
-                             log_time_ns, publish_time_ns) + data
+        rec = message_record(ch, data, log_time_ns, publish_time_ns, sequence)
         item = (ch, log_time_ns, rec)
         with self._lock:
             if self._closing:
