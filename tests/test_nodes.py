@@ -129,6 +129,7 @@ def test_colcon_executables_start(procs, colcon_install):
     (["-p", "ptnftsmc.Tc:=-1.0"], ["Tc", "-1"]),
     (["-p", "controller:=pid"], ["pid", "ptnftsmc", "nftsmc", "ftsmc", "ptsmc"]),
     (["-p", "controller:=ftsmc", "-p", "ftsmc.q:=1.5"], ["q", "1.5"]),
+    (["-p", "timeout:=-1.0"], ["timeout", "0.001"]),
 ])
 def test_startup_refuses_bad_parameters(procs, args, words):
     p = procs.start(controller_args(*args))

@@ -17,7 +17,7 @@ import sys
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -58,9 +58,16 @@ class ControllerNode(Node):
         self.lockstep = dp("lockstep", True, _desc(
             "true: compute once per odometry stamp with the reference for exactly that stamp; "
             "false: real time, latest reference", read_only=True)).value
-        self.timeout = dp("timeout", 0.5, _desc(
-            "s; real time: odometry or reference older than this -> zero wrench "
-            "(node clock)")).value
+        timeout_desc = _desc("s; real time: odometry or reference older than this -> zero "
+                             "wrench (node clock) [0.001, 3600]")
+        # the range is on the descriptor, so rclpy enforces it at start-up and at every set
+        timeout_desc.floating_point_range = [FloatingPointRange(from_value=1e-3, to_value=3600.0,
+                                                                step=0.0)]
+        try:
+            self.timeout = dp("timeout", 0.5, timeout_desc).value
+        except Exception as exc:  # out of range or not a float, from the command line / file
+            raise StartupError(f"parameter 'timeout': {exc}; must be a float in [0.001, 3600] s") \
+                from None
         seed = list(dp("euler_seed", [0.0], _desc(
             "initial Euler angles [phi, theta, psi] used to pick the unwrapped branch at the "
             "first sample (e.g. the experiment's initial state); [] or one value = none",
@@ -126,10 +133,6 @@ class ControllerNode(Node):
         for p in params:
             if p.name.startswith(self.prefix + "."):
                 changes[p.name[len(self.prefix) + 1:]] = p.value
-            elif p.name == "timeout":
-                if not (isinstance(p.value, float) and p.value > 0):
-                    return SetParametersResult(successful=False,
-                                               reason=f"timeout must be a float > 0 s, got {p.value!r}")
         if changes:
             try:
                 self.ctrl.configure(changes)   # atomic: all or nothing

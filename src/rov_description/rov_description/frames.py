@@ -95,9 +95,8 @@ def quat_ned_frd_to_enu_flu(q) -> np.ndarray:
     return quat_mul(quat_mul(Q_ENU_NED, q), Q_FRD_FLU)
 
 
-def quat_enu_flu_to_ned_frd(q) -> np.ndarray:
-    # both fixed rotations are by pi, hence their own inverses (up to sign)
-    return quat_mul(quat_mul(Q_ENU_NED, q), Q_FRD_FLU)
+# both fixed rotations are by pi, hence their own inverses (up to sign)
+quat_enu_flu_to_ned_frd = quat_ned_frd_to_enu_flu
 
 
 def world_convention(frame_id: str) -> str:

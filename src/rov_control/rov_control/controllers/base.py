@@ -178,16 +178,11 @@ COMMON_PARAMS: dict[str, Param] = {
 }
 
 
-def sig(x: np.ndarray, a: float) -> np.ndarray:
-    """|x|^a sgn(x) element-wise, for a > 0 (continuous, 0 at x = 0, no 0^negative)."""
-    return np.abs(x) ** a * np.sign(x)
-
-
 class Controller:
     """Base class of the controller plugins (module docstring).
 
     Subclasses set ``name``, ``PARAMS`` (including ``COMMON_PARAMS``), and
-    implement ``_law(e, e_dot, ref) -> (eta_ddot_cmd, s, reaching, cv, phase)``
+    implement ``_law(e, e_dot, eta_d_ddot) -> (eta_ddot_cmd, s, reaching, cv, phase)``
     and, if they precompute constants, ``_apply()`` and ``_check_combined``.
     """
 
@@ -198,10 +193,8 @@ class Controller:
         self.model = model
         self.tau_max = np.array(model.vehicle.tau_max, dtype=float)
         self.params: dict = {k: p.default for k, p in self.PARAMS.items()}
-        self.n_bounded = 0        # steps where the bound / saturation / guard acted
-        self.n_steps = 0
         self.configure(params or {})
-        self.reset()
+        self.reset()              # n_bounded: steps where the bound / saturation / guard acted
 
     # ---- configuration ----------------------------------------------------------
     def configure(self, params: dict) -> None:
