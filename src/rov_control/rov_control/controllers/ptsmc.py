@@ -4,6 +4,11 @@
     tau = M_T [ -(Cv/Tc)(alpha/2^p |s|^(2p-1) + beta/2^q |s|^(2q-1)) sign(s)
                 + eta_d_ddot - c e_dot ] + C_T eta_dot + D_T eta_dot + g       (39)
 
+Reading of the printed (39), as for PTNFTSMC's (22) (ptnftsmc.py): "alpha/2p
+s^(2p-1)" is alpha/2^p |s|^(2p-1) (so that s times the reaching term is
+-(Cv/Tc)(alpha V^p + beta V^q) with V = s^2/2), and |s| is used because s^x is
+undefined for s < 0 with a non-integer exponent.
+
 "the expression of Cv is the same as (16)": the same Cv (cv_mode 'paper' or
 'tight', per DOF) as PTNFTSMC, with k1, k2, p2, q2 -> alpha, beta, p, q
 (predefined_time.py). With V = s^2/2: V_dot = -(Cv/Tc)(alpha V^p + beta V^q).
