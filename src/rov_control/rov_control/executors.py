@@ -5,8 +5,12 @@ about 35 % more steps per second with ``rclpy.experimental.EventsExecutor``
 than with ``SingleThreadedExecutor`` (whose wait-set rebuild costs ~200 us per
 callback here). But this EventsExecutor never dispatches anything from a bare
 ``spin()`` (measured: a 50 ms timer never fired in 20 s), so it is always
-driven by ``spin_once(timeout)`` in a loop. Real-time nodes, whose safety
-depends on their watchdog timers, keep the SingleThreadedExecutor.
+driven by ``spin_once(timeout)`` in a loop. The real-time controller and
+trajectory nodes, whose safety depends on their watchdog timers, keep the
+SingleThreadedExecutor. (The simulator, in rov_sim, which does not depend on
+this package, has its own ``make_executor`` and ``main``: it picks the executor
+with its ``executor`` parameter and polls a done-future; its real-time tick
+timer runs under either, tests/test_sim_node.py.)
 """
 from __future__ import annotations
 
