@@ -265,10 +265,36 @@ def test_malformed_cdr_is_rejected_and_counted(procs, driver, tmp_path):
 
 
 # ---- a real driver in place of the simulator ------------------------------------------------
+def test_no_command_before_the_first_odometry(procs, driver):
+    """Real time, a reference but no odometry yet: the vehicle's body frame is
+    unknown and nothing was ever commanded, so the watchdog stays silent (it
+    used to send zeros stamped in the default frame, base_link_frd, which a
+    driver in base_link received first)."""
+    ctrl = procs.start(controller_args("-p", "timeout:=0.2"))
+    traj = procs.start([str(BIN / "trajectory_node"), "--ros-args", "-p", "lockstep:=false",
+                        "-p", "rate:=50.0"])
+    node = driver.node
+    assert wait_for(lambda: node.count_publishers("/rov/cmd_wrench") >= 1
+                    and node.count_publishers("/rov/reference") >= 1
+                    and driver.pub_odom.get_subscription_count() >= 1, 20.0)
+    time.sleep(1.5)  # > 7 timeouts with the reference flowing
+    assert driver.commands() == []
+    for p in (ctrl, traj):
+        rc, out = procs.stop(p)
+        assert rc == 0, out
+
+
 def test_real_driver_enu_flu_50hz(procs, rclpy_context):
     """ENU/FLU odometry at 50 Hz with noise, no /clock; commands come back in
     base_link, finite; stopping the driver sends the commands to zero."""
     driver = Driver(rclpy_context, reference=False)
+    try:
+        _real_driver_checks(procs, driver)
+    finally:
+        driver.close()
+
+
+def _real_driver_checks(procs, driver):
     ctrl = procs.start(controller_args("-p", "controller:=ptnftsmc", "-p", "ptnftsmc.output_saturation:=true"))
     traj = procs.start([str(BIN / "trajectory_node"), "--ros-args", "-p", "lockstep:=false",
                         "-p", "trajectory:=helix", "-p", "rate:=50.0"])
@@ -288,7 +314,7 @@ def test_real_driver_enu_flu_50hz(procs, rclpy_context):
         time.sleep(0.02)
     cmds = driver.commands()
     assert len(cmds) >= 50, len(cmds)
-    assert all(m.header.frame_id == "base_link" for _, m in cmds)
+    assert {m.header.frame_id for _, m in cmds} == {"base_link"}
     assert all(np.all(np.isfinite(wrench(m))) for _, m in cmds)
     assert any(np.linalg.norm(wrench(m)) > 0 for _, m in cmds)
     t_stop = time.monotonic()
@@ -296,7 +322,6 @@ def test_real_driver_enu_flu_50hz(procs, rclpy_context):
     for p in (ctrl, traj):
         rc, out = procs.stop(p)
         assert rc == 0, out
-    driver.close()
 
 
 def test_trajectory_lockstep_one_tick_ahead_and_no_double_answers(procs, rclpy_context):

@@ -5,6 +5,15 @@ localhost-only discovery, so graphs on one machine never see each other and
 nothing leaves the machine. Domain ids are claimed with an exclusive file
 lock, so concurrent processes (parallel tests, two experiments) never pick the
 same one; the lock is released when the claim is closed or the process dies.
+
+A released id rests for ``COOLDOWN_S`` before it is handed out again. A graph
+that just ended can leave traces in its domain for a while: endpoints of a
+participant that did not say goodbye (killed, or its last discovery message
+lost) stay known to the others until their lease runs out, and processes still
+shutting down keep publishing. Handing the same id straight to the next test
+let those traces reach it: a second offered QoS on a recorded topic, commands
+from a controller that was not the test's (two CI failures). So claims prefer
+ids that have rested; only when none has does the longest-resting free id go.
 """
 from __future__ import annotations
 
@@ -12,6 +21,7 @@ import fcntl
 import os
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 #: Domain ids that are safe on Linux with the default port mapping.
@@ -19,15 +29,26 @@ DOMAIN_MIN, DOMAIN_MAX = 1, 101
 _LOCK_DIR = Path(tempfile.gettempdir()) / "rov_ros_domains"
 
 
+#: Seconds a released id rests before it is preferred again; longer than the
+#: Fast DDS participant lease (20 s by default) so stale endpoints have expired.
+COOLDOWN_S = 30.0
+
+
 class DomainClaim:
     """An exclusively held ROS_DOMAIN_ID; release with close() or a with-block."""
 
-    def __init__(self, domain_id: int, fd: int):
+    def __init__(self, domain_id: int, fd: int, path: Path | None = None):
         self.domain_id = domain_id
         self._fd = fd
+        self._path = path
 
     def close(self):
         if self._fd is not None:
+            if self._path is not None:  # the release time is the lock file's mtime
+                try:
+                    os.utime(self._path)
+                except OSError:
+                    pass
             os.close(self._fd)
             self._fd = None
 
@@ -41,20 +62,42 @@ class DomainClaim:
         self.close()
 
 
-def claim_domain(preferred: int | None = None) -> DomainClaim:
-    """Claim a free domain id (``preferred`` first if given)."""
-    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
+def claim_domain(preferred: int | None = None, *, cooldown_s: float = COOLDOWN_S,
+                 lock_dir: Path | None = None) -> DomainClaim:
+    """Claim a free domain id: ``preferred`` first if given and it has rested,
+    else the first rested id from a per-process start; if every free id was
+    released less than ``cooldown_s`` ago, the one released longest ago."""
+    lock_dir = _LOCK_DIR if lock_dir is None else Path(lock_dir)
+    lock_dir.mkdir(parents=True, exist_ok=True)
     start = preferred if preferred is not None else (os.getpid() % (DOMAIN_MAX - DOMAIN_MIN + 1)) + DOMAIN_MIN
     span = DOMAIN_MAX - DOMAIN_MIN + 1
+    now = time.time()
+    resting: tuple[float, int, int, Path] | None = None  # (released at, id, fd, path) of the best so far
     for i in range(span):
         d = DOMAIN_MIN + (start - DOMAIN_MIN + i) % span
-        fd = os.open(_LOCK_DIR / f"{d}.lock", os.O_CREAT | os.O_RDWR, 0o666)
+        path = lock_dir / f"{d}.lock"
+        fresh = not path.exists()  # never used: nothing to rest from
+        fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o666)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             os.close(fd)
             continue
-        return DomainClaim(d, fd)
+        released = os.fstat(fd).st_mtime
+        if fresh or now - released >= cooldown_s or released > now + 1.0:  # rested (or a clock jump)
+            if resting is not None:
+                os.close(resting[2])
+            os.utime(path)
+            return DomainClaim(d, fd, path)
+        if resting is None or released < resting[0]:
+            if resting is not None:
+                os.close(resting[2])
+            resting = (released, d, fd, path)
+        else:
+            os.close(fd)
+    if resting is not None:
+        os.utime(resting[3])
+        return DomainClaim(resting[1], resting[2], resting[3])
     raise RuntimeError(f"no free ROS_DOMAIN_ID in {DOMAIN_MIN}..{DOMAIN_MAX}")
 
 

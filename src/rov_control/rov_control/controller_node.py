@@ -238,8 +238,11 @@ class ControllerNode(Node):
         return t_ns is None or (self._now_ns() - t_ns) > self.timeout * 1e9
 
     def _watchdog(self):
-        if self.last_odom_ns is None and self.latest_ref is None:
-            return  # nothing yet: nothing to stop
+        if self.last_odom_ns is None:
+            # no odometry yet: nothing was commanded, and the body frame a
+            # zero would be stamped in is unknown (a reference alone used to
+            # send zeros in the default base_link_frd to a base_link vehicle)
+            return
         odom_stale = self._stale(self.last_odom_ns)
         ref_stale = self.latest_ref is None or self._stale(self.latest_ref[2])
         if odom_stale or ref_stale:
