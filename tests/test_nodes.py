@@ -210,7 +210,7 @@ def test_nan_unknown_frame_and_stale_odometry(procs, driver, tmp_path):
     for _ in range(5):
         send()
         time.sleep(0.02)
-    # (before both odometry and reference arrived the watchdog may send zeros)
+    # (until both odometry and reference have arrived the watchdog may send zeros)
     assert wait_for(lambda: len(computed()) >= 3, 5.0)
     good = computed()[-1]
     assert np.all(np.isfinite(good)) and np.linalg.norm(good) > 0
@@ -282,6 +282,24 @@ def test_no_command_before_the_first_odometry(procs, driver):
     for p in (ctrl, traj):
         rc, out = procs.stop(p)
         assert rc == 0, out
+
+
+def test_held_command_is_stamped_in_the_rejected_messages_frame(procs, driver):
+    """The first odometry ever is NaN, from a base_link (FLU) vehicle: the held
+    (zero) command is stamped base_link, not the default base_link_frd."""
+    ctrl = procs.start(controller_args())
+    assert wait_for(driver.matched, 20.0), "controller did not connect"
+    time.sleep(0.5)
+    nu = np.full(6, np.nan)
+    driver.pub_odom.publish(odom_msg(driver.node.get_clock().now().to_msg(), (0, 0, 0),
+                                     (1, 0, 0, 0), nu, "odom", "base_link"))
+    assert wait_for(lambda: len(driver.commands()) >= 1, 5.0)
+    time.sleep(0.3)
+    cmds = driver.commands()
+    assert [m.header.frame_id for _, m in cmds] == ["base_link"]
+    assert not wrench(cmds[0][1]).any()
+    rc, out = procs.stop(ctrl)
+    assert rc == 0, out
 
 
 def test_real_driver_enu_flu_50hz(procs, rclpy_context):

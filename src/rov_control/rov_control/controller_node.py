@@ -171,7 +171,7 @@ class ControllerNode(Node):
             return
         except NonFiniteError as exc:  # NaN/Inf: keep the last safe output
             self._reject("odometry", str(exc))
-            self._publish_hold(exc.stamp_ns)
+            self._publish_hold(exc.stamp_ns, exc.child_frame_id)
             return
         except MessageError as exc:  # malformed bytes: no stamp to answer
             self._reject("odometry", str(exc))
@@ -180,7 +180,7 @@ class ControllerNode(Node):
             pos, quat, nu = odometry_to_ned_frd(pos, quat, nu, world, body)
         except MessageError as exc:
             self._reject("odometry", str(exc))
-            self._publish_hold(stamp)
+            self._publish_hold(stamp, child)
             return
         if self.lockstep and stamp == self.last_stamp:
             return  # a re-published state we already answered
@@ -220,15 +220,18 @@ class ControllerNode(Node):
             stamp, state_values(out, sum(self.rejected.values()))))
         self.published[self.topics["state"]] += 1
 
-    def _publish(self, stamp_ns, tau):
-        self.pub_cmd.publish(run_encoder(body_frame=self.last_body_frame).wrench(stamp_ns, tau))
+    def _publish(self, stamp_ns, tau, body_frame=None):
+        frame = self.last_body_frame if body_frame is None else body_frame
+        self.pub_cmd.publish(run_encoder(body_frame=frame).wrench(stamp_ns, tau))
         self.published[self.topics["cmd"]] += 1
 
-    def _publish_hold(self, stamp_ns):
-        """Keep the last safe output after a rejected input."""
-        body = frames.body_convention(self.last_body_frame)
+    def _publish_hold(self, stamp_ns, body_frame):
+        """Keep the last safe output after a rejected input, in the frame of the
+        rejected message (its frame ids were valid; before the first good
+        odometry the last frame is only a default)."""
+        body = frames.body_convention(body_frame)
         self._publish(stamp_ns if self.lockstep else self._now_ns(),
-                      frames.wrench_from_frd(self.last_safe_tau, body))
+                      frames.wrench_from_frd(self.last_safe_tau, body), body_frame)
 
     # ---- staleness --------------------------------------------------------------------
     def _now_ns(self) -> int:

@@ -53,9 +53,10 @@ class MessageError(ValueError):
 class NonFiniteError(MessageError):
     """A well-formed message with NaN/Inf values; ``stamp_ns`` is its stamp."""
 
-    def __init__(self, text: str, stamp_ns: int):
+    def __init__(self, text: str, stamp_ns: int, child_frame_id: str | None = None):
         super().__init__(text)
         self.stamp_ns = stamp_ns
+        self.child_frame_id = child_frame_id  # the message's body frame (checked before the values)
 
 
 class FrameError(MessageError):
@@ -73,11 +74,12 @@ def _conventions(frame_id: str, child_frame_id: str):
         raise FrameError(str(exc)) from None
 
 
-def _odometry_checked(stamp_ns, position, orientation_wxyz, twist):
-    """Three arrays, or NonFiniteError (with the stamp) for NaN/Inf values."""
+def _odometry_checked(stamp_ns, position, orientation_wxyz, twist, child_frame_id):
+    """Three arrays, or NonFiniteError (with the stamp and the body frame, for
+    the held command) for NaN/Inf values."""
     vals = (*position, *orientation_wxyz, *twist)
     if not all(map(math.isfinite, vals)):
-        raise NonFiniteError("odometry holds NaN/Inf", stamp_ns)
+        raise NonFiniteError("odometry holds NaN/Inf", stamp_ns, child_frame_id)
     return np.array(position), np.array(orientation_wxyz), np.array(twist)
 
 
@@ -138,7 +140,7 @@ def odometry_arrays(msg):
     t, w = msg.twist.twist.linear, msg.twist.twist.angular
     stamp = time_to_ns(msg.header.stamp)
     pos, quat, nu = _odometry_checked(stamp, (p.x, p.y, p.z), (o.w, o.x, o.y, o.z),
-                                      (t.x, t.y, t.z, w.x, w.y, w.z))
+                                      (t.x, t.y, t.z, w.x, w.y, w.z), msg.child_frame_id)
     return stamp, pos, quat, nu, world, body
 
 
@@ -192,7 +194,7 @@ def odometry_from_cdr(data: bytes):
     world, body = _conventions(fid, cid)
     x, y, z, w = v["orientation"]
     pos, quat, nu = _odometry_checked(v["stamp"], v["position"], (w, x, y, z),
-                                      v["linear"] + v["angular"])
+                                      v["linear"] + v["angular"], cid)
     return v["stamp"], pos, quat, nu, world, body, fid, cid
 
 
