@@ -165,6 +165,30 @@ def test_sweep_expansion(tmp_path):
         expand_sweep(f)
 
 
+def test_sweep_ranges_are_exact_and_bad_ones_are_named(tmp_path):
+    f = tmp_path / "sw.yaml"
+
+    def values(spec):
+        f.write_text(f"base: smoke\nsweep:\n  tc: {spec}\n")
+        return [e["tc"] for _, e in expand_sweep(f)]
+    # stop excluded as in Python's range; no float noise in the values (1.2, not 1.2000000000000002)
+    assert values("{range: [1, 2, 0.1]}") == [1.0, 1.1, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7, 1.8, 1.9]
+    assert values("{range: [1, 4]}") == [1.0, 2.0, 3.0]
+    assert values("{range: [4, 1, -1.5]}") == [4.0, 2.5]
+    assert values("{linspace: [1, 2, 3]}") == [1.0, 1.5, 2.0]
+    for spec, words in (("{range: [2, 1, 0.5]}", "has no values"),
+                        ("{range: [1, 2, 0]}", "step must not be 0"),
+                        ("{range: [1, x]}", "finite numbers"),
+                        ("{range: [.nan, 2]}", "finite numbers"),
+                        ("{linspace: [1, 2, 2.5]}", "integer >= 1"),
+                        ("{linspace: [1, 2]}", "start, stop, count"),
+                        ("[]", "non-empty list")):
+        f.write_text(f"base: smoke\nsweep:\n  tc: {spec}\n")
+        with pytest.raises(ExperimentError, match="sweep.tc") as e:
+            expand_sweep(f)
+        assert words in str(e.value), (spec, str(e.value))
+
+
 def test_sweep_command_runs_on_all_cores(tmp_path):
     f = tmp_path / "sw.yaml"
     f.write_text("base: smoke\nsweep:\n  duration: [0.2]\n  tc: [1.0, 2.0, 3.0]\n")

@@ -327,17 +327,43 @@ def _report(res, stream):
 
 
 # ---- sweep files ------------------------------------------------------------------
+def _sweep_numbers(field_name, what, args, src) -> list[float]:
+    if not all(isinstance(a, (int, float)) and not isinstance(a, bool) and math.isfinite(a)
+               for a in args):
+        raise ExperimentError(f"{src}: sweep.{field_name}: {what} takes finite numbers, got {args!r}")
+    return [float(a) for a in args]
+
+
 def _expand_values(field_name, spec, src):
+    """A sweep field's values. ``range`` is Python's (stop excluded), each value
+    ``start + i*step`` rounded to 12 significant digits, so [1, 2, 0.1] gives
+    1.2 and not 1.2000000000000002; ``linspace`` is numpy's (stop included)."""
     if isinstance(spec, dict):
         if set(spec) == {"range"}:
             args = spec["range"]
             if not (isinstance(args, list) and 1 <= len(args) <= 3):
                 raise ExperimentError(f"{src}: sweep.{field_name}: range wants [stop], [start, stop] or [start, stop, step]")
-            return list(np.arange(*args).tolist())
+            nums = _sweep_numbers(field_name, "range", args, src)
+            start, stop, step = {1: lambda: (0.0, nums[0], 1.0), 2: lambda: (*nums, 1.0),
+                                 3: lambda: tuple(nums)}[len(nums)]()
+            if step == 0.0:
+                raise ExperimentError(f"{src}: sweep.{field_name}: range step must not be 0")
+            n = max(0, math.ceil((stop - start) / step - 1e-9))
+            if n == 0:
+                raise ExperimentError(f"{src}: sweep.{field_name}: range {args} has no values "
+                                      f"(stop is excluded; step {step:g} does not lead from "
+                                      f"{start:g} towards {stop:g})")
+            ints = all(isinstance(a, int) for a in args)
+            return [int(start + i * step) if ints else float(f"{start + i * step:.12g}")
+                    for i in range(n)]
         if set(spec) == {"linspace"}:
             a = spec["linspace"]
-            if not (isinstance(a, list) and len(a) == 3 and int(a[2]) == a[2] and a[2] >= 1):
+            if not (isinstance(a, list) and len(a) == 3):
                 raise ExperimentError(f"{src}: sweep.{field_name}: linspace wants [start, stop, count]")
+            a = _sweep_numbers(field_name, "linspace", a, src)
+            if not (a[2] == int(a[2]) and a[2] >= 1):
+                raise ExperimentError(f"{src}: sweep.{field_name}: linspace count must be an "
+                                      f"integer >= 1, got {a[2]:g}")
             return np.linspace(a[0], a[1], int(a[2])).tolist()
         raise ExperimentError(f"{src}: sweep.{field_name}: a list, {{range: [...]}} or {{linspace: [...]}}")
     if not isinstance(spec, list) or not spec:
