@@ -30,6 +30,9 @@ def test_paper_base_is_the_papers_setting():
     ({"uncertainty": {"dM": -1.0}}, ["uncertainty.dM", "> -1"]),
     ({"disturbance": {"constant": [0, 0]}}, ["disturbance.constant", "6 numbers"]),
     ({"initial_state": [0, 0, 0, 0, 0, float("nan")]}, ["initial_state[5]", "finite"]),
+    # vehicles load at validation (they used to fail with a traceback at start)
+    ({"vehicle": "nosuch"}, ["'vehicle'", "not a shipped vehicle", "bluerov2_heavy"]),
+    ({"controller_vehicle": "/nonexistent/v.yaml"}, ["'controller_vehicle'", "not found"]),
 ])
 def test_invalid_fields_are_refused_with_field_and_rule(data, words):
     with pytest.raises(ExperimentError) as ei:

@@ -9,6 +9,7 @@ anything is started.
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import re
 from importlib import resources
@@ -17,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 from rov_control.reference import TRAJECTORIES as _REFERENCES
+from rov_description.vehicle import VehicleError, load_vehicle, vehicle_path
 
 DEFAULTS = {
     "name": "experiment",
@@ -117,6 +119,18 @@ def _mapping(src, field, v):
     return v
 
 
+def _check_vehicle(name_or_path: str) -> None:
+    """VehicleError unless the vehicle file loads (once per file version: a
+    sweep validates every run)."""
+    path = Path(vehicle_path(name_or_path))
+    _load_vehicle_version(str(path), path.stat().st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=64)
+def _load_vehicle_version(path: str, mtime_ns: int) -> None:
+    load_vehicle(path)
+
+
 def validate(data: dict, src: str = "<experiment>") -> dict:
     """Merge ``data`` over DEFAULTS and validate every field; returns the resolved dict."""
     unknown = set(data) - set(DEFAULTS)
@@ -138,6 +152,12 @@ def validate(data: dict, src: str = "<experiment>") -> dict:
             raise ExperimentError(f"{src}: field '{k}' must be a non-empty string, got {e[k]!r}")
     if e["controller_vehicle"] is not None and not isinstance(e["controller_vehicle"], str):
         raise ExperimentError(f"{src}: field 'controller_vehicle' must be a string or null")
+    for k in ("vehicle", "controller_vehicle"):  # the file loads and validates now, not at start
+        if e[k] is not None:
+            try:
+                _check_vehicle(e[k])
+            except VehicleError as exc:
+                raise ExperimentError(f"{src}: field '{k}': {exc}") from None
     if e["trajectory"] not in TRAJECTORIES:
         raise ExperimentError(f"{src}: field 'trajectory' must be one of {', '.join(TRAJECTORIES)}, "
                               f"got {e['trajectory']!r}")
