@@ -6,6 +6,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
+import subprocess
 import sys
 import threading
 import time
@@ -107,6 +110,29 @@ def test_console_script_starts_and_stops_on_sigint(procs, exe):
     rc, out = procs.stop(p)
     assert rc == 0, out
     assert "Traceback" not in out, out
+
+
+@pytest.mark.parametrize("exe, given, declared", [
+    ("controller_node", "Tc:=5.0", "ptnftsmc.Tc"),      # the plugin prefix forgotten
+    ("trajectory_node", "rat:=20.0", "rate"),           # a typo
+    ("sim_node", "initial_state:=[1.0]", "initial_eta"),
+])
+def test_parameters_a_node_does_not_have_are_named_at_start(procs, exe, given, declared, tmp_path):
+    """ROS ignores them; the node says so and names the nearest parameter."""
+    log = tmp_path / "out.log"
+    with open(log, "w") as fh:
+        p = subprocess.Popen([str(BIN / exe), "--ros-args", "-p", given], env=procs.env,
+                             stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        assert wait_for(lambda: "was given" in log.read_text() or p.poll() is not None, 30.0)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGINT)
+        p.wait(timeout=10)
+    out = log.read_text()
+    name = given.split(":=")[0]
+    assert f"parameter '{name}' was given but this node has no such parameter: ignored" in out, out
+    assert declared in out.split(f"parameter '{name}'")[1].splitlines()[0], out
 
 
 def test_colcon_executables_start(procs, colcon_install):

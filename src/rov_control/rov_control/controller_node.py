@@ -25,6 +25,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from rov_description import frames
 from rov_description.model import VehicleModel
+from rov_description.ros_params import undeclared_overrides
 from rov_description.vehicle import VehicleError, load_vehicle
 
 from .controllers import available_controllers, default_params, load_controller
@@ -126,6 +127,8 @@ class ControllerNode(Node):
         self.get_logger().info(
             f"controller '{name}' on {topics['odom']} + {topics['reference']} -> {topics['cmd']} "
             f"({'lockstep' if self.lockstep else 'real time'})")
+        for w in undeclared_overrides(self):
+            self.get_logger().warn(w)
 
     # ---- parameters -------------------------------------------------------------
     def _on_set_parameters(self, params):

@@ -17,6 +17,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
+from rov_description.ros_params import undeclared_overrides
+
 from .controllers.base import ControllerConfigError
 from .executors import run_node
 from .messages import MessageError, clock_from_cdr, run_encoder
@@ -81,6 +83,8 @@ class TrajectoryNode(Node):
         else:
             self.create_timer(1.0 / rate, self._on_timer)
         self.get_logger().info(f"trajectory '{name}' on {topic} ({'lockstep' if self.lockstep else f'{rate} Hz'})")
+        for w in undeclared_overrides(self):
+            self.get_logger().warn(w)
 
     def _on_set(self, params):
         changes = {p.name[len(self.prefix) + 1:]: p.value for p in params

@@ -32,6 +32,7 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
 from rov_description import cdr, frames
+from rov_description.ros_params import undeclared_overrides
 from rov_description.vehicle import VehicleError, load_vehicle
 
 from .plant import Disturbance, Plant, PlantDiverged, Uncertainty
@@ -239,6 +240,8 @@ class SimNode(Node):
             f"control period, {'lockstep (sim time, /clock)' if self.lockstep else 'real time'}, "
             f"{self.cmd_topic} -> {self.odom_topic} [{self.world_frame} / {self.body_frame}], "
             f"duration {c['duration'] or 'forever'}")
+        for w in undeclared_overrides(self):
+            self.get_logger().warn(w)
 
     # ---- output -------------------------------------------------------------------
     def _publish_state(self, ns: int):
