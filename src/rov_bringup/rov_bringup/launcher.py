@@ -125,23 +125,25 @@ def main(argv=None) -> int:
                        help="graph: ROS 2 nodes over DDS in lockstep (default); batch: in-process")
 
     r = sub.add_parser("run", help="run one experiment")
-    r.add_argument("experiment", nargs="?", default="paper_base")
-    r.add_argument("--controller")
+    r.add_argument("experiment", nargs="?", default="paper_base",
+                   help="shipped experiment name (rov-bringup list) or a YAML path (default paper_base)")
+    r.add_argument("--controller", help="controller plugin by entry-point name (shipped: ptnftsmc, nftsmc, ftsmc, ptsmc)")
     r.add_argument("--tc", type=float, help="s, predefined time Tc")
-    r.add_argument("--initial-state", type=float, nargs=6, metavar=("X", "Y", "Z", "PHI", "THETA", "PSI"))
+    r.add_argument("--initial-state", type=float, nargs=6, metavar=("X", "Y", "Z", "PHI", "THETA", "PSI"),
+                   help="m and rad, NED position and ZYX Euler angles")
     r.add_argument("--out", type=Path, help="run folder (default results/<name>-<time>)")
     common(r)
     s = sub.add_parser("suite", help="run a suite of experiments (A, B, C, paper)")
-    s.add_argument("suite")
-    s.add_argument("--out", type=Path, required=True)
+    s.add_argument("suite", help="A, B, C, paper, or a suite YAML path")
+    s.add_argument("--out", type=Path, required=True, help="folder for the suite (must not exist)")
     s.add_argument("--jobs", type=int, default=None,
                    help="runs at once, 0 = one per core. graph: each run its own nodes and DDS "
                         "domain, default 1 (2 finish a suite ~1.3x sooner on 2 cores); batch: "
                         "worker processes, default one per core")
     common(s)
     w = sub.add_parser("sweep", help="expand an experiment file with lists into runs; batch engine")
-    w.add_argument("file")
-    w.add_argument("--out", type=Path, required=True)
+    w.add_argument("file", help="sweep YAML: base, sweep (field -> values), mode (README)")
+    w.add_argument("--out", type=Path, required=True, help="folder for the sweep (must not exist)")
     w.add_argument("--jobs", type=int, default=0, help="worker processes (default: all cores)")
     sub.add_parser("list", help="list shipped experiments and suites")
     args = ap.parse_args(argv)
