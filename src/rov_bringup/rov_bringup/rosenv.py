@@ -9,11 +9,12 @@ same one; the lock is released when the claim is closed or the process dies.
 A released id rests for ``COOLDOWN_S`` before it is handed out again. A graph
 that just ended can leave traces in its domain for a while: endpoints of a
 participant that did not say goodbye (killed, or its last discovery message
-lost) stay known to the others until their lease runs out, and processes still
-shutting down keep publishing. Handing the same id straight to the next test
-let those traces reach it: a second offered QoS on a recorded topic, commands
-from a controller that was not the test's (two CI failures). So claims prefer
-ids that have rested; only when none has does the longest-resting free id go.
+lost) stay known to the others until their lease runs out, and an in-process
+node of a failed test lives on until its context is collected. Handing the
+same id straight to the next test let those traces reach it (seen in CI: a
+recorder test found a second offered QoS on a recorded topic, from the
+odometry publisher a failed test before it had left). So claims prefer ids
+that have rested; only when none has does the longest-resting free id go.
 """
 from __future__ import annotations
 
@@ -62,6 +63,13 @@ class DomainClaim:
         self.close()
 
 
+def _released_at(path: Path) -> float | None:
+    try:
+        return path.stat().st_mtime
+    except FileNotFoundError:
+        return None
+
+
 def claim_domain(preferred: int | None = None, *, cooldown_s: float = COOLDOWN_S,
                  lock_dir: Path | None = None) -> DomainClaim:
     """Claim a free domain id: ``preferred`` first if given and it has rested,
@@ -71,33 +79,26 @@ def claim_domain(preferred: int | None = None, *, cooldown_s: float = COOLDOWN_S
     lock_dir.mkdir(parents=True, exist_ok=True)
     start = preferred if preferred is not None else (os.getpid() % (DOMAIN_MAX - DOMAIN_MIN + 1)) + DOMAIN_MIN
     span = DOMAIN_MAX - DOMAIN_MIN + 1
+    ids = [DOMAIN_MIN + (start - DOMAIN_MIN + i) % span for i in range(span)]
+    released = {d: _released_at(lock_dir / f"{d}.lock") for d in ids}  # None: never used
     now = time.time()
-    resting: tuple[float, int, int, Path] | None = None  # (released at, id, fd, path) of the best so far
-    for i in range(span):
-        d = DOMAIN_MIN + (start - DOMAIN_MIN + i) % span
+
+    def rested(d):  # (a release time in the future: a clock jump, counted as rested)
+        return released[d] is None or not now - cooldown_s < released[d] <= now + 1.0
+    # rested ids in the per-process order, then the resting ones, longest rested first;
+    # a held id is skipped by its lock (its mtime, the claim time, puts it late anyway)
+    order = [d for d in ids if rested(d)] + sorted((d for d in ids if not rested(d)),
+                                                   key=released.get)
+    for d in order:
         path = lock_dir / f"{d}.lock"
-        fresh = not path.exists()  # never used: nothing to rest from
         fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o666)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             os.close(fd)
             continue
-        released = os.fstat(fd).st_mtime
-        if fresh or now - released >= cooldown_s or released > now + 1.0:  # rested (or a clock jump)
-            if resting is not None:
-                os.close(resting[2])
-            os.utime(path)
-            return DomainClaim(d, fd, path)
-        if resting is None or released < resting[0]:
-            if resting is not None:
-                os.close(resting[2])
-            resting = (released, d, fd, path)
-        else:
-            os.close(fd)
-    if resting is not None:
-        os.utime(resting[3])
-        return DomainClaim(resting[1], resting[2], resting[3])
+        os.utime(path)
+        return DomainClaim(d, fd, path)
     raise RuntimeError(f"no free ROS_DOMAIN_ID in {DOMAIN_MIN}..{DOMAIN_MAX}")
 
 
