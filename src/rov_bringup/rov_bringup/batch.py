@@ -344,8 +344,9 @@ def _expand_values(field_name, spec, src):
             if not (isinstance(args, list) and 1 <= len(args) <= 3):
                 raise ExperimentError(f"{src}: sweep.{field_name}: range wants [stop], [start, stop] or [start, stop, step]")
             nums = _sweep_numbers(field_name, "range", args, src)
-            start, stop, step = {1: lambda: (0.0, nums[0], 1.0), 2: lambda: (*nums, 1.0),
-                                 3: lambda: tuple(nums)}[len(nums)]()
+            if len(nums) == 1:
+                nums = [0.0, *nums]
+            start, stop, step = nums if len(nums) == 3 else (*nums, 1.0)
             if step == 0.0:
                 raise ExperimentError(f"{src}: sweep.{field_name}: range step must not be 0")
             n = max(0, math.ceil((stop - start) / step - 1e-9))
