@@ -57,6 +57,12 @@ class StepBlocks:
     those of ``writer.write(topic, encoder.<type>(...), t, t)`` message by
     message (tests/test_batch.py compares the two bags), at ~1/5 of the cost
     (measured, docs/bags.md).
+
+    Compression runs on a second thread (``BagWriter.prepare_block``; zstd
+    releases the GIL): block n is compressed while the run computes block
+    n + 1, and written, in order, at the next flush. ``flush(final=True)``
+    writes whatever is still pending, also after an exception in the run, so
+    nothing computed is lost.
     """
 
     #: per topic, in row order: the walker's fields filled from a step's numbers
@@ -106,6 +112,8 @@ class StepBlocks:
         self.width = col
         self._t: list[int] = []
         self._v: list[list] = []
+        self._pool = None       # the compression thread, started at the first block
+        self._pending = None    # (future of prepare_block, data, indexes, start, end)
 
     def add(self, t_ns: int, values: list) -> None:
         """One step: its stamp and its doubles in FIELDS order (``width`` of them)."""
@@ -114,7 +122,27 @@ class StepBlocks:
         if len(self._t) >= self.steps:
             self.flush()
 
-    def flush(self) -> None:
+    def flush(self, final: bool = False) -> None:
+        """Hand the steps kept so far to the compression thread and write the
+        block before them; with ``final``, write everything and stop the thread."""
+        try:
+            self._flush()
+        finally:
+            if final:
+                try:
+                    self._write_pending()
+                finally:
+                    if self._pool is not None:
+                        self._pool.shutdown(wait=True)
+                        self._pool = None
+
+    def _write_pending(self) -> None:
+        if self._pending is not None:
+            fut, data, indexes, start, end = self._pending
+            self._pending = None
+            self.writer.write_block(data, indexes, start, end, prepared=fut.result())
+
+    def _flush(self) -> None:
         if not self._t:
             return
         T = np.array(self._t, dtype=np.uint64)
@@ -137,7 +165,13 @@ class StepBlocks:
         base = np.arange(B, dtype=np.uint64) * np.uint64(S)
         indexes = {ch: np.stack([T, base + np.uint64(o)], axis=1) for ch, o in self._index}
         self._t, self._v = [], []
-        self.writer.write_block(buf.tobytes(), indexes, int(T[0]), int(T[-1]))
+        data = buf.tobytes()
+        self._write_pending()  # the block before this one, compressed meanwhile
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="bag-compress")
+        self._pending = (self._pool.submit(self.writer.prepare_block, data), data, indexes,
+                         int(T[0]), int(T[-1]))
 
 
 def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace | None = None,
@@ -220,7 +254,7 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
                 progress(k)
     finally:
         if blocks is not None:
-            blocks.flush()
+            blocks.flush(final=True)
             if head is not None:  # the step an exception cut short: what a graph run records
                 t_ns, pos, quat, nu, r = head
                 writer.write("/clock", rec.clock(t_ns), t_ns, t_ns)
