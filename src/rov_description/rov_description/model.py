@@ -24,6 +24,8 @@ import math
 
 import numpy as np
 
+from . import kernels
+
 #: |cos(theta)| is kept at least this large where J(eta) divides by it.
 COS_THETA_MIN = 1e-9
 
@@ -205,9 +207,19 @@ class VehicleModel:
         # g = -[(W-B) e3 ; (W r_g - B r_b) x e3] with e3 = R^T [0 0 1]
         self._WB = self.W - self.B
         self._rW = (self.W * self.r_g - self.B * self.r_b).tolist()
-        self.nu_dot_f, self.nu_dot_current_f = _make_scalar_nu_dot(self)
-        self._M_rows = tuple(tuple(row) for row in self.M.tolist())   # for tau_earth
-        self._Dl, self._Dq = self.D_lin.tolist(), self.D_quad.tolist()
+        #: the constants as one array, for the compiled eqs. (2) and (4) (kernels.py)
+        self.P = kernels.model_vector(self)
+
+    def nu_dot_f(self, e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N):
+        """Eq. (2) solved for nu_dot on floats (``kernels.nu_dot``, the compiled
+        form the plant integrates); (e0, e1, e2) = R^T [0 0 1]."""
+        return kernels.nu_dot(self.P, e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N)
+
+    def nu_dot_current_f(self, e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N, uc, vc, wc):
+        """``nu_dot_f`` with a water current nu_c = [uc vc wc 0 0 0] in the body
+        frame (``kernels.nu_dot_current``)."""
+        return kernels.nu_dot_current(self.P, e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N,
+                                      uc, vc, wc)
 
     # ---- eq. (2), body frame -------------------------------------------------
     def coriolis(self, nu) -> np.ndarray:
@@ -251,168 +263,14 @@ class VehicleModel:
         nu = J^-1 eta_dot and nu_dot = J^-1 eta_ddot + d(J^-1)/dt eta_dot
         (eq. 3), which equals eqs. (5)-(7) term by term and needs no J.
         """
-        # On Python floats (measured: 12 us -> ~5 us per call with numpy 6-vectors);
-        # the same products and sums, written out.
-        phi, theta, psi = _floats(eta)[3:]
-        cf, sf = math.cos(phi), math.sin(phi)
-        ct, st = math.cos(theta), math.sin(theta)
-        cp, sp = math.cos(psi), math.sin(psi)
-        # R(Theta) body -> NED, by rows
-        r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
-        r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
-        r20, r21, r22 = -st, ct * sf, ct * cf
-        xd, yd, zd, dphi, dtheta, dpsi = _floats(eta_dot)
-        ax, ay, az, aphi, atheta, apsi = _floats(eta_ddot)
-        # nu = J^-1 eta_dot (eq. 1 inverted): v1 = R^T p_dot
-        u = r00 * xd + r10 * yd + r20 * zd
-        v = r01 * xd + r11 * yd + r21 * zd
-        w = r02 * xd + r12 * yd + r22 * zd
-        p = dphi - st * dpsi
-        q = cf * dtheta + ct * sf * dpsi
-        r = -sf * dtheta + ct * cf * dpsi
-        # nu_dot = J^-1 eta_ddot + d(J^-1)/dt eta_dot (eq. 3)
-        n0 = (r00 * ax + r10 * ay + r20 * az) + (v * r - w * q)
-        n1 = (r01 * ax + r11 * ay + r21 * az) + (w * p - u * r)
-        n2 = (r02 * ax + r12 * ay + r22 * az) + (u * q - v * p)
-        n3 = aphi - st * apsi - ct * dtheta * dpsi
-        n4 = (cf * atheta + ct * sf * apsi - sf * dphi * dtheta
-              + (-st * sf * dtheta + ct * cf * dphi) * dpsi)
-        n5 = (-sf * atheta + ct * cf * apsi - cf * dphi * dtheta
-              + (-st * cf * dtheta - ct * sf * dphi) * dpsi)
-        Mnd = [m0 * n0 + m1 * n1 + m2 * n2 + m3 * n3 + m4 * n4 + m5 * n5
-               for m0, m1, m2, m3, m4, m5 in self._M_rows]
-        # C(nu) nu = [nu2 x a ; nu1 x a + nu2 x b], [a; b] = M nu (as coriolis())
-        a0, a1, a2, b0, b1, b2 = [m0 * u + m1 * v + m2 * w + m3 * p + m4 * q + m5 * r
-                                  for m0, m1, m2, m3, m4, m5 in self._M_rows]
-        cs = self.C_scale
-        dl, dq = self._Dl, self._Dq
-        k = self._WB
-        gx, gy, gz = self._rW
-        return np.array((
-            Mnd[0] + cs * (q * a2 - r * a1) + (dl[0] + dq[0] * abs(u)) * u + -k * r20,
-            Mnd[1] + cs * (r * a0 - p * a2) + (dl[1] + dq[1] * abs(v)) * v + -k * r21,
-            Mnd[2] + cs * (p * a1 - q * a0) + (dl[2] + dq[2] * abs(w)) * w + -k * r22,
-            Mnd[3] + cs * (v * a2 - w * a1 + q * b2 - r * b1) + (dl[3] + dq[3] * abs(p)) * p
-            + -(gy * r22 - gz * r21),
-            Mnd[4] + cs * (w * a0 - u * a2 + r * b0 - p * b2) + (dl[4] + dq[4] * abs(q)) * q
-            + -(gz * r20 - gx * r22),
-            Mnd[5] + cs * (u * a1 - v * a0 + p * b1 - q * b0) + (dl[5] + dq[5] * abs(r)) * r
-            + -(gx * r21 - gy * r20),
-        ))
+        # compiled (kernels.tau_earth): ~1 us instead of ~5 us on Python floats
+        return kernels.tau_earth(self.P, _array6(eta), _array6(eta_dot), _array6(eta_ddot),
+                                 np.empty(6))
 
 
-def _floats(v) -> list:
-    """6 numbers (numpy array, list, tuple) as a list of Python floats."""
-    if type(v) is list:  # already floats (e.g. a controller's Python-float law)
-        return v
-    if isinstance(v, np.ndarray) and v.dtype == np.float64:
-        return v.tolist()
-    return [float(x) for x in v]
-
-
-def _make_scalar_nu_dot(model):
-    """Eq. (2) solved for nu_dot, on Python floats (no numpy call per evaluation).
-
-    Returns two closures over the model's constants:
-
-    ``nu_dot_f(e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N)`` ->
-    (u_dot, ..., r_dot): M^-1 (tau - C(nu) nu - D(nu) nu - g), where
-    (e0, e1, e2) = R^T [0 0 1] is the last row of the rotation body -> NED.
-
-    ``nu_dot_current_f(..., uc, vc, wc)``: the same with an irrotational water
-    current of body-frame velocity nu_c = [uc vc wc 0 0 0] = [R^T v_c; 0]
-    (Fossen 2011, sec. 10.3, constant v_c in NED):
-        M_RB nu_dot + C_RB(nu) nu + M_A nu_r_dot + C_A(nu_r) nu_r + D(nu_r) nu_r + g = tau,
-        nu_r = nu - nu_c, nu_c_dot = [-(omega x R^T v_c); 0],
-    solved as M nu_dot = tau - C_RB nu - C_A nu_r - D nu_r - g + M_A nu_c_dot.
-    With C from Fossen's Thm 3.2 and c = M_RB nu + M_A nu_r, b = M_A nu_r:
-        C_RB(nu) nu + C_A(nu_r) nu_r = [w x c1 ; v1 x c1 - v_c x b1 + w x c2].
-    The tests hold both to the textbook matrices (C_from_M, D, g).
-    """
-    (m00, m01, m02, m03, m04, m05, m10, m11, m12, m13, m14, m15,
-     m20, m21, m22, m23, m24, m25, m30, m31, m32, m33, m34, m35,
-     m40, m41, m42, m43, m44, m45, m50, m51, m52, m53, m54, m55) = model.M.ravel().tolist()
-    (n00, n01, n02, n03, n04, n05, n10, n11, n12, n13, n14, n15,
-     n20, n21, n22, n23, n24, n25, n30, n31, n32, n33, n34, n35,
-     n40, n41, n42, n43, n44, n45, n50, n51, n52, n53, n54, n55) = model.M_inv.ravel().tolist()
-    # M_A[:, :3] (the columns that multiply a linear velocity)
-    (h00, h01, h02, h10, h11, h12, h20, h21, h22,
-     h30, h31, h32, h40, h41, h42, h50, h51, h52) = model.M_A[:, :3].ravel().tolist()
-    # M_A[:3, 3:] (linear rows, angular columns)
-    j00, j01, j02, j10, j11, j12, j20, j21, j22 = model.M_A[:3, 3:].ravel().tolist()
-    dl0, dl1, dl2, dl3, dl4, dl5 = model.D_lin.tolist()
-    dq0, dq1, dq2, dq3, dq4, dq5 = model.D_quad.tolist()
-    k = model._WB
-    gx, gy, gz = model._rW
-    cs = model.C_scale
-
-    def nu_dot_f(e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N):
-        # [a; b] = M nu
-        a0 = m00 * u + m01 * v + m02 * w + m03 * p + m04 * q + m05 * r
-        a1 = m10 * u + m11 * v + m12 * w + m13 * p + m14 * q + m15 * r
-        a2 = m20 * u + m21 * v + m22 * w + m23 * p + m24 * q + m25 * r
-        b0 = m30 * u + m31 * v + m32 * w + m33 * p + m34 * q + m35 * r
-        b1 = m40 * u + m41 * v + m42 * w + m43 * p + m44 * q + m45 * r
-        b2 = m50 * u + m51 * v + m52 * w + m53 * p + m54 * q + m55 * r
-        # f = tau - C(nu) nu - D(nu) nu - g
-        f0 = X - cs * (q * a2 - r * a1) - (dl0 + dq0 * abs(u)) * u + k * e0
-        f1 = Y - cs * (r * a0 - p * a2) - (dl1 + dq1 * abs(v)) * v + k * e1
-        f2 = Z - cs * (p * a1 - q * a0) - (dl2 + dq2 * abs(w)) * w + k * e2
-        f3 = (K - cs * (v * a2 - w * a1 + q * b2 - r * b1) - (dl3 + dq3 * abs(p)) * p
-              + (gy * e2 - gz * e1))
-        f4 = (M - cs * (w * a0 - u * a2 + r * b0 - p * b2) - (dl4 + dq4 * abs(q)) * q
-              + (gz * e0 - gx * e2))
-        f5 = (N - cs * (u * a1 - v * a0 + p * b1 - q * b0) - (dl5 + dq5 * abs(r)) * r
-              + (gx * e1 - gy * e0))
-        return (n00 * f0 + n01 * f1 + n02 * f2 + n03 * f3 + n04 * f4 + n05 * f5,
-                n10 * f0 + n11 * f1 + n12 * f2 + n13 * f3 + n14 * f4 + n15 * f5,
-                n20 * f0 + n21 * f1 + n22 * f2 + n23 * f3 + n24 * f4 + n25 * f5,
-                n30 * f0 + n31 * f1 + n32 * f2 + n33 * f3 + n34 * f4 + n35 * f5,
-                n40 * f0 + n41 * f1 + n42 * f2 + n43 * f3 + n44 * f4 + n45 * f5,
-                n50 * f0 + n51 * f1 + n52 * f2 + n53 * f3 + n54 * f4 + n55 * f5)
-
-    def nu_dot_current_f(e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N, uc, vc, wc):
-        ur, vr, wr = u - uc, v - vc, w - wc
-        # M_A nu_c (nu_c has no angular part)
-        g0 = h00 * uc + h01 * vc + h02 * wc
-        g1 = h10 * uc + h11 * vc + h12 * wc
-        g2 = h20 * uc + h21 * vc + h22 * wc
-        g3 = h30 * uc + h31 * vc + h32 * wc
-        g4 = h40 * uc + h41 * vc + h42 * wc
-        g5 = h50 * uc + h51 * vc + h52 * wc
-        # c = M_RB nu + M_A nu_r = M nu - M_A nu_c
-        a0 = m00 * u + m01 * v + m02 * w + m03 * p + m04 * q + m05 * r - g0
-        a1 = m10 * u + m11 * v + m12 * w + m13 * p + m14 * q + m15 * r - g1
-        a2 = m20 * u + m21 * v + m22 * w + m23 * p + m24 * q + m25 * r - g2
-        b0 = m30 * u + m31 * v + m32 * w + m33 * p + m34 * q + m35 * r - g3
-        b1 = m40 * u + m41 * v + m42 * w + m43 * p + m44 * q + m45 * r - g4
-        b2 = m50 * u + m51 * v + m52 * w + m53 * p + m54 * q + m55 * r - g5
-        # first three rows of M_A nu_r
-        c0 = h00 * ur + h01 * vr + h02 * wr + j00 * p + j01 * q + j02 * r
-        c1 = h10 * ur + h11 * vr + h12 * wr + j10 * p + j11 * q + j12 * r
-        c2 = h20 * ur + h21 * vr + h22 * wr + j20 * p + j21 * q + j22 * r
-        # M_A nu_c_dot, nu_c_dot = -(omega x nu_c) = nu_c x omega
-        z0, z1, z2 = vc * r - wc * q, wc * p - uc * r, uc * q - vc * p
-        f0 = (X - cs * (q * a2 - r * a1) - (dl0 + dq0 * abs(ur)) * ur + k * e0
-              + h00 * z0 + h01 * z1 + h02 * z2)
-        f1 = (Y - cs * (r * a0 - p * a2) - (dl1 + dq1 * abs(vr)) * vr + k * e1
-              + h10 * z0 + h11 * z1 + h12 * z2)
-        f2 = (Z - cs * (p * a1 - q * a0) - (dl2 + dq2 * abs(wr)) * wr + k * e2
-              + h20 * z0 + h21 * z1 + h22 * z2)
-        f3 = (K - cs * (v * a2 - w * a1 - (vc * c2 - wc * c1) + q * b2 - r * b1)
-              - (dl3 + dq3 * abs(p)) * p + (gy * e2 - gz * e1)
-              + h30 * z0 + h31 * z1 + h32 * z2)
-        f4 = (M - cs * (w * a0 - u * a2 - (wc * c0 - uc * c2) + r * b0 - p * b2)
-              - (dl4 + dq4 * abs(q)) * q + (gz * e0 - gx * e2)
-              + h40 * z0 + h41 * z1 + h42 * z2)
-        f5 = (N - cs * (u * a1 - v * a0 - (uc * c1 - vc * c0) + p * b1 - q * b0)
-              - (dl5 + dq5 * abs(r)) * r + (gx * e1 - gy * e0)
-              + h50 * z0 + h51 * z1 + h52 * z2)
-        return (n00 * f0 + n01 * f1 + n02 * f2 + n03 * f3 + n04 * f4 + n05 * f5,
-                n10 * f0 + n11 * f1 + n12 * f2 + n13 * f3 + n14 * f4 + n15 * f5,
-                n20 * f0 + n21 * f1 + n22 * f2 + n23 * f3 + n24 * f4 + n25 * f5,
-                n30 * f0 + n31 * f1 + n32 * f2 + n33 * f3 + n34 * f4 + n35 * f5,
-                n40 * f0 + n41 * f1 + n42 * f2 + n43 * f3 + n44 * f4 + n45 * f5,
-                n50 * f0 + n51 * f1 + n52 * f2 + n53 * f3 + n54 * f4 + n55 * f5)
-
-    return nu_dot_f, nu_dot_current_f
+def _array6(v) -> np.ndarray:
+    """6 numbers (numpy array, list, tuple) as a float64 array (no copy if it is one)."""
+    a = v if type(v) is np.ndarray and v.dtype == np.float64 else np.asarray(v, dtype=np.float64)
+    if a.shape != (6,):
+        raise ValueError(f"must be 6 numbers, got shape {a.shape}")
+    return a

@@ -41,8 +41,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rov_description import kernels
 from rov_description import model as _model
 from rov_description.frames import euler_to_quat, quat_mul, quat_to_R
+from rov_description.kernels import njit
 from rov_description.model import VehicleModel
 
 #: |nu| (any component) above this counts as diverged (m/s, rad/s).
@@ -174,12 +176,14 @@ class Plant:
             D_lin=(1.0 + u.dD) * vehicle.D_lin, D_quad=(1.0 + u.dD) * vehicle.D_quad,
             W=(1.0 + u.dg) * vehicle.W, B=(1.0 + u.dg) * vehicle.B,
             C_scale=(1.0 + u.dC) / (1.0 + u.dM))  # C(M_true) = (1 + dM) C(M)
-        self._tmax = self.tau_max.tolist()
         d = self.disturbance
         self._dist_on = d.has_wrench
-        self._dist = (d.constant.tolist(), d.amplitude.tolist(),
-                      (2.0 * math.pi * d.frequency_hz).tolist(), d.phase.tolist())
         self._current = d.current_ned.tolist() if d.has_current else None
+        # the same, as the compiled integrator takes them
+        self._dist_arr = np.array([d.constant, d.amplitude, 2.0 * math.pi * d.frequency_hz,
+                                   d.phase], dtype=float)
+        self._cur = np.array(d.current_ned, dtype=float)
+        self._bad = np.empty(13)  # the state that failed the divergence check
         self.last_tau_applied = np.zeros(6)
         self.reset(np.zeros(6))
 
@@ -236,105 +240,49 @@ class Plant:
     def tau_d(self, t: float) -> np.ndarray:
         return self.disturbance.tau_d(t) if self._dist_on else np.zeros(6)
 
-    def _tau_d_f(self, t):
-        c, a, w, ph = self._dist
-        sin = math.sin
-        return [c[i] + a[i] * sin(w[i] * t + ph[i]) for i in range(6)]
-
     # ---- dynamics --------------------------------------------------------------
     def derivative(self, t: float, x, tau) -> np.ndarray:
         """x_dot (13,) at time t for state x and commanded wrench tau (saturated
         here if saturation is on; the disturbance at t is added)."""
-        x = np.asarray(x, dtype=float)
-        tau = self.saturated(_vector("tau", tau, 6)).tolist()
+        x = _vector("x", x, 13)
+        tau = self.saturated(_vector("tau", tau, 6))
         if self._dist_on:
-            tau = [a + b for a, b in zip(tau, self._tau_d_f(float(t)))]
-        return np.array(self._f(x.tolist(), tau))
+            tau_d = np.empty(6)
+            _tau_d_plus(tau, self._dist_arr, float(t), tau_d)
+            tau = tau_d
+        return np.array(self._f(x, tau))
 
     def _f(self, x, tau):
-        """x_dot on Python floats; tau already saturated and disturbed."""
-        px, py, pz, qw, qx, qy, qz, u, v, w, p, q, r = x
-        # R(q), body -> NED (frames.quat_to_R written out)
-        xx, yy, zz = qx * qx, qy * qy, qz * qz
-        xy, xz, yz = qx * qy, qx * qz, qy * qz
-        wx, wy, wz = qw * qx, qw * qy, qw * qz
-        r00, r01, r02 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
-        r10, r11, r12 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
-        r20, r21, r22 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
-        X, Y, Z, K, M, N = tau
-        if self._current is None:
-            ud, vd, wd, pd, qd, rd = self.model.nu_dot_f(
-                r20, r21, r22, u, v, w, p, q, r, X, Y, Z, K, M, N)
-        else:
-            cn, ce, cd = self._current  # nu_c1 = R^T v_c
-            ud, vd, wd, pd, qd, rd = self.model.nu_dot_current_f(
-                r20, r21, r22, u, v, w, p, q, r, X, Y, Z, K, M, N,
-                r00 * cn + r10 * ce + r20 * cd, r01 * cn + r11 * ce + r21 * cd,
-                r02 * cn + r12 * ce + r22 * cd)
-        return (
-            # eq. (1), linear part: p_dot = R nu1
-            r00 * u + r01 * v + r02 * w,
-            r10 * u + r11 * v + r12 * w,
-            r20 * u + r21 * v + r22 * w,
-            # q_dot = 1/2 q (x) (0, omega)
-            -0.5 * (qx * p + qy * q + qz * r),
-            0.5 * (qw * p + qy * r - qz * q),
-            0.5 * (qw * q - qx * r + qz * p),
-            0.5 * (qw * r + qx * q - qy * p),
-            ud, vd, wd, pd, qd, rd,
-        )
+        """x_dot on floats (``_xdot``); tau already saturated and disturbed."""
+        out = np.empty(13)
+        _xdot(self.model.P, np.asarray(x, dtype=float), *map(float, tau), self._cur,
+              self._current is not None, out)
+        return tuple(out.tolist())
 
     def step(self, tau, n_steps: int = 1) -> None:
         """Advance n_steps RK4 steps of dt with tau (body wrench, commanded)
         held constant (saturated first if saturation is on)."""
         if (type(tau) is np.ndarray and tau.shape == (6,) and tau.dtype == np.float64
-                and all(map(math.isfinite, tau_l := tau.tolist()))):
+                and all(map(math.isfinite, tau.tolist()))):
             tau_c = tau.copy()  # the common case, checked without building new arrays
         else:
             tau_c = _vector("tau", tau, 6)
-            tau_l = tau_c.tolist()
         if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 0:
             raise ValueError(f"n_steps = {n_steps!r}: must be an integer >= 0")
-        if self.saturate:
-            tau_a = self.saturated(tau_c)
-            tau_l = tau_a.tolist()
-        else:
-            tau_a = tau_c
+        tau_a = self.saturated(tau_c) if self.saturate else tau_c
         self.last_tau_applied = tau_a
-        f = self._f
-        h = self.dt
-        h2 = 0.5 * h
-        h6 = h / 6.0
-        dist = self._dist_on
-        x = self._x
-        for _ in range(int(n_steps)):
-            if dist:
-                t = self._t0 + self._k * h
-                d0, dm, d1 = self._tau_d_f(t), self._tau_d_f(t + h2), self._tau_d_f(t + h)
-                ta = [a + b for a, b in zip(tau_l, d0)]
-                tm = [a + b for a, b in zip(tau_l, dm)]
-                tb = [a + b for a, b in zip(tau_l, d1)]
-            else:
-                ta = tm = tb = tau_l
-            k1 = f(x, ta)
-            k2 = f([a + h2 * b for a, b in zip(x, k1)], tm)
-            k3 = f([a + h2 * b for a, b in zip(x, k2)], tm)
-            k4 = f([a + h * b for a, b in zip(x, k3)], tb)
-            x = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4)
-                 for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
-            qw, qx, qy, qz = x[3], x[4], x[5], x[6]
-            n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-            # one comparison catches NaN (always False), Inf and huge values
-            if not (max(abs(x[7]), abs(x[8]), abs(x[9]), abs(x[10]), abs(x[11]),
-                        abs(x[12])) < NU_LIMIT
-                    and max(abs(x[0]), abs(x[1]), abs(x[2])) < POSITION_LIMIT
-                    and 0.5 < n < 2.0):
-                self._diverged(x, tau_c, tau_a)
-            x[3], x[4], x[5], x[6] = qw / n, qx / n, qy / n, qz / n
-            self._k += 1
-            self._x = x
+        x = np.array(self._x)
+        bad = self._bad
+        done = _rk4_steps(self.model.P, x, tau_a, int(n_steps), self.dt, self._t0, self._k,
+                          self._dist_arr, self._dist_on, self._cur, self._current is not None,
+                          bad)
+        self._k += done
+        self._x = x.tolist()
+        if done < n_steps:
+            self._diverged(bad, tau_c, tau_a)
 
     def _diverged(self, x, tau_c, tau_a):
+        """x: the state that failed the check, one step after self._k."""
         t = self._t0 + (self._k + 1) * self.dt
         raise PlantDiverged(
             f"plant state diverged at t = {t:.6f} s (state {np.array(x).tolist()}); "
@@ -406,3 +354,93 @@ class ReferencePlant(Plant):
             x[3:7] /= np.linalg.norm(x[3:7])
             self._k += 1
             self._x = x.tolist()
+
+
+# ---- the compiled integrator (the one that runs, in the sim node and the batch engine) ----
+@njit
+def _xdot(P, x, X, Y, Z, K, M, N, cur, has_cur, out):
+    """x_dot (13) into ``out`` for state x and wrench [X Y Z K M N] (saturated
+    and disturbed already): eq. (1) with the quaternion, eq. (2) by
+    ``kernels.nu_dot`` (``nu_dot_current`` with a water current v_c = cur, NED)."""
+    qw, qx, qy, qz = x[3], x[4], x[5], x[6]
+    u, v, w, p, q, r = x[7], x[8], x[9], x[10], x[11], x[12]
+    # R(q), body -> NED (frames.quat_to_R written out)
+    xx, yy, zz = qx * qx, qy * qy, qz * qz
+    xy, xz, yz = qx * qy, qx * qz, qy * qz
+    wx, wy, wz = qw * qx, qw * qy, qw * qz
+    r00, r01, r02 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
+    r10, r11, r12 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
+    r20, r21, r22 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+    if has_cur:
+        cn, ce, cd = cur[0], cur[1], cur[2]  # nu_c1 = R^T v_c
+        ud, vd, wd, pd, qd, rd = kernels.nu_dot_current(
+            P, r20, r21, r22, u, v, w, p, q, r, X, Y, Z, K, M, N,
+            r00 * cn + r10 * ce + r20 * cd, r01 * cn + r11 * ce + r21 * cd,
+            r02 * cn + r12 * ce + r22 * cd)
+    else:
+        ud, vd, wd, pd, qd, rd = kernels.nu_dot(P, r20, r21, r22, u, v, w, p, q, r,
+                                                X, Y, Z, K, M, N)
+    # eq. (1), linear part: p_dot = R nu1
+    out[0] = r00 * u + r01 * v + r02 * w
+    out[1] = r10 * u + r11 * v + r12 * w
+    out[2] = r20 * u + r21 * v + r22 * w
+    # q_dot = 1/2 q (x) (0, omega)
+    out[3] = -0.5 * (qx * p + qy * q + qz * r)
+    out[4] = 0.5 * (qw * p + qy * r - qz * q)
+    out[5] = 0.5 * (qw * q - qx * r + qz * p)
+    out[6] = 0.5 * (qw * r + qx * q - qy * p)
+    out[7], out[8], out[9], out[10], out[11], out[12] = ud, vd, wd, pd, qd, rd
+
+
+@njit
+def _tau_d_plus(tau, dist, t, out):
+    """out = tau + tau_d(t), tau_d = constant + amplitude sin(omega t + phase) per axis."""
+    for j in range(6):
+        out[j] = tau[j] + (dist[0, j] + dist[1, j] * math.sin(dist[2, j] * t + dist[3, j]))
+
+
+@njit
+def _rk4_steps(P, x, tau, n, h, t0, k0, dist, dist_on, cur, has_cur, bad):
+    """n classic RK4 steps of h from x (13, updated in place) with tau held and
+    the disturbance at t = t0 + k h, t + h/2, t + h; the quaternion renormalised
+    after each step. Returns the steps done: < n if a step's state failed the
+    divergence check (not finite, |nu_i| >= NU_LIMIT, |p_i| >= POSITION_LIMIT,
+    |q| outside (0.5, 2)); that state is left in ``bad`` and x at the last good one."""
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    k1, k2, k3, k4, xt = np.empty(13), np.empty(13), np.empty(13), np.empty(13), np.empty(13)
+    ta, tm, tb = np.empty(6), np.empty(6), np.empty(6)
+    for j in range(6):
+        ta[j] = tm[j] = tb[j] = tau[j]
+    for i in range(n):
+        if dist_on:
+            t = t0 + (k0 + i) * h
+            _tau_d_plus(tau, dist, t, ta)
+            _tau_d_plus(tau, dist, t + h2, tm)
+            _tau_d_plus(tau, dist, t + h, tb)
+        _xdot(P, x, ta[0], ta[1], ta[2], ta[3], ta[4], ta[5], cur, has_cur, k1)
+        for j in range(13):
+            xt[j] = x[j] + h2 * k1[j]
+        _xdot(P, xt, tm[0], tm[1], tm[2], tm[3], tm[4], tm[5], cur, has_cur, k2)
+        for j in range(13):
+            xt[j] = x[j] + h2 * k2[j]
+        _xdot(P, xt, tm[0], tm[1], tm[2], tm[3], tm[4], tm[5], cur, has_cur, k3)
+        for j in range(13):
+            xt[j] = x[j] + h * k3[j]
+        _xdot(P, xt, tb[0], tb[1], tb[2], tb[3], tb[4], tb[5], cur, has_cur, k4)
+        for j in range(13):
+            xt[j] = x[j] + h6 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
+        qn = math.sqrt(xt[3] * xt[3] + xt[4] * xt[4] + xt[5] * xt[5] + xt[6] * xt[6])
+        ok = 0.5 < qn < 2.0  # False for NaN
+        for j in range(3):
+            ok = ok and abs(xt[j]) < POSITION_LIMIT
+        for j in range(7, 13):
+            ok = ok and abs(xt[j]) < NU_LIMIT
+        if not ok:
+            for j in range(13):
+                bad[j] = xt[j]
+            return i
+        for j in range(13):
+            x[j] = xt[j]
+        x[3], x[4], x[5], x[6] = xt[3] / qn, xt[4] / qn, xt[5] / qn, xt[6] / qn
+    return n
