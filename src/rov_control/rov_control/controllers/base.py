@@ -215,6 +215,11 @@ class Controller:
         self._sat_out = p["output_saturation"]
         self._switching = p["switching"]
         self._phi = p["boundary_layer"]
+        self._after_configure()
+
+    def _after_configure(self) -> None:
+        """Hook: derived data that needs the common gains too (e.g. a compiled
+        law's constant vector)."""
 
     def _check_combined(self, params: dict) -> None:
         """Rules between gains (single-gain ranges are in PARAMS)."""
@@ -254,7 +259,7 @@ class Controller:
             try:
                 eta_ddot_cmd, s, reaching, cv, phase = self._law_fast(e, e_dot, eta_d_ddot)
             except (OverflowError, ZeroDivisionError):
-                eta_ddot_cmd = None  # absurd inputs: the array form gives inf/NaN instead
+                eta_ddot_cmd = None  # absurd inputs (Python floats): the array form gives inf/NaN
         if eta_ddot_cmd is None:
             with np.errstate(all="ignore"):  # overflow -> inf/NaN, caught by _limit
                 eta_ddot_cmd, s, reaching, cv, phase = self._law(e, e_dot, eta_d_ddot)
@@ -266,7 +271,7 @@ class Controller:
             self.n_bounded += 1
         return ControlOutput(tau, tau_raw, e, e_dot, s, reaching, cv, phase, acted)
 
-    #: optional float implementation of _law (same results; faster for 6 entries)
+    #: optional faster implementation of _law (same results; e.g. compiled)
     _law_fast = None
 
     def _limit(self, tau_raw: np.ndarray):

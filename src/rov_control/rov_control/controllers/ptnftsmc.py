@@ -50,6 +50,8 @@ import math
 
 import numpy as np
 
+from rov_description.kernels import njit
+
 from .base import COMMON_PARAMS, Controller, Param
 from .predefined_time import PredefinedTimeReaching
 
@@ -102,38 +104,48 @@ class PTNFTSMC(Controller):
         return eta_ddot_cmd, s, reaching, cv, phase
 
     def _law_fast(self, e, e_dot, eta_d_ddot):
-        """The same law as ``_law`` on Python floats (one loop over the 6 DOFs is
-        cheaper than ~35 numpy calls on 6-vectors); bit-identical results
-        (tests). Raises OverflowError for absurd inputs, then ``_law`` is used."""
-        p1, q1, alpha, beta = self.p1, self.q1, self.alpha, self.beta
+        """The same law as ``_law``, compiled (``_law_kernel``; one loop over the
+        6 DOFs instead of ~35 numpy calls on 6-vectors); the same results to
+        rounding (tests). Overflow gives inf/NaN, as in ``_law``."""
+        return _law_kernel(e, e_dot, eta_d_ddot, self._kv)
+
+    def _after_configure(self):
         R = self.reach
-        a1, a2, e1, e2, Tc = R.a1, R.a2, R.e1, R.e2, R.Tc
-        tight = R.cv_mode == "tight"
-        cv_t, cv_far, cv_near = R.cv_tight, R.cv_far, R.cv_near
-        c_e, c_edot = self._c_e, self._c_edot
-        sw, phi = self._switching, self._phi
-        cs = math.copysign
-        S, RE, CV, PH, CMD = [], [], [], [], []
-        for ei, edi, ddi in zip(e.tolist(), e_dot.tolist(), eta_d_ddot.tolist()):
-            ae, aed = abs(ei), abs(edi)
-            # eq. (20); copysign(|x|^a, x) = |x|^a sgn(x) as |x|^a = 0 at x = 0
-            s = ei + cs(ae ** p1, ei) / alpha + cs(aed ** q1, edi) / beta
-            a = abs(s)
-            far = 0.5 * s * s > 1.0                       # V_i > 1
-            cv = cv_t if tight else (cv_far if far else cv_near)  # eq. (16)
-            if sw == "sign":
-                g = float((s > 0.0) - (s < 0.0))
-            elif sw == "sat":
-                g = min(1.0, max(-1.0, s / phi))
-            else:
-                g = math.tanh(s / phi)
-            low = a ** e2 if e2 >= 0.0 else max(a, 1e-12) ** e2
-            r = -(cv / Tc) * (a1 * a ** e1 + a2 * low) * g   # reaching term of (22)
-            bracket = r - edi - c_e * ae ** (p1 - 1.0) * edi
-            CMD.append(c_edot * aed ** (1.0 - q1) * bracket + ddi)  # eq. (22)
-            S.append(s)
-            RE.append(r)
-            CV.append(cv)
-            PH.append(1.0 if far else 0.0)
-        # the command stays a list of floats: only tau_earth reads it
-        return CMD, np.array(S), np.array(RE), np.array(CV), np.array(PH)
+        sw = ("sign", "sat", "tanh").index(self._switching)
+        self._kv = np.array([self.p1, self.q1, self.alpha, self.beta, R.a1, R.a2, R.e1, R.e2,
+                             R.Tc, 1.0 if R.cv_mode == "tight" else 0.0, R.cv_tight, R.cv_far,
+                             R.cv_near, self._c_e, self._c_edot, float(sw), self._phi])
+
+
+@njit
+def _law_kernel(e, e_dot, eta_d_ddot, kv):
+    """Eqs. (20), (16) and (22) per DOF; kv: the constants of PTNFTSMC._after_configure.
+    -> (eta_ddot_cmd, s, reaching, cv, phase), arrays of 6."""
+    p1, q1, alpha, beta, a1, a2, e1, e2, Tc = kv[0], kv[1], kv[2], kv[3], kv[4], kv[5], kv[6], \
+        kv[7], kv[8]
+    tight, cv_t, cv_far, cv_near, c_e, c_edot, sw, phi = kv[9] != 0.0, kv[10], kv[11], kv[12], \
+        kv[13], kv[14], kv[15], kv[16]
+    CMD, S, RE, CV, PH = np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6)
+    for i in range(6):
+        ei, edi = e[i], e_dot[i]
+        ae, aed = abs(ei), abs(edi)
+        # eq. (20); copysign(|x|^a, x) = |x|^a sgn(x) as |x|^a = 0 at x = 0
+        s = ei + math.copysign(ae ** p1, ei) / alpha + math.copysign(aed ** q1, edi) / beta
+        a = abs(s)
+        far = 0.5 * s * s > 1.0                       # V_i > 1
+        cv = cv_t if tight else (cv_far if far else cv_near)  # eq. (16)
+        if sw == 0.0:    # sign
+            g = float((s > 0.0) - (s < 0.0))
+        elif sw == 1.0:  # sat
+            g = min(1.0, max(-1.0, s / phi))
+        else:            # tanh
+            g = math.tanh(s / phi)
+        low = a ** e2 if e2 >= 0.0 else max(a, 1e-12) ** e2
+        r = -(cv / Tc) * (a1 * a ** e1 + a2 * low) * g   # reaching term of (22)
+        bracket = r - edi - c_e * ae ** (p1 - 1.0) * edi
+        CMD[i] = c_edot * aed ** (1.0 - q1) * bracket + eta_d_ddot[i]  # eq. (22)
+        S[i] = s
+        RE[i] = r
+        CV[i] = cv
+        PH[i] = 1.0 if far else 0.0
+    return CMD, S, RE, CV, PH
