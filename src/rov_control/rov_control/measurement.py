@@ -53,7 +53,7 @@ import math
 
 import numpy as np
 
-from rov_description.frames import quat_to_euler
+from rov_description.kernels import njit
 
 from .controllers.base import Measurement
 
@@ -64,14 +64,48 @@ GIMBAL_COS = 1e-6
 COS_THETA_MIN_MEAS = 1e-2
 
 
-def _near(a: float, ref: float) -> float:
-    """a + 2 pi k closest to ref."""
-    return a + TWO_PI * round((ref - a) / TWO_PI)
+@njit
+def _near(a, ref):
+    """a + 2 pi k closest to ref (k by round-half-even, as Python's round)."""
+    return a + TWO_PI * np.rint((ref - a) / TWO_PI)
 
 
-def _wrap(a: float) -> float:
+@njit
+def _wrap(a):
     """a wrapped to [-pi, pi)."""
     return (a + math.pi) % TWO_PI - math.pi
+
+
+@njit
+def _unwrap(w, x, y, z, ref0, ref1, ref2, has_ref):
+    """The unwrapped (phi, theta, psi) of the unit quaternion [w x y z], closest
+    to (ref0, ref1, ref2) if has_ref, else the principal triple (module docstring)."""
+    # rov_description.frames.quat_to_euler, written out
+    phi = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    theta = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    psi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    if not has_ref:
+        return phi, theta, psi
+    if abs(math.cos(theta)) < GIMBAL_COS:
+        # theta ~ +-pi/2: keep the defined combination, closest to ref
+        r01 = 2.0 * (x * y - w * z)
+        r11 = 1.0 - 2.0 * (x * x + z * z)
+        t1, t2 = _near(theta, ref1), _near(math.pi - theta, ref1)
+        th = t1 if abs(t1 - ref1) <= abs(t2 - ref1) else t2
+        if theta > 0.0:   # R01 = sin(phi - psi), R11 = cos(phi - psi)
+            d = _wrap(math.atan2(r01, r11) - (ref0 - ref2))
+            return ref0 + 0.5 * d, th, ref2 - 0.5 * d
+        # theta = -pi/2: R01 = -sin(phi + psi), R11 = cos(phi + psi)
+        d = _wrap(math.atan2(-r01, r11) - (ref0 + ref2))
+        return ref0 + 0.5 * d, th, ref2 + 0.5 * d
+    # the two families, each shifted by the 2 pi multiples closest to ref
+    a0, a1, a2 = _near(phi, ref0), _near(theta, ref1), _near(psi, ref2)
+    b0, b1, b2 = _near(phi + math.pi, ref0), _near(math.pi - theta, ref1), _near(psi + math.pi, ref2)
+    da = (a0 - ref0) ** 2 + (a1 - ref1) ** 2 + (a2 - ref2) ** 2
+    db = (b0 - ref0) ** 2 + (b1 - ref1) ** 2 + (b2 - ref2) ** 2
+    if db < da:
+        return b0, b1, b2
+    return a0, a1, a2
 
 
 class AttitudeUnwrapper:
@@ -94,6 +128,11 @@ class AttitudeUnwrapper:
             self.__init__(seed)
         self.prev = None
 
+    def reference(self) -> tuple:
+        """(ref0, ref1, ref2, has_ref): what the next sample is taken closest to."""
+        ref = self.prev if self.prev is not None else self.seed
+        return (0.0, 0.0, 0.0, False) if ref is None else (*ref, True)
+
     def update(self, q_wxyz) -> tuple[float, float, float]:
         w, x, y, z = _list(q_wxyz)
         n = math.sqrt(w * w + x * x + y * y + z * z)
@@ -101,36 +140,46 @@ class AttitudeUnwrapper:
             raise ValueError(f"quaternion {list(q_wxyz)!r}: must be finite and non-zero")
         w, x, y, z = w / n, x / n, y / n, z / n
         self.q_unit = (w, x, y, z)  # the normalised sample, for measurement_from_state
-        ref = self.prev if self.prev is not None else self.seed
-        phi, theta, psi = quat_to_euler((w, x, y, z))
-        if ref is None:
-            out = (phi, theta, psi)
-        elif abs(math.cos(theta)) < GIMBAL_COS:
-            out = self._gimbal(w, x, y, z, theta, ref)
-        else:
-            best, bestd = None, math.inf
-            for cand in ((phi, theta, psi), (phi + math.pi, math.pi - theta, psi + math.pi)):
-                c = tuple(_near(a, r) for a, r in zip(cand, ref))
-                d = (c[0] - ref[0]) ** 2 + (c[1] - ref[1]) ** 2 + (c[2] - ref[2]) ** 2
-                if d < bestd:
-                    best, bestd = c, d
-            out = best
+        out = _unwrap(w, x, y, z, *self.reference())
         self.prev = out
         return out
 
-    @staticmethod
-    def _gimbal(w, x, y, z, theta_p, ref):
-        """theta ~ +-pi/2: keep the defined combination, closest to ref."""
-        r01 = 2.0 * (x * y - w * z)
-        r11 = 1.0 - 2.0 * (x * x + z * z)
-        phr, thr, psr = ref
-        th = min((_near(theta_p, thr), _near(math.pi - theta_p, thr)), key=lambda a: abs(a - thr))
-        if theta_p > 0.0:   # R01 = sin(phi - psi), R11 = cos(phi - psi)
-            d = _wrap(math.atan2(r01, r11) - (phr - psr))
-            return (phr + 0.5 * d, th, psr - 0.5 * d)
-        # theta = -pi/2: R01 = -sin(phi + psi), R11 = cos(phi + psi)
-        d = _wrap(math.atan2(-r01, r11) - (phr + psr))
-        return (phr + 0.5 * d, th, psr + 0.5 * d)
+
+@njit
+def _measurement(p, q, nu, ref0, ref1, ref2, has_ref, cmin, out, q_unit):
+    """eta (out[0:6]), nu (out[6:12]) and eta_dot = J(eta) nu (out[12:18]) from
+    position p (3), quaternion q = [w x y z] (4, normalised into q_unit) and nu (6).
+    -> 0, or 1 if q is not finite and non-zero, 2 if p is not finite, 3 if nu is not."""
+    for j in range(3):
+        if not math.isfinite(p[j]):
+            return 2
+    for j in range(6):
+        if not math.isfinite(nu[j]):
+            return 3
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not (math.isfinite(n) and n > 0.0):
+        return 1
+    w, x, y, z = w / n, x / n, y / n, z / n
+    q_unit[0], q_unit[1], q_unit[2], q_unit[3] = w, x, y, z
+    phi, theta, psi = _unwrap(w, x, y, z, ref0, ref1, ref2, has_ref)
+    u, v, ww, pp, qq, rr = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
+    out[0], out[1], out[2], out[3], out[4], out[5] = p[0], p[1], p[2], phi, theta, psi
+    out[6], out[7], out[8], out[9], out[10], out[11] = u, v, ww, pp, qq, rr
+    # p_dot = R nu1 (frames.quat_to_R written out)
+    out[12] = (1 - 2 * (y * y + z * z)) * u + 2 * (x * y - w * z) * v + 2 * (x * z + w * y) * ww
+    out[13] = 2 * (x * y + w * z) * u + (1 - 2 * (x * x + z * z)) * v + 2 * (y * z - w * x) * ww
+    out[14] = 2 * (x * z - w * y) * u + 2 * (y * z + w * x) * v + (1 - 2 * (x * x + y * y)) * ww
+    # eta2_dot = T(phi, theta) nu2, |cos theta| clamped at cmin (module docstring)
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    if abs(ct) < cmin:
+        ct = math.copysign(cmin, ct)
+    tt = st / ct
+    out[15] = pp + sf * tt * qq + cf * tt * rr
+    out[16] = cf * qq - sf * rr
+    out[17] = (sf * qq + cf * rr) / ct
+    return 0
 
 
 def measurement_from_state(position_ned, q_wxyz, nu_frd, unwrapper: AttitudeUnwrapper,
@@ -141,31 +190,39 @@ def measurement_from_state(position_ned, q_wxyz, nu_frd, unwrapper: AttitudeUnwr
     part eta2_dot = T(phi, theta) nu2 has 1/cos(theta), clamped to |cos theta|
     >= cos_theta_min (default COS_THETA_MIN_MEAS = 1e-2, see the module
     docstring; rov_description.model.COS_THETA_MIN = 1e-9 gives J(eta) itself).
+    Compiled (``_measurement``); the unwrapper's state is updated as by
+    ``unwrapper.update``.
     """
     cmin = COS_THETA_MIN_MEAS if cos_theta_min is None else float(cos_theta_min)
-    p = _list(position_ned)
-    nu_l = _list(nu_frd)
-    isf = math.isfinite
-    if len(p) != 3 or not all(map(isf, p)):
+    p, q, nu = _array(position_ned, 3), _array(q_wxyz, 4), _array(nu_frd, 6)
+    if p is None:
         raise ValueError(f"position_ned: must be 3 finite numbers, got {position_ned!r}")
-    if len(nu_l) != 6 or not all(map(isf, nu_l)):
+    if nu is None:
         raise ValueError(f"nu_frd: must be 6 finite numbers, got {nu_frd!r}")
-    phi, theta, psi = unwrapper.update(q_wxyz)
-    w, x, y, z = unwrapper.q_unit  # normalised once, there
-    u, v, ww, pp, qq, rr = nu_l
-    # p_dot = R nu1 (frames.quat_to_R written out)
-    pdot = [
-        (1 - 2 * (y * y + z * z)) * u + 2 * (x * y - w * z) * v + 2 * (x * z + w * y) * ww,
-        2 * (x * y + w * z) * u + (1 - 2 * (x * x + z * z)) * v + 2 * (y * z - w * x) * ww,
-        2 * (x * z - w * y) * u + 2 * (y * z + w * x) * v + (1 - 2 * (x * x + y * y)) * ww,
-    ]
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    if abs(ct) < cmin:
-        ct = math.copysign(cmin, ct)
-    tt = st / ct
-    eta2dot = [pp + sf * tt * qq + cf * tt * rr, cf * qq - sf * rr, (sf * qq + cf * rr) / ct]
-    return Measurement(np.array(p + [phi, theta, psi]), np.array(nu_l), np.array(pdot + eta2dot))
+    if q is None:
+        raise ValueError(f"quaternion {q_wxyz!r}: must be finite and non-zero")
+    out, q_unit = np.empty(18), np.empty(4)
+    code = _measurement(p, q, nu, *unwrapper.reference(), cmin, out, q_unit)
+    if code == 2:
+        raise ValueError(f"position_ned: must be 3 finite numbers, got {position_ned!r}")
+    if code == 3:
+        raise ValueError(f"nu_frd: must be 6 finite numbers, got {nu_frd!r}")
+    if code == 1:
+        raise ValueError(f"quaternion {list(q)!r}: must be finite and non-zero")
+    unwrapper.prev = (float(out[3]), float(out[4]), float(out[5]))
+    unwrapper.q_unit = tuple(q_unit.tolist())
+    return Measurement(out[0:6], out[6:12], out[12:18])
+
+
+def _array(v, n: int):
+    """n numbers as a float64 array (no copy if it is one); None if v is not n numbers."""
+    if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (n,):
+        return v
+    try:
+        a = np.asarray(v, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        return None
+    return a if a.shape == (n,) else None
 
 
 def _list(v) -> list:

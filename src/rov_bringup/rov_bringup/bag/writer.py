@@ -41,7 +41,6 @@ import struct
 import threading
 import zlib
 from dataclasses import dataclass, field
-from typing import NamedTuple
 from pathlib import Path
 
 import numpy as np
@@ -60,16 +59,6 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 METADATA_VERSION = 9
 ROS_DISTRO = "jazzy"
 COMPRESSIONS = ("zstd", "lz4", "none")
-#: zstd level of the chunks (zstd's own default)
-ZSTD_LEVEL = 3
-
-
-class PreparedBlock(NamedTuple):
-    """A block's bytes, compressed, and the CRC of the uncompressed bytes."""
-    compression: str
-    data: bytes
-    compressed: bytes
-    crc: int
 #: starting_time of a bag without messages (rosbag2: nanoseconds::max()).
 NO_MESSAGES_START = 2**63 - 1
 #: Name of the MCAP Metadata record in which rosbag2 stores its metadata.
@@ -196,7 +185,7 @@ class BagWriter:
         self._custom = _check_str_map(custom_data, "custom_data")
         if compression == "zstd":
             import zstandard
-            self._compress = zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress
+            self._compress = zstandard.ZstdCompressor(level=3).compress
             self._compression = "zstd"
         elif compression == "lz4":
             import lz4.frame
@@ -327,25 +316,7 @@ class BagWriter:
             if self._pending_bytes >= self._chunk_size:
                 self._commit_chunk()
 
-    def prepare_block(self, data: bytes) -> "PreparedBlock":
-        """``data`` compressed as this bag compresses chunks, and its CRC, for a
-        later ``write_block(data, ..., prepared=...)``. Touches no state of the
-        writer (its own compressor), so it may run on another thread while the
-        caller goes on: zstandard, lz4 and zlib.crc32 release the GIL, and the
-        batch engine compresses one block while it simulates the next."""
-        data = bytes(data)
-        if self._compression == "zstd":
-            import zstandard
-            compressed = zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress(data)
-        elif self._compression == "lz4":
-            import lz4.frame
-            compressed = lz4.frame.compress(data)
-        else:
-            compressed = data
-        return PreparedBlock(self._compression, data, compressed, zlib.crc32(data))
-
-    def write_block(self, data: bytes, indexes: dict, start: int, end: int,
-                    prepared: "PreparedBlock | None" = None) -> None:
+    def write_block(self, data: bytes, indexes: dict, start: int, end: int) -> None:
         """Append a block of ready-made MCAP Message records as one chunk.
 
         For writers that build many messages at once (the batch engine, with
@@ -355,13 +326,7 @@ class BagWriter:
         (log_time, offset in ``data``) pairs, in log-time order, as a list or an
         (n, 2) uint64 array; ``start``/``end`` are the least and greatest log
         times. Messages written before with ``write()`` go first, into a chunk
-        of their own. The caller vouches for the records; nothing is parsed.
-        ``prepared``: the result of ``prepare_block(data)`` (compressed
-        already, e.g. on another thread)."""
-        if prepared is not None and (prepared.data is not data and prepared.data != data
-                                     or prepared.compression != self._compression):
-            raise BagError("write_block: 'prepared' was made from other data or for another "
-                           "compression (prepare_block(data) of this bag)")
+        of their own. The caller vouches for the records; nothing is parsed."""
         counts = {ch: len(v) for ch, v in indexes.items() if len(v)}
         indexes = {ch: v for ch, v in indexes.items() if len(v)}
         known = {t.channel_id for t in self._topics.values()}
@@ -374,7 +339,7 @@ class BagWriter:
             self._check_open()
             self._commit_chunk()
             self._commit_chunk_data(bytes(data), indexes, counts, int(start), int(end),
-                                    _ChunkInfo(None, counts, int(start), int(end)), prepared)
+                                    _ChunkInfo(None, counts, int(start), int(end)))
             self._drain()
 
     def add_metadata(self, name: str, data: dict) -> None:
@@ -566,16 +531,12 @@ class BagWriter:
         self._drain()
 
     def _commit_chunk_data(self, data: bytes, indexes: dict, counts: dict, start: int, end: int,
-                           info: _ChunkInfo, prepared: "PreparedBlock | None" = None) -> None:
+                           info: _ChunkInfo) -> None:
         """Commit one chunk of message records plus its message indexes."""
-        if prepared is not None:
-            compressed, crc = prepared.compressed, prepared.crc
-        else:
-            compressed = self._compress(data) if self._compress else data
-            crc = zlib.crc32(data)
+        compressed = self._compress(data) if self._compress else data
         chunk_rec = _record(Chunk(compression=self._compression, data=compressed,
                                   message_start_time=start, message_end_time=end,
-                                  uncompressed_crc=crc, uncompressed_size=len(data)))
+                                  uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data)))
         off = self._end()
         idx = []
         idx_offsets = {}
