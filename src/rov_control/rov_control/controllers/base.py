@@ -26,6 +26,8 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
+from rov_description import kernels
+from rov_description.kernels import njit
 
 
 class ControllerConfigError(ValueError):
@@ -261,11 +263,13 @@ class Controller:
             except (OverflowError, ZeroDivisionError):
                 eta_ddot_cmd = None  # absurd inputs (Python floats): the array form gives inf/NaN
         if eta_ddot_cmd is None:
-            with np.errstate(all="ignore"):  # overflow -> inf/NaN, caught by _limit
+            with np.errstate(all="ignore"):  # overflow -> inf/NaN, caught by _wrench
                 eta_ddot_cmd, s, reaching, cv, phase = self._law(e, e_dot, eta_d_ddot)
-        # eq. (4); on Python floats, where overflow gives inf/NaN without raising
-        tau_raw = self.model.tau_earth(eta, eta_dot, eta_ddot_cmd)
-        tau, acted = self._limit(tau_raw)
+        # eq. (4) (the model's compiled tau_earth), then the bound, NaN guard and
+        # output saturation, in one compiled call
+        tau_raw, tau = np.empty(6), np.empty(6)
+        acted = _wrench(self.model.P, eta, eta_dot, _array6(eta_ddot_cmd), self._bound,
+                        self._sat_out, self.tau_max, tau_raw, tau)
         self.n_steps += 1
         if acted:
             self.n_bounded += 1
@@ -273,21 +277,6 @@ class Controller:
 
     #: optional faster implementation of _law (same results; e.g. compiled)
     _law_fast = None
-
-    def _limit(self, tau_raw: np.ndarray):
-        """|tau_i| <= tau_bound, NaN -> 0, then the optional thruster saturation."""
-        b = self._bound
-        tau = tau_raw
-        acted = False
-        if not (np.abs(tau) <= b).all():  # also catches NaN (comparison is False)
-            acted = True
-            tau = np.where(np.isnan(tau), 0.0, np.clip(tau, -b, b))
-        if self._sat_out:
-            clipped = np.clip(tau, -self.tau_max, self.tau_max)
-            if (clipped != tau).any():
-                acted = True
-            tau = clipped
-        return tau, acted
 
     def _law(self, e, e_dot, eta_d_ddot):  # pragma: no cover - abstract
         raise NotImplementedError
@@ -304,7 +293,7 @@ def _inputs(meas, ref):
         flat = np.concatenate((*meas, *ref)).astype(float, copy=False)
     except (ValueError, TypeError):
         flat = None
-    if flat is None or flat.shape != (36,) or not np.isfinite(flat).all():
+    if flat is None or flat.shape != (36,) or not _all_finite(flat):
         for n, v in zip(_INPUT_NAMES, (*meas, *ref)):
             a = np.asarray(v, dtype=float)
             if a.shape != (6,):
@@ -313,3 +302,40 @@ def _inputs(meas, ref):
                 raise ValueError(f"{n}: every entry must be finite, got {a.tolist()}")
         raise ValueError("measurement/reference: must be six vectors of 6 finite entries")
     return flat[0:6], flat[6:12], flat[12:18], flat[18:24], flat[24:30], flat[30:36]
+
+
+@njit
+def _all_finite(a):
+    for v in a:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@njit
+def _wrench(P, eta, eta_dot, eta_ddot_cmd, bound, sat_out, tau_max, tau_raw, tau):
+    """tau_raw = eq. (4) (rov_description.kernels.tau_earth with the nominal
+    model vector P); tau = tau_raw with |tau_i| <= bound and NaN -> 0, then
+    clipped to +-tau_max if sat_out. -> whether the bound, guard or saturation
+    changed anything (ControlOutput.saturated)."""
+    kernels.tau_earth(P, eta, eta_dot, eta_ddot_cmd, tau_raw)
+    acted = False
+    for j in range(6):
+        t = tau_raw[j]
+        if not abs(t) <= bound:  # also NaN
+            acted = True
+            t = 0.0 if math.isnan(t) else min(max(t, -bound), bound)
+        if sat_out:
+            c = min(max(t, -tau_max[j]), tau_max[j])
+            if c != t:
+                acted = True
+            t = c
+        tau[j] = t
+    return acted
+
+
+def _array6(v) -> np.ndarray:
+    a = v if type(v) is np.ndarray and v.dtype == np.float64 else np.asarray(v, dtype=np.float64)
+    if a.shape != (6,):
+        raise ValueError(f"eta_ddot_cmd: must have 6 entries, got shape {a.shape}")
+    return a
