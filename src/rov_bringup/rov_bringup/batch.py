@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from rov_description.kernels import njit
 
 from .experiment import (ExperimentError, _read_yaml, _resolve, load_experiment, run_dir_name,
                          validate, with_overrides)
@@ -58,11 +59,8 @@ class StepBlocks:
     message (tests/test_batch.py compares the two bags), at ~1/5 of the cost
     (measured, docs/bags.md).
 
-    Compression runs on a second thread (``BagWriter.prepare_block``; zstd
-    releases the GIL): block n is compressed while the run computes block
-    n + 1, and written, in order, at the next flush. ``flush(final=True)``
-    writes whatever is still pending, also after an exception in the run, so
-    nothing computed is lost.
+    (Building or compressing the block on a second thread was measured
+    slower: 35.4 against 32.7 us per step, the GIL is contended.)
     """
 
     #: per topic, in row order: the walker's fields filled from a step's numbers
@@ -110,45 +108,35 @@ class StepBlocks:
             row += message_record(ch, data, 0, 0)
         self.row = np.frombuffer(row, dtype=np.uint8)
         self.width = col
-        self._t: list[int] = []
-        self._v: list[list] = []
-        self._pool = None       # the compression thread, started at the first block
-        self._pending = None    # (future of prepare_block, data, indexes, start, end)
+        if col != _ROW_WIDTH:  # the layout _put_row writes
+            raise ValueError(f"StepBlocks: {col} doubles per step, _put_row writes {_ROW_WIDTH}")
+        self._T = np.empty(self.steps, dtype=np.uint64)
+        self._V = np.empty((self.steps, col))
+        self._n = 0
 
-    def add(self, t_ns: int, values: list) -> None:
-        """One step: its stamp and its doubles in FIELDS order (``width`` of them)."""
-        self._t.append(t_ns)
-        self._v.append(values)
-        if len(self._t) >= self.steps:
+    def add(self, t_ns: int, x, ref, out) -> None:
+        """One step: its stamp, the plant state x (13), the Reference and the
+        ControlOutput (its values as ``messages.state_values(out, 0)``)."""
+        i = self._n
+        self._T[i] = t_ns
+        _put_row(self._V[i], x, ref.eta_d, ref.eta_d_dot, ref.eta_d_ddot, out.tau, out.e,
+                 out.e_dot, out.s, out.reaching, out.cv, out.phase, out.tau_raw,
+                 1.0 if out.saturated else 0.0)
+        self._n = i + 1
+        if self._n >= self.steps:
             self.flush()
 
-    def flush(self, final: bool = False) -> None:
-        """Hand the steps kept so far to the compression thread and write the
-        block before them; with ``final``, write everything and stop the thread."""
-        try:
-            self._flush()
-        finally:
-            if final:
-                try:
-                    self._write_pending()
-                finally:
-                    if self._pool is not None:
-                        self._pool.shutdown(wait=True)
-                        self._pool = None
-
-    def _write_pending(self) -> None:
-        if self._pending is not None:
-            fut, data, indexes, start, end = self._pending
-            self._pending = None
-            self.writer.write_block(data, indexes, start, end, prepared=fut.result())
-
-    def _flush(self) -> None:
-        if not self._t:
+    def flush(self) -> None:
+        """Write the steps kept so far as one chunk."""
+        if not self._n:
             return
-        T = np.array(self._t, dtype=np.uint64)
-        V = np.array(self._v, dtype=np.float64)
-        if V.shape != (T.size, self.width):
-            raise ValueError(f"StepBlocks: {V.shape[1:]} values per step, expected {self.width}")
+        T, V = self._T[:self._n], self._V[:self._n]
+        data, indexes, start, end = self._build(T, V)
+        self._n = 0
+        self.writer.write_block(data, indexes, start, end)
+
+    def _build(self, T, V):
+        """The block's bytes, message indexes and time range."""
         B, S = T.size, self.row.size
         buf = np.empty((B, S), dtype=np.uint8)
         buf[:] = self.row
@@ -164,14 +152,39 @@ class StepBlocks:
             buf[:, o:o + 8 * n].view("<f8")[:] = V[:, c:c + n]
         base = np.arange(B, dtype=np.uint64) * np.uint64(S)
         indexes = {ch: np.stack([T, base + np.uint64(o)], axis=1) for ch, o in self._index}
-        self._t, self._v = [], []
-        data = buf.tobytes()
-        self._write_pending()  # the block before this one, compressed meanwhile
-        if self._pool is None:
-            from concurrent.futures import ThreadPoolExecutor
-            self._pool = ThreadPoolExecutor(1, thread_name_prefix="bag-compress")
-        self._pending = (self._pool.submit(self.writer.prepare_block, data), data, indexes,
-                         int(T[0]), int(T[-1]))
+        return buf.tobytes(), indexes, int(T[0]), int(T[-1])
+
+
+#: doubles per step in StepBlocks.FIELDS order: odometry 13, reference 18, wrench 6,
+#: controller state 7 x 6 + 2 (messages.STATE_NAMES)
+_ROW_WIDTH = 13 + 18 + 6 + 44
+
+
+@njit
+def _put_row(row, x, eta_d, eta_d_dot, eta_d_ddot, tau, e, e_dot, s, reaching, cv, phase,
+             tau_raw, saturated):
+    """A step's doubles into ``row`` in StepBlocks.FIELDS order: position, the
+    quaternion as the message has it (x y z w), linear, angular; the reference's
+    positions, velocities, accelerations; force, torque; the controller state as
+    messages.state_values(out, 0) (STATE_QUANTITIES, then saturated, rejected = 0)."""
+    for j in range(3):
+        row[j] = x[j]
+    row[3], row[4], row[5], row[6] = x[4], x[5], x[6], x[3]
+    for j in range(6):
+        row[7 + j] = x[7 + j]
+        row[13 + j] = eta_d[j]
+        row[19 + j] = eta_d_dot[j]
+        row[25 + j] = eta_d_ddot[j]
+        row[31 + j] = tau[j]
+        row[37 + j] = e[j]
+        row[43 + j] = e_dot[j]
+        row[49 + j] = s[j]
+        row[55 + j] = reaching[j]
+        row[61 + j] = cv[j]
+        row[67 + j] = phase[j]
+        row[73 + j] = tau_raw[j]
+    row[79] = saturated
+    row[80] = 0.0
 
 
 def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace | None = None,
@@ -214,8 +227,8 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
     try:
         for k in range(K + 1):
             t_ns = k * period_ns  # as sim_node stamps its states
-            x = plant._x  # noqa: SLF001 - the 13 floats of the state, read once per step
-            pos, quat, nu = np.array(x[0:3]), np.array(x[3:7]), np.array(x[7:13])
+            x = plant.state_array  # updated in place by plant.step: copied before
+            pos, quat, nu = x[0:3].copy(), x[3:7].copy(), x[7:13].copy()
             r = traj.sample(t_ns * 1e-9)
             if blocks is not None:
                 head = (t_ns, pos, quat, nu, r)
@@ -228,10 +241,7 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
             out = ctrl.compute(measurement_from_state(p_c, q_c, nu_c, unwrapper), r)
             tau = out.tau
             if blocks is not None:
-                # in StepBlocks.FIELDS order; the quaternion as the message has it, x y z w
-                blocks.add(t_ns, [*x[0:3], *x[4:7], x[3], *x[7:13], *r.eta_d.tolist(),
-                                  *r.eta_d_dot.tolist(), *r.eta_d_ddot.tolist(), *tau.tolist(),
-                                  *state_values(out, 0)])
+                blocks.add(t_ns, x, r, out)
                 head = None
             elif rec is not None:
                 writer.write("/rov/cmd_wrench", rec.wrench(t_ns, tau), t_ns, t_ns)
@@ -254,7 +264,7 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
                 progress(k)
     finally:
         if blocks is not None:
-            blocks.flush(final=True)
+            blocks.flush()
             if head is not None:  # the step an exception cut short: what a graph run records
                 t_ns, pos, quat, nu, r = head
                 writer.write("/clock", rec.clock(t_ns), t_ns, t_ns)

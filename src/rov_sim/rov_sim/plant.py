@@ -197,10 +197,24 @@ class Plant:
         if not math.isfinite(t0):
             raise ValueError(f"t0 = {t0}: must be finite")
         q = euler_to_quat(*eta0[3:])
-        self._x = eta0[:3].tolist() + q.tolist() + nu0.tolist()
+        self._xa = np.concatenate([eta0[:3], q, nu0])
         self._t0 = t0
         self._k = 0
         self.last_tau_applied = np.zeros(6)
+
+    @property
+    def _x(self) -> list:
+        """The 13 floats of the state as a list (a copy)."""
+        return self._xa.tolist()
+
+    @_x.setter
+    def _x(self, x) -> None:
+        self._xa = np.array(x, dtype=float)
+
+    @property
+    def state_array(self) -> np.ndarray:
+        """The state itself (13 floats, updated in place by ``step``; read, do not write)."""
+        return self._xa
 
     @property
     def t(self) -> float:
@@ -213,23 +227,23 @@ class Plant:
 
     @property
     def x(self) -> np.ndarray:
-        return np.array(self._x)
+        return self._xa.copy()
 
     @property
     def position(self) -> np.ndarray:
-        return np.array(self._x[0:3])
+        return self._xa[0:3].copy()
 
     @property
     def quaternion(self) -> np.ndarray:
-        return np.array(self._x[3:7])
+        return self._xa[3:7].copy()
 
     @property
     def nu(self) -> np.ndarray:
-        return np.array(self._x[7:13])
+        return self._xa[7:13].copy()
 
     @property
     def R(self) -> np.ndarray:
-        return quat_to_R(self._x[3:7])
+        return quat_to_R(self._xa[3:7])
 
     # ---- inputs ----------------------------------------------------------------
     def saturated(self, tau) -> np.ndarray:
@@ -271,13 +285,11 @@ class Plant:
             raise ValueError(f"n_steps = {n_steps!r}: must be an integer >= 0")
         tau_a = self.saturated(tau_c) if self.saturate else tau_c
         self.last_tau_applied = tau_a
-        x = np.array(self._x)
         bad = self._bad
-        done = _rk4_steps(self.model.P, x, tau_a, int(n_steps), self.dt, self._t0, self._k,
-                          self._dist_arr, self._dist_on, self._cur, self._current is not None,
-                          bad)
+        done = _rk4_steps(self.model.P, self._xa, tau_a, int(n_steps), self.dt, self._t0,
+                          self._k, self._dist_arr, self._dist_on, self._cur,
+                          self._current is not None, bad)
         self._k += done
-        self._x = x.tolist()
         if done < n_steps:
             self._diverged(bad, tau_c, tau_a)
 

@@ -59,6 +59,9 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 METADATA_VERSION = 9
 ROS_DISTRO = "jazzy"
 COMPRESSIONS = ("zstd", "lz4", "none")
+#: zstd level of the chunks. 1, not zstd's default 3: measured on a batch bag's
+#: 1 MB block, 1.38 ms instead of 2.17 ms for chunks 1.5 % larger (ratio 0.195 vs 0.192)
+ZSTD_LEVEL = 1
 #: starting_time of a bag without messages (rosbag2: nanoseconds::max()).
 NO_MESSAGES_START = 2**63 - 1
 #: Name of the MCAP Metadata record in which rosbag2 stores its metadata.
@@ -185,7 +188,7 @@ class BagWriter:
         self._custom = _check_str_map(custom_data, "custom_data")
         if compression == "zstd":
             import zstandard
-            self._compress = zstandard.ZstdCompressor(level=3).compress
+            self._compress = zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress
             self._compression = "zstd"
         elif compression == "lz4":
             import lz4.frame
