@@ -1,10 +1,12 @@
 """Batch engine speed against the graph in lockstep, measured in one script.
 
-    python benchmarks/bench_batch.py [--graph-duration S] [--one-duration S]
+    python benchmarks/bench_batch.py [--graph-duration S] [--one-duration S] [--repeat R]
                                      [--runs N] [--sweep-duration S] [--jobs J]
 
 Prints: the graph's lockstep steps/s (bench_graph.run, no observer), one
-batch run's steps/s with its bag written, their ratio (target >= 20x), the
+batch run's steps/s with its bag written (median of R runs, after a first
+short run that loads the compiled kernels, timed on its own), their ratio
+(target >= 20x), the
 same experiment through the graph with its bag recorded (run_graph, like
 with like, start-up included), and a
 sweep of N runs of the paper's setting (default 100 x 60 s at 1 kHz =
@@ -28,6 +30,7 @@ def main(argv=None):
     ap.add_argument("--runs", type=int, default=100)
     ap.add_argument("--sweep-duration", type=float, default=60.0)
     ap.add_argument("--jobs", type=int, default=0)
+    ap.add_argument("--repeat", type=int, default=3, help="one-run repetitions (median shown)")
     args = ap.parse_args(argv)
 
     from bench_graph import run as graph_run
@@ -41,19 +44,32 @@ def main(argv=None):
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_batch_"))
     exp = with_overrides(load_experiment("paper_base"), {"duration": args.one_duration})
-    w = BagWriter(tmp / "one")
-    t0 = time.perf_counter()
-    simulate(exp, writer=w)
-    w.close()
-    dt = time.perf_counter() - t0
     steps = int(round(args.one_duration / exp["control_period"]))
-    one = steps / dt
+    # The first run in a process loads the compiled kernels from numba's cache
+    # (or compiles them, once per machine): timed on its own, then left out.
     t0 = time.perf_counter()
-    simulate(exp)
-    nobag = steps / (time.perf_counter() - t0)
-    print(f"batch, one run, bag written: {one:9.0f} steps/s  ({one / g['steps_per_s']:.1f}x the graph; "
-          f"target >= 20x)")
-    print(f"batch, one run, no bag:      {nobag:9.0f} steps/s  ({nobag / g['steps_per_s']:.1f}x the graph)")
+    w0 = BagWriter(tmp / "first")
+    simulate(with_overrides(exp, {"duration": 0.1}), writer=w0)
+    w0.close()
+    print(f"first run in the process (0.1 s, kernels loaded): {time.perf_counter() - t0:.2f} s")
+
+    def one_run(i, bag):
+        w = BagWriter(tmp / f"one{i}") if bag else None
+        t0 = time.perf_counter()
+        simulate(exp, writer=w)
+        if w is not None:
+            w.close()
+        return steps / (time.perf_counter() - t0)
+
+    reps = max(1, args.repeat)
+    withbag = sorted(one_run(i, True) for i in range(reps))
+    nobag = sorted(one_run(i, False) for i in range(reps))
+    one, best = withbag[reps // 2], withbag[-1]
+    g_sps = g["steps_per_s"]
+    print(f"batch, one run, bag written: {one:9.0f} steps/s  ({one / g_sps:.1f}x the graph; "
+          f"target >= 20x)  median of {reps}; best {best:.0f} ({best / g_sps:.1f}x)")
+    print(f"batch, one run, no bag:      {nobag[reps // 2]:9.0f} steps/s  "
+          f"({nobag[reps // 2] / g_sps:.1f}x the graph)")
     # like with like: the same experiment through the graph with its bag recorded
     from rov_bringup.graph import run_graph
     res = run_graph(exp, tmp / "graph_run", "bench/graph", "")
