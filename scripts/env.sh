@@ -44,6 +44,7 @@ rov_setup() {
             -e "$ROV_ROOT/src/rov_description" -e "$ROV_ROOT/src/rov_sim" \
             -e "$ROV_ROOT/src/rov_control" -e "$ROV_ROOT/src/rov_bringup" || return 1
         echo "$sum" > "$stamp"
+        local installed=1
     fi
     export PATH="$ROV_VENV/bin:$PATH"
     # The pip wheels install .msg files and the ament index under the venv.
@@ -53,4 +54,10 @@ rov_setup() {
     # graph picks its own ROS_DOMAIN_ID (rov_bringup.rosenv).
     export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
     unset ROS_LOCALHOST_ONLY
+    # Compile the numba kernels into their on-disk cache once after installing
+    # (~5 s), so that the first node or run does not pay it.
+    if [ -n "${installed:-}" ]; then
+        echo "compiling the model, plant and controller kernels (once)" >&2
+        "$ROV_VENV/bin/python" -c "from rov_bringup.batch import warm_up; warm_up()" || return 1
+    fi
 }

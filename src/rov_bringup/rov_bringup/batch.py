@@ -273,6 +273,29 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
     return message, t_end
 
 
+def warm_up() -> float:
+    """Compile every kernel a run uses, or load them from numba's on-disk cache
+    (rov_description.kernels): a 10 ms batch run with a bag, a disturbance and a
+    water current. scripts/env.sh calls it after installing, so the first node
+    or run does not pay the compilation (~5 s once per machine, measured).
+    -> seconds taken."""
+    import tempfile
+
+    from .bag.writer import BagWriter
+
+    t0 = time.perf_counter()
+    exp = with_overrides(load_experiment("paper_base"), {
+        "duration": 0.01, "disturbance": {"amplitude": [1.0] * 6, "frequency_hz": [1.0] * 6,
+                                          "current_ned": [0.1, 0.0, 0.0]}})
+    with tempfile.TemporaryDirectory(prefix="rov_warm_up_") as tmp:
+        w = BagWriter(Path(tmp) / "bag")
+        try:
+            simulate(exp, writer=w)
+        finally:
+            w.close()
+    return time.perf_counter() - t0
+
+
 def _run_one(label, exp, gains, run_dir, suite, counter=None):
     from .bag.writer import BagWriter
 

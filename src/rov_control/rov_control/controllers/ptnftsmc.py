@@ -135,7 +135,7 @@ def _law_kernel(e, e_dot, eta_d_ddot, kv):
         far = 0.5 * s * s > 1.0                       # V_i > 1
         cv = cv_t if tight else (cv_far if far else cv_near)  # eq. (16)
         if sw == 0.0:    # sign
-            g = float((s > 0.0) - (s < 0.0))
+            g = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
         elif sw == 1.0:  # sat
             g = min(1.0, max(-1.0, s / phi))
         else:            # tanh

@@ -1,0 +1,76 @@
+"""The compiled kernels compute what their Python source says.
+
+The model, plant, measurement, PTNFTSMC law, wrench bound and bag-row code
+runs compiled by numba (rov_description.kernels). With NUMBA_DISABLE_JIT=1
+numba runs the same functions as plain Python; a run of each controller,
+with disturbance, water current and uncertainty, must give the same numbers
+bit for bit both ways (no fast-math, operations in the written order).
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from rov_bringup.batch import Trace, simulate
+from rov_bringup.experiment import load_experiment, with_overrides
+
+CONTROLLERS = ("ptnftsmc", "nftsmc", "ftsmc", "ptsmc")
+OVERRIDES = {
+    "duration": 0.2,
+    "initial_state": [1.0, -0.5, 0.3, 0.2, 1.4, -0.3],
+    "uncertainty": {"dM": 0.1, "dC": -0.05, "dD": 0.2, "dg": 0.02},
+    "disturbance": {"constant": [1.0, -2.0, 0.5, 0.1, 0.0, -0.1],
+                    "amplitude": [3.0, 1.0, 2.0, 0.2, 0.3, 0.1],
+                    "frequency_hz": [0.5, 0.2, 1.0, 0.1, 0.3, 0.7],
+                    "phase": [0.0, 1.0, 2.0, 0.5, 0.1, 0.3],
+                    "current_ned": [0.2, -0.1, 0.05]},
+}
+
+_SCRIPT = """
+import json, sys
+from rov_bringup.batch import Trace, simulate
+from rov_bringup.experiment import load_experiment, with_overrides
+from rov_description import kernels
+assert not hasattr(kernels.nu_dot, "signatures"), "NUMBA_DISABLE_JIT=1 did not take"
+out = {}
+for name in sys.argv[2:]:
+    tr = Trace()
+    simulate(with_overrides(load_experiment("paper_base"), dict(json.loads(sys.argv[1]),
+             controller=name)), trace=tr)
+    out[name] = {"x": [list(map(float, x)) for x in tr.x],
+                 "tau": [list(map(float, t)) for t in tr.tau]}
+print(json.dumps(out))
+"""
+
+
+def _trace(name):
+    tr = Trace()
+    simulate(with_overrides(load_experiment("paper_base"), dict(OVERRIDES, controller=name)),
+             trace=tr)
+    return np.array(tr.x), np.array(tr.tau)
+
+
+def test_kernels_are_compiled():
+    from rov_description import kernels
+    from rov_sim import plant
+
+    assert os.environ.get("NUMBA_DISABLE_JIT", "0") == "0"
+    assert hasattr(kernels.nu_dot, "signatures") and hasattr(plant._rk4_steps, "signatures")
+
+
+def test_compiled_run_equals_the_interpreted_source_bit_for_bit():
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    proc = subprocess.run([sys.executable, "-c", _SCRIPT, json.dumps(OVERRIDES), *CONTROLLERS],
+                          env=env, capture_output=True, text=True, timeout=280)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    interpreted = json.loads(proc.stdout)
+    for name in CONTROLLERS:
+        x, tau = _trace(name)
+        assert x.shape == (201, 13)
+        assert np.abs(tau).max() > 1.0  # the controllers act (not a trivial comparison)
+        np.testing.assert_array_equal(x, np.array(interpreted[name]["x"]), err_msg=name)
+        np.testing.assert_array_equal(tau, np.array(interpreted[name]["tau"]), err_msg=name)
