@@ -216,7 +216,22 @@ def test_tau_is_the_printed_law_through_the_textbook_model(name, gains):
     {"q2": 0.3}, {"p1": 1.2, "q1": 0.2},
 ])
 def test_ptnftsmc_float_path_equals_the_array_path(gains):
-    c = make("ptnftsmc", **gains)
+    _check_fast_equals_array_path(make("ptnftsmc", **gains))
+
+
+@pytest.mark.parametrize("name,gains", [
+    ("nftsmc", {}), ("nftsmc", {"switching": "sat"}), ("nftsmc", {"p": 1.2, "q": 0.2}),
+    ("ftsmc", {}), ("ftsmc", {"switching": "tanh", "boundary_layer": 0.3}), ("ftsmc", {"q": 0.3}),
+    ("ptsmc", {}), ("ptsmc", {"cv_mode": "tight"}), ("ptsmc", {"switching": "sat", "q": 0.3}),
+])
+def test_every_compiled_law_equals_its_array_path(name, gains):
+    """Each controller's compiled law (_law_fast) against its numpy form (_law),
+    the printed equation written with arrays."""
+    _check_fast_equals_array_path(make(name, **gains))
+
+
+def _check_fast_equals_array_path(c):
+    assert c._law_fast is not None
     rng = np.random.default_rng(11)
     for _ in range(200):
         e = rng.normal(size=6) * rng.choice([1e-3, 0.3, 2.0, 20.0])
@@ -227,7 +242,9 @@ def test_ptnftsmc_float_path_equals_the_array_path(gains):
         fast = c._law_fast(e, ed, dd)
         slow = c._law(e, ed, dd)
         for a, b in zip(fast, slow):
-            np.testing.assert_allclose(a, b, rtol=1e-14, atol=0)
+            # numpy's tanh is not libm's (they differ by an ulp): an absolute
+            # slack of a few ulps of the largest entry for sums that cancel
+            np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-15 * max(1.0, np.abs(b).max()))
 
 
 def test_ptnftsmc_output_reports_cv_phase_and_reaching_per_dof():

@@ -216,6 +216,7 @@ class Controller:
         self._bound = p["tau_bound"]
         self._sat_out = p["output_saturation"]
         self._switching = p["switching"]
+        self._sw_code = float(SWITCHING.index(self._switching))  # for switch_value
         self._phi = p["boundary_layer"]
         self._after_configure()
 
@@ -302,6 +303,21 @@ def _inputs(meas, ref):
                 raise ValueError(f"{n}: every entry must be finite, got {a.tolist()}")
         raise ValueError("measurement/reference: must be six vectors of 6 finite entries")
     return flat[0:6], flat[6:12], flat[12:18], flat[18:24], flat[24:30], flat[30:36]
+
+
+#: the switching functions, in the order of their codes for ``switch_value``
+SWITCHING = ("sign", "sat", "tanh")
+
+
+@njit
+def switch_value(s, code, phi):
+    """``Controller.switch`` of one entry, compiled: sgn(s) (code 0), sat(s/phi)
+    (1) or tanh(s/phi) (2)."""
+    if code == 0.0:
+        return 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
+    if code == 1.0:
+        return min(1.0, max(-1.0, s / phi))
+    return math.tanh(s / phi)
 
 
 @njit

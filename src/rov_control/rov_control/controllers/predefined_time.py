@@ -57,6 +57,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from rov_description.kernels import njit
 
 
 def _check(k1, k2, p2, q2):
@@ -166,6 +167,12 @@ class PredefinedTimeReaching:
         self.cv_far, self.cv_near = cv_paper(k1, k2, p2, q2)
         self.cv_tight = cv_tight(k1, k2, p2, q2)
 
+    def constants(self) -> tuple:
+        """(a1, a2, e1, e2, Tc, tight, cv_tight, cv_far, cv_near) for ``reaching_value``."""
+        return (self.a1, self.a2, self.e1, self.e2, self.Tc,
+                1.0 if self.cv_mode == "tight" else 0.0, self.cv_tight, self.cv_far,
+                self.cv_near)
+
     def cv(self, V: np.ndarray) -> np.ndarray:
         if self.cv_mode == "tight":
             return np.full_like(V, self.cv_tight)
@@ -186,3 +193,15 @@ class PredefinedTimeReaching:
             low = np.maximum(a, 1e-12) ** self.e2
         reaching = -(cv / self.Tc) * (self.a1 * a ** self.e1 + self.a2 * low) * sw
         return reaching, cv, phase
+
+
+@njit
+def reaching_value(s, g, a1, a2, e1, e2, Tc, tight, cv_tight, cv_far, cv_near):
+    """``PredefinedTimeReaching.term`` of one entry, compiled: (reaching, cv, far)
+    for sliding variable s and switching value g = sw(s); the constants as
+    ``PredefinedTimeReaching.constants()``."""
+    a = abs(s)
+    far = 0.5 * s * s > 1.0                                       # V_i > 1
+    cv = cv_tight if tight != 0.0 else (cv_far if far else cv_near)  # eq. (16)
+    low = a ** e2 if e2 >= 0.0 else max(a, 1e-12) ** e2
+    return -(cv / Tc) * (a1 * a ** e1 + a2 * low) * g, cv, far

@@ -52,8 +52,8 @@ import numpy as np
 
 from rov_description.kernels import njit
 
-from .base import COMMON_PARAMS, Controller, Param
-from .predefined_time import PredefinedTimeReaching
+from .base import COMMON_PARAMS, Controller, Param, switch_value
+from .predefined_time import PredefinedTimeReaching, reaching_value
 
 
 class PTNFTSMC(Controller):
@@ -110,20 +110,17 @@ class PTNFTSMC(Controller):
         return _law_kernel(e, e_dot, eta_d_ddot, self._kv)
 
     def _after_configure(self):
-        R = self.reach
-        sw = ("sign", "sat", "tanh").index(self._switching)
-        self._kv = np.array([self.p1, self.q1, self.alpha, self.beta, R.a1, R.a2, R.e1, R.e2,
-                             R.Tc, 1.0 if R.cv_mode == "tight" else 0.0, R.cv_tight, R.cv_far,
-                             R.cv_near, self._c_e, self._c_edot, float(sw), self._phi])
+        self._kv = np.array([self.p1, self.q1, self.alpha, self.beta, self._c_e, self._c_edot,
+                             self._sw_code, self._phi, *self.reach.constants()])
 
 
 @njit
 def _law_kernel(e, e_dot, eta_d_ddot, kv):
     """Eqs. (20), (16) and (22) per DOF; kv: the constants of PTNFTSMC._after_configure.
     -> (eta_ddot_cmd, s, reaching, cv, phase), arrays of 6."""
-    p1, q1, alpha, beta, a1, a2, e1, e2, Tc = kv[0], kv[1], kv[2], kv[3], kv[4], kv[5], kv[6], \
-        kv[7], kv[8]
-    tight, cv_t, cv_far, cv_near, c_e, c_edot, sw, phi = kv[9] != 0.0, kv[10], kv[11], kv[12], \
+    p1, q1, alpha, beta, c_e, c_edot, sw, phi = kv[0], kv[1], kv[2], kv[3], kv[4], kv[5], \
+        kv[6], kv[7]
+    a1, a2, e1, e2, Tc, tight, cv_t, cv_far, cv_near = kv[8], kv[9], kv[10], kv[11], kv[12], \
         kv[13], kv[14], kv[15], kv[16]
     CMD, S, RE, CV, PH = np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6)
     for i in range(6):
@@ -131,17 +128,9 @@ def _law_kernel(e, e_dot, eta_d_ddot, kv):
         ae, aed = abs(ei), abs(edi)
         # eq. (20); copysign(|x|^a, x) = |x|^a sgn(x) as |x|^a = 0 at x = 0
         s = ei + math.copysign(ae ** p1, ei) / alpha + math.copysign(aed ** q1, edi) / beta
-        a = abs(s)
-        far = 0.5 * s * s > 1.0                       # V_i > 1
-        cv = cv_t if tight else (cv_far if far else cv_near)  # eq. (16)
-        if sw == 0.0:    # sign
-            g = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
-        elif sw == 1.0:  # sat
-            g = min(1.0, max(-1.0, s / phi))
-        else:            # tanh
-            g = math.tanh(s / phi)
-        low = a ** e2 if e2 >= 0.0 else max(a, 1e-12) ** e2
-        r = -(cv / Tc) * (a1 * a ** e1 + a2 * low) * g   # reaching term of (22)
+        # reaching term of (22), Cv of (16)
+        r, cv, far = reaching_value(s, switch_value(s, sw, phi), a1, a2, e1, e2, Tc, tight,
+                                    cv_t, cv_far, cv_near)
         bracket = r - edi - c_e * ae ** (p1 - 1.0) * edi
         CMD[i] = c_edot * aed ** (1.0 - q1) * bracket + eta_d_ddot[i]  # eq. (22)
         S[i] = s
