@@ -12,9 +12,10 @@ eta_ddot_cmd, then the model-based wrench of eq. (4)
     tau = M_T eta_ddot_cmd + C_T eta_dot + D_T eta_dot + g,
 
 evaluated by ``rov_description.model.VehicleModel.tau_earth`` (nominal model,
-bounded at theta = +-pi/2). Subclasses implement ``_law``; this module does
-the validation, the |tau| bound, the optional output saturation and the
-NaN/Inf guard, identically for all of them.
+bounded at theta = +-pi/2). Subclasses implement ``_law`` (numpy, as printed)
+and optionally ``_law_fast`` (the same law compiled, what runs); this module
+does the validation, the |tau| bound, the optional output saturation and the
+NaN/Inf guard, identically for all of them (``_wrench``, compiled).
 
 Gains are described by ``Param`` (enough for a ROS ParameterDescriptor and for
 the error message) and validated atomically by ``configure``.
@@ -262,7 +263,7 @@ class Controller:
             try:
                 eta_ddot_cmd, s, reaching, cv, phase = self._law_fast(e, e_dot, eta_d_ddot)
             except (OverflowError, ZeroDivisionError):
-                eta_ddot_cmd = None  # absurd inputs (Python floats): the array form gives inf/NaN
+                eta_ddot_cmd = None  # a float-Python _law_fast on absurd inputs: use the array form
         if eta_ddot_cmd is None:
             with np.errstate(all="ignore"):  # overflow -> inf/NaN, caught by _wrench
                 eta_ddot_cmd, s, reaching, cv, phase = self._law(e, e_dot, eta_d_ddot)
@@ -276,7 +277,8 @@ class Controller:
             self.n_bounded += 1
         return ControlOutput(tau, tau_raw, e, e_dot, s, reaching, cv, phase, acted)
 
-    #: optional faster implementation of _law (same results; e.g. compiled)
+    #: optional faster implementation of _law with the same results; the four
+    #: controllers here have theirs compiled (``_law_kernel`` in their modules)
     _law_fast = None
 
     def _law(self, e, e_dot, eta_d_ddot):  # pragma: no cover - abstract
