@@ -55,7 +55,8 @@ rov_setup() {
     export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
     unset ROS_LOCALHOST_ONLY
     # Compile the numba kernels into their on-disk cache once after installing
-    # (~5 s), so that the first node or run does not pay it.
+    # (~5 s; rov_description/kernels.py says where), so that the first node or
+    # run does not pay it.
     if [ -n "${installed:-}" ]; then
         echo "compiling the model, plant and controller kernels (once)" >&2
         "$ROV_VENV/bin/python" -c "from rov_bringup.batch import warm_up; warm_up()" || return 1

@@ -74,3 +74,37 @@ def test_compiled_run_equals_the_interpreted_source_bit_for_bit():
         assert np.abs(tau).max() > 1.0  # the controllers act (not a trivial comparison)
         np.testing.assert_array_equal(x, np.array(interpreted[name]["x"]), err_msg=name)
         np.testing.assert_array_equal(tau, np.array(interpreted[name]["tau"]), err_msg=name)
+
+
+def test_the_cache_digest_follows_every_file_with_compiled_functions(tmp_path):
+    """numba checks a cached function against its own file only; the cache
+    directory is named by a digest over all files with compiled functions, so
+    editing a callee in another file (base.switch_value, kernels.nu_dot) starts
+    a fresh cache instead of running stale code."""
+    from rov_description import kernels
+
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "law.py").write_text("from k import njit\n@njit\ndef f(x):\n    return g(x)\n")
+    (pkg / "callee.py").write_text("@njit\ndef g(x):\n    return x + 1.0\n")
+    (pkg / "plain.py").write_text("def h():\n    return 1\n")
+    d0 = kernels.sources_digest([str(pkg)])
+    assert kernels.sources_digest([str(pkg)]) == d0
+    (pkg / "plain.py").write_text("def h():\n    return 2\n")   # no compiled function
+    assert kernels.sources_digest([str(pkg)]) == d0
+    (pkg / "callee.py").write_text("@njit\ndef g(x):\n    return x + 2.0\n")
+    d1 = kernels.sources_digest([str(pkg)])
+    assert d1 != d0 and len(d1) == 16
+
+
+def test_the_kernels_are_cached_under_the_digest_of_the_installed_sources():
+    import numba
+
+    from rov_description import kernels
+
+    roots = kernels._package_roots()
+    assert len(roots) == 4
+    assert kernels._CACHE_DIR == numba.config.CACHE_DIR
+    assert os.path.basename(kernels._CACHE_DIR) == kernels.sources_digest(roots)
+    from rov_sim import plant
+    assert plant._rk4_steps._cache._cache_path.startswith(kernels._CACHE_DIR)
