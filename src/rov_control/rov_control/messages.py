@@ -16,7 +16,7 @@ from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from rov_description import cdr
+from rov_description import cdr, frames
 
 DOFS = ("x", "y", "z", "roll", "pitch", "yaw")
 #: per-DOF quantities of /rov/controller/state, in this order
@@ -66,8 +66,6 @@ class FrameError(MessageError):
 # ---- the contract's rules, one place for both forms (message objects, raw CDR) --------
 def _conventions(frame_id: str, child_frame_id: str):
     """(world, body) conventions of an odometry's frame ids; FrameError if unknown."""
-    from rov_description import frames
-
     try:
         return frames.world_convention(frame_id), frames.body_convention(child_frame_id)
     except ValueError as exc:
@@ -148,12 +146,13 @@ def odometry_to_ned_frd(pos, quat, nu, world: str, body: str):
     """Odometry arrays in any accepted convention -> NED/FRD (pos, unit quat, nu).
 
     The one conversion the controller node and the batch engine share."""
-    from rov_description import frames
-
     qn = float(quat @ quat)
     if not 0.5 < qn < 2.0:
         raise MessageError(f"orientation is not a unit quaternion (|q|^2 = {qn:.3g})")
-    pos, quat = frames.pose_to_ned_frd(pos, quat / math.sqrt(qn), world, body)
+    quat = quat / math.sqrt(qn)
+    if world == "ned" and body == "frd":  # already (what pose_to_ned_frd would return)
+        return np.asarray(pos, dtype=float), quat, np.asarray(nu, dtype=float)
+    pos, quat = frames.pose_to_ned_frd(pos, quat, world, body)
     return pos, quat, frames.twist_to_frd(nu, body)
 
 
