@@ -108,8 +108,10 @@ class StepBlocks:
             row += message_record(ch, data, 0, 0)
         self.row = np.frombuffer(row, dtype=np.uint8)
         self.width = col
-        if col != _ROW_WIDTH:  # the layout _put_row writes
-            raise ValueError(f"StepBlocks: {col} doubles per step, _put_row writes {_ROW_WIDTH}")
+        from rov_control.messages import STATE_QUANTITIES
+        if col != _ROW_WIDTH or STATE_QUANTITIES != _ROW_STATE:  # the layout _put_row writes
+            raise ValueError(f"StepBlocks: {col} doubles per step of {STATE_QUANTITIES}, "
+                             f"_put_row writes {_ROW_WIDTH} of {_ROW_STATE}")
         self._T = np.empty(self.steps, dtype=np.uint64)
         self._V = np.empty((self.steps, col))
         self._n = 0
@@ -158,6 +160,7 @@ class StepBlocks:
 #: doubles per step in StepBlocks.FIELDS order: odometry 13, reference 18, wrench 6,
 #: controller state 7 x 6 + 2 (messages.STATE_NAMES)
 _ROW_WIDTH = 13 + 18 + 6 + 44
+_ROW_STATE = ("e", "e_dot", "s", "reaching", "cv", "phase", "tau_raw")
 
 
 @njit

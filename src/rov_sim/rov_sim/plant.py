@@ -29,8 +29,9 @@ Integration: classic RK4 with step dt, the wrench held constant over the
 step; the quaternion is renormalised after every step. Time is
 t = t0 + k * dt with an integer step counter k (no drift from summing dt).
 
-Two implementations of the same dynamics: ``Plant`` (Python floats, the one
-that runs) and ``ReferencePlant`` (textbook 6x6 matrices from
+Two implementations of the same dynamics: ``Plant`` (the equations written
+out on floats and compiled, ``_rk4_steps`` with ``rov_description.kernels.nu_dot``;
+the one that runs) and ``ReferencePlant`` (textbook 6x6 matrices from
 ``rov_description.model``, numpy; for tests and the benchmark). They agree
 to rounding (tests/test_plant.py).
 """
