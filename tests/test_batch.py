@@ -1,6 +1,7 @@
 """The batch engine (issue 8): same code as the graph, no middleware."""
 from __future__ import annotations
 
+import io
 import json
 import subprocess
 import sys
@@ -203,3 +204,24 @@ def test_sweep_command_runs_on_all_cores(tmp_path):
     for b in bags:
         assert json.loads(BagReader(b).metadata["rov_run"]["node_stats_json"])["batch"]["exit"] == \
             "duration reached"
+
+
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_sweep_progress_bar_in_one_process(tmp_path):
+    """--jobs 1 runs in this process and still shows the bar: runs done,
+    steps per second, time left; then one line per run."""
+    from rov_bringup.batch import run_batch
+
+    base = load_experiment("smoke")
+    runs = [(f"p/tc={tc}", with_overrides(base, {"tc": tc, "duration": 8.0})) for tc in (1.0, 2.0)]
+    term = _Terminal()
+    res = run_batch(runs, tmp_path / "out", jobs=1, stream=term)
+    assert [r.ok for r in res] == [True, True]
+    text = term.getvalue()
+    assert "\r[" in text and "runs 0/2" in text and "runs 1/2" in text
+    assert "steps/s" in text and "s left" in text
+    assert text.count("] ok: duration reached") == 2

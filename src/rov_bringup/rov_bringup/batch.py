@@ -16,6 +16,7 @@ are serialised by ``rov_description.cdr`` (fixed layouts written with
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import itertools
 import math
@@ -299,7 +300,7 @@ def warm_up() -> float:
     return time.perf_counter() - t0
 
 
-def _run_one(label, exp, gains, run_dir, suite, counter=None):
+def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None):
     from .bag.writer import BagWriter
 
     t0 = time.monotonic()
@@ -313,6 +314,8 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None):
         if counter is not None:
             with counter.get_lock():
                 counter.value += 1000
+        if tick is not None:
+            tick()
 
     try:
         message, t_end = simulate(exp, gains, writer=writer, progress=progress)
@@ -324,6 +327,14 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None):
         writer.add_metadata("rov_run", run_record(exp, label, suite, "batch", gains, stats))
         writer.close()
     return RunResult(label, run_dir, bag_dir, ok, message, time.monotonic() - t0, t_end)
+
+
+class _Counter:
+    """multiprocessing.Value's interface for the steps counter of a run in this process."""
+    value = 0
+
+    def get_lock(self):
+        return contextlib.nullcontext()
 
 
 _COUNTER = None
@@ -355,15 +366,24 @@ def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int 
     total_steps = sum(int(round(e["duration"] / e["control_period"])) for _, e, *_ in work)
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(work)))
     results = []
-    if jobs == 1:
+    line = ProgressLine(stream, period=0.2)
+
+    def show(steps):
+        frac = min(1.0, steps / max(total_steps, 1))
+        line.show(steps, total_steps, f"[{'#' * int(frac * 30):.<30}] runs {len(results)}/"
+                  f"{len(work)}  {line.rate(steps):,.0f} steps/s")
+
+    if jobs == 1:  # in this process, one after the other
+        counter = _Counter()
         for w in work:
-            res = _run_one(*w)
+            res = _run_one(*w, counter=counter, tick=lambda: show(counter.value))
             results.append(res)
+            if line.tty:
+                line.newline()
             _report(res, stream)
         return results
     ctx = mp.get_context("spawn")  # rclpy and forked DDS state do not mix
     counter = ctx.Value("q", 0)
-    line = ProgressLine(stream, period=0.2)
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
                              initargs=(counter,)) as pool:
         futs = [pool.submit(_worker, w) for w in work]
@@ -376,10 +396,7 @@ def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int 
                 if not line.tty:
                     _report(res, stream)
             pending -= done
-            steps = counter.value
-            frac = min(1.0, steps / max(total_steps, 1))
-            line.show(steps, total_steps, f"[{'#' * int(frac * 30):.<30}] runs {len(results)}/"
-                      f"{len(work)}  {line.rate(steps):,.0f} steps/s")
+            show(counter.value)
             time.sleep(0.2)
     line.newline()
     order = {lab: i for i, (lab, *_) in enumerate(work)}
