@@ -211,13 +211,21 @@ class _Terminal(io.StringIO):
         return True
 
 
-def test_sweep_progress_bar_in_one_process(tmp_path):
+def test_sweep_progress_bar_in_one_process(tmp_path, monkeypatch):
     """--jobs 1 runs in this process and still shows the bar: runs done,
     steps per second, time left; then one line per run."""
+    from rov_bringup import batch
     from rov_bringup.batch import run_batch
+    from rov_bringup.graph import ProgressLine
+
+    class EveryTick(ProgressLine):  # redraw at every report (the default waits 0.2 s)
+        def __init__(self, stream, period=0.0):
+            super().__init__(stream, 0.0)
+
+    monkeypatch.setattr(batch, "ProgressLine", EveryTick)
 
     base = load_experiment("smoke")
-    runs = [(f"p/tc={tc}", with_overrides(base, {"tc": tc, "duration": 8.0})) for tc in (1.0, 2.0)]
+    runs = [(f"p/tc={tc}", with_overrides(base, {"tc": tc, "duration": 2.0})) for tc in (1.0, 2.0)]
     term = _Terminal()
     res = run_batch(runs, tmp_path / "out", jobs=1, stream=term)
     assert [r.ok for r in res] == [True, True]
