@@ -179,8 +179,8 @@ class Plant:
             C_scale=(1.0 + u.dC) / (1.0 + u.dM))  # C(M_true) = (1 + dM) C(M)
         d = self.disturbance
         self._dist_on = d.has_wrench
-        self._current = d.current_ned.tolist() if d.has_current else None
-        # the same, as the compiled integrator takes them
+        self._has_current = d.has_current
+        # the disturbance and current as the compiled integrator takes them
         self._dist_arr = np.array([d.constant, d.amplitude, 2.0 * math.pi * d.frequency_hz,
                                    d.phase], dtype=float)
         self._cur = np.array(d.current_ned, dtype=float)
@@ -202,15 +202,6 @@ class Plant:
         self._t0 = t0
         self._k = 0
         self.last_tau_applied = np.zeros(6)
-
-    @property
-    def _x(self) -> list:
-        """The 13 floats of the state as a list (a copy)."""
-        return self._xa.tolist()
-
-    @_x.setter
-    def _x(self, x) -> None:
-        self._xa = np.array(x, dtype=float)
 
     @property
     def state_array(self) -> np.ndarray:
@@ -271,7 +262,7 @@ class Plant:
         """x_dot on floats (``_xdot``); tau already saturated and disturbed."""
         out = np.empty(13)
         _xdot(self.model.P, np.asarray(x, dtype=float), *map(float, tau), self._cur,
-              self._current is not None, out)
+              self._has_current, out)
         return tuple(out.tolist())
 
     def step(self, tau, n_steps: int = 1) -> None:
@@ -289,7 +280,7 @@ class Plant:
         bad = self._bad
         done = _rk4_steps(self.model.P, self._xa, tau_a, int(n_steps), self.dt, self._t0,
                           self._k, self._dist_arr, self._dist_on, self._cur,
-                          self._current is not None, bad)
+                          self._has_current, bad)
         self._k += done
         if done < n_steps:
             self._diverged(bad, tau_c, tau_a)
@@ -306,7 +297,7 @@ class Plant:
     def eta(self) -> np.ndarray:
         """Principal ZYX Euler pose [x y z phi theta psi] (angles wrapped)."""
         from rov_description.frames import quat_to_euler
-        return np.concatenate([self.position, quat_to_euler(self._x[3:7])])
+        return np.concatenate([self.position, quat_to_euler(self._xa[3:7])])
 
     def kinetic_energy(self) -> float:
         """1/2 nu^T M_true nu."""
@@ -354,7 +345,7 @@ class ReferencePlant(Plant):
         tau_a = self.saturated(tau_c)
         self.last_tau_applied = tau_a
         h = self.dt
-        x = np.array(self._x)
+        x = self._xa.copy()
         for _ in range(int(n_steps)):
             t = self._t0 + self._k * h
             k1 = self._f(x, tau_a + self.tau_d(t))
@@ -366,7 +357,7 @@ class ReferencePlant(Plant):
                 self._diverged(x, tau_c, tau_a)
             x[3:7] /= np.linalg.norm(x[3:7])
             self._k += 1
-            self._x = x.tolist()
+            self._xa = x
 
 
 # ---- the compiled integrator (the one that runs, in the sim node and the batch engine) ----

@@ -245,7 +245,7 @@ class SimNode(Node):
 
     # ---- output -------------------------------------------------------------------
     def _publish_state(self, ns: int):
-        x = self.plant._x  # noqa: SLF001 - list of 13 floats, read only
+        x = self.plant.state_array  # read only
         if self.ned_frd:
             data = self._enc.odometry(ns, x[0:3], x[3:7], x[7:13])
         else:
