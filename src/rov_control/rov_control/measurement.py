@@ -53,7 +53,7 @@ import math
 
 import numpy as np
 
-from rov_description.kernels import njit
+from rov_description.kernels import float_vector, njit
 
 from .controllers.base import Measurement
 
@@ -194,35 +194,18 @@ def measurement_from_state(position_ned, q_wxyz, nu_frd, unwrapper: AttitudeUnwr
     ``unwrapper.update``.
     """
     cmin = COS_THETA_MIN_MEAS if cos_theta_min is None else float(cos_theta_min)
-    p, q, nu = _array(position_ned, 3), _array(q_wxyz, 4), _array(nu_frd, 6)
-    if p is None:
-        raise ValueError(f"position_ned: must be 3 finite numbers, got {position_ned!r}")
-    if nu is None:
-        raise ValueError(f"nu_frd: must be 6 finite numbers, got {nu_frd!r}")
-    if q is None:
-        raise ValueError(f"quaternion {q_wxyz!r}: must be finite and non-zero")
+    p = float_vector("position_ned", position_ned, 3)
+    q = float_vector("quaternion", q_wxyz, 4)
+    nu = float_vector("nu_frd", nu_frd, 6)
     out, q_unit = np.empty(18), np.empty(4)
     code = _measurement(p, q, nu, *unwrapper.reference(), cmin, out, q_unit)
-    if code == 2:
-        raise ValueError(f"position_ned: must be 3 finite numbers, got {position_ned!r}")
-    if code == 3:
-        raise ValueError(f"nu_frd: must be 6 finite numbers, got {nu_frd!r}")
-    if code == 1:
-        raise ValueError(f"quaternion {list(q)!r}: must be finite and non-zero")
+    if code:
+        raise ValueError({1: f"quaternion {list(q)!r}: must be finite and non-zero",
+                          2: f"position_ned: every entry must be finite, got {list(p)!r}",
+                          3: f"nu_frd: every entry must be finite, got {list(nu)!r}"}[code])
     unwrapper.prev = (float(out[3]), float(out[4]), float(out[5]))
     unwrapper.q_unit = tuple(q_unit.tolist())
     return Measurement(out[0:6], out[6:12], out[12:18])
-
-
-def _array(v, n: int):
-    """n numbers as a float64 array (no copy if it is one); None if v is not n numbers."""
-    if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (n,):
-        return v
-    try:
-        a = np.asarray(v, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        return None
-    return a if a.shape == (n,) else None
 
 
 def _list(v) -> list:

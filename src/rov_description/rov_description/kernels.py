@@ -107,6 +107,21 @@ def njit(fn):
     return _numba_njit(cache=True, nogil=True)(fn)
 
 
+def float_vector(name: str, value, n: int) -> np.ndarray:
+    """``value`` as a float64 array of shape (n,), the form the compiled functions
+    take (they do not check bounds): ``value`` itself if it is one, else
+    converted; ValueError naming ``name`` if it is not n numbers."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (n,):
+        return value
+    try:
+        a = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.shape != (n,):
+        raise ValueError(f"{name}: must be {n} numbers, got {value!r}")
+    return a
+
+
 # ---- slots of the model vector P ---------------------------------------------------
 P_M = 0          # M, 6x6 row-major (36)
 P_MINV = 36      # M^-1, 6x6 row-major (36)

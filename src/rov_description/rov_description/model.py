@@ -264,13 +264,6 @@ class VehicleModel:
         (eq. 3), which equals eqs. (5)-(7) term by term and needs no J.
         """
         # compiled (kernels.tau_earth): ~1 us instead of ~5 us on Python floats
-        return kernels.tau_earth(self.P, _array6(eta), _array6(eta_dot), _array6(eta_ddot),
-                                 np.empty(6))
-
-
-def _array6(v) -> np.ndarray:
-    """6 numbers (numpy array, list, tuple) as a float64 array (no copy if it is one)."""
-    a = v if type(v) is np.ndarray and v.dtype == np.float64 else np.asarray(v, dtype=np.float64)
-    if a.shape != (6,):
-        raise ValueError(f"must be 6 numbers, got shape {a.shape}")
-    return a
+        v = kernels.float_vector
+        return kernels.tau_earth(self.P, v("eta", eta, 6), v("eta_dot", eta_dot, 6),
+                                 v("eta_ddot", eta_ddot, 6), np.empty(6))

@@ -270,7 +270,7 @@ class Controller:
         # eq. (4) (the model's compiled tau_earth), then the bound, NaN guard and
         # output saturation, in one compiled call
         tau_raw, tau = np.empty(6), np.empty(6)
-        acted = _wrench(self.model.P, eta, eta_dot, _array6(eta_ddot_cmd), self._bound,
+        acted = _wrench(self.model.P, eta, eta_dot, kernels.float_vector("eta_ddot_cmd", eta_ddot_cmd, 6), self._bound,
                         self._sat_out, self.tau_max, tau_raw, tau)
         self.n_steps += 1
         if acted:
@@ -350,10 +350,3 @@ def _wrench(P, eta, eta_dot, eta_ddot_cmd, bound, sat_out, tau_max, tau_raw, tau
             t = c
         tau[j] = t
     return acted
-
-
-def _array6(v) -> np.ndarray:
-    a = v if type(v) is np.ndarray and v.dtype == np.float64 else np.asarray(v, dtype=np.float64)
-    if a.shape != (6,):
-        raise ValueError(f"eta_ddot_cmd: must have 6 entries, got shape {a.shape}")
-    return a
