@@ -200,9 +200,9 @@ def measurement_from_state(position_ned, q_wxyz, nu_frd, unwrapper: AttitudeUnwr
     out, q_unit = np.empty(18), np.empty(4)
     code = _measurement(p, q, nu, *unwrapper.reference(), cmin, out, q_unit)
     if code:
-        raise ValueError({1: f"quaternion {list(q)!r}: must be finite and non-zero",
-                          2: f"position_ned: every entry must be finite, got {list(p)!r}",
-                          3: f"nu_frd: every entry must be finite, got {list(nu)!r}"}[code])
+        raise ValueError({1: f"quaternion {q.tolist()}: must be finite and non-zero",
+                          2: f"position_ned: every entry must be finite, got {p.tolist()}",
+                          3: f"nu_frd: every entry must be finite, got {nu.tolist()}"}[code])
     unwrapper.prev = (float(out[3]), float(out[4]), float(out[5]))
     unwrapper.q_unit = tuple(q_unit.tolist())
     return Measurement(out[0:6], out[6:12], out[12:18])
