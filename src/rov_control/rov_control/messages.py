@@ -149,10 +149,7 @@ def odometry_to_ned_frd(pos, quat, nu, world: str, body: str):
     qn = float(quat @ quat)
     if not 0.5 < qn < 2.0:
         raise MessageError(f"orientation is not a unit quaternion (|q|^2 = {qn:.3g})")
-    quat = quat / math.sqrt(qn)
-    if world == "ned" and body == "frd":  # already (what pose_to_ned_frd would return)
-        return np.asarray(pos, dtype=float), quat, np.asarray(nu, dtype=float)
-    pos, quat = frames.pose_to_ned_frd(pos, quat, world, body)
+    pos, quat = frames.pose_to_ned_frd(pos, quat / math.sqrt(qn), world, body)
     return pos, quat, frames.twist_to_frd(nu, body)
 
 
