@@ -19,13 +19,12 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from rov_description import frames
 from rov_description.model import VehicleModel
-from rov_description.ros_params import undeclared_overrides
+from rov_description.ros_params import topic_qos, undeclared_overrides
 from rov_description.vehicle import VehicleError, load_vehicle
 
 from .controllers import available_controllers, default_params, load_controller
@@ -36,7 +35,7 @@ from .messages import (FrameError, MessageError, NonFiniteError, odometry_from_c
                        reference_from_cdr, run_encoder, state_values)
 from .rosparams import declare_plugin_params
 
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+QOS = topic_qos()  # every topic of the node, as the contract says
 
 
 class StartupError(RuntimeError):

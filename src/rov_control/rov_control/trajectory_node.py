@@ -13,11 +13,10 @@ import sys
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
-from rov_description.ros_params import undeclared_overrides
+from rov_description.ros_params import topic_qos, undeclared_overrides
 
 from .controllers.base import ControllerConfigError
 from .executors import run_node
@@ -25,7 +24,7 @@ from .messages import MessageError, clock_from_cdr, run_encoder
 from .reference import TRAJECTORIES, make_trajectory
 from .rosparams import declare_plugin_params
 
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+QOS = topic_qos()  # every topic of the node, as the contract says
 
 
 def _desc(text, read_only=False):

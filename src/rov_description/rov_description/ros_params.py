@@ -1,15 +1,30 @@
-"""Parameters given to a node that it never declared.
+"""What the three nodes (simulator, controller, trajectory) share about ROS:
+the QoS of the topic contract, and the parameters given to a node that it
+never declared. Here because rov_sim and rov_control both use it and this is
+the package they all depend on (as ``cdr.py``); rclpy is imported only by
+``topic_qos``, which only the nodes call.
 
 ROS ignores a parameter override whose name the node does not declare, so a
 typo (``-p timout:=1.0``) or a missing prefix (``-p Tc:=5.0`` for
-``ptnftsmc.Tc``) leaves the default in place without a word. Every node of
-the project (simulator, controller, trajectory) warns about them at start.
-Here because rov_sim and rov_control both use it and this is the package they
-all depend on (as ``cdr.py``); it needs no rclpy import.
+``ptnftsmc.Tc``) leaves the default in place without a word: every node warns
+about them at start (``undeclared_overrides``).
 """
 from __future__ import annotations
 
 import difflib
+
+#: history depth of every topic of the contract: ~5 s at 1 kHz, the window in
+#: which a reliable subscriber that lost a sample still gets it resent
+#: (docs/architecture.md says what was measured with smaller depths)
+TOPIC_DEPTH = 5000
+
+
+def topic_qos():
+    """The QoS of every topic of the contract: reliable, volatile, keep_last TOPIC_DEPTH."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=TOPIC_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 #: set by rclpy or the middleware, not by this project's nodes
 _FOREIGN = ("use_sim_time", "start_type_description_service", "qos_overrides.")

@@ -27,20 +27,16 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
 from rov_description import cdr, frames
-from rov_description.ros_params import undeclared_overrides
+from rov_description.ros_params import topic_qos, undeclared_overrides
 from rov_description.vehicle import VehicleError, load_vehicle
 
 from .plant import Disturbance, Plant, PlantDiverged, Uncertainty
 
-#: every topic of the sim: reliable, keep_last 5000 (docs/architecture.md: the depth is
-#: the window in which a reliable subscriber that lost a sample still gets it resent)
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                 reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+QOS = topic_qos()  # every topic of the sim, as the contract says
 CLOCK_TOPIC = "/clock"
 NS = 1_000_000_000
 
