@@ -219,6 +219,9 @@ def test_negative_jobs_refused(tmp_path):
     r = bringup("suite", "C", "--jobs", "-1", "--out", str(tmp_path / "x"))
     assert r.returncode == 2 and "--jobs" in r.stderr and ">= 0" in r.stderr
     assert not (tmp_path / "x").exists()
+    r = bringup("sweep", str(tmp_path / "none.yaml"), "--jobs", "-1", "--out", str(tmp_path / "y"))
+    assert r.returncode == 2 and "--jobs" in r.stderr and ">= 0" in r.stderr
+    assert not (tmp_path / "y").exists()
 
 
 def test_ctrl_c_with_jobs_finalises_running_bags_and_starts_nothing_new(tmp_path):

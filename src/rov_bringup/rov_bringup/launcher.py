@@ -112,6 +112,17 @@ def _sigterm(signum, frame):
     raise KeyboardInterrupt
 
 
+def _jobs(text: str) -> int:
+    """--jobs: an integer >= 0 (0 = one per core)."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be an integer >= 0 (0 = one per core)")
+    return n
+
+
 def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, _sigterm)
     ap = argparse.ArgumentParser(prog="rov-bringup", description=__doc__.split("\n\n")[0])
@@ -136,7 +147,7 @@ def main(argv=None) -> int:
     s = sub.add_parser("suite", help="run a suite of experiments (A, B, C, paper)")
     s.add_argument("suite", help="A, B, C, paper, or a suite YAML path")
     s.add_argument("--out", type=Path, required=True, help="folder for the suite (must not exist)")
-    s.add_argument("--jobs", type=int, default=None,
+    s.add_argument("--jobs", type=_jobs, default=None,
                    help="runs at once, 0 = one per core. graph: each run its own nodes and DDS "
                         "domain, default 1 (2 finish a suite ~1.3x sooner on 2 cores); batch: "
                         "worker processes, default one per core")
@@ -144,7 +155,8 @@ def main(argv=None) -> int:
     w = sub.add_parser("sweep", help="expand an experiment file with lists into runs; batch engine")
     w.add_argument("file", help="sweep YAML: base, sweep (field -> values), mode (README)")
     w.add_argument("--out", type=Path, required=True, help="folder for the sweep (must not exist)")
-    w.add_argument("--jobs", type=int, default=0, help="worker processes (default: all cores)")
+    w.add_argument("--jobs", type=_jobs, default=0,
+                   help="worker processes, 0 = one per core (default)")
     sub.add_parser("list", help="list shipped experiments and suites")
     args = ap.parse_args(argv)
 
@@ -162,8 +174,6 @@ def main(argv=None) -> int:
             ov = _overrides(args)
             if ov:
                 runs = [(lab, with_overrides(e, ov)) for lab, e in runs]
-            if args.jobs is not None and args.jobs < 0:
-                raise ExperimentError(f"--jobs = {args.jobs}: must be >= 0 (0 = one per core)")
             return _execute(runs, args.out, name, args.engine, single=False, jobs=args.jobs)
         if args.cmd == "sweep":
             from .batch import expand_sweep, run_batch
