@@ -25,8 +25,9 @@ QoS: the subscriptions are reliable, volatile, keep_last ``depth`` (default
 says why, ``/clock`` included), so no sample a reliable publisher delivers
 is overwritten before it is taken (10000 is ~7 s of a 1 kHz lockstep run).
 The launcher also checks every run's recorded counts against what the nodes
-published (graph.missing_messages) and fails a run whose bag misses any. A topic is added to the bag at its first
-message, with the offered QoS of its publishers at that time
+published (graph.missing_messages) and fails a run whose bag misses any.
+A topic is added to the bag at its first message, with the offered QoS of
+its publishers at that time
 (``node.get_publishers_info_by_topic``); ``stop()`` adds the topics that got
 no message, so every requested topic is in the bag.
 

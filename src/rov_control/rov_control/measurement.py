@@ -147,7 +147,7 @@ class AttitudeUnwrapper:
 
 @njit
 def _measurement(p, q, nu, ref0, ref1, ref2, has_ref, cmin, out, q_unit):
-    """eta (out[0:6]), nu (out[6:12]) and eta_dot = J(eta) nu (out[12:18]) from
+    """eta (out[0:6]), nu (out[6:12]) and eta_dot = J(eta) nu (eq. 1; out[12:18]) from
     position p (3), quaternion q = [w x y z] (4, normalised into q_unit) and nu (6).
     -> 0, or 1 if q is not finite and non-zero, 2 if p is not finite, 3 if nu is not."""
     for j in range(3):

@@ -29,6 +29,7 @@ import hashlib
 import importlib.util
 import math
 import os
+import shutil
 import time
 
 import numpy as np
@@ -90,7 +91,6 @@ def cache_dir() -> str | None:
         old = os.path.join(base, name)
         try:
             if old != path and len(name) == 16 and now - os.path.getmtime(old) > 7 * 86400:
-                import shutil
                 shutil.rmtree(old, ignore_errors=True)
         except OSError:
             pass
@@ -192,7 +192,7 @@ def nu_dot(P, e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N):
 
 @njit
 def nu_dot_current(P, e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N, uc, vc, wc):
-    """``nu_dot`` with an irrotational water current of body-frame velocity
+    """``nu_dot`` (eq. 2) with an irrotational water current of body-frame velocity
     nu_c = [uc vc wc 0 0 0] = [R^T v_c; 0] (Fossen 2011, sec. 10.3, constant
     v_c in NED):
         M_RB nu_dot + C_RB(nu) nu + M_A nu_r_dot + C_A(nu_r) nu_r + D(nu_r) nu_r + g = tau,

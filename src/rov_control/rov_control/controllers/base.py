@@ -313,8 +313,8 @@ SWITCHING = ("sign", "sat", "tanh")
 
 @njit
 def switch_value(s, code, phi):
-    """``Controller.switch`` of one entry, compiled: sgn(s) (code 0), sat(s/phi)
-    (1) or tanh(s/phi) (2)."""
+    """``Controller.switch`` of one entry, compiled: sgn(s) as printed (code 0), or
+    Remark 4's chattering suppression, sat(s/phi) (1) or tanh(s/phi) (2)."""
     if code == 0.0:
         return 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
     if code == 1.0:

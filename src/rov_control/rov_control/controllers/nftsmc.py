@@ -68,7 +68,7 @@ class NFTSMC(Controller):
 
 @njit
 def _law_kernel(e, e_dot, eta_d_ddot, kv):
-    """The NFTSMC law per DOF (module docstring); kv: NFTSMC._after_configure.
+    """The NFTSMC law of Section IV-C per DOF (module docstring); kv: NFTSMC._after_configure.
     -> (eta_ddot_cmd, s, reaching, cv = 0, phase), arrays of 6."""
     p, q, alpha, beta, k1, k2, c_e, c_edot, sw, phi = kv[0], kv[1], kv[2], kv[3], kv[4], \
         kv[5], kv[6], kv[7], kv[8], kv[9]

@@ -197,9 +197,11 @@ class PredefinedTimeReaching:
 
 @njit
 def reaching_value(s, g, a1, a2, e1, e2, Tc, tight, cv_tight, cv_far, cv_near):
-    """``PredefinedTimeReaching.term`` of one entry, compiled: (reaching, cv, far)
-    for sliding variable s and switching value g = sw(s); the constants as
-    ``PredefinedTimeReaching.constants()``."""
+    """``PredefinedTimeReaching.term`` of one entry, compiled: (reaching, cv, far),
+    the reaching term of eqs. (15)/(22) (PTSMC: eq. 39) with Cv of eq. (16), for
+    sliding variable s and switching value g = sw(s); the constants as
+    ``PredefinedTimeReaching.constants()``. |s| is floored at 1e-12 when
+    2 q2 - 1 < 0, as in ``term`` (which says why)."""
     a = abs(s)
     far = 0.5 * s * s > 1.0                                       # V_i > 1
     cv = cv_tight if tight != 0.0 else (cv_far if far else cv_near)  # eq. (16)
