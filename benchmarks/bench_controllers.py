@@ -87,7 +87,7 @@ def bench_steps(vehicle, n=20000):
     rows = [("model.tau_earth only (baseline)",
              timed(lambda m, r: model.tau_earth(m.eta, m.eta_dot, r.eta_d_ddot)))]
     plain = load_controller("ptnftsmc")(model, default_params("ptnftsmc"))
-    plain._law_fast = None  # the straightforward numpy-vectorised law
+    plain._kernel = None  # the straightforward numpy-vectorised law (_law)
     rows.append(("ptnftsmc, numpy-vectorised law (baseline)", timed(plain.compute)))
     for name in ("ptnftsmc", "nftsmc", "ftsmc", "ptsmc"):
         c = load_controller(name)(model, default_params(name))

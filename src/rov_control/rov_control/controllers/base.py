@@ -13,7 +13,7 @@ eta_ddot_cmd, then the model-based wrench of eq. (4)
 
 evaluated by ``rov_description.model.VehicleModel.tau_earth`` (nominal model,
 bounded at theta = +-pi/2). Subclasses implement ``_law`` (numpy, as printed)
-and optionally ``_law_fast`` (the same law compiled, what runs); this module
+and optionally a compiled ``_kernel`` (what runs, ``_law_fast``); this module
 does the validation, the |tau| bound, the optional output saturation and the
 NaN/Inf guard, identically for all of them (``_wrench``, compiled).
 
@@ -258,15 +258,14 @@ class Controller:
         eta, nu, eta_dot, eta_d, eta_d_dot, eta_d_ddot = _inputs(meas, ref)
         e = eta - eta_d              # eq. (17)
         e_dot = eta_dot - eta_d_dot  # eq. (18)
-        eta_ddot_cmd = None
-        if self._law_fast is not None:
-            try:
-                eta_ddot_cmd, s, reaching, cv, phase = self._law_fast(e, e_dot, eta_d_ddot)
-            except (OverflowError, ZeroDivisionError):
-                eta_ddot_cmd = None  # a float-Python _law_fast on absurd inputs: use the array form
-        if eta_ddot_cmd is None:
+        try:
+            rows = self._law_fast(e, e_dot, eta_d_ddot)
+        except (OverflowError, ZeroDivisionError):
+            rows = None  # a float-Python _law_fast on absurd inputs: use the array form
+        if rows is None:
             with np.errstate(all="ignore"):  # overflow -> inf/NaN, caught by _wrench
-                eta_ddot_cmd, s, reaching, cv, phase = self._law(e, e_dot, eta_d_ddot)
+                rows = self._law(e, e_dot, eta_d_ddot)
+        eta_ddot_cmd, s, reaching, cv, phase = rows
         # eq. (4) (the model's compiled tau_earth), then the bound, NaN guard and
         # output saturation, in one compiled call
         tau_raw, tau = np.empty(6), np.empty(6)
@@ -277,9 +276,22 @@ class Controller:
             self.n_bounded += 1
         return ControlOutput(tau, tau_raw, e, e_dot, s, reaching, cv, phase, acted)
 
-    #: optional faster implementation of _law with the same results; the four
-    #: controllers here have theirs compiled (``_law_kernel`` in their modules)
-    _law_fast = None
+    #: the compiled form of _law, set by a subclass that has one (in _after_configure,
+    #: with its constants ``self._kv``; the four here do, ``_law_kernel`` in their
+    #: modules): kernel(e, e_dot, eta_d_ddot, kv, out) fills out (5 x 6) with
+    #: eta_ddot_cmd, s, reaching, cv, phase
+    _kernel = None
+
+    def _law_fast(self, e, e_dot, eta_d_ddot):
+        """``_law`` with the same results, faster: the compiled ``_kernel``'s rows
+        (eta_ddot_cmd, s, reaching, cv, phase; one new array per call, so each
+        ControlOutput keeps its own), or None without one (then ``_law`` runs).
+        A plugin may override it with its own (e.g. Python-float) form."""
+        if self._kernel is None:
+            return None
+        out = np.empty((5, 6))
+        self._kernel(e, e_dot, eta_d_ddot, self._kv, out)
+        return out
 
     def _law(self, e, e_dot, eta_d_ddot):  # pragma: no cover - abstract
         raise NotImplementedError

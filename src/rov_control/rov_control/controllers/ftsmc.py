@@ -72,28 +72,24 @@ class FTSMC(Controller):
         phase = (0.5 * s * s > 1.0).astype(float)
         return eta_ddot_cmd, s, reaching, np.zeros(6), phase
 
-    def _law_fast(self, e, e_dot, eta_d_ddot):
-        """``_law`` compiled (``_law_kernel``); the same results to rounding (tests)."""
-        return _law_kernel(e, e_dot, eta_d_ddot, self._kv)
-
     def _after_configure(self):
+        self._kernel = _law_kernel
         self._kv = np.array([self.c, self.a1, self.a2, self.e1, self.e2, self._sw_code,
                              self._phi])
 
 
 @njit
-def _law_kernel(e, e_dot, eta_d_ddot, kv):
+def _law_kernel(e, e_dot, eta_d_ddot, kv, out):
     """Eq. (37) per DOF; kv: FTSMC._after_configure.
-    -> (eta_ddot_cmd, s, reaching, cv = 0, phase), arrays of 6."""
+    Fills out (5 x 6) with eta_ddot_cmd, s, reaching, cv = 0, phase."""
     c, a1, a2, e1, e2, sw, phi = kv[0], kv[1], kv[2], kv[3], kv[4], kv[5], kv[6]
-    CMD, S, RE, CV, PH = np.empty(6), np.empty(6), np.empty(6), np.zeros(6), np.empty(6)
     for i in range(6):
         s = c * e[i] + e_dot[i]
         a = abs(s)
         low = a ** e2 if e2 >= 0.0 else max(a, 1e-12) ** e2  # q < 0.5 guard
         r = -(a1 * a ** e1 + a2 * low) * switch_value(s, sw, phi)
-        CMD[i] = r + eta_d_ddot[i] - c * e_dot[i]                    # eq. (37)
-        S[i] = s
-        RE[i] = r
-        PH[i] = 1.0 if 0.5 * s * s > 1.0 else 0.0
-    return CMD, S, RE, CV, PH
+        out[0, i] = r + eta_d_ddot[i] - c * e_dot[i]                    # eq. (37)
+        out[1, i] = s
+        out[2, i] = r
+        out[3, i] = 0.0  # no Cv
+        out[4, i] = 1.0 if 0.5 * s * s > 1.0 else 0.0

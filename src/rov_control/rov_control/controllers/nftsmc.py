@@ -57,30 +57,26 @@ class NFTSMC(Controller):
         phase = (0.5 * s * s > 1.0).astype(float)
         return eta_ddot_cmd, s, reaching, np.zeros(6), phase
 
-    def _law_fast(self, e, e_dot, eta_d_ddot):
-        """``_law`` compiled (``_law_kernel``); the same results to rounding (tests)."""
-        return _law_kernel(e, e_dot, eta_d_ddot, self._kv)
-
     def _after_configure(self):
+        self._kernel = _law_kernel
         self._kv = np.array([self.p, self.q, self.alpha, self.beta, self.k1, self.k2,
                              self._c_e, self._c_edot, self._sw_code, self._phi])
 
 
 @njit
-def _law_kernel(e, e_dot, eta_d_ddot, kv):
+def _law_kernel(e, e_dot, eta_d_ddot, kv, out):
     """The NFTSMC law of Section IV-C per DOF (module docstring); kv: NFTSMC._after_configure.
-    -> (eta_ddot_cmd, s, reaching, cv = 0, phase), arrays of 6."""
+    Fills out (5 x 6) with eta_ddot_cmd, s, reaching, cv = 0, phase."""
     p, q, alpha, beta, k1, k2, c_e, c_edot, sw, phi = kv[0], kv[1], kv[2], kv[3], kv[4], \
         kv[5], kv[6], kv[7], kv[8], kv[9]
-    CMD, S, RE, CV, PH = np.empty(6), np.empty(6), np.empty(6), np.zeros(6), np.empty(6)
     for i in range(6):
         ei, edi = e[i], e_dot[i]
         ae, aed = abs(ei), abs(edi)
         s = ei + math.copysign(ae ** p, ei) / alpha + math.copysign(aed ** q, edi) / beta
         r = -k1 * s - k2 * switch_value(s, sw, phi)
         bracket = r - edi - c_e * ae ** (p - 1.0) * edi
-        CMD[i] = c_edot * aed ** (1.0 - q) * bracket + eta_d_ddot[i]
-        S[i] = s
-        RE[i] = r
-        PH[i] = 1.0 if 0.5 * s * s > 1.0 else 0.0
-    return CMD, S, RE, CV, PH
+        out[0, i] = c_edot * aed ** (1.0 - q) * bracket + eta_d_ddot[i]
+        out[1, i] = s
+        out[2, i] = r
+        out[3, i] = 0.0  # no Cv
+        out[4, i] = 1.0 if 0.5 * s * s > 1.0 else 0.0

@@ -103,26 +103,20 @@ class PTNFTSMC(Controller):
         eta_ddot_cmd = self._c_edot * aed ** (1.0 - self.q1) * bracket + eta_d_ddot
         return eta_ddot_cmd, s, reaching, cv, phase
 
-    def _law_fast(self, e, e_dot, eta_d_ddot):
-        """The same law as ``_law``, compiled (``_law_kernel``; one loop over the
-        6 DOFs instead of ~35 numpy calls on 6-vectors); the same results to
-        rounding (tests). Overflow gives inf/NaN, as in ``_law``."""
-        return _law_kernel(e, e_dot, eta_d_ddot, self._kv)
-
     def _after_configure(self):
+        self._kernel = _law_kernel
         self._kv = np.array([self.p1, self.q1, self.alpha, self.beta, self._c_e, self._c_edot,
                              self._sw_code, self._phi, *self.reach.constants()])
 
 
 @njit
-def _law_kernel(e, e_dot, eta_d_ddot, kv):
+def _law_kernel(e, e_dot, eta_d_ddot, kv, out):
     """Eqs. (20), (16) and (22) per DOF; kv: the constants of PTNFTSMC._after_configure.
-    -> (eta_ddot_cmd, s, reaching, cv, phase), arrays of 6."""
+    Fills out (5 x 6) with eta_ddot_cmd, s, reaching, cv, phase."""
     p1, q1, alpha, beta, c_e, c_edot, sw, phi = kv[0], kv[1], kv[2], kv[3], kv[4], kv[5], \
         kv[6], kv[7]
     a1, a2, e1, e2, Tc, tight, cv_t, cv_far, cv_near = kv[8], kv[9], kv[10], kv[11], kv[12], \
         kv[13], kv[14], kv[15], kv[16]
-    CMD, S, RE, CV, PH = np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6)
     for i in range(6):
         ei, edi = e[i], e_dot[i]
         ae, aed = abs(ei), abs(edi)
@@ -132,9 +126,8 @@ def _law_kernel(e, e_dot, eta_d_ddot, kv):
         r, cv, far = reaching_value(s, switch_value(s, sw, phi), a1, a2, e1, e2, Tc, tight,
                                     cv_t, cv_far, cv_near)
         bracket = r - edi - c_e * ae ** (p1 - 1.0) * edi
-        CMD[i] = c_edot * aed ** (1.0 - q1) * bracket + eta_d_ddot[i]  # eq. (22)
-        S[i] = s
-        RE[i] = r
-        CV[i] = cv
-        PH[i] = 1.0 if far else 0.0
-    return CMD, S, RE, CV, PH
+        out[0, i] = c_edot * aed ** (1.0 - q1) * bracket + eta_d_ddot[i]  # eq. (22)
+        out[1, i] = s
+        out[2, i] = r
+        out[3, i] = cv
+        out[4, i] = 1.0 if far else 0.0

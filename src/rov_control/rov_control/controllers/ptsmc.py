@@ -57,29 +57,24 @@ class PTSMC(Controller):
         eta_ddot_cmd = reaching + eta_d_ddot - self.c * e_dot            # eq. (39)
         return eta_ddot_cmd, s, reaching, cv, phase
 
-    def _law_fast(self, e, e_dot, eta_d_ddot):
-        """``_law`` compiled (``_law_kernel``); the same results to rounding (tests)."""
-        return _law_kernel(e, e_dot, eta_d_ddot, self._kv)
-
     def _after_configure(self):
+        self._kernel = _law_kernel
         self._kv = np.array([self.c, self._sw_code, self._phi, *self.reach.constants()])
 
 
 @njit
-def _law_kernel(e, e_dot, eta_d_ddot, kv):
+def _law_kernel(e, e_dot, eta_d_ddot, kv, out):
     """Eq. (39) per DOF with Cv of eq. (16); kv: PTSMC._after_configure.
-    -> (eta_ddot_cmd, s, reaching, cv, phase), arrays of 6."""
+    Fills out (5 x 6) with eta_ddot_cmd, s, reaching, cv, phase."""
     c, sw, phi = kv[0], kv[1], kv[2]
     a1, a2, e1, e2, Tc, tight, cv_t, cv_far, cv_near = kv[3], kv[4], kv[5], kv[6], kv[7], \
         kv[8], kv[9], kv[10], kv[11]
-    CMD, S, RE, CV, PH = np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6)
     for i in range(6):
         s = c * e[i] + e_dot[i]
         r, cv, far = reaching_value(s, switch_value(s, sw, phi), a1, a2, e1, e2, Tc, tight,
                                     cv_t, cv_far, cv_near)
-        CMD[i] = r + eta_d_ddot[i] - c * e_dot[i]                    # eq. (39)
-        S[i] = s
-        RE[i] = r
-        CV[i] = cv
-        PH[i] = 1.0 if far else 0.0
-    return CMD, S, RE, CV, PH
+        out[0, i] = r + eta_d_ddot[i] - c * e_dot[i]                    # eq. (39)
+        out[1, i] = s
+        out[2, i] = r
+        out[3, i] = cv
+        out[4, i] = 1.0 if far else 0.0
