@@ -27,6 +27,7 @@ import itertools
 import math
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -87,7 +88,13 @@ def bench_steps(vehicle, n=20000):
     rows = [("model.tau_earth only (baseline)",
              timed(lambda m, r: model.tau_earth(m.eta, m.eta_dot, r.eta_d_ddot)))]
     plain = load_controller("ptnftsmc")(model, default_params("ptnftsmc"))
-    plain._kernel = None  # the straightforward numpy-vectorised law (_law)
+    # the straightforward numpy-vectorised law: the tests' oracle, run as an outside
+    # plugin's _law would be
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from law_oracles import oracle
+
+    plain._law = oracle(plain)
+    plain._kernel = None
     rows.append(("ptnftsmc, numpy-vectorised law (baseline)", timed(plain.compute)))
     for name in ("ptnftsmc", "nftsmc", "ftsmc", "ptsmc"):
         c = load_controller(name)(model, default_params(name))

@@ -216,7 +216,7 @@ def test_sweep_progress_bar_in_one_process(tmp_path, monkeypatch):
     steps per second, time left; then one line per run."""
     from rov_bringup import batch
     from rov_bringup.batch import run_batch
-    from rov_bringup.graph import ProgressLine
+    from rov_bringup.runs import ProgressLine
 
     class EveryTick(ProgressLine):  # redraw at every report (the default waits 0.2 s)
         def __init__(self, stream, period=0.0):

@@ -14,6 +14,7 @@ from rov_control.controllers import (ControllerConfigError, Measurement, Referen
                                      default_params, load_controller)
 from rov_control.controllers import predefined_time as pt
 from rov_control.controllers.base import COMMON_PARAMS, Param
+from law_oracles import oracle
 
 NAMES = ["ftsmc", "nftsmc", "ptnftsmc", "ptsmc"]
 VEH = load_vehicle()
@@ -225,13 +226,14 @@ def test_ptnftsmc_float_path_equals_the_array_path(gains):
     ("ptsmc", {}), ("ptsmc", {"cv_mode": "tight"}), ("ptsmc", {"switching": "sat", "q": 0.3}),
 ])
 def test_every_compiled_law_equals_its_array_path(name, gains):
-    """Each controller's compiled law (_law_fast) against its numpy form (_law),
-    the printed equation written with arrays."""
+    """Each controller's compiled law (the one that ships) against its numpy form,
+    the printed equation written with arrays (tests/law_oracles.py)."""
     _check_fast_equals_array_path(make(name, **gains))
 
 
 def _check_fast_equals_array_path(c):
-    assert c._law_fast is not None
+    assert c._kernel is not None
+    slow_law = oracle(c)
     rng = np.random.default_rng(11)
     for _ in range(200):
         e = rng.normal(size=6) * rng.choice([1e-3, 0.3, 2.0, 20.0])
@@ -239,8 +241,8 @@ def _check_fast_equals_array_path(c):
         e[rng.integers(6)] = 0.0
         ed[rng.integers(6)] = 0.0
         dd = rng.normal(size=6)
-        fast = c._law_fast(e, ed, dd)
-        slow = c._law(e, ed, dd)
+        fast = c._law_rows(e, ed, dd)
+        slow = slow_law(e, ed, dd)
         for a, b in zip(fast, slow):
             # numpy's tanh is not libm's (they differ by an ulp): an absolute
             # slack of a few ulps of the largest entry for sums that cancel
@@ -381,16 +383,33 @@ def test_small_q2_singular_exponent_is_guarded():
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_absurd_errors_give_the_bound_not_nan(name):
+def test_huge_errors_give_the_bound_not_nan(name):
+    """Errors far beyond anything physical whose law stays finite: the |tau| bound acts."""
+    c = make(name)
+    zero = np.zeros(6)
+    meas = Measurement(np.array([1e20, -1e15, 0, 0, 0, 0]), zero,
+                       np.array([1e20, 0, 0, 0, 0, 0]))
+    out = c.compute(meas, Reference(zero, zero, zero))
+    assert np.isfinite(out.tau).all() and np.isfinite(out.tau_raw[:2]).all()
+    assert out.saturated
+    assert np.abs(out.tau).max() <= c.params["tau_bound"]
+    assert c.n_bounded == 1
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_a_law_that_overflows_raises_law_non_finite_and_commands_nothing(name):
+    """|e| ~ 1e200: |e|^p overflows. The compiled law gives inf/NaN, the interpreted
+    one (NUMBA_DISABLE_JIT=1) would raise OverflowError: both are LawNonFinite,
+    for the caller to hold its last safe command (rov_control.core)."""
+    from rov_control.controllers.base import LawNonFinite
+
     c = make(name)
     zero = np.zeros(6)
     meas = Measurement(np.array([1e200, -1e150, 0, 0, 0, 0]), zero,
                        np.array([1e200, 0, 0, 0, 0, 0]))
-    out = c.compute(meas, Reference(zero, zero, zero))
-    assert np.isfinite(out.tau).all()
-    assert out.saturated
-    assert np.abs(out.tau).max() <= c.params["tau_bound"]
-    assert c.n_bounded == 1
+    with pytest.raises(LawNonFinite, match="overflowed"):
+        c.compute(meas, Reference(zero, zero, zero))
+    assert c.n_steps == 0
 
 
 def test_tau_bound_acts_per_axis_and_is_reported():

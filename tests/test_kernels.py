@@ -81,7 +81,7 @@ def test_the_cache_digest_follows_every_file_with_compiled_functions(tmp_path):
     directory is named by a digest over all files with compiled functions, so
     editing a callee in another file (base.switch_value, kernels.nu_dot) starts
     a fresh cache instead of running stale code."""
-    from rov_description import kernels
+    from rov_description import jit as kernels
 
     pkg = tmp_path / "pkg"
     pkg.mkdir()
@@ -100,11 +100,41 @@ def test_the_cache_digest_follows_every_file_with_compiled_functions(tmp_path):
 def test_the_kernels_are_cached_under_the_digest_of_the_installed_sources():
     import numba
 
-    from rov_description import kernels
+    from rov_description import jit
 
-    roots = kernels._package_roots()
+    from rov_sim import plant  # a compiled module: decorating sets the cache up
+    roots = jit._package_roots()
     assert len(roots) == 4
-    assert kernels._CACHE_DIR == numba.config.CACHE_DIR
-    assert os.path.basename(kernels._CACHE_DIR) == kernels.sources_digest(roots)
-    from rov_sim import plant
-    assert plant._rk4_steps._cache._cache_path.startswith(kernels._CACHE_DIR)
+    assert jit.active_cache_dir() == numba.config.CACHE_DIR
+    assert os.path.basename(jit.active_cache_dir()) == jit.sources_digest(roots)
+    assert plant._rk4_steps._cache._cache_path.startswith(jit.active_cache_dir())
+
+
+def test_old_cache_digests_are_pruned_and_the_active_one_kept(tmp_path, monkeypatch):
+    from rov_description import jit
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    old, recent = tmp_path / ("a" * 16), tmp_path / ("b" * 16)
+    other = tmp_path / "not_a_digest"
+    for d in (old, recent, other):
+        d.mkdir()
+    t = 1_000_000_000.0
+    os.utime(old, (t - jit.PRUNE_AFTER_S - 10, t - jit.PRUNE_AFTER_S - 10))
+    os.utime(recent, (t - 10, t - 10))
+    os.utime(other, (t - jit.PRUNE_AFTER_S - 10, t - jit.PRUNE_AFTER_S - 10))
+    assert jit.prune_caches(now=t) == [str(old)]
+    assert not old.exists() and recent.exists() and other.exists()
+
+
+def test_importing_the_description_needs_no_numba():
+    """rov-analyze's imports (the contract, frames, CDR, vehicle files) load no
+    numba and set up no cache: the compiled modules are imported only by what runs them."""
+    code = ("import sys\n"
+            "import rov_description, rov_description.contract, rov_description.frames\n"
+            "import rov_description.cdr, rov_description.vehicle\n"
+            "rov_description.load_vehicle('bluerov2_heavy')\n"
+            "import rov_bringup.analysis.report, rov_bringup.analysis.cli, rov_bringup.bag\n"
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('numba', 'rclpy'))\n"
+            "print(bad[:5]); sys.exit(1 if bad else 0)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr

@@ -251,7 +251,7 @@ def test_missing_messages_compares_recorded_with_published():
 def test_progress_line_on_a_terminal_only_throttled_with_time_left():
     import io
 
-    from rov_bringup.graph import ProgressLine
+    from rov_bringup.runs import ProgressLine
 
     class Tty(io.StringIO):
         def isatty(self):

@@ -1,18 +1,19 @@
 """The batch engine: an experiment in-process, with no middleware, many at once.
 
-It runs exactly the code the nodes run, in the same order, on the same
-numbers (the lockstep protocol of docs/architecture.md without DDS):
+It is a short loop over the same step objects the nodes wrap (the lockstep
+protocol of docs/architecture.md without DDS):
 
-    state x_k at t_k  --(the sim node's odometry)-->  controller side:
-    odometry_to_ned_frd -> measurement_from_state -> Controller.compute
-    with Trajectory.sample(t_k) -> wrench -> Plant.step(tau, n_sub)
+    SimCore.odometry()  ->  ControllerCore.step(odometry, Trajectory.sample(t_k))
+        ->  SimCore.check_command / accept / advance
 
-so its bags agree with a graph run to the last bit (tests/test_batch.py
-holds it to 1e-9). Runs are independent; they are spread over processes, one
-per core. Each run writes the same kind of bag as a graph run: the same
-topics, types, stamps and ``rov_run`` record (``engine: batch``). Messages
-are serialised by ``rov_description.cdr`` (fixed layouts written with
-``struct``), the encoder the nodes publish with, so the bytes are the same.
+``rov_sim.core.SimCore`` is the simulator node's step, ``rov_control.core.
+ControllerCore`` the controller node's, so a batch run and a graph run agree
+to the last bit by construction (tests/test_batch.py holds them to 1e-9).
+Runs are independent; they are spread over processes, one per core. Each run
+writes the same kind of bag as a graph run: the same topics, types, stamps and
+``rov_run`` record (``engine: batch``). Messages are serialised by
+``rov_description.cdr`` (fixed layouts written with ``struct``), the encoder
+the nodes publish with, so the bytes are the same. No ROS is imported here.
 """
 from __future__ import annotations
 
@@ -28,11 +29,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from rov_description import contract
 from rov_description.kernels import njit
 
 from .experiment import (ExperimentError, _read_yaml, _resolve, load_experiment, run_dir_name,
                          validate, with_overrides)
-from .graph import TOPICS, ProgressLine, RunResult
+from .runs import ProgressLine, RunResult
 from .runrecord import resolved_gains, run_record
 
 
@@ -66,11 +68,11 @@ class StepBlocks:
 
     #: per topic, in row order: the walker's fields filled from a step's numbers
     FIELDS = {
-        "/clock": (),
-        "/rov/odom": (("position", 3), ("orientation", 4), ("linear", 3), ("angular", 3)),
-        "/rov/reference": (("positions", 6), ("velocities", 6), ("accelerations", 6)),
-        "/rov/cmd_wrench": (("force", 3), ("torque", 3)),
-        "/rov/controller/state": (("position", None),),
+        contract.CLOCK: (),
+        contract.ODOM: (("position", 3), ("orientation", 4), ("linear", 3), ("angular", 3)),
+        contract.REFERENCE: (("positions", 6), ("velocities", 6), ("accelerations", 6)),
+        contract.CMD_WRENCH: (("force", 3), ("torque", 3)),
+        contract.CONTROLLER_STATE: (("position", None),),
     }
 
     def __init__(self, writer, encoder, n_state: int, steps: int = 512):
@@ -83,11 +85,11 @@ class StepBlocks:
         self.writer, self.steps = writer, int(steps)
         z6 = [0.0] * 6
         payloads = {
-            "/clock": encoder.clock(0),
-            "/rov/odom": encoder.odometry(0, z6[:3], [1.0, 0.0, 0.0, 0.0], z6),
-            "/rov/reference": encoder.reference(0, Reference(z6, z6, z6)),
-            "/rov/cmd_wrench": encoder.wrench(0, z6),
-            "/rov/controller/state": encoder.state(0, [0.0] * n_state),
+            contract.CLOCK: encoder.clock(0),
+            contract.ODOM: encoder.odometry(0, z6[:3], [1.0, 0.0, 0.0, 0.0], z6),
+            contract.REFERENCE: encoder.reference(0, Reference(z6, z6, z6)),
+            contract.CMD_WRENCH: encoder.wrench(0, z6),
+            contract.CONTROLLER_STATE: encoder.state(0, [0.0] * n_state),
         }
         row = b""
         self._stamps, self._times, self._doubles, self._index = [], [], [], []
@@ -109,22 +111,19 @@ class StepBlocks:
             row += message_record(ch, data, 0, 0)
         self.row = np.frombuffer(row, dtype=np.uint8)
         self.width = col
-        from rov_control.messages import STATE_QUANTITIES
-        if col != _ROW_WIDTH or STATE_QUANTITIES != _ROW_STATE:  # the layout _put_row writes
-            raise ValueError(f"StepBlocks: {col} doubles per step of {STATE_QUANTITIES}, "
-                             f"_put_row writes {_ROW_WIDTH} of {_ROW_STATE}")
+        if col != _ROW_WIDTH:  # the layout _put_row writes
+            raise ValueError(f"StepBlocks: {col} doubles per step, _put_row writes {_ROW_WIDTH}")
         self._T = np.empty(self.steps, dtype=np.uint64)
         self._V = np.empty((self.steps, col))
         self._n = 0
 
-    def add(self, t_ns: int, x, ref, out) -> None:
-        """One step: its stamp, the plant state x (13), the Reference and the
-        ControlOutput (its values as ``messages.state_values(out, 0)``)."""
+    def add(self, t_ns: int, odom, ref, tau, state) -> None:
+        """One step: its stamp, the odometry (position, quaternion [w x y z], twist)
+        as published, the Reference, the wrench sent and the controller-state row."""
         i = self._n
         self._T[i] = t_ns
-        _put_row(self._V[i], x, ref.eta_d, ref.eta_d_dot, ref.eta_d_ddot, out.tau, out.e,
-                 out.e_dot, out.s, out.reaching, out.cv, out.phase, out.tau_raw,
-                 1.0 if out.saturated else 0.0)
+        _put_row(self._V[i], odom[0], odom[1], odom[2], ref.eta_d, ref.eta_d_dot,
+                 ref.eta_d_ddot, tau, state)
         self._n = i + 1
         if self._n >= self.steps:
             self.flush()
@@ -159,36 +158,54 @@ class StepBlocks:
 
 
 #: doubles per step in StepBlocks.FIELDS order: odometry 13, reference 18, wrench 6,
-#: controller state 7 x 6 + 2 (messages.STATE_NAMES)
-_ROW_WIDTH = 13 + 18 + 6 + 44
-_ROW_STATE = ("e", "e_dot", "s", "reaching", "cv", "phase", "tau_raw")
+#: controller state 44 (contract.STATE_NAMES)
+_ROW_WIDTH = 13 + 18 + 6 + len(contract.STATE_NAMES)
 
 
 @njit
-def _put_row(row, x, eta_d, eta_d_dot, eta_d_ddot, tau, e, e_dot, s, reaching, cv, phase,
-             tau_raw, saturated):
+def _put_row(row, pos, quat, twist, eta_d, eta_d_dot, eta_d_ddot, tau, state):
     """A step's doubles into ``row`` in StepBlocks.FIELDS order: position, the
     quaternion as the message has it (x y z w), linear, angular; the reference's
-    positions, velocities, accelerations; force, torque; the controller state as
-    messages.state_values(out, 0) (STATE_QUANTITIES, then saturated, rejected = 0)."""
+    positions, velocities, accelerations; force, torque; the controller-state row."""
     for j in range(3):
-        row[j] = x[j]
-    row[3], row[4], row[5], row[6] = x[4], x[5], x[6], x[3]
+        row[j] = pos[j]
+    row[3], row[4], row[5], row[6] = quat[1], quat[2], quat[3], quat[0]
     for j in range(6):
-        row[7 + j] = x[7 + j]
+        row[7 + j] = twist[j]
         row[13 + j] = eta_d[j]
         row[19 + j] = eta_d_dot[j]
         row[25 + j] = eta_d_ddot[j]
         row[31 + j] = tau[j]
-        row[37 + j] = e[j]
-        row[43 + j] = e_dot[j]
-        row[49 + j] = s[j]
-        row[55 + j] = reaching[j]
-        row[61 + j] = cv[j]
-        row[67 + j] = phase[j]
-        row[73 + j] = tau_raw[j]
-    row[79] = saturated
-    row[80] = 0.0
+    for j in range(state.size):
+        row[37 + j] = state[j]
+
+
+def make_cores(exp: dict, gains: dict | None = None):
+    """The run's step objects for an experiment: (SimCore, ControllerCore,
+    trajectory), built as the three nodes build theirs from the same fields."""
+    from rov_control.controllers import load_controller
+    from rov_control.core import ControllerCore
+    from rov_control.reference import make_trajectory
+    from rov_description.model import VehicleModel
+    from rov_description.vehicle import load_vehicle
+    from rov_sim.core import SimCore
+    from rov_sim.plant import Disturbance, Plant, Uncertainty
+
+    gains = resolved_gains(exp) if gains is None else gains
+    plant = Plant(load_vehicle(exp["vehicle"]), dt=exp["dt"],
+                  uncertainty=Uncertainty(**exp["uncertainty"]),
+                  disturbance=Disturbance(**exp["disturbance"]), saturate=exp["saturate"])
+    plant.reset(exp["initial_state"], exp["initial_velocity"], 0.0)
+    n_sub = int(round(exp["control_period"] / exp["dt"]))
+    period_ns = int(round(exp["control_period"] * 1e9))
+    # the run ends at the first control instant at or after duration (as sim_node)
+    k_end = math.ceil(exp["duration"] / exp["control_period"] - 1e-9)
+    sim = SimCore(plant, n_sub, period_ns, k_end, contract.WORLD_FRAME, contract.BODY_FRAME)
+    ctrl = load_controller(exp["controller"])(
+        VehicleModel(load_vehicle(exp["controller_vehicle"] or exp["vehicle"])), gains)
+    core = ControllerCore(ctrl, euler_seed=list(exp["initial_state"][3:]))
+    traj = make_trajectory(exp["trajectory"], exp["trajectory_params"] or None)
+    return sim, core, traj
 
 
 def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace | None = None,
@@ -197,97 +214,96 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
     message a graph run would record to ``writer`` (a BagWriter) if given:
     ``block_steps`` steps at a time (``StepBlocks``), or message by message
     with ``block_steps=0``."""
-    from rov_control.controllers import load_controller
-    from rov_control.measurement import AttitudeUnwrapper, measurement_from_state
-    from rov_control.messages import STATE_NAMES, odometry_to_ned_frd, run_encoder, state_values
-    from rov_control.reference import make_trajectory
-    from rov_description.model import VehicleModel
-    from rov_description.vehicle import load_vehicle
-    from rov_sim.plant import Disturbance, Plant, PlantDiverged, Uncertainty
+    from rov_control.messages import run_encoder
+    from rov_sim.plant import PlantDiverged
 
-    gains = resolved_gains(exp) if gains is None else gains
-    plant = Plant(load_vehicle(exp["vehicle"]), dt=exp["dt"],
-                  uncertainty=Uncertainty(**exp["uncertainty"]),
-                  disturbance=Disturbance(**exp["disturbance"]), saturate=exp["saturate"])
-    plant.reset(exp["initial_state"], exp["initial_velocity"], 0.0)
-    ctrl = load_controller(exp["controller"])(
-        VehicleModel(load_vehicle(exp["controller_vehicle"] or exp["vehicle"])), gains)
-    traj = make_trajectory(exp["trajectory"], exp["trajectory_params"] or None)
-    unwrapper = AttitudeUnwrapper(seed=list(exp["initial_state"][3:]))
-    n_sub = int(round(exp["control_period"] / exp["dt"]))
-    period_ns = int(round(exp["control_period"] * 1e9))
-    # the run ends at the first control instant at or after duration (as sim_node)
-    K = math.ceil(exp["duration"] / exp["control_period"] - 1e-9)
-    world, body = "odom_ned", "base_link_frd"
+    sim, core, traj = make_cores(exp, gains)
+    world, body = sim.world, sim.body
     rec = blocks = None
     if writer is not None:
-        rec = run_encoder(world, body)
-        for topic, typ in TOPICS.items():
+        rec = run_encoder(sim.world_frame, sim.body_frame)
+        for topic, typ in contract.TOPICS.items():
             writer.add_topic(topic, typ)
         if block_steps:
-            blocks = StepBlocks(writer, rec, len(STATE_NAMES), block_steps)
+            blocks = StepBlocks(writer, rec, len(contract.STATE_NAMES), block_steps)
     message, t_end = "duration reached", 0.0
     head = None  # a step's first three messages, until its wrench and state are known
     try:
-        for k in range(K + 1):
-            t_ns = k * period_ns  # as sim_node stamps its states
-            x = plant.state_array  # updated in place by plant.step: copied before
-            pos, quat, nu = x[0:3].copy(), x[3:7].copy(), x[7:13].copy()
+        while True:
+            t_ns = sim.stamp_ns
+            odom = sim.odometry()   # what sim_node publishes (copies)
             r = traj.sample(t_ns * 1e-9)
             if blocks is not None:
-                head = (t_ns, pos, quat, nu, r)
+                head = (t_ns, odom, r)
             elif rec is not None:
-                writer.write("/clock", rec.clock(t_ns), t_ns, t_ns)
-                writer.write("/rov/odom", rec.odometry(t_ns, pos, quat, nu), t_ns, t_ns)
-                writer.write("/rov/reference", rec.reference(t_ns, r), t_ns, t_ns)
-            # the controller side, as controller_node does it
-            p_c, q_c, nu_c = odometry_to_ned_frd(pos, quat, nu, "ned", "frd")
-            out = ctrl.compute(measurement_from_state(p_c, q_c, nu_c, unwrapper), r)
-            tau = out.tau
-            if blocks is not None:
-                blocks.add(t_ns, x, r, out)
+                writer.write(contract.CLOCK, rec.clock(t_ns), t_ns, t_ns)
+                writer.write(contract.ODOM, rec.odometry(t_ns, *odom), t_ns, t_ns)
+                writer.write(contract.REFERENCE, rec.reference(t_ns, r), t_ns, t_ns)
+            step = core.step(t_ns, *odom, world, body, r)   # what controller_node answers
+            if step.state is None and rec is not None:
+                # a held command (rejected input): the wrench alone, as controller_node
+                # publishes it, so this step is written message by message
+                if blocks is not None:
+                    blocks.flush()
+                    head = None
+                    writer.write(contract.CLOCK, rec.clock(t_ns), t_ns, t_ns)
+                    writer.write(contract.ODOM, rec.odometry(t_ns, *odom), t_ns, t_ns)
+                    writer.write(contract.REFERENCE, rec.reference(t_ns, r), t_ns, t_ns)
+                writer.write(contract.CMD_WRENCH, rec.wrench(t_ns, step.tau_out), t_ns, t_ns)
+            elif blocks is not None:
+                blocks.add(t_ns, odom, r, step.tau_out, step.state)
                 head = None
             elif rec is not None:
-                writer.write("/rov/cmd_wrench", rec.wrench(t_ns, tau), t_ns, t_ns)
-                writer.write("/rov/controller/state", rec.state(t_ns, state_values(out, 0)),
+                writer.write(contract.CMD_WRENCH, rec.wrench(t_ns, step.tau_out), t_ns, t_ns)
+                writer.write(contract.CONTROLLER_STATE, rec.state(t_ns, step.state.tolist()),
                              t_ns, t_ns)
             if trace is not None:
                 trace.t_ns.append(t_ns)
-                trace.x.append(np.array(x))
-                trace.tau.append(tau)
+                trace.x.append(np.array(sim.plant.state_array))
+                trace.tau.append(step.tau)
                 trace.eta_d.append(r.eta_d)
             t_end = t_ns * 1e-9
-            if k == K:
+            if sim.finished:
                 break
+            tau, reason, text = sim.check_command(t_ns, sim.body_frame, step.tau_out)
+            if reason is not None:
+                raise RuntimeError(f"simulator rejected the controller's command at "
+                                   f"t = {t_ns * 1e-9:.9f} s ({reason}: {text})")
+            sim.accept(t_ns, tau)
             try:
-                plant.step(tau, n_sub)
+                sim.advance(tau)
             except PlantDiverged as exc:
                 message = f"error: {exc}"
                 break
-            if progress is not None and k % 1000 == 0:
-                progress(k)
+            if progress is not None and sim.k % 1000 == 1:
+                progress(sim.k - 1)
     finally:
         if blocks is not None:
             blocks.flush()
             if head is not None:  # the step an exception cut short: what a graph run records
-                t_ns, pos, quat, nu, r = head
-                writer.write("/clock", rec.clock(t_ns), t_ns, t_ns)
-                writer.write("/rov/odom", rec.odometry(t_ns, pos, quat, nu), t_ns, t_ns)
-                writer.write("/rov/reference", rec.reference(t_ns, r), t_ns, t_ns)
+                t_ns, odom, r = head
+                writer.write(contract.CLOCK, rec.clock(t_ns), t_ns, t_ns)
+                writer.write(contract.ODOM, rec.odometry(t_ns, *odom), t_ns, t_ns)
+                writer.write(contract.REFERENCE, rec.reference(t_ns, r), t_ns, t_ns)
     return message, t_end
 
 
 def warm_up() -> float:
     """Compile every kernel a run uses, or load them from numba's on-disk cache
-    (rov_description.kernels): a 10 ms batch run with a bag, a disturbance and a
-    water current. scripts/env.sh calls it after installing, so the first node
-    or run does not pay the compilation (~5 s once per machine, measured).
+    (rov_description.jit): a 10 ms batch run with a bag, a disturbance and a
+    water current; and remove cache digests unused for a week. scripts/env.sh
+    calls it after installing, so the first node or run does not pay the
+    compilation (~5 s once per machine, measured).
     -> seconds taken."""
     import tempfile
+
+    from rov_description import jit
 
     from .bag.writer import BagWriter
 
     t0 = time.perf_counter()
+    jit.setup_cache()
+    jit.prune_caches()
     exp = with_overrides(load_experiment("paper_base"), {
         "duration": 0.01, "disturbance": {"amplitude": [1.0] * 6, "frequency_hz": [1.0] * 6,
                                           "current_ned": [0.1, 0.0, 0.0]}})

@@ -19,36 +19,24 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
+from rov_description import contract
 
-from .recorder import GRAPH_TOPICS as TOPICS  # the run's topics
 from .rosenv import claim_domain, graph_env
+from .runs import ProgressLine, RunResult  # noqa: F401  (re-exported)
 from .runrecord import resolved_gains, resolved_trajectory_params, run_record
+TOPICS = contract.TOPICS  # the run's topics, recorded
 NODES = {  # name -> (module, published topics)
-    "sim_node": ("rov_sim.sim_node", ("/clock", "/rov/odom")),
-    "trajectory_node": ("rov_control.trajectory_node", ("/rov/reference",)),
-    "controller_node": ("rov_control.controller_node", ("/rov/cmd_wrench", "/rov/controller/state")),
+    "sim_node": ("rov_sim.sim_node", contract.PUBLISHERS["sim_node"]),
+    "trajectory_node": ("rov_control.trajectory_node", contract.PUBLISHERS["trajectory_node"]),
+    "controller_node": ("rov_control.controller_node", contract.PUBLISHERS["controller_node"]),
 }
 
 
 class RunFailed(RuntimeError):
     """A node died or stalled; the message names it and says why."""
-
-
-@dataclass
-class RunResult:
-    label: str
-    run_dir: Path
-    bag_dir: Path
-    ok: bool
-    message: str
-    wall_s: float
-    sim_s: float
-    counts: dict = field(default_factory=dict)
-    node_stats: dict = field(default_factory=dict)
 
 
 def node_parameters(exp: dict, gains: dict, stats_dir: Path) -> dict:
@@ -79,37 +67,6 @@ def node_parameters(exp: dict, gains: dict, stats_dir: Path) -> dict:
     return {"sim_node": {"ros__parameters": sim},
             "trajectory_node": {"ros__parameters": traj},
             "controller_node": {"ros__parameters": ctrl}}
-
-
-class ProgressLine:
-    """One progress line rewritten in place on a terminal (at most every ``period``
-    s), silent when the stream is not a terminal. ``show(done, total, text)``:
-    ``text`` is the caller's figures, this adds the time left at the mean rate."""
-
-    def __init__(self, stream=sys.stderr, period: float = 0.5):
-        self.stream, self.period = stream, period
-        self.tty = stream.isatty()
-        self.t0 = time.monotonic()
-        self.last = -math.inf
-
-    def show(self, done: float, total: float, text: str) -> None:
-        now = time.monotonic()
-        if not self.tty or now - self.last < self.period:
-            return
-        self.last = now
-        rate = done / (now - self.t0) if now > self.t0 else 0.0
-        left = (total - done) / rate if rate > 0 else math.inf
-        self.stream.write(f"\r{text}  ~{left:,.0f} s left ")
-        self.stream.flush()
-
-    def rate(self, done: float) -> float:
-        wall = time.monotonic() - self.t0
-        return done / wall if wall > 0 else 0.0
-
-    def newline(self) -> None:
-        if self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
 
 
 class _Progress:

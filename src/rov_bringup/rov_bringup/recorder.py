@@ -65,6 +65,7 @@ import threading
 import time
 
 from rclpy.clock import ClockType
+from rov_description import contract
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .bag import qos as _qos
@@ -72,14 +73,8 @@ from .bag.errors import BagError
 from .bag.reader import message_class
 from .bag.schema import full_type
 
-#: The run's topics (docs/architecture.md).
-GRAPH_TOPICS = {
-    "/clock": "rosgraph_msgs/msg/Clock",
-    "/rov/odom": "nav_msgs/msg/Odometry",
-    "/rov/reference": "trajectory_msgs/msg/JointTrajectory",
-    "/rov/cmd_wrench": "geometry_msgs/msg/WrenchStamped",
-    "/rov/controller/state": "sensor_msgs/msg/JointState",
-}
+#: The run's topics (rov_description.contract).
+GRAPH_TOPICS = contract.TOPICS
 
 
 def recorder_qos(depth: int = 10000) -> QoSProfile:

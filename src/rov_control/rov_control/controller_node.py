@@ -22,7 +22,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from rov_description import frames
+from rov_description import contract, frames
+from rov_description.contract import BODY_FRAME
 from rov_description.model import VehicleModel
 from rov_description.ros_params import topic_qos, undeclared_overrides
 from rov_description.vehicle import VehicleError, load_vehicle
@@ -30,9 +31,9 @@ from rov_description.vehicle import VehicleError, load_vehicle
 from .controllers import available_controllers, default_params, load_controller
 from .controllers.base import ControllerConfigError, Reference
 from .executors import run_node
-from .measurement import AttitudeUnwrapper, measurement_from_state
-from .messages import (FrameError, MessageError, NonFiniteError, odometry_from_cdr, odometry_to_ned_frd,
-                       reference_from_cdr, run_encoder, state_values)
+from .core import ControllerCore
+from .messages import (FrameError, MessageError, NonFiniteError, odometry_from_cdr,
+                       reference_from_cdr, run_encoder)
 from .rosparams import declare_plugin_params
 
 QOS = topic_qos()  # every topic of the node, as the contract says
@@ -73,8 +74,8 @@ class ControllerNode(Node):
             "first sample (e.g. the experiment's initial state); [] or one value = none",
             read_only=True)).value)
         topics = {k: dp(f"{k}_topic", v, _desc(f"{k} topic", read_only=True)).value for k, v in (
-            ("odom", "/rov/odom"), ("reference", "/rov/reference"),
-            ("cmd", "/rov/cmd_wrench"), ("state", "/rov/controller/state"))}
+            ("odom", contract.ODOM), ("reference", contract.REFERENCE),
+            ("cmd", contract.CMD_WRENCH), ("state", contract.CONTROLLER_STATE))}
         self.stats_file = dp("stats_file", "", _desc(
             "if set, write published/received/rejected counts here (JSON) on exit",
             read_only=True)).value
@@ -98,7 +99,9 @@ class ControllerNode(Node):
             raise StartupError(f"controller '{name}': {exc}") from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self.unwrapper = AttitudeUnwrapper(seed=seed if len(seed) == 3 else None)
+        # the step itself, ROS-free (rov_control.core): this node decodes, pairs
+        # odometry with its reference, calls the core and encodes its answer
+        self.core = ControllerCore(self.ctrl, euler_seed=seed if len(seed) == 3 else None)
         self.pub_cmd = self.create_publisher(WrenchStamped, topics["cmd"], QOS)
         self.pub_state = self.create_publisher(JointState, topics["state"], QOS)
         # raw CDR in and out (rov_description.cdr: a third of the step was message
@@ -111,12 +114,11 @@ class ControllerNode(Node):
         self.latest_ref = None               # (stamp ns, Reference, wall ns received)
         self.last_stamp = None               # stamp of the last odometry we answered
         self.last_odom_ns = None
-        self.last_body_frame = "base_link_frd"
-        self.last_safe_tau = np.zeros(6)
+        self.last_body_frame = BODY_FRAME
         self.zeroed = False
         self.published = {topics["cmd"]: 0, topics["state"]: 0}
         self.received = {topics["odom"]: 0, topics["reference"]: 0}
-        self.rejected: dict[str, int] = {}
+        self.rejected = self.core.rejected  # reason -> count (the core counts)
         self.topics = topics
         # Real time: a staleness watchdog on the node clock. Lockstep has none: a
         # command is computed only for odometry and reference of the same stamp,
@@ -147,7 +149,11 @@ class ControllerNode(Node):
 
     # ---- inputs -------------------------------------------------------------------
     def _reject(self, reason: str, detail: str):
-        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+        self.core.count(reason)
+        self.rejected = self.core.rejected
+        self._log_reject(reason, detail)
+
+    def _log_reject(self, reason: str, detail: str):
         self.get_logger().warn(f"rejected input ({reason}): {detail}", throttle_duration_sec=2.0)
 
     def _on_reference(self, data: bytes):
@@ -167,28 +173,21 @@ class ControllerNode(Node):
     def _on_odom(self, data: bytes):
         self.received[self.topics["odom"]] += 1
         try:
-            stamp, pos, quat, nu, world, body, _, child = odometry_from_cdr(data)
+            item = odometry_from_cdr(data)
         except FrameError as exc:
             self._reject("frame_id", str(exc))
             return
         except NonFiniteError as exc:  # NaN/Inf: keep the last safe output
-            self._reject("odometry", str(exc))
-            self._publish_hold(exc.stamp_ns, exc.child_frame_id)
+            self._answer(self.core.hold(self._out_stamp(exc.stamp_ns),
+                                        frames.body_convention(exc.child_frame_id), "odometry",
+                                        str(exc)), exc.child_frame_id)
             return
         except MessageError as exc:  # malformed bytes: no stamp to answer
             self._reject("odometry", str(exc))
             return
-        try:
-            pos, quat, nu = odometry_to_ned_frd(pos, quat, nu, world, body)
-        except MessageError as exc:
-            self._reject("odometry", str(exc))
-            self._publish_hold(stamp, child)
-            return
+        stamp = item[0]
         if self.lockstep and stamp == self.last_stamp:
             return  # a re-published state we already answered
-        self.last_body_frame = child
-        self.last_odom_ns = self._now_ns()
-        item = (stamp, pos, quat, nu, body)
         if self.lockstep:
             if stamp in self.refs:
                 self._compute(*item)
@@ -198,7 +197,7 @@ class ControllerNode(Node):
             self._compute(*item)
 
     # ---- the step ---------------------------------------------------------------------
-    def _compute(self, stamp, pos, quat, nu, body):
+    def _compute(self, stamp, pos, quat, nu, world, body, _frame_id, child):
         self.pending = None
         if self.lockstep:
             ref = self.refs.pop(stamp)
@@ -207,33 +206,42 @@ class ControllerNode(Node):
         else:
             ref = self.latest_ref[1] if self.latest_ref is not None else None
             if ref is None or self._stale(self.latest_ref[2]):
+                self._seen(child)
                 return  # the watchdog sends zeros
-        meas = measurement_from_state(pos, quat, nu, self.unwrapper)
-        out = self.ctrl.compute(meas, ref)
-        tau = np.asarray(out.tau, dtype=float)
-        if not np.all(np.isfinite(tau)):  # the plugins guarantee this; belt and braces
-            self._reject("controller_output", "controller returned NaN/Inf; holding last safe output")
-            tau = self.last_safe_tau
-        self.last_safe_tau = tau
+        step = self.core.step(stamp, pos, quat, nu, world, body, ref)
+        if step.reason is not None:  # rejected: the last safe command, held
+            self._answer(step._replace(stamp_ns=self._out_stamp(stamp)), child)
+            return
+        self._seen(child)
         self.last_stamp = stamp
         self.zeroed = False
-        self._publish(stamp, frames.wrench_from_frd(tau, body))
-        self.pub_state.publish(run_encoder(body_frame=self.last_body_frame).state(
-            stamp, state_values(out, sum(self.rejected.values()))))
+        self._answer(step, child)
+
+    def _seen(self, child):
+        """A valid odometry sample arrived from a vehicle with this body frame."""
+        self.last_body_frame = child
+        self.last_odom_ns = self._now_ns()
+
+    def _out_stamp(self, stamp_ns: int) -> int:
+        """Lockstep answers the odometry's stamp; real time stamps a held command now."""
+        return stamp_ns if self.lockstep else self._now_ns()
+
+    def _answer(self, step, body_frame: str):
+        """Publish a Step of the core: the wrench in the odometry's body frame, and
+        the controller state for a computed one (a held one is logged instead)."""
+        self.rejected = self.core.rejected
+        self._publish(step.stamp_ns, step.tau_out, body_frame)
+        if step.state is None:
+            self._log_reject(step.reason, step.detail)
+            return
+        self.pub_state.publish(run_encoder(body_frame=body_frame).state(
+            step.stamp_ns, step.state.tolist()))
         self.published[self.topics["state"]] += 1
 
     def _publish(self, stamp_ns, tau, body_frame=None):
         frame = self.last_body_frame if body_frame is None else body_frame
         self.pub_cmd.publish(run_encoder(body_frame=frame).wrench(stamp_ns, tau))
         self.published[self.topics["cmd"]] += 1
-
-    def _publish_hold(self, stamp_ns, body_frame):
-        """Keep the last safe output after a rejected input, in the frame of the
-        rejected message (its frame ids were valid; before the first good
-        odometry the last frame is only a default)."""
-        body = frames.body_convention(body_frame)
-        self._publish(stamp_ns if self.lockstep else self._now_ns(),
-                      frames.wrench_from_frd(self.last_safe_tau, body), body_frame)
 
     # ---- staleness --------------------------------------------------------------------
     def _now_ns(self) -> int:
@@ -255,7 +263,7 @@ class ControllerNode(Node):
                 what = "odometry" if odom_stale else "reference"
                 self.get_logger().warn(f"{what} older than {self.timeout} s: commanding zero wrench")
             self.zeroed = True
-            self.last_safe_tau = np.zeros(6)
+            self.core.zero()
             self._publish(self._now_ns(), np.zeros(6))
 
     def write_stats(self, exit_reason: str):

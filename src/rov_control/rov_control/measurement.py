@@ -205,7 +205,7 @@ def measurement_from_state(position_ned, q_wxyz, nu_frd, unwrapper: AttitudeUnwr
                           3: f"nu_frd: every entry must be finite, got {nu.tolist()}"}[code])
     unwrapper.prev = (float(out[3]), float(out[4]), float(out[5]))
     unwrapper.q_unit = tuple(q_unit.tolist())
-    return Measurement(out[0:6], out[6:12], out[12:18])
+    return Measurement(out[0:6], out[6:12], out[12:18], q_unit)
 
 
 def _list(v) -> list:

@@ -17,11 +17,9 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from rov_description import cdr, frames
+from rov_description.kernels import njit
+from rov_description.contract import BODY_FRAME, DOFS, STATE_NAMES, STATE_QUANTITIES, WORLD_FRAME  # noqa: F401
 
-DOFS = ("x", "y", "z", "roll", "pitch", "yaw")
-#: per-DOF quantities of /rov/controller/state, in this order
-STATE_QUANTITIES = ("e", "e_dot", "s", "reaching", "cv", "phase", "tau_raw")
-STATE_NAMES = [f"{q}.{d}" for q in STATE_QUANTITIES for d in DOFS] + ["saturated", "rejected"]
 
 
 def time_to_ns(stamp) -> int:
@@ -33,7 +31,7 @@ def ns_to_time(ns: int) -> Time:
 
 
 # ---- /rov/reference: trajectory_msgs/JointTrajectory ---------------------------
-def reference_to_msg(stamp_ns: int, eta_d, eta_d_dot, eta_d_ddot, frame_id="odom_ned") -> JointTrajectory:
+def reference_to_msg(stamp_ns: int, eta_d, eta_d_dot, eta_d_ddot, frame_id=WORLD_FRAME) -> JointTrajectory:
     msg = JointTrajectory()
     msg.header.stamp = ns_to_time(stamp_ns)
     msg.header.frame_id = frame_id
@@ -123,7 +121,7 @@ def state_to_msg(stamp_ns: int, out, rejected: int, frame_id: str = "") -> Joint
     msg = JointState()
     msg.header.stamp = ns_to_time(stamp_ns)
     msg.header.frame_id = frame_id
-    msg.name = STATE_NAMES
+    msg.name = list(STATE_NAMES)
     msg.position = state_values(out, rejected)
     return msg
 
@@ -155,18 +153,44 @@ def odometry_to_ned_frd(pos, quat, nu, world: str, body: str):
 
 # ---- raw CDR (the nodes' path) ----------------------------------------------------
 @functools.lru_cache(maxsize=16)
-def run_encoder(world_frame: str = "odom_ned", body_frame: str = "base_link_frd") -> cdr.Encoder:
+def run_encoder(world_frame: str = WORLD_FRAME, body_frame: str = BODY_FRAME) -> cdr.Encoder:
     """The CDR encoder of the contract's five types for these frame ids."""
     return cdr.Encoder(world_frame, body_frame, DOFS, STATE_NAMES)
 
 
+def state_row(out, rejected: int) -> np.ndarray:
+    """ControlOutput -> the values of /rov/controller/state (STATE_NAMES order) as
+    one array: the per-DOF quantities (contract.STATE_QUANTITIES), then saturated
+    and rejected. The one definition of the row: the controller node publishes
+    it, the batch engine records it (rov_control.core)."""
+    row = np.empty(len(STATE_NAMES))
+    _state_row(row, out.e, out.e_dot, out.s, out.reaching, out.cv, out.phase, out.tau_raw,
+               1.0 if out.saturated else 0.0, float(rejected))
+    return row
+
+
 def state_values(out, rejected: int) -> list:
-    """ControlOutput -> the values of /rov/controller/state, in STATE_NAMES order."""
-    vals = []
-    for q in STATE_QUANTITIES:
-        v = getattr(out, q)
-        vals += v.tolist() if hasattr(v, "tolist") else list(v)
-    return vals + [1.0 if out.saturated else 0.0, float(rejected)]
+    """``state_row`` as a list of floats."""
+    return state_row(out, rejected).tolist()
+
+
+@njit
+def _state_row(row, e, e_dot, s, reaching, cv, phase, tau_raw, saturated, rejected):
+    """``state_row``, compiled (STATE_QUANTITIES in order, 6 values each)."""
+    for j in range(6):
+        row[j] = e[j]
+        row[6 + j] = e_dot[j]
+        row[12 + j] = s[j]
+        row[18 + j] = reaching[j]
+        row[24 + j] = cv[j]
+        row[30 + j] = phase[j]
+        row[36 + j] = tau_raw[j]
+    row[42] = saturated
+    row[43] = rejected
+
+
+assert STATE_QUANTITIES == ("e", "e_dot", "s", "reaching", "cv", "phase", "tau_raw") \
+    and len(STATE_NAMES) == 44, "_state_row writes this layout"
 
 
 _ODOM = cdr.Decoder(cdr.ODOMETRY)

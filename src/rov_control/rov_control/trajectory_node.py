@@ -16,6 +16,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
+from rov_description import contract
 from rov_description.ros_params import topic_qos, undeclared_overrides
 
 from .controllers.base import ControllerConfigError
@@ -52,8 +53,8 @@ class TrajectoryNode(Node):
             "lockstep: also publish the samples of this many following ticks, so the "
             "reference is waiting when the odometry arrives (takes this node off the "
             "critical path of the lockstep loop)", read_only=True)).value
-        self.frame_id = dp("frame_id", "odom_ned", _desc("world frame of eta_d", read_only=True)).value
-        topic = dp("topic", "/rov/reference", _desc("reference topic", read_only=True)).value
+        self.frame_id = dp("frame_id", contract.WORLD_FRAME, _desc("world frame of eta_d", read_only=True)).value
+        topic = dp("topic", contract.REFERENCE, _desc("reference topic", read_only=True)).value
         self.stats_file = dp("stats_file", "", _desc("write counts here (JSON) on exit", read_only=True)).value
         if name not in TRAJECTORIES:
             raise StartupError(f"parameter 'trajectory': unknown trajectory {name!r} "
@@ -75,10 +76,10 @@ class TrajectoryNode(Node):
         self.last_tick_ns = None   # lockstep: the latest /clock tick
         self.last_sent_ns = -1     # lockstep: the latest stamp published
         self.published = {topic: 0}
-        self.received = {"/clock": 0}
+        self.received = {contract.CLOCK: 0}
         if self.lockstep:
             # raw CDR in and out (rov_description.cdr says why)
-            self.create_subscription(Clock, "/clock", self._on_clock, QOS, raw=True)
+            self.create_subscription(Clock, contract.CLOCK, self._on_clock, QOS, raw=True)
         else:
             self.create_timer(1.0 / rate, self._on_timer)
         self.get_logger().info(f"trajectory '{name}' on {topic} ({'lockstep' if self.lockstep else f'{rate} Hz'})")
@@ -104,7 +105,7 @@ class TrajectoryNode(Node):
         """One sample per tick, stamped with the tick's time; plus the next
         ``lookahead`` ticks ahead when the period is known. A re-published tick
         (the simulator waiting for a command) is not answered twice."""
-        self.received["/clock"] += 1
+        self.received[contract.CLOCK] += 1
         try:
             t = clock_from_cdr(data)
         except MessageError as exc:

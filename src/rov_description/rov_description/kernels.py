@@ -15,96 +15,16 @@ written out (tests/test_model.py holds them to C_from_M, D, g and eqs. 5-7).
 Compiled without fast-math: IEEE operations in the written order, the same
 results as the same lines run by CPython (``NUMBA_DISABLE_JIT=1`` runs them so).
 
-``njit``: numba's, with the on-disk cache (compiling everything takes ~5 s
-once; later processes load it in ~0.3 s). numba checks a cached function
-against its own file only, not against the files of the functions it calls
-(a changed ``switch_value`` in base.py would leave the controllers' cached
-laws stale), so the cache directory is named by a digest of every source
-file of the four packages that defines compiled functions: any change there
-starts a fresh cache (``cache_dir``).
+``njit`` (``rov_description.jit``) compiles every function here and in the
+other packages, with the on-disk cache.
 """
 from __future__ import annotations
 
-import hashlib
-import importlib.util
 import math
-import os
-import shutil
-import time
 
 import numpy as np
-from numba import config as _numba_config
-from numba import njit as _numba_njit
 
-#: the packages whose compiled functions share the cache (and its digest)
-PACKAGES = ("rov_description", "rov_sim", "rov_control", "rov_bringup")
-
-
-def sources_digest(roots) -> str:
-    """sha256 (16 hex digits) over the .py files under ``roots`` that contain
-    compiled functions (the text 'njit'), with their relative paths."""
-    h = hashlib.sha256()
-    for root in roots:
-        for dirpath, dirnames, filenames in os.walk(root):
-            dirnames[:] = sorted(d for d in dirnames if d != "__pycache__")
-            for name in sorted(filenames):
-                if name.endswith(".py"):
-                    path = os.path.join(dirpath, name)
-                    with open(path, "rb") as fh:
-                        data = fh.read()
-                    if b"njit" in data:
-                        h.update(os.path.relpath(path, os.path.dirname(root)).encode())
-                        h.update(b"\0" + data + b"\0")
-    return h.hexdigest()[:16]
-
-
-def _package_roots() -> list:
-    roots = []
-    for pkg in PACKAGES:
-        try:
-            spec = importlib.util.find_spec(pkg)
-        except (ImportError, ValueError):
-            spec = None
-        if spec is not None and spec.submodule_search_locations:
-            roots.append(list(spec.submodule_search_locations)[0])
-    return roots
-
-
-def cache_dir() -> str | None:
-    """Where the compiled functions are cached: <base>/<sources_digest>, base =
-    $NUMBA_CACHE_DIR, else $XDG_CACHE_HOME/rov_ptsmc/numba (~/.cache/...).
-    Digests unused for 7 days are removed. None if no such directory can be
-    written (numba's own locations are used then)."""
-    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
-        "rov_ptsmc", "numba")
-    path = os.path.join(base, sources_digest(_package_roots()))
-    try:
-        os.makedirs(path, exist_ok=True)
-        os.utime(path)
-        if not os.access(path, os.W_OK):
-            return None
-    except OSError:
-        return None
-    now = time.time()
-    for name in os.listdir(base):
-        old = os.path.join(base, name)
-        try:
-            if old != path and len(name) == 16 and now - os.path.getmtime(old) > 7 * 86400:
-                shutil.rmtree(old, ignore_errors=True)
-        except OSError:
-            pass
-    return path
-
-
-_CACHE_DIR = cache_dir()
-if _CACHE_DIR is not None:
-    _numba_config.CACHE_DIR = _CACHE_DIR  # read by numba when a cached function is made
-
-
-def njit(fn):
-    """numba.njit with the on-disk cache (``cache_dir``), no fast-math, the GIL released."""
-    return _numba_njit(cache=True, nogil=True)(fn)
+from .jit import njit  # noqa: F401  (every compiled function of the project uses it)
 
 
 def float_vector(name: str, value, n: int) -> np.ndarray:

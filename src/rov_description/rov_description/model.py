@@ -24,7 +24,6 @@ import math
 
 import numpy as np
 
-from . import kernels
 
 #: |cos(theta)| is kept at least this large where J(eta) divides by it.
 COS_THETA_MIN = 1e-9
@@ -207,18 +206,23 @@ class VehicleModel:
         # g = -[(W-B) e3 ; (W r_g - B r_b) x e3] with e3 = R^T [0 0 1]
         self._WB = self.W - self.B
         self._rW = (self.W * self.r_g - self.B * self.r_b).tolist()
+        # the compiled module is imported here, not at the top: a Vehicle (vehicle.py
+        # builds M_RB from this module) needs no numba, a VehicleModel does
+        from . import kernels
+
+        self._kernels = kernels
         #: the constants as one array, for the compiled eqs. (2) and (4) (kernels.py)
         self.P = kernels.model_vector(self)
 
     def nu_dot_f(self, e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N):
         """Eq. (2) solved for nu_dot on floats (``kernels.nu_dot``, the compiled
         form the plant integrates); (e0, e1, e2) = R^T [0 0 1]."""
-        return kernels.nu_dot(self.P, e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N)
+        return self._kernels.nu_dot(self.P, e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N)
 
     def nu_dot_current_f(self, e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N, uc, vc, wc):
         """``nu_dot_f`` with a water current nu_c = [uc vc wc 0 0 0] in the body
         frame (``kernels.nu_dot_current``)."""
-        return kernels.nu_dot_current(self.P, e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N,
+        return self._kernels.nu_dot_current(self.P, e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N,
                                       uc, vc, wc)
 
     # ---- eq. (2), body frame -------------------------------------------------
@@ -264,6 +268,6 @@ class VehicleModel:
         (eq. 3), which equals eqs. (5)-(7) term by term and needs no J.
         """
         # compiled (kernels.tau_earth): ~1 us instead of ~5 us on Python floats
-        v = kernels.float_vector
-        return kernels.tau_earth(self.P, v("eta", eta, 6), v("eta_dot", eta_dot, 6),
+        v = self._kernels.float_vector
+        return self._kernels.tau_earth(self.P, v("eta", eta, 6), v("eta_dot", eta_dot, 6),
                                  v("eta_ddot", eta_ddot, 6), np.empty(6))

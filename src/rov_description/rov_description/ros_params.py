@@ -13,18 +13,17 @@ from __future__ import annotations
 
 import difflib
 
-#: history depth of every topic of the contract: ~5 s at 1 kHz, the window in
-#: which a reliable subscriber that lost a sample still gets it resent
-#: (docs/architecture.md says what was measured with smaller depths)
-TOPIC_DEPTH = 5000
+from .contract import QOS, TOPIC_DEPTH  # noqa: F401
 
 
 def topic_qos():
-    """The QoS of every topic of the contract: reliable, volatile, keep_last TOPIC_DEPTH."""
+    """The QoS of every topic of the contract (``contract.QOS``) as an rclpy profile."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=TOPIC_DEPTH,
-                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+    return QoSProfile(history=HistoryPolicy[QOS["history"].upper()],
+                      depth=QOS["depth"],
+                      reliability=ReliabilityPolicy[QOS["reliability"].upper()],
+                      durability=DurabilityPolicy[QOS["durability"].upper()])
 
 #: set by rclpy or the middleware, not by this project's nodes
 _FOREIGN = ("use_sim_time", "start_type_description_service", "qos_overrides.")

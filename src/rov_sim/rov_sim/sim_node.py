@@ -30,14 +30,15 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
-from rov_description import cdr, frames
+from rov_description import cdr, contract, frames
 from rov_description.ros_params import topic_qos, undeclared_overrides
 from rov_description.vehicle import VehicleError, load_vehicle
 
+from .core import SimCore
 from .plant import Disturbance, Plant, PlantDiverged, Uncertainty
 
 QOS = topic_qos()  # every topic of the sim, as the contract says
-CLOCK_TOPIC = "/clock"
+CLOCK_TOPIC = contract.CLOCK
 NS = 1_000_000_000
 
 
@@ -99,14 +100,14 @@ PARAMS = {
     "republish_period": (0.5, _desc(
         "wall s; lockstep: publish the current /clock + odometry again if no command came",
         1e-3, 3600.0)),
-    "world_frame": ("odom_ned", _desc(
+    "world_frame": (contract.WORLD_FRAME, _desc(
         "odometry header.frame_id: " + ", ".join(frames.NED_WORLD_FRAMES + frames.ENU_WORLD_FRAMES)
         + " (NED or ENU pose)")),
-    "body_frame": ("base_link_frd", _desc(
+    "body_frame": (contract.BODY_FRAME, _desc(
         "odometry child_frame_id and the required command frame: "
         + ", ".join(frames.FRD_BODY_FRAMES + frames.FLU_BODY_FRAMES) + " (FRD or FLU)")),
-    "odom_topic": ("/rov/odom", _desc("nav_msgs/Odometry output")),
-    "cmd_topic": ("/rov/cmd_wrench", _desc("geometry_msgs/WrenchStamped input")),
+    "odom_topic": (contract.ODOM, _desc("nav_msgs/Odometry output")),
+    "cmd_topic": (contract.CMD_WRENCH, _desc("geometry_msgs/WrenchStamped input")),
     "min_odom_subscribers": (1, _desc(
         "lockstep: matched odometry subscribers (and >= 1 command publisher) to wait for "
         "before the first publication", ilo=0, ihi=1000)),
@@ -192,12 +193,15 @@ class SimNode(Node):
                                "it must run on the wall clock (use_sim_time false)")
         c = self.cfg = build_config(values)
         self.lockstep = bool(c["lockstep"])
-        self.plant = Plant(c["vehicle_obj"], dt=c["dt"], uncertainty=c["uncertainty"],
-                           disturbance=c["disturbance"], saturate=c["saturate"])
-        self.plant.reset(c["initial_eta"], c["initial_nu"], t0=0.0)
-        self.n_sub, self.cp_ns, self.k_end = c["n_sub"], c["cp_ns"], c["k_end"]
+        plant = Plant(c["vehicle_obj"], dt=c["dt"], uncertainty=c["uncertainty"],
+                      disturbance=c["disturbance"], saturate=c["saturate"])
+        plant.reset(c["initial_eta"], c["initial_nu"], t0=0.0)
+        # the step itself, ROS-free (rov_sim.core): this node decodes commands,
+        # calls the core and encodes its odometry
+        self.core = SimCore(plant, c["n_sub"], c["cp_ns"], c["k_end"], c["world_frame"],
+                            c["body_frame"])
+        self.plant = plant
         self.world_frame, self.body_frame = c["world_frame"], c["body_frame"]
-        self.ned_frd = c["world"] == "ned" and c["body"] == "frd"
         self.odom_topic, self.cmd_topic = c["odom_topic"], c["cmd_topic"]
         self.done = Future()
         self.exit_reason = None
@@ -215,10 +219,7 @@ class SimNode(Node):
         self.duplicates = 0
         self.stale_periods = 0
 
-        self.k = 0                      # control steps integrated
         self.awaited_ns = None          # lockstep: stamp of the state waiting for its command
-        self.last_applied_ns = None     # stamp of the last command integrated
-        self.last_tau = np.zeros(6)     # last command applied (FRD)
         self.last_cmd_wall = None       # real time: monotonic time of the last accepted command
         self.started = False
         self.t_start = time.monotonic()
@@ -232,7 +233,7 @@ class SimNode(Node):
         else:
             self.create_timer(c["control_period"], self._realtime_tick)
         self.get_logger().info(
-            f"sim_node: vehicle {c['vehicle_obj'].name}, dt {c['dt']} s x {self.n_sub} per "
+            f"sim_node: vehicle {c['vehicle_obj'].name}, dt {c['dt']} s x {c['n_sub']} per "
             f"control period, {'lockstep (sim time, /clock)' if self.lockstep else 'real time'}, "
             f"{self.cmd_topic} -> {self.odom_topic} [{self.world_frame} / {self.body_frame}], "
             f"duration {c['duration'] or 'forever'}")
@@ -241,14 +242,7 @@ class SimNode(Node):
 
     # ---- output -------------------------------------------------------------------
     def _publish_state(self, ns: int):
-        x = self.plant.state_array  # read only
-        if self.ned_frd:
-            data = self._enc.odometry(ns, x[0:3], x[3:7], x[7:13])
-        else:
-            p, q = frames.pose_from_ned_frd(x[0:3], x[3:7], self.cfg["world"], self.cfg["body"])
-            tw = frames.twist_from_frd(x[7:13], self.cfg["body"])
-            data = self._enc.odometry(ns, p, q, tw)
-        self.pub_odom.publish(data)
+        self.pub_odom.publish(self._enc.odometry(ns, *self.core.odometry()))
         self.published[self.odom_topic] += 1
         # /clock after the odometry: the odometry is on the critical path of the
         # lockstep loop (the controller answers it), the tick is not (the
@@ -273,24 +267,16 @@ class SimNode(Node):
             values, info = self._wrench.decode(data)
         except cdr.CdrError as exc:
             return self._reject("malformed", f"wrench: {exc}")
-        if info["frame_id"] != self.body_frame:
-            return self._reject("wrong_frame", f"frame_id {info['frame_id']!r}, "
-                                f"expected {self.body_frame!r}")
-        tau = values["force"] + values["torque"]
-        if not all(map(math.isfinite, tau)):
-            return self._reject("non_finite", f"wrench {list(tau)} holds NaN/Inf")
         ns = values["stamp"]
-        if ns == self.last_applied_ns:
+        tau, reason, text = self.core.check_command(ns, info["frame_id"],
+                                                    values["force"] + values["torque"])
+        if reason == "duplicate":
             self.duplicates += 1  # an answer to a re-published state: already applied
             return
-        if self.last_applied_ns is not None and ns < self.last_applied_ns:
-            return self._reject("stamp_in_past", f"stamp {ns * 1e-9:.9f} s is older than the "
-                                f"last applied command ({self.last_applied_ns * 1e-9:.9f} s)")
-        if self.cfg["body"] == "flu":
-            tau = tuple(frames.wrench_to_frd(tau, "flu").tolist())
+        if reason is not None:
+            return self._reject(reason, text)
         if not self.lockstep:
-            self.last_applied_ns = ns
-            self.last_tau = np.array(tau)
+            self.core.accept(ns, tau)
             self.last_cmd_wall = time.monotonic()
             return
         if ns != self.awaited_ns:
@@ -299,22 +285,17 @@ class SimNode(Node):
             reason = "stamp_in_past" if self.awaited_ns is not None and ns < self.awaited_ns \
                 else "not_awaited_stamp"
             return self._reject(reason, f"stamp {ns * 1e-9:.9f} s, {what}")
-        self.last_applied_ns = ns
-        self.last_tau = np.array(tau)
+        self.core.accept(ns, tau)
         try:
-            self._advance(self.last_tau)
+            self.core.advance(tau)
         except PlantDiverged as exc:
             return self._finish(1, f"error: {exc}")
-        if self.k_end and self.k >= self.k_end:
-            self._publish_state(self.k * self.cp_ns)
+        if self.core.finished:
+            self._publish_state(self.core.stamp_ns)
             return self._finish(0, "duration_reached")
-        self.awaited_ns = self.k * self.cp_ns
+        self.awaited_ns = self.core.stamp_ns
         self._publish_state(self.awaited_ns)
         self.t_wait = self.t_pub
-
-    def _advance(self, tau):
-        self.plant.step(tau, self.n_sub)
-        self.k += 1
 
     # ---- lockstep watchdog --------------------------------------------------------------
     def _watchdog(self):
@@ -338,12 +319,13 @@ class SimNode(Node):
                              f"odometry subscribers matched on {self.odom_topic}, {n_pub} "
                              f"publisher(s) on {self.cmd_topic} (need >= 1)")
             return
-        limit = c["startup_timeout"] if self.last_applied_ns is None else c["command_timeout"]
+        first = self.core.last_applied_ns is None
+        limit = c["startup_timeout"] if first else c["command_timeout"]
         if now - self.t_wait > limit:
-            which = "startup_timeout" if self.last_applied_ns is None else "command_timeout"
+            which = "startup_timeout" if first else "command_timeout"
             self._finish(1, f"error: no command stamped {self.awaited_ns * 1e-9:.9f} s on "
                          f"{self.cmd_topic} within {which} = {limit} s (wall); last command "
-                         f"{self.last_tau.tolist()}")
+                         f"{np.asarray(self.core.last_tau).tolist()}")
         elif now - self.t_pub > c["republish_period"]:
             self._publish_state(self.awaited_ns)
 
@@ -354,7 +336,7 @@ class SimNode(Node):
         fresh = (self.last_cmd_wall is not None
                  and time.monotonic() - self.last_cmd_wall <= self.cfg["command_timeout"])
         if fresh:
-            tau = self.last_tau
+            tau = self.core.last_tau
         else:
             if self.last_cmd_wall is not None:
                 if self.stale_periods == 0:
@@ -363,11 +345,11 @@ class SimNode(Node):
                 self.stale_periods += 1
             tau = np.zeros(6)
         try:
-            self._advance(tau)
+            self.core.advance(tau)
         except PlantDiverged as exc:
             return self._finish(1, f"error: {exc}")
         self._publish_state(self.get_clock().now().nanoseconds)
-        if self.k_end and self.k >= self.k_end:
+        if self.core.finished:
             self._finish(0, "duration_reached")
 
     # ---- end --------------------------------------------------------------------------------
@@ -377,7 +359,7 @@ class SimNode(Node):
         self.exit_code, self.exit_reason = code, reason
         if code == 0:
             self.get_logger().info(f"duration reached: t = {self.plant.t:.6f} s, "
-                                   f"{self.k} control steps")
+                                   f"{self.core.k} control steps")
         else:
             self.get_logger().error(reason)
         self.done.set_result(code)
@@ -396,7 +378,7 @@ class SimNode(Node):
         return {"node": "sim_node", "published": dict(self.published),
                 "received": dict(self.received), "rejected": dict(self.rejected),
                 "duplicates": self.duplicates, "stale_periods": self.stale_periods,
-                "control_steps": self.k, "final_time": self.plant.t,
+                "control_steps": self.core.k, "final_time": self.plant.t,
                 "exit": self.exit_reason or "unknown"}
 
     def write_stats(self):

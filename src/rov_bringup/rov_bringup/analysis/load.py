@@ -20,16 +20,16 @@ from pathlib import Path
 
 import numpy as np
 
-from rov_description import frames
+from rov_description import contract, frames
 
 from . import cdr
 from .metrics import ATT_DOFS, DOFS, euler_nearest, quat_mul_v, quat_to_euler_v, wrap_angle
 
-TOPIC_ODOM = "/rov/odom"
-TOPIC_REFERENCE = "/rov/reference"
-TOPIC_WRENCH = "/rov/cmd_wrench"
-TOPIC_STATE = "/rov/controller/state"
-TOPIC_CLOCK = "/clock"
+TOPIC_ODOM = contract.ODOM
+TOPIC_REFERENCE = contract.REFERENCE
+TOPIC_WRENCH = contract.CMD_WRENCH
+TOPIC_STATE = contract.CONTROLLER_STATE
+TOPIC_CLOCK = contract.CLOCK
 
 #: topic -> (type, required?)
 CONTRACT = {

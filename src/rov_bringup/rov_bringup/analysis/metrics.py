@@ -19,10 +19,8 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from rov_description.contract import ATT_DOFS, DOFS, POS_DOFS  # noqa: F401
 
-DOFS = ("x", "y", "z", "roll", "pitch", "yaw")
-POS_DOFS = DOFS[:3]
-ATT_DOFS = DOFS[3:]
 AXES = ("X", "Y", "Z", "K", "M", "N")          # body wrench components
 FORCE_AXES = AXES[:3]
 MOMENT_AXES = AXES[3:]

@@ -2,7 +2,7 @@
 
 A controller maps the measured state and the reference to a body-frame wrench:
 
-    compute(Measurement(eta, nu, eta_dot), Reference(eta_d, eta_d_dot, eta_d_ddot))
+    compute(Measurement(eta, nu, eta_dot, q), Reference(eta_d, eta_d_dot, eta_d_ddot))
         -> ControlOutput(tau, tau_raw, e, e_dot, s, reaching, cv, phase, saturated)
 
 Every controller of the paper has the same structure (eqs. 22, 37, 39 and the
@@ -11,11 +11,20 @@ eta_ddot_cmd, then the model-based wrench of eq. (4)
 
     tau = M_T eta_ddot_cmd + C_T eta_dot + D_T eta_dot + g,
 
-evaluated by ``rov_description.model.VehicleModel.tau_earth`` (nominal model,
-bounded at theta = +-pi/2). Subclasses implement ``_law`` (numpy, as printed)
-and optionally a compiled ``_kernel`` (what runs, ``_law_fast``); this module
-does the validation, the |tau| bound, the optional output saturation and the
-NaN/Inf guard, identically for all of them (``_wrench``, compiled).
+evaluated by the compiled ``rov_description.kernels.tau_earth`` (nominal
+model, bounded at theta = +-pi/2). One form per law: a shipped plugin's law
+is its compiled kernel (``_kernel`` with its constants ``_kv``, set in
+``_after_configure``); the numpy forms of the four paper laws live in the
+tests as the oracle they are checked against (tests/law_oracles.py). A plugin
+from elsewhere may supply only ``_law`` (numpy) instead. This module does the
+validation, the |tau| bound, the optional output saturation and the NaN/Inf
+guard, identically for all of them (``_wrench``, compiled).
+
+A law that overflows (absurd but finite inputs: |e| ~ 1e300) raises
+``LawNonFinite`` in both modes, compiled (inf/NaN in its rows) and
+interpreted (NUMBA_DISABLE_JIT=1, where Python floats raise OverflowError or
+ZeroDivisionError instead): the caller (rov_control.core) holds the last
+safe command and counts it. There is no second code path for such inputs.
 
 Gains are described by ``Param`` (enough for a ROS ParameterDescriptor and for
 the error message) and validated atomically by ``configure``.
@@ -33,6 +42,10 @@ from rov_description.kernels import njit
 
 class ControllerConfigError(ValueError):
     """A gain broke its rule; the message names the gain, its value and the rule."""
+
+
+class LawNonFinite(ValueError):
+    """The law gave inf/NaN (or overflowed) for finite inputs; nothing is commanded."""
 
 
 @dataclass(frozen=True)
@@ -123,10 +136,13 @@ def validate_params(params_spec: dict, current: dict, changes: dict, what: str =
 
 class Measurement(NamedTuple):
     """Measured state: eta = [x y z phi theta psi] with UNWRAPPED Euler angles
-    (rov_control.measurement), nu body FRD, eta_dot = J(eta) nu (eq. 1)."""
+    (rov_control.measurement), nu body FRD, eta_dot = J(eta) nu (eq. 1), and
+    the unit quaternion q = [w x y z] (body FRD -> NED) it was taken from
+    (None when a caller builds a Measurement from eta alone)."""
     eta: np.ndarray
     nu: np.ndarray
     eta_dot: np.ndarray
+    q: np.ndarray | None = None
 
 
 class Reference(NamedTuple):
@@ -184,8 +200,10 @@ COMMON_PARAMS: dict[str, Param] = {
 class Controller:
     """Base class of the controller plugins (module docstring).
 
-    Subclasses set ``name``, ``PARAMS`` (including ``COMMON_PARAMS``), and
-    implement ``_law(e, e_dot, eta_d_ddot) -> (eta_ddot_cmd, s, reaching, cv, phase)``
+    Subclasses set ``name``, ``PARAMS`` (including ``COMMON_PARAMS``), and the
+    law: a compiled ``_kernel`` with its constants ``_kv`` (set in
+    ``_after_configure``; the shipped plugins), or a numpy
+    ``_law(e, e_dot, eta_d_ddot) -> (eta_ddot_cmd, s, reaching, cv, phase)``;
     and, if they precompute constants, ``_apply()`` and ``_check_combined``.
     """
 
@@ -244,7 +262,8 @@ class Controller:
 
     # ---- helpers ------------------------------------------------------------------
     def switch(self, s: np.ndarray) -> np.ndarray:
-        """sgn(s) as printed, or sat / tanh of s over the boundary layer (Remark 4)."""
+        """sgn(s) as printed, or sat / tanh of s over the boundary layer (Remark 4):
+        ``switch_value`` on arrays, for a plugin that supplies a numpy ``_law``."""
         if self._switching == "sign":
             return np.sign(s)
         if self._switching == "sat":
@@ -254,47 +273,61 @@ class Controller:
     # ---- the step -----------------------------------------------------------------
     def compute(self, meas: Measurement, ref: Reference) -> ControlOutput:
         """tau for the measured state and the reference; raises ValueError for a
-        non-finite or mis-shaped input, never returns a non-finite tau."""
+        non-finite or mis-shaped input and LawNonFinite when the law overflows,
+        never returns a non-finite tau."""
         eta, nu, eta_dot, eta_d, eta_d_dot, eta_d_ddot = _inputs(meas, ref)
         e = eta - eta_d              # eq. (17)
         e_dot = eta_dot - eta_d_dot  # eq. (18)
-        try:
-            rows = self._law_fast(e, e_dot, eta_d_ddot)
-        except (OverflowError, ZeroDivisionError):
-            rows = None  # a float-Python _law_fast on absurd inputs: use the array form
-        if rows is None:
-            with np.errstate(all="ignore"):  # overflow -> inf/NaN, caught by _wrench
-                rows = self._law(e, e_dot, eta_d_ddot)
-        eta_ddot_cmd, s, reaching, cv, phase = rows
+        eta_ddot_cmd, s, reaching, cv, phase = self._law_rows(e, e_dot, eta_d_ddot)
         # eq. (4) (the model's compiled tau_earth), then the bound, NaN guard and
         # output saturation, in one compiled call
         tau_raw, tau = np.empty(6), np.empty(6)
-        acted = _wrench(self.model.P, eta, eta_dot, kernels.float_vector("eta_ddot_cmd", eta_ddot_cmd, 6), self._bound,
+        acted = _wrench(self.model.P, eta, eta_dot, eta_ddot_cmd, self._bound,
                         self._sat_out, self.tau_max, tau_raw, tau)
         self.n_steps += 1
         if acted:
             self.n_bounded += 1
         return ControlOutput(tau, tau_raw, e, e_dot, s, reaching, cv, phase, acted)
 
-    #: the compiled form of _law, set by a subclass that has one (in _after_configure,
-    #: with its constants ``self._kv``; the four here do, ``_law_kernel`` in their
-    #: modules): kernel(e, e_dot, eta_d_ddot, kv, out) fills out (5 x 6) with
+    #: the law, compiled, set by a shipped plugin in _after_configure with its
+    #: constants ``self._kv`` (named slots, see each module's KV):
+    #: kernel(e, e_dot, eta_d_ddot, kv, out) fills out (5 x 6) with
     #: eta_ddot_cmd, s, reaching, cv, phase
     _kernel = None
 
-    def _law_fast(self, e, e_dot, eta_d_ddot):
-        """``_law`` with the same results, faster: the compiled ``_kernel``'s rows
-        (eta_ddot_cmd, s, reaching, cv, phase; one new array per call, so each
-        ControlOutput keeps its own), or None without one (then ``_law`` runs).
-        A plugin may override it with its own (e.g. Python-float) form."""
-        if self._kernel is None:
-            return None
-        out = np.empty((5, 6))
-        self._kernel(e, e_dot, eta_d_ddot, self._kv, out)
+    def _law_rows(self, e, e_dot, eta_d_ddot) -> np.ndarray:
+        """The law's rows (eta_ddot_cmd, s, reaching, cv, phase) as one new (5 x 6)
+        array (each ControlOutput keeps its own): the compiled ``_kernel``, or an
+        outside plugin's numpy ``_law``. LawNonFinite if any entry is not finite."""
+        if self._kernel is not None:
+            out = np.empty((5, 6))
+            try:
+                self._kernel(e, e_dot, eta_d_ddot, self._kv, out)
+            except (OverflowError, ZeroDivisionError):  # interpreted (no-jit) floats
+                out[:] = np.nan
+        else:
+            with np.errstate(all="ignore"):
+                out = np.array(self._law(e, e_dot, eta_d_ddot), dtype=float)
+            if out.shape != (5, 6):
+                raise TypeError(f"{type(self).__name__}._law must return 5 rows of 6")
+        if not _all_finite(out.reshape(-1)):
+            raise LawNonFinite(f"{self.name}: the law overflowed (inf/NaN) for |e| up to "
+                               f"{float(np.max(np.abs(e))):.3g}, |e_dot| up to "
+                               f"{float(np.max(np.abs(e_dot))):.3g}")
         return out
 
     def _law(self, e, e_dot, eta_d_ddot):  # pragma: no cover - abstract
-        raise NotImplementedError
+        """An outside plugin's law in numpy (the shipped ones are compiled kernels)."""
+        raise NotImplementedError(f"{type(self).__name__} sets neither _kernel nor _law")
+
+
+def kernel_constants(names: tuple, values: dict) -> np.ndarray:
+    """A compiled law's constant vector: ``values[name]`` in the order of
+    ``names`` (the module's KV, whose slot indices its kernel reads), checked
+    to name each slot exactly once."""
+    if set(values) != set(names) or len(set(names)) != len(names):
+        raise KeyError(f"kernel constants: expected {names}, got {sorted(values)}")
+    return np.array([float(values[n]) for n in names])
 
 
 _INPUT_NAMES = ("measurement.eta", "measurement.nu", "measurement.eta_dot",
@@ -304,6 +337,7 @@ _INPUT_NAMES = ("measurement.eta", "measurement.nu", "measurement.eta_dot",
 def _inputs(meas, ref):
     """The six input vectors as float arrays (views of one concatenation);
     ValueError naming the first one that is mis-shaped or not finite."""
+    meas = (meas.eta, meas.nu, meas.eta_dot)
     try:
         flat = np.concatenate((*meas, *ref)).astype(float, copy=False)
     except (ValueError, TypeError):

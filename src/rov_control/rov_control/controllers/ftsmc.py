@@ -21,10 +21,9 @@ Table 5 was lost: the default c is this project's choice (config/controllers.yam
 """
 from __future__ import annotations
 
-import numpy as np
 from rov_description.kernels import njit
 
-from .base import COMMON_PARAMS, Controller, Param, switch_value
+from .base import COMMON_PARAMS, Controller, Param, kernel_constants, switch_value
 from .predefined_time import cv_tight
 
 
@@ -63,26 +62,23 @@ class FTSMC(Controller):
         """Eq. (38) as printed (the paper's 8 s for p = 1.5, q = 0.5)."""
         return self.estimate_eq38()
 
-    def _law(self, e, e_dot, eta_d_ddot):
-        s = self.c * e + e_dot
-        a = np.abs(s)
-        low = a ** self.e2 if self.e2 >= 0.0 else np.maximum(a, 1e-12) ** self.e2  # q < 0.5 guard
-        reaching = -(self.a1 * a ** self.e1 + self.a2 * low) * self.switch(s)
-        eta_ddot_cmd = reaching + eta_d_ddot - self.c * e_dot            # eq. (37)
-        phase = (0.5 * s * s > 1.0).astype(float)
-        return eta_ddot_cmd, s, reaching, np.zeros(6), phase
-
     def _after_configure(self):
         self._kernel = _law_kernel
-        self._kv = np.array([self.c, self.a1, self.a2, self.e1, self.e2, self._sw_code,
-                             self._phi])
+        self._kv = kernel_constants(KV, {
+            "c": self.c, "a1": self.a1, "a2": self.a2, "e1": self.e1, "e2": self.e2,
+            "sw": self._sw_code, "phi": self._phi})
+
+
+#: the law's constants, by name, in the order of its constant vector kv
+KV = ("c", "a1", "a2", "e1", "e2", "sw", "phi")
+C, A1, A2, E1, E2, SW, PHI = range(len(KV))
 
 
 @njit
 def _law_kernel(e, e_dot, eta_d_ddot, kv, out):
-    """Eq. (37) per DOF; kv: FTSMC._after_configure.
+    """Eq. (37) per DOF; kv: the constants KV (FTSMC._after_configure).
     Fills out (5 x 6) with eta_ddot_cmd, s, reaching, cv = 0, phase."""
-    c, a1, a2, e1, e2, sw, phi = kv[0], kv[1], kv[2], kv[3], kv[4], kv[5], kv[6]
+    c, a1, a2, e1, e2, sw, phi = kv[C], kv[A1], kv[A2], kv[E1], kv[E2], kv[SW], kv[PHI]
     for i in range(6):
         s = c * e[i] + e_dot[i]
         a = abs(s)

@@ -19,10 +19,9 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from rov_description.kernels import njit
 
-from .base import COMMON_PARAMS, Controller, Param, switch_value
+from .base import COMMON_PARAMS, Controller, Param, kernel_constants, switch_value
 
 
 class NFTSMC(Controller):
@@ -47,28 +46,25 @@ class NFTSMC(Controller):
         self._c_edot = self.beta / self.q
         self._c_e = self.p / self.alpha
 
-    def _law(self, e, e_dot, eta_d_ddot):
-        ae = np.abs(e)
-        aed = np.abs(e_dot)
-        s = e + ae ** self.p * np.sign(e) / self.alpha + aed ** self.q * np.sign(e_dot) / self.beta
-        reaching = -self.k1 * s - self.k2 * self.switch(s)
-        bracket = reaching - e_dot - self._c_e * ae ** (self.p - 1.0) * e_dot
-        eta_ddot_cmd = self._c_edot * aed ** (1.0 - self.q) * bracket + eta_d_ddot
-        phase = (0.5 * s * s > 1.0).astype(float)
-        return eta_ddot_cmd, s, reaching, np.zeros(6), phase
-
     def _after_configure(self):
         self._kernel = _law_kernel
-        self._kv = np.array([self.p, self.q, self.alpha, self.beta, self.k1, self.k2,
-                             self._c_e, self._c_edot, self._sw_code, self._phi])
+        self._kv = kernel_constants(KV, {
+            "p": self.p, "q": self.q, "alpha": self.alpha, "beta": self.beta, "k1": self.k1,
+            "k2": self.k2, "c_e": self._c_e, "c_edot": self._c_edot, "sw": self._sw_code,
+            "phi": self._phi})
+
+
+#: the law's constants, by name, in the order of its constant vector kv
+KV = ("p", "q", "alpha", "beta", "k1", "k2", "c_e", "c_edot", "sw", "phi")
+P, Q, ALPHA, BETA, K1, K2, C_E, C_EDOT, SW, PHI = range(len(KV))
 
 
 @njit
 def _law_kernel(e, e_dot, eta_d_ddot, kv, out):
-    """The NFTSMC law of Section IV-C per DOF (module docstring); kv: NFTSMC._after_configure.
+    """The NFTSMC law of Section IV-C per DOF (module docstring); kv: the constants KV (NFTSMC._after_configure).
     Fills out (5 x 6) with eta_ddot_cmd, s, reaching, cv = 0, phase."""
-    p, q, alpha, beta, k1, k2, c_e, c_edot, sw, phi = kv[0], kv[1], kv[2], kv[3], kv[4], \
-        kv[5], kv[6], kv[7], kv[8], kv[9]
+    p, q, alpha, beta, k1, k2 = kv[P], kv[Q], kv[ALPHA], kv[BETA], kv[K1], kv[K2]
+    c_e, c_edot, sw, phi = kv[C_E], kv[C_EDOT], kv[SW], kv[PHI]
     for i in range(6):
         ei, edi = e[i], e_dot[i]
         ae, aed = abs(ei), abs(edi)

@@ -163,45 +163,31 @@ class PredefinedTimeReaching:
         self.a1 = k1 / 2.0 ** p2
         self.a2 = k2 / 2.0 ** q2
         self.e1 = 2.0 * p2 - 1.0   # > 1
-        self.e2 = 2.0 * q2 - 1.0   # in (-1, 1); < 0 only if q2 < 0.5, see term()
+        self.e2 = 2.0 * q2 - 1.0   # in (-1, 1); < 0 only if q2 < 0.5, see reaching_value
         self.cv_far, self.cv_near = cv_paper(k1, k2, p2, q2)
         self.cv_tight = cv_tight(k1, k2, p2, q2)
 
-    def constants(self) -> tuple:
-        """(a1, a2, e1, e2, Tc, tight, cv_tight, cv_far, cv_near) for ``reaching_value``."""
-        return (self.a1, self.a2, self.e1, self.e2, self.Tc,
-                1.0 if self.cv_mode == "tight" else 0.0, self.cv_tight, self.cv_far,
-                self.cv_near)
+    def constants(self) -> dict:
+        """The constants ``reaching_value`` takes, by name (REACH_KV)."""
+        return {"a1": self.a1, "a2": self.a2, "e1": self.e1, "e2": self.e2, "Tc": self.Tc,
+                "tight": 1.0 if self.cv_mode == "tight" else 0.0, "cv_tight": self.cv_tight,
+                "cv_far": self.cv_far, "cv_near": self.cv_near}
 
-    def cv(self, V: np.ndarray) -> np.ndarray:
-        if self.cv_mode == "tight":
-            return np.full_like(V, self.cv_tight)
-        return np.where(V > 1.0, self.cv_far, self.cv_near)  # eq. (16)
 
-    def term(self, s: np.ndarray, sw: np.ndarray):
-        """(reaching, cv, phase) for sliding variable s and switching sw(s)."""
-        a = np.abs(s)
-        V = 0.5 * s * s
-        phase = (V > 1.0).astype(float)
-        cv = self.cv(V)
-        if self.e2 >= 0.0:
-            low = a ** self.e2   # 0^0 = 1 is fine: multiplied by sw(0) = 0
-        else:
-            # q2 < 0.5: |s|^(2q2-1) is unbounded at s = 0 (the singularity the
-            # remark after eq. 22 avoids by narrowing the exponent to >= 0.5).
-            # Keep it finite: |s| floored at 1e-12 (and sw(0) = 0 at s = 0).
-            low = np.maximum(a, 1e-12) ** self.e2
-        reaching = -(cv / self.Tc) * (self.a1 * a ** self.e1 + self.a2 * low) * sw
-        return reaching, cv, phase
+#: the slots of PredefinedTimeReaching.constants() in a law's constant vector, in the
+#: order of reaching_value's arguments
+REACH_KV = ("a1", "a2", "e1", "e2", "Tc", "tight", "cv_tight", "cv_far", "cv_near")
 
 
 @njit
 def reaching_value(s, g, a1, a2, e1, e2, Tc, tight, cv_tight, cv_far, cv_near):
-    """``PredefinedTimeReaching.term`` of one entry, compiled: (reaching, cv, far),
-    the reaching term of eqs. (15)/(22) (PTSMC: eq. 39) with Cv of eq. (16), for
-    sliding variable s and switching value g = sw(s); the constants as
-    ``PredefinedTimeReaching.constants()``. |s| is floored at 1e-12 when
-    2 q2 - 1 < 0, as in ``term`` (which says why)."""
+    """(reaching, cv, far) of one DOF: the reaching term of eqs. (15)/(22) (PTSMC:
+    eq. 39) with Cv of eq. (16), for sliding variable s and switching value
+    g = sw(s); the constants as ``PredefinedTimeReaching.constants()``.
+    0^0 = 1 at s = 0 is fine (multiplied by sw(0) = 0). When 2 q2 - 1 < 0
+    (q2 < 0.5), |s|^(2q2-1) is unbounded at s = 0 (the singularity the remark
+    after eq. 22 avoids by narrowing the exponent to >= 0.5): |s| is floored
+    at 1e-12 to keep it finite."""
     a = abs(s)
     far = 0.5 * s * s > 1.0                                       # V_i > 1
     cv = cv_tight if tight != 0.0 else (cv_far if far else cv_near)  # eq. (16)

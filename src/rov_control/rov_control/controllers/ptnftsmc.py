@@ -48,12 +48,11 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 
 from rov_description.kernels import njit
 
-from .base import COMMON_PARAMS, Controller, Param, switch_value
-from .predefined_time import PredefinedTimeReaching, reaching_value
+from .base import COMMON_PARAMS, Controller, Param, kernel_constants, switch_value
+from .predefined_time import REACH_KV, PredefinedTimeReaching, reaching_value
 
 
 class PTNFTSMC(Controller):
@@ -92,31 +91,28 @@ class PTNFTSMC(Controller):
         law only guarantees predefined_time.paper_bound(...) * Tc, see there)."""
         return self.params["Tc"]
 
-    def _law(self, e, e_dot, eta_d_ddot):
-        ae = np.abs(e)
-        aed = np.abs(e_dot)
-        # eq. (20); |x|^a with a > 0 only (no 0^negative at e = 0 or e_dot = 0)
-        s = e + ae ** self.p1 * np.sign(e) / self.alpha + aed ** self.q1 * np.sign(e_dot) / self.beta
-        reaching, cv, phase = self.reach.term(s, self.switch(s))
-        # eq. (22), the bracket: reaching term - e_dot - p1/alpha |e|^(p1-1) e_dot
-        bracket = reaching - e_dot - self._c_e * ae ** (self.p1 - 1.0) * e_dot
-        eta_ddot_cmd = self._c_edot * aed ** (1.0 - self.q1) * bracket + eta_d_ddot
-        return eta_ddot_cmd, s, reaching, cv, phase
-
     def _after_configure(self):
         self._kernel = _law_kernel
-        self._kv = np.array([self.p1, self.q1, self.alpha, self.beta, self._c_e, self._c_edot,
-                             self._sw_code, self._phi, *self.reach.constants()])
+        self._kv = kernel_constants(KV, {
+            "p1": self.p1, "q1": self.q1, "alpha": self.alpha, "beta": self.beta,
+            "c_e": self._c_e, "c_edot": self._c_edot, "sw": self._sw_code, "phi": self._phi,
+            **self.reach.constants()})
+
+
+#: the law's constants, by name, in the order of its constant vector kv
+KV = ("p1", "q1", "alpha", "beta", "c_e", "c_edot", "sw", "phi", *REACH_KV)
+(P1, Q1, ALPHA, BETA, C_E, C_EDOT, SW, PHI,
+ A1, A2, E1, E2, TC, TIGHT, CV_T, CV_FAR, CV_NEAR) = range(len(KV))
 
 
 @njit
 def _law_kernel(e, e_dot, eta_d_ddot, kv, out):
-    """Eqs. (20), (16) and (22) per DOF; kv: the constants of PTNFTSMC._after_configure.
+    """Eqs. (20), (16) and (22) per DOF; kv: the constants KV (PTNFTSMC._after_configure).
     Fills out (5 x 6) with eta_ddot_cmd, s, reaching, cv, phase."""
-    p1, q1, alpha, beta, c_e, c_edot, sw, phi = kv[0], kv[1], kv[2], kv[3], kv[4], kv[5], \
-        kv[6], kv[7]
-    a1, a2, e1, e2, Tc, tight, cv_t, cv_far, cv_near = kv[8], kv[9], kv[10], kv[11], kv[12], \
-        kv[13], kv[14], kv[15], kv[16]
+    p1, q1, alpha, beta, c_e, c_edot = kv[P1], kv[Q1], kv[ALPHA], kv[BETA], kv[C_E], kv[C_EDOT]
+    sw, phi = kv[SW], kv[PHI]
+    a1, a2, e1, e2, Tc, tight = kv[A1], kv[A2], kv[E1], kv[E2], kv[TC], kv[TIGHT]
+    cv_t, cv_far, cv_near = kv[CV_T], kv[CV_FAR], kv[CV_NEAR]
     for i in range(6):
         ei, edi = e[i], e_dot[i]
         ae, aed = abs(ei), abs(edi)

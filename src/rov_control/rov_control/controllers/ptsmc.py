@@ -19,11 +19,10 @@ Table 5 was lost: the defaults are this project's choice (config/controllers.yam
 """
 from __future__ import annotations
 
-import numpy as np
 from rov_description.kernels import njit
 
-from .base import COMMON_PARAMS, Controller, Param, switch_value
-from .predefined_time import PredefinedTimeReaching, reaching_value
+from .base import COMMON_PARAMS, Controller, Param, kernel_constants, switch_value
+from .predefined_time import REACH_KV, PredefinedTimeReaching, reaching_value
 
 
 class PTSMC(Controller):
@@ -51,24 +50,24 @@ class PTSMC(Controller):
         """Tc, the predefined bound on the reaching of s = 0 (eq. 39 with Cv of eq. 16)."""
         return self.params["Tc"]
 
-    def _law(self, e, e_dot, eta_d_ddot):
-        s = self.c * e + e_dot
-        reaching, cv, phase = self.reach.term(s, self.switch(s))
-        eta_ddot_cmd = reaching + eta_d_ddot - self.c * e_dot            # eq. (39)
-        return eta_ddot_cmd, s, reaching, cv, phase
-
     def _after_configure(self):
         self._kernel = _law_kernel
-        self._kv = np.array([self.c, self._sw_code, self._phi, *self.reach.constants()])
+        self._kv = kernel_constants(KV, {"c": self.c, "sw": self._sw_code, "phi": self._phi,
+                                         **self.reach.constants()})
+
+
+#: the law's constants, by name, in the order of its constant vector kv
+KV = ("c", "sw", "phi", *REACH_KV)
+C, SW, PHI, A1, A2, E1, E2, TC, TIGHT, CV_T, CV_FAR, CV_NEAR = range(len(KV))
 
 
 @njit
 def _law_kernel(e, e_dot, eta_d_ddot, kv, out):
-    """Eq. (39) per DOF with Cv of eq. (16); kv: PTSMC._after_configure.
+    """Eq. (39) per DOF with Cv of eq. (16); kv: the constants KV (PTSMC._after_configure).
     Fills out (5 x 6) with eta_ddot_cmd, s, reaching, cv, phase."""
-    c, sw, phi = kv[0], kv[1], kv[2]
-    a1, a2, e1, e2, Tc, tight, cv_t, cv_far, cv_near = kv[3], kv[4], kv[5], kv[6], kv[7], \
-        kv[8], kv[9], kv[10], kv[11]
+    c, sw, phi = kv[C], kv[SW], kv[PHI]
+    a1, a2, e1, e2, Tc, tight = kv[A1], kv[A2], kv[E1], kv[E2], kv[TC], kv[TIGHT]
+    cv_t, cv_far, cv_near = kv[CV_T], kv[CV_FAR], kv[CV_NEAR]
     for i in range(6):
         s = c * e[i] + e_dot[i]
         r, cv, far = reaching_value(s, switch_value(s, sw, phi), a1, a2, e1, e2, Tc, tight,

@@ -1,0 +1,55 @@
+"""What the graph launcher and the batch engine both report: a run's result and
+the progress line. No ROS here (the batch engine imports it).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+@dataclass
+class RunResult:
+    label: str
+    run_dir: Path
+    bag_dir: Path
+    ok: bool
+    message: str
+    wall_s: float
+    sim_s: float
+    counts: dict = field(default_factory=dict)
+    node_stats: dict = field(default_factory=dict)
+
+
+
+class ProgressLine:
+    """One progress line rewritten in place on a terminal (at most every ``period``
+    s), silent when the stream is not a terminal. ``show(done, total, text)``:
+    ``text`` is the caller's figures, this adds the time left at the mean rate."""
+
+    def __init__(self, stream=sys.stderr, period: float = 0.5):
+        self.stream, self.period = stream, period
+        self.tty = stream.isatty()
+        self.t0 = time.monotonic()
+        self.last = -math.inf
+
+    def show(self, done: float, total: float, text: str) -> None:
+        now = time.monotonic()
+        if not self.tty or now - self.last < self.period:
+            return
+        self.last = now
+        rate = done / (now - self.t0) if now > self.t0 else 0.0
+        left = (total - done) / rate if rate > 0 else math.inf
+        self.stream.write(f"\r{text}  ~{left:,.0f} s left ")
+        self.stream.flush()
+
+    def rate(self, done: float) -> float:
+        wall = time.monotonic() - self.t0
+        return done / wall if wall > 0 else 0.0
+
+    def newline(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()

@@ -1,0 +1,63 @@
+"""The run contract, in one place: topics, their types and QoS, frame ids, the
+DOF and controller-state names (docs/architecture.md, docs/interfaces.md).
+
+Everything that publishes, subscribes, records, replays or analyses a run
+takes these names from here: the three nodes, the recorder and the graph
+launcher, the batch engine and the analysis. Pure data, no rclpy (the nodes
+turn ``QOS`` into an rclpy profile with ``ros_params.topic_qos``), so the
+batch engine and ``rov-analyze`` import it without a ROS runtime. Here because
+rov_description is the one package every other one depends on.
+"""
+from __future__ import annotations
+
+# ---- degrees of freedom -------------------------------------------------------------
+#: eta = [x y z phi theta psi] (NED, ZYX Euler), nu and tau in the same order
+DOFS = ("x", "y", "z", "roll", "pitch", "yaw")
+POS_DOFS = DOFS[:3]
+ATT_DOFS = DOFS[3:]
+
+# ---- topics ---------------------------------------------------------------------------
+CLOCK = "/clock"
+ODOM = "/rov/odom"
+REFERENCE = "/rov/reference"
+CMD_WRENCH = "/rov/cmd_wrench"
+CONTROLLER_STATE = "/rov/controller/state"
+
+#: the topics of a run, in the order a step publishes them (the lockstep protocol),
+#: with their ROS 2 types
+TOPICS = {
+    CLOCK: "rosgraph_msgs/msg/Clock",
+    ODOM: "nav_msgs/msg/Odometry",
+    REFERENCE: "trajectory_msgs/msg/JointTrajectory",
+    CMD_WRENCH: "geometry_msgs/msg/WrenchStamped",
+    CONTROLLER_STATE: "sensor_msgs/msg/JointState",
+}
+
+#: which node publishes which topics (the graph waits for them at start-up)
+PUBLISHERS = {
+    "sim_node": (CLOCK, ODOM),
+    "trajectory_node": (REFERENCE,),
+    "controller_node": (CMD_WRENCH, CONTROLLER_STATE),
+}
+
+# ---- QoS --------------------------------------------------------------------------------
+#: history depth of every topic of the contract: ~5 s at 1 kHz, the window in
+#: which a reliable subscriber that lost a sample still gets it resent
+#: (docs/architecture.md says what was measured with smaller depths)
+TOPIC_DEPTH = 5000
+
+#: the QoS of every topic of the contract, as policy names (rclpy's and rosbag2's)
+QOS = {"history": "keep_last", "depth": TOPIC_DEPTH, "reliability": "reliable",
+       "durability": "volatile"}
+
+# ---- frames -----------------------------------------------------------------------------
+#: what the simulator publishes and the controller answers by default (Fossen)
+WORLD_FRAME = "odom_ned"
+BODY_FRAME = "base_link_frd"
+
+# ---- /rov/controller/state ------------------------------------------------------------
+#: per-DOF quantities of /rov/controller/state, in this order
+STATE_QUANTITIES = ("e", "e_dot", "s", "reaching", "cv", "phase", "tau_raw")
+#: name[i] of /rov/controller/state: '<quantity>.<dof>', then the scalars
+STATE_SCALARS = ("saturated", "rejected")
+STATE_NAMES = tuple(f"{q}.{d}" for q in STATE_QUANTITIES for d in DOFS) + STATE_SCALARS
