@@ -59,11 +59,8 @@ class StepBlocks:
     they are written into a (steps x row) uint8 array through strided numpy
     views and handed to ``BagWriter.write_block`` as one chunk. The bytes are
     those of ``writer.write(topic, encoder.<type>(...), t, t)`` message by
-    message (tests/test_batch.py compares the two bags), at ~1/4 of the cost
-    (measured: ~7.6 against ~33 us per step, docs/bags.md).
-
-    (Building or compressing the block on a second thread was measured
-    slower: 35.4 against 32.7 us per step, the GIL is contended.)
+    message (tests/test_batch.py compares the two bags), at ~1/4 of the cost,
+    in this thread (docs/bags.md gives both measurements).
     """
 
     #: per topic, in row order: the walker's fields filled from a step's numbers

@@ -1,11 +1,10 @@
 """Which rclpy executor a node spins, and how.
 
-Measured on the pip wheels of rclpy 7.1.6 (tests/bench): the lockstep graph runs
-about 35 % more steps per second with ``rclpy.experimental.EventsExecutor``
-than with ``SingleThreadedExecutor`` (whose wait-set rebuild costs ~200 us per
-callback here). But this EventsExecutor never dispatches anything from a bare
-``spin()`` (measured: a 50 ms timer never fired in 20 s), so it is always
-driven by ``spin_once(timeout)`` in a loop. The real-time controller and
+The lockstep graph runs faster with ``rclpy.experimental.EventsExecutor``
+than with ``SingleThreadedExecutor`` (docs/architecture.md, design
+measurements). But rclpy 7.1.6's EventsExecutor never dispatches anything
+from a bare ``spin()``, so it is always driven by ``spin_once(timeout)`` in a
+loop. The real-time controller and
 trajectory nodes, whose safety depends on their watchdog timers, keep the
 SingleThreadedExecutor. (The simulator, in rov_sim, which does not depend on
 this package, has its own ``make_executor`` and ``main``: it picks the executor

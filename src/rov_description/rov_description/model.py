@@ -267,7 +267,7 @@ class VehicleModel:
         nu = J^-1 eta_dot and nu_dot = J^-1 eta_ddot + d(J^-1)/dt eta_dot
         (eq. 3), which equals eqs. (5)-(7) term by term and needs no J.
         """
-        # compiled (kernels.tau_earth): ~1 us instead of ~5 us on Python floats
+        # compiled (kernels.tau_earth)
         v = self._kernels.float_vector
         return self._kernels.tau_earth(self.P, v("eta", eta, 6), v("eta_dot", eta_dot, 6),
                                  v("eta_ddot", eta_ddot, 6), np.empty(6))

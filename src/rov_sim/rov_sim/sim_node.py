@@ -246,8 +246,8 @@ class SimNode(Node):
         self.published[self.odom_topic] += 1
         # /clock after the odometry: the odometry is on the critical path of the
         # lockstep loop (the controller answers it), the tick is not (the
-        # trajectory node publishes its samples one tick ahead). Measured: +4 %
-        # steps/s (652 -> 676). Nodes on sim time see the tick just after the odometry.
+        # trajectory node publishes its samples one tick ahead; docs/architecture.md,
+        # design measurements). Nodes on sim time see the tick just after the odometry.
         if self.pub_clock is not None:
             self.pub_clock.publish(self._enc.clock(ns))
             self.published[CLOCK_TOPIC] += 1

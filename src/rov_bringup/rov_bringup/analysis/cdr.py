@@ -1,9 +1,8 @@
 """Vectorised decoding of the five fixed-layout messages a run's bag holds.
 
 Why: ``rclpy.serialization.deserialize_message`` costs 15-40 us per message
-(measured: Odometry 38 us, JointState 14 us, JointTrajectory 15 us,
-WrenchStamped 16 us), so the four topics of a 60 s run at 1 kHz
-(240 000 messages) take ~20 s per run before any analysis. These types have a
+(docs/analysis.md), so the four topics of a 60 s run at 1 kHz (240 000
+messages) take ~20 s per run before any analysis; and this needs no rclpy. These types have a
 layout that only varies with the lengths of their strings and sequences, and
 in a recorded run those lengths are the same message after message. So:
 

@@ -59,8 +59,8 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 METADATA_VERSION = 9
 ROS_DISTRO = "jazzy"
 COMPRESSIONS = ("zstd", "lz4", "none")
-#: zstd level of the chunks. 1, not zstd's default 3: measured on a batch bag's
-#: 1 MB block, 1.38 ms instead of 2.17 ms for chunks 1.5 % larger (ratio 0.195 vs 0.192)
+#: zstd level of the chunks. 1, not zstd's default 3: faster for chunks 1.5 % larger
+#: (docs/bags.md)
 ZSTD_LEVEL = 1
 #: starting_time of a bag without messages (rosbag2: nanoseconds::max()).
 NO_MESSAGES_START = 2**63 - 1
