@@ -15,7 +15,7 @@ setup(
         ("share/" + package_name + "/vehicles", glob(package_name + "/vehicles/*.yaml")),
         ("share/" + package_name + "/urdf", glob(package_name + "/urdf/*.urdf")),
     ],
-    install_requires=["setuptools", "numpy", "numba", "PyYAML"],
+    install_requires=["setuptools", "numpy", "numba", "scipy", "PyYAML"],
     zip_safe=False,
     maintainer="ROV toolkit developers",
     maintainer_email="dev@rov-ptsmc.example",

@@ -22,6 +22,12 @@ REQUIRED = {
 }
 OPTIONAL = {"volume", "buoyancy"}  # exactly one of the two
 THRUSTER_KEYS = {"max_forward", "max_reverse", "positions", "directions"}
+#: optional thruster keys: names (default t1..tn), the supply voltage the limits
+#: are for, and the thrust curve (``ThrustCurveSpec``; rov_description.thrusters)
+THRUSTER_OPTIONAL = {"names", "voltage", "curve"}
+CURVE_KEYS = {"source", "cited", "pwm_min", "pwm_max", "pwm_stop", "dead_band", "exponent",
+              "voltage_range", "power_coefficient", "power_exponent"}
+CITED_KEYS = {"voltage", "max_forward", "max_reverse"}
 
 
 class VehicleError(ValueError):
@@ -36,16 +42,43 @@ def _freeze(obj):
             v.setflags(write=False)
 
 
+@dataclass(frozen=True)
+class ThrustCurveSpec:
+    """The thrust curve of one thruster model as the vehicle file gives it (plain
+    data; the math is in ``rov_description.thrusters.ThrustCurve``).
+
+    ``voltages``/``max_forward``/``max_reverse``: the cited full-command thrusts
+    (N, positive magnitudes) at the cited supply voltages (V), ascending.
+    Everything else is the model's shape (see the vehicle file)."""
+    source: str
+    voltages: tuple
+    max_forward: tuple
+    max_reverse: tuple
+    pwm_min: float = 1100.0
+    pwm_max: float = 1900.0
+    pwm_stop: float = 1500.0
+    dead_band: float = 25.0
+    exponent: float = 2.0
+    voltage_range: tuple = (10.0, 20.0)
+    power_coefficient: float = 1.1
+    power_exponent: float = 1.5
+
+
 # eq=False: identity comparison and hashing (the generated __eq__/__hash__ would
 # compare or hash numpy arrays, which raises)
 @dataclass(frozen=True, eq=False)
 class Thrusters:
     positions: np.ndarray      # (n, 3) m, body FRD
     directions: np.ndarray     # (n, 3) unit vectors, body FRD
-    max_forward: float         # N
-    max_reverse: float         # N
+    max_forward: float         # N, at ``voltage``
+    max_reverse: float         # N, at ``voltage``
+    names: tuple = ()          # one per thruster (default t1..tn)
+    voltage: float | None = None          # V, the supply voltage the limits are for
+    curve: ThrustCurveSpec | None = None  # thrust vs PWM and voltage
 
     def __post_init__(self):
+        if not self.names:
+            object.__setattr__(self, "names", tuple(f"t{i + 1}" for i in range(len(self.positions))))
         _freeze(self)
 
     @property
@@ -145,6 +178,58 @@ def load_vehicle(name_or_path: str | Path = "bluerov2_heavy") -> Vehicle:
     return vehicle_from_dict(data, source=str(path))
 
 
+def _curve(c, err, scalar) -> ThrustCurveSpec:
+    """``thrusters.curve`` of a vehicle file, validated (``err(key, rule)``)."""
+    pre = "thrusters.curve."
+    if not isinstance(c, dict):
+        raise err("thrusters.curve", "must be a mapping")
+    for k in sorted(set(c) - CURVE_KEYS, key=str):
+        raise err(pre + str(k), f"unknown key (allowed: {', '.join(sorted(CURVE_KEYS))})")
+    for k in ("source", "cited"):
+        if k not in c:
+            raise err(pre + k, "missing (required)")
+    if not isinstance(c["source"], str) or not c["source"].strip():
+        raise err(pre + "source", "must be a non-empty string")
+    cited = c["cited"]
+    if not isinstance(cited, dict):
+        raise err(pre + "cited", "must be a mapping with voltage, max_forward, max_reverse")
+    for k in sorted(set(cited) ^ CITED_KEYS, key=str):
+        raise err(pre + "cited." + str(k), "unknown key" if k in cited else "missing (required)")
+    rows = {}
+    for k in sorted(CITED_KEYS):
+        v = cited[k]
+        if (not isinstance(v, list) or len(v) < 2 or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v)
+                or not all(math.isfinite(x) and x > 0 for x in v)):
+            raise err(pre + "cited." + k, f"must be a list of at least 2 positive numbers, got {v!r}")
+        rows[k] = tuple(float(x) for x in v)
+    if not len(rows["voltage"]) == len(rows["max_forward"]) == len(rows["max_reverse"]):
+        raise err(pre + "cited", "voltage, max_forward and max_reverse must have equal lengths")
+    if any(b <= a for a, b in zip(rows["voltage"], rows["voltage"][1:])):
+        raise err(pre + "cited.voltage", f"must be strictly ascending, got {list(rows['voltage'])}")
+    kw = {}
+    for k in ("pwm_min", "pwm_max", "pwm_stop", "exponent", "power_coefficient", "power_exponent"):
+        if k in c:
+            kw[k] = scalar(k, d=c, prefix=pre)
+    if "dead_band" in c:
+        kw["dead_band"] = scalar("dead_band", positive=False, d=c, prefix=pre)
+        if kw["dead_band"] < 0:
+            raise err(pre + "dead_band", f"must be >= 0 us, got {kw['dead_band']}")
+    if "voltage_range" in c:
+        vr = c["voltage_range"]
+        if (not isinstance(vr, list) or len(vr) != 2 or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in vr)
+                or not 0 < vr[0] < vr[1] or not math.isfinite(vr[1])):
+            raise err(pre + "voltage_range", f"must be [low, high] V with 0 < low < high, got {vr!r}")
+        kw["voltage_range"] = (float(vr[0]), float(vr[1]))
+    spec = ThrustCurveSpec(c["source"], rows["voltage"], rows["max_forward"], rows["max_reverse"], **kw)
+    if not spec.pwm_min < spec.pwm_stop - spec.dead_band <= spec.pwm_stop + spec.dead_band < spec.pwm_max:
+        raise err(pre + "dead_band", "need pwm_min < pwm_stop - dead_band <= pwm_stop + dead_band "
+                  f"< pwm_max, got {spec.pwm_min}, {spec.pwm_stop}, {spec.dead_band}, {spec.pwm_max}")
+    lo, hi = spec.voltage_range
+    if not (lo <= spec.voltages[0] and spec.voltages[-1] <= hi):
+        raise err(pre + "voltage_range", f"must hold the cited voltages, got {[lo, hi]}")
+    return spec
+
+
 def vehicle_from_dict(data, source: str = "<dict>") -> Vehicle:
     def err(key, rule):
         return VehicleError(f"vehicle file {source}: key '{key}': {rule}")
@@ -205,8 +290,9 @@ def vehicle_from_dict(data, source: str = "<dict>") -> Vehicle:
     th = data["thrusters"]
     if not isinstance(th, dict):
         raise err("thrusters", "must be a mapping")
-    for k in sorted(set(th) - THRUSTER_KEYS):
-        raise err("thrusters." + str(k), f"unknown key (allowed: {', '.join(sorted(THRUSTER_KEYS))})")
+    for k in sorted(set(th) - THRUSTER_KEYS - THRUSTER_OPTIONAL, key=str):
+        raise err("thrusters." + str(k),
+                  f"unknown key (allowed: {', '.join(sorted(THRUSTER_KEYS | THRUSTER_OPTIONAL))})")
     for k in sorted(THRUSTER_KEYS - set(th)):
         raise err("thrusters." + k, "missing (required)")
     pos, dirs = th["positions"], th["directions"]
@@ -217,9 +303,36 @@ def vehicle_from_dict(data, source: str = "<dict>") -> Vehicle:
     norms = np.linalg.norm(Dn, axis=1)
     if np.any(norms < 1e-9):
         raise err("thrusters.directions", "every direction must be non-zero")
-    thrusters = Thrusters(P, Dn / norms[:, None],
-                          scalar("max_forward", d=th, prefix="thrusters."),
-                          scalar("max_reverse", d=th, prefix="thrusters."))
+    max_fwd = scalar("max_forward", d=th, prefix="thrusters.")
+    max_rev = scalar("max_reverse", d=th, prefix="thrusters.")
+    names = ()
+    if "names" in th:
+        names = th["names"]
+        if (not isinstance(names, list) or len(names) != len(pos)
+                or not all(isinstance(n, str) and n.strip() for n in names)
+                or len(set(names)) != len(names)):
+            raise err("thrusters.names", f"must be {len(pos)} distinct non-empty strings "
+                      f"(one per position), got {names!r}")
+        names = tuple(names)
+    voltage = scalar("voltage", d=th, prefix="thrusters.") if "voltage" in th else None
+    curve = _curve(th["curve"], err, scalar) if "curve" in th else None
+    if curve is not None:
+        if voltage is None:
+            raise err("thrusters.voltage", "required with 'curve' (the supply voltage "
+                      "max_forward/max_reverse are for)")
+        lo, hi = curve.voltage_range
+        if not lo <= voltage <= hi:
+            raise err("thrusters.voltage", f"must be in the curve's voltage_range [{lo}, {hi}] V, "
+                      f"got {voltage}")
+        from .thrusters import ThrustCurve  # the curve's math (imports this module)
+        tc = ThrustCurve(curve)
+        for key, have, want in (("max_forward", max_fwd, tc.max_forward(voltage)),
+                                ("max_reverse", max_rev, tc.max_reverse(voltage))):
+            if abs(have - want) > 1e-6 * want:
+                raise err("thrusters." + key, f"{have} N disagrees with the curve at "
+                          f"{voltage} V ({want:.6g} N)")
+    thrusters = Thrusters(P, Dn / norms[:, None], max_fwd, max_rev, names=names,
+                          voltage=voltage, curve=curve)
     veh = Vehicle(
         name=data["name"], citation=data["citation"], m=m, gravity=g_, rho=rho,
         W=m * g_, B=B, r_g=vector("r_g", 3), r_b=vector("r_b", 3),
