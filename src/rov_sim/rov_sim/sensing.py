@@ -1,0 +1,234 @@
+"""Odometry sensor model: its own rate, latency, seeded noise and bias.
+
+``OdometrySensor(config, plant_dt)``; ``reset(seed, t0_ns=0)``; then once per
+plant step ``sample(t_ns, x)`` with the true state x = [p_n(3), q(4), nu(6)]
+at plant time t_ns. It returns None, or ``(stamp_ns, x_measured)``: the
+measurement that becomes available at t_ns, stamped with the time it was
+taken (t_ns - latency).
+
+* Rate: a measurement is taken at t0 + k * period, period = 1 / rate_hz, which
+  must be a whole number of plant steps (and whole ns); otherwise the
+  constructor refuses with an error naming ``sensing.rate_hz`` and the nearest
+  rates that fit (no silent rounding: 30 Hz on a 1 ms plant would alternate
+  33 and 34 ms). Measured at t_k, available at t_k + latency.
+* Latency: a delay line of measurements, ``latency`` s, a whole number of plant
+  steps (else refused likewise); 0 = available in the same call. ``sample``
+  returns the newest measurement available at or before t_ns not yet returned
+  (older ones still queued are dropped, counted in ``dropped``), so calling it
+  only at control instants still works; called at every plant step, each
+  measurement comes out exactly at t_k + latency.
+* Noise (numpy Generator PCG64, seeded in ``reset``; 12 standard normals per
+  measurement, drawn in the order position, attitude, linear velocity,
+  angular velocity: bit-reproducible for a seed):
+    p_m  = p + b_p + s_p n_p                          (NED, m)
+    q_m  = q (x) exp(b_a + s_a n_a)                   (small rotation, body axes x y z, rad)
+    nu_m = nu + [b_v + s_v n_v ; b_w + s_w n_w]       (body FRD, m/s, rad/s)
+  b: the optional constant biases, s: the standard deviations (per axis).
+
+Default figures (``SensingConfig()``: a BlueROV2 Heavy with ArduSub's EKF
+through MAVROS; the sources are the project's reference notes,
+/work/shared/reference/bluerov2-heavy.md, docs/sim.md repeats them):
+  rate 50 Hz, latency 20 ms   odometry "typically at tens of Hz" with "a latency of tens
+                              of milliseconds end to end" (the issue's realistic case)
+  position x, y: 0.1 m        acoustic (USBL-type) positioning: "decimetre-level noise"
+  position z: 0.002 m         pressure sensor, Blue Robotics Bar30 "resolves millimetres"
+  roll, pitch: 0.0087 rad     IMU attitude "good and fast": 0.5 deg is an assumption
+  yaw: 0.0175 rad             1 deg (assumption: heading from a magnetometer is worse)
+  u, v, w: 0.01 m/s           DVL A50 +-0.1 cm/s long-term accuracy; 10x that assumed for
+                              the short-term noise of a 50 Hz stream from a 4-15 Hz DVL
+  p, q, r: 0.005 rad/s        gyro at 100 Hz and more (assumption, no figure cited)
+  biases 0.
+Not modelled: the slow update and drift of dead-reckoned horizontal position
+(the noise is white), outliers, dropped samples.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+#: the BlueROV2 defaults (module docstring)
+DEFAULT_RATE_HZ = 50.0
+DEFAULT_LATENCY = 0.02
+DEFAULT_POSITION_STD = (0.1, 0.1, 0.002)
+DEFAULT_ATTITUDE_STD = (math.radians(0.5), math.radians(0.5), math.radians(1.0))
+DEFAULT_LINEAR_VELOCITY_STD = (0.01, 0.01, 0.01)
+DEFAULT_ANGULAR_VELOCITY_STD = (0.005, 0.005, 0.005)
+_ZERO3 = (0.0, 0.0, 0.0)
+
+
+class SensingConfigError(ValueError):
+    """A bad sensing setting; the message names the field and the rule."""
+
+
+def _triple(field, v, nonneg):
+    try:
+        a = tuple(float(x) for x in v)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or len(a) != 3 or any(isinstance(x, bool) for x in v) or not all(map(math.isfinite, a)):
+        raise SensingConfigError(f"sensing.{field}: must be 3 finite numbers, got {v!r}")
+    if nonneg and any(x < 0 for x in a):
+        raise SensingConfigError(f"sensing.{field}: every entry must be >= 0 (a standard deviation), got {v!r}")
+    return a
+
+
+@dataclass(frozen=True)
+class SensingConfig:
+    """rate_hz (Hz, (0, 1000]; 10-100 for a real odometry stream), latency
+    (s, [0, 1]), *_std (standard deviations >= 0, 3 per quantity), *_bias
+    (constant offsets, 3 per quantity). Units and frames: module docstring."""
+    rate_hz: float = DEFAULT_RATE_HZ
+    latency: float = DEFAULT_LATENCY
+    position_std: tuple = DEFAULT_POSITION_STD
+    attitude_std: tuple = DEFAULT_ATTITUDE_STD
+    linear_velocity_std: tuple = DEFAULT_LINEAR_VELOCITY_STD
+    angular_velocity_std: tuple = DEFAULT_ANGULAR_VELOCITY_STD
+    position_bias: tuple = _ZERO3
+    attitude_bias: tuple = _ZERO3
+    linear_velocity_bias: tuple = _ZERO3
+    angular_velocity_bias: tuple = _ZERO3
+
+    FIELDS = ("rate_hz", "latency", "position_std", "attitude_std", "linear_velocity_std",
+              "angular_velocity_std", "position_bias", "attitude_bias", "linear_velocity_bias",
+              "angular_velocity_bias")
+
+    def __post_init__(self):
+        r = self.rate_hz
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not (math.isfinite(r) and 0 < r <= 1000):
+            raise SensingConfigError(f"sensing.rate_hz: must be in (0, 1000] Hz, got {r!r}")
+        object.__setattr__(self, "rate_hz", float(r))
+        L = self.latency
+        if isinstance(L, bool) or not isinstance(L, (int, float)) or not (math.isfinite(L) and 0 <= L <= 1):
+            raise SensingConfigError(f"sensing.latency: must be in [0, 1] s, got {L!r}")
+        object.__setattr__(self, "latency", float(L))
+        for f in self.FIELDS[2:]:
+            object.__setattr__(self, f, _triple(f, getattr(self, f), f.endswith("_std")))
+
+    @classmethod
+    def perfect(cls, rate_hz=DEFAULT_RATE_HZ, latency=0.0) -> "SensingConfig":
+        """No noise, no bias: only rate and latency."""
+        return cls(rate_hz=rate_hz, latency=latency, position_std=_ZERO3, attitude_std=_ZERO3,
+                   linear_velocity_std=_ZERO3, angular_velocity_std=_ZERO3)
+
+    @classmethod
+    def from_dict(cls, d) -> "SensingConfig":
+        if d is None:
+            return cls()
+        if not isinstance(d, dict):
+            raise SensingConfigError(f"sensing: must be a mapping, got {d!r}")
+        for k in d:
+            if k not in cls.FIELDS:
+                raise SensingConfigError(f"sensing.{k}: unknown field (allowed: {', '.join(cls.FIELDS)})")
+        return cls(**d)
+
+    def to_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v)
+                for k, v in ((f, getattr(self, f)) for f in self.FIELDS)}
+
+
+def _whole_steps(field, seconds, step_ns, what):
+    """seconds as a whole number of plant steps (int), else SensingConfigError."""
+    ns = seconds * 1e9
+    k = round(ns / step_ns)
+    if abs(k * step_ns - ns) > 1e-6 * max(ns, 1.0) + 1e-3:
+        raise SensingConfigError(
+            f"sensing.{field}: {what} = {seconds * 1e3:.6g} ms is not a whole number of plant "
+            f"steps ({step_ns * 1e-6:.6g} ms): {ns / step_ns:.4g} steps")
+    return int(k)
+
+
+class OdometrySensor:
+    """The odometry stream of one run (module docstring). Explicit state: the
+    random generator, the delay line, the next sampling instant."""
+
+    def __init__(self, config: SensingConfig | None = None, plant_dt: float = 0.001):
+        self.config = c = config if config is not None else SensingConfig()
+        if not (isinstance(plant_dt, (int, float)) and math.isfinite(plant_dt) and plant_dt > 0):
+            raise SensingConfigError(f"plant_dt: must be a finite number of seconds > 0, got {plant_dt!r}")
+        step_ns = round(plant_dt * 1e9)
+        if step_ns < 1 or abs(step_ns - plant_dt * 1e9) > 1e-3:
+            raise SensingConfigError(f"plant_dt: must be whole nanoseconds, got {plant_dt!r}")
+        self.step_ns = int(step_ns)
+        try:
+            k = _whole_steps("rate_hz", 1.0 / c.rate_hz, self.step_ns, "the period 1/rate")
+        except SensingConfigError as exc:
+            fits = [1e9 / (self.step_ns * m) for m in range(1, 100000)
+                    if 10 <= 1e9 / (self.step_ns * m) <= 100 and (1e9 / (self.step_ns * m)).is_integer()]
+            raise SensingConfigError(f"{exc}; rates that fit: {', '.join(f'{f:g}' for f in fits[-8:])} Hz"
+                                     if fits else str(exc)) from None
+        if k < 1:
+            raise SensingConfigError(f"sensing.rate_hz: {c.rate_hz} Hz is faster than the plant "
+                                     f"({1e9 / self.step_ns:g} Hz)")
+        self.period_steps = k
+        self.period_ns = k * self.step_ns
+        self.latency_steps = _whole_steps("latency", c.latency, self.step_ns, "the latency")
+        self.latency_ns = self.latency_steps * self.step_ns
+        self._std = np.array(c.position_std + c.attitude_std + c.linear_velocity_std
+                             + c.angular_velocity_std)
+        self._bias = np.array(c.position_bias + c.attitude_bias + c.linear_velocity_bias
+                              + c.angular_velocity_bias)
+        self._noisy = bool(np.any(self._std)) or bool(np.any(self._bias))
+        self.reset(0)
+
+    def reset(self, seed: int, t0_ns: int = 0) -> None:
+        """Start a run: generator seeded with ``seed`` (int >= 0), the first
+        measurement at t0_ns, empty delay line."""
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise SensingConfigError(f"seed: must be an integer >= 0, got {seed!r}")
+        self.rng = np.random.Generator(np.random.PCG64(int(seed)))
+        self.t0_ns = int(t0_ns)
+        self.next_ns = self.t0_ns
+        self.queue: deque = deque()
+        self.taken = 0
+        self.delivered = 0
+        self.dropped = 0
+
+    def measure(self, x) -> np.ndarray:
+        """One noisy measurement of state x (draws 12 normals when noisy)."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (13,) or not np.all(np.isfinite(x)):
+            raise ValueError(f"x: must be 13 finite numbers [p(3) q(4) nu(6)], got shape {x.shape}")
+        m = x.copy()
+        if not self._noisy:
+            return m
+        e = self._bias + self._std * self.rng.standard_normal(12)
+        m[0:3] += e[0:3]
+        m[7:13] += e[6:12]
+        # q (x) exp(delta), delta = e[3:6] a rotation vector in body axes
+        dx, dy, dz = e[3], e[4], e[5]
+        ang = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if ang > 0.0:
+            s = math.sin(0.5 * ang) / ang
+            bw, bx, by, bz = math.cos(0.5 * ang), s * dx, s * dy, s * dz
+            aw, ax, ay, az = x[3], x[4], x[5], x[6]
+            q = np.array([aw * bw - ax * bx - ay * by - az * bz,
+                          aw * bx + ax * bw + ay * bz - az * by,
+                          aw * by - ax * bz + ay * bw + az * bx,
+                          aw * bz + ax * by - ay * bx + az * bw])
+            m[3:7] = q / math.sqrt(float(q @ q))
+        return m
+
+    def sample(self, t_ns: int, x):
+        """Call at each plant step with the true state at t_ns: takes a
+        measurement when t_ns is a sampling instant, and returns the newest one
+        that is available now, (stamp_ns, x_measured), or None."""
+        t_ns = int(t_ns)
+        if t_ns >= self.next_ns:
+            if t_ns == self.next_ns:
+                self.queue.append((t_ns + self.latency_ns, t_ns, self.measure(x)))
+                self.taken += 1
+            # a call that skipped sampling instants takes none for them
+            self.next_ns += ((t_ns - self.next_ns) // self.period_ns + 1) * self.period_ns
+        out = None
+        q = self.queue
+        while q and q[0][0] <= t_ns:
+            if out is not None:
+                self.dropped += 1
+            _, stamp, m = q.popleft()
+            out = (stamp, m)
+        if out is not None:
+            self.delivered += 1
+        return out
