@@ -164,6 +164,7 @@ class Actuators:
         self.tau_max = np.array(vehicle.tau_max, dtype=float)
         self._tau = np.zeros(6)
         self._tau_cmd = np.zeros(6)
+        self._new = np.zeros(6)
         self.model = None
         self.names: tuple = ()
         self.n = 0
@@ -209,16 +210,19 @@ class Actuators:
         return self._state != 0
 
     def command(self, tau_cmd) -> None:
-        """A new commanded body wrench [X Y Z K M N] (N, N m; body FRD)."""
-        t = self._tau_cmd
+        """A new commanded body wrench [X Y Z K M N] (N, N m; body FRD). A
+        non-finite one raises ValueError and the previous command stays."""
+        t = self._new
         try:
             t[:] = tau_cmd
         except (TypeError, ValueError):
             raise ValueError(f"tau_cmd: must be 6 numbers, got {tau_cmd!r}") from None
         if not (math.isfinite(t[0]) and math.isfinite(t[1]) and math.isfinite(t[2])
                 and math.isfinite(t[3]) and math.isfinite(t[4]) and math.isfinite(t[5])):
-            t[:] = 0.0
+            # refused: the previous command stays in force
             raise ValueError(f"tau_cmd: every entry must be finite, got {tau_cmd!r}")
+        self._tau_cmd[:] = t
+        t = self._tau_cmd
         if self.model is not None:
             self.iterations = thrusters_command(self._A, self._B, self._w, t, self._lo, self._hi,
                                                 self.db_fwd, self.db_rev, self.f_cmd,

@@ -152,6 +152,9 @@ class OdometrySensor:
         if step_ns < 1 or abs(step_ns - plant_dt * 1e9) > 1e-3:
             raise SensingConfigError(f"plant_dt: must be whole nanoseconds, got {plant_dt!r}")
         self.step_ns = int(step_ns)
+        if 1e9 / c.rate_hz < self.step_ns * (1 - 1e-9):
+            raise SensingConfigError(f"sensing.rate_hz: {c.rate_hz:g} Hz is faster than the plant "
+                                     f"({1e9 / self.step_ns:g} Hz)")
         try:
             k = _whole_steps("rate_hz", 1.0 / c.rate_hz, self.step_ns, "the period 1/rate")
         except SensingConfigError as exc:
@@ -159,9 +162,6 @@ class OdometrySensor:
                     if 10 <= 1e9 / (self.step_ns * m) <= 100 and (1e9 / (self.step_ns * m)).is_integer()]
             raise SensingConfigError(f"{exc}; rates that fit: {', '.join(f'{f:g}' for f in fits[-8:])} Hz"
                                      if fits else str(exc)) from None
-        if k < 1:
-            raise SensingConfigError(f"sensing.rate_hz: {c.rate_hz} Hz is faster than the plant "
-                                     f"({1e9 / self.step_ns:g} Hz)")
         self.period_steps = k
         self.period_ns = k * self.step_ns
         self.latency_steps = _whole_steps("latency", c.latency, self.step_ns, "the latency")
