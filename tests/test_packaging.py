@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = {
     "rov_description": [],
     "rov_sim": ["sim_node"],
-    "rov_control": ["controller_node", "trajectory_node"],
+    "rov_control": ["controller_node", "trajectory_node", "allocator_node"],
     "rov_bringup": ["rov-bringup", "rov-analyze"],
 }
 

@@ -24,6 +24,7 @@ setup(
         "console_scripts": [
             "controller_node = rov_control.controller_node:main",
             "trajectory_node = rov_control.trajectory_node:main",
+            "allocator_node = rov_control.allocator_node:main",
         ],
         # Controller plugins, found by name (see rov_control.controllers.load_controller).
         # Another package adds one by declaring an entry point in this group.
