@@ -88,10 +88,14 @@ class Thrusters:
         return np.vstack([self.directions.T, moments.T])
 
     def tau_max(self) -> np.ndarray:
-        """Largest body wrench each axis can get alone (N, N m), symmetric.
+        """Per-axis box bound (N, N m), symmetric: each thruster contributes
+        |B_ij| * min(max_forward, max_reverse).
 
-        Each thruster contributes |B_ij| * min(max_forward, max_reverse), so the
-        bound holds in both directions of every axis.
+        Not what the thrusters can give: roll alone reaches 0.88 of it, pitch
+        0.75, surge and sway together 0.56, and no corner of the box is
+        reachable (rov_description.thrusters.ThrusterModel measures the real
+        envelope by linear programs; docs/sim.md). Kept as it is for the
+        ``box`` actuator model and the paper's ``saturate``.
         """
         f = min(self.max_forward, self.max_reverse)
         return np.abs(self.B).sum(axis=1) * f
