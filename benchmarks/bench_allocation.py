@@ -91,6 +91,8 @@ def main(argv=None):
 
     t_adv = per_call(lambda _: act.advance(0.001), range(20000))
     print(f"\nActuators.advance (lag + B f, per RK4 step): {t_adv:.2f} us/call")
+    t_as = per_call(lambda _: act.advance_steps(0.001, 20), range(5000))
+    print(f"Actuators.advance_steps(0.001, 20) (one 20 ms control period): {t_as:.2f} us/call")
     sens = OdometrySensor(SensingConfig(), plant_dt=0.001)
     sens.reset(0)
     xs = np.zeros(13)

@@ -129,3 +129,27 @@ def test_bad_config_and_input_named():
     a = thr()
     with pytest.raises(ValueError, match="dt: must be"):
         a.advance(0.0)
+
+
+def test_advance_steps_equals_single_steps():
+    a, b = thr(time_constant=0.05), thr(time_constant=0.05)
+    for tau_c in (TAU, -2 * TAU, 0.1 * TAU):
+        a.command(tau_c)
+        b.command(tau_c)
+        taus, fmean = a.advance_steps(0.001, 20)
+        singles = []
+        fsum = np.zeros(8)
+        for _ in range(20):
+            t, fb = b.advance(0.001)
+            singles.append(t.copy())
+            fsum += fb
+        np.testing.assert_array_equal(taus, np.array(singles))
+        np.testing.assert_array_equal(a.f, b.f)
+        np.testing.assert_allclose(fmean, fsum / 20, rtol=1e-15, atol=1e-15)
+        np.testing.assert_allclose(a.model.B @ fmean, taus.mean(axis=0), rtol=0, atol=1e-12)
+    for kind in ("ideal", "box"):
+        c = Actuators(VEH, ActuatorConfig(kind=kind))
+        c.command(TAU * 10)
+        taus, fm = c.advance_steps(0.001, 5)
+        assert fm is None and taus.shape == (5, 6)
+        np.testing.assert_array_equal(taus, np.tile(c.advance(0.001)[0], (5, 1)))

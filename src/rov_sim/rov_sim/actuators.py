@@ -1,8 +1,10 @@
 """Actuator models: what the commanded body wrench becomes before the plant.
 
 The simulator core calls one ``Actuators`` object per run: ``command(tau_cmd)``
-once per control step, ``advance(dt)`` once per integration interval (per RK4
-step when the thrust dynamics are on), or ``step(tau_cmd, dt)`` for both at once.
+once per control step, then ``advance(dt)`` once per integration interval (per
+RK4 step when the thrust dynamics are on) or ``advance_steps(dt, n)`` for the n
+RK4 steps of a control period in one call; ``step(tau_cmd, dt)`` is command +
+advance.
 Three kinds (``ActuatorConfig.kind``):
 
 * ``ideal``: tau = tau_cmd (the paper's runs).
@@ -148,6 +150,22 @@ def thrusters_advance(B, fcmd, f, decay, gain, lo, hi, fbar, tau):
         tau[i] = s
 
 
+@njit
+def thrusters_advance_steps(B, fcmd, f, decay, gain, lo, hi, n, taus, fbar, fmean):
+    """``thrusters_advance`` n times (n intervals of one length): taus[k] = the
+    wrench of interval k (n x 6), fmean = the mean force over all n (so
+    B fmean = the mean of taus, to rounding); fbar = the last interval's."""
+    m = f.shape[0]
+    for j in range(m):
+        fmean[j] = 0.0
+    for k in range(n):
+        thrusters_advance(B, fcmd, f, decay, gain, lo, hi, fbar, taus[k])
+        for j in range(m):
+            fmean[j] += fbar[j]
+    for j in range(m):
+        fmean[j] /= n
+
+
 class Actuators:
     """The actuator model of one run (explicit state: the thrusters' forces).
 
@@ -165,6 +183,7 @@ class Actuators:
         self._tau = np.zeros(6)
         self._tau_cmd = np.zeros(6)
         self._new = np.zeros(6)
+        self._taus = None
         self.model = None
         self.names: tuple = ()
         self.n = 0
@@ -187,6 +206,7 @@ class Actuators:
             self.f_cmd = np.zeros(m.n)   # after allocation and dead band
             self.f = np.zeros(m.n)       # the thrusters' forces now (lag state)
             self.f_bar = np.zeros(m.n)   # mean over the last interval (what was integrated)
+            self.f_mean = np.zeros(m.n)  # mean over the last advance_steps
             self._dt = None
             self._decay = self._gain = 0.0
             self.iterations = 0
@@ -200,6 +220,7 @@ class Actuators:
             self.f_cmd[:] = 0.0
             self.f[:] = 0.0
             self.f_bar[:] = 0.0
+            self.f_mean[:] = 0.0
             self._state[:] = 0
 
     @property
@@ -237,6 +258,12 @@ class Actuators:
         if self.kind == "box":
             np.clip(self._tau_cmd, -self.tau_max, self.tau_max, out=self._tau)
             return self._tau, None
+        self._set_dt(dt)
+        thrusters_advance(self._B, self.f_cmd, self.f, self._decay, self._gain, self._lo,
+                          self._hi, self.f_bar, self._tau)
+        return self._tau, self.f_bar
+
+    def _set_dt(self, dt):
         if dt != self._dt:
             if not (dt > 0 and math.isfinite(dt)):
                 raise ValueError(f"dt: must be a finite number of seconds > 0, got {dt!r}")
@@ -247,9 +274,25 @@ class Actuators:
             else:
                 self._decay = self._gain = 0.0
             self._dt = dt
-        thrusters_advance(self._B, self.f_cmd, self.f, self._decay, self._gain, self._lo,
-                          self._hi, self.f_bar, self._tau)
-        return self._tau, self.f_bar
+
+    def advance_steps(self, dt: float, n: int):
+        """``advance(dt)`` n times in one compiled call, for a core that
+        integrates a control period as n RK4 steps: (taus (n, 6), the wrench of
+        each step; f_mean (n_thrusters,), the mean force over the n steps, or
+        None). B f_mean is the period's mean wrench (what to record)."""
+        n = int(n)
+        if n < 1:
+            raise ValueError(f"n: must be >= 1 steps, got {n}")
+        if self._taus is None or self._taus.shape[0] != n:
+            self._taus = np.empty((n, 6))
+        if self.kind != "thrusters":
+            tau, _ = self.advance(dt)
+            self._taus[:] = tau
+            return self._taus, None
+        self._set_dt(dt)
+        thrusters_advance_steps(self._B, self.f_cmd, self.f, self._decay, self._gain, self._lo,
+                                self._hi, n, self._taus, self.f_bar, self.f_mean)
+        return self._taus, self.f_mean
 
     def step(self, tau_cmd, dt: float):
         """``command(tau_cmd)`` then ``advance(dt)``."""
