@@ -153,3 +153,45 @@ def test_advance_steps_equals_single_steps():
         taus, fm = c.advance_steps(0.001, 5)
         assert fm is None and taus.shape == (5, 6)
         np.testing.assert_array_equal(taus, np.tile(c.advance(0.001)[0], (5, 1)))
+
+
+
+# the same run in this process (compiled) and in one with NUMBA_DISABLE_JIT=1
+_RUN = """
+import numpy as np
+from rov_description import load_vehicle
+from rov_sim.actuators import ActuatorConfig, Actuators
+
+def run():
+    veh = load_vehicle()
+    a = Actuators(veh, ActuatorConfig(kind="thrusters", time_constant=0.05))
+    rng = np.random.default_rng(11)
+    out = []
+    for k in range(60):  # alternately feasible and saturating commands
+        a.command(rng.normal(size=6) * veh.tau_max * (0.2 if k % 2 else 2.0))
+        taus, fm = a.advance_steps(0.001, 5)
+        out.append(taus.ravel().tolist() + fm.tolist() + a.f_cmd.tolist())
+    return out
+"""
+
+
+def test_compiled_equals_the_interpreted_source_bit_for_bit():
+    import json
+    import os
+    import subprocess
+    import sys
+
+    script = (_RUN + "from rov_description import thrusters\n"
+              "assert not hasattr(thrusters.bvls, 'signatures'), 'NUMBA_DISABLE_JIT=1 did not take'\n"
+              "import json; print(json.dumps(run()))\n")
+    proc = subprocess.run([sys.executable, "-c", script], env=dict(os.environ, NUMBA_DISABLE_JIT="1"),
+                          capture_output=True, text=True, timeout=200)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    interpreted = np.array(json.loads(proc.stdout.strip().splitlines()[-1]))
+    ns = {}
+    exec(_RUN, ns)
+    compiled = np.array(ns["run"]())
+    from rov_description import thrusters
+    assert hasattr(thrusters.bvls, "signatures")
+    assert np.abs(compiled).max() > 1.0
+    np.testing.assert_array_equal(compiled, interpreted)
