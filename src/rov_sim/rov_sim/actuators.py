@@ -298,3 +298,20 @@ class Actuators:
         """``command(tau_cmd)`` then ``advance(dt)``."""
         self.command(tau_cmd)
         return self.advance(dt)
+
+
+def warm_up(vehicle=None) -> float:
+    """Compile (or load from numba's cache) every kernel of the thruster model:
+    one command, one advance, one advance_steps. For rov_bringup.batch.warm_up
+    (scripts/env.sh) so the first run does not pay it. -> seconds taken."""
+    import time
+
+    from rov_description import load_vehicle
+
+    t0 = time.perf_counter()
+    a = Actuators(vehicle if vehicle is not None else load_vehicle(),
+                  ActuatorConfig(kind="thrusters"))
+    a.command(np.array([1.0, 2.0, 3.0, 0.1, 0.2, 0.3]))
+    a.advance(0.001)
+    a.advance_steps(0.001, 2)
+    return time.perf_counter() - t0
