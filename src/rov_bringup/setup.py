@@ -14,7 +14,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/experiments", glob(package_name + "/experiments/*.yaml")),
     ],
-    install_requires=["setuptools", "numpy", "PyYAML", "mcap", "matplotlib",
+    install_requires=["setuptools", "numpy", "PyYAML", "pydantic", "mcap", "matplotlib",
                       "rov_description", "rov_sim", "rov_control"],
     zip_safe=False,
     maintainer="ROV toolkit developers",

@@ -14,7 +14,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob(package_name + "/config/*.yaml")),
     ],
-    install_requires=["setuptools", "numpy", "rov_description"],
+    install_requires=["setuptools", "numpy", "pydantic", "rov_description"],
     zip_safe=False,
     maintainer="ROV toolkit developers",
     maintainer_email="dev@rov-ptsmc.example",

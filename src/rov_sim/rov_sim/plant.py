@@ -48,6 +48,8 @@ from rov_description.frames import euler_to_quat, quat_mul, quat_to_R
 from rov_description.kernels import njit
 from rov_description.model import VehicleModel
 
+from . import schema
+
 #: |nu| (any component) above this counts as diverged (m/s, rad/s).
 NU_LIMIT = 1e6
 #: |p| (any component) above this counts as diverged (m).
@@ -74,8 +76,10 @@ def _vector(name: str, value, n: int) -> np.ndarray:
 class Uncertainty:
     """Relative errors of the true plant vs the nominal model (eq. 2's Delta terms).
 
-    Each must be finite and > -1 (the true term is (1 + d) times the nominal one,
-    so it keeps its sign; M_true stays positive definite).
+    Each must be finite, > -1 (the true term is (1 + d) times the nominal one,
+    so it keeps its sign; M_true stays positive definite) and <= 10: the rules
+    of ``rov_sim.schema.UncertaintySpec``, which experiment files and sim_node
+    use too.
     """
     dM: float = 0.0
     dC: float = 0.0
@@ -83,16 +87,18 @@ class Uncertainty:
     dg: float = 0.0
 
     def __post_init__(self):
-        for name in ("dM", "dC", "dD", "dg"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
-                raise ValueError(f"Uncertainty.{name}: must be a number, got {v!r}")
-            v = float(v)
-            if not math.isfinite(v) or v <= -1.0:
-                raise ValueError(
-                    f"Uncertainty.{name} = {v}: must be finite and > -1 (relative error; "
-                    f"the true term is (1 + {name}) times the nominal one)")
-            object.__setattr__(self, name, v)
+        spec = _spec(schema.UncertaintySpec, "Uncertainty",
+                     {k: getattr(self, k) for k in schema.UncertaintySpec.model_fields})
+        for name in schema.UncertaintySpec.model_fields:
+            object.__setattr__(self, name, float(getattr(spec, name)))
+
+
+def _spec(model, owner: str, values: dict):
+    """``values`` validated by the schema model; ValueError 'Owner.field: rule'."""
+    try:
+        return schema.check(model, values)
+    except schema.SchemaError as exc:
+        raise ValueError(f"{owner}.{exc}") from None
 
 
 def _zeros6():
@@ -109,7 +115,9 @@ class Disturbance:
 
     tau_d(t) = constant + amplitude * sin(2 pi frequency_hz t + phase), body
     frame [X Y Z K M N] (N, N m; Hz; rad), and a constant irrotational water
-    current ``current_ned`` (m/s, NED) that enters the hydrodynamics.
+    current ``current_ned`` (m/s, NED) that enters the hydrodynamics. The rules
+    (lengths, finite, amplitude and frequency_hz >= 0) are those of
+    ``rov_sim.schema.DisturbanceSpec``; the arrays are read-only.
     """
     constant: np.ndarray = field(default_factory=_zeros6)
     amplitude: np.ndarray = field(default_factory=_zeros6)
@@ -118,17 +126,13 @@ class Disturbance:
     current_ned: np.ndarray = field(default_factory=_zeros3)
 
     def __post_init__(self):
-        for name, n in (("constant", 6), ("amplitude", 6), ("frequency_hz", 6),
-                        ("phase", 6), ("current_ned", 3)):
-            a = _vector(f"Disturbance.{name}", getattr(self, name), n)
+        names = tuple(schema.DisturbanceSpec.model_fields)
+        spec = _spec(schema.DisturbanceSpec, "Disturbance",
+                     {k: getattr(self, k) for k in names})
+        for name in names:
+            a = np.array(getattr(spec, name), dtype=float)
             a.setflags(write=False)
             object.__setattr__(self, name, a)
-        if np.any(self.frequency_hz < 0):
-            raise ValueError(f"Disturbance.frequency_hz: every entry must be >= 0, "
-                             f"got {self.frequency_hz.tolist()}")
-        if np.any(self.amplitude < 0):
-            raise ValueError(f"Disturbance.amplitude: every entry must be >= 0 "
-                             f"(use phase for the sign), got {self.amplitude.tolist()}")
 
     @property
     def has_wrench(self) -> bool:

@@ -34,6 +34,7 @@ from rov_description import cdr, frames
 from rov_description.ros_params import topic_qos, undeclared_overrides
 from rov_description.vehicle import VehicleError, load_vehicle
 
+from . import schema
 from .plant import Disturbance, Plant, PlantDiverged, Uncertainty
 
 QOS = topic_qos()  # every topic of the sim, as the contract says
@@ -64,114 +65,85 @@ def _desc(text, lo=None, hi=None, ilo=None, ihi=None):
     return d
 
 
-#: name -> (default, descriptor). Floats are written as floats (ROS is strict).
-PARAMS = {
-    "vehicle": ("bluerov2_heavy", _desc("true plant's vehicle: shipped name or YAML path")),
-    "dt": (0.001, _desc("RK4 step, s", 1e-6, 0.1)),
-    "control_period": (0.001, _desc(
-        "s between published states (an integer multiple of dt; the wrench is held over it)",
-        1e-6, 10.0)),
-    "initial_eta": ([0.0] * 6, _desc(
-        "initial pose [x y z phi theta psi], m and rad, NED / ZYX Euler (any real angles)")),
-    "initial_nu": ([0.0] * 6, _desc("initial body velocity [u v w p q r], m/s and rad/s, FRD")),
-    "uncertainty.dM": (0.0, _desc("true M = (1 + dM) M (relative error, > -1)", -1.0, 100.0)),
-    "uncertainty.dC": (0.0, _desc("true C(nu) = (1 + dC) C(nu) (> -1)", -1.0, 100.0)),
-    "uncertainty.dD": (0.0, _desc("true D(nu) = (1 + dD) D(nu) (> -1)", -1.0, 100.0)),
-    "uncertainty.dg": (0.0, _desc("true g = (1 + dg) g (> -1)", -1.0, 100.0)),
-    "disturbance.constant": ([0.0] * 6, _desc(
-        "constant part of tau_d, body [X Y Z K M N], N and N m")),
-    "disturbance.amplitude": ([0.0] * 6, _desc(
-        "amplitude of the sinusoidal part of tau_d (>= 0), per axis")),
-    "disturbance.frequency_hz": ([0.0] * 6, _desc("frequency of the sinusoid (>= 0), Hz")),
-    "disturbance.phase": ([0.0] * 6, _desc("phase of the sinusoid, rad")),
-    "disturbance.current_ned": ([0.0] * 3, _desc(
-        "constant irrotational water current, NED m/s (enters C_A and D via nu_r)")),
-    "saturate": (False, _desc("clip the wrench per axis to the vehicle's thruster limits")),
-    "lockstep": (True, _desc(
-        "true: sim time, publish /clock, wait for each command; false: real time (wall clock)")),
-    "duration": (0.0, _desc("sim s to run, then publish the final state and exit; 0 = forever",
-                            0.0, 1e7)),
-    "command_timeout": (5.0, _desc(
-        "wall s; lockstep: stop with an error if the awaited command does not come; "
-        "real time: a command older than this is zeroed", 1e-3, 3600.0)),
-    "startup_timeout": (60.0, _desc(
-        "wall s to wait for the graph and for the first command (lockstep)", 1e-3, 3600.0)),
-    "republish_period": (0.5, _desc(
-        "wall s; lockstep: publish the current /clock + odometry again if no command came",
-        1e-3, 3600.0)),
-    "world_frame": ("odom_ned", _desc(
-        "odometry header.frame_id: " + ", ".join(frames.NED_WORLD_FRAMES + frames.ENU_WORLD_FRAMES)
-        + " (NED or ENU pose)")),
-    "body_frame": ("base_link_frd", _desc(
-        "odometry child_frame_id and the required command frame: "
-        + ", ".join(frames.FRD_BODY_FRAMES + frames.FLU_BODY_FRAMES) + " (FRD or FLU)")),
-    "odom_topic": ("/rov/odom", _desc("nav_msgs/Odometry output")),
-    "cmd_topic": ("/rov/cmd_wrench", _desc("geometry_msgs/WrenchStamped input")),
-    "min_odom_subscribers": (1, _desc(
-        "lockstep: matched odometry subscribers (and >= 1 command publisher) to wait for "
-        "before the first publication", ilo=0, ihi=1000)),
-    "stats_file": ("", _desc("if set, JSON counts written here on exit")),
-    "executor": ("events", _desc(
-        "rclpy executor: 'events' (rclpy.experimental.EventsExecutor, the faster one) or "
-        "'single' (SingleThreadedExecutor)")),
-}
+def _params() -> dict:
+    """name -> (default, descriptor), generated from ``rov_sim.schema.SimNodeParams``
+    (the one schema of the plant and simulator fields). Floats are floats (ROS
+    types a parameter by its default and refuses 1 for a double)."""
+    out = {}
+    for name, default, text, rng, rule in schema.flat_fields(schema.SimNodeParams):
+        if isinstance(default, int) and not isinstance(default, bool):
+            d = _desc(text, ilo=rng[0], ihi=rng[1]) if rng else _desc(text)
+        elif isinstance(default, float) and rng:
+            d = _desc(text, rng[0], rng[1])
+        else:
+            d = _desc(text)
+        if not rng and rule not in ("true or false",):
+            d.description += f": {rule}"
+        out[name] = (default, d)
+    return out
 
 
-def _num(name, v):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise StartupError(f"parameter '{name}': must be a finite number, got {v!r}")
-    return float(v)
+#: name -> (default, descriptor), from the schema
+PARAMS = _params()
+
+
+def _rule(name: str) -> str:
+    """What parameter ``name`` allows, in words (from the schema)."""
+    return schema.allowed(schema.SimNodeParams, tuple(name.split(".", 1)))
 
 
 def build_config(values: dict) -> dict:
     """Validate raw parameter values (name -> value) into the run's configuration.
 
-    Pure (no ROS); raises StartupError naming the parameter and the rule."""
+    Pure (no ROS); every rule is ``rov_sim.schema.SimNodeParams``'s; raises
+    StartupError naming the parameter, the rule and the value."""
+    try:
+        spec = schema.check(schema.SimNodeParams, schema.nest(dict(values)))
+    except schema.SchemaError as exc:
+        name = exc.field.split("[", 1)[0]
+        raise StartupError(f"parameter '{name}': "
+                           + (exc.rule if exc.field == name else str(exc))) from None
     c = dict(values)
-    dt, cp = _num("dt", c["dt"]), _num("control_period", c["control_period"])
-    n_sub = round(cp / dt)
-    if n_sub < 1 or abs(n_sub * dt - cp) > 1e-9 * cp:
-        raise StartupError(f"parameter 'control_period' = {cp}: must be an integer multiple "
-                           f"of dt = {dt} (>= dt)")
-    cp_ns = round(cp * NS)
-    if abs(cp_ns - cp * NS) > 1e-3:
-        raise StartupError(f"parameter 'control_period' = {cp}: must be a whole number of ns")
-    c["n_sub"], c["cp_ns"] = n_sub, cp_ns
-    dur = _num("duration", c["duration"])
-    if dur < 0:
-        raise StartupError(f"parameter 'duration' = {dur}: must be >= 0 (0 = run forever)")
+    for name, _d, _t, _r, _w in schema.flat_fields(schema.SimNodeParams):
+        head, _, sub = name.partition(".")
+        c[name] = getattr(getattr(spec, head), sub) if sub else getattr(spec, head)
+    dt, cp = c["dt"], c["control_period"]
+    c["n_sub"], c["cp_ns"] = round(cp / dt), round(cp * NS)
+    dur = c["duration"]
     # the run ends at the first control instant at or after duration
     c["k_end"] = math.ceil(dur / cp - 1e-9) if dur > 0 else 0
-    for name in ("initial_eta", "initial_nu"):
-        a = list(c[name])
-        if len(a) != 6 or not all(isinstance(v, float) and math.isfinite(v) for v in a):
-            raise StartupError(f"parameter '{name}': must be 6 finite doubles, got {a}")
-    try:
-        c["uncertainty"] = Uncertainty(**{k: c[f"uncertainty.{k}"] for k in ("dM", "dC", "dD", "dg")})
-        c["disturbance"] = Disturbance(**{k: list(c[f"disturbance.{k}"]) for k in (
-            "constant", "amplitude", "frequency_hz", "phase", "current_ned")})
-    except ValueError as exc:
-        name = str(exc).split(":")[0].split(" ")[0]
-        pname = name.replace("Uncertainty.", "uncertainty.").replace("Disturbance.", "disturbance.")
-        raise StartupError(f"parameter '{pname}': {exc}") from None
-    try:
-        c["world"] = frames.world_convention(c["world_frame"])
-    except ValueError as exc:
-        raise StartupError(f"parameter 'world_frame': {exc}") from None
-    try:
-        c["body"] = frames.body_convention(c["body_frame"])
-    except ValueError as exc:
-        raise StartupError(f"parameter 'body_frame': {exc}") from None
-    if c["executor"] not in ("events", "single"):
-        raise StartupError(f"parameter 'executor' = {c['executor']!r}: must be 'events' or 'single'")
-    for name in ("odom_topic", "cmd_topic"):
-        if not c[name] or not c[name].startswith("/"):
-            raise StartupError(f"parameter '{name}' = {c[name]!r}: must be an absolute topic name")
+    c["uncertainty"] = Uncertainty(**spec.uncertainty.model_dump())
+    c["disturbance"] = Disturbance(**spec.disturbance.model_dump())
+    c["world"] = frames.world_convention(c["world_frame"])
+    c["body"] = frames.body_convention(c["body_frame"])
     try:
         c["vehicle_obj"] = load_vehicle(c["vehicle"])
-    except VehicleError as exc:
+    except VehicleError as exc:  # pragma: no cover - the schema loaded it already
         raise StartupError(f"parameter 'vehicle': {exc}") from None
     return c
+
+
+def _given(node, name):
+    """The value given for ``name`` on the command line or in a params file."""
+    p = (getattr(node, "_parameter_overrides", None) or {}).get(name)
+    return None if p is None else p.value
+
+
+def _refused(name, default, given, exc) -> StartupError:
+    """One line for a value rclpy refused at declaration (wrong type, out of range)."""
+    shown = schema.show(list(given) if given is not None and not isinstance(
+        given, (str, bool, int, float)) else given)
+    hint = ""
+    floaty = isinstance(default, float) or (isinstance(default, list) and default
+                                            and isinstance(default[0], float))
+    if floaty and (isinstance(given, int) and not isinstance(given, bool)
+                   or (given is not None and not isinstance(given, (str, bool, int, float))
+                       and any(isinstance(x, int) and not isinstance(x, bool) for x in given))):
+        hint = " (ROS reads 1 as an integer: write floats as floats, 1.0, not 1)"
+    if given is None:
+        return StartupError(f"parameter '{name}': must be {_rule(name)}; rclpy refused the "
+                            f"given value ({str(exc).splitlines()[0]})")
+    return StartupError(f"parameter '{name}': must be {_rule(name)}, got {shown}{hint}")
 
 
 class SimNode(Node):
@@ -181,12 +153,12 @@ class SimNode(Node):
         for name, (default, desc) in PARAMS.items():
             try:
                 values[name] = self.declare_parameter(name, default, desc).value
-            except Exception as exc:  # wrong type or out of range from a params file
-                floaty = isinstance(default, float) or (
-                    isinstance(default, list) and isinstance(default[0], float))
-                hint = " (write floats as floats: 1.0, not 1)" if floaty else ""
-                raise StartupError(f"parameter '{name}': {exc}{hint}; "
-                                   f"{desc.description}") from None
+            except Exception as exc:  # wrong type or out of range (command line, params file)
+                raise _refused(name, default, _given(self, name), exc) from None
+            if values[name] is None:
+                # '-p initial_eta:=[]': ROS cannot type an empty list and leaves it unset
+                raise StartupError(f"parameter '{name}': must be {_rule(name)}, got an empty "
+                                   f"value (ROS leaves [] untyped)")
         if self.get_parameter("use_sim_time").value:
             raise StartupError("parameter 'use_sim_time': the simulator makes the clock; "
                                "it must run on the wall clock (use_sim_time false)")
@@ -420,8 +392,42 @@ def make_executor(kind: str = "events", context=None):
     return SingleThreadedExecutor(context=context)
 
 
+def check_ros_args(argv) -> None:
+    """StartupError for what rcl would refuse with a traceback at ``rclpy.init``:
+    an empty ``-p NAME:=`` and a ``--params-file`` that cannot be read."""
+    args = list(argv)
+    if "--ros-args" not in args:
+        return
+    args = args[args.index("--ros-args") + 1:]
+    for i, a in enumerate(args):
+        nxt = args[i + 1] if i + 1 < len(args) else None
+        if a in ("-p", "--param") and nxt is not None and ":=" in nxt:
+            name, _, value = nxt.partition(":=")
+            if value == "":
+                rule = _rule(name) if name in PARAMS else "a value"
+                raise StartupError(f"parameter '{name}': empty value in '{a} {nxt}': must be "
+                                   f"{rule}")
+        if a == "--params-file" and nxt is not None:
+            try:
+                with open(nxt, "rb"):
+                    pass
+            except OSError as exc:
+                raise StartupError(f"--params-file {nxt}: cannot be read "
+                                   f"({exc.strerror or exc}): give a readable ROS 2 "
+                                   f"parameters YAML file") from None
+
+
 def main(argv=None):
-    rclpy.init(args=argv)
+    try:
+        check_ros_args(sys.argv if argv is None else argv)
+        rclpy.init(args=argv)
+    except StartupError as exc:
+        print(f"sim_node: error: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:  # rcl refused the ROS arguments (RCLError)
+        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"sim_node: error: bad ROS arguments: {why}", file=sys.stderr)
+        return 2
     node = None
     code = 0
     try:

@@ -1,0 +1,467 @@
+"""The one schema of the plant and simulator fields (pydantic v2).
+
+Every rule about a plant or simulator field is written here once and used by
+all three readers of those fields:
+
+* ``rov_sim.plant``: ``Uncertainty`` and ``Disturbance`` validate through
+  ``UncertaintySpec`` / ``DisturbanceSpec``;
+* ``rov_sim.sim_node``: its ROS parameters (names, defaults, descriptions,
+  ranges) are generated from ``SimNodeParams`` and validated by it;
+* ``rov_bringup.experiment``: the experiment model subclasses ``SimFields``
+  and adds the controller and trajectory fields.
+
+Why pydantic (docs/architecture.md, "Schema"): the error of a nested field
+comes with its path (``disturbance.amplitude[2]``), strict types refuse a
+string or a bool where a number belongs (and a number where a bool belongs),
+``extra='forbid'`` refuses an unknown or misspelt key, and the models give a
+JSON schema for free.
+
+Errors: ``check(model, data)`` returns the validated model or raises
+``SchemaError`` whose text is one line ``FIELD: must be ALLOWED, got VALUE``;
+the "allowed" text is generated from the same constraints pydantic checks
+(``real``, ``vector``, ``text`` below), so the message cannot drift from the
+rule.
+
+Adding a field: add it to the model it belongs to with one of the type
+factories below (``real(ge=..., le=...)``, ``vector(n, ...)``, ``text()``,
+``choice(...)``), a default and ``description=``. It is then validated in
+experiment files and, for ``SimNodeParams``, declared as a ROS parameter of
+sim_node. A nested group (like ``disturbance``) is a ``Spec`` subclass
+used as a field type (its ROS parameters are named ``group.field``).
+"""
+from __future__ import annotations
+
+import array
+import functools
+from pathlib import Path
+from typing import Annotated, Any, ClassVar, Literal
+
+import numpy as np
+from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, ValidationError,
+                      field_validator)
+
+#: |dM|, |dC|, |dD|, |dg| upper bound (relative error). One bound for the plant,
+#: the simulator node and experiment files (the experiment files had 10, the
+#: node 100): a true plant 11 times the nominal one is already far outside any
+#: identification error this project models; above it the RK4 step of the shipped
+#: vehicles needs a smaller dt anyway.
+UNCERTAINTY_MAX = 10.0
+#: the longest run, s, an experiment or the simulator node may ask for
+#: (sim_node: 0 = run until stopped)
+DURATION_MAX = 1e6
+
+
+class SchemaError(ValueError):
+    """A field broke a rule. ``field`` is its path (``disturbance.amplitude[2]``);
+    ``str()`` is one line ``FIELD: RULE``."""
+
+    def __init__(self, field: str, rule: str):
+        super().__init__(f"{field}: {rule}" if field else rule)
+        self.field, self.rule = field, rule
+
+
+# ---- the allowed-values text, kept with the constraint ------------------------------
+class Rule:
+    """Annotated marker: what a field allows, in words (``item``: of one element)."""
+
+    def __init__(self, text, item: str | None = None):
+        self._text, self.item = text, item  # text: words, or a function giving them
+
+    @property
+    def text(self) -> str:
+        return self._text() if callable(self._text) else self._text
+
+    def __repr__(self):
+        return f"Rule({self.text!r})"
+
+
+def _g(x: float) -> str:
+    return f"{x:g}"
+
+
+def _bounds_text(gt=None, ge=None, lt=None, le=None) -> str:
+    parts = []
+    if gt is not None:
+        parts.append(f"> {_g(gt)}")
+    if ge is not None:
+        parts.append(f">= {_g(ge)}")
+    if lt is not None:
+        parts.append(f"< {_g(lt)}")
+    if le is not None:
+        parts.append(f"<= {_g(le)}")
+    return " and ".join(parts)
+
+
+def _plain(v):
+    """numpy scalars -> Python numbers (the plant's API takes numpy values)."""
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def real(*, gt=None, ge=None, lt=None, le=None, unit: str = ""):
+    """A finite float (an int is taken as a float; a bool or a string is refused)."""
+    b = _bounds_text(gt, ge, lt, le)
+    text = "a finite number" + (f" {b}" if b else "") + (f" ({unit})" if unit else "")
+    return Annotated[float, BeforeValidator(_plain),
+                     Field(strict=True, allow_inf_nan=False, gt=gt, ge=ge, lt=lt, le=le),
+                     Rule(text)]
+
+
+def integer(*, ge=None, le=None):
+    b = _bounds_text(ge=ge, le=le)
+    return Annotated[int, BeforeValidator(_plain), Field(strict=True, ge=ge, le=le),
+                     Rule("an integer" + (f" {b}" if b else ""))]
+
+
+def _as_list(v):
+    if isinstance(v, (tuple, np.ndarray, array.array)):
+        return [_plain(x) for x in (v.tolist() if isinstance(v, np.ndarray) else v)]
+    if isinstance(v, list):
+        return [_plain(x) for x in v]
+    return v
+
+
+def vector(n: int, *, ge=None, unit: str = ""):
+    """A list of n finite floats (each >= ge if given)."""
+    b = _bounds_text(ge=ge)
+    item = "a finite number" + (f" {b}" if b else "")
+    text = f"a list of {n} finite numbers" + (f", each {b}" if b else "") + \
+        (f" ({unit})" if unit else "")
+    elem = Annotated[float, BeforeValidator(_plain), Field(strict=True, allow_inf_nan=False, ge=ge)]
+    return Annotated[list[elem], BeforeValidator(_as_list), Field(min_length=n, max_length=n),
+                     Rule(text, item)]
+
+
+def text(what: str = "a non-empty string"):
+    return Annotated[str, Field(strict=True, min_length=1), Rule(what)]
+
+
+def choice(*values: str):
+    return Annotated[Literal[values], Rule("one of " + ", ".join(values))]
+
+
+FLAG = Annotated[bool, Field(strict=True), Rule("true or false")]
+
+
+class Spec(BaseModel):
+    """Base of every schema model: strict, unknown keys refused, immutable."""
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True,
+                              validate_default=False)
+    #: words for "must be ..." when the whole group is wrong (e.g. null)
+    ALLOWED: ClassVar[str] = "a mapping"
+
+
+# ---- vehicles ---------------------------------------------------------------------------
+@functools.lru_cache(maxsize=64)
+def _load_vehicle_version(path: str, mtime_ns: int):
+    from rov_description.vehicle import load_vehicle
+    return load_vehicle(path)
+
+
+def load_vehicle_cached(name_or_path: str):
+    """The vehicle (VehicleError if it does not load); read once per file version,
+    as a sweep validates every run."""
+    from rov_description.vehicle import vehicle_path
+    path = Path(vehicle_path(name_or_path))
+    return _load_vehicle_version(str(path), path.stat().st_mtime_ns)
+
+
+def _vehicle_loads(v):
+    from rov_description.vehicle import VehicleError
+    try:
+        load_vehicle_cached(v)
+    except VehicleError as exc:
+        raise ValueError(str(exc)) from None
+    return v
+
+
+def _vehicle_rule() -> str:
+    try:
+        from rov_description.vehicle import shipped_vehicles
+        names = ", ".join(shipped_vehicles())
+    except Exception:  # noqa: BLE001 - only for the words of a message
+        names = "bluerov2_heavy"
+    return f"a shipped vehicle name ({names}) or a vehicle YAML path"
+
+
+VEHICLE = Annotated[str, Field(strict=True, min_length=1), Rule(_vehicle_rule)]
+
+
+# ---- the plant's groups ----------------------------------------------------------------
+_REL = real(gt=-1.0, le=UNCERTAINTY_MAX)
+
+
+class UncertaintySpec(Spec):
+    """Relative errors of the true plant vs the nominal model (eq. 2's Delta
+    terms): the true term is (1 + d) times the nominal one, so d > -1 keeps its
+    sign (M_true stays positive definite)."""
+    ALLOWED: ClassVar[str] = (f"a mapping of dM, dC, dD, dg (each a finite number > -1 and "
+                              f"<= {_g(UNCERTAINTY_MAX)})")
+    dM: _REL = Field(0.0, description="true M = (1 + dM) M (relative error)")
+    dC: _REL = Field(0.0, description="true C(nu) = (1 + dC) C(nu)")
+    dD: _REL = Field(0.0, description="true D(nu) = (1 + dD) D(nu)")
+    dg: _REL = Field(0.0, description="true g = (1 + dg) g")
+
+
+class DisturbanceSpec(Spec):
+    """tau_d(t) = constant + amplitude * sin(2 pi frequency_hz t + phase), body
+    [X Y Z K M N] (Assumption 1: bounded, bounded derivative), and a constant
+    irrotational water current (NED)."""
+    ALLOWED: ClassVar[str] = ("a mapping of constant, amplitude, frequency_hz, phase "
+                              "(6 numbers each) and current_ned (3 numbers)")
+    constant: vector(6, unit="N, N m") = Field(
+        [0.0] * 6, description="constant part of tau_d, body [X Y Z K M N], N and N m")
+    amplitude: vector(6, ge=0.0, unit="N, N m; use phase for the sign") = Field(
+        [0.0] * 6, description="amplitude of the sinusoidal part of tau_d (>= 0), per axis")
+    frequency_hz: vector(6, ge=0.0, unit="Hz") = Field(
+        [0.0] * 6, description="frequency of the sinusoid (>= 0), Hz")
+    phase: vector(6, unit="rad") = Field([0.0] * 6, description="phase of the sinusoid, rad")
+    current_ned: vector(3, unit="m/s, NED") = Field(
+        [0.0] * 3, description="constant irrotational water current, NED m/s "
+                               "(enters C_A and D via nu_r)")
+
+
+def _group(spec):
+    return Annotated[spec, Rule(spec.ALLOWED)]
+
+
+# ---- the fields shared by experiment files and sim_node ---------------------------------
+class SimFields(Spec):
+    """The plant and simulator fields an experiment file and sim_node share
+    (same names, same rules). Defaults here are sim_node's; an experiment
+    overrides some (rov_bringup.experiment.DEFAULTS)."""
+    vehicle: VEHICLE = Field("bluerov2_heavy",
+                             description="true plant's vehicle: shipped name or YAML path")
+    dt: real(ge=1e-6, le=0.1, unit="s") = Field(0.001, description="RK4 step, s")
+    control_period: real(ge=1e-6, le=1.0, unit="s") = Field(
+        0.001, description="s between published states (an integer multiple of dt; "
+                           "the wrench is held over it)")
+    duration: real(ge=0.0, le=DURATION_MAX, unit="s") = Field(
+        0.0, description="sim s to run, then publish the final state and exit; 0 = forever")
+    uncertainty: _group(UncertaintySpec) = Field(default_factory=UncertaintySpec)
+    disturbance: _group(DisturbanceSpec) = Field(default_factory=DisturbanceSpec)
+    saturate: FLAG = Field(False, description="clip the wrench per axis to the vehicle's "
+                                              "thruster limits")
+    # Later fields of the plant (actuators: ideal|box|thrusters, sensing rate,
+    # latency, noise) go here with a default that keeps today's behaviour, so
+    # both experiment files and sim_node get them; see docs/architecture.md.
+
+    @field_validator("vehicle", mode="after")
+    @classmethod
+    def _vehicle_file_loads(cls, v):
+        return _vehicle_loads(v)
+
+    def cross_check(self) -> None:
+        """Rules between fields (SchemaError)."""
+        cp, dt = self.control_period, self.dt
+        ratio = cp / dt
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise SchemaError("control_period", f"must be a whole multiple of dt (an integer "
+                              f"multiple of dt = {dt:g} s, >= dt), got {cp:g} "
+                              f"({cp:g} / {dt:g} = {ratio:g})")
+        if abs(round(cp * 1e9) - cp * 1e9) > 1e-3:
+            raise SchemaError("control_period", f"must be a whole number of ns, got {cp!r}")
+
+
+# ---- sim_node's parameters ---------------------------------------------------------------
+def _frame(kind):
+    def conv(v):
+        from rov_description import frames
+        (frames.world_convention if kind == "world" else frames.body_convention)(v)
+        return v
+    return conv
+
+
+def _frames_rule(kind):
+    from rov_description import frames
+    if kind == "world":
+        return ("one of " + ", ".join(frames.NED_WORLD_FRAMES + frames.ENU_WORLD_FRAMES)
+                + " (NED or ENU pose)")
+    return "one of " + ", ".join(frames.FRD_BODY_FRAMES + frames.FLU_BODY_FRAMES) + " (FRD or FLU)"
+
+
+_TOPIC = Annotated[str, Field(strict=True, pattern=r"^/"),
+                   Rule("an absolute topic name (starting with /)")]
+_WALL_S = real(ge=1e-3, le=3600.0, unit="wall s")
+
+
+class SimNodeParams(SimFields):
+    """Every parameter of ``ros2 run rov_sim sim_node`` (docs/sim.md). The
+    groups ``uncertainty`` and ``disturbance`` are ROS parameters
+    ``uncertainty.dM`` ... ``disturbance.current_ned``."""
+    initial_eta: vector(6, unit="m, rad") = Field(
+        [0.0] * 6, description="initial pose [x y z phi theta psi], m and rad, NED / ZYX Euler "
+                               "(any real angles)")
+    initial_nu: vector(6, unit="m/s, rad/s") = Field(
+        [0.0] * 6, description="initial body velocity [u v w p q r], m/s and rad/s, FRD")
+    lockstep: FLAG = Field(True, description="true: sim time, publish /clock, wait for each "
+                                             "command; false: real time (wall clock)")
+    command_timeout: _WALL_S = Field(
+        5.0, description="wall s; lockstep: stop with an error if the awaited command does not "
+                         "come; real time: a command older than this is zeroed")
+    startup_timeout: _WALL_S = Field(
+        60.0, description="wall s to wait for the graph and for the first command (lockstep)")
+    republish_period: _WALL_S = Field(
+        0.5, description="wall s; lockstep: publish the current /clock + odometry again if "
+                         "no command came")
+    world_frame: Annotated[str, Field(strict=True), Rule(lambda: _frames_rule("world"))] = Field(
+        "odom_ned", description="odometry header.frame_id")
+    body_frame: Annotated[str, Field(strict=True), Rule(lambda: _frames_rule("body"))] = Field(
+        "base_link_frd", description="odometry child_frame_id and the required command frame")
+    odom_topic: _TOPIC = Field("/rov/odom", description="nav_msgs/Odometry output")
+    cmd_topic: _TOPIC = Field("/rov/cmd_wrench", description="geometry_msgs/WrenchStamped input")
+    min_odom_subscribers: integer(ge=0, le=1000) = Field(
+        1, description="lockstep: matched odometry subscribers (and >= 1 command publisher) to "
+                       "wait for before the first publication")
+    stats_file: Annotated[str, Field(strict=True), Rule("a file path or ''")] = Field(
+        "", description="if set, JSON counts written here on exit")
+    executor: choice("events", "single") = Field(
+        "events", description="rclpy executor: 'events' (rclpy.experimental.EventsExecutor, "
+                              "the faster one) or 'single' (SingleThreadedExecutor)")
+
+    @field_validator("world_frame", mode="after")
+    @classmethod
+    def _world(cls, v):
+        return _frame("world")(v)
+
+    @field_validator("body_frame", mode="after")
+    @classmethod
+    def _body(cls, v):
+        return _frame("body")(v)
+
+
+# ---- introspection: rules, ranges, flat ROS names ---------------------------------------
+def _rule_of(field_info) -> Rule | None:
+    for m in field_info.metadata:
+        if isinstance(m, Rule):
+            return m
+    return None
+
+
+def _sub_model(field_info):
+    t = field_info.annotation
+    return t if isinstance(t, type) and issubclass(t, BaseModel) else None
+
+
+def allowed(model: type[BaseModel], path: tuple) -> str:
+    """What the field at ``path`` allows, in words ("a finite number >= 0 (Hz)")."""
+    cur, rule, names = model, None, []
+    for i, part in enumerate(path):
+        if isinstance(part, int):
+            return (rule.item if rule is not None and rule.item else rule.text if rule else "valid")
+        if cur is None or part not in cur.model_fields:
+            break
+        names.append(part)
+        fi = cur.model_fields[part]
+        rule = _rule_of(fi)
+        cur = _sub_model(fi)
+    return rule.text if rule is not None else "valid"
+
+
+def bounds(model: type[BaseModel], name: str) -> tuple[float | None, float | None]:
+    """(lowest, highest) allowed value of a scalar number field (None where open)."""
+    lo = hi = None
+    for m in model.model_fields[name].metadata:
+        for attr in ("ge", "gt"):
+            if getattr(m, attr, None) is not None:
+                lo = float(getattr(m, attr))
+        for attr in ("le", "lt"):
+            if getattr(m, attr, None) is not None:
+                hi = float(getattr(m, attr))
+    return lo, hi
+
+
+def show(v, limit: int = 60) -> str:
+    """A value as a YAML reader writes it (null, true, 'text', [1.0, 2.0])."""
+    if v is None:
+        s = "null"
+    elif isinstance(v, bool):
+        s = "true" if v else "false"
+    elif isinstance(v, (list, tuple)):
+        s = "[" + ", ".join(show(x, limit) for x in v) + "]"
+    elif isinstance(v, dict):
+        s = "{" + ", ".join(f"{k}: {show(x, limit)}" for k, x in v.items()) + "}"
+    else:
+        s = repr(v)
+    return s if len(s) <= limit else s[:limit - 3] + "..."
+
+
+def _path_text(loc) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def explain(model: type[BaseModel], exc: ValidationError) -> SchemaError:
+    """The first error of ``exc`` as one line naming the field and what it allows."""
+    err = exc.errors(include_url=False)[0]
+    loc = tuple(p for p in err["loc"])
+    path = _path_text(loc)
+    kind = err["type"]
+    got = err.get("input")
+    if kind == "extra_forbidden":
+        parent = model
+        for part in loc[:-1]:
+            if isinstance(part, str) and parent is not None and part in parent.model_fields:
+                parent = _sub_model(parent.model_fields[part])
+        names = ", ".join(sorted(parent.model_fields)) if parent is not None else ""
+        return SchemaError(path, f"unknown field (allowed: {names})")
+    if kind == "value_error":
+        return SchemaError(path, str(err["ctx"]["error"]))
+    rule = allowed(model, loc)
+    if kind in ("too_short", "too_long") and isinstance(got, list):
+        return SchemaError(path, f"must be {rule}, got {len(got)} elements ({show(got)})")
+    return SchemaError(path, f"must be {rule}, got {show(got)}")
+
+
+def check(model: type[Spec], data: Any):
+    """``model`` validated from ``data`` (a mapping) and cross-checked; SchemaError
+    (one line) otherwise."""
+    if not isinstance(data, dict):
+        raise SchemaError("", f"must be {model.ALLOWED}, got {show(data)}")
+    try:
+        obj = model.model_validate(data)
+    except ValidationError as exc:
+        raise explain(model, exc) from None
+    cross = getattr(obj, "cross_check", None)
+    if cross is not None:
+        cross()
+    return obj
+
+
+# ---- flat parameter names (ROS) -----------------------------------------------------------
+def flat_fields(model: type[BaseModel]):
+    """[(ROS parameter name, default, description, (lo, hi) or None, rule text)] of every
+    leaf field; a group's fields are named 'group.field'."""
+    out = []
+    for name, fi in model.model_fields.items():
+        sub = _sub_model(fi)
+        if sub is not None:
+            for sname, sfi in sub.model_fields.items():
+                out.append((f"{name}.{sname}", sfi.default, sfi.description or "",
+                            _range(sub, sname), allowed(model, (name, sname))))
+        else:
+            out.append((name, fi.default, fi.description or "", _range(model, name),
+                        allowed(model, (name,))))
+    return out
+
+
+def _range(model, name):
+    lo, hi = bounds(model, name)
+    if lo is None or hi is None:
+        return None
+    return lo, hi
+
+
+def nest(flat: dict) -> dict:
+    """{'uncertainty.dM': 0.1, 'dt': ...} -> {'uncertainty': {'dM': 0.1}, 'dt': ...}"""
+    out: dict = {}
+    for k, v in flat.items():
+        head, dot, sub = k.partition(".")
+        if dot:
+            out.setdefault(head, {})[sub] = v
+        else:
+            out[k] = v
+    return out
