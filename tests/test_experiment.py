@@ -1,4 +1,5 @@
-"""Experiment and suite files: validation before anything starts."""
+"""Experiment and suite files: validation before anything starts. Messages are
+``FILE: FIELD: what is allowed`` (tests/test_schema_errors.py has the one-line CLI errors)."""
 from __future__ import annotations
 
 import subprocess
@@ -18,21 +19,21 @@ def test_paper_base_is_the_papers_setting():
 
 
 @pytest.mark.parametrize("data, words", [
-    ({"tc": 0.0}, ["'tc'", "> 0"]),
-    ({"tc": -1}, ["'tc'", "> 0"]),
-    ({"initial_state": [1, 2, 3, 4, 5]}, ["'initial_state'", "6 numbers", "5 elements"]),
-    ({"colour": "red"}, ["unknown field 'colour'"]),
-    ({"duration": "long"}, ["'duration'", "number"]),
-    ({"saturate": "yes"}, ["'saturate'", "true or false"]),
-    ({"trajectory": "circle"}, ["'trajectory'", "spiral36"]),
-    ({"control_period": 0.0015}, ["'control_period'", "whole multiple"]),
+    ({"tc": 0.0}, ["tc:", "> 0"]),
+    ({"tc": -1}, ["tc:", "> 0"]),
+    ({"initial_state": [1, 2, 3, 4, 5]}, ["initial_state:", "6 numbers", "5 elements"]),
+    ({"colour": "red"}, ["colour: unknown field"]),
+    ({"duration": "long"}, ["duration:", "number"]),
+    ({"saturate": "yes"}, ["saturate:", "true or false"]),
+    ({"trajectory": "circle"}, ["trajectory:", "spiral36"]),
+    ({"control_period": 0.0015}, ["control_period:", "whole multiple"]),
     ({"uncertainty": {"dX": 0.1}}, ["uncertainty.dX"]),
     ({"uncertainty": {"dM": -1.0}}, ["uncertainty.dM", "> -1"]),
     ({"disturbance": {"constant": [0, 0]}}, ["disturbance.constant", "6 numbers"]),
     ({"initial_state": [0, 0, 0, 0, 0, float("nan")]}, ["initial_state[5]", "finite"]),
     # vehicles load at validation (they used to fail with a traceback at start)
-    ({"vehicle": "nosuch"}, ["'vehicle'", "not a shipped vehicle", "bluerov2_heavy"]),
-    ({"controller_vehicle": "/nonexistent/v.yaml"}, ["'controller_vehicle'", "not found"]),
+    ({"vehicle": "nosuch"}, ["vehicle:", "not a shipped vehicle", "bluerov2_heavy"]),
+    ({"controller_vehicle": "/nonexistent/v.yaml"}, ["controller_vehicle:", "not found"]),
 ])
 def test_invalid_fields_are_refused_with_field_and_rule(data, words):
     with pytest.raises(ExperimentError) as ei:
@@ -50,7 +51,7 @@ def test_invalid_file_refused_by_cli_before_anything_starts(tmp_path):
     r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", str(bad), "--out", str(out)],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
-    assert "'tc'" in r.stderr and "> 0" in r.stderr
+    assert "tc:" in r.stderr and "> 0" in r.stderr
     assert not out.exists(), "nothing may be created for an invalid experiment"
 
 

@@ -3,50 +3,81 @@
 An experiment is a YAML mapping (see ``experiments/paper_base.yaml``); every
 key is optional and falls back to ``DEFAULTS``. A suite file lists runs as
 overrides of a base experiment. Every rule violation raises
-``ExperimentError`` naming the file, the field and the allowed range, before
-anything is started.
+``ExperimentError`` whose text is one line ``FILE: FIELD: what is allowed``,
+before anything is started.
+
+The schema is ``ExperimentSpec``: the plant and simulator fields are
+``rov_sim.schema.SimFields`` (the same rules sim_node and the plant use), to
+which it adds the controller and trajectory fields. Controller gains are
+checked by the plugin's own ``Param`` table and trajectory parameters by
+``rov_control.reference`` (``runrecord.resolved_gains`` /
+``resolved_trajectory_params``), before any run starts.
+
+Files are read as YAML 1.2 (core schema), not PyYAML's YAML 1.1: ``1.0e7`` and
+``1e7`` are floats, only ``true``/``false`` are booleans (``yes``, ``on`` are
+strings, refused where a boolean belongs), ``010`` is 10, ``1:30`` is a
+string; a key given twice, a file that is not UTF-8 and an empty file are
+refused.
 """
 from __future__ import annotations
 
 import copy
-import functools
 import math
 import re
 from importlib import resources
 from pathlib import Path
+from typing import Annotated, Any, Optional
 
 import numpy as np
 import yaml
+from pydantic import Field, field_validator
 from rov_control.reference import TRAJECTORIES as _REFERENCES
-from rov_description.vehicle import VehicleError, load_vehicle, vehicle_path
+from rov_sim import schema
+from rov_sim.schema import DURATION_MAX, Rule, SchemaError, SimFields, choice, integer, real, text, vector
 
-DEFAULTS = {
-    "name": "experiment",
-    "controller": "ptnftsmc",
-    "gains": {},
-    "tc": 10.0,
-    "initial_state": [20.0, 10.0, -10.0, -10.0, 10.0, 10.0],
-    "initial_velocity": [0.0] * 6,
-    "trajectory": "spiral36",
-    "trajectory_params": {},
-    "duration": 60.0,
-    "control_period": 0.001,
-    "dt": 0.001,
-    "vehicle": "bluerov2_heavy",
-    "controller_vehicle": None,
-    "uncertainty": {"dM": 0.0, "dC": 0.0, "dD": 0.0, "dg": 0.0},
-    "disturbance": {
-        "constant": [0.0] * 6, "amplitude": [0.0] * 6, "frequency_hz": [0.0] * 6,
-        "phase": [0.0] * 6, "current_ned": [0.0] * 3,
-    },
-    "saturate": False,
-    "seed": 0,
-}
 TRAJECTORIES = tuple(_REFERENCES)  # rov_control.reference's trajectories, by name
 
 
 class ExperimentError(ValueError):
     """An experiment or suite file broke a rule (the message says which and why)."""
+
+
+_MAPPING = Annotated[dict[str, Any], Rule("a mapping of names to values")]
+
+
+class ExperimentSpec(SimFields):
+    """One experiment: ``SimFields`` (vehicle, dt, control_period, duration,
+    uncertainty, disturbance, saturate) plus the initial state and the
+    controller and trajectory fields. ``duration`` must be > 0 here (sim_node's
+    0 = run forever has no place in an experiment)."""
+    name: text() = "experiment"
+    controller: text("a controller plugin name (shipped: ptnftsmc, nftsmc, ftsmc, ptsmc)") = \
+        "ptnftsmc"
+    gains: _MAPPING = Field(default_factory=dict)
+    tc: Annotated[Optional[real(gt=0.0)], Rule("a finite number > 0 (s), or null")] = 10.0
+    initial_state: vector(6, unit="m, rad: x y z phi theta psi") = \
+        [20.0, 10.0, -10.0, -10.0, 10.0, 10.0]
+    initial_velocity: vector(6, unit="m/s, rad/s: u v w p q r") = [0.0] * 6
+    trajectory: choice(*TRAJECTORIES) = "spiral36"
+    trajectory_params: _MAPPING = Field(default_factory=dict)
+    duration: real(gt=0.0, le=DURATION_MAX, unit="s") = 60.0
+    controller_vehicle: Annotated[Optional[str], Field(strict=True, min_length=1),
+                                  Rule("null (the plant's vehicle) or a shipped vehicle name "
+                                       "or a vehicle YAML path")] = None
+    seed: integer(ge=0) = 0
+    # Experiment-only fields go here; plant and simulator fields go in
+    # rov_sim.schema.SimFields (docs/architecture.md, "Schema").
+
+    @field_validator("controller_vehicle", mode="after")
+    @classmethod
+    def _controller_vehicle_loads(cls, v):
+        return None if v is None else schema._vehicle_loads(v)
+
+
+#: every field with its default (the resolved form of an empty experiment)
+DEFAULTS = ExperimentSpec().model_dump()
+#: the most runs one suite or sweep may expand to (rov-bringup sweep --max-runs)
+MAX_RUNS = 100_000
 
 
 def _shipped_dir():
@@ -78,113 +109,114 @@ def _resolve(name_or_path, prefix="") -> Path:
     return Path(str(cand))
 
 
+# ---- reading YAML: the 1.2 core schema, no duplicate keys ---------------------------
+class DuplicateKeyError(yaml.YAMLError):
+    def __init__(self, key, line, first):
+        super().__init__(f"duplicate key {key!r}")
+        self.key, self.line, self.first = key, line, first
+
+
+class Loader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` (no Python tags) with the YAML 1.2 core schema's
+    implicit types instead of YAML 1.1's, and duplicate keys refused."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = self.construct_object(key_node, deep=True)
+            try:
+                first = seen.get(key)
+            except TypeError:  # an unhashable key: yaml's own error follows
+                continue
+            if first is not None:
+                raise DuplicateKeyError(key, key_node.start_mark.line + 1, first)
+            seen[key] = key_node.start_mark.line + 1
+        return super().construct_mapping(node, deep)
+
+
+def _construct_int(loader, node):
+    v = loader.construct_scalar(node)
+    if v.startswith("0o"):
+        return int(v[2:], 8)
+    if v.startswith("0x"):
+        return int(v[2:], 16)
+    return int(v)
+
+
+# YAML 1.2 core schema (yaml.org/spec/1.2.2, 10.3.2): null, bool, int, float only
+# (1.1's yes/no/on/off booleans, sexagesimal 1:30, 0-prefixed octal, 1_000 and
+# timestamps are plain strings); `<<` merge keys kept.
+Loader.yaml_implicit_resolvers = {
+    k: [(tag, rx) for tag, rx in v if tag == "tag:yaml.org,2002:merge"]
+    for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+Loader.add_implicit_resolver("tag:yaml.org,2002:null", re.compile(r"^(?:~|null|Null|NULL|)$"),
+                             ["~", "n", "N", ""])
+Loader.add_implicit_resolver("tag:yaml.org,2002:bool",
+                             re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$"), list("tTfF"))
+Loader.add_implicit_resolver("tag:yaml.org,2002:int",
+                             re.compile(r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$"),
+                             list("-+0123456789"))
+Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
+               r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"), list("-+.0123456789"))
+Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
+
+
+def yaml_problem(exc: yaml.YAMLError) -> str:
+    """One line for a YAML error: where and what."""
+    if isinstance(exc, DuplicateKeyError):
+        return (f"{exc.key}: duplicate key at line {exc.line} (first at line {exc.first}): "
+                f"each key may appear once in a mapping")
+    mark = getattr(exc, "problem_mark", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    if "could not determine a constructor for the tag" in problem:
+        problem = f"tag {problem.rsplit(' ', 1)[-1]} is not allowed (plain YAML values only)"
+    return f"{where}not valid YAML: {problem}"
+
+
+def parse_yaml(text: str):
+    """YAML text -> value (the 1.2 core schema; yaml.YAMLError if it is not YAML)."""
+    return yaml.load(text, Loader=Loader)  # noqa: S506 - a SafeLoader subclass
+
+
 def _read_yaml(path: Path):
     try:
-        data = yaml.safe_load(path.read_text())
+        raw = Path(path).read_bytes()
+    except OSError as exc:
+        raise ExperimentError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    try:
+        text_ = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise ExperimentError(f"{path}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at line "
+                              f"{line}): save the file as UTF-8") from None
+    try:
+        data = parse_yaml(text_)
     except yaml.YAMLError as exc:
-        raise ExperimentError(f"{path}: not valid YAML ({exc})") from None
+        raise ExperimentError(f"{path}: {yaml_problem(exc)}") from None
     if data is None:
-        data = {}
+        raise ExperimentError(f"{path}: the file is empty (or only comments): write the "
+                              f"fields to set, e.g. 'name: my_run' to run every default")
     if not isinstance(data, dict):
-        raise ExperimentError(f"{path}: the top level must be a mapping")
+        raise ExperimentError(f"{path}: the top level must be a mapping of fields, got "
+                              f"{schema.show(data)}")
     return data
 
 
 # ---- validation -------------------------------------------------------------------
-def _num(src, field, v, *, lo=None, hi=None, lo_open=False, integer=False):
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ExperimentError(f"{src}: field '{field}' must be a number, got {v!r}")
-    if integer and int(v) != v:
-        raise ExperimentError(f"{src}: field '{field}' must be an integer, got {v!r}")
-    v = int(v) if integer else float(v)
-    if not math.isfinite(v):
-        raise ExperimentError(f"{src}: field '{field}' must be finite, got {v}")
-    if lo is not None and (v <= lo if lo_open else v < lo):
-        raise ExperimentError(f"{src}: field '{field}' must be {'>' if lo_open else '>='} {lo}, got {v}")
-    if hi is not None and v > hi:
-        raise ExperimentError(f"{src}: field '{field}' must be <= {hi}, got {v}")
-    return v
-
-
-def _vec(src, field, v, n):
-    if not isinstance(v, (list, tuple)) or len(v) != n:
-        got = f"{len(v)} elements" if isinstance(v, (list, tuple)) else repr(v)
-        raise ExperimentError(f"{src}: field '{field}' must be a list of {n} numbers, got {got}")
-    return [_num(src, f"{field}[{i}]", x) for i, x in enumerate(v)]
-
-
-def _mapping(src, field, v):
-    if not isinstance(v, dict):
-        raise ExperimentError(f"{src}: field '{field}' must be a mapping, got {v!r}")
-    return v
-
-
-def _check_vehicle(name_or_path: str) -> None:
-    """VehicleError unless the vehicle file loads (once per file version: a
-    sweep validates every run)."""
-    path = Path(vehicle_path(name_or_path))
-    _load_vehicle_version(str(path), path.stat().st_mtime_ns)
-
-
-@functools.lru_cache(maxsize=64)
-def _load_vehicle_version(path: str, mtime_ns: int) -> None:
-    load_vehicle(path)
-
-
-def validate(data: dict, src: str = "<experiment>") -> dict:
-    """Merge ``data`` over DEFAULTS and validate every field; returns the resolved dict."""
-    unknown = set(data) - set(DEFAULTS)
-    if unknown:
-        raise ExperimentError(f"{src}: unknown field '{sorted(unknown)[0]}' "
-                              f"(allowed: {', '.join(sorted(DEFAULTS))})")
-    e = copy.deepcopy(DEFAULTS)
-    for k, v in data.items():
-        if k in ("uncertainty", "disturbance") and isinstance(v, dict):
-            bad = set(v) - set(DEFAULTS[k])
-            if bad:
-                raise ExperimentError(f"{src}: unknown field '{k}.{sorted(bad)[0]}' "
-                                      f"(allowed: {', '.join(sorted(DEFAULTS[k]))})")
-            e[k].update(v)
-        else:
-            e[k] = copy.deepcopy(v)
-    for k in ("name", "controller", "trajectory", "vehicle"):
-        if not isinstance(e[k], str) or not e[k]:
-            raise ExperimentError(f"{src}: field '{k}' must be a non-empty string, got {e[k]!r}")
-    if e["controller_vehicle"] is not None and not isinstance(e["controller_vehicle"], str):
-        raise ExperimentError(f"{src}: field 'controller_vehicle' must be a string or null")
-    for k in ("vehicle", "controller_vehicle"):  # the file loads and validates now, not at start
-        if e[k] is not None:
-            try:
-                _check_vehicle(e[k])
-            except VehicleError as exc:
-                raise ExperimentError(f"{src}: field '{k}': {exc}") from None
-    if e["trajectory"] not in TRAJECTORIES:
-        raise ExperimentError(f"{src}: field 'trajectory' must be one of {', '.join(TRAJECTORIES)}, "
-                              f"got {e['trajectory']!r}")
-    e["gains"] = dict(_mapping(src, "gains", e["gains"]))
-    e["trajectory_params"] = dict(_mapping(src, "trajectory_params", e["trajectory_params"]))
-    if e["tc"] is not None:
-        e["tc"] = _num(src, "tc", e["tc"], lo=0.0, lo_open=True)
-    e["initial_state"] = _vec(src, "initial_state", e["initial_state"], 6)
-    e["initial_velocity"] = _vec(src, "initial_velocity", e["initial_velocity"], 6)
-    e["duration"] = _num(src, "duration", e["duration"], lo=0.0, lo_open=True, hi=1e6)
-    e["dt"] = _num(src, "dt", e["dt"], lo=0.0, lo_open=True, hi=0.1)
-    e["control_period"] = _num(src, "control_period", e["control_period"], lo=0.0, lo_open=True, hi=1.0)
-    ratio = e["control_period"] / e["dt"]
-    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-        raise ExperimentError(f"{src}: field 'control_period' must be a whole multiple of 'dt' "
-                              f"({e['control_period']} / {e['dt']} = {ratio})")
-    for k, v in e["uncertainty"].items():
-        e["uncertainty"][k] = _num(src, f"uncertainty.{k}", v, lo=-1.0, lo_open=True, hi=10.0)
+def validate(data: dict, src: str = "<experiment>", where: str = "") -> dict:
+    """Validate ``data`` (missing fields take their defaults); returns the resolved
+    dict. ``where`` prefixes the field in messages (``runs[2].``)."""
+    try:
+        spec = schema.check(ExperimentSpec, data)
+    except SchemaError as exc:
+        raise ExperimentError(f"{src}: {where}{exc}") from None
+    e = spec.model_dump()
     d = e["disturbance"]
-    for k in ("constant", "amplitude", "frequency_hz", "phase"):
-        d[k] = _vec(src, f"disturbance.{k}", d[k], 6)
-    if any(f < 0 for f in d["frequency_hz"]):
-        raise ExperimentError(f"{src}: field 'disturbance.frequency_hz' must be >= 0")
-    d["current_ned"] = _vec(src, "disturbance.current_ned", d["current_ned"], 3)
-    if not isinstance(e["saturate"], bool):
-        raise ExperimentError(f"{src}: field 'saturate' must be true or false, got {e['saturate']!r}")
-    e["seed"] = _num(src, "seed", e["seed"], lo=0, integer=True)
     if e["seed"] > 0:
         # seed > 0 draws the phases of the sinusoidal disturbance (one per axis,
         # uniform in [0, 2 pi)), so a sweep over seeds varies the disturbance
@@ -192,7 +224,7 @@ def validate(data: dict, src: str = "<experiment>") -> dict:
         drawn = np.random.default_rng(e["seed"]).uniform(0.0, 2.0 * math.pi, 6).tolist()
         given = data.get("disturbance", {}).get("phase") if isinstance(data.get("disturbance"), dict) else None
         if given is not None and [float(x) for x in given] not in ([0.0] * 6, drawn):
-            raise ExperimentError(f"{src}: field 'disturbance.phase' must be zeros (or omitted) "
+            raise ExperimentError(f"{src}: {where}disturbance.phase: must be zeros (or omitted) "
                                   f"when 'seed' > 0: the seed draws the phases")
         d["phase"] = drawn
     return e
@@ -203,53 +235,101 @@ def load_experiment(name_or_path) -> dict:
     return validate(_read_yaml(path), str(path))
 
 
-def with_overrides(exp: dict, overrides: dict, src: str = "command line") -> dict:
+def with_overrides(exp: dict, overrides: dict, src: str = "command line", where: str = "") -> dict:
     """Apply field overrides (and ``gains`` entries merged, not replaced)."""
     data = copy.deepcopy(exp)
     for k, v in overrides.items():
-        if k == "gains":
+        if k == "gains" and isinstance(v, dict) and isinstance(data.get("gains"), dict):
             data["gains"] = {**data.get("gains", {}), **v}
         else:
             data[k] = v
-    return validate(data, src)
+    return validate(data, src, where)
 
 
-def load_suite(name_or_path) -> tuple[str, list[tuple[str, dict]]]:
+_SUITE_FIELDS = ("base", "description", "include", "runs", "suite")
+
+
+def load_suite(name_or_path, _including: tuple = ()) -> tuple[str, list[tuple[str, dict]]]:
     """-> (suite name, [(label, experiment)]). A suite file holds
     ``suite``, optional ``description``, ``base`` (experiment name/path or a
     mapping) and ``runs`` (list of overrides, each with a ``label``); a suite
-    may also be ``include: [other suites]``."""
+    may also be ``include: [other suites]`` (no cycles). Labels must name
+    distinct run folders (``run_dir_name``)."""
     path = _resolve(name_or_path, prefix="suite_")
-    data = _read_yaml(path)
     src = str(path)
-    allowed = {"suite", "description", "base", "runs", "include"}
-    bad = set(data) - allowed
+    key = str(Path(src).resolve())
+    if key in _including:
+        chain = " -> ".join([*(Path(k).name for k in _including), Path(key).name])
+        raise ExperimentError(f"{src}: include: the suite includes itself ({chain}): "
+                              f"a suite may include other suites, without cycles")
+    data = _read_yaml(path)
+    bad = set(data) - set(_SUITE_FIELDS)
     if bad:
-        raise ExperimentError(f"{src}: unknown field '{sorted(bad)[0]}' (allowed: {', '.join(sorted(allowed))})")
-    name = str(data.get("suite", path.stem))
+        raise ExperimentError(f"{src}: {sorted(bad)[0]}: unknown field "
+                              f"(allowed: {', '.join(_SUITE_FIELDS)})")
+    name = data.get("suite", path.stem)
+    if not isinstance(name, str) or not name or run_dir_name(name) in (".", ".."):
+        raise ExperimentError(f"{src}: suite: must be a non-empty name, got {schema.show(name)}")
     runs: list[tuple[str, dict]] = []
-    for inc in data.get("include", []) or []:
-        runs += load_suite(inc)[1]
+    inc = data.get("include", [])
+    if inc is None or isinstance(inc, str):
+        inc = [] if inc is None else [inc]
+    if not isinstance(inc, list) or not all(isinstance(x, str) for x in inc):
+        raise ExperimentError(f"{src}: include: must be a list of suite names or paths, "
+                              f"got {schema.show(inc)}")
+    for other in inc:
+        try:
+            runs += load_suite(other, (*_including, key))[1]
+        except RecursionError:  # pragma: no cover - the chain check comes first
+            raise ExperimentError(f"{src}: include: suites nested too deep") from None
     if "runs" in data:
         base = data.get("base", {})
-        base_exp = validate(base, src) if isinstance(base, dict) else load_experiment(base)
+        if isinstance(base, dict):
+            base_exp = validate(base, src, "base.")
+        elif isinstance(base, str):
+            base_exp = load_experiment(base)
+        else:
+            raise ExperimentError(f"{src}: base: must be an experiment name or path, or a "
+                                  f"mapping of fields, got {schema.show(base)}")
         if not isinstance(data["runs"], list) or not data["runs"]:
-            raise ExperimentError(f"{src}: field 'runs' must be a non-empty list")
+            raise ExperimentError(f"{src}: runs: must be a non-empty list of mappings, each "
+                                  f"with a 'label', got {schema.show(data['runs'])}")
         for i, r in enumerate(data["runs"]):
-            if not isinstance(r, dict) or not isinstance(r.get("label"), str):
-                raise ExperimentError(f"{src}: runs[{i}] must be a mapping with a string 'label'")
+            if not isinstance(r, dict) or not isinstance(r.get("label"), str) or not r["label"]:
+                raise ExperimentError(f"{src}: runs[{i}]: must be a mapping with a non-empty "
+                                      f"string 'label', got {schema.show(r)}")
             r = dict(r)
-            label = f"{name}/{r.pop('label')}"
-            exp = with_overrides(base_exp, r, f"{src} runs[{i}]")
+            lab = r.pop("label")
+            if run_dir_name(lab) in (".", ".."):
+                raise ExperimentError(f"{src}: runs[{i}].label: {lab!r} cannot name a run "
+                                      f"folder: use letters, digits or _ . = - (not only dots)")
+            label = f"{name}/{lab}"
+            exp = with_overrides(base_exp, r, src, f"runs[{i}] ({lab}): ")
             exp["name"] = label
             runs.append((label, exp))
     if not runs:
-        raise ExperimentError(f"{src}: a suite needs 'runs' or 'include'")
-    labels = [lab for lab, _ in runs]
-    dup = {x for x in labels if labels.count(x) > 1}
-    if dup:
-        raise ExperimentError(f"{src}: duplicate run label {sorted(dup)[0]!r}")
+        raise ExperimentError(f"{src}: runs: a suite needs 'runs' or 'include'")
+    check_run_folders(runs, src)
     return name, runs
+
+
+def check_run_folders(runs, src: str) -> None:
+    """ExperimentError unless every run has its own folder (run_dir_name of its label)."""
+    if len(runs) > MAX_RUNS:
+        raise ExperimentError(f"{src}: runs: {len(runs)} runs exceed the maximum of "
+                              f"{MAX_RUNS:,}")
+    seen: dict[str, str] = {}
+    for label, _ in runs:
+        d = run_dir_name(label)
+        if d in (".", ".."):
+            raise ExperimentError(f"{src}: label: {label!r} cannot name a run folder: use "
+                                  f"letters, digits or _ . = - (not only dots)")
+        if d in seen:
+            what = "duplicate run label" if seen[d] == label else "two labels, one folder"
+            raise ExperimentError(f"{src}: label: {what}: {seen[d]!r} and {label!r} both name "
+                                  f"the run folder {d!r} (characters other than letters, "
+                                  f"digits and _ . = - become _): make them differ")
+        seen[d] = label
 
 
 def run_dir_name(label: str) -> str:

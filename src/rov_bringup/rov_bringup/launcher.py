@@ -4,35 +4,59 @@
                     [--initial-state X Y Z PHI THETA PSI] [--duration S]
                     [--param NAME=VALUE]... [--out DIR] [--engine graph|batch]
     rov-bringup suite A|B|C|paper|FILE --out DIR [--engine graph|batch] [--jobs N]
-    rov-bringup sweep FILE --out DIR [--jobs N]
+    rov-bringup sweep FILE --out DIR [--jobs N] [--max-runs N]
     rov-bringup list
 
 EXPERIMENT is a shipped name (``rov-bringup list``) or a YAML path. Every
-input is validated before anything starts; an existing output folder is
-refused, never overwritten.
+input is validated before anything starts (every run of a suite or sweep,
+its gains and trajectory parameters included); an existing output folder is
+refused, never overwritten. A bad file or flag gives one line
+``rov-bringup: error: FILE: FIELD: what is allowed`` and exit status 2.
 """
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import re
 import signal
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import yaml
 
-from .experiment import (ExperimentError, load_experiment, load_suite, run_dir_name,
-                         shipped_experiments, shipped_suites, with_overrides)
+from .experiment import (MAX_RUNS, ExperimentError, check_run_folders, load_experiment,
+                         load_suite, parse_yaml, run_dir_name, shipped_experiments,
+                         shipped_suites, with_overrides, yaml_problem)
 from .runrecord import resolved_gains, resolved_trajectory_params
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one line on a bad flag (``rov-bringup: error: ...``, exit 2)
+    instead of the usage text and the error."""
+
+    def error(self, message):
+        self.exit(2, f"rov-bringup: error: {message} (rov-bringup {self._sub_name()}--help "
+                     f"lists the options)\n")
+
+    def _sub_name(self):
+        parts = self.prog.split()
+        return " ".join(parts[1:]) + " " if len(parts) > 1 else ""
+
+
 def _param(text: str):
-    if "=" not in text:
-        raise argparse.ArgumentTypeError(f"--param wants NAME=VALUE, got {text!r}")
+    if "=" not in text or not text.split("=", 1)[0]:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be NAME=VALUE (a gain and its value)")
     k, v = text.split("=", 1)
-    if not k:
-        raise argparse.ArgumentTypeError(f"--param wants NAME=VALUE, got {text!r}")
-    return k, yaml.safe_load(v) if v else ""
+    try:
+        value = parse_yaml(v) if v else ""
+    except yaml.YAMLError as exc:
+        raise argparse.ArgumentTypeError(
+            f"{k}: {v!r}: {yaml_problem(exc)}; the value must be a YAML number, true/false "
+            f"or a string") from None
+    return k, value
 
 
 def _overrides(args) -> dict:
@@ -50,15 +74,57 @@ def _overrides(args) -> dict:
     return o
 
 
-def _execute(runs, out: Path, suite: str, engine: str, single: bool, jobs: int | None = None) -> int:
+def check_runs(runs, src: str) -> None:
+    """Every run's gains (the plugin's Param table) and trajectory parameters
+    (rov_control.reference), before the first run starts; each distinct
+    setting once (a sweep repeats them). ExperimentError: 'SRC: LABEL: FIELD: ...'."""
+    done: set = set()
+    for label, exp in runs:
+        key = json.dumps([exp["controller"], exp["tc"], exp["gains"], exp["vehicle"],
+                          exp["controller_vehicle"], exp["trajectory"],
+                          exp["trajectory_params"]], sort_keys=True, default=repr)
+        if key in done:
+            continue
+        try:
+            resolved_gains(exp)
+            resolved_trajectory_params(exp)
+        except ExperimentError as exc:
+            m = re.match(r"experiment .*?: field '(\w+)': (.*)$", str(exc), re.S)
+            why = f"{m.group(1)}: {m.group(2)}" if m else str(exc)
+            raise ExperimentError(f"{src}: run {label}: {why}" if len(runs) > 1
+                                  else f"{src}: {why}") from None
+        done.add(key)
+
+
+def check_out(out: Path) -> None:
+    """ExperimentError unless ``out`` can be created as a new folder: it must not
+    exist, no part of its path may be a file, and the nearest existing folder
+    must take a new folder (tried with a temporary one, removed at once)."""
+    if out.exists() or out.is_symlink():
+        raise ExperimentError(f"{out}: --out: the output folder already exists: choose a new "
+                              "one (runs never share or overwrite a folder)")
+    parent = out.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ExperimentError(f"{out}: --out: {parent} is a file, not a folder: choose a "
+                              f"path below a folder")
+    try:
+        probe = tempfile.mkdtemp(prefix=".rov-bringup-probe-", dir=parent)
+        os.rmdir(probe)
+    except OSError as exc:
+        raise ExperimentError(f"{out}: --out: cannot create a folder in {parent} "
+                              f"({exc.strerror or exc}): choose a writable place") from None
+
+
+def _execute(runs, out: Path, suite: str, engine: str, single: bool, jobs: int | None = None,
+             src: str = "command line") -> int:
     """runs: [(label, experiment)] -> exit code. jobs: runs at once; None = 1 for the
     graph, one per core for the batch engine; 0 = one per core."""
-    for label, exp in runs:  # validate everything before starting anything
-        resolved_gains(exp)
-        resolved_trajectory_params(exp)
-    if out.exists():
-        raise ExperimentError(f"output folder {out} already exists: choose a new one "
-                              "(runs never share or overwrite a folder)")
+    check_runs(runs, src)  # validate everything before starting anything
+    if not single:
+        check_run_folders(runs, src)
+    check_out(out)
     if engine == "batch":
         from .batch import run_batch
         results = run_batch(runs, out, suite=suite, single=single, jobs=jobs or None)
@@ -123,9 +189,20 @@ def _jobs(text: str) -> int:
     return n
 
 
+def _max_runs(text: str) -> int:
+    """--max-runs: an integer >= 1."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be an integer >= 1")
+    return n
+
+
 def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, _sigterm)
-    ap = argparse.ArgumentParser(prog="rov-bringup", description=__doc__.split("\n\n")[0])
+    ap = _Parser(prog="rov-bringup", description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     def common(p):
@@ -157,6 +234,8 @@ def main(argv=None) -> int:
     w.add_argument("--out", type=Path, required=True, help="folder for the sweep (must not exist)")
     w.add_argument("--jobs", type=_jobs, default=0,
                    help="worker processes, 0 = one per core (default)")
+    w.add_argument("--max-runs", type=_max_runs, default=MAX_RUNS, metavar="N",
+                   help=f"refuse a sweep of more runs than this (default {MAX_RUNS:,})")
     sub.add_parser("list", help="list shipped experiments and suites")
     args = ap.parse_args(argv)
 
@@ -168,18 +247,22 @@ def main(argv=None) -> int:
         if args.cmd == "run":
             exp = with_overrides(load_experiment(args.experiment), _overrides(args))
             out = args.out or Path("results") / f"{exp['name']}-{time.strftime('%Y%m%d-%H%M%S')}"
-            return _execute([(exp["name"], exp)], out, "", args.engine, single=True)
+            return _execute([(exp["name"], exp)], out, "", args.engine, single=True,
+                            src=args.experiment)
         if args.cmd == "suite":
             name, runs = load_suite(args.suite)
             ov = _overrides(args)
             if ov:
                 runs = [(lab, with_overrides(e, ov)) for lab, e in runs]
-            return _execute(runs, args.out, name, args.engine, single=False, jobs=args.jobs)
+            return _execute(runs, args.out, name, args.engine, single=False, jobs=args.jobs,
+                            src=args.suite)
         if args.cmd == "sweep":
-            from .batch import expand_sweep, run_batch
-            runs = expand_sweep(args.file)
-            # run_batch validates every run and refuses an existing folder before it starts,
-            # and reports each run (FAILED ones with their message)
+            from .batch import run_batch
+            from .sweep import expand_sweep
+            runs = expand_sweep(args.file, max_runs=args.max_runs)
+            check_runs(runs, args.file)  # every run's gains and trajectory, before any starts
+            check_out(args.out)
+            # run_batch reports each run (FAILED ones with their message)
             results = run_batch(runs, args.out, suite="sweep", jobs=args.jobs or None)
             bad = [r for r in results if not r.ok]
             print(f"{len(results) - len(bad)} of {len(results)} runs done; bags under {args.out}")

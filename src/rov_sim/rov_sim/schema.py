@@ -126,7 +126,7 @@ def vector(n: int, *, ge=None, unit: str = ""):
     """A list of n finite floats (each >= ge if given)."""
     b = _bounds_text(ge=ge)
     item = "a finite number" + (f" {b}" if b else "")
-    text = f"a list of {n} finite numbers" + (f", each {b}" if b else "") + \
+    text = f"a list of {n} numbers, each finite" + (f" and {b}" if b else "") + \
         (f" ({unit})" if unit else "")
     elem = Annotated[float, BeforeValidator(_plain), Field(strict=True, allow_inf_nan=False, ge=ge)]
     return Annotated[list[elem], BeforeValidator(_as_list), Field(min_length=n, max_length=n),
