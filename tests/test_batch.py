@@ -162,7 +162,7 @@ def test_sweep_expansion(tmp_path):
     with pytest.raises(ExperimentError, match="equal length"):
         expand_sweep(f)
     f.write_text("base: smoke\nsweep:\n  tc: [1.0, -2.0]\n")
-    with pytest.raises(ExperimentError, match="'tc'"):
+    with pytest.raises(ExperimentError, match="run sw/tc=-2: tc: "):
         expand_sweep(f)
 
 

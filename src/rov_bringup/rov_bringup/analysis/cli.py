@@ -50,8 +50,33 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def out_problem(out: str) -> str | None:
+    """Why ``out`` cannot be the output folder (None if it can): an existing file,
+    a path below a file, or a place where no folder can be created or written
+    (tried with a temporary folder, removed at once)."""
+    import tempfile
+    from pathlib import Path
+    p = Path(out)
+    if p.exists() and not p.is_dir():
+        return f"{out}: --out: is a file, not a folder: give a folder (created if missing)"
+    near = p.absolute()
+    while not near.exists():
+        near = near.parent
+    if not near.is_dir():
+        return f"{out}: --out: {near} is a file, not a folder: give a folder below a folder"
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".rov-analyze-probe-", dir=near))
+    except OSError as exc:
+        return f"{out}: --out: cannot write in {near} ({exc.strerror or exc}): give a writable place"
+    return None
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    bad = out_problem(args.out)
+    if bad:
+        print(f"rov-analyze: error: {bad}", file=sys.stderr)
+        return 2
     base = Settings()
     band = args.band
     s = Settings(band_pos=args.band_pos or band or base.band_pos,
