@@ -235,3 +235,20 @@ def test_sim_node_startup_errors_one_line(procs, args, words):
     assert len(lines) == 1 and lines[0].startswith("sim_node: error: "), out
     for w in words:
         assert w in lines[0], lines[0]
+
+
+def test_shipped_sim_params_file_matches_the_schema():
+    """rov_sim/config/sim.yaml lists every sim_node parameter with the schema's default."""
+    from importlib import resources
+
+    import yaml
+    from rov_sim.sim_node import PARAMS
+
+    data = yaml.safe_load((resources.files("rov_sim") / "config" / "sim.yaml").read_text())
+    flat = {}
+    for k, v in data["/**"]["ros__parameters"].items():
+        if isinstance(v, dict):
+            flat.update({f"{k}.{s}": x for s, x in v.items()})
+        else:
+            flat[k] = v
+    assert flat == {k: d for k, (d, _) in PARAMS.items()}

@@ -33,7 +33,8 @@ import yaml
 from pydantic import Field, field_validator
 from rov_control.reference import TRAJECTORIES as _REFERENCES
 from rov_sim import schema
-from rov_sim.schema import DURATION_MAX, Rule, SchemaError, SimFields, choice, integer, real, text, vector
+from rov_sim.schema import (DURATION_MAX, ETA, NU, Rule, SchemaError, SimFields, choice, integer,
+                            real, text)
 
 TRAJECTORIES = tuple(_REFERENCES)  # rov_control.reference's trajectories, by name
 
@@ -45,26 +46,32 @@ class ExperimentError(ValueError):
 _MAPPING = Annotated[dict[str, Any], Rule("a mapping of names to values")]
 
 
+_CONTROLLER = text("a controller plugin name (shipped: ptnftsmc, nftsmc, ftsmc, ptsmc)")
+_TC = Annotated[Optional[real(gt=0.0)], Rule("a finite number > 0 (s), or null")]
+_TRAJECTORY = choice(*TRAJECTORIES)
+_RUN_DURATION = real(gt=0.0, le=DURATION_MAX, unit="s")
+_NAME = text()
+_SEED = integer(ge=0)
+
+
 class ExperimentSpec(SimFields):
     """One experiment: ``SimFields`` (vehicle, dt, control_period, duration,
     uncertainty, disturbance, saturate) plus the initial state and the
     controller and trajectory fields. ``duration`` must be > 0 here (sim_node's
     0 = run forever has no place in an experiment)."""
-    name: text() = "experiment"
-    controller: text("a controller plugin name (shipped: ptnftsmc, nftsmc, ftsmc, ptsmc)") = \
-        "ptnftsmc"
+    name: _NAME = "experiment"
+    controller: _CONTROLLER = "ptnftsmc"
     gains: _MAPPING = Field(default_factory=dict)
-    tc: Annotated[Optional[real(gt=0.0)], Rule("a finite number > 0 (s), or null")] = 10.0
-    initial_state: vector(6, unit="m, rad: x y z phi theta psi") = \
-        [20.0, 10.0, -10.0, -10.0, 10.0, 10.0]
-    initial_velocity: vector(6, unit="m/s, rad/s: u v w p q r") = [0.0] * 6
-    trajectory: choice(*TRAJECTORIES) = "spiral36"
+    tc: _TC = 10.0
+    initial_state: ETA = [20.0, 10.0, -10.0, -10.0, 10.0, 10.0]
+    initial_velocity: NU = [0.0] * 6
+    trajectory: _TRAJECTORY = "spiral36"
     trajectory_params: _MAPPING = Field(default_factory=dict)
-    duration: real(gt=0.0, le=DURATION_MAX, unit="s") = 60.0
+    duration: _RUN_DURATION = 60.0
     controller_vehicle: Annotated[Optional[str], Field(strict=True, min_length=1),
                                   Rule("null (the plant's vehicle) or a shipped vehicle name "
                                        "or a vehicle YAML path")] = None
-    seed: integer(ge=0) = 0
+    seed: _SEED = 0
     # Experiment-only fields go here; plant and simulator fields go in
     # rov_sim.schema.SimFields (docs/architecture.md, "Schema").
 

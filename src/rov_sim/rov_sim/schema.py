@@ -204,20 +204,27 @@ class UncertaintySpec(Spec):
     dg: _REL = Field(0.0, description="true g = (1 + dg) g")
 
 
+_FORCE6 = vector(6, unit="N, N m")
+_AMPLITUDE6 = vector(6, ge=0.0, unit="N, N m; use phase for the sign")
+_FREQ6 = vector(6, ge=0.0, unit="Hz")
+_PHASE6 = vector(6, unit="rad")
+_CURRENT3 = vector(3, unit="m/s, NED")
+
+
 class DisturbanceSpec(Spec):
     """tau_d(t) = constant + amplitude * sin(2 pi frequency_hz t + phase), body
     [X Y Z K M N] (Assumption 1: bounded, bounded derivative), and a constant
     irrotational water current (NED)."""
     ALLOWED: ClassVar[str] = ("a mapping of constant, amplitude, frequency_hz, phase "
                               "(6 numbers each) and current_ned (3 numbers)")
-    constant: vector(6, unit="N, N m") = Field(
+    constant: _FORCE6 = Field(
         [0.0] * 6, description="constant part of tau_d, body [X Y Z K M N], N and N m")
-    amplitude: vector(6, ge=0.0, unit="N, N m; use phase for the sign") = Field(
+    amplitude: _AMPLITUDE6 = Field(
         [0.0] * 6, description="amplitude of the sinusoidal part of tau_d (>= 0), per axis")
-    frequency_hz: vector(6, ge=0.0, unit="Hz") = Field(
+    frequency_hz: _FREQ6 = Field(
         [0.0] * 6, description="frequency of the sinusoid (>= 0), Hz")
-    phase: vector(6, unit="rad") = Field([0.0] * 6, description="phase of the sinusoid, rad")
-    current_ned: vector(3, unit="m/s, NED") = Field(
+    phase: _PHASE6 = Field([0.0] * 6, description="phase of the sinusoid, rad")
+    current_ned: _CURRENT3 = Field(
         [0.0] * 3, description="constant irrotational water current, NED m/s "
                                "(enters C_A and D via nu_r)")
 
@@ -227,17 +234,25 @@ def _group(spec):
 
 
 # ---- the fields shared by experiment files and sim_node ---------------------------------
+DT = real(ge=1e-6, le=0.1, unit="s")
+CONTROL_PERIOD = real(ge=1e-6, le=1.0, unit="s")
+DURATION = real(ge=0.0, le=DURATION_MAX, unit="s")
+#: initial pose [x y z phi theta psi] and body velocity [u v w p q r]
+ETA = vector(6, unit="m, rad: x y z phi theta psi")
+NU = vector(6, unit="m/s, rad/s: u v w p q r")
+
+
 class SimFields(Spec):
     """The plant and simulator fields an experiment file and sim_node share
     (same names, same rules). Defaults here are sim_node's; an experiment
     overrides some (rov_bringup.experiment.DEFAULTS)."""
     vehicle: VEHICLE = Field("bluerov2_heavy",
                              description="true plant's vehicle: shipped name or YAML path")
-    dt: real(ge=1e-6, le=0.1, unit="s") = Field(0.001, description="RK4 step, s")
-    control_period: real(ge=1e-6, le=1.0, unit="s") = Field(
+    dt: DT = Field(0.001, description="RK4 step, s")
+    control_period: CONTROL_PERIOD = Field(
         0.001, description="s between published states (an integer multiple of dt; "
                            "the wrench is held over it)")
-    duration: real(ge=0.0, le=DURATION_MAX, unit="s") = Field(
+    duration: DURATION = Field(
         0.0, description="sim s to run, then publish the final state and exit; 0 = forever")
     uncertainty: _group(UncertaintySpec) = Field(default_factory=UncertaintySpec)
     disturbance: _group(DisturbanceSpec) = Field(default_factory=DisturbanceSpec)
@@ -284,16 +299,18 @@ def _frames_rule(kind):
 _TOPIC = Annotated[str, Field(strict=True, pattern=r"^/"),
                    Rule("an absolute topic name (starting with /)")]
 _WALL_S = real(ge=1e-3, le=3600.0, unit="wall s")
+_SUBSCRIBERS = integer(ge=0, le=1000)
+_EXECUTOR = choice("events", "single")
 
 
 class SimNodeParams(SimFields):
     """Every parameter of ``ros2 run rov_sim sim_node`` (docs/sim.md). The
     groups ``uncertainty`` and ``disturbance`` are ROS parameters
     ``uncertainty.dM`` ... ``disturbance.current_ned``."""
-    initial_eta: vector(6, unit="m, rad") = Field(
+    initial_eta: ETA = Field(
         [0.0] * 6, description="initial pose [x y z phi theta psi], m and rad, NED / ZYX Euler "
                                "(any real angles)")
-    initial_nu: vector(6, unit="m/s, rad/s") = Field(
+    initial_nu: NU = Field(
         [0.0] * 6, description="initial body velocity [u v w p q r], m/s and rad/s, FRD")
     lockstep: FLAG = Field(True, description="true: sim time, publish /clock, wait for each "
                                              "command; false: real time (wall clock)")
@@ -311,12 +328,12 @@ class SimNodeParams(SimFields):
         "base_link_frd", description="odometry child_frame_id and the required command frame")
     odom_topic: _TOPIC = Field("/rov/odom", description="nav_msgs/Odometry output")
     cmd_topic: _TOPIC = Field("/rov/cmd_wrench", description="geometry_msgs/WrenchStamped input")
-    min_odom_subscribers: integer(ge=0, le=1000) = Field(
+    min_odom_subscribers: _SUBSCRIBERS = Field(
         1, description="lockstep: matched odometry subscribers (and >= 1 command publisher) to "
                        "wait for before the first publication")
     stats_file: Annotated[str, Field(strict=True), Rule("a file path or ''")] = Field(
         "", description="if set, JSON counts written here on exit")
-    executor: choice("events", "single") = Field(
+    executor: _EXECUTOR = Field(
         "events", description="rclpy executor: 'events' (rclpy.experimental.EventsExecutor, "
                               "the faster one) or 'single' (SingleThreadedExecutor)")
 

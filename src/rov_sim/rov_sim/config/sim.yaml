@@ -31,3 +31,4 @@
     cmd_topic: /rov/cmd_wrench
     min_odom_subscribers: 1
     stats_file: ""
+    executor: events                 # rclpy executor: events (EventsExecutor) or single
