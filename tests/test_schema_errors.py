@@ -225,8 +225,13 @@ def test_plant_accepts_numpy_as_before():
     (["-p", "uncertainty.dM:=50.0"], ["parameter 'uncertainty.dM': must be a finite number > -1 "
                                       "and <= 10, got 50.0"]),
     (["-p", "lockstep:=maybe"], ["parameter 'lockstep': must be true or false, got 'maybe'"]),
+    # what rcl refuses at rclpy.init (with a log line of its own) is caught first
+    (["-p", "dt:=[1.0"], ["parameter 'dt': '[1.0' is not a YAML value"]),
+    (["-p", "initial_eta:=[1.0, 2]"], ["parameter 'initial_eta': a list must hold values of one "
+                                       "type", "1.0, not 1"]),
+    (["-p", "dt:=1"], ["parameter 'dt': must be a finite number", "got 1", "1.0, not 1"]),
 ])
-def test_sim_node_startup_errors_one_line(procs, args, words):
+def test_sim_node_startup_errors_one_line(procs, args, words, tmp_path):
     p = procs.python("rov_sim.sim_node", "--ros-args", *args)
     p.wait(timeout=30)
     rc, out = procs.stop(p)
@@ -252,3 +257,14 @@ def test_shipped_sim_params_file_matches_the_schema():
         else:
             flat[k] = v
     assert flat == {k: d for k, (d, _) in PARAMS.items()}
+
+
+def test_sim_node_params_file_not_yaml_one_line(procs, tmp_path):
+    f = tmp_path / "p.yaml"
+    f.write_text("/**:\n  ros__parameters:\n    dt: [1\n")
+    p = procs.python("rov_sim.sim_node", "--ros-args", "--params-file", str(f))
+    p.wait(timeout=30)
+    rc, out = procs.stop(p)
+    lines = [ln for ln in out.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1, out
+    assert lines[0].startswith(f"sim_node: error: --params-file {f}: not valid YAML (line 4"), out

@@ -104,6 +104,8 @@ def shipped_suites() -> list[str]:
 def _resolve(name_or_path, prefix="") -> Path:
     p = Path(str(name_or_path))
     if p.suffix in (".yaml", ".yml") or p.exists():
+        if p.is_dir():
+            raise ExperimentError(f"{p}: is a folder, not a YAML file")
         if not p.is_file():
             raise ExperimentError(f"{p}: file not found")
         return p
@@ -242,6 +244,15 @@ def load_experiment(name_or_path) -> dict:
     return validate(_read_yaml(path), str(path))
 
 
+def load_base(name_or_path: str, src: str) -> dict:
+    """The ``base`` experiment of a suite or sweep file (a name or path)."""
+    try:
+        path = _resolve(name_or_path)
+    except ExperimentError as exc:
+        raise ExperimentError(f"{src}: base: {exc}") from None
+    return load_experiment(path)
+
+
 def with_overrides(exp: dict, overrides: dict, src: str = "command line", where: str = "") -> dict:
     """Apply field overrides (and ``gains`` entries merged, not replaced)."""
     data = copy.deepcopy(exp)
@@ -286,15 +297,16 @@ def load_suite(name_or_path, _including: tuple = ()) -> tuple[str, list[tuple[st
                               f"got {schema.show(inc)}")
     for other in inc:
         try:
-            runs += load_suite(other, (*_including, key))[1]
-        except RecursionError:  # pragma: no cover - the chain check comes first
-            raise ExperimentError(f"{src}: include: suites nested too deep") from None
+            other_path = _resolve(other, prefix="suite_")
+        except ExperimentError as exc:
+            raise ExperimentError(f"{src}: include: {exc}") from None
+        runs += load_suite(other_path, (*_including, key))[1]
     if "runs" in data:
         base = data.get("base", {})
         if isinstance(base, dict):
             base_exp = validate(base, src, "base.")
         elif isinstance(base, str):
-            base_exp = load_experiment(base)
+            base_exp = load_base(base, src)
         else:
             raise ExperimentError(f"{src}: base: must be an experiment name or path, or a "
                                   f"mapping of fields, got {schema.show(base)}")

@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from .experiment import (MAX_RUNS, ExperimentError, _read_yaml, _resolve, check_run_folders,
-                         load_experiment, validate, with_overrides)
+                         load_base, validate, with_overrides)
 
 
 def _sweep_numbers(field_name, what, args, src) -> list[float]:
@@ -86,7 +86,7 @@ def expand_sweep(path, max_runs: int = MAX_RUNS) -> list[tuple[str, dict]]:
     if isinstance(base, dict):
         base_exp = validate(base, src, "base.")
     elif isinstance(base, str):
-        base_exp = load_experiment(base)
+        base_exp = load_base(base, src)
     else:
         raise ExperimentError(f"{src}: base: must be an experiment name or path, or a mapping "
                               f"of fields, got {base!r}")

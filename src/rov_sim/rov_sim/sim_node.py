@@ -392,9 +392,19 @@ def make_executor(kind: str = "events", context=None):
     return SingleThreadedExecutor(context=context)
 
 
+def _yaml_problem(exc) -> str:
+    mark = getattr(exc, "problem_mark", None)
+    where = f"line {mark.line + 1}: " if mark is not None else ""
+    return where + (getattr(exc, "problem", None) or str(exc).splitlines()[0])
+
+
 def check_ros_args(argv) -> None:
-    """StartupError for what rcl would refuse with a traceback at ``rclpy.init``:
-    an empty ``-p NAME:=`` and a ``--params-file`` that cannot be read."""
+    """StartupError for what rcl would refuse at ``rclpy.init`` with a traceback
+    (and a log line of its own): an empty or unparsable ``-p NAME:=VALUE``, a
+    list of mixed types, and a ``--params-file`` that cannot be read or is
+    not YAML. rcl reads values as YAML, as here."""
+    import yaml
+
     args = list(argv)
     if "--ros-args" not in args:
         return
@@ -403,18 +413,31 @@ def check_ros_args(argv) -> None:
         nxt = args[i + 1] if i + 1 < len(args) else None
         if a in ("-p", "--param") and nxt is not None and ":=" in nxt:
             name, _, value = nxt.partition(":=")
+            rule = _rule(name) if name in PARAMS else "a value"
             if value == "":
-                rule = _rule(name) if name in PARAMS else "a value"
                 raise StartupError(f"parameter '{name}': empty value in '{a} {nxt}': must be "
                                    f"{rule}")
+            try:
+                v = yaml.safe_load(value)
+            except yaml.YAMLError as exc:
+                raise StartupError(f"parameter '{name}': {value!r} is not a YAML value "
+                                   f"({_yaml_problem(exc)}): must be {rule}") from None
+            if isinstance(v, list) and len({type(x) for x in v}) > 1:
+                raise StartupError(f"parameter '{name}': a list must hold values of one type "
+                                   f"(floats as floats: 1.0, not 1), got {value}: must be {rule}")
         if a == "--params-file" and nxt is not None:
             try:
-                with open(nxt, "rb"):
-                    pass
+                with open(nxt, "rb") as fh:
+                    raw = fh.read()
             except OSError as exc:
                 raise StartupError(f"--params-file {nxt}: cannot be read "
                                    f"({exc.strerror or exc}): give a readable ROS 2 "
                                    f"parameters YAML file") from None
+            try:
+                yaml.safe_load(raw)
+            except yaml.YAMLError as exc:
+                raise StartupError(f"--params-file {nxt}: not valid YAML "
+                                   f"({_yaml_problem(exc)})") from None
 
 
 def main(argv=None):
