@@ -185,19 +185,13 @@ def make_cores(exp: dict, gains: dict | None = None):
     from rov_control.reference import make_trajectory
     from rov_description.model import VehicleModel
     from rov_description.vehicle import load_vehicle
+    from rov_sim import schema
     from rov_sim.core import SimCore
-    from rov_sim.plant import Disturbance, Plant, Uncertainty
 
     gains = resolved_gains(exp) if gains is None else gains
-    plant = Plant(load_vehicle(exp["vehicle"]), dt=exp["dt"],
-                  uncertainty=Uncertainty(**exp["uncertainty"]),
-                  disturbance=Disturbance(**exp["disturbance"]), saturate=exp["saturate"])
-    plant.reset(exp["initial_state"], exp["initial_velocity"], 0.0)
-    n_sub = int(round(exp["control_period"] / exp["dt"]))
-    period_ns = int(round(exp["control_period"] * 1e9))
-    # the run ends at the first control instant at or after duration (as sim_node)
-    k_end = math.ceil(exp["duration"] / exp["control_period"] - 1e-9)
-    sim = SimCore(plant, n_sub, period_ns, k_end, contract.WORLD_FRAME, contract.BODY_FRAME)
+    fields = schema.check(schema.SimFields, {k: exp[k] for k in schema.SimFields.model_fields})
+    sim = SimCore.build(fields, load_vehicle(exp["vehicle"]), exp["initial_state"],
+                        exp["initial_velocity"], contract.WORLD_FRAME, contract.BODY_FRAME)
     ctrl = load_controller(exp["controller"])(
         VehicleModel(load_vehicle(exp["controller_vehicle"] or exp["vehicle"])), gains)
     core = ControllerCore(ctrl, euler_seed=list(exp["initial_state"][3:]))
@@ -216,12 +210,18 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
 
     sim, core, traj = make_cores(exp, gains)
     world, body = sim.world, sim.body
-    rec = blocks = None
+    act = sim.actuators
+    rec = blocks = thrust_enc = None
     if writer is not None:
         rec = run_encoder(sim.world_frame, sim.body_frame)
-        for topic, typ in contract.TOPICS.items():
+        for topic, typ in contract.run_topics(act.kind if act is not None else "ideal").items():
             writer.add_topic(topic, typ)
-        if block_steps:
+        if act is not None and act.kind == "thrusters":
+            from rov_description.cdr import JointStateEncoder
+            thrust_enc = JointStateEncoder(contract.BODY_FRAME, act.names)
+        # the five topics of every step in blocks; with an actuator model the
+        # run has more topics (and a slower control rate): message by message
+        if block_steps and act is None:
             blocks = StepBlocks(writer, rec, len(contract.STATE_NAMES), block_steps)
     message, t_end = "duration reached", 0.0
     head = None  # a step's first three messages, until its wrench and state are known
@@ -272,6 +272,11 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
             except PlantDiverged as exc:
                 message = f"error: {exc}"
                 break
+            if act is not None and rec is not None:   # what sim_node publishes after it
+                writer.write(contract.APPLIED_WRENCH, rec.wrench(t_ns, sim.applied), t_ns, t_ns)
+                if thrust_enc is not None:
+                    writer.write(contract.THRUSTERS,
+                                 thrust_enc.encode(t_ns, act.f_cmd, sim.thrust), t_ns, t_ns)
             if progress is not None and sim.k % 1000 == 1:
                 progress(sim.k - 1)
     finally:

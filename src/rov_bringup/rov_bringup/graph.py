@@ -49,6 +49,7 @@ def node_parameters(exp: dict, gains: dict, stats_dir: Path) -> dict:
         "uncertainty": {k: float(v) for k, v in u.items()},
         "disturbance": {k: [float(x) for x in v] for k, v in d.items()},
         "saturate": exp["saturate"], "lockstep": True, "duration": exp["duration"],
+        "actuators": dict(exp["actuators"]), "sensing": dict(exp["sensing"]),
         "min_odom_subscribers": 2,  # the controller and the recorder
         "stats_file": str(stats_dir / "sim_node.json"),
     }
@@ -146,7 +147,7 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
     node = rclpy.create_node("rov_recorder", context=ctx, start_parameter_services=False)
     writer = BagWriter(bag_dir)
     # log/publish time = the message's stamp (sim time in lockstep), see recorder.py
-    recorder = Recorder(node, writer, TOPICS, times="stamp")
+    recorder = Recorder(node, writer, contract.run_topics(exp["actuators"]["kind"]), times="stamp")
     # the recorder's own drain loop: ~1/3 of an executor's CPU per message (recorder.py)
     stop_rec = threading.Event()
     rec_errors: list = []

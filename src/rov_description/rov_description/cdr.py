@@ -383,3 +383,31 @@ class Encoder:
         return _HEADER + self._state.pack(
             *self._time(t_ns), *self._state_c, self._n_state, *self._state_names,
             self._n_state, *vals, 0, 0)
+
+
+class JointStateEncoder:
+    """sensor_msgs/JointState for fixed names and frame id, with ``position`` and
+    ``effort`` per name and an empty ``velocity`` (the thrusters' topic: commanded
+    and realised force per thruster, docs/sim.md)."""
+
+    def __init__(self, frame_id: str, names):
+        names = tuple(names)
+        lay = _Layout()
+        self._c = lay.header(frame_id)
+        lay.prim("I")
+        self._names = []
+        for n in names:
+            self._names += lay.string(n)
+        lay.prim("I")
+        lay.prim("d", len(names))   # position
+        lay.empty_f64_seq()         # velocity
+        lay.prim("I")
+        lay.prim("d", len(names))   # effort
+        self._s = lay.compile()
+        self._n = len(names)
+
+    def encode(self, t_ns: int, position, effort) -> bytes:
+        n = self._n
+        return _HEADER + self._s.pack(
+            t_ns // 1_000_000_000, t_ns % 1_000_000_000, *self._c, n, *self._names,
+            n, *_floats(position), 0, n, *_floats(effort))

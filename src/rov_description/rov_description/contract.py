@@ -33,6 +33,30 @@ TOPICS = {
     CONTROLLER_STATE: "sensor_msgs/msg/JointState",
 }
 
+#: what the simulator publishes besides odometry when it models the actuators
+#: (actuators.kind box or thrusters): the wrench it integrated over each control
+#: period, and per thruster the allocated force (position[]) and the realised
+#: mean force (effort[], N; B effort = the applied wrench); stamped t_k for the
+#: period [t_k, t_k+1)
+APPLIED_WRENCH = "/rov/applied_wrench"
+THRUSTERS = "/rov/thrusters"
+ACTUATOR_TOPICS = {
+    APPLIED_WRENCH: "geometry_msgs/msg/WrenchStamped",
+    THRUSTERS: "sensor_msgs/msg/JointState",
+}
+
+
+def run_topics(actuators_kind: str = "ideal") -> dict:
+    """The topics a run records: TOPICS, plus ACTUATOR_TOPICS with an actuator
+    model (only what is published: thrusters only for kind 'thrusters')."""
+    out = dict(TOPICS)
+    if actuators_kind != "ideal":
+        out[APPLIED_WRENCH] = ACTUATOR_TOPICS[APPLIED_WRENCH]
+    if actuators_kind == "thrusters":
+        out[THRUSTERS] = ACTUATOR_TOPICS[THRUSTERS]
+    return out
+
+
 #: which node publishes which topics (the graph waits for them at start-up)
 PUBLISHERS = {
     "sim_node": (CLOCK, ODOM),

@@ -11,9 +11,27 @@ sub-steps of dt. Per control step:
     advance(tau)              integrate one control period; k += 1
 
 The two hooks where the simulator meets the world are ``odometry`` (what the
-vehicle's sensing reports: today the exact state at t_k) and ``advance``
-(what its actuators do with the command: today the ideal wrench, or the box
-clip of ``Plant(saturate=True)``).
+vehicle's sensing reports) and ``advance`` (what its actuators do with the
+command):
+
+* sensing: without a sensor (the paper's runs), the exact state at t_k; with
+  an ``rov_sim.sensing.OdometrySensor`` (rate = the control rate), the newest
+  measurement available at t_k: taken at t_k - latency, with its noise and
+  bias. The sensor sees every RK4 step, so any latency that is a whole number
+  of plant steps is exact. Deviation from a driver that stamps its odometry
+  with the measurement time: the simulator stamps it with t_k, the time it is
+  published, and the latency is the age of the state it carries; so the
+  lockstep protocol still pairs odometry and reference by stamp (the
+  reference node publishes one per /clock tick). Before the first
+  measurement has come through the delay line (t < latency) the vehicle is
+  taken to have rested at its initial state: the odometry at t = 0 is a
+  measurement of x0.
+* actuators: without an actuator model the command is integrated as it is
+  (``Plant(saturate=...)`` as before); with an ``rov_sim.actuators.Actuators``
+  (ideal, box or the eight thrusters with dead band and first-order lag) the
+  plant integrates the realised wrench of every RK4 step, and the period's
+  realised wrench (B f for the thrusters' mean forces f) and the forces are
+  kept for recording (``applied``, ``thrust``).
 
 sim_node is decode -> this -> encode (sim_node.py); the batch engine calls
 the same object once per step (rov_bringup/batch.py), so the two agree to the
@@ -40,7 +58,8 @@ class SimCore:
     ``k_end``: the run ends at control step k_end (0 = never)."""
 
     def __init__(self, plant: Plant, n_sub: int, control_period_ns: int, k_end: int = 0,
-                 world_frame: str = "odom_ned", body_frame: str = "base_link_frd"):
+                 world_frame: str = "odom_ned", body_frame: str = "base_link_frd",
+                 actuators=None, sensor=None, sensor_seed: int = 0):
         self.plant = plant
         self.n_sub, self.cp_ns, self.k_end = int(n_sub), int(control_period_ns), int(k_end)
         self.world_frame, self.body_frame = world_frame, body_frame
@@ -50,6 +69,51 @@ class SimCore:
         self.k = 0                    # control steps integrated
         self.last_applied_ns = None   # stamp of the last command accepted
         self.last_tau = np.zeros(6)   # the command held (FRD)
+        self.actuators, self.sensor = actuators, sensor
+        if actuators is not None and plant.saturate:
+            raise ValueError("an actuator model and Plant(saturate=True) together would clip twice")
+        if sensor is not None and sensor.period_ns != self.cp_ns:
+            raise ValueError(f"sensing.rate_hz: the odometry period ({sensor.period_ns * 1e-9:g} s) "
+                             f"must equal the control period ({self.cp_ns * 1e-9:g} s): the "
+                             f"controller runs at the odometry's rate")
+        #: the realised wrench of the last control period (FRD) and the thrusters'
+        #: mean forces over it (None without an actuator model / thrusters)
+        self.applied = None
+        self.thrust = None
+        self._meas = None             # the sensor's newest measurement (13)
+        if sensor is not None:
+            sensor.reset(sensor_seed, 0)
+            x0 = plant.state_array
+            sensor.sample(0, x0)              # the measurement taken at t = 0 ...
+            self._meas = sensor.measure(x0)   # ... and what is published before it arrives
+        if actuators is not None:
+            actuators.reset()
+
+    @classmethod
+    def build(cls, spec, vehicle, eta0, nu0, world_frame: str = "odom_ned",
+              body_frame: str = "base_link_frd") -> "SimCore":
+        """The run's core from its validated fields (``rov_sim.schema.SimFields``:
+        vehicle, dt, control_period, duration, uncertainty, disturbance, saturate,
+        actuators, sensing), the loaded ``vehicle`` and the initial state: what
+        sim_node and the batch engine both build. ``duration`` 0 = never ends."""
+        from .actuators import Actuators
+        from .plant import Disturbance, Uncertainty
+        from .sensing import OdometrySensor
+
+        plant = Plant(vehicle, dt=spec.dt, uncertainty=Uncertainty(**spec.uncertainty.model_dump()),
+                      disturbance=Disturbance(**spec.disturbance.model_dump()),
+                      saturate=spec.saturate)
+        plant.reset(eta0, nu0, t0=0.0)
+        cp = spec.control_period
+        n_sub, cp_ns = round(cp / spec.dt), round(cp * NS)
+        # the run ends at the first control instant at or after duration
+        k_end = math.ceil(spec.duration / cp - 1e-9) if spec.duration > 0 else 0
+        act = spec.actuators
+        actuators = None if act.kind == "ideal" else Actuators(vehicle, act.config())
+        scfg = spec.sensing.config()
+        sensor = None if scfg is None else OdometrySensor(scfg, spec.dt)
+        return cls(plant, n_sub, cp_ns, k_end, world_frame, body_frame, actuators, sensor,
+                   spec.sensing.seed)
 
     # ---- clock ----------------------------------------------------------------------
     @property
@@ -66,7 +130,7 @@ class SimCore:
     def odometry(self):
         """The odometry sample of the current state, in the sim's frame
         conventions: (position, quaternion [w x y z], twist [v, omega]), copies."""
-        x = self.plant.state_array
+        x = self.plant.state_array if self._meas is None else self._meas
         if self.ned_frd:
             return x[0:3].copy(), x[3:7].copy(), x[7:13].copy()
         p, q = frames.pose_from_ned_frd(x[0:3], x[3:7], self.world, self.body)
@@ -101,5 +165,33 @@ class SimCore:
     def advance(self, tau_frd) -> None:
         """Integrate one control period with ``tau_frd`` held; raises
         rov_sim.plant.PlantDiverged (k is not advanced then)."""
-        self.plant.step(tau_frd, self.n_sub)
+        act, sensor = self.actuators, self.sensor
+        if act is None and sensor is None:   # the paper's runs: one compiled call
+            self.plant.step(tau_frd, self.n_sub)
+            self.k += 1
+            return
+        plant, n = self.plant, self.n_sub
+        if act is not None:
+            act.command(tau_frd)
+            taus, f_mean = act.advance_steps(plant.dt, n)
+            if f_mean is not None:
+                self.thrust = f_mean.copy()
+                self.applied = act.model.B @ self.thrust
+            else:
+                self.applied = taus[0].copy()
+        else:
+            taus, self.applied = None, np.asarray(tau_frd, dtype=float)
+        if sensor is None and (taus is None or act.kind != "thrusters"
+                               or act.config.time_constant == 0.0):
+            plant.step(taus[0] if taus is not None else tau_frd, n)  # one wrench all period
+            self.k += 1
+            return
+        t0_ns = self.k * self.cp_ns
+        step_ns = sensor.step_ns if sensor is not None else self.cp_ns // n
+        for j in range(n):
+            plant.step(taus[j] if taus is not None else tau_frd, 1)
+            if sensor is not None:
+                got = sensor.sample(t0_ns + (j + 1) * step_ns, plant.state_array)
+                if got is not None:
+                    self._meas = got[1]
         self.k += 1

@@ -229,6 +229,67 @@ class DisturbanceSpec(Spec):
                                "(enters C_A and D via nu_r)")
 
 
+_SD3 = vector(3, ge=0.0)
+_BIAS3 = vector(3)
+
+
+class ActuatorsSpec(Spec):
+    """What the commanded wrench becomes before the plant (rov_sim.actuators):
+    ``ideal`` (as commanded, the paper's runs), ``box`` (clipped per axis to
+    Vehicle.tau_max, as ``saturate``) or the eight ``thrusters`` (allocation,
+    dead band, first-order lag, limits at ``voltage``)."""
+    ALLOWED: ClassVar[str] = ("a mapping of kind (ideal, box, thrusters), voltage, "
+                              "time_constant, dead_band")
+    kind: choice("ideal", "box", "thrusters") = Field(
+        "ideal", description="ideal: the wrench as commanded; box: clipped per axis to the "
+                             "vehicle's tau_max; thrusters: allocated onto the 8 T200")
+    voltage: real(ge=0.0, le=20.0, unit="V") = Field(
+        0.0, description="thrusters' supply voltage, V (10-20 for the T200 curve; 0 = the "
+                         "vehicle file's)")
+    time_constant: real(ge=0.0, le=10.0, unit="s") = Field(
+        0.1, description="first-order thrust lag, s (0 = none)")
+    dead_band: FLAG = Field(True, description="the ESC's +-25 us dead band around 1500 us")
+
+    def config(self):
+        """The rov_sim.actuators.ActuatorConfig of these fields."""
+        from .actuators import ActuatorConfig
+        return ActuatorConfig(kind=self.kind, voltage=self.voltage or None,
+                              time_constant=self.time_constant, dead_band=self.dead_band)
+
+
+class SensingSpec(Spec):
+    """The odometry stream (rov_sim.sensing): off (the exact state at every
+    control step, the paper's runs) or at ``rate_hz`` = 1 / control_period with
+    latency, seeded white noise and constant bias (docs/sim.md gives the
+    BlueROV2 figures)."""
+    ALLOWED: ClassVar[str] = ("a mapping of enabled, rate_hz, latency, seed and the *_std / "
+                              "*_bias triples")
+    enabled: FLAG = Field(False, description="false: odometry is the exact state")
+    rate_hz: real(gt=0.0, le=1000.0, unit="Hz") = Field(
+        50.0, description="odometry rate, Hz (= 1 / control_period)")
+    latency: real(ge=0.0, le=1.0, unit="s") = Field(
+        0.02, description="age of the state an odometry message carries, s")
+    seed: integer(ge=0, le=2**63 - 1) = Field(0, description="seed of the noise")
+    position_std: _SD3 = Field([0.1, 0.1, 0.002], description="m, NED x y z")
+    attitude_std: _SD3 = Field([0.0087, 0.0087, 0.0175],
+                               description="rad, small rotation about body x y z")
+    linear_velocity_std: _SD3 = Field([0.01, 0.01, 0.01], description="m/s, body u v w")
+    angular_velocity_std: _SD3 = Field([0.005, 0.005, 0.005], description="rad/s, body p q r")
+    position_bias: _BIAS3 = Field([0.0] * 3, description="m")
+    attitude_bias: _BIAS3 = Field([0.0] * 3, description="rad")
+    linear_velocity_bias: _BIAS3 = Field([0.0] * 3, description="m/s")
+    angular_velocity_bias: _BIAS3 = Field([0.0] * 3, description="rad/s")
+
+    def config(self):
+        """The rov_sim.sensing.SensingConfig of these fields (None when disabled)."""
+        if not self.enabled:
+            return None
+        from .sensing import SensingConfig
+        return SensingConfig(**{k: (tuple(v) if isinstance(v, list) else v)
+                                for k, v in self.model_dump().items()
+                                if k not in ("enabled", "seed")})
+
+
 def _group(spec):
     return Annotated[spec, Rule(spec.ALLOWED)]
 
@@ -257,10 +318,9 @@ class SimFields(Spec):
     uncertainty: _group(UncertaintySpec) = Field(default_factory=UncertaintySpec)
     disturbance: _group(DisturbanceSpec) = Field(default_factory=DisturbanceSpec)
     saturate: FLAG = Field(False, description="clip the wrench per axis to the vehicle's "
-                                              "thruster limits")
-    # Later fields of the plant (actuators: ideal|box|thrusters, sensing rate,
-    # latency, noise) go here with a default that keeps today's behaviour, so
-    # both experiment files and sim_node get them; see docs/architecture.md.
+                                              "thruster limits (the same as actuators.kind box)")
+    actuators: _group(ActuatorsSpec) = Field(default_factory=ActuatorsSpec)
+    sensing: _group(SensingSpec) = Field(default_factory=SensingSpec)
 
     @field_validator("vehicle", mode="after")
     @classmethod
@@ -277,6 +337,19 @@ class SimFields(Spec):
                               f"({cp:g} / {dt:g} = {ratio:g})")
         if abs(round(cp * 1e9) - cp * 1e9) > 1e-3:
             raise SchemaError("control_period", f"must be a whole number of ns, got {cp!r}")
+        if self.saturate and self.actuators.kind != "ideal":
+            raise SchemaError("saturate", f"must be false with actuators.kind "
+                              f"{self.actuators.kind} (the actuator model clips), got true")
+        if self.sensing.enabled:
+            period = 1.0 / self.sensing.rate_hz
+            if abs(period - cp) > 1e-9 * cp:
+                raise SchemaError("sensing.rate_hz", f"must be 1 / control_period = "
+                                  f"{1.0 / cp:g} Hz (the controller runs at the odometry's "
+                                  f"rate), got {self.sensing.rate_hz:g}")
+            steps = self.sensing.latency / dt
+            if abs(steps - round(steps)) > 1e-9:
+                raise SchemaError("sensing.latency", f"must be a whole number of plant steps "
+                                  f"(dt = {dt:g} s), got {self.sensing.latency:g}")
 
 
 # ---- sim_node's parameters ---------------------------------------------------------------

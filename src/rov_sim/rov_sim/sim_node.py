@@ -28,6 +28,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.task import Future
+from sensor_msgs.msg import JointState
 from rosgraph_msgs.msg import Clock
 
 from rov_description import cdr, contract, frames
@@ -113,6 +114,7 @@ def build_config(values: dict) -> dict:
     dur = c["duration"]
     # the run ends at the first control instant at or after duration
     c["k_end"] = math.ceil(dur / cp - 1e-9) if dur > 0 else 0
+    c["spec"] = spec
     c["uncertainty"] = Uncertainty(**spec.uncertainty.model_dump())
     c["disturbance"] = Disturbance(**spec.disturbance.model_dump())
     c["world"] = frames.world_convention(c["world_frame"])
@@ -165,14 +167,11 @@ class SimNode(Node):
                                "it must run on the wall clock (use_sim_time false)")
         c = self.cfg = build_config(values)
         self.lockstep = bool(c["lockstep"])
-        plant = Plant(c["vehicle_obj"], dt=c["dt"], uncertainty=c["uncertainty"],
-                      disturbance=c["disturbance"], saturate=c["saturate"])
-        plant.reset(c["initial_eta"], c["initial_nu"], t0=0.0)
         # the step itself, ROS-free (rov_sim.core): this node decodes commands,
         # calls the core and encodes its odometry
-        self.core = SimCore(plant, c["n_sub"], c["cp_ns"], c["k_end"], c["world_frame"],
-                            c["body_frame"])
-        self.plant = plant
+        self.core = SimCore.build(c["spec"], c["vehicle_obj"], c["initial_eta"], c["initial_nu"],
+                                  c["world_frame"], c["body_frame"])
+        self.plant = self.core.plant
         self.world_frame, self.body_frame = c["world_frame"], c["body_frame"]
         self.odom_topic, self.cmd_topic = c["odom_topic"], c["cmd_topic"]
         self.done = Future()
@@ -180,10 +179,22 @@ class SimNode(Node):
         self.exit_code = 0
 
         self.pub_odom = self.create_publisher(Odometry, self.odom_topic, QOS)
+        # what the actuator model did over each control period (contract.ACTUATOR_TOPICS)
+        act = self.core.actuators
+        self.pub_applied = self.pub_thrust = None
+        if act is not None:
+            self.pub_applied = self.create_publisher(WrenchStamped, contract.APPLIED_WRENCH, QOS)
+            self._enc_applied = cdr.Encoder(self.world_frame, contract.BODY_FRAME, (), ())
+            if act.kind == "thrusters":
+                self.pub_thrust = self.create_publisher(JointState, contract.THRUSTERS, QOS)
+                self._enc_thrust = cdr.JointStateEncoder(contract.BODY_FRAME, act.names)
         self.pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, QOS) if self.lockstep else None
         # raw CDR in and out (rov_description.cdr says why)
         self.create_subscription(WrenchStamped, self.cmd_topic, self._on_cmd, QOS, raw=True)
         self.published = {self.odom_topic: 0}
+        for pub in (self.pub_applied, self.pub_thrust):
+            if pub is not None:
+                self.published[pub.topic_name] = 0
         if self.lockstep:
             self.published[CLOCK_TOPIC] = 0
         self.received = {self.cmd_topic: 0}
@@ -262,12 +273,23 @@ class SimNode(Node):
             self.core.advance(tau)
         except PlantDiverged as exc:
             return self._finish(1, f"error: {exc}")
+        self._publish_actuators(ns)
         if self.core.finished:
             self._publish_state(self.core.stamp_ns)
             return self._finish(0, "duration_reached")
         self.awaited_ns = self.core.stamp_ns
         self._publish_state(self.awaited_ns)
         self.t_wait = self.t_pub
+
+    def _publish_actuators(self, ns: int):
+        """The realised wrench and thruster forces of the period that started at ``ns``."""
+        core = self.core
+        if self.pub_applied is not None:
+            self.pub_applied.publish(self._enc_applied.wrench(ns, core.applied))
+            self.published[contract.APPLIED_WRENCH] += 1
+        if self.pub_thrust is not None:
+            self.pub_thrust.publish(self._enc_thrust.encode(ns, core.actuators.f_cmd, core.thrust))
+            self.published[contract.THRUSTERS] += 1
 
     # ---- lockstep watchdog --------------------------------------------------------------
     def _watchdog(self):
@@ -316,10 +338,12 @@ class SimNode(Node):
                                            f"{self.cfg['command_timeout']} s: zero wrench")
                 self.stale_periods += 1
             tau = np.zeros(6)
+        now_ns = self.get_clock().now().nanoseconds
         try:
             self.core.advance(tau)
         except PlantDiverged as exc:
             return self._finish(1, f"error: {exc}")
+        self._publish_actuators(now_ns)
         self._publish_state(self.get_clock().now().nanoseconds)
         if self.core.finished:
             self._finish(0, "duration_reached")

@@ -20,6 +20,24 @@
       phase: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
       current_ned: [0.0, 0.0, 0.0]   # m/s, constant irrotational water current
     saturate: false                  # clip the wrench per axis to the thruster limits
+    actuators:                       # what the commanded wrench becomes (docs/sim.md)
+      kind: ideal                    # ideal | box | thrusters (the 8 T200)
+      voltage: 0.0                   # V, thrusters' supply; 0 = the vehicle file's
+      time_constant: 0.1             # s, first-order thrust lag (0 = none)
+      dead_band: true                # the ESC's +-25 us dead band
+    sensing:                         # the odometry stream (docs/sim.md)
+      enabled: false                 # false: the exact state at every control step
+      rate_hz: 50.0                  # Hz, = 1 / control_period when enabled
+      latency: 0.02                  # s, age of the state in each message
+      seed: 0                        # of the noise
+      position_std: [0.1, 0.1, 0.002]          # m
+      attitude_std: [0.0087, 0.0087, 0.0175]   # rad
+      linear_velocity_std: [0.01, 0.01, 0.01]  # m/s
+      angular_velocity_std: [0.005, 0.005, 0.005]  # rad/s
+      position_bias: [0.0, 0.0, 0.0]
+      attitude_bias: [0.0, 0.0, 0.0]
+      linear_velocity_bias: [0.0, 0.0, 0.0]
+      angular_velocity_bias: [0.0, 0.0, 0.0]
     lockstep: true                   # sim time + /clock; false = real time (wall clock)
     duration: 0.0                    # sim s; 0 = run until stopped
     command_timeout: 5.0             # wall s
