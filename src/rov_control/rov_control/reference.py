@@ -158,7 +158,33 @@ class SetPoint(Trajectory):
         return Reference(self.eta.copy(), np.zeros(6), np.zeros(6))
 
 
-TRAJECTORIES = {"spiral36": Spiral36, "helix": Helix, "setpoint": SetPoint}
+class Spiral36Slowed(Trajectory):
+    """Eq. (36) on a slower clock, for a vehicle with real thrusters: with
+    t' = time_scale * t,
+
+        eta_d(t) = eq36(t'),  eta_d_dot = time_scale eq36_dot(t'),
+        eta_d_ddot = time_scale^2 eq36_ddot(t')
+
+    the same path (the spiral and its tumbling attitude phi_d = theta_d = t')
+    traversed time_scale times as fast. time_scale = 1 is eq. (36). How slow a
+    BlueROV2 Heavy needs it is measured (docs/sim.md, reference feasibility)."""
+
+    name = "spiral36_slowed"
+    PARAMS = {"time_scale": Param(0.25, "speed factor of eq. (36)'s clock, 0 < s <= 1",
+                                  lo=0.0, hi=1.0, lo_open=True)}
+
+    def _apply(self):
+        self._s = self.params["time_scale"]
+        self._eq36 = Spiral36()
+
+    def sample(self, t) -> Reference:
+        s = self._s
+        r = self._eq36.sample(s * self._time(t))
+        return Reference(r.eta_d, s * r.eta_d_dot, (s * s) * r.eta_d_ddot)
+
+
+TRAJECTORIES = {"spiral36": Spiral36, "spiral36_slowed": Spiral36Slowed, "helix": Helix,
+                "setpoint": SetPoint}
 
 
 def available_trajectories() -> list[str]:
