@@ -46,7 +46,7 @@ class ExperimentError(ValueError):
 _MAPPING = Annotated[dict[str, Any], Rule("a mapping of names to values")]
 
 
-_CONTROLLER = text("a controller plugin name (shipped: ptnftsmc, nftsmc, ftsmc, ptsmc)")
+_CONTROLLER = text("a controller plugin's entry-point name (a non-empty string)")
 _TC = Annotated[Optional[real(gt=0.0)], Rule("a finite number > 0 (s), or null")]
 _TRAJECTORY = choice(*TRAJECTORIES)
 _RUN_DURATION = real(gt=0.0, le=DURATION_MAX, unit="s")
@@ -59,26 +59,30 @@ class ExperimentSpec(SimFields):
     uncertainty, disturbance, saturate) plus the initial state and the
     controller and trajectory fields. ``duration`` must be > 0 here (sim_node's
     0 = run forever has no place in an experiment)."""
-    name: _NAME = "experiment"
-    controller: _CONTROLLER = "ptnftsmc"
-    gains: _MAPPING = Field(default_factory=dict)
-    tc: _TC = 10.0
-    initial_state: ETA = [20.0, 10.0, -10.0, -10.0, 10.0, 10.0]
-    initial_velocity: NU = [0.0] * 6
-    trajectory: _TRAJECTORY = "spiral36"
-    trajectory_params: _MAPPING = Field(default_factory=dict)
-    duration: _RUN_DURATION = 60.0
+    name: _NAME = Field("experiment", description="run name (suites and sweeps set the label)")
+    controller: _CONTROLLER = Field("ptnftsmc", description="controller plugin (entry point)")
+    gains: _MAPPING = Field(default_factory=dict, description=(
+        "over the controller's defaults; checked by the plugin's Param table"))
+    tc: _TC = Field(10.0, description="predefined time Tc, s (controllers that have one)")
+    initial_state: ETA = Field([20.0, 10.0, -10.0, -10.0, 10.0, 10.0],
+                               description="eta0 = [x y z phi theta psi], NED / ZYX")
+    initial_velocity: NU = Field([0.0] * 6, description="nu0 = [u v w p q r], body FRD")
+    trajectory: _TRAJECTORY = Field("spiral36", description="reference (rov_control.reference)")
+    trajectory_params: _MAPPING = Field(default_factory=dict, description=(
+        "the trajectory's parameters; checked by rov_control.reference"))
+    duration: _RUN_DURATION = Field(60.0, description="sim s")
     controller_vehicle: Annotated[Optional[str], Field(strict=True, min_length=1),
                                   Rule("null (the plant's vehicle) or a shipped vehicle name "
-                                       "or a vehicle YAML path")] = None
-    seed: _SEED = 0
+                                       "or a vehicle YAML path")] = Field(
+        None, description="the controller's nominal model (null: the plant's vehicle)")
+    seed: _SEED = Field(0, description="> 0 draws the disturbance phases")
     # Experiment-only fields go here; plant and simulator fields go in
     # rov_sim.schema.SimFields (docs/architecture.md, "Schema").
 
     @field_validator("controller_vehicle", mode="after")
     @classmethod
     def _controller_vehicle_loads(cls, v):
-        return None if v is None else schema._vehicle_loads(v)
+        return None if v is None else schema.vehicle_loads(v)
 
 
 #: every field with its default (the resolved form of an empty experiment)

@@ -167,7 +167,8 @@ def load_vehicle_cached(name_or_path: str):
     return _load_vehicle_version(str(path), path.stat().st_mtime_ns)
 
 
-def _vehicle_loads(v):
+def vehicle_loads(v):
+    """``v`` if the vehicle file loads; ValueError with the loader's words otherwise."""
     from rov_description.vehicle import VehicleError
     try:
         load_vehicle_cached(v)
@@ -265,7 +266,7 @@ class SimFields(Spec):
     @field_validator("vehicle", mode="after")
     @classmethod
     def _vehicle_file_loads(cls, v):
-        return _vehicle_loads(v)
+        return vehicle_loads(v)
 
     def cross_check(self) -> None:
         """Rules between fields (SchemaError)."""
