@@ -18,9 +18,6 @@ the nodes publish with, so the bytes are the same. No ROS is imported here.
 from __future__ import annotations
 
 import contextlib
-import copy
-import itertools
-import math
 import os
 import sys
 import time
@@ -32,8 +29,7 @@ import numpy as np
 from rov_description import contract
 from rov_description.kernels import njit
 
-from .experiment import (ExperimentError, _read_yaml, _resolve, load_experiment, run_dir_name,
-                         validate, with_overrides)
+from .experiment import ExperimentError, load_experiment, run_dir_name, with_overrides
 from .runs import ProgressLine, RunResult
 from .runrecord import resolved_gains, run_record
 

@@ -12,7 +12,6 @@ only). The recorder runs in this process. The run folder holds:
 from __future__ import annotations
 
 import json
-import math
 import os
 import signal
 import subprocess

@@ -37,7 +37,7 @@ from rov_description.vehicle import VehicleError, load_vehicle
 
 from . import schema
 from .core import SimCore
-from .plant import Disturbance, Plant, PlantDiverged, Uncertainty
+from .plant import Disturbance, PlantDiverged, Uncertainty
 
 QOS = topic_qos()  # every topic of the sim, as the contract says
 CLOCK_TOPIC = contract.CLOCK
