@@ -233,3 +233,44 @@ def test_sweep_progress_bar_in_one_process(tmp_path, monkeypatch):
     assert "\r[" in text and "runs 0/2" in text and "runs 1/2" in text
     assert "steps/s" in text and "s left" in text
     assert text.count("] ok: duration reached") == 2
+
+
+def _joint_vec(m):
+    return np.array(list(m.position) + list(m.effort))
+
+
+def test_graph_and_batch_agree_with_thrusters_and_sensing(tmp_path):
+    """The realistic experiment (eight thrusters with lag and dead band, 50 Hz
+    odometry with seeded noise and 20 ms latency, model error, current, waves)
+    through the graph and the batch engine: every recorded topic agrees to 1e-9
+    at every stamp, and the realised wrench is B times the thrusters' forces,
+    each inside its limits."""
+    from rov_description import load_vehicle
+    from rov_description.thrusters import ThrusterModel
+
+    runs = {}
+    for engine in ("graph", "batch"):
+        out = tmp_path / engine
+        r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", "realistic",
+                            "--duration", "0.5", "--engine", engine, "--out", str(out)],
+                           capture_output=True, text=True, timeout=240)
+        assert r.returncode == 0, r.stdout + r.stderr
+        runs[engine] = out / "bag"
+    for topic, vec in (("/rov/odom", _odom_vec), ("/rov/reference", _ref_vec),
+                       ("/rov/cmd_wrench", _wrench_vec), ("/rov/applied_wrench", _wrench_vec),
+                       ("/rov/thrusters", _joint_vec)):
+        g, b = _series(runs["graph"], topic), _series(runs["batch"], topic)
+        n = 25 if topic in ("/rov/applied_wrench", "/rov/thrusters") else 26
+        assert len(b) == n and set(b) <= set(g), (topic, len(g), len(b))
+        worst = max(np.max(np.abs(vec(g[k]) - vec(b[k]))) for k in b)
+        assert worst <= 1e-9, (topic, worst)
+    model = ThrusterModel(load_vehicle(), voltage=16.0)
+    thr, app = _series(runs["batch"], "/rov/thrusters"), _series(runs["batch"], "/rov/applied_wrench")
+    for k, m in thr.items():
+        f = np.array(m.effort)
+        assert np.all(f >= model.f_min - 1e-12) and np.all(f <= model.f_max + 1e-12)
+        np.testing.assert_allclose(model.B @ f, _wrench_vec(app[k]), rtol=0, atol=1e-9)
+    # the odometry carries noise (not the plant's exact state): seeded, so equal above
+    od = _series(runs["batch"], "/rov/odom")
+    z = np.array([_odom_vec(m)[2] for m in od.values()])
+    assert np.std(np.diff(z)) > 1e-4
