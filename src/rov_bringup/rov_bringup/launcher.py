@@ -3,8 +3,10 @@
     rov-bringup run [EXPERIMENT] [--controller NAME] [--tc S]
                     [--initial-state X Y Z PHI THETA PSI] [--duration S]
                     [--param NAME=VALUE]... [--out DIR] [--engine graph|batch]
+                    [--foxglove [PORT]]
     rov-bringup suite A|B|C|paper|FILE --out DIR [--engine graph|batch] [--jobs N]
     rov-bringup sweep FILE --out DIR [--jobs N]
+    rov-bringup play BAG [--rate R] [--topics T...] [--start S] [--duration D] [--loop] [--clock [HZ]]
     rov-bringup list
 
 EXPERIMENT is a shipped name (``rov-bringup list``) or a YAML path. Every
@@ -144,6 +146,10 @@ def main(argv=None) -> int:
                    help="m and rad, NED position and ZYX Euler angles")
     r.add_argument("--out", type=Path, help="run folder (default results/<name>-<time>)")
     common(r)
+    from .live import add_foxglove_argument
+    add_foxglove_argument(r)
+    from .play import add_play_parser
+    add_play_parser(sub)
     s = sub.add_parser("suite", help="run a suite of experiments (A, B, C, paper)")
     s.add_argument("suite", help="A, B, C, paper, or a suite YAML path")
     s.add_argument("--out", type=Path, required=True, help="folder for the suite (must not exist)")
@@ -168,7 +174,14 @@ def main(argv=None) -> int:
         if args.cmd == "run":
             exp = with_overrides(load_experiment(args.experiment), _overrides(args))
             out = args.out or Path("results") / f"{exp['name']}-{time.strftime('%Y%m%d-%H%M%S')}"
-            return _execute([(exp["name"], exp)], out, "", args.engine, single=True)
+            if args.foxglove is not None and args.engine != "graph":
+                raise ExperimentError("--foxglove watches the ROS graph: use --engine graph")
+            from .live import graph_runs
+            with graph_runs(args.foxglove):
+                return _execute([(exp["name"], exp)], out, "", args.engine, single=True)
+        if args.cmd == "play":
+            from .play import run_play
+            return run_play(args)
         if args.cmd == "suite":
             name, runs = load_suite(args.suite)
             ov = _overrides(args)

@@ -1,0 +1,398 @@
+"""Live view in Foxglove: a WebSocket server (``foxglove-sdk``) fed from the ROS graph.
+
+``--foxglove [PORT]`` on ``run`` and ``play`` (``add_foxglove_argument``;
+a command of its own attaches it the same way) starts the *bridge*: a
+separate process (``python -m rov_bringup.live --port PORT``) in the
+graph's ROS domain that subscribes to the run's topics and serves them on
+``ws://127.0.0.1:PORT`` with the ``foxglove.websocket.v1`` protocol. Open it
+in Foxglove with "Open connection" -> Foxglove WebSocket, and load the
+layout ``rov_bringup/foxglove/rov_live.json`` (``layout_path()``).
+
+Channels served:
+
+| channel | encoding, schema | from |
+|---|---|---|
+| `/rov/odom`, `/rov/reference`, `/rov/cmd_wrench`, `/rov/controller/state`, `/rov/thrusters` (once it appears, any importable type) | `cdr`, `ros2msg` (the recorded bytes and the bag's schema text) | the topic as published |
+| `/tf` | `foxglove.FrameTransforms` | odometry: `odom_ned` -> `base_link` (the URDF's root, FLU; the URDF holds `base_link` -> `base_link_frd`), and `world_enu` -> `odom_ned` (fixed) so the 3-D view can show z up |
+| `/rov/path` | `foxglove.PosesInFrame` in `odom_ned` | the last `PATH_POSES` odometry poses |
+| `/rov/reference_path` | `foxglove.PosesInFrame` in `odom_ned` | the last `PATH_POSES` reference poses (η_d, ZYX Euler angles) |
+| `/robot_description` | `cdr`, `std_msgs/msg/String` | the URDF (`rov_description/urdf/bluerov2_heavy.urdf`), every `DESCRIPTION_PERIOD` s |
+
+The raw channels carry the same bytes the graph publishes, so the layout's
+plots (message paths such as ``/rov/controller/state.position[0]``) work the
+same on a live run and on a bag opened in Foxglove.
+
+Cost (why a process and why decimated): the bridge never sits on the
+lockstep's critical path. Its subscriptions are best-effort, keep_last 1:
+the graph's reliable publishers never wait for it, and its queue keeps only
+the newest sample. Every ``1 / rate`` s (default ``RATE_HZ`` = 50 Hz, plenty
+for a screen) it takes the newest sample of each topic and forwards it, so
+its Python work is bounded by the rate, not by the 1 kHz lockstep; when no
+client is connected it only takes. ``benchmarks/bench_foxglove.py`` measures
+the lockstep rate with and without it (docs/bags.md has the figures).
+Deviation: live channels are decimated to the rate (a bag holds every step).
+
+Attaching to a graph run: ``run_graph`` claims its ROS domain itself, so
+``graph_runs(port)`` wraps ``rov_bringup.graph.claim_domain`` for its
+duration and starts the bridge in the domain each run claims (stopping it
+when that run's claim is released).
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+DEFAULT_PORT = 8765
+RATE_HZ = 50.0
+PATH_POSES = 2000
+PATH_PERIOD = 0.2  # s between path messages
+DESCRIPTION_PERIOD = 2.0  # s between robot description messages
+#: topic -> type of the live view (None: whatever type the graph shows)
+LIVE_TOPICS = {
+    "/rov/odom": "nav_msgs/msg/Odometry",
+    "/rov/reference": "trajectory_msgs/msg/JointTrajectory",
+    "/rov/cmd_wrench": "geometry_msgs/msg/WrenchStamped",
+    "/rov/controller/state": "sensor_msgs/msg/JointState",
+    "/rov/thrusters": None,
+}
+READY_LINE = "foxglove bridge listening on"
+
+
+def layout_path() -> Path:
+    """The Foxglove layout shipped with the project."""
+    return Path(__file__).with_name("foxglove") / "rov_live.json"
+
+
+def urdf_path() -> Path:
+    import rov_description
+    return Path(rov_description.__file__).with_name("urdf") / "bluerov2_heavy.urdf"
+
+
+# ------------------------------------------------------------------ the CLI option
+def _port(text: str) -> int:
+    try:
+        p = int(text)
+    except ValueError:
+        p = -1
+    if not 1 <= p <= 65535:
+        raise argparse.ArgumentTypeError(f"{text!r}: a TCP port must be an integer 1..65535")
+    return p
+
+
+def add_foxglove_argument(parser) -> None:
+    """Add ``--foxglove [PORT]`` to an argparse parser (``args.foxglove``: None or a port)."""
+    parser.add_argument("--foxglove", type=_port, nargs="?", const=DEFAULT_PORT, default=None,
+                        metavar="PORT",
+                        help=f"serve a live view on ws://127.0.0.1:PORT for Foxglove (default "
+                             f"{DEFAULT_PORT}); layout: {layout_path().name} (README)")
+
+
+class Bridge:
+    """Handle of a running bridge process."""
+
+    def __init__(self, proc: subprocess.Popen, port: int):
+        self.proc, self.port = proc, port
+
+    def stop(self, timeout: float = 5.0) -> int:
+        p = self.proc
+        if p.poll() is None:
+            try:
+                os.killpg(p.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+            try:
+                p.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+        return p.returncode
+
+
+def start_bridge(port: int, domain_id: int | None = None, *, rate: float = RATE_HZ,
+                 timeout: float = 30.0, log=None) -> Bridge:
+    """Start the bridge process (in ``domain_id``, default this environment's) and
+    wait until its server listens. A port in use or a bridge that dies -> RuntimeError."""
+    env = dict(os.environ)
+    if domain_id is not None:
+        from .rosenv import graph_env
+        env = graph_env(domain_id)
+    env["PYTHONUNBUFFERED"] = "1"
+    p = subprocess.Popen([sys.executable, "-m", "rov_bringup.live", "--port", str(port),
+                          "--rate", str(rate)], env=env, stdout=subprocess.PIPE,
+                         stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    lines = []
+    end = time.monotonic() + timeout
+    ready = threading.Event()
+
+    def pump():  # the bridge's output goes to ``log`` (default: our stderr)
+        for line in p.stdout:
+            if READY_LINE in line:
+                ready.set()
+            lines.append(line)
+            out = log or sys.stderr
+            try:
+                out.write(f"[foxglove] {line}")
+                out.flush()
+            except (ValueError, OSError):
+                pass
+
+    threading.Thread(target=pump, name="foxglove-log", daemon=True).start()
+    while not ready.wait(0.05):
+        if p.poll() is not None or time.monotonic() > end:
+            Bridge(p, port).stop()
+            tail = "".join(lines[-5:]).strip().splitlines()
+            raise RuntimeError(f"the Foxglove bridge on port {port} did not start"
+                               f"{': ' + tail[-1] if tail else ''}")
+    return Bridge(p, port)
+
+
+@contextlib.contextmanager
+def graph_runs(port: int | None):
+    """While active, every ``rov_bringup.graph.run_graph`` in this process gets a
+    bridge in the domain it claims (started at the claim, stopped at its release)."""
+    if port is None:
+        yield
+        return
+    from . import graph
+
+    original = graph.claim_domain
+
+    def claim_with_bridge(*a, **kw):
+        claim = original(*a, **kw)
+        bridge = start_bridge(port, claim.domain_id)
+        close = claim.close
+
+        def close_both():
+            bridge.stop()
+            close()
+        claim.close = close_both
+        return claim
+
+    graph.claim_domain = claim_with_bridge
+    try:
+        yield
+    finally:
+        graph.claim_domain = original
+
+
+# ------------------------------------------------------------------ the bridge process
+def _quat_xyzw(q_wxyz):
+    from foxglove.messages import Quaternion
+    w, x, y, z = (float(v) for v in q_wxyz)
+    return Quaternion(x=x, y=y, z=z, w=w)
+
+
+def _stamp(ns: int):
+    from foxglove.messages import Timestamp
+    sec, nsec = divmod(int(ns), 1_000_000_000)
+    return Timestamp(sec, nsec)
+
+
+class LiveView:
+    """The Foxglove side: channels, and what each graph topic becomes."""
+
+    def __init__(self, port: int, host: str = "127.0.0.1"):
+        import foxglove
+        from foxglove.channels import FrameTransformsChannel, PosesInFrameChannel
+        self._foxglove = foxglove
+        self.server = foxglove.start_server(name="rov_ptsmc", host=host, port=port)
+        self.port = self.server.port
+        self.raw: dict = {}
+        self.tf = FrameTransformsChannel("/tf")
+        self.path_ch = PosesInFrameChannel("/rov/path")
+        self.ref_path_ch = PosesInFrameChannel("/rov/reference_path")
+        self.path, self.ref_path = [], []
+        self.frame = "odom_ned"
+        self._last_path = self._last_desc = -math.inf
+        self.description = self._raw_channel("/robot_description", "std_msgs/msg/String")
+        from rclpy.serialization import serialize_message
+        from std_msgs.msg import String
+        self._description_cdr = serialize_message(String(data=urdf_path().read_text()))
+
+    def _raw_channel(self, topic: str, type_str: str):
+        from .bag.schema import ros2msg_schema
+        ch = self._foxglove.Channel(topic, message_encoding="cdr", schema=self._foxglove.Schema(
+            name=type_str, encoding="ros2msg", data=ros2msg_schema(type_str).encode()))
+        self.raw[topic] = ch
+        return ch
+
+    def add_topic(self, topic: str, type_str: str) -> None:
+        if topic not in self.raw:
+            self._raw_channel(topic, type_str)
+
+    def tick(self, now: float) -> None:
+        if now - self._last_desc >= DESCRIPTION_PERIOD:
+            self._last_desc = now
+            self.description.log(self._description_cdr, log_time=time.time_ns())
+
+    def forward(self, topic: str, data: bytes, now: float) -> None:
+        ch = self.raw[topic]
+        stamp = _stamp_of(data)
+        ch.log(bytes(data), log_time=stamp)
+        if topic == "/rov/odom":
+            self._odometry(data, stamp, now)
+        elif topic == "/rov/reference":
+            self._reference(data, stamp, now)
+
+    def _odometry(self, data, stamp, now):
+        from foxglove.messages import FrameTransform, FrameTransforms, Pose, Vector3
+
+        from rov_control.messages import odometry_from_cdr
+        from rov_description.frames import Q_ENU_NED, Q_FRD_FLU, quat_mul
+        _, pos, quat, _nu, _w, _b, fid, _cid = odometry_from_cdr(bytes(data))
+        # pos, quat: NED position, FRD body -> NED (odometry_from_cdr converts any
+        # convention); the URDF's root is the FLU base_link
+        self.frame = "odom_ned"
+        q_flu = quat_mul(quat, Q_FRD_FLU)
+        ts = _stamp(stamp)
+        self.tf.log(FrameTransforms(transforms=[
+            FrameTransform(timestamp=ts, parent_frame_id="world_enu", child_frame_id="odom_ned",
+                           translation=Vector3(x=0.0, y=0.0, z=0.0),
+                           rotation=_quat_xyzw(Q_ENU_NED)),
+            FrameTransform(timestamp=ts, parent_frame_id="odom_ned", child_frame_id="base_link",
+                           translation=Vector3(x=float(pos[0]), y=float(pos[1]), z=float(pos[2])),
+                           rotation=_quat_xyzw(q_flu))]), log_time=stamp)
+        self.path.append(Pose(position=Vector3(x=float(pos[0]), y=float(pos[1]), z=float(pos[2])),
+                              orientation=_quat_xyzw(quat)))
+        self._paths(stamp, now)
+
+    def _reference(self, data, stamp, now):
+        from foxglove.messages import Pose, Vector3
+
+        from rov_control.messages import reference_from_cdr
+        from rov_description.frames import euler_to_quat
+        _, eta_d, _, _ = reference_from_cdr(bytes(data))
+        self.ref_path.append(Pose(
+            position=Vector3(x=float(eta_d[0]), y=float(eta_d[1]), z=float(eta_d[2])),
+            orientation=_quat_xyzw(euler_to_quat(*(float(v) for v in eta_d[3:6])))))
+        self._paths(stamp, now)
+
+    def _paths(self, stamp, now):
+        from foxglove.messages import PosesInFrame
+        for lst in (self.path, self.ref_path):
+            if len(lst) > PATH_POSES:
+                del lst[:len(lst) - PATH_POSES]
+        if now - self._last_path < PATH_PERIOD:
+            return
+        self._last_path = now
+        ts = _stamp(stamp)
+        self.path_ch.log(PosesInFrame(timestamp=ts, frame_id=self.frame, poses=list(self.path)),
+                         log_time=stamp)
+        self.ref_path_ch.log(PosesInFrame(timestamp=ts, frame_id=self.frame,
+                                          poses=list(self.ref_path)), log_time=stamp)
+
+    def stop(self):
+        self.server.stop()
+
+
+def _stamp_of(data) -> int:
+    """The leading builtin_interfaces/Time of a stamped CDR message (ns), or now."""
+    import struct
+    if len(data) >= 12:
+        sec, nsec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+        if sec >= 0:
+            return sec * 1_000_000_000 + nsec
+    return time.time_ns()
+
+
+def serve(port: int, rate: float = RATE_HZ, stop: threading.Event | None = None) -> None:
+    """The bridge's loop: subscribe, take the newest sample of each topic every
+    ``1/rate`` s, forward it; until ``stop`` is set or SIGINT/SIGTERM."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
+
+    from .bag.errors import BagError
+    from .bag.reader import message_class
+
+    stop = stop or threading.Event()
+    ctx = Context()
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("rov_foxglove_bridge", context=ctx, start_parameter_services=False)
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+    view = LiveView(port)
+    print(f"{READY_LINE} ws://127.0.0.1:{view.port} (rate {rate:g} Hz)", flush=True)
+    subs: dict = {}
+
+    def subscribe(topic, type_str):
+        try:
+            cls = message_class(type_str)
+        except BagError as exc:
+            print(f"not shown: {topic}: {exc}", flush=True)
+            subs[topic] = None
+            return
+        view.add_topic(topic, type_str)
+        subs[topic] = node.create_subscription(cls, topic, lambda _m: None, qos, raw=True)
+
+    for topic, type_str in LIVE_TOPICS.items():
+        if type_str is not None:
+            subscribe(topic, type_str)
+    period = 1.0 / rate
+    last_graph = -math.inf
+    try:
+        while not stop.is_set() and ctx.ok():
+            now = time.monotonic()
+            if now - last_graph > 1.0:  # topics of unknown type, once they appear
+                last_graph = now
+                pending = [t for t, ty in LIVE_TOPICS.items() if ty is None and t not in subs]
+                if pending:
+                    for name, types in node.get_topic_names_and_types():
+                        if name in pending and types:
+                            subscribe(name, types[0])
+            view.tick(now)
+            for topic, sub in subs.items():
+                if sub is None:
+                    continue
+                got = newest = None
+                while True:  # keep_last 1: at most one queued, take until empty
+                    got = sub.handle.take_message(sub.msg_type, True)
+                    if got is None:
+                        break
+                    newest = got[0]
+                if newest is not None:
+                    view.forward(topic, newest, now)
+            time.sleep(max(0.0, period - (time.monotonic() - now)))
+    finally:
+        view.stop()
+        node.destroy_node()
+        try:
+            rclpy.shutdown(context=ctx)
+        except Exception:  # noqa: BLE001
+            pass
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m rov_bringup.live",
+                                 description="Foxglove WebSocket bridge of the ROV graph")
+    ap.add_argument("--port", type=_port, default=DEFAULT_PORT)
+    ap.add_argument("--rate", type=float, default=RATE_HZ, help="Hz, forwarded samples per topic")
+    args = ap.parse_args(argv)
+    if not (math.isfinite(args.rate) and args.rate > 0):
+        print(f"rov-bringup: error: --rate = {args.rate}: must be > 0 Hz", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+
+    def on_signal(signum, frame):
+        stop.set()
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        serve(args.port, args.rate, stop)
+    except RuntimeError as exc:  # e.g. the port is in use
+        print(f"rov-bringup: error: foxglove server on port {args.port}: {exc}", flush=True)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
