@@ -1,0 +1,153 @@
+"""Live view in Foxglove (issue 18): a client speaking the Foxglove WebSocket
+protocol connects to ``--foxglove PORT`` of ``play`` and ``run``, subscribes,
+and decodes live messages whose values equal the bag's at the same stamps."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from rov_bringup.bag import BagReader, deserialize
+from rov_bringup.live import Probe, layout_path, urdf_path
+
+TYPES = {"/rov/odom": "nav_msgs/msg/Odometry", "/rov/cmd_wrench": "geometry_msgs/msg/WrenchStamped",
+         "/rov/controller/state": "sensor_msgs/msg/JointState",
+         "/rov/reference": "trajectory_msgs/msg/JointTrajectory"}
+RAW = tuple(TYPES)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def run_bag(tmp_path_factory):
+    out = tmp_path_factory.mktemp("livesrc") / "run"
+    r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", "smoke", "--duration",
+                        "0.5", "--engine", "batch", "--out", str(out)],
+                       capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return out / "bag"
+
+
+def _by_stamp(bag, topic):
+    """stamp ns -> (bytes, message) of a stamped topic (first per stamp)."""
+    out = {}
+    with BagReader(bag) as b:
+        typ = b.topics[topic].type
+        for _, _, _, data in b.messages([topic]):
+            m = deserialize(typ, data)
+            st = m.header.stamp
+            out.setdefault(st.sec * 10**9 + st.nanosec, (bytes(data), m))
+    return out
+
+
+def _check_against_bag(probe, bag, min_count):
+    for topic in RAW:
+        got = probe.messages.get(topic, [])
+        assert len(got) >= min_count, (topic, len(got))
+        ref = _by_stamp(bag, topic)
+        for log, payload in got:
+            m = deserialize(TYPES[topic], payload)
+            st = m.header.stamp
+            assert st.sec * 10**9 + st.nanosec == log  # the channel's log time is the stamp
+            assert payload == ref[log][0], topic  # the recorded bytes
+            if topic == "/rov/odom":  # and the decoded values, field by field
+                p, q = m.pose.pose.position, ref[log][1].pose.pose.position
+                assert (p.x, p.y, p.z) == (q.x, q.y, q.z)
+                assert m.pose.pose.orientation == ref[log][1].pose.pose.orientation
+                assert m.twist == ref[log][1].twist
+            elif topic == "/rov/cmd_wrench":
+                assert m.wrench == ref[log][1].wrench
+
+
+def test_play_foxglove_serves_the_bags_messages(run_bag, ros_env):
+    port = _free_port()
+    p = subprocess.Popen([sys.executable, "-m", "rov_bringup.launcher", "play", str(run_bag),
+                          "--loop", "--rate", "0.5", "--foxglove", str(port)],
+                         env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    try:
+        probe = Probe(port, timeout=60)
+        chans = probe.subscribe([*RAW, "/tf", "/rov/path", "/rov/reference_path",
+                                 "/robot_description"], timeout=30)
+        probe.pump(4.0)
+        probe.close()
+        os.killpg(p.pid, signal.SIGINT)
+        out, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.communicate()
+    assert p.returncode == 130, err
+    assert probe.subprotocol in Probe.SUBPROTOCOLS
+    assert probe.server_info["name"] == "rov_ptsmc"
+    for t in RAW:
+        assert (chans[t]["encoding"], chans[t]["schemaEncoding"]) == ("cdr", "ros2msg")
+    assert chans["/rov/odom"]["schemaName"] == "nav_msgs/msg/Odometry"
+    assert chans["/rov/odom"]["schema"].startswith("# This represents an estimate of a position")
+    assert chans["/tf"]["schemaName"] == "foxglove.FrameTransforms"
+    assert chans["/rov/path"]["schemaName"] == "foxglove.PosesInFrame"
+    # 4 s at rate 0.5 is 2 s of bag time: ~100 samples a topic at 50 Hz
+    _check_against_bag(probe, run_bag, min_count=20)
+    assert len(probe.messages["/tf"]) >= 20 and probe.messages["/rov/path"]
+    (_, desc), *_ = probe.messages["/robot_description"]
+    assert deserialize("std_msgs/msg/String", desc).data == urdf_path().read_text()
+
+
+def test_run_foxglove_streams_the_live_graph(tmp_path):
+    port = _free_port()
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "rov_bringup.launcher", "run", "smoke", "--duration",
+                          "3", "--out", str(out), "--foxglove", str(port)],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
+    try:
+        probe = Probe(port, timeout=90)
+        probe.subscribe(list(RAW), timeout=60)
+        end = time.monotonic() + 120
+        while p.poll() is None and time.monotonic() < end:
+            probe.pump(0.5)
+        probe.close()
+        log, _ = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.communicate()
+    assert p.returncode == 0, log
+    # live samples of the run, equal to what its bag recorded at the same stamps
+    _check_against_bag(probe, out / "bag", min_count=5)
+
+
+def test_foxglove_needs_the_graph_engine(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", "smoke", "--engine",
+                        "batch", "--foxglove", "--out", str(tmp_path / "x")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert r.stderr.strip() == ("rov-bringup: error: --foxglove watches the ROS graph: "
+                                "use --engine graph")
+    assert not (tmp_path / "x").exists()
+
+
+def test_layout_has_the_scene_and_the_fig7_fig8_plots():
+    lay = json.loads(layout_path().read_text())
+    panels = lay["configById"]
+    kinds = [k.split("!")[0] for k in panels]
+    assert "3D" in kinds
+    paths = [s["value"] for k, c in panels.items() if k.startswith("Plot!") for s in c["paths"]]
+    # Fig. 7: position tracking error e per DOF = controller state position[0..5]
+    assert [f"/rov/controller/state.position[{i}]" for i in range(6)] == \
+        [p for p in paths if p.startswith("/rov/controller/state")]
+    # Fig. 8: the control inputs tau = the wrench's force and torque
+    assert [f"/rov/cmd_wrench.wrench.{a}.{c}" for a in ("force", "torque") for c in "xyz"] == \
+        [p for p in paths if p.startswith("/rov/cmd_wrench")]
+    from rov_control.messages import STATE_NAMES
+    assert STATE_NAMES[:6] == ["e.x", "e.y", "e.z", "e.roll", "e.pitch", "e.yaw"]
