@@ -50,6 +50,13 @@ def _by_stamp(bag, topic):
     return out
 
 
+def _pump_until(probe, topics, n, timeout):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and not probe.closed and \
+            min(len(probe.messages.get(t, [])) for t in topics) < n:
+        probe.pump(0.2)
+
+
 def _check_against_bag(probe, bag, min_count):
     for topic in RAW:
         got = probe.messages.get(topic, [])
@@ -79,7 +86,8 @@ def test_play_foxglove_serves_the_bags_messages(run_bag, ros_env):
         probe = Probe(port, timeout=60)
         chans = probe.subscribe([*RAW, "/tf", "/rov/path", "/rov/reference_path",
                                  "/robot_description"], timeout=30)
-        probe.pump(4.0)
+        _pump_until(probe, RAW + ("/tf",), 25, timeout=60)
+        _pump_until(probe, ("/rov/path", "/robot_description"), 1, timeout=10)  # 5 Hz, 0.5 Hz
         probe.close()
         os.killpg(p.pid, signal.SIGINT)
         out, err = p.communicate(timeout=30)
@@ -96,11 +104,40 @@ def test_play_foxglove_serves_the_bags_messages(run_bag, ros_env):
     assert chans["/rov/odom"]["schema"].startswith("# This represents an estimate of a position")
     assert chans["/tf"]["schemaName"] == "foxglove.FrameTransforms"
     assert chans["/rov/path"]["schemaName"] == "foxglove.PosesInFrame"
-    # 4 s at rate 0.5 is 2 s of bag time: ~100 samples a topic at 50 Hz
-    _check_against_bag(probe, run_bag, min_count=20)
-    assert len(probe.messages["/tf"]) >= 20 and probe.messages["/rov/path"]
+    _check_against_bag(probe, run_bag, min_count=25)
+    assert len(probe.messages["/tf"]) >= 25 and probe.messages["/rov/path"]
     (_, desc), *_ = probe.messages["/robot_description"]
     assert deserialize("std_msgs/msg/String", desc).data == urdf_path().read_text()
+
+
+def test_dds_bridge_subscribes_to_any_graph(run_bag, ros_env):
+    """The bridge on its own (``python -m rov_bringup.live``, source dds): it
+    subscribes to the graph of its ROS_DOMAIN_ID, here a bag being played."""
+    port = _free_port()
+    br = subprocess.Popen([sys.executable, "-m", "rov_bringup.live", "--port", str(port)],
+                          env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          start_new_session=True)
+    pl = subprocess.Popen([sys.executable, "-m", "rov_bringup.launcher", "play", str(run_bag),
+                           "--loop", "--wait-for-subscribers", "--topics", *RAW],
+                          env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                          start_new_session=True)
+    try:
+        probe = Probe(port, timeout=60)
+        probe.subscribe(list(RAW), timeout=30)
+        _pump_until(probe, RAW, 25, timeout=60)  # discovery may take a while on a loaded machine
+        probe.close()
+    finally:
+        outs = []
+        for p in (pl, br):
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGINT)
+            try:
+                outs.append(p.communicate(timeout=20))
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                outs.append(p.communicate())
+    assert br.returncode == 0 and pl.returncode == 130, outs
+    _check_against_bag(probe, run_bag, min_count=25)
 
 
 def test_run_foxglove_streams_the_live_graph(tmp_path):

@@ -44,6 +44,7 @@ import contextlib
 import math
 import os
 import signal
+import struct
 import subprocess
 import sys
 import threading
@@ -95,14 +96,58 @@ def add_foxglove_argument(parser) -> None:
                              f"{DEFAULT_PORT}); layout: {layout_path().name} (README)")
 
 
-class Bridge:
-    """Handle of a running bridge process."""
+_FRAME = struct.Struct("<HHI")  # topic length, type length, data length; then the three
 
-    def __init__(self, proc: subprocess.Popen, port: int):
+
+class Bridge:
+    """Handle of a running bridge process. With ``source="pipe"``, ``offer(topic,
+    type, data)`` feeds it: at most one sample per topic every ``1/rate`` s is
+    written to its stdin (non-blocking; a sample that does not fit the pipe is
+    dropped, never waited for), everything else returns after one time check."""
+
+    def __init__(self, proc: subprocess.Popen, port: int, rate: float = RATE_HZ):
         self.proc, self.port = proc, port
+        self.period = 1.0 / rate
+        self._next: dict = {}
+        self._fd = None
+        self.offered = self.sent = self.dropped = 0
+        if proc.stdin is not None:
+            self._fd = proc.stdin.fileno()
+            os.set_blocking(self._fd, False)
+
+    def offer(self, topic: str, type_str: str, data, now: float | None = None) -> None:
+        """Feed one message (the caller's hot path: cheap, never blocks, never raises
+        for a bridge that went away)."""
+        self.offered += 1
+        now = time.monotonic() if now is None else now
+        if now < self._next.get(topic, 0.0) or self._fd is None:
+            return
+        self._next[topic] = now + self.period
+        t, ty = topic.encode(), type_str.encode()
+        frame = _FRAME.pack(len(t), len(ty), len(data)) + t + ty + bytes(data)
+        try:
+            n = os.write(self._fd, frame)
+        except BlockingIOError:
+            self.dropped += 1
+            return
+        except (BrokenPipeError, OSError):
+            self._fd = None
+            return
+        if n < len(frame):  # a partial frame: finish it (rare; blocking briefly)
+            os.set_blocking(self._fd, True)
+            try:
+                os.write(self._fd, frame[n:])
+            finally:
+                os.set_blocking(self._fd, False)
+        self.sent += 1
 
     def stop(self, timeout: float = 5.0) -> int:
         p = self.proc
+        if p.stdin is not None:
+            try:
+                p.stdin.close()
+            except OSError:
+                pass
         if p.poll() is None:
             try:
                 os.killpg(p.pid, signal.SIGINT)
@@ -116,18 +161,25 @@ class Bridge:
         return p.returncode
 
 
-def start_bridge(port: int, domain_id: int | None = None, *, rate: float = RATE_HZ,
-                 timeout: float = 30.0, log=None) -> Bridge:
-    """Start the bridge process (in ``domain_id``, default this environment's) and
-    wait until its server listens. A port in use or a bridge that dies -> RuntimeError."""
+def start_bridge(port: int, domain_id: int | None = None, *, source: str = "dds",
+                 rate: float | None = None, timeout: float = 30.0, log=None) -> Bridge:
+    """Start the bridge process and wait until its server listens. ``source``:
+    ``"dds"``, it subscribes to the graph in ``domain_id`` (default this
+    environment's); ``"pipe"``, it is fed by ``Bridge.offer`` (no DDS at all).
+    A port in use or a bridge that dies -> RuntimeError."""
+    if source not in ("dds", "pipe"):
+        raise ValueError(f"source = {source!r}: 'dds' or 'pipe'")
     env = dict(os.environ)
     if domain_id is not None:
         from .rosenv import graph_env
         env = graph_env(domain_id)
     env["PYTHONUNBUFFERED"] = "1"
+    rate = RATE_HZ if rate is None else rate
     p = subprocess.Popen([sys.executable, "-m", "rov_bringup.live", "--port", str(port),
-                          "--rate", str(rate)], env=env, stdout=subprocess.PIPE,
-                         stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                          "--rate", str(rate), "--source", source], env=env,
+                         stdin=subprocess.PIPE if source == "pipe" else subprocess.DEVNULL,
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
     lines = []
     end = time.monotonic() + timeout
     ready = threading.Event()
@@ -147,19 +199,61 @@ def start_bridge(port: int, domain_id: int | None = None, *, rate: float = RATE_
     threading.Thread(target=pump, name="foxglove-log", daemon=True).start()
     while not ready.wait(0.05):
         if p.poll() is not None or time.monotonic() > end:
-            Bridge(p, port).stop()
+            Bridge(p, port, rate).stop()
             tail = "".join(lines[-5:]).strip().splitlines()
             raise RuntimeError(f"the Foxglove bridge on port {port} did not start"
                                f"{': ' + tail[-1] if tail else ''}")
-    return Bridge(p, port)
+    return Bridge(p, port, rate)
 
 
 @contextlib.contextmanager
-def graph_runs(port: int | None):
+def graph_runs(port: int | None, rate: float | None = None, source: str = "pipe"):
     """While active, every ``rov_bringup.graph.run_graph`` in this process gets a
-    bridge in the domain it claims (started at the claim, stopped at its release)."""
+    live view on ``port`` for its duration.
+
+    ``source="pipe"`` (default, what ``run --foxglove`` uses): the run's bag
+    writer (``rov_bringup.bag.writer.BagWriter``, which ``run_graph`` imports
+    when it starts) is replaced by a subclass whose ``write`` also offers each
+    recorded message to the bridge (``Bridge.offer``: one time check per
+    message, ``rate`` samples per topic and second sent), so the live view adds
+    no DDS endpoint to the graph. ``source="dds"``: ``run_graph``'s domain claim
+    is wrapped and a bridge subscribes in the claimed domain.
+    """
     if port is None:
         yield
+        return
+    if source == "pipe":
+        from .bag import writer as writer_mod
+        from .bag.schema import full_type
+
+        original_writer = writer_mod.BagWriter
+
+        class LiveBagWriter(original_writer):
+            def __init__(self, *a, **kw):
+                super().__init__(*a, **kw)
+                self._live_types = {}
+                self._live = start_bridge(port, source="pipe", rate=rate)
+
+            def add_topic(self, name, msg_type, *a, **kw):
+                cid = super().add_topic(name, msg_type, *a, **kw)
+                self._live_types[name] = full_type(msg_type)
+                return cid
+
+            def write(self, topic, data, *a, **kw):
+                super().write(topic, data, *a, **kw)
+                self._live.offer(topic, self._live_types.get(topic, ""), data)
+
+            def close(self):
+                try:
+                    super().close()
+                finally:
+                    self._live.stop()
+
+        writer_mod.BagWriter = LiveBagWriter
+        try:
+            yield
+        finally:
+            writer_mod.BagWriter = original_writer
         return
     from . import graph
 
@@ -167,7 +261,7 @@ def graph_runs(port: int | None):
 
     def claim_with_bridge(*a, **kw):
         claim = original(*a, **kw)
-        bridge = start_bridge(port, claim.domain_id)
+        bridge = start_bridge(port, claim.domain_id, rate=rate)
         close = claim.close
 
         def close_both():
@@ -371,11 +465,59 @@ def serve(port: int, rate: float = RATE_HZ, stop: threading.Event | None = None)
             pass
 
 
+def serve_pipe(port: int, stop: threading.Event | None = None, stream=None) -> None:
+    """The bridge fed through stdin (``Bridge.offer`` frames) instead of DDS: no
+    ROS endpoint at all; the feeder decimates. Ends at EOF, SIGINT or SIGTERM."""
+    import select as _select
+    stop = stop or threading.Event()
+    stream = stream or sys.stdin.buffer
+    fd = stream.fileno()
+    view = LiveView(port)
+    print(f"{READY_LINE} ws://127.0.0.1:{view.port} (fed by the recorder or player)", flush=True)
+    skip = {"/clock"}
+    buf = b""
+    try:
+        while not stop.is_set():
+            now = time.monotonic()
+            view.tick(now)
+            ready, _, _ = _select.select([fd], [], [], 0.2)
+            if not ready:
+                continue
+            chunk = os.read(fd, 1 << 16)
+            if not chunk:
+                return  # the feeder closed the pipe
+            buf += chunk
+            while len(buf) >= _FRAME.size:
+                nt, ny, nd = _FRAME.unpack_from(buf, 0)
+                end = _FRAME.size + nt + ny + nd
+                if len(buf) < end:
+                    break
+                topic = buf[_FRAME.size:_FRAME.size + nt].decode()
+                type_str = buf[_FRAME.size + nt:_FRAME.size + nt + ny].decode()
+                data = buf[_FRAME.size + nt + ny:end]
+                buf = buf[end:]
+                if topic in skip:
+                    continue
+                if topic not in view.raw:
+                    try:
+                        view.add_topic(topic, type_str)
+                    except Exception as exc:  # noqa: BLE001 - a type without schema here
+                        print(f"not shown: {topic} ({type_str}): {exc}", flush=True)
+                        skip.add(topic)
+                        continue
+                view.forward(topic, data, now)
+    finally:
+        view.stop()
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m rov_bringup.live",
                                  description="Foxglove WebSocket bridge of the ROV graph")
     ap.add_argument("--port", type=_port, default=DEFAULT_PORT)
     ap.add_argument("--rate", type=float, default=RATE_HZ, help="Hz, forwarded samples per topic")
+    ap.add_argument("--source", choices=("dds", "pipe"), default="dds",
+                    help="dds: subscribe to the graph of this ROS_DOMAIN_ID (default); pipe: "
+                         "read frames from stdin (rov-bringup run/play --foxglove)")
     args = ap.parse_args(argv)
     if not (math.isfinite(args.rate) and args.rate > 0):
         print(f"rov-bringup: error: --rate = {args.rate}: must be > 0 Hz", file=sys.stderr)
@@ -387,7 +529,10 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     try:
-        serve(args.port, args.rate, stop)
+        if args.source == "pipe":
+            serve_pipe(args.port, stop)
+        else:
+            serve(args.port, args.rate, stop)
     except RuntimeError as exc:  # e.g. the port is in use
         print(f"rov-bringup: error: foxglove server on port {args.port}: {exc}", flush=True)
         return 1

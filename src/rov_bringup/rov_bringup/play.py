@@ -224,8 +224,12 @@ class Player:
     """Publish a selection of a bag on ``node`` (one publisher per topic)."""
 
     def __init__(self, node, reader: BagReader, sel: Selection, *, rate: float = 1.0,
-                 clock_hz: float | None = None):
+                 clock_hz: float | None = None, tap=None):
+        """``tap(topic, type, data)``: called after each publication (the live view's
+        ``Bridge.offer``)."""
         self.node, self.reader, self.sel = node, reader, sel
+        self.tap = tap
+        self.types = {t: reader.topics[t].type for t in sel.topics}
         self.rate = float(rate)
         self.clock_hz = clock_hz
         classes = check_types(reader, sel.topics)
@@ -262,7 +266,7 @@ class Player:
         if period:
             self._publish_clock(sel.begin_ns)
             next_tick = pacer.wall0 + period
-        pubs = self.publishers
+        pubs, tap, types = self.publishers, self.tap, self.types
         n = 0
         sleep, mono = time.sleep, time.monotonic
         for topic, log, data in ordered(self.reader, sel):
@@ -277,6 +281,8 @@ class Player:
                     break
                 sleep(min(due, next_tick) - now)
             pubs[topic].publish(data)
+            if tap is not None:
+                tap(topic, types[topic], data)
             n += 1
             self.published += 1
         if period:  # wait out the selection's tail, then the final clock
@@ -347,14 +353,15 @@ def run_play(args) -> int:
         check_types(reader, sel.topics)
         if getattr(args, "foxglove", None) is not None:
             from .live import start_bridge
-            bridge = start_bridge(args.foxglove)
+            bridge = start_bridge(args.foxglove, source="pipe")
         import rclpy
         from rclpy.context import Context
         from rclpy.signals import SignalHandlerOptions
         ctx = Context()
         rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node("rov_bag_player", context=ctx, start_parameter_services=False)
-        player = Player(node, reader, sel, rate=rate, clock_hz=args.clock)
+        player = Player(node, reader, sel, rate=rate, clock_hz=args.clock,
+                        tap=bridge.offer if bridge is not None else None)
         if args.clock is not None and CLOCK_TOPIC in reader.topics and not args.topics:
             print("rov-bringup play: the bag's /clock is not replayed (--clock publishes it)",
                   file=sys.stderr)
