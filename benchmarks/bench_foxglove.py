@@ -5,9 +5,9 @@
 Runs the ``smoke`` experiment through ``rov_bringup.graph.run_graph`` (the
 three nodes, the recorder, the bag: what ``rov-bringup run`` does), in
 alternating pairs: once plain, once inside ``rov_bringup.live.graph_runs``
-(``--foxglove``: the bridge process in the run's domain) with a viewer
+(``--foxglove``; ``--source dds``: the bridge subscribing in the run's domain instead) with a viewer
 connected, a protocol client (``live.Probe``) in this process subscribed to
-every channel the bridge advertises. Control steps/s over a run = steps /
+every channel of the run. Control steps/s over a run = steps /
 wall time from the simulator's "graph ready" to "duration reached" (its log
 lines), so start-up is not counted. Prints each run, the medians and the
 ratio with/without (issue 18 target: >= 0.90).
@@ -45,8 +45,10 @@ def _viewer(port: int, stop: threading.Event, seen: dict):
     from rov_bringup.live import Probe
     try:
         probe = Probe(port, timeout=60)
-        probe.pump(1.0)
-        probe.subscribe(sorted(probe.topics()), timeout=10)
+        # every channel of a run; the raw ones appear with the run's first messages
+        probe.subscribe(["/rov/odom", "/rov/reference", "/rov/cmd_wrench", "/rov/controller/state",
+                         "/tf", "/rov/path", "/rov/reference_path", "/robot_description"],
+                        timeout=60)
         while not stop.is_set() and not probe.closed:
             probe.pump(0.2)
         seen.update({t: len(v) for t, v in probe.messages.items()})
@@ -55,7 +57,8 @@ def _viewer(port: int, stop: threading.Event, seen: dict):
         seen["error"] = repr(exc)
 
 
-def one_run(duration: float, foxglove: bool, rate: float, tmp: Path, i: int) -> tuple[float, dict]:
+def one_run(duration: float, foxglove: bool, rate: float, tmp: Path, i: int,
+            source: str = "pipe") -> tuple[float, dict]:
     from rov_bringup import live
     from rov_bringup.experiment import load_experiment, with_overrides
     from rov_bringup.graph import run_graph
@@ -71,7 +74,7 @@ def one_run(duration: float, foxglove: bool, rate: float, tmp: Path, i: int) -> 
         th = threading.Thread(target=_viewer, args=(port, stop, seen), daemon=True)
         th.start()
         try:
-            with live.graph_runs(port, rate=rate):
+            with live.graph_runs(port, rate=rate, source=source):
                 res = run_graph(exp, run_dir, "bench")
         finally:
             stop.set()
@@ -89,6 +92,9 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=5.0, help="sim s per run (default 5)")
     ap.add_argument("--pairs", type=int, default=2, help="plain/foxglove pairs (default 2)")
     ap.add_argument("--rate", type=float, default=None, help="bridge rate, Hz (default live.RATE_HZ)")
+    ap.add_argument("--source", choices=("pipe", "dds"), default="pipe",
+                    help="pipe: fed by the run's bag writer (what --foxglove does, default); "
+                         "dds: the bridge subscribes to the graph")
     args = ap.parse_args(argv)
     from rov_bringup import live
     rate = args.rate or live.RATE_HZ
@@ -96,7 +102,8 @@ def main(argv=None) -> int:
     plain, fox = [], []
     for k in range(args.pairs):
         for foxglove in ((False, True) if k % 2 == 0 else (True, False)):
-            sps, seen = one_run(args.duration, foxglove, rate, tmp, len(plain) + len(fox))
+            sps, seen = one_run(args.duration, foxglove, rate, tmp, len(plain) + len(fox),
+                                source=args.source)
             (fox if foxglove else plain).append(sps)
             extra = ""
             if foxglove:
@@ -107,7 +114,7 @@ def main(argv=None) -> int:
                   flush=True)
     mp, mf = statistics.median(plain), statistics.median(fox)
     print(f"lockstep run ({args.duration:g} s sim, smoke): median {mp:.0f} steps/s plain, "
-          f"{mf:.0f} steps/s with --foxglove and a viewer (bridge {rate:g} Hz): "
+          f"{mf:.0f} steps/s with the live view ({args.source}) and a viewer (bridge {rate:g} Hz): "
           f"ratio {mf / mp:.3f} (target >= 0.90)")
     return 0
 
