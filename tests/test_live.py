@@ -188,3 +188,19 @@ def test_layout_has_the_scene_and_the_fig7_fig8_plots():
         [p for p in paths if p.startswith("/rov/cmd_wrench")]
     from rov_control.messages import STATE_NAMES
     assert STATE_NAMES[:6] == ["e.x", "e.y", "e.z", "e.roll", "e.pitch", "e.yaw"]
+
+
+@pytest.mark.parametrize("cmd", ["run", "play"])
+def test_port_in_use_is_one_line_exit_2(tmp_path, run_bag, cmd):
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        args = (["run", "smoke", "--duration", "0.1", "--out", str(tmp_path / "r")] if cmd == "run"
+                else ["play", str(run_bag)])
+        r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", *args, "--foxglove",
+                            str(port)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stdout + r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"rov-bringup: error: --foxglove {port}: "), r.stderr
+    assert not (tmp_path / "r").exists()

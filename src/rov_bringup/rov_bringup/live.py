@@ -99,6 +99,17 @@ def add_foxglove_argument(parser) -> None:
 _FRAME = struct.Struct("<HHI")  # topic length, type length, data length; then the three
 
 
+def check_port(port: int, host: str = "127.0.0.1") -> None:
+    """ValueError (one line) when ``port`` cannot be listened on."""
+    import socket
+    with socket.socket() as sock:
+        try:
+            sock.bind((host, port))
+        except OSError as exc:
+            raise ValueError(f"--foxglove {port}: cannot listen on {host}:{port} "
+                             f"({exc.strerror or exc}); choose another port") from None
+
+
 class Bridge:
     """Handle of a running bridge process. With ``source="pipe"``, ``offer(topic,
     type, data)`` feeds it: at most one sample per topic every ``1/rate`` s is
@@ -222,6 +233,11 @@ def graph_runs(port: int | None, rate: float | None = None, source: str = "pipe"
     if port is None:
         yield
         return
+    from .experiment import ExperimentError
+    try:
+        check_port(port)
+    except ValueError as exc:
+        raise ExperimentError(str(exc)) from None
     if source == "pipe":
         from .bag import writer as writer_mod
         from .bag.schema import full_type

@@ -352,8 +352,12 @@ def run_play(args) -> int:
         sel = select(reader, args.topics, args.start, args.duration, exclude=exclude)
         check_types(reader, sel.topics)
         if getattr(args, "foxglove", None) is not None:
-            from .live import start_bridge
-            bridge = start_bridge(args.foxglove, source="pipe")
+            from .live import check_port, start_bridge
+            try:
+                check_port(args.foxglove)
+                bridge = start_bridge(args.foxglove, source="pipe")
+            except (ValueError, RuntimeError) as exc:
+                raise PlayError(str(exc)) from None
         import rclpy
         from rclpy.context import Context
         from rclpy.signals import SignalHandlerOptions
