@@ -38,6 +38,16 @@ def run_bag(tmp_path_factory):
     return out / "bag"
 
 
+@pytest.fixture(scope="session")
+def graph_bag(tmp_path_factory):
+    """A 0.3 s run through the ROS graph: its bag holds the offered QoS as discovered."""
+    out = tmp_path_factory.mktemp("playgraph") / "run"
+    r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", "smoke", "--duration",
+                        "0.3", "--out", str(out)], capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return out / "bag"
+
+
 def _per_topic(bag, topics=None):
     """topic -> [(log_ns, bytes)] in file order."""
     out = {}
@@ -72,7 +82,13 @@ def _play(procs, *args):
     return procs.start([sys.executable, "-m", "rov_bringup.launcher", "play", *map(str, args)])
 
 
-def test_play_then_record_gives_the_same_messages(tmp_path, run_bag, rclpy_context, procs):
+@pytest.mark.parametrize("which", ["batch", "graph"])
+def test_play_then_record_gives_the_same_messages(tmp_path, request, which, rclpy_context, procs):
+    run_bag = request.getfixturevalue("run_bag" if which == "batch" else "graph_bag")
+    if which == "graph":  # the recorded QoS: the graph's reliable, volatile publishers
+        with BagReader(run_bag) as b:
+            assert all(q["reliability"] == "reliable" for t in b.topics.values() for q in t.qos)
+            assert all(t.qos for t in b.topics.values())
     rec = _Recording(rclpy_context, tmp_path / "again", ALL)
     try:
         p = _play(procs, run_bag, "--wait-for-subscribers", "--rate", "2")
@@ -82,7 +98,7 @@ def test_play_then_record_gives_the_same_messages(tmp_path, run_bag, rclpy_conte
         assert wait_for(lambda: rec.rec.counts == want, timeout=20), (rec.rec.counts, want)
     finally:
         rec.close()
-    assert "played 2505 messages on 5 topics" in out
+    assert f"played {sum(want.values())} messages on 5 topics" in out
     orig, again = _per_topic(run_bag), _per_topic(tmp_path / "again")
     assert set(orig) == set(again) == set(ALL)
     for t in ALL:  # same bytes, same stamps (log time = stamp in both), same order
