@@ -259,8 +259,14 @@ class Player:
 
     def play_once(self) -> int:
         """One pass over the selection, paced; -> messages published."""
+        import itertools
         sel = self.sel
-        pacer = Pacer(sel.begin_ns, self.rate)
+        # the first message before the clock starts: the reader's re-ordering buffer
+        # reads REORDER_NS of log time ahead, which must not make the start late
+        stream = ordered(self.reader, sel)
+        first = next(stream, None)
+        stream = itertools.chain([first] if first is not None else [], stream)
+        self.pacer = pacer = Pacer(sel.begin_ns, self.rate)
         period = 1.0 / self.clock_hz if self.clock_pub else None
         next_tick = math.inf
         if period:
@@ -269,7 +275,7 @@ class Player:
         pubs, tap, types = self.publishers, self.tap, self.types
         n = 0
         sleep, mono = time.sleep, time.monotonic
-        for topic, log, data in ordered(self.reader, sel):
+        for topic, log, data in stream:
             due = pacer.due(log)
             while True:
                 now = mono()
