@@ -1,12 +1,31 @@
 """Live view in Foxglove: a WebSocket server (``foxglove-sdk``) fed from the ROS graph.
 
 ``--foxglove [PORT]`` on ``run`` and ``play`` (``add_foxglove_argument``;
-a command of its own attaches it the same way) starts the *bridge*: a
-separate process (``python -m rov_bringup.live --port PORT``) in the
-graph's ROS domain that subscribes to the run's topics and serves them on
-``ws://127.0.0.1:PORT`` with the ``foxglove.websocket.v1`` protocol. Open it
-in Foxglove with "Open connection" -> Foxglove WebSocket, and load the
-layout ``rov_bringup/foxglove/rov_live.json`` (``layout_path()``).
+another command attaches it the same way) starts the *bridge*, a separate
+process (``python -m rov_bringup.live``) serving ``ws://127.0.0.1:PORT`` with
+the Foxglove WebSocket protocol (foxglove-sdk 0.30.3 names its subprotocol
+``foxglove.sdk.v1``, the protocol known as ``foxglove.websocket.v1``; see
+docs/bags.md). Open it in Foxglove with "Open connection" -> Foxglove
+WebSocket, and import the layout ``rov_bringup/foxglove/rov_live.json``
+(``layout_path()``).
+
+Two sources feed the bridge:
+
+* ``pipe`` (``run`` and ``play``): the process that records (the run's bag
+  writer, via ``graph_runs``) or publishes (``play.Player``'s ``tap``) offers
+  each message to ``Bridge.offer``, which sends at most ``rate`` samples per
+  topic and second through the bridge's stdin. The graph gets no extra DDS
+  endpoint, so the lockstep run is not touched beyond one time check per
+  recorded message.
+* ``dds`` (``start_bridge(port, domain_id)``, or ``python -m rov_bringup.live
+  --port PORT`` by hand): the bridge subscribes to the graph of its domain,
+  best-effort keep_last 1 (the graph's reliable publishers never wait for
+  it), and every ``1 / rate`` s takes the newest sample of each topic; for a
+  graph nobody here records (a vehicle). It adds DDS endpoints, measured
+  dearer than the pipe (docs/bags.md).
+
+Deviation: live channels are decimated to ``RATE_HZ`` = 50 samples per topic
+and second (plenty for a screen; a bag holds every step).
 
 Channels served:
 
@@ -22,20 +41,8 @@ The raw channels carry the same bytes the graph publishes, so the layout's
 plots (message paths such as ``/rov/controller/state.position[0]``) work the
 same on a live run and on a bag opened in Foxglove.
 
-Cost (why a process and why decimated): the bridge never sits on the
-lockstep's critical path. Its subscriptions are best-effort, keep_last 1:
-the graph's reliable publishers never wait for it, and its queue keeps only
-the newest sample. Every ``1 / rate`` s (default ``RATE_HZ`` = 50 Hz, plenty
-for a screen) it takes the newest sample of each topic and forwards it, so
-its Python work is bounded by the rate, not by the 1 kHz lockstep; when no
-client is connected it only takes. ``benchmarks/bench_foxglove.py`` measures
-the lockstep rate with and without it (docs/bags.md has the figures).
-Deviation: live channels are decimated to the rate (a bag holds every step).
-
-Attaching to a graph run: ``run_graph`` claims its ROS domain itself, so
-``graph_runs(port)`` wraps ``rov_bringup.graph.claim_domain`` for its
-duration and starts the bridge in the domain each run claims (stopping it
-when that run's claim is released).
+``benchmarks/bench_foxglove.py`` measures a lockstep run's steps/s with and
+without the live view (and a viewer connected).
 """
 from __future__ import annotations
 
