@@ -187,7 +187,7 @@ def test_layout_has_the_scene_and_the_fig7_fig8_plots():
     assert [f"/rov/cmd_wrench.wrench.{a}.{c}" for a in ("force", "torque") for c in "xyz"] == \
         [p for p in paths if p.startswith("/rov/cmd_wrench")]
     from rov_control.messages import STATE_NAMES
-    assert STATE_NAMES[:6] == ["e.x", "e.y", "e.z", "e.roll", "e.pitch", "e.yaw"]
+    assert list(STATE_NAMES[:6]) == ["e.x", "e.y", "e.z", "e.roll", "e.pitch", "e.yaw"]
 
 
 @pytest.mark.parametrize("cmd", ["run", "play"])
