@@ -27,6 +27,9 @@ from .rosenv import claim_domain, graph_env
 from .runs import ProgressLine, RunResult  # noqa: F401  (re-exported)
 from .runrecord import resolved_gains, resolved_trajectory_params, run_record
 TOPICS = contract.TOPICS  # the run's topics, recorded
+#: a topic the launcher offers (and never publishes on) once its recorder is
+#: matched to every node's publishers: the simulator's start gate (run_graph)
+GRAPH_READY = "/rov/bringup/graph_ready"
 NODES = {  # name -> (module, published topics)
     "sim_node": ("rov_sim.sim_node", contract.PUBLISHERS["sim_node"]),
     "trajectory_node": ("rov_control.trajectory_node", contract.PUBLISHERS["trajectory_node"]),
@@ -50,12 +53,15 @@ def node_parameters(exp: dict, gains: dict, stats_dir: Path) -> dict:
         "saturate": exp["saturate"], "lockstep": True, "duration": exp["duration"],
         "actuators": dict(exp["actuators"]), "sensing": dict(exp["sensing"]),
         "min_odom_subscribers": 2,  # the controller and the recorder
+        # started with the other two: it waits for them itself (run_graph)
+        "min_clock_subscribers": 2,  # the trajectory node and the recorder
+        "wait_for_topics": GRAPH_READY,
         "stats_file": str(stats_dir / "sim_node.json"),
     }
     # Lockstep: neither node needs a ROS clock (the trajectory answers /clock
     # messages, the controller matches stamps), so no TimeSource callback per step.
     traj = {"trajectory": exp["trajectory"], "lockstep": True, "period": exp["control_period"],
-            "lookahead": 1,
+            "lookahead": 1, "min_subscribers": 2,  # the controller and the recorder
             "stats_file": str(stats_dir / "trajectory_node.json")}
     tp = resolved_trajectory_params(exp)
     if tp:
@@ -107,6 +113,18 @@ def _stop(p, timeout=10.0):
     return p.returncode
 
 
+def _stop_all(ps, timeout=10.0):
+    """SIGINT to every node at once, then wait for each (they shut down in parallel)."""
+    for p in ps:
+        if p.poll() is None:
+            try:
+                os.killpg(p.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+    for p in ps:
+        _stop(p, timeout)
+
+
 def _tail(path: Path, n=8) -> str:
     try:
         lines = path.read_text(errors="replace").strip().splitlines()
@@ -128,6 +146,12 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
     from .bag.writer import BagWriter
     from .recorder import Recorder
 
+    t0 = time.monotonic()
+    phases: dict[str, float] = {}   # wall s since the call, where start-up time goes
+
+    def mark(name):
+        phases[name] = time.monotonic() - t0
+
     gains = resolved_gains(exp)  # validates before anything starts
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=False)
@@ -147,6 +171,7 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
     writer = BagWriter(bag_dir)
     # log/publish time = the message's stamp (sim time in lockstep), see recorder.py
     recorder = Recorder(node, writer, contract.run_topics(exp["actuators"]["kind"]), times="stamp")
+    mark("recorder_ready")
     # the recorder's own drain loop: ~1/3 of an executor's CPU per message (recorder.py)
     stop_rec = threading.Event()
     rec_errors: list = []
@@ -167,16 +192,27 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
     interrupted = False
     last_t = -1.0  # latest recorded /clock, s
     try:
-        # Subscribers first, the simulator last: it waits for its subscribers,
-        # and every publisher must already be matched to the recorder.
-        for name in ("trajectory_node", "controller_node"):
+        # The three start at once (their imports take most of the start-up). The
+        # simulator publishes nothing before its own subscribers are matched
+        # (min_*_subscribers: the controller, the trajectory node, this
+        # recorder) and a publisher of GRAPH_READY exists, which this process
+        # offers once the recorder is matched to every node's publishers; the
+        # trajectory node answers no tick before its subscribers are matched
+        # (min_subscribers). So no node publishes before all its readers listen.
+        for name in ("trajectory_node", "controller_node", "sim_node"):
             procs[name] = _start(name, NODES[name][0], params_file, env, logs)
-        _wait_matched(node, procs, logs, [t for n in procs for t in NODES[n][1]], startup_timeout)
-        procs["sim_node"] = _start("sim_node", NODES["sim_node"][0], params_file, env, logs)
+        _wait_matched(recorder, procs, logs, [t for n in procs for t in NODES[n][1]],
+                      startup_timeout)
+        from std_msgs.msg import Empty
+
+        node.create_publisher(Empty, GRAPH_READY, 1)
+        mark("publishers_matched")
         last_change = time.monotonic()
         while True:
             sim = procs["sim_node"]
             t = recorder.last_clock_s()
+            if "first_clock" not in phases and recorder.counts.get(contract.CLOCK):
+                mark("first_clock")
             if t != last_t:
                 last_t, last_change = t, time.monotonic()
             progress.update(max(t, 0.0))
@@ -198,8 +234,10 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
                 raise RunFailed(f"the graph stalled: no sim-time progress for {limit:.0f} s at "
                                 f"t = {max(t, 0):.3f} s (logs in {logs})")
             time.sleep(0.05)
+        mark("sim_done")
         # let the controller answer the final state before stopping it
         _quiesce(recorder)
+        mark("quiesced")
         ok, message = True, "duration reached"
     except RunFailed as exc:
         message = str(exc)
@@ -207,9 +245,9 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
         message, interrupted = "interrupted (Ctrl-C)", True
     finally:
         progress.done()
-        for name in ("sim_node", "controller_node", "trajectory_node"):
-            if name in procs:
-                _stop(procs[name])
+        _stop_all([procs[n] for n in ("sim_node", "controller_node", "trajectory_node")
+                   if n in procs])
+        mark("nodes_stopped")
         node_stats = {}
         for f in sorted(stats.glob("*.json")):
             try:
@@ -226,6 +264,7 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
             node.destroy_node()
             rclpy.shutdown(context=ctx)
             claim.close()
+            mark("bag_closed")
     if ok:
         missing = missing_messages(node_stats, recorder.counts)
         if missing:
@@ -233,7 +272,7 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
             message = ("the bag misses messages the nodes published (recorded / published): "
                        + ", ".join(f"{t} {r} / {p}" for t, (r, p) in missing.items()))
     res = RunResult(label, run_dir, bag_dir, ok, message, time.monotonic() - t_start,
-                    max(last_t, 0.0), dict(recorder.counts), node_stats)
+                    max(last_t, 0.0), dict(recorder.counts), node_stats, phases)
     if interrupted:
         raise KeyboardInterrupt
     return res
@@ -250,18 +289,20 @@ def missing_messages(node_stats: dict, recorded: dict) -> dict:
             if t in recorded and recorded.get(t, 0) < n}
 
 
-def _wait_matched(node, procs, logs, topics, timeout):
+def _wait_matched(recorder, procs, logs, topics, timeout):
+    """Until the recorder's subscription of every topic has a matched publisher."""
+    matched = recorder.matched_publishers
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         for name, p in procs.items():
             if p.poll() is not None:
                 raise RunFailed(f"{name} exited during start-up (code {p.returncode}):\n"
                                 f"{_tail(logs / (name + '.log'))}")
-        if all(node.count_publishers(t) >= 1 for t in topics):
+        if all(matched(t) >= 1 for t in topics):
             time.sleep(0.2)  # discovery -> matching
             return
         time.sleep(0.05)
-    missing = [t for t in topics if node.count_publishers(t) < 1]
+    missing = [t for t in topics if matched(t) < 1]
     raise RunFailed(f"start-up timed out after {timeout:.0f} s: no publisher on {', '.join(missing)}")
 
 

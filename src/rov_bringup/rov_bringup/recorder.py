@@ -257,6 +257,14 @@ class Recorder:
                 self._added.add(topic)
 
     # ------------------------------------------------------------------
+    def matched_publishers(self, topic: str) -> int:
+        """Publishers matched to this recorder's subscription of ``topic`` (0 if
+        the topic is not recorded)."""
+        for t, sub in zip(self._types, self._subs):
+            if t == topic:
+                return sub.get_publisher_count()
+        return 0
+
     def last_clock_s(self) -> float:
         """The latest recorded ``/clock`` time in seconds (0.0 before the first)."""
         return self._last_clock_ns * 1e-9

@@ -21,6 +21,8 @@ class RunResult:
     sim_s: float
     counts: dict = field(default_factory=dict)
     node_stats: dict = field(default_factory=dict)
+    #: graph runs: wall s from the start of run_graph to each start-up/shut-down phase
+    phases: dict = field(default_factory=dict)
 
 
 

@@ -53,6 +53,10 @@ class TrajectoryNode(Node):
             "lockstep: also publish the samples of this many following ticks, so the "
             "reference is waiting when the odometry arrives (takes this node off the "
             "critical path of the lockstep loop)", read_only=True)).value
+        self.min_subscribers = dp("min_subscribers", 0, _desc(
+            "lockstep: answer no /clock tick before the reference publisher has this many "
+            "matched subscribers (e.g. the controller and a recorder); a tick left "
+            "unanswered is answered when the simulator publishes it again", read_only=True)).value
         self.frame_id = dp("frame_id", contract.WORLD_FRAME, _desc("world frame of eta_d", read_only=True)).value
         topic = dp("topic", contract.REFERENCE, _desc("reference topic", read_only=True)).value
         self.stats_file = dp("stats_file", "", _desc("write counts here (JSON) on exit", read_only=True)).value
@@ -63,6 +67,9 @@ class TrajectoryNode(Node):
             raise StartupError(f"parameter 'rate' must be > 0 Hz, got {rate}")
         if self.period_ns < 0 or not 0 <= self.lookahead <= 100:
             raise StartupError("parameter 'period' must be >= 0 s and 'lookahead' in 0..100")
+        if not 0 <= self.min_subscribers <= 1000:
+            raise StartupError(f"parameter 'min_subscribers' must be in 0..1000, got "
+                               f"{self.min_subscribers}")
         cls = TRAJECTORIES[name]
         try:
             values = declare_plugin_params(self, name, cls.PARAMS, {})
@@ -114,6 +121,8 @@ class TrajectoryNode(Node):
         if self.period_ns <= 0 and self.last_tick_ns is not None and t > self.last_tick_ns:
             self.period_ns = t - self.last_tick_ns
         self.last_tick_ns = t
+        if self.pub.get_subscription_count() < self.min_subscribers:
+            return  # not everyone would get it: wait for the tick's re-publication
         if t > self.last_sent_ns:
             self.publish_at(t)
             self.last_sent_ns = t

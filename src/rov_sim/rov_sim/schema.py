@@ -405,11 +405,27 @@ class SimNodeParams(SimFields):
     min_odom_subscribers: _SUBSCRIBERS = Field(
         1, description="lockstep: matched odometry subscribers (and >= 1 command publisher) to "
                        "wait for before the first publication")
+    min_clock_subscribers: _SUBSCRIBERS = Field(
+        0, description="lockstep: matched /clock subscribers to wait for as well (e.g. the "
+                       "trajectory node and a recorder)")
+    wait_for_topics: Annotated[str, Field(strict=True), Rule("comma-separated absolute topic "
+                                                            "names, or ''")] = Field(
+        "", description="lockstep: topics that must each have a publisher before the first "
+                        "publication (then 0.2 s for matching), so the simulator can start "
+                        "with the other nodes")
     stats_file: Annotated[str, Field(strict=True), Rule("a file path or ''")] = Field(
         "", description="if set, JSON counts written here on exit")
     executor: _EXECUTOR = Field(
         "events", description="rclpy executor: 'events' (rclpy.experimental.EventsExecutor, "
                               "the faster one) or 'single' (SingleThreadedExecutor)")
+
+    @field_validator("wait_for_topics", mode="after")
+    @classmethod
+    def _topics(cls, v):
+        bad = [t for t in (x.strip() for x in v.split(",")) if t and not t.startswith("/")]
+        if bad:
+            raise ValueError(f"{bad[0]!r} is not an absolute topic name")
+        return v
 
     @field_validator("world_frame", mode="after")
     @classmethod

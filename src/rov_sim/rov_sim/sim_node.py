@@ -190,7 +190,8 @@ class SimNode(Node):
                 self._enc_thrust = cdr.JointStateEncoder(contract.BODY_FRAME, act.names)
         self.pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, QOS) if self.lockstep else None
         # raw CDR in and out (rov_description.cdr says why)
-        self.create_subscription(WrenchStamped, self.cmd_topic, self._on_cmd, QOS, raw=True)
+        self.sub_cmd = self.create_subscription(WrenchStamped, self.cmd_topic, self._on_cmd, QOS,
+                                                raw=True)
         self.published = {self.odom_topic: 0}
         for pub in (self.pub_applied, self.pub_thrust):
             if pub is not None:
@@ -205,6 +206,8 @@ class SimNode(Node):
         self.awaited_ns = None          # lockstep: stamp of the state waiting for its command
         self.last_cmd_wall = None       # real time: monotonic time of the last accepted command
         self.started = False
+        self.t_ready = None
+        self.wait_for_topics = [t.strip() for t in c["wait_for_topics"].split(",") if t.strip()]
         self.t_start = time.monotonic()
         self.t_pub = self.t_wait = self.t_start
         # odometry and /clock as CDR bytes; the reference and state names are unused here
@@ -299,8 +302,16 @@ class SimNode(Node):
         c = self.cfg
         if not self.started:
             n_sub = self.pub_odom.get_subscription_count()
-            n_pub = self.count_publishers(self.cmd_topic)
-            if n_sub >= c["min_odom_subscribers"] and n_pub >= 1:
+            n_pub = self.sub_cmd.get_publisher_count()   # matched, not just discovered
+            n_clk = self.pub_clock.get_subscription_count() if self.pub_clock is not None else 0
+            missing = [t for t in self.wait_for_topics if self.count_publishers(t) < 1]
+            ready = (n_sub >= c["min_odom_subscribers"] and n_pub >= 1 and not missing
+                     and n_clk >= c["min_clock_subscribers"])
+            if ready and self.t_ready is None:
+                self.t_ready = now   # discovery -> matching: the launcher's 0.2 s settle
+            if not ready:
+                self.t_ready = None
+            if ready and now - self.t_ready >= (0.2 if self.wait_for_topics else 0.0):
                 self.started = True
                 self.awaited_ns = 0
                 self._publish_state(0)
@@ -311,7 +322,9 @@ class SimNode(Node):
                 self._finish(1, f"error: graph not ready after startup_timeout = "
                              f"{c['startup_timeout']} s: {n_sub} of {c['min_odom_subscribers']} "
                              f"odometry subscribers matched on {self.odom_topic}, {n_pub} "
-                             f"publisher(s) on {self.cmd_topic} (need >= 1)")
+                             f"publisher(s) on {self.cmd_topic} (need >= 1), {n_clk} of "
+                             f"{c['min_clock_subscribers']} /clock subscribers"
+                             + (f", no publisher on {', '.join(missing)}" if missing else ""))
             return
         first = self.core.last_applied_ns is None
         limit = c["startup_timeout"] if first else c["command_timeout"]

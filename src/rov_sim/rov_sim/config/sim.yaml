@@ -48,5 +48,7 @@
     odom_topic: /rov/odom
     cmd_topic: /rov/cmd_wrench
     min_odom_subscribers: 1
+    min_clock_subscribers: 0
+    wait_for_topics: ""              # e.g. "/rov/reference,/rov/controller/state"
     stats_file: ""
     executor: events                 # rclpy executor: events (EventsExecutor) or single
