@@ -243,3 +243,103 @@ def test_frame_conventions():
         frames.world_convention("bogus")
     with pytest.raises(ValueError, match="unknown body frame id"):
         frames.body_convention("odom")
+
+
+# ---- the wrench a reference needs: reference_wrench (eqs. 1-2) -------------------------
+def test_reference_wrench_straight_line_at_constant_velocity_is_damping_plus_restoring(vehicle):
+    """Hand case: surge at u = 0.5 m/s along a heading of 0.7 rad, level, in
+    still water: nu_dot = 0 and C(nu) nu = 0 (velocity along a body axis), so
+    tau = D(nu) nu + g exactly: X = X_u u + X_u|u| u^2, Z = -(W - B)."""
+    t = np.linspace(0.0, 4.0, 41)
+    psi, u = 0.7, 0.5
+    eta_d = np.zeros((t.size, 6))
+    eta_d[:, 0] = 1.0 + u * math.cos(psi) * t
+    eta_d[:, 1] = -2.0 + u * math.sin(psi) * t
+    eta_d[:, 2] = 3.0
+    eta_d[:, 5] = psi
+    eta_d_dot = np.zeros_like(eta_d)
+    eta_d_dot[:, 0], eta_d_dot[:, 1] = u * math.cos(psi), u * math.sin(psi)
+    want = np.zeros(6)
+    want[0] = vehicle.D_lin[0] * u + vehicle.D_quad[0] * u * u
+    want[2] = -(vehicle.W - vehicle.B)
+    # moments of g at level attitude: -(W r_g - B r_b) x [0 0 1]
+    rW = vehicle.W * vehicle.r_g - vehicle.B * vehicle.r_b
+    want[3:] = -np.cross(rW, [0.0, 0.0, 1.0])
+    for tau in (mdl.reference_wrench(vehicle, eta_d, eta_d_dot, np.zeros_like(eta_d)),
+                mdl.reference_wrench(vehicle, eta_d, eta_d_dot, t=t)):
+        np.testing.assert_allclose(tau, np.tile(want, (t.size, 1)), rtol=0, atol=1e-12)
+    if vehicle.name == "bluerov2_heavy":     # the numbers, by hand from the vehicle file
+        assert want[0] == pytest.approx(13.7 * 0.5 + 141.0 * 0.25, abs=1e-12)
+        assert want[2] == pytest.approx(-(13.5 * 9.82 - 1000.0 * 9.82 * 0.0134), abs=1e-9)
+
+
+def test_reference_wrench_oblique_line_adds_only_the_munk_moment(vehicle):
+    """The same straight line with the velocity off the body axes: nu_dot = 0
+    still, and tau - D(nu) nu - g is C(nu) nu = [0; v x (M11 v)] (the Munk
+    moment of unequal added masses), nonzero."""
+    eta = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.3])
+    v_ned = np.array([0.4, 0.3, 0.1])
+    eta_dot = np.concatenate([v_ned, np.zeros(3)])
+    tau = mdl.reference_wrench(vehicle, eta, eta_dot, np.zeros(6))[0]
+    R = mdl.Rzyx(*eta[3:])
+    nu = np.concatenate([R.T @ v_ned, np.zeros(3)])
+    rest = tau - mdl.D(vehicle.D_lin, vehicle.D_quad, nu) @ nu - mdl.g_eta(
+        vehicle.W, vehicle.B, vehicle.r_g, vehicle.r_b, eta)
+    munk = np.cross(nu[:3], vehicle.M[:3, :3] @ nu[:3])
+    np.testing.assert_allclose(rest, np.concatenate([np.zeros(3), munk]), rtol=0, atol=1e-12)
+    assert np.abs(munk).max() > 1e-3
+
+
+def test_reference_wrench_equals_eq4_solved_for_tau(vehicle):
+    """Analytic form = VehicleModel.tau_earth (eq. 4) and the textbook
+    M_T eta_ddot + C_T eta_dot + D_T eta_dot + g (eqs. 5-7), row by row,
+    including attitudes near theta = +-pi/2."""
+    rng = np.random.default_rng(7)
+    eta = np.array([rand_eta(rng, theta_max=1.5707) for _ in range(40)])
+    eta[0, 4] = math.pi / 2          # exactly at the Euler singularity: still bounded
+    eta_dot = rng.normal(size=(40, 6))
+    eta_ddot = rng.normal(size=(40, 6))
+    tau = mdl.reference_wrench(vehicle, eta, eta_dot, eta_ddot)
+    vm = VehicleModel(vehicle)
+    for k in range(40):
+        np.testing.assert_allclose(tau[k], vm.tau_earth(eta[k], eta_dot[k], eta_ddot[k]),
+                                   rtol=1e-12, atol=1e-10)
+        if abs(math.cos(eta[k, 4])) > 0.05:
+            textbook = (mdl.M_T(vehicle.M, eta[k]) @ eta_ddot[k]
+                        + mdl.C_T(vehicle.M, eta[k], eta_dot[k]) @ eta_dot[k]
+                        + mdl.D_T(vehicle.D_lin, vehicle.D_quad, eta[k], eta_dot[k]) @ eta_dot[k]
+                        + mdl.g_eta(vehicle.W, vehicle.B, vehicle.r_g, vehicle.r_b, eta[k]))
+            np.testing.assert_allclose(tau[k], textbook, rtol=1e-9, atol=1e-9)
+
+
+def test_reference_wrench_finite_differences_converge_to_the_analytic_form(vehicle):
+    """Eq. (36)'s tumbling reference (theta_d = t crosses pi/2): the finite-
+    difference nu_dot_d approaches the analytic one as O(dt^2) inside."""
+    def eq36(t):
+        w = 0.05 * math.pi
+        c, s = np.cos(w * t), np.sin(w * t)
+        z = np.zeros_like(t)
+        o = np.ones_like(t)
+        eta = np.stack([5 * c + 5, 5 * s + 5, -0.25 * t, t, t, -0.25 * o], axis=1)
+        deta = np.stack([-5 * w * s, 5 * w * c, -0.25 * o, o, o, z], axis=1)
+        dd = np.stack([-5 * w * w * c, -5 * w * w * s, z, z, z, z], axis=1)
+        return eta, deta, dd
+    errs = []
+    for dt in (0.02, 0.01):
+        t = np.arange(0.0, 3.0 + dt / 2, dt)
+        eta, deta, dd = eq36(t)
+        exact = mdl.reference_wrench(vehicle, eta, deta, dd)
+        fd = mdl.reference_wrench(vehicle, eta, deta, t=t)
+        errs.append(np.abs(fd - exact)[1:-1].max())
+    assert errs[1] < 0.3 * errs[0] and errs[1] < 1e-2, errs
+
+
+def test_reference_wrench_refuses_bad_input(vehicle):
+    with pytest.raises(ValueError, match="eta_d_dot: must be an array of shape"):
+        mdl.reference_wrench(vehicle, np.zeros((3, 6)), np.zeros((2, 6)), np.zeros((3, 6)))
+    with pytest.raises(ValueError, match="eta_d: every entry must be finite"):
+        mdl.reference_wrench(vehicle, np.full((1, 6), np.nan), np.zeros((1, 6)), np.zeros((1, 6)))
+    with pytest.raises(ValueError, match="t: needed"):
+        mdl.reference_wrench(vehicle, np.zeros((3, 6)), np.zeros((3, 6)))
+    with pytest.raises(ValueError, match="t: must be 3 finite, strictly increasing"):
+        mdl.reference_wrench(vehicle, np.zeros((3, 6)), np.zeros((3, 6)), t=[0.0, 0.0, 1.0])

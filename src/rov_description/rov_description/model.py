@@ -271,3 +271,111 @@ class VehicleModel:
         v = self._kernels.float_vector
         return self._kernels.tau_earth(self.P, v("eta", eta, 6), v("eta_dot", eta_dot, 6),
                                  v("eta_ddot", eta_ddot, 6), np.empty(6))
+
+
+# ---- the wrench a reference needs (eqs. 1-2, vectorised) ---------------------------
+
+def _rows(name, a, n=None) -> np.ndarray:
+    a = np.asarray(a, dtype=float)
+    if a.ndim == 1:
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] != 6 or (n is not None and a.shape[0] != n):
+        want = f"({n}, 6)" if n is not None else "(N, 6)"
+        raise ValueError(f"{name}: must be an array of shape {want}, got {np.shape(a)}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: every entry must be finite")
+    return a
+
+
+def Rzyx_rows(phi, theta, psi) -> np.ndarray:
+    """``Rzyx`` on arrays: (N, 3, 3) rotations body -> NED (eq. 1)."""
+    cf, sf = np.cos(phi), np.sin(phi)
+    ct, st = np.cos(theta), np.sin(theta)
+    cp, sp = np.cos(psi), np.sin(psi)
+    return np.stack([
+        np.stack([cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st], axis=-1),
+        np.stack([sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf], axis=-1),
+        np.stack([-st, ct * sf, ct * cf], axis=-1),
+    ], axis=-2)
+
+
+def reference_nu(eta_d, eta_d_dot, eta_d_ddot=None, t=None):
+    """Body velocity and acceleration of a reference: (nu_d, nu_dot_d), (N, 6) each.
+
+    nu_d = J^-1(eta_d) eta_d_dot (eqs. 1, 3) = [R(eta_d)^T p_dot_d ; T^-1(eta_d) Theta_dot_d],
+    with T^-1 (``Tzyx_inv``) the Euler-rate -> body-rate map, bounded at every
+    attitude (eq. 36's theta_d = t passes +-pi/2; T itself is never formed).
+    nu_dot_d:
+      * analytic (``eta_d_ddot`` given): nu_dot_d = J^-1 eta_d_ddot + d(J^-1)/dt eta_d_dot
+        (``J_inv_dot``), i.e. R^T p_ddot_d - omega_d x v_d and
+        T^-1 Theta_ddot_d + dT^-1/dt Theta_dot_d;
+      * else by finite differences of nu_d over the stamps ``t`` (s):
+        numpy.gradient, second order inside, first order at the two ends.
+    """
+    eta_d = _rows("eta_d", eta_d)
+    n = eta_d.shape[0]
+    eta_d_dot = _rows("eta_d_dot", eta_d_dot, n)
+    phi, theta, psi = eta_d[:, 3], eta_d[:, 4], eta_d[:, 5]
+    R = Rzyx_rows(phi, theta, psi)
+    cf, sf = np.cos(phi), np.sin(phi)
+    ct, st = np.cos(theta), np.sin(theta)
+    dphi, dth, dpsi = eta_d_dot[:, 3], eta_d_dot[:, 4], eta_d_dot[:, 5]
+    v = np.einsum("nji,nj->ni", R, eta_d_dot[:, :3])              # R^T p_dot
+    w = np.stack([dphi - st * dpsi,                              # Tzyx_inv Theta_dot
+                  cf * dth + ct * sf * dpsi,
+                  -sf * dth + ct * cf * dpsi], axis=1)
+    nu = np.hstack([v, w])
+    if eta_d_ddot is not None:
+        a = _rows("eta_d_ddot", eta_d_ddot, n)
+        v_dot = np.einsum("nji,nj->ni", R, a[:, :3]) - np.cross(w, v)
+        ddphi, ddth, ddpsi = a[:, 3], a[:, 4], a[:, 5]
+        w_dot = np.stack([
+            ddphi - st * ddpsi - ct * dth * dpsi,
+            cf * ddth + ct * sf * ddpsi - sf * dphi * dth + (-st * sf * dth + ct * cf * dphi) * dpsi,
+            -sf * ddth + ct * cf * ddpsi - cf * dphi * dth + (-st * cf * dth - ct * sf * dphi) * dpsi,
+        ], axis=1)
+        nu_dot = np.hstack([v_dot, w_dot])
+    else:
+        if t is None:
+            raise ValueError("t: needed (the stamps, s) when eta_d_ddot is not given")
+        t = np.asarray(t, dtype=float).reshape(-1)
+        if t.shape != (n,) or not np.all(np.isfinite(t)) or (n > 1 and np.any(np.diff(t) <= 0)):
+            raise ValueError(f"t: must be {n} finite, strictly increasing stamps (s)")
+        if n < 2:
+            raise ValueError("t: finite differences need at least 2 samples")
+        nu_dot = np.gradient(nu, t, axis=0, edge_order=1)
+    return nu, nu_dot
+
+
+def reference_wrench(model, eta_d, eta_d_dot, eta_d_ddot=None, t=None) -> np.ndarray:
+    """The body wrench that makes the nominal vehicle follow a reference exactly:
+
+        tau_ref = M nu_dot_d + C(nu_d) nu_d + D(nu_d) nu_d + g(eta_d)      (eq. 2)
+
+    with nu_d, nu_dot_d from ``reference_nu`` (eqs. 1, 3; analytic with
+    ``eta_d_ddot``, else finite differences over ``t``), C from M (Fossen,
+    Thm 3.2, as ``VehicleModel.coriolis``), D(nu) = D_lin + D_quad |nu|, g
+    from R(eta_d) (``g``). (N, 6) rows in, (N, 6) out; one row also works.
+
+    ``model``: anything with the nominal terms M (6 x 6), D_lin, D_quad (6,),
+    W, B, r_g, r_b: a ``Vehicle`` or a ``VehicleModel``. Still water: no
+    current and no disturbance (the reference's own demand). The analytic
+    form equals eq. (4) solved for tau (``VehicleModel.tau_earth``, which
+    does the same per sample, compiled); this one is numpy over all samples
+    and needs no numba (rov-analyze, benchmarks/bench_reference_feasibility.py).
+    """
+    nu, nu_dot = reference_nu(eta_d, eta_d_dot, eta_d_ddot, t)
+    eta_d = _rows("eta_d", eta_d)
+    M = np.asarray(model.M, dtype=float)
+    Mnu = nu @ M.T
+    a, b = Mnu[:, :3], Mnu[:, 3:]
+    v, w = nu[:, :3], nu[:, 3:]
+    Cnu = np.hstack([np.cross(w, a), np.cross(v, a) + np.cross(w, b)])
+    Dnu = (np.asarray(model.D_lin, dtype=float) + np.asarray(model.D_quad, dtype=float)
+           * np.abs(nu)) * nu
+    R = Rzyx_rows(eta_d[:, 3], eta_d[:, 4], eta_d[:, 5])
+    e3 = R[:, 2, :]                                  # R^T [0 0 1]
+    rW = float(model.W) * np.asarray(model.r_g, dtype=float) - float(model.B) * np.asarray(
+        model.r_b, dtype=float)
+    g_rows = -np.hstack([(float(model.W) - float(model.B)) * e3, np.cross(rW, e3)])
+    return nu_dot @ M.T + Cnu + Dnu + g_rows
