@@ -76,10 +76,20 @@ def test_analysis_needs_only_the_bag_and_the_contract():
     """analysis/ reads bags: it may import bag/ and rov_description's contract,
     frames and CDR, nothing that runs a vehicle (no rov_sim or rov_control; no
     rclpy or numba at import: synth.py, which makes test bags, serialises with
-    rclpy inside its function)."""
+    rclpy inside its function). The actuator metrics (analysis/actuators.py)
+    use the model (rov_description's vehicle, model and thrusters) inside
+    their functions only, for bags that have thrusters: thrusters.py compiles
+    with numba, so it is never imported at module level."""
     allowed = ("rov_bringup.bag", "rov_bringup.analysis", "rov_description.contract",
                "rov_description.frames", "rov_description.cdr")
+    lazy_only = ("rov_description.vehicle", "rov_description.model",
+                 "rov_description.thrusters")
     bad = []
+    for f in _files("rov_bringup/rov_bringup/analysis"):
+        bad += [f"{f.relative_to(SRC)}:{line} imports {mod} at module level"
+                for line, mod in _imports(f, top_level_only=True)
+                if (mod or "").startswith(lazy_only)]
+    allowed += lazy_only
     for f in _files("rov_bringup/rov_bringup/analysis"):
         for line, mod in _imports(f):
             top = (mod or "").split(".")[0]

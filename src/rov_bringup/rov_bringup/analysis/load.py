@@ -38,7 +38,38 @@ CONTRACT = {
     TOPIC_WRENCH: (cdr.WRENCH_STAMPED, False),
     TOPIC_STATE: (cdr.JOINT_STATE, False),
 }
+#: optional topics of runs with an actuator model (contract.ACTUATOR_TOPICS):
+#: read when present, no warning when absent (the paper's runs have none)
+TOPIC_APPLIED = contract.APPLIED_WRENCH
+TOPIC_THRUSTERS = contract.THRUSTERS
+ACTUATOR_CONTRACT = {
+    TOPIC_APPLIED: cdr.WRENCH_STAMPED,
+    TOPIC_THRUSTERS: cdr.JOINT_STATE,
+}
 RUN_RECORD = "rov_run"
+
+
+@dataclass
+class Actuation:
+    """What the simulator's actuator model recorded (``/rov/applied_wrench``,
+    ``/rov/thrusters``) and its configuration from the run record. Each
+    message stamped t_k covers the control period [t_k, t_k+1). Times in s
+    from the run's first odometry stamp, like Run.t."""
+    kind: str                    # actuators.kind of the record, else from the topics
+    config: dict                 # the record's experiment 'actuators' section ({} if unknown)
+    vehicle: str | None          # the record's experiment 'vehicle' (name or path)
+    vehicle_record: dict         # rov_run 'vehicle_json' ({} if absent)
+    t_applied: np.ndarray        # (A,) s
+    tau_applied: np.ndarray      # (A, 6) realised body FRD wrench
+    tau_cmd: np.ndarray          # (A, 6) /rov/cmd_wrench of the same stamp (NaN rows: none)
+    t_thr: np.ndarray            # (T,) s
+    names: tuple                 # thruster names, column order of f_alloc / f_real
+    f_alloc: np.ndarray          # (T, n) N, allocated force after the dead band (position[])
+    f_real: np.ndarray           # (T, n) N, realised mean force over the period (effort[])
+
+    @property
+    def has_thrusters(self) -> bool:
+        return self.t_thr.size > 0
 
 
 class SkipBag(Exception):
@@ -73,6 +104,12 @@ class Run:
     counts: dict = field(default_factory=dict)     # topic -> messages read
     warnings: list = field(default_factory=list)
     truncated: bool = False
+    # the whole reference (own stamps, not aligned): for the wrench it needs
+    t_ref: np.ndarray | None = None          # (R,) s
+    ref_eta_d: np.ndarray | None = None      # (R, 6)
+    ref_eta_d_dot: np.ndarray | None = None  # (R, 6), NaN where not recorded
+    ref_eta_d_ddot: np.ndarray | None = None  # (R, 6), NaN where not recorded
+    actuation: Actuation | None = None       # runs with an actuator model
 
     @property
     def duration(self) -> float:
@@ -232,8 +269,19 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
         raise SkipBag(f"missing topic(s) {', '.join(missing)}; the bag holds "
                       f"{_describe_topics(topics)}")
 
+    extra = []
+    for t, ty in ACTUATOR_CONTRACT.items():
+        ti = topics.get(t)
+        if ti is None:
+            continue
+        if ti.type != ty:
+            warnings.append(f"{t} has type {ti.type}, expected {ty}: ignored (no actuator "
+                            "metrics from it)")
+            continue
+        extra.append(t)
+
     truncated = bool(getattr(reader, "truncated", False))
-    wanted = [t for t in CONTRACT if t in topics]
+    wanted = [t for t in CONTRACT if t in topics] + extra
     raw: dict[str, list] = {t: [] for t in wanted}
     try:
         for topic, _log, _pub, data in reader.messages(topics=wanted):
@@ -252,7 +300,8 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
             raise SkipBag(f"topic {t} is in the bag but holds no message"
                           + (" (the bag is truncated)" if truncated else ""))
 
-    dec = {t: cdr.decode_many(CONTRACT[t][0], raw[t]) for t in wanted}
+    dec = {t: cdr.decode_many(CONTRACT[t][0] if t in CONTRACT else ACTUATOR_CONTRACT[t], raw[t])
+           for t in wanted}
     raw.clear()
     for t, d in dec.items():
         if d.bad:
@@ -315,6 +364,8 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
                       "toolkit's reference is NED ('odom_ned', docs/architecture.md)")
     keep = np.isfinite(eta_d_all).all(1)
     t_rf, eta_d_all = t_rf[keep], eta_d_all[keep]
+    ref_dot = rf.named("velocities", "joint_names", DOFS)[ridx][keep]
+    ref_ddot = rf.named("accelerations", "joint_names", DOFS)[ridx][keep]
     if t_rf.size == 0:
         raise SkipBag(f"{TOPIC_REFERENCE}: no sample with all six positions finite")
 
@@ -396,6 +447,7 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
 
     # -- wrench
     t_tau = np.zeros(0)
+    t_tau_ns = np.zeros(0, dtype=np.int64)
     tau = np.zeros((0, 6))
     if TOPIC_WRENCH in dec and dec[TOPIC_WRENCH].n:
         wd = dec[TOPIC_WRENCH]
@@ -411,7 +463,8 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
         if bad.any():
             warnings.append(f"{TOPIC_WRENCH}: {int(bad.sum())} non-finite wrench(es) ignored")
         tau = tau[~bad]
-        t_tau = (wst[widx][~bad] - t0) * 1e-9
+        t_tau_ns = wst[widx][~bad]
+        t_tau = (t_tau_ns - t0) * 1e-9
     elif TOPIC_WRENCH in dec:
         warnings.append(f"topic {TOPIC_WRENCH} holds no message: command metrics unavailable")
 
@@ -426,6 +479,7 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
                                  else name)
     gains = _json_or(rec.get("gains_json"), {})
     tc = _float_or_none(rec.get("tc"))
+    actuation = _actuation(dec, rec, t0, t_tau_ns, tau, warnings) if extra else None
     return Run(
         path=str(bag_dir), label=label, suite=rec.get("suite", ""),
         controller=rec.get("controller", ""), tc=tc,
@@ -435,7 +489,85 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
         node_stats=_json_or(rec.get("node_stats_json"), {}),
         t=t, eta=eta, eta_d=eta_d, e=e, q=q, nu=np.hstack([lin, ang]),
         t_tau=t_tau, tau=tau, t_state=t_state, state=state, t0_ns=t0,
-        e_source=e_source, counts=counts, warnings=warnings, truncated=truncated)
+        e_source=e_source, counts=counts, warnings=warnings, truncated=truncated,
+        t_ref=(t_rf - t0) * 1e-9, ref_eta_d=eta_d_all, ref_eta_d_dot=ref_dot,
+        ref_eta_d_ddot=ref_ddot, actuation=actuation)
+
+
+def _experiment(rec: dict, warnings: list) -> dict:
+    """The record's resolved experiment (``experiment_yaml``), {} if absent."""
+    text = rec.get("experiment_yaml")
+    if not text:
+        return {}
+    import yaml
+
+    try:
+        exp = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        warnings.append(f"rov_run experiment_yaml cannot be read ({type(exc).__name__}): "
+                        "actuator configuration unknown")
+        return {}
+    return exp if isinstance(exp, dict) else {}
+
+
+def _actuation(dec: dict, rec: dict, t0: int, t_tau_ns, tau, warnings: list) -> Actuation | None:
+    """/rov/applied_wrench and /rov/thrusters of this run, their stamps deduplicated
+    and rows with non-finite values dropped (warning); the commanded wrench of
+    the same stamp matched to each applied one."""
+    exp = _experiment(rec, warnings)
+    cfg = exp.get("actuators") if isinstance(exp.get("actuators"), dict) else {}
+    t_app = np.zeros(0)
+    tau_app = np.zeros((0, 6))
+    tau_cmd = np.zeros((0, 6))
+    if TOPIC_APPLIED in dec and dec[TOPIC_APPLIED].n:
+        d = dec[TOPIC_APPLIED]
+        st = d.stamp_ns()
+        idx, _ = _dedupe(np.where(d.valid, st, np.iinfo(np.int64).max))
+        idx = idx[d.valid[idx]]
+        w = np.hstack([d.f64("force", 3), d.f64("torque", 3)])[idx]
+        flu = _frame_conventions(d.info("frame_id")[idx], "body", TOPIC_APPLIED) == "flu"
+        w[flu] *= np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])       # frames.wrench_to_frd
+        ok = np.isfinite(w).all(1)
+        if not ok.all():
+            warnings.append(f"{TOPIC_APPLIED}: {int((~ok).sum())} non-finite wrench(es) ignored")
+        s_ns = st[idx][ok]
+        tau_app = w[ok]
+        t_app = (s_ns - t0) * 1e-9
+        tau_cmd = np.full(tau_app.shape, np.nan)
+        if len(t_tau_ns):
+            # the commanded wrench of the same stamp (sorted, unique stamps)
+            order = np.argsort(t_tau_ns, kind="stable")
+            k = _match(np.asarray(t_tau_ns)[order], s_ns)
+            hit = k >= 0
+            tau_cmd[hit] = np.asarray(tau)[order][k[hit]]
+    t_thr = np.zeros(0)
+    names: tuple = ()
+    f_alloc = f_real = np.zeros((0, 0))
+    if TOPIC_THRUSTERS in dec and dec[TOPIC_THRUSTERS].n:
+        d = dec[TOPIC_THRUSTERS]
+        st = d.stamp_ns()
+        idx, _ = _dedupe(np.where(d.valid, st, np.iinfo(np.int64).max))
+        idx = idx[d.valid[idx]]
+        nm = []
+        for row in d.infos("name"):
+            for n in row or ():
+                if n not in nm:
+                    nm.append(n)
+        names = tuple(nm)
+        fa = d.named("position", "name", names)[idx]
+        fr = d.named("effort", "name", names)[idx]
+        ok = np.isfinite(fa).all(1) & np.isfinite(fr).all(1)
+        if not ok.all():
+            warnings.append(f"{TOPIC_THRUSTERS}: {int((~ok).sum())} message(s) with a missing "
+                            "or non-finite force ignored")
+        t_thr = (st[idx][ok] - t0) * 1e-9
+        f_alloc, f_real = fa[ok], fr[ok]
+    kind = cfg.get("kind") if isinstance(cfg.get("kind"), str) else (
+        "thrusters" if t_thr.size else "box")
+    return Actuation(kind=kind, config=dict(cfg), vehicle=exp.get("vehicle"),
+                     vehicle_record=_json_or(rec.get("vehicle_json"), {}),
+                     t_applied=t_app, tau_applied=tau_app, tau_cmd=tau_cmd, t_thr=t_thr,
+                     names=names, f_alloc=f_alloc, f_real=f_real)
 
 
 @dataclass

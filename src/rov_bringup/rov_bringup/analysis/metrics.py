@@ -469,6 +469,11 @@ def run_metrics(run, s: Settings) -> dict:
     out["rejected_by_controller"] = (int(np.nanmax(st["rejected"]))
                                      if "rejected" in st and np.isfinite(st["rejected"]).any()
                                      else None)
+    if getattr(run, "actuation", None) is not None:
+        # only runs with an actuator model get the key (the paper's runs are unchanged)
+        from .actuators import actuator_metrics
+
+        out["actuators"] = actuator_metrics(run)
     return out
 
 

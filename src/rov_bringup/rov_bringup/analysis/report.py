@@ -159,10 +159,23 @@ def _flatten(prefix, v, out):
         out.append((prefix, v))
 
 
+_SUFFIX_UNIT = (("_share", "1"), ("_s", "s"), ("_N", "N"), ("_W", "W"), ("_J", "J"),
+                ("_V", "V"))
+
+
 def unit_of(key: str) -> str:
     """Unit of a flattened metric key (metrics.csv)."""
     last = key.rsplit(".", 1)[-1]
     head = key.split(".", 1)[0]
+    if head == "actuators":
+        if last in AXIS_UNIT:
+            return AXIS_UNIT[last]
+        if last == "b_effort_residual":
+            return "N, N m"
+        for suf, u in _SUFFIX_UNIT:
+            if last.endswith(suf):
+                return u
+        return ""
     if head in ("convergence_s", "coarse_convergence_s", "duration_s", "control_period_s") or \
             last in ("from_s", "to_s", "t", "time_s") or ".t_of_max." in f".{key}.":
         return "s"
@@ -203,6 +216,8 @@ def write_csv(a: Analysis, path: Path) -> Path:
             for k, v in rows:
                 if isinstance(v, str):
                     continue
+                if isinstance(v, bool):
+                    v = int(v)
                 w.writerow([r.label, r.suite, r.controller, "" if r.tc is None else r.tc, k,
                             "" if v is None else v, unit_of(k), r.path])
     return path
@@ -290,6 +305,69 @@ def _side_by_side(runs, M, s: Settings) -> list[str]:
     return _table(header, rows)
 
 
+def _pct(v) -> str:
+    return "—" if v is None else f"{100 * v:.3g} %"
+
+
+def _actuators_table(runs, M) -> list[str]:
+    """Runs side by side: the actuator figures (runs with an actuator model)."""
+    header = ["metric"] + [r.label for r in runs]
+    rows = []
+
+    def row(name, fn):
+        cells = []
+        for r in runs:
+            a = M[id(r)]["actuators"]
+            try:
+                cells.append(fn(a))
+            except (KeyError, TypeError):
+                cells.append("—")
+        rows.append([name] + cells)
+
+    def sat_list(a):
+        th = a["thrusters"]
+        return ", ".join(f"{n} {_pct(v.get('saturated_share'))}" for n, v in th.items())
+
+    def worst(a, key, f=fmt):
+        th = a["thrusters"]
+        n = max(th, key=lambda k: th[k].get(key) or 0.0)
+        return f"{f(th[n].get(key))} ({n})"
+
+    row("actuator model", lambda a: a["kind"])
+    row("supply voltage [V] / time constant [s] / dead band",
+        lambda a: f"{fmt(a['voltage_V'])} / {fmt(a['time_constant_s'])} / {fmt(a['dead_band'])}")
+    row("thrust limits f_min / f_max [N]", lambda a: f"{fmt(a['f_min_N'])} / {fmt(a['f_max_N'])}")
+    row("**reference beyond the envelope [s] (share)**",
+        lambda a: f"**{fmt(a['reference']['beyond_envelope_s'])} "
+                  f"({_pct(a['reference']['beyond_envelope_share'])})**")
+    row("peak |τ_ref| X / Y / Z [N]", lambda a: _triple(a["reference"]["peak"], FORCE_AXES))
+    row("peak |τ_ref| K / M / N [N m]", lambda a: _triple(a["reference"]["peak"], MOMENT_AXES))
+    row("some thruster saturated [s] (share)",
+        lambda a: f"{fmt(a['any_saturated_s'])} ({_pct(a['any_saturated_share'])})")
+    row("saturated share per thruster", sat_list)
+    row("largest peak |f| [N] (thruster)", lambda a: worst(a, "peak_N"))
+    row("largest RMS f [N] (thruster)", lambda a: worst(a, "rms_N"))
+    row("electrical power, mean / peak [W] (model)",
+        lambda a: f"{fmt(a['power']['mean_W'])} / {fmt(a['power']['peak_W'])}")
+    row("energy [J] (model)", lambda a: fmt(a["power"]["energy_J"]))
+    row("RMS gap applied − commanded X / Y / Z [N]",
+        lambda a: _triple(a["wrench_gap"]["rms"], FORCE_AXES))
+    row("RMS gap applied − commanded K / M / N [N m]",
+        lambda a: _triple(a["wrench_gap"]["rms"], MOMENT_AXES))
+    row("max \|B effort − applied\|", lambda a: fmt(a["b_effort_residual"]))
+    return _table(header, rows)
+
+
+def _thruster_rows(a) -> list[str]:
+    th = a.get("thrusters") or {}
+    rows = [[n, fmt(v.get("saturated_s")), _pct(v.get("saturated_share")),
+             _pct(v.get("at_max_share")), _pct(v.get("at_min_share")), fmt(v.get("peak_N")),
+             fmt(v.get("rms_N")), fmt(v.get("mean_power_W")), fmt(v.get("peak_power_W"))]
+            for n, v in th.items()]
+    return _table(["thruster", "saturated [s]", "share", "at f_max", "at f_min", "peak |f| [N]",
+                   "RMS f [N]", "mean P [W]", "peak P [W]"], rows)
+
+
 def _node_rejected(ns):
     if not isinstance(ns, dict) or not ns:
         return None
@@ -350,6 +428,19 @@ def _run_details(r, m, s: Settings) -> list[str]:
                      f"RMS > {s.f_hf:g} Hz / RMS"], rows)
         L.append("")
         L.append(f"Chattering window {fmt(ch['from_s'])}–{fmt(ch['to_s'])} s: {ch['basis']}.")
+    act = m.get("actuators")
+    if act:
+        L += ["", f"Actuators ({act['kind']}):", ""]
+        for note in act.get("notes") or ():
+            L.append(f"- note: {note}")
+        if act.get("reference"):
+            L.append(f"- reference demand: {act['reference']['samples']} samples, "
+                     f"nu_dot_d {act['reference']['basis']}")
+        if act.get("power"):
+            L.append(f"- power: {act['power']['model']}")
+        if act.get("thrusters"):
+            L.append("")
+            L += _thruster_rows(act)
     L.append("")
     return L
 
@@ -397,6 +488,15 @@ def write_markdown(a: Analysis, path: Path) -> Path:
         L += [f"- {c['id']}: {c['criterion']}" for c in a.claims]
         L.append("")
 
+    acted = [r for r in a.runs if a.metrics[id(r)].get("actuators")]
+    if acted:
+        L += ["## Actuators", "",
+              "Runs with an actuator model (`/rov/applied_wrench`, `/rov/thrusters`); the "
+              "limits, power and reference demand come from the run's vehicle file at its "
+              "supply voltage (definitions below; per thruster in each run's details).", ""]
+        L += _actuators_table(acted, a.metrics)
+        L.append("")
+
     if a.figures:
         L += ["## Figures", ""]
         for cap, p in a.figures:
@@ -404,6 +504,9 @@ def write_markdown(a: Analysis, path: Path) -> Path:
 
     L += ["## Definitions of the metrics", ""]
     L += _definitions(s)
+    if acted:
+        from .actuators import ACTUATOR_DEFINITIONS, SAT_TOL_N
+        L += [f"- **{k}**: {v.format(sat_tol=f'{SAT_TOL_N:g}')}" for k, v in ACTUATOR_DEFINITIONS]
     L.append("")
     if a.runs:
         L += ["## Each run", ""]
