@@ -354,7 +354,7 @@ def _actuators_table(runs, M) -> list[str]:
         lambda a: _triple(a["wrench_gap"]["rms"], FORCE_AXES))
     row("RMS gap applied − commanded K / M / N [N m]",
         lambda a: _triple(a["wrench_gap"]["rms"], MOMENT_AXES))
-    row("max \|B effort − applied\|", lambda a: fmt(a["b_effort_residual"]))
+    row("max |B effort − applied|", lambda a: fmt(a["b_effort_residual"]))
     return _table(header, rows)
 
 
