@@ -7,6 +7,8 @@ Textbook functions (matrices, for reading against the paper and for tests):
     J, J_inv, J_inv_dot         eq. (1) and its inverse / derivative, eq. (3)
     M_RB, C_from_M, D, g        eq. (2)
     M_T, C_T, D_T               eqs. (5)-(7), the Earth-fixed form of eq. (4)
+    reference_wrench            eq. (2) solved for tau along a reference (numpy
+                                over rows): what following eta_d exactly needs
 
 ``VehicleModel`` evaluates the same terms with fewer numpy calls; it is what
 the simulator and the controllers call every step. The tests hold the two
