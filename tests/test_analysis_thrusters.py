@@ -233,6 +233,15 @@ def test_reference_feasibility_of_eq36_matches_the_linear_program(run, model):
     assert ref["beyond_envelope_share"] > r16["reference"]["beyond_envelope_share"] + 0.1
 
 
+def test_voltage_0_in_the_record_means_the_vehicle_files(run):
+    """actuators.voltage 0 (the schema's default) = the vehicle file's 16 V."""
+    r0 = dataclasses.replace(run, actuation=dataclasses.replace(
+        run.actuation, config={**run.actuation.config, "voltage": 0.0}))
+    a = run_metrics(r0, Settings())["actuators"]
+    assert a["voltage_V"] == 16.0 and a["f_max_N"] == 50.0 and a["f_min_N"] == -40.0
+    assert a["notes"] == []
+
+
 def _veh():
     from rov_description import load_vehicle
 
@@ -287,6 +296,7 @@ def test_box_run_gets_the_wrench_gap_only(tmp_path):
     assert run.actuation is not None and not run.actuation.has_thrusters
     a = run_metrics(run, Settings())["actuators"]
     assert a["kind"] == "box" and "thrusters" not in a and a["wrench_gap"]["samples"] > 0
+    assert a["voltage_V"] is None and a["time_constant_s"] is None
     from rov_description import load_vehicle
 
     tmax = load_vehicle("bluerov2_heavy").tau_max

@@ -59,8 +59,8 @@ class ThrusterContext:
 
 def thruster_context(act) -> tuple[ThrusterContext | None, str | None]:
     """(context, None), or (None, why the model cannot be built) for the run's
-    vehicle file and voltage (the record's ``actuators.voltage``; None = the
-    vehicle file's ``thrusters.voltage``)."""
+    vehicle file and voltage (the record's ``actuators.voltage``; 0 or None =
+    the vehicle file's ``thrusters.voltage``)."""
     from rov_description.thrusters import ThrusterModel
     from rov_description.vehicle import load_vehicle
 
@@ -70,8 +70,11 @@ def thruster_context(act) -> tuple[ThrusterContext | None, str | None]:
         veh = load_vehicle(act.vehicle)
     except (OSError, ValueError) as exc:
         return None, f"vehicle {act.vehicle!r} cannot be loaded: {exc}"
+    # the record's actuators.voltage; 0 (the schema's default) or absent = the
+    # vehicle file's thrusters.voltage, as the simulator reads it
+    v = act.config.get("voltage")
     try:
-        tm = ThrusterModel(veh, voltage=act.config.get("voltage"))
+        tm = ThrusterModel(veh, voltage=v if v else None)
     except ValueError as exc:
         return None, f"thruster model of {veh.name}: {exc}"
     if tm.n != len(act.names):
@@ -141,10 +144,12 @@ def actuator_metrics(run) -> dict:
     """Every actuator figure of a run that has ``run.actuation`` (module docstring)."""
     act = run.actuation
     cfg = act.config
-    out: dict = {"kind": act.kind, "voltage_V": _f(cfg.get("voltage")),
-                 "time_constant_s": _f(cfg.get("time_constant")),
-                 "dead_band": cfg.get("dead_band") if isinstance(cfg.get("dead_band"), bool)
-                 else None, "notes": []}
+    thr_kind = act.has_thrusters
+    out: dict = {"kind": act.kind,
+                 "voltage_V": (_f(cfg.get("voltage")) or None) if thr_kind else None,
+                 "time_constant_s": _f(cfg.get("time_constant")) if thr_kind else None,
+                 "dead_band": cfg.get("dead_band") if thr_kind and isinstance(
+                     cfg.get("dead_band"), bool) else None, "notes": []}
 
     # realised vs commanded wrench
     if act.t_applied.size:
