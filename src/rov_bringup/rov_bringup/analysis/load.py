@@ -525,7 +525,13 @@ def _actuation(dec: dict, rec: dict, t0: int, t_tau_ns, tau, warnings: list) -> 
         idx, _ = _dedupe(np.where(d.valid, st, np.iinfo(np.int64).max))
         idx = idx[d.valid[idx]]
         w = np.hstack([d.f64("force", 3), d.f64("torque", 3)])[idx]
-        flu = _frame_conventions(d.info("frame_id")[idx], "body", TOPIC_APPLIED) == "flu"
+        try:
+            flu = _frame_conventions(d.info("frame_id")[idx], "body", TOPIC_APPLIED) == "flu"
+        except SkipBag as exc:          # an optional topic: ignore it, analyse the rest
+            warnings.append(f"{exc}: ignored (no wrench gap)")
+            idx = idx[:0]
+            w = w[:0]
+            flu = np.zeros(0, dtype=bool)
         w[flu] *= np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])       # frames.wrench_to_frd
         ok = np.isfinite(w).all(1)
         if not ok.all():
