@@ -494,8 +494,12 @@ def write_markdown(a: Analysis, path: Path) -> Path:
               "Runs with an actuator model (`/rov/applied_wrench`, `/rov/thrusters`); the "
               "limits, power and reference demand come from the run's vehicle file at its "
               "supply voltage (definitions below; per thruster in each run's details).", ""]
-        L += _actuators_table(acted, a.metrics)
-        L.append("")
+        groups = group_runs(acted)
+        for g in groups:
+            if len(groups) > 1:
+                L += [f"### {g.key}", ""]
+            L += _actuators_table(g.runs, a.metrics)
+            L.append("")
 
     if a.figures:
         L += ["## Figures", ""]
