@@ -32,6 +32,7 @@ setup(
             "nftsmc = rov_control.controllers.nftsmc:NFTSMC",
             "ftsmc = rov_control.controllers.ftsmc:FTSMC",
             "ptsmc = rov_control.controllers.ptsmc:PTSMC",
+            "robust_ptnftsmc = rov_control.controllers.robust_ptnftsmc:RobustPTNFTSMC",
         ],
     },
 )

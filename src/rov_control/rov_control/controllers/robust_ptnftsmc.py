@@ -1,0 +1,488 @@
+"""robust_ptnftsmc: predefined time under bounded thrust, robust, on SO(3), sampled.
+
+Not a law of the paper: a new plugin (issue 16) for the realistic conditions
+of suite R (thrust envelope, model error, current, noisy and delayed
+odometry at 20-50 Hz, tumbling references). The four paper plugins stay as
+printed. The derivation, the Lyapunov argument and what is proven vs only
+measured are in docs/controllers.md, section "robust_ptnftsmc"; the symbols
+below are the ones used there.
+
+Errors (no Euler angles in the loop; the reference's Euler angles are
+converted once per step with the bounded map T^-1, so.py):
+
+    e_p = p - p_d (NED),  e_p_dot = R v - p_d_dot
+    q_e = q_d^* (x) q, sign with eta >= 0,  e_q = eps (vector part)
+    omega_e = omega - R_e^T omega_d,  e_q_dot = G(q_e) omega_e
+    xi = [e_p; e_q],  xi_dot = [e_p_dot; e_q_dot]
+
+Predefined time with bounded inputs (instead of the paper's reaching law on
+s(e, e_dot), whose time bound needs unbounded inputs): at the first step
+(after ``reset``) an error profile xi*(t) is planned per coordinate from the
+measured (xi, xi_dot, xi_ddot = 0) to (0, 0, 0) at t = T (``_profile_eval``:
+the velocity error decays monotonically over min(T, velocity_horizon), the
+position error follows a quintic over T), T = Tc, or the
+smallest T the thrust envelope allows (``min_feasible_tc``) if Tc is shorter
+(``tc_policy``: 'stretch' uses it and reports it, 'error' raises
+InfeasibleTcError at that first step). The law then keeps the deviation
+delta = xi - xi* on a sliding surface:
+
+    sigma = delta_dot + Lambda delta                                  (sliding variable)
+    xi_ddot_cmd = xi*_ddot - Lambda delta_dot - k sigma - K sat(sigma / phi)
+    K = ||M^-1|| (rho ||tau_nom|| + d_bar) + eta_K     (robust gain from the stated bounds)
+    phi = max(boundary_layer, K / layer_gain)
+
+sigma(0) = 0 by construction, and |sigma| <= phi is invariant under the
+stated bounds, so |xi(t) - xi*(t)| stays below (K - eta_K)/(lambda (k + layer_gain))
+for all t and xi*(T) = 0: the error is in that ball by T (the docs give the
+argument and its assumptions). A disturbance observer (bandwidth L) removes
+the slowly varying part of the lumped disturbance, so the ball is in
+practice much smaller than its proven radius.
+
+The wrench is formed in the body frame (no J, no 1/cos theta):
+
+    nu_dot_cmd = [R^T (p_d_ddot + e_p_ddot_cmd) - omega x v;
+                  G^-1 (e_q_ddot_cmd - G_dot omega_e) + R_e^T omega_d_dot - omega_e x R_e^T omega_d]
+    tau = M nu_dot_cmd + C(nu) nu + D(nu) nu + g(q) - d_hat            (eq. 2 solved for tau)
+
+then clipped per axis to the envelope box |tau_i| <= tau_limit_i (and the
+common |tau| bound; NaN -> 0).
+
+Interface notes (for the core): the plugin needs the time between steps; it
+takes ``compute(meas, ref, t=None)``: with t it uses the differences of t,
+without it counts steps of ``control_period``. The measured attitude is taken
+from ``meas.q`` if the Measurement has it (w, x, y, z, body FRD -> NED), else
+from eta's Euler angles (``_measured_quaternion``, the one place to switch).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rov_description.frames import euler_to_quat, quat_mul, quat_to_R
+
+from . import so3
+from .base import (COMMON_PARAMS, ControlOutput, Controller, ControllerConfigError, Param,
+                   _inputs)
+
+
+class InfeasibleTcError(ControllerConfigError):
+    """Tc is shorter than the thrust envelope allows from the current error
+    (tc_policy 'error'); the message gives the smallest feasible Tc."""
+
+
+@dataclass(frozen=True)
+class ArrayParam(Param):
+    """A gain that is a list of ``n`` floats (ROS: double array), each checked
+    against lo / hi like a float gain."""
+    n: int = 6
+
+    def rule(self) -> str:
+        one = Param(0.0, "", lo=self.lo, hi=self.hi, lo_open=self.lo_open,
+                    hi_open=self.hi_open).rule().replace("a finite float", "each a finite float")
+        return f"a list of {self.n} floats, {one}"
+
+    def check(self, name, value, what="gain"):
+        bad = ControllerConfigError(
+            f"{what} '{name}' = {value!r} is invalid: must be {self.rule()}")
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != self.n:
+            raise bad
+        one = Param(0.0, "", lo=self.lo, hi=self.hi, lo_open=self.lo_open, hi_open=self.hi_open)
+        out = []
+        for v in value:
+            try:
+                out.append(one.check(name, v, what))
+            except ControllerConfigError:
+                raise bad from None
+        return out
+
+
+@dataclass
+class RobustControlOutput(ControlOutput):
+    """ControlOutput plus what this plugin reports (the controller state):
+
+    tc      the time T the running profile was planned with (s)
+    tc_min  the smallest feasible Tc from the state at the planning step (s; inf
+            if the reference alone exceeds the envelope)
+    t       time since the profile was planned (s)
+    d_hat   the disturbance observer's estimate (body wrench, N, N m)
+    """
+    tc: float = math.nan
+    tc_min: float = math.nan
+    t: float = 0.0
+    d_hat: np.ndarray = field(default_factory=lambda: np.zeros(6))
+
+
+_TAU = np.linspace(0.0, 1.0, 129)
+
+
+def _profile_eval(A, V, T, Tv, t):
+    """The error profile xi*(t) and its two derivatives (everything broadcasts; A =
+    xi(0), V = xi_dot(0), per coordinate; Tv <= T):
+
+        velocity part, u = min(t/Tv, 1):  x_v = V Tv (u - u^3 + u^4/2),
+            x_v_dot = V (1 - 3u^2 + 2u^3) (monotone from V to 0, no overshoot),
+            displacement D = V Tv / 2 at u = 1;
+        position part, s = min(t/T, 1):   x_p = -D + (A + D) (1 - 10 s^3 + 15 s^4 - 6 s^5)
+            (the quintic with zero rate and acceleration at both ends).
+
+    xi* = x_v + x_p: xi*(0) = A, xi*_dot(0) = V, xi*_ddot(0) = 0, and xi* = 0 with
+    zero derivatives for t >= T."""
+    u = np.minimum(t / Tv, 1.0)
+    s = np.minimum(t / T, 1.0)
+    D = 0.5 * V * Tv
+    x = V * Tv * (u - u ** 3 + 0.5 * u ** 4)
+    xd = V * (1.0 - 3.0 * u ** 2 + 2.0 * u ** 3)
+    xdd = V / Tv * (6.0 * u ** 2 - 6.0 * u)
+    c = A + D
+    x = x - D + c * (1.0 - 10.0 * s ** 3 + 15.0 * s ** 4 - 6.0 * s ** 5)
+    xd = xd + c * (-30.0 * s ** 2 + 60.0 * s ** 3 - 30.0 * s ** 4) / T
+    xdd = xdd + c * (-60.0 * s + 180.0 * s ** 2 - 120.0 * s ** 3) / T ** 2
+    return x, xd, xdd
+
+
+class RobustPTNFTSMC(Controller):
+    name = "robust_ptnftsmc"
+    PARAMS = {
+        "Tc": Param(20.0, "predefined time: the error profile reaches zero at Tc after the "
+                    "first step (or at the smallest feasible time if Tc is shorter, see "
+                    "tc_policy)", lo=0.0, lo_open=True, unit="s"),
+        "tc_policy": Param("stretch", "when Tc is shorter than the thrust envelope allows from "
+                           "the first step's error: 'stretch' = plan with the smallest feasible "
+                           "Tc and report it (RobustControlOutput.tc, .tc_min); 'error' = raise "
+                           "InfeasibleTcError at that step", kind="str",
+                           choices=("stretch", "error")),
+        "lambda_p": Param(0.8, "slope Lambda of the sliding surface, position (1/s)",
+                          lo=0.0, lo_open=True, unit="1/s"),
+        "lambda_q": Param(2.0, "slope Lambda of the sliding surface, attitude (1/s)",
+                          lo=0.0, lo_open=True, unit="1/s"),
+        "sigma_gain_p": Param(1.0, "k: linear reaching gain on sigma, position (1/s)", lo=0.0,
+                              unit="1/s"),
+        "sigma_gain_q": Param(2.0, "k: linear reaching gain on sigma, attitude (1/s)", lo=0.0,
+                              unit="1/s"),
+        "layer_gain_p": Param(3.0, "K/phi: gain of the robust term inside its boundary layer, "
+                              "position (1/s); phi = max(boundary_layer, K / layer_gain). With "
+                              "sigma_gain it sets the loop bandwidth the sampled loop must "
+                              "support", lo=0.0, lo_open=True, unit="1/s"),
+        "layer_gain_q": Param(4.0, "K/phi inside the boundary layer, attitude (1/s)",
+                              lo=0.0, lo_open=True, unit="1/s"),
+        "model_uncertainty": Param(0.2, "rho: stated relative bound of the model error on "
+                                   "M, C, D, g (the robust gain covers rho |tau_nom|)",
+                                   lo=0.0, hi=1.0, hi_open=True),
+        "force_bound": Param(10.0, "d_bar: stated bound of the external force disturbance "
+                             "|tau_d,force| (N, Euclidean norm)", lo=0.0, unit="N"),
+        "moment_bound": Param(2.0, "d_bar: stated bound of the external moment disturbance "
+                              "|tau_d,moment| (N m, Euclidean norm)", lo=0.0, unit="N m"),
+        "robust_margin": Param(0.02, "eta_K > 0 added to the robust gain K (units of "
+                               "xi_ddot: m/s^2 and 1/s^2)", lo=0.0, lo_open=True),
+        "observer_bandwidth_p": Param(2.0, "L of the disturbance observer, forces (1/s); 0 = off",
+                                      lo=0.0, unit="1/s"),
+        "observer_bandwidth_q": Param(6.0, "L of the disturbance observer, moments (1/s); "
+                                      "0 = off", lo=0.0, unit="1/s"),
+        "control_period": Param(0.02, "time between steps when compute() is not given t (s)",
+                                lo=0.0, lo_open=True, hi=1.0, unit="s"),
+        "latency": Param(0.02, "stated odometry latency (s): the measured pose is carried "
+                         "forward by it with the measured velocity before the errors are "
+                         "formed; 0 = off (default: suite R's 20 ms)", lo=0.0, hi=1.0,
+                         unit="s"),
+        "tau_limit": ArrayParam([62.0, 62.0, 87.0, 8.9, 5.7, 6.0],
+                                "per-axis envelope box |tau_i| <= tau_limit_i [X Y Z K M N] "
+                                "(N, N m); an entry 0 = tau_limit_fraction x Vehicle.tau_max. "
+                                "Default: a box inscribed in the eight T200s' envelope of the "
+                                "BlueROV2 Heavy files (every corner reachable with thrusts in "
+                                "[-40, 50] N; docs/controllers.md). PROVISIONAL until the "
+                                "thruster allocation's envelope is available", lo=0.0, unit="N"),
+        "tau_limit_fraction": Param(0.3, "fraction of Vehicle.tau_max used where tau_limit is 0 "
+                                    "(the uniform box inscribed in the BlueROV2 Heavy's thruster "
+                                    "envelope is 0.317 x tau_max)", lo=0.0, hi=1.0, lo_open=True),
+        "velocity_horizon": Param(3.0, "Tv: the initial velocity error is removed over "
+                                  "min(T, Tv) (s), the initial position error over T",
+                                  lo=0.0, lo_open=True, unit="s"),
+        "current_bound": Param(0.2, "water current speed assumed by min_feasible_tc (m/s)",
+                               lo=0.0, unit="m/s"),
+        "feasibility_reserve": Param(0.3, "share of each tau_limit that min_feasible_tc keeps "
+                                     "free for feedback, robust term and disturbance",
+                                     lo=0.0, hi=1.0, hi_open=True),
+        **COMMON_PARAMS,
+        "switching": Param("sat", "robust term's switching function of sigma/phi: 'sat' "
+                           "(default), 'tanh', or 'sign' (no boundary layer: chatters)",
+                           kind="str", choices=("sign", "sat", "tanh")),
+        "boundary_layer": Param(0.02, "smallest boundary layer phi (units of sigma)",
+                                lo=0.0, lo_open=True),
+    }
+
+    # ---- configuration --------------------------------------------------------
+    def _apply(self):
+        p = self.params
+        veh = self.model.vehicle
+        tau_max = np.array(veh.tau_max, dtype=float)
+        lim = np.array(p["tau_limit"], dtype=float)
+        self.tau_limit = np.where(lim > 0.0, lim, p["tau_limit_fraction"] * tau_max)
+        M = self.model.M
+        Minv = self.model.M_inv
+        self._M = M
+        # ||M^-1|| blocks (spectral norms) for the robust gain
+        self._nMtt = np.linalg.norm(Minv[:3, :3], 2)
+        self._nMtr = np.linalg.norm(Minv[:3, 3:], 2)
+        self._nMrt = np.linalg.norm(Minv[3:, :3], 2)
+        self._nMrr = np.linalg.norm(Minv[3:, 3:], 2)
+        self._lam = np.array([p["lambda_p"]] * 3 + [p["lambda_q"]] * 3)
+        self._k = np.array([p["sigma_gain_p"]] * 3 + [p["sigma_gain_q"]] * 3)
+        self._kphi = np.array([p["layer_gain_p"]] * 3 + [p["layer_gain_q"]] * 3)
+        self._rho = p["model_uncertainty"]
+        self._dbar = (p["force_bound"], p["moment_bound"])
+        self._etaK = p["robust_margin"]
+        self._L = np.array([p["observer_bandwidth_p"]] * 3 + [p["observer_bandwidth_q"]] * 3)
+        self._h = p["control_period"]
+        self._lat = p["latency"]
+        # restoring wrench bound over all attitudes: |g_t| <= |W - B|, |g_r| <= |W r_g - B r_b|
+        self._g_max = np.array([abs(self.model._WB)] * 3 + [float(np.linalg.norm(self.model._rW))] * 3)
+
+    def _after_configure(self):
+        self._plan = None  # a new gain set: plan again at the next step
+
+    def convergence_estimate(self) -> float:
+        """The T of the running profile once planned (Tc, or the smallest feasible
+        Tc with tc_policy 'stretch'), else Tc."""
+        return self._plan[1] if getattr(self, "_plan", None) is not None else self.params["Tc"]
+
+    def reset(self) -> None:
+        super().reset()
+        self._plan = None         # (t0, T, A, Bv, tc_min): the profile
+        self._t = 0.0             # controller time (s)
+        self._t_last = None       # the last t given to compute
+        self._z = None            # disturbance observer state
+        self._d_hat = np.zeros(6)
+        self._prev = None         # (n(nu, q), tau) of the last step, for the observer
+        self.tc = math.nan
+        self.tc_min = math.nan
+
+    # ---- helpers ---------------------------------------------------------------
+    @staticmethod
+    def _measured_quaternion(meas, eta):
+        """Body FRD -> NED unit quaternion of the measurement: meas.q once the
+        Measurement carries it, else from eta's Euler angles (the one place to
+        switch when the core adds Measurement.q)."""
+        q = getattr(meas, "q", None)
+        if q is not None:
+            q = np.asarray(q, dtype=float)
+            n = math.sqrt(float(q @ q)) if q.shape == (4,) else 0.0
+            if not (math.isfinite(n) and n > 0.5):
+                raise ValueError(f"measurement.q: must be 4 finite entries of a unit quaternion, got {q.tolist()}")
+            return q / n
+        return euler_to_quat(eta[3], eta[4], eta[5])
+
+    def _errors(self, meas, ref):
+        """(xi, xi_dot, parts) for one step (module docstring)."""
+        eta, nu, _eta_dot, eta_d, eta_d_dot, eta_d_ddot = _inputs(meas, ref)
+        q = self._measured_quaternion(meas, eta)
+        R = quat_to_R(q)
+        v, w = nu[:3], nu[3:]
+        pos = eta[:3]
+        lat = self._lat
+        if lat > 0.0:
+            # latency compensation: the measured pose carried forward by the measured
+            # body velocity over the stated latency (pose only; nu as measured)
+            pos = pos + lat * (R @ v)
+            q = quat_mul(q, so3.rotvec_quat(lat * w))
+            R = quat_to_R(q)
+        q_d, w_d, w_d_dot = so3.desired_attitude(eta_d[3:], eta_d_dot[3:], eta_d_ddot[3:])
+        e_p = pos - eta_d[:3]
+        e_p_dot = R @ v - eta_d_dot[:3]
+        h, eps = so3.attitude_error(q, q_d)
+        R_e = quat_to_R(np.concatenate(([h], eps)))
+        w_d_b = R_e.T @ w_d                     # omega_d in the body frame
+        w_e = w - w_d_b
+        Gm = so3.G(h, eps)
+        e_q_dot = Gm @ w_e
+        xi = np.concatenate((e_p, eps))
+        xi_dot = np.concatenate((e_p_dot, e_q_dot))
+        parts = dict(R=R, nu=nu, v=v, w=w, a_d=eta_d_ddot[:3], v_d=eta_d_dot[:3], h=h, eps=eps,
+                     R_e=R_e, w_d_b=w_d_b, w_d_dot=w_d_dot, w_d=w_d, w_e=w_e, e_q_dot=e_q_dot)
+        return xi, xi_dot, parts
+
+    def _n(self, nu, R):
+        """C(nu) nu + D(nu) nu + g(q) of eq. (2), nominal model."""
+        m = self.model
+        return m.coriolis(nu) + m.damping(nu) + m.restoring(R)
+
+    # ---- feasibility -------------------------------------------------------------
+    def _demand(self, T, xi, xi_dot, parts):
+        """Per-axis body wrench (m, 6) the profile of duration T (array (m,)) asks for:
+        the largest over the profile's time of M|nu_dot| + D(|nu|)|nu| + |g|max, with
+        nu the reference's current body velocity plus the profile's (rotated with the
+        current attitude, held over the transient) and the current_bound added on
+        each linear axis. An estimate, not a bound: docs/controllers.md."""
+        T = np.atleast_1d(np.asarray(T, dtype=float))[:, None, None]      # (m, 1, 1)
+        Tv = np.minimum(T, self.params["velocity_horizon"])
+        t = np.concatenate((T * _TAU[None, :, None], Tv * _TAU[None, :, None]), axis=1)
+        _x, xd, xdd = _profile_eval(xi, xi_dot, T, Tv, t)                  # (m, 258, 6)
+        R = parts["R"]
+        v_b = np.abs(parts["v_d"] @ R + xd[..., :3] @ R) + self.params["current_bound"]
+        a_b = np.abs(parts["a_d"] @ R + xdd[..., :3] @ R)
+        # rotational: omega_e ~ 2 e_q_dot near q_e = 1
+        w_b = np.abs(parts["w_d"] + 2.0 * xd[..., 3:])
+        dw_b = np.abs(parts["w_d_dot"] + 2.0 * xdd[..., 3:])
+        vel6 = np.concatenate((v_b, w_b), axis=-1)
+        acc6 = np.concatenate((a_b, dw_b), axis=-1)
+        m = self.model
+        Md = np.abs(self._M).sum(axis=1)
+        need = Md * acc6 + m.D_lin * vel6 + m.D_quad * vel6 ** 2 + self._g_max
+        return need.max(axis=1)
+
+    def min_feasible_tc(self, meas, ref) -> float:
+        """The smallest T (s) for which the quintic error profile planned from this
+        measured error fits the envelope box with the feasibility reserve
+        (``_demand`` <= (1 - feasibility_reserve) tau_limit on every axis);
+        inf if the reference alone (T -> inf) does not fit. Estimated on a log grid
+        of T from 0.05 s to 2000 s, then refined by bisection to 1 %."""
+        with np.errstate(all="ignore"):
+            xi, xi_dot, parts = self._errors(meas, ref)
+            return self._tc_min(xi, xi_dot, parts)
+
+    def _tc_min(self, xi, xi_dot, parts):
+        cap = (1.0 - self.params["feasibility_reserve"]) * self.tau_limit
+        grid = np.geomspace(0.05, 2000.0, 160)
+        ok = (self._demand(grid, xi, xi_dot, parts) <= cap).all(axis=1)
+        if not ok[-1]:
+            return math.inf
+        bad = np.nonzero(~ok)[0]
+        if bad.size == 0:
+            return float(grid[0])
+        lo, hi = grid[bad[-1]], grid[bad[-1] + 1]   # infeasible, feasible
+        while hi / lo > 1.01:
+            mid = math.sqrt(lo * hi)
+            if (self._demand(mid, xi, xi_dot, parts)[0] <= cap).all():
+                hi = mid
+            else:
+                lo = mid
+        return float(hi)
+
+    def _plan_profile(self, xi, xi_dot, parts):
+        tc = self.params["Tc"]
+        tc_min = self._tc_min(xi, xi_dot, parts)
+        if tc < tc_min:
+            if self.params["tc_policy"] == "error":
+                raise InfeasibleTcError(
+                    f"gain 'Tc' = {tc:g} s is infeasible from the current error "
+                    f"(|e_p| = {np.linalg.norm(xi[:3]):.3g} m, attitude error "
+                    f"{2.0 * math.asin(min(1.0, np.linalg.norm(xi[3:]))):.3g} rad): "
+                    + (f"must be >= {tc_min:.3g} s (the smallest feasible Tc for tau_limit "
+                       f"{np.round(self.tau_limit, 2).tolist()})" if math.isfinite(tc_min) else
+                       "the reference alone exceeds the thrust envelope"))
+            T = tc_min if math.isfinite(tc_min) else tc   # inf: the box clips, reported
+        else:
+            T = tc
+        Tv = min(T, self.params["velocity_horizon"])
+        self._plan = (self._t, T, xi.copy(), Tv, xi_dot.copy(), tc_min)
+        self.tc, self.tc_min = T, tc_min
+
+    def _profile(self, t):
+        """xi*, xi*_dot, xi*_ddot at controller time t (``_profile_eval``)."""
+        t0, T, A, Tv, V, _ = self._plan
+        return _profile_eval(A, V, T, Tv, t - t0)
+
+    # ---- the step -----------------------------------------------------------------
+    def compute(self, meas, ref, t: float | None = None) -> RobustControlOutput:
+        """The body wrench for the measured state and the reference; ``t`` (s), if
+        given, is the time of this step (else steps of control_period are
+        counted). Raises ValueError for non-finite or mis-shaped inputs and
+        InfeasibleTcError (tc_policy 'error'); tau is always finite."""
+        dt = 0.0                       # time since the last step (0 at the first)
+        if t is not None:
+            t = float(t)
+            if not math.isfinite(t):
+                raise ValueError(f"t = {t}: must be finite")
+            if self._t_last is not None:
+                dt = t - self._t_last
+                if not dt >= 0.0:
+                    raise ValueError(f"t = {t}: must not decrease (last step at {self._t_last})")
+            self._t_last = t
+        elif self.n_steps > 0:
+            dt = self._h
+        self._t += dt
+        with np.errstate(all="ignore"):   # absurd finite inputs: inf/NaN end in the guard
+            return self._step(meas, ref, dt)
+
+    def _step(self, meas, ref, dt_obs):
+        xi, xi_dot, P = self._errors(meas, ref)
+        if self._plan is None:
+            self._plan_profile(xi, xi_dot, P)
+        t_rel = self._t - self._plan[0]
+        xs, xs_dot, xs_ddot = self._profile(self._t)
+        delta = xi - xs
+        delta_dot = xi_dot - xs_dot
+        sigma = delta_dot + self._lam * delta
+        R, nu, v, w = P["R"], P["nu"], P["v"], P["w"]
+        n_nu = self._n(nu, R)
+
+        # disturbance observer: d_hat = z + L M nu, z_dot = L (n(nu, q) - tau - d_hat)
+        L = self._L
+        Mnu = L * (self._M @ nu)
+        if self._z is None:
+            self._z = -Mnu                                          # d_hat(0) = 0
+        elif self._prev is not None and dt_obs > 0.0:
+            n_prev, tau_prev, dh_prev = self._prev
+            self._z = self._z + dt_obs * L * (n_prev - tau_prev - dh_prev)
+        d_hat = np.clip(self._z + Mnu, -self.tau_limit, self.tau_limit)
+
+        # nominal acceleration command (without the robust term)
+        xi_dd0 = xs_ddot - self._lam * delta_dot - self._k * sigma
+        nu_dot0 = self._nu_dot_cmd(xi_dd0, P)
+        tau_nom = self._M @ nu_dot0 + n_nu - d_hat
+        # robust gain from the stated bounds (module docstring), per group
+        r = self._rho
+        ut = r * np.linalg.norm(tau_nom[:3]) + self._dbar[0]
+        ur = r * np.linalg.norm(tau_nom[3:]) + self._dbar[1]
+        h = P["h"]
+        Kt = self._nMtt * ut + self._nMtr * ur + self._etaK
+        # e_q_ddot = G omega_e_dot + ...: |G| <= 1/2 (|q_e| = 1)
+        Kr = 0.5 * (self._nMrt * ut + self._nMrr * ur) + self._etaK
+        K = np.array([Kt] * 3 + [Kr] * 3)
+        phi = np.maximum(self.params["boundary_layer"], K / self._kphi)
+        sw = self.params["switching"]
+        if sw == "sat":
+            g = np.clip(sigma / phi, -1.0, 1.0)
+        elif sw == "tanh":
+            g = np.tanh(sigma / phi)
+        else:
+            g = np.sign(sigma)
+        robust = -K * g
+        reaching = -self._k * sigma + robust             # the commanded sigma_dot
+        tau_raw = tau_nom + self._M @ self._nu_dot_cmd(robust, P, linear_only=True)
+
+        # envelope box, |tau| bound, non-finite guard
+        bound = np.minimum(self.tau_limit, self._bound)
+        if self._sat_out:
+            bound = np.minimum(bound, self.tau_max)
+        tau = np.clip(tau_raw, -bound, bound)
+        tau[np.isnan(tau)] = 0.0
+        acted = bool(np.any(tau != tau_raw))
+        self._prev = (n_nu, tau.copy(), d_hat)
+        self._d_hat = d_hat
+        self.n_steps += 1
+        if acted:
+            self.n_bounded += 1
+        e = np.concatenate((xi[:3], 2.0 * xi[3:]))
+        e_dot = np.concatenate((xi_dot[:3], 2.0 * xi_dot[3:]))
+        phase = (np.abs(sigma) > phi).astype(float)
+        return RobustControlOutput(tau, tau_raw, e, e_dot, sigma, reaching, np.zeros(6), phase,
+                                   acted, tc=self.tc, tc_min=self.tc_min, t=t_rel,
+                                   d_hat=d_hat.copy())
+
+    def _nu_dot_cmd(self, xi_dd, P, linear_only=False):
+        """nu_dot that gives xi_ddot = xi_dd (module docstring). With linear_only, the
+        part linear in xi_dd alone (for adding the robust term)."""
+        R, v, w = P["R"], P["v"], P["w"]
+        h, eps, w_e = P["h"], P["eps"], P["w_e"]
+        Gi = so3.G_inv(h, eps)
+        if linear_only:
+            return np.concatenate((R.T @ xi_dd[:3], Gi @ xi_dd[3:]))
+        lin = R.T @ (P["a_d"] + xi_dd[:3]) - np.cross(w, v)
+        e_q_dot = P["e_q_dot"]
+        h_dot = -0.5 * float(eps @ w_e)
+        G_dot = 0.5 * (h_dot * np.eye(3) + so3.skew(e_q_dot))
+        w_e_dot = Gi @ (xi_dd[3:] - G_dot @ w_e)
+        ang = w_e_dot + P["R_e"].T @ P["w_d_dot"] - np.cross(w_e, P["w_d_b"])
+        return np.concatenate((lin, ang))
