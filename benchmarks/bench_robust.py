@@ -19,9 +19,9 @@ seed:
   noise (sigma) 0.01 m on position, 0.005 rad on attitude (rotation vector),
   0.01 m/s on linear and 0.005 rad/s on angular velocity (the figures are this
   benchmark's choice; docs/controllers.md states them);
-* reference: helix of radius 5 m at 0.05 rad/s (0.25 m/s along the path),
+* reference: helix of radius 5 m at 0.03 rad/s (0.15 m/s along the path),
   depth rate -0.05 m/s, heading along the path: a path the BlueROV2 Heavy can
-  follow inside the box (its surge drag at 0.25 m/s is ~10 N).
+  follow inside the box (its surge drag at 0.15 + 0.2 m/s of head current is ~22 N).
 
 Metrics (true state, not the noisy odometry): converged = position error <=
 0.05 m and geodesic attitude error <= 0.05 rad from T_conv to the end;
@@ -50,9 +50,9 @@ DEFAULTS = dict(
     rate_hz=50.0, latency=0.02, duration=60.0, model_error=0.2, current_max=0.2,
     dist_force=5.0, dist_moment=0.5, dist_freq=0.125, e0_pos=(1.0, 5.0), e0_att=(0.0, 0.5),
     noise_pos=0.01, noise_att=0.005, noise_vel=0.01, noise_rate=0.005,
-    helix=dict(radius=5.0, angular_rate=0.05, depth_rate=-0.05, center_x=0.0, center_y=0.0,
+    helix=dict(radius=5.0, angular_rate=0.03, depth_rate=-0.05, center_x=0.0, center_y=0.0,
                z0=5.0),
-    band_pos=0.05, band_att=0.05, steady_window=15.0, gains=None, tc_scale=1.0,
+    band_pos=0.05, band_att=0.05, steady_window=15.0, gains=None, tc_scale=1.0, tc_mode="fixed",
 )
 
 
@@ -130,7 +130,13 @@ def run(seed: int, conditions: dict | None = None, controller: str = "robust_ptn
                                         rng.normal(scale=c["noise_rate"], size=3)))
         meas = measurement_from_state(p, q, nu, unwrap)
         ref = traj.sample(k_ms / 1000.0 - 0.0)
+        if k_ms == 0 and c["tc_mode"] != "fixed" and controller == "robust_ptnftsmc":
+            tmin = ctrl.min_feasible_tc(meas, ref)
+            ctrl.configure({"Tc": tmin * (2.0 if c["tc_mode"] == "twice" else 1.0)})
         out = ctrl.compute(meas, ref)
+        if k_ms == 0:   # long enough to see the steady state after the planned T
+            tc0 = ctrl.convergence_estimate() or 0.0
+            n_ms = max(n_ms, int(round(1000.0 * (tc0 + c["steady_window"] + 5.0))))
         tau = np.clip(out.tau, -plant.tau_max, plant.tau_max)
         if tau_prev is not None:
             tv += float(np.abs(tau - tau_prev).sum())
@@ -141,12 +147,12 @@ def run(seed: int, conditions: dict | None = None, controller: str = "robust_ptn
             k_ms += 1
             if (k_ms + lat_ms) % h_ms == 0 or lat_ms == 0:
                 hist[k_ms] = plant.state_array.copy()
-            if k_ms % 10 == 0:   # log the true error at 100 Hz
-                r = traj.sample(k_ms / 1000.0)
-                xs = plant.state_array
-                t_log.append(k_ms / 1000.0)
-                ep_log.append(float(np.linalg.norm(xs[0:3] - r.eta_d[:3])))
-                ea_log.append(quat_angle_between(xs[3:7], euler_to_quat(*r.eta_d[3:])))
+        # log the true error once per control period
+        r = traj.sample(k_ms / 1000.0)
+        xs = plant.state_array
+        t_log.append(k_ms / 1000.0)
+        ep_log.append(float(np.linalg.norm(xs[0:3] - r.eta_d[:3])))
+        ea_log.append(quat_angle_between(xs[3:7], euler_to_quat(*r.eta_d[3:])))
         for key in [kk for kk in hist if kk < k_ms - lat_ms - h_ms]:
             del hist[key]
     t = np.array(t_log)
@@ -159,12 +165,13 @@ def run(seed: int, conditions: dict | None = None, controller: str = "robust_ptn
         t_conv = math.inf
     tc = ctrl.convergence_estimate()
     w = t >= t[-1] - c["steady_window"]
-    return dict(seed=seed, controller=controller, converged=bool(inside[-1]), t_conv=t_conv,
+    duration = n_ms / 1000.0
+    return dict(seed=seed, controller=controller, duration=duration, converged=bool(inside[-1]), t_conv=t_conv,
                 tc=tc, t_conv_over_tc=(t_conv / tc if tc else math.nan),
                 tc_min=getattr(ctrl, "tc_min", math.nan),
                 rms_pos=float(np.sqrt(np.mean(ep[w] ** 2))),
                 rms_att=float(np.sqrt(np.mean(ea[w] ** 2))),
-                max_pos_final=float(ep[w].max()), tv_per_s=tv / c["duration"],
+                max_pos_final=float(ep[w].max()), tv_per_s=tv / duration,
                 e0_pos=float(np.linalg.norm(d["dpos"])), e0_att=float(np.linalg.norm(d["datt"])),
                 bounded_share=ctrl.n_bounded / max(1, ctrl.n_steps))
 
@@ -193,10 +200,15 @@ def main(argv=None):
     ap.add_argument("--tc-scale", type=float, default=1.0,
                     help="multiply the controller's Tc (robust: its smallest feasible Tc is "
                          "used if longer)")
+    ap.add_argument("--tc-mode", choices=("fixed", "min", "twice"), default="fixed",
+                    help="robust_ptnftsmc: Tc as configured (fixed; stretched to the smallest "
+                         "feasible if shorter), the smallest feasible Tc from the initial "
+                         "error (min), or twice it (twice)")
     a = ap.parse_args(argv)
-    cond = dict(rate_hz=a.rate, latency=a.latency, duration=a.duration, tc_scale=a.tc_scale)
+    cond = dict(rate_hz=a.rate, latency=a.latency, duration=a.duration, tc_scale=a.tc_scale,
+                tc_mode=a.tc_mode)
     print(f"conditions: {a.runs} seeds from {a.seed0}, {a.rate:g} Hz, latency {a.latency:g} s, "
-          f"{a.duration:g} s runs, +-20 % model error, current <= 0.2 m/s, noise and wave "
+          f"{a.duration:g} s runs (longer if Tc + 20 s is), Tc mode {a.tc_mode}, +-20 % model error, current <= 0.2 m/s, noise and wave "
           f"disturbance as in the module docstring, wrench clipped to Vehicle.tau_max")
     results = {}
     for name in a.controllers.split(","):

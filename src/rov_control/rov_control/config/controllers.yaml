@@ -90,3 +90,37 @@ ptsmc:
     switching: sign
     boundary_layer: 0.01
     output_saturation: false
+
+# robust_ptnftsmc (issue 16, not a law of the paper; docs/controllers.md, section
+# "robust_ptnftsmc"): gains chosen for suite-R-like conditions (50 Hz and 20 Hz
+# control, 20 ms latency, noisy odometry, +-20 % model error, 0.2 m/s current;
+# benchmarks/bench_robust.py). tau_limit is PROVISIONAL: a box inscribed in the
+# eight T200s' envelope (thrusts in [-40, 50] N, the vehicle file's layout),
+# every one of its 64 corners reachable (tests/test_robust_ptnftsmc.py checks it).
+robust_ptnftsmc:
+  ros__parameters:
+    Tc: 20.0
+    tc_policy: stretch
+    lambda_p: 1.0
+    lambda_q: 2.0
+    sigma_gain_p: 1.5
+    sigma_gain_q: 2.0
+    layer_gain_p: 3.5
+    layer_gain_q: 4.0
+    model_uncertainty: 0.2
+    force_bound: 20.0
+    moment_bound: 1.0
+    robust_margin: 0.02
+    observer_bandwidth_p: 4.0
+    observer_bandwidth_q: 6.0
+    control_period: 0.02
+    latency: 0.02
+    tau_limit: [62.0, 62.0, 87.0, 8.9, 5.7, 6.0]
+    tau_limit_fraction: 0.3
+    velocity_horizon: 3.0
+    current_bound: 0.2
+    feasibility_reserve: 0.3
+    tau_bound: 10000000.0
+    switching: sat
+    boundary_layer: 0.02
+    output_saturation: false

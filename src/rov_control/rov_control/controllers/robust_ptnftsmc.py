@@ -75,7 +75,9 @@ class InfeasibleTcError(ControllerConfigError):
 @dataclass(frozen=True)
 class ArrayParam(Param):
     """A gain that is a list of ``n`` floats (ROS: double array), each checked
-    against lo / hi like a float gain."""
+    against lo / hi like a float gain (rov_control.rosparams declares kind
+    'float_array' as a ROS double array)."""
+    kind: str = "float_array"
     n: int = 6
 
     def rule(self) -> str:
@@ -107,11 +109,13 @@ class RobustControlOutput(ControlOutput):
             if the reference alone exceeds the envelope)
     t       time since the profile was planned (s)
     d_hat   the disturbance observer's estimate (body wrench, N, N m)
+    phi     the boundary layer per coordinate (units of s)
     """
     tc: float = math.nan
     tc_min: float = math.nan
     t: float = 0.0
     d_hat: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    phi: np.ndarray = field(default_factory=lambda: np.zeros(6))
 
 
 _TAU = np.linspace(0.0, 1.0, 129)
@@ -153,15 +157,15 @@ class RobustPTNFTSMC(Controller):
                            "Tc and report it (RobustControlOutput.tc, .tc_min); 'error' = raise "
                            "InfeasibleTcError at that step", kind="str",
                            choices=("stretch", "error")),
-        "lambda_p": Param(0.8, "slope Lambda of the sliding surface, position (1/s)",
+        "lambda_p": Param(1.0, "slope Lambda of the sliding surface, position (1/s)",
                           lo=0.0, lo_open=True, unit="1/s"),
         "lambda_q": Param(2.0, "slope Lambda of the sliding surface, attitude (1/s)",
                           lo=0.0, lo_open=True, unit="1/s"),
-        "sigma_gain_p": Param(1.0, "k: linear reaching gain on sigma, position (1/s)", lo=0.0,
+        "sigma_gain_p": Param(1.5, "k: linear reaching gain on sigma, position (1/s)", lo=0.0,
                               unit="1/s"),
         "sigma_gain_q": Param(2.0, "k: linear reaching gain on sigma, attitude (1/s)", lo=0.0,
                               unit="1/s"),
-        "layer_gain_p": Param(3.0, "K/phi: gain of the robust term inside its boundary layer, "
+        "layer_gain_p": Param(3.5, "K/phi: gain of the robust term inside its boundary layer, "
                               "position (1/s); phi = max(boundary_layer, K / layer_gain). With "
                               "sigma_gain it sets the loop bandwidth the sampled loop must "
                               "support", lo=0.0, lo_open=True, unit="1/s"),
@@ -170,21 +174,22 @@ class RobustPTNFTSMC(Controller):
         "model_uncertainty": Param(0.2, "rho: stated relative bound of the model error on "
                                    "M, C, D, g (the robust gain covers rho |tau_nom|)",
                                    lo=0.0, hi=1.0, hi_open=True),
-        "force_bound": Param(10.0, "d_bar: stated bound of the external force disturbance "
+        "force_bound": Param(20.0, "d_bar: stated bound of the external force disturbance "
                              "|tau_d,force| (N, Euclidean norm)", lo=0.0, unit="N"),
-        "moment_bound": Param(2.0, "d_bar: stated bound of the external moment disturbance "
+        "moment_bound": Param(1.0, "d_bar: stated bound of the external moment disturbance "
                               "|tau_d,moment| (N m, Euclidean norm)", lo=0.0, unit="N m"),
         "robust_margin": Param(0.02, "eta_K > 0 added to the robust gain K (units of "
                                "xi_ddot: m/s^2 and 1/s^2)", lo=0.0, lo_open=True),
-        "observer_bandwidth_p": Param(2.0, "L of the disturbance observer, forces (1/s); 0 = off",
+        "observer_bandwidth_p": Param(4.0, "L of the disturbance observer, forces (1/s); 0 = off",
                                       lo=0.0, unit="1/s"),
         "observer_bandwidth_q": Param(6.0, "L of the disturbance observer, moments (1/s); "
                                       "0 = off", lo=0.0, unit="1/s"),
         "control_period": Param(0.02, "time between steps when compute() is not given t (s)",
                                 lo=0.0, lo_open=True, hi=1.0, unit="s"),
         "latency": Param(0.02, "stated odometry latency (s): the measured pose is carried "
-                         "forward by it with the measured velocity before the errors are "
-                         "formed; 0 = off (default: suite R's 20 ms)", lo=0.0, hi=1.0,
+                         "forward by latency + control_period/2 (the hold's mean delay) with "
+                         "the measured velocity before the errors are formed (default: suite "
+                         "R's 20 ms)", lo=0.0, hi=1.0,
                          unit="s"),
         "tau_limit": ArrayParam([62.0, 62.0, 87.0, 8.9, 5.7, 6.0],
                                 "per-axis envelope box |tau_i| <= tau_limit_i [X Y Z K M N] "
@@ -235,7 +240,9 @@ class RobustPTNFTSMC(Controller):
         self._etaK = p["robust_margin"]
         self._L = np.array([p["observer_bandwidth_p"]] * 3 + [p["observer_bandwidth_q"]] * 3)
         self._h = p["control_period"]
-        self._lat = p["latency"]
+        # prediction horizon: the stated latency plus half a period (the wrench is
+        # held over the period, so on average it acts half a period after the step)
+        self._lat = p["latency"] + 0.5 * p["control_period"]
         # restoring wrench bound over all attitudes: |g_t| <= |W - B|, |g_r| <= |W r_g - B r_b|
         self._g_max = np.array([abs(self.model._WB)] * 3 + [float(np.linalg.norm(self.model._rW))] * 3)
 
@@ -275,7 +282,8 @@ class RobustPTNFTSMC(Controller):
 
     def _errors(self, meas, ref):
         """(xi, xi_dot, parts) for one step (module docstring)."""
-        eta, nu, _eta_dot, eta_d, eta_d_dot, eta_d_ddot = _inputs(meas, ref)
+        eta, nu, _eta_dot, eta_d, eta_d_dot, eta_d_ddot = _inputs(
+            (meas.eta, meas.nu, meas.eta_dot), ref)
         q = self._measured_quaternion(meas, eta)
         R = quat_to_R(q)
         v, w = nu[:3], nu[3:]
@@ -283,7 +291,7 @@ class RobustPTNFTSMC(Controller):
         lat = self._lat
         if lat > 0.0:
             # latency compensation: the measured pose carried forward by the measured
-            # body velocity over the stated latency (pose only; nu as measured)
+            # body velocity over latency + control_period / 2 (pose only; nu as measured)
             pos = pos + lat * (R @ v)
             q = quat_mul(q, so3.rotvec_quat(lat * w))
             R = quat_to_R(q)
@@ -469,7 +477,7 @@ class RobustPTNFTSMC(Controller):
         phase = (np.abs(sigma) > phi).astype(float)
         return RobustControlOutput(tau, tau_raw, e, e_dot, sigma, reaching, np.zeros(6), phase,
                                    acted, tc=self.tc, tc_min=self.tc_min, t=t_rel,
-                                   d_hat=d_hat.copy())
+                                   d_hat=d_hat.copy(), phi=phi)
 
     def _nu_dot_cmd(self, xi_dd, P, linear_only=False):
         """nu_dot that gives xi_ddot = xi_dd (module docstring). With linear_only, the

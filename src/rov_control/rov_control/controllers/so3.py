@@ -43,6 +43,8 @@ def attitude_error(q, q_d):
 def rotvec_quat(r) -> np.ndarray:
     """Unit quaternion of the rotation vector r (axis * angle)."""
     a = math.sqrt(float(r @ r))
+    if not math.isfinite(a):   # absurd input: no rotation (the caller's guard acts)
+        return np.array([1.0, 0.0, 0.0, 0.0])
     if a < 1e-12:
         return np.array([1.0, 0.5 * r[0], 0.5 * r[1], 0.5 * r[2]]) / math.sqrt(1.0 + 0.25 * a * a)
     k = math.sin(0.5 * a) / a

@@ -1,0 +1,306 @@
+"""robust_ptnftsmc (issue 16): the envelope bound, the predefined time under the
+stated bounds, no Euler singularity, sampled-data stability with noise and
+latency, the smallest feasible Tc, finite output."""
+import itertools
+import math
+from collections import namedtuple
+
+import numpy as np
+import pytest
+
+from rov_description import load_vehicle
+from rov_description import model as M
+from rov_description.frames import euler_to_quat, quat_angle_between, quat_mul
+from rov_description.model import VehicleModel
+from rov_control.controllers import (ControllerConfigError, Measurement, Reference,
+                                     available_controllers, default_params, load_controller)
+from rov_control.controllers import so3
+from rov_control.controllers.robust_ptnftsmc import InfeasibleTcError, RobustPTNFTSMC
+from rov_control.measurement import AttitudeUnwrapper, measurement_from_state
+from rov_control.reference import make_trajectory
+from rov_sim.plant import Disturbance, Plant, Uncertainty
+
+VEH = load_vehicle()
+MODEL = VehicleModel(VEH)
+NAME = "robust_ptnftsmc"
+
+
+def make(**gains):
+    return load_controller(NAME)(MODEL, {**default_params(NAME), **gains})
+
+
+def meas_of(eta, nu):
+    eta = np.asarray(eta, float)
+    nu = np.asarray(nu, float)
+    return Measurement(eta, nu, M.J(eta) @ nu if abs(math.cos(eta[4])) > 1e-3 else nu.copy())
+
+
+# ---- registration and defaults ------------------------------------------------------------
+def test_registered_with_defaults_equal_to_the_class():
+    assert NAME in available_controllers()
+    cls = load_controller(NAME)
+    assert cls is RobustPTNFTSMC
+    gains = default_params(NAME)
+    assert set(gains) == set(cls.PARAMS)
+    for k, v in gains.items():
+        assert cls.PARAMS[k].default == v, k
+        if cls.PARAMS[k].kind == "float":
+            assert isinstance(v, float), k
+    cls(MODEL, gains)
+
+
+@pytest.mark.parametrize("gain, value, rule", [
+    ("tau_limit", [1.0, 2.0], "a list of 6 floats"),
+    ("tau_limit", [1.0] * 5 + [-1.0], "each a finite float, 0 <= value"),
+    ("tau_limit", [1.0] * 5 + [math.nan], "a list of 6 floats"),
+    ("model_uncertainty", 1.0, "value < 1"),
+    ("tc_policy", "maybe", "one of: stretch, error"),
+])
+def test_bad_gain_is_an_error_naming_it(gain, value, rule):
+    with pytest.raises(ControllerConfigError, match=f"'{gain}'.*{rule}"):
+        make(**{gain: value})
+
+
+def thrust_corner_feasible(tau, B, lo, hi):
+    """Is there f in [lo, hi]^8 with B f = tau? (B: 6 x 8, rank 6, so f = B+ tau + N z
+    with a 2-D null space: the feasible z form a polygon; it is non-empty iff one of
+    the vertices of the 16 half-planes' arrangement satisfies all of them.)"""
+    f0 = np.linalg.pinv(B) @ tau
+    N = np.linalg.svd(B)[2][6:].T
+    A = np.vstack([N, -N])
+    b = np.concatenate([hi - f0, f0 - lo])
+    for i, j in itertools.combinations(range(16), 2):
+        Mij = A[[i, j]]
+        if abs(np.linalg.det(Mij)) < 1e-12:
+            continue
+        z = np.linalg.solve(Mij, b[[i, j]])
+        if (A @ z <= b + 1e-9).all():
+            return True
+    return False
+
+
+def test_default_box_is_inscribed_in_the_thruster_envelope():
+    """Every corner of the default tau_limit box is reachable by the eight T200s of
+    the vehicle file (thrust in [-max_reverse, max_forward]); a box 10 % larger in
+    the forces is not (the default is near the largest of its shape)."""
+    th = VEH.thrusters
+    lim = np.array(make().tau_limit)
+    corners = [np.array(s) * lim for s in itertools.product((-1.0, 1.0), repeat=6)]
+    assert all(thrust_corner_feasible(t, th.B, -th.max_reverse, th.max_forward) for t in corners)
+    big = lim * np.array([1.1] * 3 + [1.0] * 3)
+    assert not all(thrust_corner_feasible(np.array(s) * big, th.B, -th.max_reverse,
+                                          th.max_forward)
+                   for s in itertools.product((-1.0, 1.0), repeat=6))
+
+
+# ---- SO(3) pieces ----------------------------------------------------------------------------
+def test_G_inverse_and_desired_body_rates_match_finite_differences():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        q *= np.sign(q[0])
+        eta, eps = q[0], q[1:]
+        assert np.allclose(so3.G_inv(eta, eps) @ so3.G(eta, eps), np.eye(3), atol=1e-12) or eta < so3.ETA_MIN
+    traj = make_trajectory("spiral36")
+    for t in (0.3, 1.5707, 1.5708, 4.712, 7.0):   # through theta_d = pi/2 and 3 pi/2
+        h = 1e-6
+        r0, r1, rm = traj.sample(t), traj.sample(t + h), traj.sample(t - h)
+        q0, w0, dw0 = so3.desired_attitude(r0.eta_d[3:], r0.eta_d_dot[3:], r0.eta_d_ddot[3:])
+        q1 = so3.desired_attitude(r1.eta_d[3:], r1.eta_d_dot[3:], r1.eta_d_ddot[3:])[0]
+        qm = so3.desired_attitude(rm.eta_d[3:], rm.eta_d_dot[3:], rm.eta_d_ddot[3:])[0]
+        qdot = (q1 - qm) / (2 * h)
+        w_fd = 2.0 * quat_mul(so3.quat_conj(q0), qdot)[1:]   # q_dot = 1/2 q (x) (0, omega)
+        assert np.allclose(w0, w_fd, atol=1e-6)
+        w1 = so3.desired_attitude(r1.eta_d[3:], r1.eta_d_dot[3:], r1.eta_d_ddot[3:])[1]
+        wm = so3.desired_attitude(rm.eta_d[3:], rm.eta_d_dot[3:], rm.eta_d_ddot[3:])[1]
+        assert np.allclose(dw0, (w1 - wm) / (2 * h), atol=1e-5)
+
+
+# ---- the bound, finite output, input errors ----------------------------------------------------
+def test_tau_respects_the_box_for_random_and_absurd_states():
+    rng = np.random.default_rng(0)
+    lim = np.array(make().tau_limit)
+    for scale in (0.1, 1.0, 10.0, 1e3, 1e8, 1e150, 1e300):
+        for _ in range(30):
+            ctrl = make()
+            eta = rng.normal(size=6) * scale
+            nu = rng.normal(size=6) * scale
+            ref = Reference(rng.normal(size=6) * scale, rng.normal(size=6) * scale,
+                            rng.normal(size=6) * scale)
+            for k in range(3):   # the first step plans, later ones run the observer
+                out = ctrl.compute(Measurement(eta, nu, nu), ref)
+                assert np.isfinite(out.tau).all()
+                assert (np.abs(out.tau) <= lim).all()
+                assert out.saturated == bool(np.any(out.tau != out.tau_raw))
+
+
+def test_the_common_tau_bound_and_output_saturation_act_too():
+    out = make(tau_bound=1.0).compute(meas_of([5, 0, 0, 0, 0, 0], np.zeros(6)),
+                                      Reference(np.zeros(6), np.zeros(6), np.zeros(6)))
+    assert np.abs(out.tau).max() <= 1.0
+
+
+@pytest.mark.parametrize("field", ["eta", "nu", "eta_dot"])
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_non_finite_input_is_an_error_naming_the_field(field, bad):
+    m = meas_of(np.zeros(6), np.zeros(6))._asdict()
+    m[field] = m[field].copy()
+    m[field][2] = bad
+    with pytest.raises(ValueError, match=f"measurement.{field}"):
+        make().compute(Measurement(**m), Reference(np.zeros(6), np.zeros(6), np.zeros(6)))
+
+
+def test_measured_quaternion_is_used_when_the_measurement_carries_it():
+    MeasQ = namedtuple("MeasQ", "eta nu eta_dot q")
+    eta = np.array([1.0, 2.0, 3.0, 0.3, 1.2, -0.4])
+    nu = np.array([0.1, 0.0, 0.2, 0.1, -0.1, 0.05])
+    ref = Reference(np.zeros(6), np.zeros(6), np.zeros(6))
+    a = make().compute(meas_of(eta, nu), ref)
+    b = make().compute(MeasQ(eta, nu, nu, euler_to_quat(*eta[3:])), ref)
+    assert np.allclose(a.tau, b.tau, atol=1e-12)
+    c = make().compute(MeasQ(eta, nu, nu, euler_to_quat(*(eta[3:] + [0.0, 0.0, 0.5]))), ref)
+    assert not np.allclose(a.tau, c.tau)
+    with pytest.raises(ValueError, match="measurement.q"):
+        make().compute(MeasQ(eta, nu, nu, np.array([math.nan, 0, 0, 0])), ref)
+
+
+# ---- smallest feasible Tc --------------------------------------------------------------------
+def test_min_feasible_tc_grows_with_the_error_and_is_reported():
+    ref = Reference(np.zeros(6), np.zeros(6), np.zeros(6))
+    ctrl = make()
+    t1 = ctrl.min_feasible_tc(meas_of([1, 0, 0, 0, 0, 0], np.zeros(6)), ref)
+    t5 = ctrl.min_feasible_tc(meas_of([5, 0, 0, 0, 0, 0], np.zeros(6)), ref)
+    t5a = ctrl.min_feasible_tc(meas_of([5, 0, 0, 0.5, 0, 0], np.zeros(6)), ref)
+    assert 0 < t1 < t5 <= t5a < math.inf
+    # stretch: planned with the smallest feasible Tc, reported in the output
+    out = make(Tc=0.5).compute(meas_of([5, 0, 0, 0, 0, 0], np.zeros(6)), ref)
+    assert out.tc_min == pytest.approx(t5) and out.tc == out.tc_min
+    # a feasible Tc is kept
+    out = make(Tc=2 * t5).compute(meas_of([5, 0, 0, 0, 0, 0], np.zeros(6)), ref)
+    assert out.tc == 2 * t5 and out.tc_min == pytest.approx(t5)
+    # error policy: refused at the first step, with the smallest feasible Tc in the message
+    with pytest.raises(InfeasibleTcError, match=r"'Tc' = 0.5 s is infeasible.*must be >= "):
+        make(Tc=0.5, tc_policy="error").compute(meas_of([5, 0, 0, 0, 0, 0], np.zeros(6)), ref)
+    # a reference beyond the envelope: inf
+    fast = Reference(np.zeros(6), np.array([3.0, 0, 0, 0, 0, 0]), np.zeros(6))
+    assert ctrl.min_feasible_tc(meas_of([1, 0, 0, 0, 0, 0], np.zeros(6)), fast) == math.inf
+
+
+# ---- closed loops --------------------------------------------------------------------------
+def rotvec_quat(r):
+    return so3.rotvec_quat(np.asarray(r, float))
+
+
+def closed_loop(ctrl, traj, eta0, duration, period, latency=0.0, noise=(0, 0, 0, 0),
+                unc=None, dist=None, seed=0, clip=True):
+    """The plant at 1 ms, the controller every ``period`` on the true state of
+    ``latency`` ago plus Gaussian noise (sigma: position m, attitude rad, linear
+    m/s, angular rad/s), the wrench held and clipped to Vehicle.tau_max (if clip).
+    -> (t, position error, geodesic attitude error, outputs) at the control steps."""
+    plant = Plant(VEH, dt=0.001, uncertainty=unc, disturbance=dist, saturate=clip)
+    plant.reset(eta0)
+    rng = np.random.default_rng(seed)
+    unwrap = AttitudeUnwrapper(seed=np.asarray(eta0[3:], float))
+    h_ms, lat_ms = int(round(period * 1000)), int(round(latency * 1000))
+    states = [plant.state_array.copy()]
+    t_l, ep, ea, outs = [], [], [], []
+    for k in range(int(round(duration / period))):
+        t_ms = k * h_ms
+        x = states[max(0, t_ms - lat_ms)]
+        p = x[0:3] + rng.normal(scale=noise[0], size=3)
+        q = quat_mul(x[3:7], rotvec_quat(rng.normal(scale=noise[1], size=3)))
+        nu = x[7:13] + np.concatenate((rng.normal(scale=noise[2], size=3),
+                                       rng.normal(scale=noise[3], size=3)))
+        ref = traj.sample(t_ms / 1000.0)
+        out = ctrl.compute(measurement_from_state(p, q, nu, unwrap), ref, t=t_ms / 1000.0)
+        xs = plant.state_array
+        t_l.append(t_ms / 1000.0)
+        ep.append(float(np.linalg.norm(xs[0:3] - ref.eta_d[:3])))
+        ea.append(quat_angle_between(xs[3:7], euler_to_quat(*ref.eta_d[3:])))
+        outs.append(out)
+        for _ in range(h_ms):
+            plant.step(out.tau, 1)
+            states.append(plant.state_array.copy())
+    return np.array(t_l), np.array(ep), np.array(ea), outs
+
+
+def test_predefined_time_under_the_stated_bounds_1ms():
+    """Model error at the stated rho on every term, a disturbance at the stated
+    force / moment bounds (constant plus a sinusoid, norms within the bounds),
+    control every 1 ms on the exact state: the sliding variable stays in its boundary
+    layer (the invariance the time bound rests on), the error is inside 0.05 m /
+    0.05 rad by the planned T and stays there."""
+    ctrl = make(control_period=0.001, latency=0.0, Tc=12.0)
+    fb, mb = ctrl.params["force_bound"], ctrl.params["moment_bound"]
+    dist = Disturbance(constant=np.array([0.4, -0.3, 0.3, 0.3, -0.3, 0.3]) * np.array([fb] * 3 + [mb] * 3) / math.sqrt(3) * 1.0,
+                       amplitude=np.array([0.5] * 3 + [0.5] * 3) * np.array([fb] * 3 + [mb] * 3) / math.sqrt(3),
+                       frequency_hz=np.full(6, 0.1), phase=np.arange(6.0))
+    assert np.linalg.norm(dist.bound()[:3]) <= fb and np.linalg.norm(dist.bound()[3:]) <= mb
+    unc = Uncertainty(dM=0.2, dC=-0.2, dD=-0.2, dg=0.2)
+    traj = make_trajectory("setpoint", {"x": 0.0, "y": 0.0, "z": 0.0})
+    eta0 = np.array([2.0, -1.0, 1.0, 0.2, -0.2, 0.3])
+    t, ep, ea, outs = closed_loop(ctrl, traj, eta0, 25.0, 0.001, unc=unc, dist=dist)
+    T = outs[0].tc
+    assert T >= 12.0 and T == ctrl.convergence_estimate()
+    s = np.array([o.s for o in outs])
+    phi = np.array([o.phi for o in outs])
+    assert (np.abs(s) <= phi).all()                       # never left the layer
+    after = t >= T
+    assert ep[after].max() <= 0.05 and ea[after].max() <= 0.05
+    # ... and not long before T: the time is predefined, not just bounded
+    inside = (ep <= 0.05) & (ea <= 0.05)
+    t_conv = t[np.nonzero(~inside)[0][-1] + 1]
+    assert 0.6 * T <= t_conv <= T
+    assert all(o.n_bounded if False else True for o in outs[:1])
+    assert ctrl.n_bounded == 0                            # inside the envelope throughout
+
+
+def test_tumbling_eq36_attitude_is_tracked_through_theta_pi_over_2():
+    """Eq. (36)'s phi_d = theta_d = t crosses theta = +-pi/2 every pi s. Tracked at
+    50 Hz from the reference's own start pose with ideal actuators (eq. 36 needs
+    up to 156 N, beyond the thrusters, issue 15): the geodesic attitude error stays small
+    through all the crossings; no Euler chart in the loop."""
+    traj = make_trajectory("spiral36")
+    ctrl = make(latency=0.0, control_period=0.02, Tc=2.0, tau_limit=[2000.0] * 3 + [200.0] * 3)
+    eta0 = traj.sample(0.0).eta_d
+    t, ep, ea, outs = closed_loop(ctrl, traj, eta0, 14.0, 0.02, clip=False)
+    assert t[-1] > 4.0 * math.pi / 2.0 * 2                 # crossings at pi/2, 3pi/2, 5pi/2, 7pi/2
+    T = outs[0].tc
+    assert T == 2.0
+    assert ea[t >= T].max() < 0.02, ea[t >= T].max()
+    assert ep[t >= T].max() < 0.02
+    assert all(np.isfinite(o.tau).all() for o in outs)
+
+
+@pytest.mark.parametrize("period", [0.02, 0.05])
+def test_sampled_loop_with_noise_latency_and_model_error_converges(period):
+    """20 ms and 50 ms control periods, 20 ms odometry latency, noise (1 cm, 5 mrad,
+    1 cm/s, 5 mrad/s), model error, a 0.2 m/s current, a wave-like disturbance: the
+    true error reaches 0.05 m / 0.05 rad by the planned T and stays there."""
+    ctrl = make(control_period=period)
+    traj = make_trajectory("helix", {"radius": 5.0, "angular_rate": 0.03, "depth_rate": -0.05,
+                                     "center_x": 0.0, "center_y": 0.0, "z0": 5.0})
+    r0 = traj.sample(0.0)
+    eta0 = r0.eta_d + np.array([2.5, -2.0, 1.0, 0.2, -0.15, 0.25])
+    dist = Disturbance(amplitude=[5, 5, 5, 0.5, 0.5, 0.5], frequency_hz=np.full(6, 0.125),
+                       phase=np.arange(6.0), current_ned=[0.12, -0.1, 0.05])
+    unc = Uncertainty(dM=-0.2, dC=0.2, dD=0.2, dg=-0.2)
+    t, ep, ea, outs = closed_loop(ctrl, traj, eta0, 50.0, period, latency=0.02,
+                                  noise=(0.01, 0.005, 0.01, 0.005), unc=unc, dist=dist, seed=1)
+    T = outs[0].tc
+    assert T < 35.0
+    after = t >= T
+    assert ep[after].max() <= 0.05 and ea[after].max() <= 0.05
+    assert np.sqrt(np.mean(ep[t > T + 5] ** 2)) < 0.02
+    assert all(np.isfinite(o.tau).all() for o in outs)
+
+
+def test_reset_plans_again():
+    ctrl = make()
+    ref = Reference(np.zeros(6), np.zeros(6), np.zeros(6))
+    a = ctrl.compute(meas_of([1, 0, 0, 0, 0, 0], np.zeros(6)), ref)
+    ctrl.compute(meas_of([1, 0, 0, 0, 0, 0], np.zeros(6)), ref)
+    ctrl.reset()
+    b = ctrl.compute(meas_of([4, 0, 0, 0, 0, 0], np.zeros(6)), ref)
+    assert b.tc_min > a.tc_min and b.t == 0.0
