@@ -180,9 +180,9 @@ class RobustPTNFTSMC(Controller):
                               "|tau_d,moment| (N m, Euclidean norm)", lo=0.0, unit="N m"),
         "robust_margin": Param(0.02, "eta_K > 0 added to the robust gain K (units of "
                                "xi_ddot: m/s^2 and 1/s^2)", lo=0.0, lo_open=True),
-        "observer_bandwidth_p": Param(4.0, "L of the disturbance observer, forces (1/s); 0 = off",
+        "observer_bandwidth_p": Param(6.0, "L of the disturbance observer, forces (1/s); 0 = off",
                                       lo=0.0, unit="1/s"),
-        "observer_bandwidth_q": Param(6.0, "L of the disturbance observer, moments (1/s); "
+        "observer_bandwidth_q": Param(10.0, "L of the disturbance observer, moments (1/s); "
                                       "0 = off", lo=0.0, unit="1/s"),
         "control_period": Param(0.02, "time between steps when compute() is not given t (s)",
                                 lo=0.0, lo_open=True, hi=1.0, unit="s"),
@@ -191,6 +191,10 @@ class RobustPTNFTSMC(Controller):
                          "the measured velocity before the errors are formed (default: suite "
                          "R's 20 ms)", lo=0.0, hi=1.0,
                          unit="s"),
+        "filter_bandwidth_p": Param(8.0, "bandwidth of the position filter (1/s; large = "
+                                    "the measurement as is)", lo=0.0, lo_open=True, unit="1/s"),
+        "filter_bandwidth_v": Param(8.0, "bandwidth of the velocity filter (1/s; large = "
+                                    "the measurement as is)", lo=0.0, lo_open=True, unit="1/s"),
         "tau_limit": ArrayParam([62.0, 62.0, 87.0, 8.9, 5.7, 6.0],
                                 "per-axis envelope box |tau_i| <= tau_limit_i [X Y Z K M N] "
                                 "(N, N m); an entry 0 = tau_limit_fraction x Vehicle.tau_max. "
@@ -243,6 +247,8 @@ class RobustPTNFTSMC(Controller):
         # prediction horizon: the stated latency plus half a period (the wrench is
         # held over the period, so on average it acts half a period after the step)
         self._lat = p["latency"] + 0.5 * p["control_period"]
+        self._wfp = p["filter_bandwidth_p"]
+        self._wfv = p["filter_bandwidth_v"]
         # restoring wrench bound over all attitudes: |g_t| <= |W - B|, |g_r| <= |W r_g - B r_b|
         self._g_max = np.array([abs(self.model._WB)] * 3 + [float(np.linalg.norm(self.model._rW))] * 3)
 
@@ -262,6 +268,8 @@ class RobustPTNFTSMC(Controller):
         self._z = None            # disturbance observer state
         self._d_hat = np.zeros(6)
         self._prev = None         # (n(nu, q), tau) of the last step, for the observer
+        self._pf = self._vf = None  # position / velocity filter state (NED)
+        self._a_prev = np.zeros(3)  # the last commanded NED acceleration
         self.tc = math.nan
         self.tc_min = math.nan
 
@@ -280,24 +288,29 @@ class RobustPTNFTSMC(Controller):
             return q / n
         return euler_to_quat(eta[3], eta[4], eta[5])
 
-    def _errors(self, meas, ref):
-        """(xi, xi_dot, parts) for one step (module docstring)."""
+    def _errors(self, meas, ref, dt=0.0, filt=False):
+        """(xi, xi_dot, parts) for one step (module docstring); with filt, the
+        position / velocity filter is stepped by dt first."""
         eta, nu, _eta_dot, eta_d, eta_d_dot, eta_d_ddot = _inputs(
             (meas.eta, meas.nu, meas.eta_dot), ref)
         q = self._measured_quaternion(meas, eta)
         R = quat_to_R(q)
-        v, w = nu[:3], nu[3:]
-        pos = eta[:3]
+        w = nu[3:]
+        pos, v_w = eta[:3], R @ nu[:3]          # NED position and velocity
+        if filt:
+            pos, v_w = self._filter(pos, v_w, dt)
         lat = self._lat
         if lat > 0.0:
             # latency compensation: the measured pose carried forward by the measured
-            # body velocity over latency + control_period / 2 (pose only; nu as measured)
-            pos = pos + lat * (R @ v)
+            # velocity over latency + control_period / 2 (pose only)
+            pos = pos + lat * v_w
             q = quat_mul(q, so3.rotvec_quat(lat * w))
             R = quat_to_R(q)
+        v = R.T @ v_w
+        nu = np.concatenate((v, w))
         q_d, w_d, w_d_dot = so3.desired_attitude(eta_d[3:], eta_d_dot[3:], eta_d_ddot[3:])
         e_p = pos - eta_d[:3]
-        e_p_dot = R @ v - eta_d_dot[:3]
+        e_p_dot = v_w - eta_d_dot[:3]
         h, eps = so3.attitude_error(q, q_d)
         R_e = quat_to_R(np.concatenate(([h], eps)))
         w_d_b = R_e.T @ w_d                     # omega_d in the body frame
@@ -309,6 +322,25 @@ class RobustPTNFTSMC(Controller):
         parts = dict(R=R, nu=nu, v=v, w=w, a_d=eta_d_ddot[:3], v_d=eta_d_dot[:3], h=h, eps=eps,
                      R_e=R_e, w_d_b=w_d_b, w_d_dot=w_d_dot, w_d=w_d, w_e=w_e, e_q_dot=e_q_dot)
         return xi, xi_dot, parts
+
+    def _filter(self, p_m, v_m, dt):
+        """Position / velocity filter (NED), a Luenberger observer with the last
+        step's commanded acceleration as input: predict p + dt v + dt^2/2 a,
+        v + dt a, then correct with gains 1 - exp(-dt w_f) (w_f: filter_bandwidth_p,
+        filter_bandwidth_v; large = no filtering). The first step takes the measurement."""
+        if self._pf is None or dt <= 0.0:
+            self._pf, self._vf = p_m.copy(), v_m.copy()
+            return self._pf, self._vf
+        a = self._a_prev
+        pp = self._pf + dt * self._vf + 0.5 * dt * dt * a
+        vp = self._vf + dt * a
+        gp = 1.0 - math.exp(-dt * self._wfp)
+        gv = 1.0 - math.exp(-dt * self._wfv)
+        self._pf = pp + gp * (p_m - pp)
+        self._vf = vp + gv * (v_m - vp)
+        if not (np.isfinite(self._pf).all() and np.isfinite(self._vf).all()):
+            self._pf, self._vf = p_m.copy(), v_m.copy()      # absurd inputs: restart
+        return self._pf, self._vf
 
     def _n(self, nu, R):
         """C(nu) nu + D(nu) nu + g(q) of eq. (2), nominal model."""
@@ -414,7 +446,7 @@ class RobustPTNFTSMC(Controller):
             return self._step(meas, ref, dt)
 
     def _step(self, meas, ref, dt_obs):
-        xi, xi_dot, P = self._errors(meas, ref)
+        xi, xi_dot, P = self._errors(meas, ref, dt_obs, filt=True)
         if self._plan is None:
             self._plan_profile(xi, xi_dot, P)
         t_rel = self._t - self._plan[0]
@@ -459,6 +491,7 @@ class RobustPTNFTSMC(Controller):
         robust = -K * g
         reaching = -self._k * sigma + robust             # the commanded sigma_dot
         tau_raw = tau_nom + self._M @ self._nu_dot_cmd(robust, P, linear_only=True)
+        self._a_prev = P["a_d"] + xi_dd0[:3] + robust[:3]     # for the filter's prediction
 
         # envelope box, |tau| bound, non-finite guard
         bound = np.minimum(self.tau_limit, self._bound)
