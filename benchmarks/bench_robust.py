@@ -108,6 +108,8 @@ def run(seed: int, conditions: dict | None = None, controller: str = "robust_ptn
         ctrl.configure({"control_period": 1.0 / c["rate_hz"]})
     if c["tc_scale"] != 1.0 and "Tc" in ctrl.params:
         ctrl.configure({"Tc": ctrl.params["Tc"] * c["tc_scale"]})
+    lim = np.array(getattr(ctrl, "tau_limit", plant.tau_max), dtype=float)
+    peak = 0.0   # largest |tau_raw_i| / limit_i (robust: its box; others: Vehicle.tau_max)
     rng = np.random.default_rng(d["noise_seed"])
     unwrap = AttitudeUnwrapper(seed=eta0[3:])
     h_ms = int(round(1000.0 / c["rate_hz"]))
@@ -138,23 +140,30 @@ def run(seed: int, conditions: dict | None = None, controller: str = "robust_ptn
             tc0 = ctrl.convergence_estimate() or 0.0
             n_ms = max(n_ms, int(round(1000.0 * (tc0 + c["steady_window"] + 5.0))))
         tau = np.clip(out.tau, -plant.tau_max, plant.tau_max)
+        peak = max(peak, float(np.max(np.abs(out.tau_raw) / lim)))
         if tau_prev is not None:
             tv += float(np.abs(tau - tau_prev).sum())
         tau_prev = tau
-        # integrate one control period, keeping the states the latency needs
-        for j in range(h_ms):
-            plant.step(tau, 1)
-            k_ms += 1
-            if (k_ms + lat_ms) % h_ms == 0 or lat_ms == 0:
+        # integrate one control period in chunks, keeping the states the latency needs
+        # (the measurement of step j is the state at j h - lat)
+        end = k_ms + h_ms
+        while k_ms < end:
+            nxt = end
+            snap = ((k_ms + lat_ms) // h_ms + 1) * h_ms - lat_ms   # next j h - lat > k_ms
+            if k_ms < snap < end:
+                nxt = snap
+            plant.step(tau, nxt - k_ms)
+            k_ms = nxt
+            if (k_ms + lat_ms) % h_ms == 0:
                 hist[k_ms] = plant.state_array.copy()
+        for key in [kk for kk in hist if kk < k_ms - lat_ms - h_ms]:
+            del hist[key]
         # log the true error once per control period
         r = traj.sample(k_ms / 1000.0)
         xs = plant.state_array
         t_log.append(k_ms / 1000.0)
         ep_log.append(float(np.linalg.norm(xs[0:3] - r.eta_d[:3])))
         ea_log.append(quat_angle_between(xs[3:7], euler_to_quat(*r.eta_d[3:])))
-        for key in [kk for kk in hist if kk < k_ms - lat_ms - h_ms]:
-            del hist[key]
     t = np.array(t_log)
     ep, ea = np.array(ep_log), np.array(ea_log)
     inside = (ep <= c["band_pos"]) & (ea <= c["band_att"])
@@ -173,7 +182,7 @@ def run(seed: int, conditions: dict | None = None, controller: str = "robust_ptn
                 rms_att=float(np.sqrt(np.mean(ea[w] ** 2))),
                 max_pos_final=float(ep[w].max()), tv_per_s=tv / duration,
                 e0_pos=float(np.linalg.norm(d["dpos"])), e0_att=float(np.linalg.norm(d["datt"])),
-                bounded_share=ctrl.n_bounded / max(1, ctrl.n_steps))
+                bounded_share=ctrl.n_bounded / max(1, ctrl.n_steps), peak_tau_ratio=peak)
 
 
 def summarize(rows):
@@ -186,7 +195,8 @@ def summarize(rows):
                 rms_pos_med=float(np.median(f("rms_pos"))), rms_pos_max=float(np.max(f("rms_pos"))),
                 rms_att_med=float(np.median(f("rms_att"))), rms_att_max=float(np.max(f("rms_att"))),
                 tv_med=float(np.median(f("tv_per_s"))),
-                tc_med=float(np.median(f("tc"))), bounded=float(np.median(f("bounded_share"))))
+                tc_med=float(np.median(f("tc"))), bounded=float(np.median(f("bounded_share"))),
+                peak_med=float(np.median(f("peak_tau_ratio"))))
 
 
 def main(argv=None):
@@ -221,7 +231,8 @@ def main(argv=None):
               f"{s['tc_med']:.1f} s)  steady RMS pos median {100 * s['rms_pos_med']:.2f} cm "
               f"(max {100 * s['rms_pos_max']:.2f})  att median {s['rms_att_med']:.4f} rad "
               f"(max {s['rms_att_max']:.4f})  TV {s['tv_med']:.1f} N/s  clipped share "
-              f"{s['bounded']:.2f}  [{time.perf_counter() - t0:.1f} s wall]")
+              f"{s['bounded']:.2f}  peak |tau_raw|/limit median {s['peak_med']:.2f}  "
+              f"[{time.perf_counter() - t0:.1f} s wall]")
     names = list(results)
     if len(names) == 2:
         a_, b_ = results[names[0]], results[names[1]]

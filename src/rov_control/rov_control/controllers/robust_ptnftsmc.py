@@ -119,6 +119,7 @@ class RobustControlOutput(ControlOutput):
 
 
 _TAU = np.linspace(0.0, 1.0, 129)
+_I3 = np.eye(3)
 
 
 def _profile_eval(A, V, T, Tv, t):
@@ -517,13 +518,15 @@ class RobustPTNFTSMC(Controller):
         part linear in xi_dd alone (for adding the robust term)."""
         R, v, w = P["R"], P["v"], P["w"]
         h, eps, w_e = P["h"], P["eps"], P["w_e"]
-        Gi = so3.G_inv(h, eps)
+        Gi = P.get("G_inv")
+        if Gi is None:
+            Gi = P["G_inv"] = so3.G_inv(h, eps)
         if linear_only:
             return np.concatenate((R.T @ xi_dd[:3], Gi @ xi_dd[3:]))
-        lin = R.T @ (P["a_d"] + xi_dd[:3]) - np.cross(w, v)
+        lin = R.T @ (P["a_d"] + xi_dd[:3]) - so3.cross(w, v)
         e_q_dot = P["e_q_dot"]
         h_dot = -0.5 * float(eps @ w_e)
-        G_dot = 0.5 * (h_dot * np.eye(3) + so3.skew(e_q_dot))
+        G_dot = 0.5 * (h_dot * _I3 + so3.skew(e_q_dot))
         w_e_dot = Gi @ (xi_dd[3:] - G_dot @ w_e)
-        ang = w_e_dot + P["R_e"].T @ P["w_d_dot"] - np.cross(w_e, P["w_d_b"])
+        ang = w_e_dot + P["R_e"].T @ P["w_d_dot"] - so3.cross(w_e, P["w_d_b"])
         return np.concatenate((lin, ang))

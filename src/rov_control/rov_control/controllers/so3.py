@@ -24,6 +24,15 @@ def quat_conj(q) -> np.ndarray:
     return np.array([q[0], -q[1], -q[2], -q[3]])
 
 
+def cross(a, b) -> np.ndarray:
+    """a x b for 3-vectors (numpy's cross costs ~10x more on this size)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
+_I3 = np.eye(3)
+
+
 def skew(a) -> np.ndarray:
     """S(a) b = a x b."""
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
@@ -54,7 +63,7 @@ def rotvec_quat(r) -> np.ndarray:
 def G(eta, eps) -> np.ndarray:
     """eps_dot = G(q_e) omega_e, G = 1/2 (eta I + S(eps)) (from q_e_dot = 1/2 q_e (x) (0, omega_e),
     omega_e = omega - R_e^T omega_d in the body frame)."""
-    return 0.5 * (eta * np.eye(3) + skew(eps))
+    return 0.5 * (eta * _I3 + skew(eps))
 
 
 def G_inv(eta, eps) -> np.ndarray:
@@ -66,7 +75,7 @@ def G_inv(eta, eps) -> np.ndarray:
     result is then a bounded matrix that still gives the right direction of
     descent, and the wrench is clipped to the envelope anyway)."""
     h = max(eta, ETA_MIN)
-    return 2.0 * (h * np.eye(3) + np.outer(eps, eps) / h - skew(eps))
+    return 2.0 * (h * _I3 + np.outer(eps, eps) / h - skew(eps))
 
 
 def T_inv(phi, theta) -> np.ndarray:
