@@ -173,10 +173,11 @@ def run(seed: int, conditions: dict | None = None, controller: str = "robust_ptn
     else:
         t_conv = math.inf
     tc = ctrl.convergence_estimate()
+    tc = math.nan if tc is None else float(tc)   # NFTSMC has none
     w = t >= t[-1] - c["steady_window"]
     duration = n_ms / 1000.0
     return dict(seed=seed, controller=controller, duration=duration, converged=bool(inside[-1]), t_conv=t_conv,
-                tc=tc, t_conv_over_tc=(t_conv / tc if tc else math.nan),
+                tc=tc, t_conv_over_tc=t_conv / tc,
                 tc_min=getattr(ctrl, "tc_min", math.nan),
                 rms_pos=float(np.sqrt(np.mean(ep[w] ** 2))),
                 rms_att=float(np.sqrt(np.mean(ea[w] ** 2))),
@@ -188,14 +189,15 @@ def run(seed: int, conditions: dict | None = None, controller: str = "robust_ptn
 def summarize(rows):
     conv = [r for r in rows if r["converged"]]
     ratio = np.array([r["t_conv_over_tc"] for r in conv]) if conv else np.array([math.nan])
+    tconv = np.array([r["t_conv"] for r in conv]) if conv else np.array([math.nan])
     f = lambda k: np.array([r[k] for r in rows])  # noqa: E731
-    return dict(n=len(rows), success=len(conv) / len(rows),
+    return dict(n=len(rows), success=len(conv) / len(rows), t_conv_med=float(np.median(tconv)),
                 ratio_med=float(np.median(ratio)), ratio_min=float(np.min(ratio)),
                 ratio_max=float(np.max(ratio)),
                 rms_pos_med=float(np.median(f("rms_pos"))), rms_pos_max=float(np.max(f("rms_pos"))),
                 rms_att_med=float(np.median(f("rms_att"))), rms_att_max=float(np.max(f("rms_att"))),
                 tv_med=float(np.median(f("tv_per_s"))),
-                tc_med=float(np.median(f("tc"))), bounded=float(np.median(f("bounded_share"))),
+                tc_med=float(np.nanmedian(f("tc"))) if np.isfinite(f("tc")).any() else math.nan, bounded=float(np.median(f("bounded_share"))),
                 peak_med=float(np.median(f("peak_tau_ratio"))))
 
 
@@ -226,7 +228,8 @@ def main(argv=None):
         rows = [run(a.seed0 + i, cond, name) for i in range(a.runs)]
         results[name] = rows
         s = summarize(rows)
-        print(f"{name:16s} success {s['success']:.2f} ({s['n']} runs)  T_conv/Tc median "
+        print(f"{name:16s} success {s['success']:.2f} ({s['n']} runs)  T_conv median "
+              f"{s['t_conv_med']:.1f} s, T_conv/Tc median "
               f"{s['ratio_med']:.2f} [{s['ratio_min']:.2f}, {s['ratio_max']:.2f}] (Tc median "
               f"{s['tc_med']:.1f} s)  steady RMS pos median {100 * s['rms_pos_med']:.2f} cm "
               f"(max {100 * s['rms_pos_max']:.2f})  att median {s['rms_att_med']:.4f} rad "
@@ -234,10 +237,11 @@ def main(argv=None):
               f"{s['bounded']:.2f}  peak |tau_raw|/limit median {s['peak_med']:.2f}  "
               f"[{time.perf_counter() - t0:.1f} s wall]")
     names = list(results)
-    if len(names) == 2:
-        a_, b_ = results[names[0]], results[names[1]]
-        ratio = np.median([x["tv_per_s"] / y["tv_per_s"] for x, y in zip(a_, b_) if y["tv_per_s"] > 0])
-        print(f"TV ratio {names[0]} / {names[1]} on the same seeds: median {ratio:.4f}")
+    for other in names[1:]:
+        a_, b_ = results[names[0]], results[other]
+        r = np.array([x["tv_per_s"] / y["tv_per_s"] for x, y in zip(a_, b_) if y["tv_per_s"] > 0])
+        print(f"TV ratio {names[0]} / {other} on the same seeds: median {np.median(r):.4f}, "
+              f"max {np.max(r):.4f}")
     return results
 
 

@@ -101,7 +101,7 @@ robust_ptnftsmc:
   ros__parameters:
     Tc: 20.0
     tc_policy: stretch
-    lambda_p: 1.0
+    lambda_p: 1.3
     lambda_q: 2.0
     sigma_gain_p: 1.5
     sigma_gain_q: 2.0
@@ -111,12 +111,12 @@ robust_ptnftsmc:
     force_bound: 20.0
     moment_bound: 1.0
     robust_margin: 0.02
-    observer_bandwidth_p: 6.0
+    observer_bandwidth_p: 9.0
     observer_bandwidth_q: 10.0
     control_period: 0.02
     latency: 0.02
     filter_bandwidth_p: 8.0
-    filter_bandwidth_v: 8.0
+    filter_bandwidth_v: 6.0
     tau_limit: [62.0, 62.0, 87.0, 8.9, 5.7, 6.0]
     tau_limit_fraction: 0.3
     velocity_horizon: 3.0

@@ -158,7 +158,7 @@ class RobustPTNFTSMC(Controller):
                            "Tc and report it (RobustControlOutput.tc, .tc_min); 'error' = raise "
                            "InfeasibleTcError at that step", kind="str",
                            choices=("stretch", "error")),
-        "lambda_p": Param(1.0, "slope Lambda of the sliding surface, position (1/s)",
+        "lambda_p": Param(1.3, "slope Lambda of the sliding surface, position (1/s)",
                           lo=0.0, lo_open=True, unit="1/s"),
         "lambda_q": Param(2.0, "slope Lambda of the sliding surface, attitude (1/s)",
                           lo=0.0, lo_open=True, unit="1/s"),
@@ -181,7 +181,7 @@ class RobustPTNFTSMC(Controller):
                               "|tau_d,moment| (N m, Euclidean norm)", lo=0.0, unit="N m"),
         "robust_margin": Param(0.02, "eta_K > 0 added to the robust gain K (units of "
                                "xi_ddot: m/s^2 and 1/s^2)", lo=0.0, lo_open=True),
-        "observer_bandwidth_p": Param(6.0, "L of the disturbance observer, forces (1/s); 0 = off",
+        "observer_bandwidth_p": Param(9.0, "L of the disturbance observer, forces (1/s); 0 = off",
                                       lo=0.0, unit="1/s"),
         "observer_bandwidth_q": Param(10.0, "L of the disturbance observer, moments (1/s); "
                                       "0 = off", lo=0.0, unit="1/s"),
@@ -194,7 +194,7 @@ class RobustPTNFTSMC(Controller):
                          unit="s"),
         "filter_bandwidth_p": Param(8.0, "bandwidth of the position filter (1/s; large = "
                                     "the measurement as is)", lo=0.0, lo_open=True, unit="1/s"),
-        "filter_bandwidth_v": Param(8.0, "bandwidth of the velocity filter (1/s; large = "
+        "filter_bandwidth_v": Param(6.0, "bandwidth of the velocity filter (1/s; large = "
                                     "the measurement as is)", lo=0.0, lo_open=True, unit="1/s"),
         "tau_limit": ArrayParam([62.0, 62.0, 87.0, 8.9, 5.7, 6.0],
                                 "per-axis envelope box |tau_i| <= tau_limit_i [X Y Z K M N] "
