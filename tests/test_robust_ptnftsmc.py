@@ -252,7 +252,6 @@ def test_predefined_time_under_the_stated_bounds_1ms():
     inside = (ep <= 0.05) & (ea <= 0.05)
     t_conv = t[np.nonzero(~inside)[0][-1] + 1]
     assert 0.6 * T <= t_conv <= T
-    assert all(o.n_bounded if False else True for o in outs[:1])
     assert ctrl.n_bounded == 0                            # inside the envelope throughout
 
 
