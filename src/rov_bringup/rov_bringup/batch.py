@@ -1,25 +1,23 @@
 """The batch engine: an experiment in-process, with no middleware, many at once.
 
-It runs exactly the code the nodes run, in the same order, on the same
-numbers (the lockstep protocol of docs/architecture.md without DDS):
+It is a short loop over the same step objects the nodes wrap (the lockstep
+protocol of docs/architecture.md without DDS):
 
-    state x_k at t_k  --(the sim node's odometry)-->  controller side:
-    odometry_to_ned_frd -> measurement_from_state -> Controller.compute
-    with Trajectory.sample(t_k) -> wrench -> Plant.step(tau, n_sub)
+    SimCore.odometry()  ->  ControllerCore.step(odometry, Trajectory.sample(t_k))
+        ->  SimCore.check_command / accept / advance
 
-so its bags agree with a graph run to the last bit (tests/test_batch.py
-holds it to 1e-9). Runs are independent; they are spread over processes, one
-per core. Each run writes the same kind of bag as a graph run: the same
-topics, types, stamps and ``rov_run`` record (``engine: batch``). Messages
-are serialised by ``rov_description.cdr`` (fixed layouts written with
-``struct``), the encoder the nodes publish with, so the bytes are the same.
+``rov_sim.core.SimCore`` is the simulator node's step, ``rov_control.core.
+ControllerCore`` the controller node's, so a batch run and a graph run agree
+to the last bit by construction (tests/test_batch.py holds them to 1e-9).
+Runs are independent; they are spread over processes, one per core. Each run
+writes the same kind of bag as a graph run: the same topics, types, stamps and
+``rov_run`` record (``engine: batch``). Messages are serialised by
+``rov_description.cdr`` (fixed layouts written with ``struct``), the encoder
+the nodes publish with, so the bytes are the same. No ROS is imported here.
 """
 from __future__ import annotations
 
 import contextlib
-import copy
-import itertools
-import math
 import os
 import sys
 import time
@@ -28,11 +26,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from rov_description import contract
 from rov_description.kernels import njit
 
-from .experiment import (ExperimentError, _read_yaml, _resolve, load_experiment, run_dir_name,
-                         validate, with_overrides)
-from .graph import TOPICS, ProgressLine, RunResult
+from .experiment import ExperimentError, load_experiment, run_dir_name, with_overrides
+from .runs import ProgressLine, RunResult
 from .runrecord import resolved_gains, run_record
 
 
@@ -57,20 +55,17 @@ class StepBlocks:
     they are written into a (steps x row) uint8 array through strided numpy
     views and handed to ``BagWriter.write_block`` as one chunk. The bytes are
     those of ``writer.write(topic, encoder.<type>(...), t, t)`` message by
-    message (tests/test_batch.py compares the two bags), at ~1/4 of the cost
-    (measured: ~7.6 against ~33 us per step, docs/bags.md).
-
-    (Building or compressing the block on a second thread was measured
-    slower: 35.4 against 32.7 us per step, the GIL is contended.)
+    message (tests/test_batch.py compares the two bags), at ~1/4 of the cost,
+    in this thread (docs/bags.md gives both measurements).
     """
 
     #: per topic, in row order: the walker's fields filled from a step's numbers
     FIELDS = {
-        "/clock": (),
-        "/rov/odom": (("position", 3), ("orientation", 4), ("linear", 3), ("angular", 3)),
-        "/rov/reference": (("positions", 6), ("velocities", 6), ("accelerations", 6)),
-        "/rov/cmd_wrench": (("force", 3), ("torque", 3)),
-        "/rov/controller/state": (("position", None),),
+        contract.CLOCK: (),
+        contract.ODOM: (("position", 3), ("orientation", 4), ("linear", 3), ("angular", 3)),
+        contract.REFERENCE: (("positions", 6), ("velocities", 6), ("accelerations", 6)),
+        contract.CMD_WRENCH: (("force", 3), ("torque", 3)),
+        contract.CONTROLLER_STATE: (("position", None),),
     }
 
     def __init__(self, writer, encoder, n_state: int, steps: int = 512):
@@ -83,11 +78,11 @@ class StepBlocks:
         self.writer, self.steps = writer, int(steps)
         z6 = [0.0] * 6
         payloads = {
-            "/clock": encoder.clock(0),
-            "/rov/odom": encoder.odometry(0, z6[:3], [1.0, 0.0, 0.0, 0.0], z6),
-            "/rov/reference": encoder.reference(0, Reference(z6, z6, z6)),
-            "/rov/cmd_wrench": encoder.wrench(0, z6),
-            "/rov/controller/state": encoder.state(0, [0.0] * n_state),
+            contract.CLOCK: encoder.clock(0),
+            contract.ODOM: encoder.odometry(0, z6[:3], [1.0, 0.0, 0.0, 0.0], z6),
+            contract.REFERENCE: encoder.reference(0, Reference(z6, z6, z6)),
+            contract.CMD_WRENCH: encoder.wrench(0, z6),
+            contract.CONTROLLER_STATE: encoder.state(0, [0.0] * n_state),
         }
         row = b""
         self._stamps, self._times, self._doubles, self._index = [], [], [], []
@@ -109,22 +104,19 @@ class StepBlocks:
             row += message_record(ch, data, 0, 0)
         self.row = np.frombuffer(row, dtype=np.uint8)
         self.width = col
-        from rov_control.messages import STATE_QUANTITIES
-        if col != _ROW_WIDTH or STATE_QUANTITIES != _ROW_STATE:  # the layout _put_row writes
-            raise ValueError(f"StepBlocks: {col} doubles per step of {STATE_QUANTITIES}, "
-                             f"_put_row writes {_ROW_WIDTH} of {_ROW_STATE}")
+        if col != _ROW_WIDTH:  # the layout _put_row writes
+            raise ValueError(f"StepBlocks: {col} doubles per step, _put_row writes {_ROW_WIDTH}")
         self._T = np.empty(self.steps, dtype=np.uint64)
         self._V = np.empty((self.steps, col))
         self._n = 0
 
-    def add(self, t_ns: int, x, ref, out) -> None:
-        """One step: its stamp, the plant state x (13), the Reference and the
-        ControlOutput (its values as ``messages.state_values(out, 0)``)."""
+    def add(self, t_ns: int, odom, ref, tau, state) -> None:
+        """One step: its stamp, the odometry (position, quaternion [w x y z], twist)
+        as published, the Reference, the wrench sent and the controller-state row."""
         i = self._n
         self._T[i] = t_ns
-        _put_row(self._V[i], x, ref.eta_d, ref.eta_d_dot, ref.eta_d_ddot, out.tau, out.e,
-                 out.e_dot, out.s, out.reaching, out.cv, out.phase, out.tau_raw,
-                 1.0 if out.saturated else 0.0)
+        _put_row(self._V[i], odom[0], odom[1], odom[2], ref.eta_d, ref.eta_d_dot,
+                 ref.eta_d_ddot, tau, state)
         self._n = i + 1
         if self._n >= self.steps:
             self.flush()
@@ -159,36 +151,48 @@ class StepBlocks:
 
 
 #: doubles per step in StepBlocks.FIELDS order: odometry 13, reference 18, wrench 6,
-#: controller state 7 x 6 + 2 (messages.STATE_NAMES)
-_ROW_WIDTH = 13 + 18 + 6 + 44
-_ROW_STATE = ("e", "e_dot", "s", "reaching", "cv", "phase", "tau_raw")
+#: controller state 44 (contract.STATE_NAMES)
+_ROW_WIDTH = 13 + 18 + 6 + len(contract.STATE_NAMES)
 
 
 @njit
-def _put_row(row, x, eta_d, eta_d_dot, eta_d_ddot, tau, e, e_dot, s, reaching, cv, phase,
-             tau_raw, saturated):
+def _put_row(row, pos, quat, twist, eta_d, eta_d_dot, eta_d_ddot, tau, state):
     """A step's doubles into ``row`` in StepBlocks.FIELDS order: position, the
     quaternion as the message has it (x y z w), linear, angular; the reference's
-    positions, velocities, accelerations; force, torque; the controller state as
-    messages.state_values(out, 0) (STATE_QUANTITIES, then saturated, rejected = 0)."""
+    positions, velocities, accelerations; force, torque; the controller-state row."""
     for j in range(3):
-        row[j] = x[j]
-    row[3], row[4], row[5], row[6] = x[4], x[5], x[6], x[3]
+        row[j] = pos[j]
+    row[3], row[4], row[5], row[6] = quat[1], quat[2], quat[3], quat[0]
     for j in range(6):
-        row[7 + j] = x[7 + j]
+        row[7 + j] = twist[j]
         row[13 + j] = eta_d[j]
         row[19 + j] = eta_d_dot[j]
         row[25 + j] = eta_d_ddot[j]
         row[31 + j] = tau[j]
-        row[37 + j] = e[j]
-        row[43 + j] = e_dot[j]
-        row[49 + j] = s[j]
-        row[55 + j] = reaching[j]
-        row[61 + j] = cv[j]
-        row[67 + j] = phase[j]
-        row[73 + j] = tau_raw[j]
-    row[79] = saturated
-    row[80] = 0.0
+    for j in range(state.size):
+        row[37 + j] = state[j]
+
+
+def make_cores(exp: dict, gains: dict | None = None):
+    """The run's step objects for an experiment: (SimCore, ControllerCore,
+    trajectory), built as the three nodes build theirs from the same fields."""
+    from rov_control.controllers import load_controller
+    from rov_control.core import ControllerCore
+    from rov_control.reference import make_trajectory
+    from rov_description.model import VehicleModel
+    from rov_description.vehicle import load_vehicle
+    from rov_sim import schema
+    from rov_sim.core import SimCore
+
+    gains = resolved_gains(exp) if gains is None else gains
+    fields = schema.check(schema.SimFields, {k: exp[k] for k in schema.SimFields.model_fields})
+    sim = SimCore.build(fields, load_vehicle(exp["vehicle"]), exp["initial_state"],
+                        exp["initial_velocity"], contract.WORLD_FRAME, contract.BODY_FRAME)
+    ctrl = load_controller(exp["controller"])(
+        VehicleModel(load_vehicle(exp["controller_vehicle"] or exp["vehicle"])), gains)
+    core = ControllerCore(ctrl, euler_seed=list(exp["initial_state"][3:]))
+    traj = make_trajectory(exp["trajectory"], exp["trajectory_params"] or None)
+    return sim, core, traj
 
 
 def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace | None = None,
@@ -197,97 +201,107 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
     message a graph run would record to ``writer`` (a BagWriter) if given:
     ``block_steps`` steps at a time (``StepBlocks``), or message by message
     with ``block_steps=0``."""
-    from rov_control.controllers import load_controller
-    from rov_control.measurement import AttitudeUnwrapper, measurement_from_state
-    from rov_control.messages import STATE_NAMES, odometry_to_ned_frd, run_encoder, state_values
-    from rov_control.reference import make_trajectory
-    from rov_description.model import VehicleModel
-    from rov_description.vehicle import load_vehicle
-    from rov_sim.plant import Disturbance, Plant, PlantDiverged, Uncertainty
+    from rov_control.messages import run_encoder
+    from rov_sim.plant import PlantDiverged
 
-    gains = resolved_gains(exp) if gains is None else gains
-    plant = Plant(load_vehicle(exp["vehicle"]), dt=exp["dt"],
-                  uncertainty=Uncertainty(**exp["uncertainty"]),
-                  disturbance=Disturbance(**exp["disturbance"]), saturate=exp["saturate"])
-    plant.reset(exp["initial_state"], exp["initial_velocity"], 0.0)
-    ctrl = load_controller(exp["controller"])(
-        VehicleModel(load_vehicle(exp["controller_vehicle"] or exp["vehicle"])), gains)
-    traj = make_trajectory(exp["trajectory"], exp["trajectory_params"] or None)
-    unwrapper = AttitudeUnwrapper(seed=list(exp["initial_state"][3:]))
-    n_sub = int(round(exp["control_period"] / exp["dt"]))
-    period_ns = int(round(exp["control_period"] * 1e9))
-    # the run ends at the first control instant at or after duration (as sim_node)
-    K = math.ceil(exp["duration"] / exp["control_period"] - 1e-9)
-    world, body = "odom_ned", "base_link_frd"
-    rec = blocks = None
+    sim, core, traj = make_cores(exp, gains)
+    world, body = sim.world, sim.body
+    act = sim.actuators
+    rec = blocks = thrust_enc = None
     if writer is not None:
-        rec = run_encoder(world, body)
-        for topic, typ in TOPICS.items():
+        rec = run_encoder(sim.world_frame, sim.body_frame)
+        for topic, typ in contract.run_topics(act.kind if act is not None else "ideal").items():
             writer.add_topic(topic, typ)
-        if block_steps:
-            blocks = StepBlocks(writer, rec, len(STATE_NAMES), block_steps)
+        if act is not None and act.kind == "thrusters":
+            from rov_description.cdr import JointStateEncoder
+            thrust_enc = JointStateEncoder(contract.BODY_FRAME, act.names)
+        # the five topics of every step in blocks; with an actuator model the
+        # run has more topics (and a slower control rate): message by message
+        if block_steps and act is None:
+            blocks = StepBlocks(writer, rec, len(contract.STATE_NAMES), block_steps)
     message, t_end = "duration reached", 0.0
     head = None  # a step's first three messages, until its wrench and state are known
     try:
-        for k in range(K + 1):
-            t_ns = k * period_ns  # as sim_node stamps its states
-            x = plant.state_array  # updated in place by plant.step: copied before
-            pos, quat, nu = x[0:3].copy(), x[3:7].copy(), x[7:13].copy()
+        while True:
+            t_ns = sim.stamp_ns
+            odom = sim.odometry()   # what sim_node publishes (copies)
             r = traj.sample(t_ns * 1e-9)
             if blocks is not None:
-                head = (t_ns, pos, quat, nu, r)
+                head = (t_ns, odom, r)
             elif rec is not None:
-                writer.write("/clock", rec.clock(t_ns), t_ns, t_ns)
-                writer.write("/rov/odom", rec.odometry(t_ns, pos, quat, nu), t_ns, t_ns)
-                writer.write("/rov/reference", rec.reference(t_ns, r), t_ns, t_ns)
-            # the controller side, as controller_node does it
-            p_c, q_c, nu_c = odometry_to_ned_frd(pos, quat, nu, "ned", "frd")
-            out = ctrl.compute(measurement_from_state(p_c, q_c, nu_c, unwrapper), r)
-            tau = out.tau
-            if blocks is not None:
-                blocks.add(t_ns, x, r, out)
+                writer.write(contract.CLOCK, rec.clock(t_ns), t_ns, t_ns)
+                writer.write(contract.ODOM, rec.odometry(t_ns, *odom), t_ns, t_ns)
+                writer.write(contract.REFERENCE, rec.reference(t_ns, r), t_ns, t_ns)
+            step = core.step(t_ns, *odom, world, body, r)   # what controller_node answers
+            if step.state is None and rec is not None:
+                # a held command (rejected input): the wrench alone, as controller_node
+                # publishes it, so this step is written message by message
+                if blocks is not None:
+                    blocks.flush()
+                    head = None
+                    writer.write(contract.CLOCK, rec.clock(t_ns), t_ns, t_ns)
+                    writer.write(contract.ODOM, rec.odometry(t_ns, *odom), t_ns, t_ns)
+                    writer.write(contract.REFERENCE, rec.reference(t_ns, r), t_ns, t_ns)
+                writer.write(contract.CMD_WRENCH, rec.wrench(t_ns, step.tau_out), t_ns, t_ns)
+            elif blocks is not None:
+                blocks.add(t_ns, odom, r, step.tau_out, step.state)
                 head = None
             elif rec is not None:
-                writer.write("/rov/cmd_wrench", rec.wrench(t_ns, tau), t_ns, t_ns)
-                writer.write("/rov/controller/state", rec.state(t_ns, state_values(out, 0)),
+                writer.write(contract.CMD_WRENCH, rec.wrench(t_ns, step.tau_out), t_ns, t_ns)
+                writer.write(contract.CONTROLLER_STATE, rec.state(t_ns, step.state.tolist()),
                              t_ns, t_ns)
             if trace is not None:
                 trace.t_ns.append(t_ns)
-                trace.x.append(np.array(x))
-                trace.tau.append(tau)
+                trace.x.append(np.array(sim.plant.state_array))
+                trace.tau.append(step.tau)
                 trace.eta_d.append(r.eta_d)
             t_end = t_ns * 1e-9
-            if k == K:
+            if sim.finished:
                 break
+            tau, reason, text = sim.check_command(t_ns, sim.body_frame, step.tau_out)
+            if reason is not None:
+                raise RuntimeError(f"simulator rejected the controller's command at "
+                                   f"t = {t_ns * 1e-9:.9f} s ({reason}: {text})")
+            sim.accept(t_ns, tau)
             try:
-                plant.step(tau, n_sub)
+                sim.advance(tau)
             except PlantDiverged as exc:
                 message = f"error: {exc}"
                 break
-            if progress is not None and k % 1000 == 0:
-                progress(k)
+            if act is not None and rec is not None:   # what sim_node publishes after it
+                writer.write(contract.APPLIED_WRENCH, rec.wrench(t_ns, sim.applied), t_ns, t_ns)
+                if thrust_enc is not None:
+                    writer.write(contract.THRUSTERS,
+                                 thrust_enc.encode(t_ns, act.f_cmd, sim.thrust), t_ns, t_ns)
+            if progress is not None and sim.k % 1000 == 1:
+                progress(sim.k - 1)
     finally:
         if blocks is not None:
             blocks.flush()
             if head is not None:  # the step an exception cut short: what a graph run records
-                t_ns, pos, quat, nu, r = head
-                writer.write("/clock", rec.clock(t_ns), t_ns, t_ns)
-                writer.write("/rov/odom", rec.odometry(t_ns, pos, quat, nu), t_ns, t_ns)
-                writer.write("/rov/reference", rec.reference(t_ns, r), t_ns, t_ns)
+                t_ns, odom, r = head
+                writer.write(contract.CLOCK, rec.clock(t_ns), t_ns, t_ns)
+                writer.write(contract.ODOM, rec.odometry(t_ns, *odom), t_ns, t_ns)
+                writer.write(contract.REFERENCE, rec.reference(t_ns, r), t_ns, t_ns)
     return message, t_end
 
 
 def warm_up() -> float:
     """Compile every kernel a run uses, or load them from numba's on-disk cache
-    (rov_description.kernels): a 10 ms batch run with a bag, a disturbance and a
-    water current. scripts/env.sh calls it after installing, so the first node
-    or run does not pay the compilation (~5 s once per machine, measured).
+    (rov_description.jit): a 10 ms batch run with a bag, a disturbance and a
+    water current; and remove cache digests unused for a week. scripts/env.sh
+    calls it after installing, so the first node or run does not pay the
+    compilation (~5 s once per machine, measured).
     -> seconds taken."""
     import tempfile
+
+    from rov_description import jit
 
     from .bag.writer import BagWriter
 
     t0 = time.perf_counter()
+    jit.setup_cache()
+    jit.prune_caches()
     exp = with_overrides(load_experiment("paper_base"), {
         "duration": 0.01, "disturbance": {"amplitude": [1.0] * 6, "frequency_hz": [1.0] * 6,
                                           "current_ned": [0.1, 0.0, 0.0]}})
@@ -413,105 +427,5 @@ def _report(res, stream):
           file=stream, flush=True)
 
 
-# ---- sweep files ------------------------------------------------------------------
-def _sweep_numbers(field_name, what, args, src) -> list[float]:
-    if not all(isinstance(a, (int, float)) and not isinstance(a, bool) and math.isfinite(a)
-               for a in args):
-        raise ExperimentError(f"{src}: sweep.{field_name}: {what} takes finite numbers, got {args!r}")
-    return [float(a) for a in args]
-
-
-def _expand_values(field_name, spec, src):
-    """A sweep field's values. ``range`` is Python's (stop excluded), each value
-    ``start + i*step`` rounded to 12 significant digits, so [1, 2, 0.1] gives
-    1.2 and not 1.2000000000000002; ``linspace`` is numpy's (stop included)."""
-    if isinstance(spec, dict):
-        if set(spec) == {"range"}:
-            args = spec["range"]
-            if not (isinstance(args, list) and 1 <= len(args) <= 3):
-                raise ExperimentError(f"{src}: sweep.{field_name}: range wants [stop], [start, stop] or [start, stop, step]")
-            nums = _sweep_numbers(field_name, "range", args, src)
-            if len(nums) == 1:
-                nums = [0.0, *nums]
-            start, stop, step = nums if len(nums) == 3 else (*nums, 1.0)
-            if step == 0.0:
-                raise ExperimentError(f"{src}: sweep.{field_name}: range step must not be 0")
-            n = max(0, math.ceil((stop - start) / step - 1e-9))
-            if n == 0:
-                raise ExperimentError(f"{src}: sweep.{field_name}: range {args} has no values "
-                                      f"(stop is excluded; step {step:g} does not lead from "
-                                      f"{start:g} towards {stop:g})")
-            ints = all(isinstance(a, int) for a in args)
-            return [int(start + i * step) if ints else float(f"{start + i * step:.12g}")
-                    for i in range(n)]
-        if set(spec) == {"linspace"}:
-            a = spec["linspace"]
-            if not (isinstance(a, list) and len(a) == 3):
-                raise ExperimentError(f"{src}: sweep.{field_name}: linspace wants [start, stop, count]")
-            a = _sweep_numbers(field_name, "linspace", a, src)
-            if not (a[2] == int(a[2]) and a[2] >= 1):
-                raise ExperimentError(f"{src}: sweep.{field_name}: linspace count must be an "
-                                      f"integer >= 1, got {a[2]:g}")
-            return np.linspace(a[0], a[1], int(a[2])).tolist()
-        raise ExperimentError(f"{src}: sweep.{field_name}: a list, {{range: [...]}} or {{linspace: [...]}}")
-    if not isinstance(spec, list) or not spec:
-        raise ExperimentError(f"{src}: sweep.{field_name}: must be a non-empty list of values")
-    return spec
-
-
-def expand_sweep(path) -> list[tuple[str, dict]]:
-    """A sweep file: ``base`` (an experiment name/path or mapping), ``sweep``
-    (field -> list of values, ``{range: [a, b, step]}`` or ``{linspace: [a, b, n]}``;
-    ``gains.<name>`` sweeps one gain; ``disturbance.<name>``/``uncertainty.<name>``
-    one entry), ``mode`` (``product``, default, or ``zip``), optional ``name``."""
-    p = _resolve(path)
-    data = _read_yaml(p)
-    src = str(p)
-    bad = set(data) - {"name", "base", "sweep", "mode"}
-    if bad:
-        raise ExperimentError(f"{src}: unknown field '{sorted(bad)[0]}' (allowed: base, mode, name, sweep)")
-    base = data.get("base", {})
-    base_exp = validate(base, src) if isinstance(base, dict) else load_experiment(base)
-    sweep = data.get("sweep")
-    if not isinstance(sweep, dict) or not sweep:
-        raise ExperimentError(f"{src}: field 'sweep' must map fields to lists of values")
-    keys = list(sweep)
-    values = [_expand_values(k, sweep[k], src) for k in keys]
-    mode = data.get("mode", "product")
-    if mode == "product":
-        combos = list(itertools.product(*values))
-    elif mode == "zip":
-        if len({len(v) for v in values}) != 1:
-            raise ExperimentError(f"{src}: mode 'zip' needs lists of equal length")
-        combos = list(zip(*values))
-    else:
-        raise ExperimentError(f"{src}: field 'mode' must be 'product' or 'zip', got {mode!r}")
-    name = str(data.get("name", p.stem))
-    runs = []
-    for combo in combos:
-        ov: dict = {}
-        parts = []
-        for k, v in zip(keys, combo):
-            head, _, sub = k.partition(".")
-            if head in ("gains", "uncertainty", "disturbance") and sub:
-                d = ov.setdefault(head, copy.deepcopy(base_exp[head]) if head != "gains" else {})
-                d[sub] = v
-            elif sub:
-                raise ExperimentError(f"{src}: sweep field '{k}': only gains.*, uncertainty.* "
-                                      "and disturbance.* take a sub-field")
-            else:
-                ov[k] = v
-            parts.append(f"{k.split('.')[-1]}={_short(v)}")
-        label = f"{name}/{','.join(parts)}"
-        exp = with_overrides(base_exp, ov, f"{src} ({label})")
-        exp["name"] = label
-        runs.append((label, exp))
-    return runs
-
-
-def _short(v):
-    if isinstance(v, float):
-        return f"{v:g}"
-    if isinstance(v, list):
-        return "[" + " ".join(_short(x) for x in v) + "]"
-    return str(v)
+# ---- sweep files: rov_bringup/sweep.py (re-exported here) -------------------------
+from .sweep import expand_sweep  # noqa: E402,F401
