@@ -105,7 +105,8 @@ def run(seed: int, conditions: dict | None = None, controller: str = "robust_ptn
     gains = {**default_params(controller), **(c["gains"] or {})}
     ctrl = load_controller(controller)(VehicleModel(veh), gains)
     if controller == "robust_ptnftsmc":
-        ctrl.configure({"control_period": 1.0 / c["rate_hz"]})
+        # this plant takes the wrench at once: no thruster lag for the observer to model
+        ctrl.configure({"control_period": 1.0 / c["rate_hz"], "actuator_time_constant": 0.0})
     if c["tc_scale"] != 1.0 and "Tc" in ctrl.params:
         ctrl.configure({"Tc": ctrl.params["Tc"] * c["tc_scale"]})
     lim = np.array(getattr(ctrl, "tau_limit", plant.tau_max), dtype=float)

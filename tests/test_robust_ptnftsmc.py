@@ -29,6 +29,12 @@ def make(**gains):
     return load_controller(NAME)(MODEL, {**default_params(NAME), **gains})
 
 
+def make_inst(**gains):
+    """For the closed loops below, whose plant takes the wrench at once (no
+    thruster lag): actuator_time_constant 0."""
+    return make(actuator_time_constant=0.0, **gains)
+
+
 def meas_of(eta, nu):
     eta = np.asarray(eta, float)
     nu = np.asarray(nu, float)
@@ -61,36 +67,17 @@ def test_bad_gain_is_an_error_naming_it(gain, value, rule):
         make(**{gain: value})
 
 
-def thrust_corner_feasible(tau, B, lo, hi):
-    """Is there f in [lo, hi]^8 with B f = tau? (B: 6 x 8, rank 6, so f = B+ tau + N z
-    with a 2-D null space: the feasible z form a polygon; it is non-empty iff one of
-    the vertices of the 16 half-planes' arrangement satisfies all of them.)"""
-    f0 = np.linalg.pinv(B) @ tau
-    N = np.linalg.svd(B)[2][6:].T
-    A = np.vstack([N, -N])
-    b = np.concatenate([hi - f0, f0 - lo])
-    for i, j in itertools.combinations(range(16), 2):
-        Mij = A[[i, j]]
-        if abs(np.linalg.det(Mij)) < 1e-12:
-            continue
-        z = np.linalg.solve(Mij, b[[i, j]])
-        if (A @ z <= b + 1e-9).all():
-            return True
-    return False
-
-
 def test_default_box_is_inscribed_in_the_thruster_envelope():
-    """Every corner of the default tau_limit box is reachable by the eight T200s of
-    the vehicle file (thrust in [-max_reverse, max_forward]); a box 10 % larger in
-    the forces is not (the default is near the largest of its shape)."""
-    th = VEH.thrusters
+    """Every corner of the default tau_limit box is reachable by the eight T200s at
+    16 V (rov_description.thrusters.ThrusterModel: its linear program max_scale >= 1
+    on each of the 64 corners); a box 10 % larger in the forces is not."""
+    from rov_description.thrusters import ThrusterModel
+    tm = ThrusterModel(VEH, voltage=16.0)
     lim = np.array(make().tau_limit)
-    corners = [np.array(s) * lim for s in itertools.product((-1.0, 1.0), repeat=6)]
-    assert all(thrust_corner_feasible(t, th.B, -th.max_reverse, th.max_forward) for t in corners)
+    signs = [np.array(s) for s in itertools.product((-1.0, 1.0), repeat=6)]
+    assert min(tm.max_scale(s * lim) for s in signs) >= 1.0
     big = lim * np.array([1.1] * 3 + [1.0] * 3)
-    assert not all(thrust_corner_feasible(np.array(s) * big, th.B, -th.max_reverse,
-                                          th.max_forward)
-                   for s in itertools.product((-1.0, 1.0), repeat=6))
+    assert min(tm.max_scale(s * big) for s in signs) < 1.0
 
 
 # ---- SO(3) pieces ----------------------------------------------------------------------------
@@ -231,7 +218,7 @@ def test_predefined_time_under_the_stated_bounds_1ms():
     control every 1 ms on the exact state: the sliding variable stays in its boundary
     layer (the invariance the time bound rests on), the error is inside 0.05 m /
     0.05 rad by the planned T and stays there."""
-    ctrl = make(control_period=0.001, latency=0.0, Tc=12.0)
+    ctrl = make_inst(control_period=0.001, latency=0.0, Tc=12.0)
     fb, mb = ctrl.params["force_bound"], ctrl.params["moment_bound"]
     dist = Disturbance(constant=np.array([0.4, -0.3, 0.3, 0.3, -0.3, 0.3]) * np.array([fb] * 3 + [mb] * 3) / math.sqrt(3) * 1.0,
                        amplitude=np.array([0.5] * 3 + [0.5] * 3) * np.array([fb] * 3 + [mb] * 3) / math.sqrt(3),
@@ -261,7 +248,8 @@ def test_tumbling_eq36_attitude_is_tracked_through_theta_pi_over_2():
     up to 156 N, beyond the thrusters, issue 15): the geodesic attitude error stays small
     through all the crossings; no Euler chart in the loop."""
     traj = make_trajectory("spiral36")
-    ctrl = make(latency=0.0, control_period=0.02, Tc=2.0, tau_limit=[2000.0] * 3 + [200.0] * 3)
+    ctrl = make_inst(latency=0.0, control_period=0.02, Tc=2.0,
+                     tau_limit=[2000.0] * 3 + [200.0] * 3)
     eta0 = traj.sample(0.0).eta_d
     t, ep, ea, outs = closed_loop(ctrl, traj, eta0, 14.0, 0.02, clip=False)
     assert t[-1] > 4.0 * math.pi / 2.0 * 2                 # crossings at pi/2, 3pi/2, 5pi/2, 7pi/2
@@ -277,7 +265,7 @@ def test_sampled_loop_with_noise_latency_and_model_error_converges(period):
     """20 ms and 50 ms control periods, 20 ms odometry latency, noise (1 cm, 5 mrad,
     1 cm/s, 5 mrad/s), model error, a 0.2 m/s current, a wave-like disturbance: the
     true error reaches 0.05 m / 0.05 rad by the planned T and stays there."""
-    ctrl = make(control_period=period)
+    ctrl = make_inst(control_period=period)
     traj = make_trajectory("helix", {"radius": 5.0, "angular_rate": 0.03, "depth_rate": -0.05,
                                      "center_x": 0.0, "center_y": 0.0, "z0": 5.0})
     r0 = traj.sample(0.0)
@@ -303,3 +291,26 @@ def test_reset_plans_again():
     ctrl.reset()
     b = ctrl.compute(meas_of([4, 0, 0, 0, 0, 0], np.zeros(6)), ref)
     assert b.tc_min > a.tc_min and b.t == 0.0
+
+
+def test_realistic_experiment_on_the_batch_engine_converges_within_tc():
+    """The shipped 'realistic' experiment (eight T200 at 16 V with 0.1 s lag, 50 Hz
+    odometry with noise and 20 ms latency, +-20 % model error, current, waves) with
+    this plugin on the batch engine: the true error is inside 0.05 m / 0.05 rad
+    from before Tc to the end, and the steady RMS is within the issue's targets."""
+    from rov_bringup.batch import Trace, simulate
+    from rov_bringup.experiment import load_experiment, with_overrides
+    exp = with_overrides(load_experiment("realistic"), {"controller": NAME, "gains": {}})
+    tr = Trace()
+    msg, t_end = simulate(exp, trace=tr)
+    assert msg == "duration reached"
+    x, ed = np.array(tr.x), np.array(tr.eta_d)
+    t = np.array(tr.t_ns) * 1e-9
+    ep = np.linalg.norm(x[:, :3] - ed[:, :3], axis=1)
+    ea = np.array([quat_angle_between(a[3:7], euler_to_quat(*b[3:])) for a, b in zip(x, ed)])
+    tc = exp["tc"]
+    after = t >= tc
+    assert ep[after].max() <= 0.05 and ea[after].max() <= 0.05
+    last = t >= t[-1] - 15.0
+    assert np.sqrt(np.mean(ep[last] ** 2)) <= 0.02
+    assert np.sqrt(np.mean(ea[last] ** 2)) <= 0.02

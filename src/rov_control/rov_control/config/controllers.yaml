@@ -102,7 +102,7 @@ robust_ptnftsmc:
     Tc: 20.0
     tc_policy: stretch
     lambda_p: 1.3
-    lambda_q: 2.0
+    lambda_q: 3.0
     sigma_gain_p: 1.5
     sigma_gain_q: 2.0
     layer_gain_p: 3.5
@@ -115,6 +115,7 @@ robust_ptnftsmc:
     observer_bandwidth_q: 10.0
     control_period: 0.02
     latency: 0.02
+    actuator_time_constant: 0.1
     filter_bandwidth_p: 8.0
     filter_bandwidth_v: 6.0
     tau_limit: [62.0, 62.0, 87.0, 8.9, 5.7, 6.0]

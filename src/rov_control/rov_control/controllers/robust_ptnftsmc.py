@@ -50,8 +50,8 @@ common |tau| bound; NaN -> 0).
 Interface notes (for the core): the plugin needs the time between steps; it
 takes ``compute(meas, ref, t=None)``: with t it uses the differences of t,
 without it counts steps of ``control_period``. The measured attitude is taken
-from ``meas.q`` if the Measurement has it (w, x, y, z, body FRD -> NED), else
-from eta's Euler angles (``_measured_quaternion``, the one place to switch).
+from ``meas.q`` (w, x, y, z, body FRD -> NED; rov_control.measurement fills
+it), or from eta's Euler angles when it is None (``_measured_quaternion``).
 """
 from __future__ import annotations
 
@@ -160,7 +160,7 @@ class RobustPTNFTSMC(Controller):
                            choices=("stretch", "error")),
         "lambda_p": Param(1.3, "slope Lambda of the sliding surface, position (1/s)",
                           lo=0.0, lo_open=True, unit="1/s"),
-        "lambda_q": Param(2.0, "slope Lambda of the sliding surface, attitude (1/s)",
+        "lambda_q": Param(3.0, "slope Lambda of the sliding surface, attitude (1/s)",
                           lo=0.0, lo_open=True, unit="1/s"),
         "sigma_gain_p": Param(1.5, "k: linear reaching gain on sigma, position (1/s)", lo=0.0,
                               unit="1/s"),
@@ -196,6 +196,11 @@ class RobustPTNFTSMC(Controller):
                                     "the measurement as is)", lo=0.0, lo_open=True, unit="1/s"),
         "filter_bandwidth_v": Param(6.0, "bandwidth of the velocity filter (1/s; large = "
                                     "the measurement as is)", lo=0.0, lo_open=True, unit="1/s"),
+        "actuator_time_constant": Param(0.1, "T_a of the thrusters' first-order response (s): "
+                                        "the disturbance observer models the wrench actually "
+                                        "given (default: the T200's ~0.1 s, suite R's "
+                                        "value); 0 = instantaneous",
+                                        lo=0.0, hi=1.0, unit="s"),
         "tau_limit": ArrayParam([62.0, 62.0, 87.0, 8.9, 5.7, 6.0],
                                 "per-axis envelope box |tau_i| <= tau_limit_i [X Y Z K M N] "
                                 "(N, N m); an entry 0 = tau_limit_fraction x Vehicle.tau_max. "
@@ -245,9 +250,13 @@ class RobustPTNFTSMC(Controller):
         self._etaK = p["robust_margin"]
         self._L = np.array([p["observer_bandwidth_p"]] * 3 + [p["observer_bandwidth_q"]] * 3)
         self._h = p["control_period"]
-        # prediction horizon: the stated latency plus half a period (the wrench is
-        # held over the period, so on average it acts half a period after the step)
-        self._lat = p["latency"] + 0.5 * p["control_period"]
+        # prediction: the measurement is latency old; the command acts on average
+        # lead = half a period after the step (the hold), so the errors are formed
+        # at t + lead. (Adding the thrusters' T_a to the lead was measured worse on
+        # the realistic experiment: 1.9-2.1 cm RMS against 1.5 cm without.)
+        self._Ta = p["actuator_time_constant"]
+        self._lead = 0.5 * p["control_period"]
+        self._lat = p["latency"] + self._lead
         self._wfp = p["filter_bandwidth_p"]
         self._wfv = p["filter_bandwidth_v"]
         # restoring wrench bound over all attitudes: |g_t| <= |W - B|, |g_r| <= |W r_g - B r_b|
@@ -271,6 +280,7 @@ class RobustPTNFTSMC(Controller):
         self._prev = None         # (n(nu, q), tau) of the last step, for the observer
         self._pf = self._vf = None  # position / velocity filter state (NED)
         self._a_prev = np.zeros(3)  # the last commanded NED acceleration
+        self._tau_a = np.zeros(6)   # the thrusters' wrench as the observer models it
         self.tc = math.nan
         self.tc_min = math.nan
 
@@ -292,8 +302,7 @@ class RobustPTNFTSMC(Controller):
     def _errors(self, meas, ref, dt=0.0, filt=False):
         """(xi, xi_dot, parts) for one step (module docstring); with filt, the
         position / velocity filter is stepped by dt first."""
-        eta, nu, _eta_dot, eta_d, eta_d_dot, eta_d_ddot = _inputs(
-            (meas.eta, meas.nu, meas.eta_dot), ref)
+        eta, nu, _eta_dot, eta_d, eta_d_dot, eta_d_ddot = _inputs(meas, ref)
         q = self._measured_quaternion(meas, eta)
         R = quat_to_R(q)
         w = nu[3:]
@@ -302,11 +311,18 @@ class RobustPTNFTSMC(Controller):
             pos, v_w = self._filter(pos, v_w, dt)
         lat = self._lat
         if lat > 0.0:
-            # latency compensation: the measured pose carried forward by the measured
-            # velocity over latency + control_period / 2 (pose only)
-            pos = pos + lat * v_w
+            # prediction (module docstring): the measured pose carried forward by
+            # latency + lead with the measured velocity, the velocity by the last
+            # commanded acceleration
+            pos = pos + lat * v_w + 0.5 * lat * lat * self._a_prev
+            v_w = v_w + lat * self._a_prev
             q = quat_mul(q, so3.rotvec_quat(lat * w))
             R = quat_to_R(q)
+        lead = self._lead
+        if lead > 0.0:
+            # ... and the reference taken at the same time, t + lead (second order)
+            eta_d = eta_d + lead * eta_d_dot + 0.5 * lead * lead * eta_d_ddot
+            eta_d_dot = eta_d_dot + lead * eta_d_ddot
         v = R.T @ v_w
         nu = np.concatenate((v, w))
         q_d, w_d, w_d_dot = so3.desired_attitude(eta_d[3:], eta_d_dot[3:], eta_d_ddot[3:])
@@ -465,7 +481,16 @@ class RobustPTNFTSMC(Controller):
             self._z = -Mnu                                          # d_hat(0) = 0
         elif self._prev is not None and dt_obs > 0.0:
             n_prev, tau_prev, dh_prev = self._prev
-            self._z = self._z + dt_obs * L * (n_prev - tau_prev - dh_prev)
+            # the wrench the thrusters gave over the last period: first-order lag
+            # (actuator_time_constant T_a) from tau_a towards the command, its mean
+            Ta = self._Ta
+            if Ta > 0.0:
+                r = math.exp(-dt_obs / Ta)
+                mean = tau_prev + (self._tau_a - tau_prev) * (Ta / dt_obs) * (1.0 - r)
+                self._tau_a = tau_prev + (self._tau_a - tau_prev) * r
+            else:
+                mean = self._tau_a = tau_prev
+            self._z = self._z + dt_obs * L * (n_prev - mean - dh_prev)
         d_hat = np.clip(self._z + Mnu, -self.tau_limit, self.tau_limit)
 
         # nominal acceleration command (without the robust term)
