@@ -393,14 +393,14 @@ class RobustPTNFTSMC(Controller):
         measured error fits the envelope box with the feasibility reserve
         (``_demand`` <= (1 - feasibility_reserve) tau_limit on every axis);
         inf if the reference alone (T -> inf) does not fit. Estimated on a log grid
-        of T from 0.05 s to 2000 s, then refined by bisection to 1 %."""
+        of T from 0.05 s to 2000 s (48 points), then refined by bisection to 1 %."""
         with np.errstate(all="ignore"):
             xi, xi_dot, parts = self._errors(meas, ref)
             return self._tc_min(xi, xi_dot, parts)
 
     def _tc_min(self, xi, xi_dot, parts):
         cap = (1.0 - self.params["feasibility_reserve"]) * self.tau_limit
-        grid = np.geomspace(0.05, 2000.0, 160)
+        grid = np.geomspace(0.05, 2000.0, 48)
         ok = (self._demand(grid, xi, xi_dot, parts) <= cap).all(axis=1)
         if not ok[-1]:
             return math.inf
