@@ -8,7 +8,7 @@ measured are in docs/controllers.md, section "robust_ptnftsmc"; the symbols
 below are the ones used there.
 
 Errors (no Euler angles in the loop; the reference's Euler angles are
-converted once per step with the bounded map T^-1, so.py):
+converted once per step with the bounded map T^-1, so3.py):
 
     e_p = p - p_d (NED),  e_p_dot = R v - p_d_dot
     q_e = q_d^* (x) q, sign with eta >= 0,  e_q = eps (vector part)
@@ -46,6 +46,12 @@ The wrench is formed in the body frame (no J, no 1/cos theta):
 
 then clipped per axis to the envelope box |tau_i| <= tau_limit_i (and the
 common |tau| bound; NaN -> 0).
+
+Sampled-data parts, outside the proof (measured; docs): the pose is carried
+forward by latency + control_period/2 and the reference taken at t +
+control_period/2; position and NED velocity pass a filter that predicts with
+the last commanded acceleration; the observer models the thrusters' first-
+order lag (actuator_time_constant).
 
 Interface notes (for the core): the plugin needs the time between steps; it
 takes ``compute(meas, ref, t=None)``: with t it uses the differences of t,
