@@ -217,16 +217,24 @@ def main(argv=None):
                     help="robust_ptnftsmc: Tc as configured (fixed; stretched to the smallest "
                          "feasible if shorter), the smallest feasible Tc from the initial "
                          "error (min), or twice it (twice)")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                    help="a robust_ptnftsmc gain (float), repeatable")
     a = ap.parse_args(argv)
+    extra = {}
+    for kv in a.param:
+        k, _, v = kv.partition("=")
+        extra[k] = float(v)
     cond = dict(rate_hz=a.rate, latency=a.latency, duration=a.duration, tc_scale=a.tc_scale,
                 tc_mode=a.tc_mode)
     print(f"conditions: {a.runs} seeds from {a.seed0}, {a.rate:g} Hz, latency {a.latency:g} s, "
           f"{a.duration:g} s runs (longer if Tc + 20 s is), Tc mode {a.tc_mode}, +-20 % model error, current <= 0.2 m/s, noise and wave "
-          f"disturbance as in the module docstring, wrench clipped to Vehicle.tau_max")
+          f"disturbance as in the module docstring, wrench clipped to Vehicle.tau_max"
+          + (f"; robust_ptnftsmc gains {extra}" if extra else ""))
     results = {}
     for name in a.controllers.split(","):
         t0 = time.perf_counter()
-        rows = [run(a.seed0 + i, cond, name) for i in range(a.runs)]
+        c_name = {**cond, "gains": extra} if name == "robust_ptnftsmc" and extra else cond
+        rows = [run(a.seed0 + i, c_name, name) for i in range(a.runs)]
         results[name] = rows
         s = summarize(rows)
         print(f"{name:16s} success {s['success']:.2f} ({s['n']} runs)  T_conv median "
