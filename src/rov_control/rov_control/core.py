@@ -27,7 +27,6 @@ import numpy as np
 
 from rov_description import frames
 
-from .controllers.base import LawNonFinite
 from .measurement import AttitudeUnwrapper, measurement_from_state
 from .messages import MessageError, odometry_to_ned_frd, state_row
 
@@ -75,11 +74,13 @@ class ControllerCore:
         try:
             p, q, nu = odometry_to_ned_frd(position, quaternion, twist, world, body)
             meas = measurement_from_state(p, q, nu, self.unwrapper)
-            out = self.ctrl.compute(meas, ref)
-        except LawNonFinite as exc:   # absurd but finite inputs
-            return self.hold(stamp_ns, body, "law_non_finite", str(exc))
-        except (MessageError, ValueError) as exc:  # not a unit quaternion, J(eta) nu overflows
-            return self.hold(stamp_ns, body, "odometry", str(exc))
+            out = self.ctrl.compute(meas, ref, t=stamp_ns * 1e-9)
+        except (MessageError, ValueError) as exc:
+            # not a unit quaternion, J(eta) nu overflows: 'odometry'; a law that
+            # overflows (LawNonFinite) or a plugin that refuses the step names its
+            # own reason (exc.reason)
+            return self.hold(stamp_ns, body, getattr(exc, "reason", None) or "odometry",
+                             str(exc))
         tau = out.tau
         self.last_safe_tau = tau
         return Step(stamp_ns, tau, frames.wrench_from_frd(tau, body),

@@ -328,7 +328,7 @@ def vehicle_from_dict(data, source: str = "<dict>") -> Vehicle:
         if not lo <= voltage <= hi:
             raise err("thrusters.voltage", f"must be in the curve's voltage_range [{lo}, {hi}] V, "
                       f"got {voltage}")
-        from .thrusters import ThrustCurve  # the curve's math (imports this module)
+        from .thrust_curve import ThrustCurve  # the curve's math (numpy only)
         tc = ThrustCurve(curve)
         for key, have, want in (("max_forward", max_fwd, tc.max_forward(voltage)),
                                 ("max_reverse", max_rev, tc.max_reverse(voltage))):

@@ -46,6 +46,7 @@ class ControllerConfigError(ValueError):
 
 class LawNonFinite(ValueError):
     """The law gave inf/NaN (or overflowed) for finite inputs; nothing is commanded."""
+    reason = "law_non_finite"   # how rov_control.core counts it
 
 
 @dataclass(frozen=True)
@@ -271,10 +272,12 @@ class Controller:
         return np.tanh(s / self._phi)
 
     # ---- the step -----------------------------------------------------------------
-    def compute(self, meas: Measurement, ref: Reference) -> ControlOutput:
+    def compute(self, meas: Measurement, ref: Reference, t: float | None = None) -> ControlOutput:
         """tau for the measured state and the reference; raises ValueError for a
         non-finite or mis-shaped input and LawNonFinite when the law overflows,
-        never returns a non-finite tau."""
+        never returns a non-finite tau. ``t``: the time of the sample (s; the
+        odometry's stamp), for a law with memory (the paper's laws are static
+        and ignore it)."""
         eta, nu, eta_dot, eta_d, eta_d_dot, eta_d_ddot = _inputs(meas, ref)
         e = eta - eta_d              # eq. (17)
         e_dot = eta_dot - eta_d_dot  # eq. (18)

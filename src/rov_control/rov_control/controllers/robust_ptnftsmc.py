@@ -76,6 +76,8 @@ from .base import (COMMON_PARAMS, ControlOutput, Controller, ControllerConfigErr
 class InfeasibleTcError(ControllerConfigError):
     """Tc is shorter than the thrust envelope allows from the current error
     (tc_policy 'error'); the message gives the smallest feasible Tc."""
+    #: how rov_control.core counts the held step
+    reason = "infeasible_tc"
 
 
 @dataclass(frozen=True)
