@@ -302,3 +302,35 @@ def test_box_run_gets_the_wrench_gap_only(tmp_path):
     tmax = load_vehicle("bluerov2_heavy").tau_max
     act = run.actuation
     np.testing.assert_allclose(act.tau_applied, np.clip(act.tau_cmd, -tmax, tmax), atol=1e-12)
+
+
+def test_errors_of_a_run_with_sensing_are_measured_on_the_ground_truth(tmp_path):
+    """The odometry of a run with a sensing model carries noise and latency; the
+    simulator records its exact state beside it (/rov/ground_truth), and the
+    errors are measured on that: equal to truth - reference at every stamp, and
+    different from odometry - reference by the noise."""
+    import subprocess
+    import sys
+
+    from rov_bringup.analysis.load import load_run
+    from rov_bringup.bag.reader import BagReader, deserialize
+
+    out = tmp_path / "r"
+    r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", "realistic",
+                        "--duration", "1.0", "--engine", "batch", "--out", str(out)],
+                       capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stderr
+    run = load_run(out / "bag")
+    assert run.e_source["x"] == "ground truth - reference"
+    b = BagReader(out / "bag")
+
+    def pos(topic):
+        return np.array([[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z]
+                         for m in (deserialize(b.topics[topic].type, d)
+                                   for _, _, _, d in b.messages([topic]))])
+
+    ref = np.array([deserialize(b.topics["/rov/reference"].type, d).points[0].positions[:3]
+                    for _, _, _, d in b.messages(["/rov/reference"])])[:51]
+    truth, odom = pos("/rov/ground_truth"), pos("/rov/odom")
+    np.testing.assert_allclose(run.e[:, :3], truth - ref, atol=1e-12)
+    assert np.std((odom - truth)[:, 0]) > 0.005   # the sensor's 2 cm noise is not in the errors

@@ -258,6 +258,7 @@ def test_graph_and_batch_agree_with_thrusters_and_sensing(tmp_path):
         runs[engine] = out / "bag"
     for topic, vec in (("/rov/odom", _odom_vec), ("/rov/reference", _ref_vec),
                        ("/rov/cmd_wrench", _wrench_vec), ("/rov/applied_wrench", _wrench_vec),
+                       ("/rov/ground_truth", _odom_vec),
                        ("/rov/thrusters", _joint_vec)):
         g, b = _series(runs["graph"], topic), _series(runs["batch"], topic)
         n = 25 if topic in ("/rov/applied_wrench", "/rov/thrusters") else 26

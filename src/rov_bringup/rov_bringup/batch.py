@@ -210,14 +210,16 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
     rec = blocks = thrust_enc = None
     if writer is not None:
         rec = run_encoder(sim.world_frame, sim.body_frame)
-        for topic, typ in contract.run_topics(act.kind if act is not None else "ideal").items():
+        topics = contract.run_topics(act.kind if act is not None else "ideal",
+                                     sim.sensor is not None)
+        for topic, typ in topics.items():
             writer.add_topic(topic, typ)
         if act is not None and act.kind == "thrusters":
             from rov_description.cdr import JointStateEncoder
             thrust_enc = JointStateEncoder(contract.BODY_FRAME, act.names)
         # the five topics of every step in blocks; with an actuator model the
         # run has more topics (and a slower control rate): message by message
-        if block_steps and act is None:
+        if block_steps and act is None and sim.sensor is None:
             blocks = StepBlocks(writer, rec, len(contract.STATE_NAMES), block_steps)
     message, t_end = "duration reached", 0.0
     head = None  # a step's first three messages, until its wrench and state are known
@@ -231,6 +233,9 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
             elif rec is not None:
                 writer.write(contract.CLOCK, rec.clock(t_ns), t_ns, t_ns)
                 writer.write(contract.ODOM, rec.odometry(t_ns, *odom), t_ns, t_ns)
+                if sim.sensor is not None:   # what sim_node publishes with the odometry
+                    writer.write(contract.GROUND_TRUTH, rec.odometry(t_ns, *sim.truth()), t_ns,
+                                 t_ns)
                 writer.write(contract.REFERENCE, rec.reference(t_ns, r), t_ns, t_ns)
             step = core.step(t_ns, *odom, world, body, r)   # what controller_node answers
             if step.state is None and rec is not None:

@@ -170,7 +170,8 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
     node = rclpy.create_node("rov_recorder", context=ctx, start_parameter_services=False)
     writer = BagWriter(bag_dir)
     # log/publish time = the message's stamp (sim time in lockstep), see recorder.py
-    recorder = Recorder(node, writer, contract.run_topics(exp["actuators"]["kind"]), times="stamp")
+    recorder = Recorder(node, writer, contract.run_topics(exp["actuators"]["kind"],
+                                                      exp["sensing"]["enabled"]), times="stamp")
     mark("recorder_ready")
     # the recorder's own drain loop: ~1/3 of an executor's CPU per message (recorder.py)
     stop_rec = threading.Event()

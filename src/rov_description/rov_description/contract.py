@@ -39,6 +39,10 @@ TOPICS = {
 #: mean force (effort[], N; B effort = the applied wrench); stamped t_k for the
 #: period [t_k, t_k+1)
 APPLIED_WRENCH = "/rov/applied_wrench"
+#: what the simulator publishes besides odometry when it models the sensing: the
+#: plant's exact state at t_k (nav_msgs/Odometry, odom_ned / base_link_frd), so an
+#: analysis measures the vehicle's error, not the sensor's noise
+GROUND_TRUTH = "/rov/ground_truth"
 THRUSTERS = "/rov/thrusters"
 ACTUATOR_TOPICS = {
     APPLIED_WRENCH: "geometry_msgs/msg/WrenchStamped",
@@ -46,10 +50,13 @@ ACTUATOR_TOPICS = {
 }
 
 
-def run_topics(actuators_kind: str = "ideal") -> dict:
+def run_topics(actuators_kind: str = "ideal", sensing: bool = False) -> dict:
     """The topics a run records: TOPICS, plus ACTUATOR_TOPICS with an actuator
-    model (only what is published: thrusters only for kind 'thrusters')."""
+    model (only what is published: thrusters only for kind 'thrusters'), plus
+    GROUND_TRUTH with a sensing model."""
     out = dict(TOPICS)
+    if sensing:
+        out[GROUND_TRUTH] = TOPICS[ODOM]
     if actuators_kind != "ideal":
         out[APPLIED_WRENCH] = ACTUATOR_TOPICS[APPLIED_WRENCH]
     if actuators_kind == "thrusters":

@@ -136,6 +136,11 @@ class SimCore:
         p, q = frames.pose_from_ned_frd(x[0:3], x[3:7], self.world, self.body)
         return p, q, frames.twist_from_frd(x[7:13], self.body)
 
+    def truth(self):
+        """The plant's exact state (NED position, quaternion [w x y z], FRD twist), copies."""
+        x = self.plant.state_array
+        return x[0:3].copy(), x[3:7].copy(), x[7:13].copy()
+
     # ---- the command policy -----------------------------------------------------------
     def check_command(self, stamp_ns: int, frame_id: str, tau):
         """-> (tau_frd, None, "") for a command to accept, (None, "duplicate", "") for

@@ -179,6 +179,11 @@ class SimNode(Node):
         self.exit_code = 0
 
         self.pub_odom = self.create_publisher(Odometry, self.odom_topic, QOS)
+        # with a sensor model the exact state as well (contract.GROUND_TRUTH)
+        self.pub_truth = None
+        if self.core.sensor is not None:
+            self.pub_truth = self.create_publisher(Odometry, contract.GROUND_TRUTH, QOS)
+            self._enc_truth = cdr.Encoder(contract.WORLD_FRAME, contract.BODY_FRAME, (), ())
         # what the actuator model did over each control period (contract.ACTUATOR_TOPICS)
         act = self.core.actuators
         self.pub_applied = self.pub_thrust = None
@@ -193,7 +198,7 @@ class SimNode(Node):
         self.sub_cmd = self.create_subscription(WrenchStamped, self.cmd_topic, self._on_cmd, QOS,
                                                 raw=True)
         self.published = {self.odom_topic: 0}
-        for pub in (self.pub_applied, self.pub_thrust):
+        for pub in (self.pub_applied, self.pub_thrust, self.pub_truth):
             if pub is not None:
                 self.published[pub.topic_name] = 0
         if self.lockstep:
@@ -230,6 +235,9 @@ class SimNode(Node):
     def _publish_state(self, ns: int):
         self.pub_odom.publish(self._enc.odometry(ns, *self.core.odometry()))
         self.published[self.odom_topic] += 1
+        if self.pub_truth is not None:
+            self.pub_truth.publish(self._enc_truth.odometry(ns, *self.core.truth()))
+            self.published[contract.GROUND_TRUTH] += 1
         # /clock after the odometry: the odometry is on the critical path of the
         # lockstep loop (the controller answers it), the tick is not (the
         # trajectory node publishes its samples one tick ahead; docs/architecture.md,

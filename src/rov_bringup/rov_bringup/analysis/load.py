@@ -45,6 +45,9 @@ TOPIC_THRUSTERS = contract.THRUSTERS
 ACTUATOR_CONTRACT = {
     TOPIC_APPLIED: cdr.WRENCH_STAMPED,
     TOPIC_THRUSTERS: cdr.JOINT_STATE,
+    # the simulator's exact state, next to the noisy odometry of a run with a
+    # sensing model: the errors are measured on it when it is there
+    contract.GROUND_TRUTH: cdr.ODOMETRY,
 }
 RUN_RECORD = "rov_run"
 
@@ -309,8 +312,13 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
             warnings.append(f"{t}: {len(d.bad)} message(s) could not be decoded "
                             f"(first, #{i}: {why}); ignored")
 
-    # -- odometry
+    # -- odometry: the errors are the vehicle's, so the simulator's exact state
+    # when the run has a sensing model (the odometry then carries the sensor's
+    # noise and latency; the controller saw that, the metrics judge the vehicle)
     od = dec[TOPIC_ODOM]
+    truth = dec.get(contract.GROUND_TRUTH) is not None and dec[contract.GROUND_TRUTH].valid.any()
+    if truth:
+        od = dec[contract.GROUND_TRUTH]
     st = od.stamp_ns()
     idx, dup = _dedupe(np.where(od.valid, st, np.iinfo(np.int64).max))
     idx = idx[od.valid[idx]]
@@ -399,9 +407,10 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
     e = np.empty((t.size, 6))
     e[:, :3] = pos - eta_d[:, :3]
     e[:, 3:] = att - eta_d[:, 3:]
-    e_source = {d: "odometry - reference" for d in DOFS}
+    src = "ground truth" if truth else "odometry"
+    e_source = {d: f"{src} - reference" for d in DOFS}
     for d in ATT_DOFS:
-        e_source[d] = "odometry - reference (nearest 2 pi branch / ZYX twin)"
+        e_source[d] = f"{src} - reference (nearest 2 pi branch / ZYX twin)"
 
     # -- controller state
     t_state = np.zeros(0)
@@ -423,7 +432,7 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
         k = _match(s_ns, t_ns)
         hit = k >= 0
         for i, d in enumerate(DOFS):
-            if i < 3:
+            if i < 3 or truth:   # the controller's errors are of its noisy measurement
                 continue
             col = state.get(f"e.{d}")
             if col is None:
@@ -439,7 +448,7 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
                     e[~ok, i] = ref + wrap_angle(e[~ok, i] - ref)
                 e_source[d] = ("controller state e." + d
                                + ("" if ok.all() else f" ({int(ok.sum())} of {ok.size} samples)"))
-        if not any(f"e.{d}" in state for d in ATT_DOFS):
+        if not truth and not any(f"e.{d}" in state for d in ATT_DOFS):
             warnings.append(f"{TOPIC_STATE} has no 'e.<angle>' values: Euler errors from "
                             "odometry vs reference")
     eta = eta_d + e
