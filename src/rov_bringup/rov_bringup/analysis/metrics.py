@@ -374,12 +374,16 @@ def run_metrics(run, s: Settings) -> dict:
     conv["position"] = latest(conv[d] for d in POS_DOFS)
     conv["euler"] = latest(conv[d] for d in ATT_DOFS)
     conv["all"] = latest([conv["position"], conv["euler"]])
+    # position and the geodesic attitude error: what "converged" means for a
+    # tumbling reference, where the Euler errors are not defined at theta = +-pi/2
+    conv["pose"] = latest([conv["position"], conv["attitude"]])
     out["convergence_s"] = conv
     out["convergence_over_tc"] = {k: ratio(v, run.tc) for k, v in conv.items()} if run.tc else None
     coarse = {k: convergence_time(t, v, band[k] * s.coarse_factor) for k, v in series.items()}
     coarse["position"] = latest(coarse[d] for d in POS_DOFS)
     coarse["euler"] = latest(coarse[d] for d in ATT_DOFS)
     coarse["all"] = latest([coarse["position"], coarse["euler"]])
+    coarse["pose"] = latest([coarse["position"], coarse["attitude"]])
     out["coarse_convergence_s"] = coarse
     out["initial_error"] = {k: _f(v[0]) if v.size else None for k, v in series.items()}
 
@@ -482,7 +486,9 @@ DEFINITIONS = [
     ("convergence_s", "Convergence time of a DOF: the first time after which |e| stays "
      "within the band for the rest of the run (band {band_pos} m for x, y, z; {band_att} rad "
      "for roll, pitch, yaw and for the geodesic attitude error). 'never' if |e| is outside "
-     "the band at the end. 'position' / 'euler' / 'all' = the latest of the DOFs they cover. "
+     "the band at the end. 'position' / 'euler' / 'all' = the latest of the DOFs they cover; "
+     "'pose' = the latest of position and the geodesic attitude error (the measure for a "
+     "tumbling reference, whose Euler errors are undefined at theta = +-pi/2). "
      "Time is from the run's first odometry sample."),
     ("convergence_over_tc", "Convergence time divided by the controller's predefined time Tc "
      "(rov_run 'tc'); only for controllers that have one."),
@@ -490,10 +496,12 @@ DEFINITIONS = [
      "{coarse_att} rad): when the error has come 'within a smaller range' (the paper's words "
      "for FTSMC at ~3 s)."),
     ("attitude", "Attitude error as the geodesic angle 2 acos|<q, q_d>| between the measured "
-     "orientation q (odometry) and q_d built from the reference Euler angles (ZYX); it has "
-     "no Euler singularity and no 2 pi branches."),
-    ("e", "Tracking error e = eta - eta_d (eq. 17), NED/FRD. Euler-angle errors are the "
-     "controller's own (recorded 'e.<dof>' of /rov/controller/state, unwrapped angles) where "
+     "orientation q (odometry, or the simulator's ground truth when the run has a sensing "
+     "model) and q_d built from the reference Euler angles (ZYX); it has no Euler "
+     "singularity and no 2 pi branches."),
+    ("e", "Tracking error e = eta - eta_d (eq. 17), NED/FRD, of the odometry or, in a run "
+     "with a sensing model, of the simulator's ground truth (/rov/ground_truth). Euler-angle "
+     "errors are the controller's own (recorded 'e.<dof>' of /rov/controller/state, unwrapped angles) where "
      "recorded, else odometry vs reference on the 2 pi branch (and ZYX twin) nearest the "
      "reference."),
     ("rms_after_convergence / max_after_convergence", "RMS and max of |e| from the DOF's "

@@ -249,6 +249,8 @@ def _side_by_side(runs, M, s: Settings) -> list[str]:
     row("convergence φ / θ / ψ [s]", lambda r, m: _triple(m["convergence_s"], ATT_DOFS, fmt_t))
     row("convergence, geodesic attitude [s]", lambda r, m: fmt_t(m["convergence_s"]["attitude"]))
     row("**convergence, all DOFs [s]**", lambda r, m: "**" + fmt_t(m["convergence_s"]["all"]) + "**")
+    row("convergence, position + geodesic attitude [s]",
+        lambda r, m: fmt_t(m["convergence_s"]["pose"]))
     row("convergence / Tc (all DOFs)", lambda r, m: fmt(m["convergence_over_tc"]["all"])
         if m["convergence_over_tc"] else "no Tc")
     row(f"coarse convergence (×{s.coarse_factor:g} band), all [s]",
