@@ -248,6 +248,17 @@ def load_experiment(name_or_path) -> dict:
     return validate(_read_yaml(path), str(path))
 
 
+def resolve_base(base, src: str) -> dict:
+    """A suite's or sweep's ``base``: a mapping of fields, or an experiment name
+    or path; ExperimentError naming ``base`` otherwise."""
+    if isinstance(base, dict):
+        return validate(base, src, "base.")
+    if isinstance(base, str):
+        return load_base(base, src)
+    raise ExperimentError(f"{src}: base: must be an experiment name or path, or a "
+                          f"mapping of fields, got {schema.show(base)}")
+
+
 def load_base(name_or_path: str, src: str) -> dict:
     """The ``base`` experiment of a suite or sweep file (a name or path)."""
     try:
@@ -306,14 +317,7 @@ def load_suite(name_or_path, _including: tuple = ()) -> tuple[str, list[tuple[st
             raise ExperimentError(f"{src}: include: {exc}") from None
         runs += load_suite(other_path, (*_including, key))[1]
     if "runs" in data:
-        base = data.get("base", {})
-        if isinstance(base, dict):
-            base_exp = validate(base, src, "base.")
-        elif isinstance(base, str):
-            base_exp = load_base(base, src)
-        else:
-            raise ExperimentError(f"{src}: base: must be an experiment name or path, or a "
-                                  f"mapping of fields, got {schema.show(base)}")
+        base_exp = resolve_base(data.get("base", {}), src)
         if not isinstance(data["runs"], list) or not data["runs"]:
             raise ExperimentError(f"{src}: runs: must be a non-empty list of mappings, each "
                                   f"with a 'label', got {schema.show(data['runs'])}")

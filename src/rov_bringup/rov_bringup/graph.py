@@ -24,7 +24,7 @@ import yaml
 from rov_description import contract
 
 from .rosenv import claim_domain, graph_env
-from .runs import ProgressLine, RunResult  # noqa: F401  (re-exported)
+from .runs import ProgressLine, RunResult, interrupt_and_wait  # noqa: F401  (re-exported)
 from .runrecord import resolved_gains, resolved_trajectory_params, run_record
 TOPICS = contract.TOPICS  # the run's topics, recorded
 #: a topic the launcher offers (and never publishes on) once its recorder is
@@ -99,16 +99,7 @@ def _start(name, module, params_file, env, log_dir):
 
 
 def _stop(p, timeout=10.0):
-    if p.poll() is None:
-        try:
-            os.killpg(p.pid, signal.SIGINT)
-        except ProcessLookupError:
-            pass
-        try:
-            p.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
+    interrupt_and_wait(p, timeout)
     p._log.close()
     return p.returncode
 

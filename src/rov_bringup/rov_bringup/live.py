@@ -166,17 +166,9 @@ class Bridge:
                 p.stdin.close()
             except OSError:
                 pass
-        if p.poll() is None:
-            try:
-                os.killpg(p.pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
-            try:
-                p.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
-        return p.returncode
+        from .runs import interrupt_and_wait
+
+        return interrupt_and_wait(p, timeout)
 
 
 def start_bridge(port: int, domain_id: int | None = None, *, source: str = "dds",

@@ -4,6 +4,9 @@ the progress line. No ROS here (the batch engine imports it).
 from __future__ import annotations
 
 import math
+import os
+import signal
+import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
@@ -55,3 +58,19 @@ class ProgressLine:
         if self.tty:
             self.stream.write("\n")
             self.stream.flush()
+
+
+def interrupt_and_wait(p, timeout: float = 10.0) -> int:
+    """SIGINT to the process group of ``p`` (a child started with
+    ``start_new_session``), wait up to ``timeout`` s, then SIGKILL. -> its exit code."""
+    if p.poll() is None:
+        try:
+            os.killpg(p.pid, signal.SIGINT)
+        except ProcessLookupError:
+            pass
+        try:
+            p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    return p.returncode

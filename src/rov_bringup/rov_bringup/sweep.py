@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from .experiment import (MAX_RUNS, ExperimentError, _read_yaml, _resolve, check_run_folders,
-                         load_base, validate, with_overrides)
+                         resolve_base, with_overrides)
 
 
 def _sweep_numbers(field_name, what, args, src) -> list[float]:
@@ -82,14 +82,7 @@ def expand_sweep(path, max_runs: int = MAX_RUNS) -> list[tuple[str, dict]]:
     bad = set(data) - {"name", "base", "sweep", "mode"}
     if bad:
         raise ExperimentError(f"{src}: unknown field '{sorted(bad)[0]}' (allowed: base, mode, name, sweep)")
-    base = data.get("base", {})
-    if isinstance(base, dict):
-        base_exp = validate(base, src, "base.")
-    elif isinstance(base, str):
-        base_exp = load_base(base, src)
-    else:
-        raise ExperimentError(f"{src}: base: must be an experiment name or path, or a mapping "
-                              f"of fields, got {base!r}")
+    base_exp = resolve_base(data.get("base", {}), src)
     sweep = data.get("sweep")
     if not isinstance(sweep, dict) or not sweep:
         raise ExperimentError(f"{src}: sweep: must map fields to lists of values")

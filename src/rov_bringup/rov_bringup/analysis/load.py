@@ -224,6 +224,16 @@ def _open_reader(bag_dir: Path):
         raise SkipBag(f"cannot read the bag: {type(exc).__name__}: {exc}") from None
 
 
+def _all_names(decoded) -> tuple:
+    """Every ``name`` of a JointState stream, in order of first appearance."""
+    out: list = []
+    for row in decoded.infos("name"):
+        for n in row or ():
+            if n not in out:
+                out.append(n)
+    return tuple(out)
+
+
 def load_run(bag_dir) -> Run:
     """Read one bag directory into a Run; raises SkipBag with the reason."""
     bag_dir = Path(bag_dir)
@@ -420,12 +430,8 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
         sst = sd.stamp_ns()
         sidx, _ = _dedupe(np.where(sd.valid, sst, np.iinfo(np.int64).max))
         sidx = sidx[sd.valid[sidx]]
-        names = []
-        for nm in sd.infos("name"):
-            for n in nm or ():
-                if n not in names:
-                    names.append(n)
-        vals = sd.named("position", "name", tuple(names))[sidx]
+        names = _all_names(sd)
+        vals = sd.named("position", "name", names)[sidx]
         s_ns = sst[sidx]
         t_state = (s_ns - t0) * 1e-9
         state = {n: vals[:, j] for j, n in enumerate(names)}
@@ -563,12 +569,7 @@ def _actuation(dec: dict, rec: dict, t0: int, t_tau_ns, tau, warnings: list) -> 
         st = d.stamp_ns()
         idx, _ = _dedupe(np.where(d.valid, st, np.iinfo(np.int64).max))
         idx = idx[d.valid[idx]]
-        nm = []
-        for row in d.infos("name"):
-            for n in row or ():
-                if n not in nm:
-                    nm.append(n)
-        names = tuple(nm)
+        names = _all_names(d)
         fa = d.named("position", "name", names)[idx]
         fr = d.named("effort", "name", names)[idx]
         ok = np.isfinite(fa).all(1) & np.isfinite(fr).all(1)
