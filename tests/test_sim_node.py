@@ -300,3 +300,48 @@ def test_build_config_defaults():
     v.update(dt=0.002, control_period=0.01, duration=0.305)
     c = build_config(v)
     assert c["n_sub"] == 5 and c["k_end"] == 31  # ends at the first control instant >= duration
+
+
+def test_sim_consumes_per_thruster_commands_from_the_allocator_node(procs, rclpy_context):
+    """command_input thrusters: the simulator takes the allocator node's per-thruster
+    forces (JointState effort) instead of a wrench, in lockstep: every odometry
+    stamp answered with a wrench through allocator_node advances the plant, and
+    the forces it integrates are the allocator's (after the dead band), B f =
+    the applied wrench."""
+    from sensor_msgs.msg import JointState
+
+    from rov_description import load_vehicle
+    from rov_description.thrusters import ThrusterModel
+
+    got = {"thrust": [], "applied": [], "cmd": {}}
+    tester = GraphTester(rclpy_context,
+                         answer=lambda ns, first: [wrench(ns, [20.0, -5.0, 10.0, 0.5, 0.0, 0.2])]
+                         if first else [])
+    tester.node.create_subscription(JointState, "/rov/thrusters", lambda m: got["thrust"].append(m),
+                                    QOS)
+    tester.node.create_subscription(JointState, "/rov/thrusters/command",
+                                    lambda m: got["cmd"].setdefault(
+                                        m.header.stamp.sec * NS + m.header.stamp.nanosec, m), QOS)
+    tester.node.create_subscription(WrenchStamped, "/rov/applied_wrench",
+                                    lambda m: got["applied"].append(m), QOS)
+    try:
+        alloc = procs.python("rov_control.allocator_node", "--ros-args", "-p", "voltage:=16.0")
+        p = start_sim(procs, control_period=0.02, duration=0.2, **{
+            "actuators.kind": "thrusters", "actuators.voltage": 16.0,
+            "command_input": "thrusters"})
+        assert tester.spin_until(lambda: p.poll() is not None, 60)
+        rc, out = procs.stop(p)
+        procs.stop(alloc)
+    finally:
+        tester.close()
+    assert rc == 0, out
+    assert sorted({s for s, *_ in tester.odom}) == [i * 20_000_000 for i in range(11)]
+    model = ThrusterModel(load_vehicle(), voltage=16.0)
+    assert len(got["thrust"]) == 10
+    for m in got["thrust"]:
+        ns = m.header.stamp.sec * NS + m.header.stamp.nanosec
+        np.testing.assert_allclose(m.position, got["cmd"][ns].effort, atol=1e-12)  # no dead band hit
+    f = np.array(got["thrust"][-1].effort)
+    a = got["applied"][-1].wrench
+    np.testing.assert_allclose(model.B @ f, [a.force.x, a.force.y, a.force.z, a.torque.x,
+                                             a.torque.y, a.torque.z], atol=1e-9)

@@ -249,6 +249,22 @@ class Actuators:
                                                 self.db_fwd, self.db_rev, self.f_cmd,
                                                 self._state, self._b, self._tol, self._maxit)
 
+    def command_forces(self, f_cmd) -> None:
+        """Per-thruster force commands (N, in the order of ``names``), as a driver
+        that takes thruster commands gets them (rov_control's allocator_node):
+        the allocation is skipped; the dead band, the lag and the limits apply
+        as to an allocated command. Kind 'thrusters' only; a non-finite or
+        mis-sized command raises ValueError and the previous one stays."""
+        if self.model is None:
+            raise ValueError("per-thruster commands need actuators.kind thrusters")
+        f = np.asarray(f_cmd, dtype=float).reshape(-1)
+        if f.shape != (self.n,) or not np.all(np.isfinite(f)):
+            raise ValueError(f"thruster forces: must be {self.n} finite numbers, got {f_cmd!r}")
+        np.clip(f, self._lo, self._hi, out=self.f_cmd)
+        self.f_cmd[(-self.db_rev < self.f_cmd) & (self.f_cmd < self.db_fwd)] = 0.0
+        self._state[:] = np.where(self.f_cmd <= self._lo, -1, np.where(self.f_cmd >= self._hi, 1, 0))
+        self._tau_cmd[:] = self._B @ self.f_cmd
+
     def advance(self, dt: float):
         """The realised wrench over the next ``dt`` s and the thrusters' mean
         forces (None unless kind is thrusters)."""

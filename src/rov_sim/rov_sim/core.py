@@ -69,6 +69,7 @@ class SimCore:
         self.k = 0                    # control steps integrated
         self.last_applied_ns = None   # stamp of the last command accepted
         self.last_tau = np.zeros(6)   # the command held (FRD)
+        self.last_forces = None       # or the per-thruster forces held
         self.actuators, self.sensor = actuators, sensor
         if actuators is not None and plant.saturate:
             raise ValueError("an actuator model and Plant(saturate=True) together would clip twice")
@@ -161,15 +162,40 @@ class SimCore:
             return frames.wrench_to_frd(tau, "flu"), None, ""
         return np.array(tau, dtype=float), None, ""
 
-    def accept(self, stamp_ns: int, tau_frd) -> None:
-        """The command stamped ``stamp_ns`` (FRD) is the one held from now on."""
+    def check_thrust_command(self, stamp_ns: int, names, forces):
+        """The command policy for per-thruster forces (a driver's thruster
+        commands, rov_control's allocator_node): -> (forces in the order of the
+        actuator model's thrusters, None, "") or (None, reason, text) as
+        ``check_command``; every thruster named once, the forces finite."""
+        act = self.actuators
+        if act is None or act.kind != "thrusters":
+            return None, "no_thrusters", "per-thruster commands need actuators.kind thrusters"
+        if len(names) != len(forces) or sorted(names) != sorted(act.names):
+            return None, "wrong_names", (f"names {list(names)}, expected each of "
+                                         f"{list(act.names)} once")
+        if not all(map(math.isfinite, forces)):
+            return None, "non_finite", f"forces {list(forces)} hold NaN/Inf"
+        if stamp_ns == self.last_applied_ns:
+            return None, "duplicate", ""
+        if self.last_applied_ns is not None and stamp_ns < self.last_applied_ns:
+            return None, "stamp_in_past", (
+                f"stamp {stamp_ns * 1e-9:.9f} s is older than the last applied command "
+                f"({self.last_applied_ns * 1e-9:.9f} s)")
+        by_name = dict(zip(names, forces))
+        return np.array([by_name[n] for n in act.names], dtype=float), None, ""
+
+    def accept(self, stamp_ns: int, tau_frd, forces=None) -> None:
+        """The command stamped ``stamp_ns`` (FRD wrench, or per-thruster
+        ``forces`` with the wrench B f) is the one held from now on."""
         self.last_applied_ns = stamp_ns
         self.last_tau = tau_frd
+        self.last_forces = forces
 
     # ---- the actuator hook ------------------------------------------------------------
-    def advance(self, tau_frd) -> None:
-        """Integrate one control period with ``tau_frd`` held; raises
-        rov_sim.plant.PlantDiverged (k is not advanced then)."""
+    def advance(self, tau_frd, forces=None) -> None:
+        """Integrate one control period with ``tau_frd`` held (or, with
+        ``forces``, the per-thruster force commands of ``check_thrust_command``);
+        raises rov_sim.plant.PlantDiverged (k is not advanced then)."""
         act, sensor = self.actuators, self.sensor
         if act is None and sensor is None:   # the paper's runs: one compiled call
             self.plant.step(tau_frd, self.n_sub)
@@ -177,7 +203,10 @@ class SimCore:
             return
         plant, n = self.plant, self.n_sub
         if act is not None:
-            act.command(tau_frd)
+            if forces is not None:
+                act.command_forces(forces)
+            else:
+                act.command(tau_frd)
             taus, f_mean = act.advance_steps(plant.dt, n)
             if f_mean is not None:
                 self.thrust = f_mean.copy()

@@ -405,6 +405,14 @@ class SimNodeParams(SimFields):
     min_odom_subscribers: _SUBSCRIBERS = Field(
         1, description="lockstep: matched odometry subscribers (and >= 1 command publisher) to "
                        "wait for before the first publication")
+    command_input: choice("wrench", "thrusters") = Field(
+        "wrench", description="wrench: a body wrench on cmd_topic; thrusters: per-thruster "
+                              "forces on thruster_command_topic (sensor_msgs/JointState effort, "
+                              "N, as rov_control's allocator_node publishes; needs "
+                              "actuators.kind thrusters)")
+    thruster_command_topic: _TOPIC = Field(
+        "/rov/thrusters/command", description="sensor_msgs/JointState input with "
+                                              "command_input thrusters")
     min_clock_subscribers: _SUBSCRIBERS = Field(
         0, description="lockstep: matched /clock subscribers to wait for as well (e.g. the "
                        "trajectory node and a recorder)")
@@ -418,6 +426,12 @@ class SimNodeParams(SimFields):
     executor: _EXECUTOR = Field(
         "events", description="rclpy executor: 'events' (rclpy.experimental.EventsExecutor, "
                               "the faster one) or 'single' (SingleThreadedExecutor)")
+
+    def cross_check(self) -> None:
+        super().cross_check()
+        if self.command_input == "thrusters" and self.actuators.kind != "thrusters":
+            raise SchemaError("command_input", f"thrusters needs actuators.kind thrusters, "
+                              f"got {self.actuators.kind}")
 
     @field_validator("wait_for_topics", mode="after")
     @classmethod

@@ -195,8 +195,14 @@ class SimNode(Node):
                 self._enc_thrust = cdr.JointStateEncoder(contract.BODY_FRAME, act.names)
         self.pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, QOS) if self.lockstep else None
         # raw CDR in and out (rov_description.cdr says why)
-        self.sub_cmd = self.create_subscription(WrenchStamped, self.cmd_topic, self._on_cmd, QOS,
-                                                raw=True)
+        if c["command_input"] == "thrusters":
+            self.sub_cmd = self.create_subscription(JointState, c["thruster_command_topic"],
+                                                    self._on_thrust_cmd, QOS, raw=True)
+            self._joint = cdr.Decoder(cdr.JOINT_STATE)
+            self.cmd_topic = c["thruster_command_topic"]
+        else:
+            self.sub_cmd = self.create_subscription(WrenchStamped, self.cmd_topic, self._on_cmd,
+                                                    QOS, raw=True)
         self.published = {self.odom_topic: 0}
         for pub in (self.pub_applied, self.pub_thrust, self.pub_truth):
             if pub is not None:
@@ -264,13 +270,32 @@ class SimNode(Node):
         ns = values["stamp"]
         tau, reason, text = self.core.check_command(ns, info["frame_id"],
                                                     values["force"] + values["torque"])
+        self._command(ns, tau, None, reason, text)
+
+    def _on_thrust_cmd(self, data: bytes):
+        """Per-thruster forces (command_input thrusters): JointState effort by name."""
+        topic = self.cfg["thruster_command_topic"]
+        self.received[topic] += 1
+        if self.done.done():
+            return
+        try:
+            values, info = self._joint.decode(data)
+        except cdr.CdrError as exc:
+            return self._reject("malformed", f"thruster command: {exc}")
+        ns = values["stamp"]
+        f, reason, text = self.core.check_thrust_command(ns, info["name"], values["effort"])
+        tau = None if f is None else self.core.actuators.model.B @ f
+        self._command(ns, tau, f, reason, text)
+
+    def _command(self, ns, tau, forces, reason, text):
+        """A checked command (wrench, or per-thruster forces with their wrench B f)."""
         if reason == "duplicate":
             self.duplicates += 1  # an answer to a re-published state: already applied
             return
         if reason is not None:
             return self._reject(reason, text)
         if not self.lockstep:
-            self.core.accept(ns, tau)
+            self.core.accept(ns, tau, forces)
             self.last_cmd_wall = time.monotonic()
             return
         if ns != self.awaited_ns:
@@ -279,9 +304,9 @@ class SimNode(Node):
             reason = "stamp_in_past" if self.awaited_ns is not None and ns < self.awaited_ns \
                 else "not_awaited_stamp"
             return self._reject(reason, f"stamp {ns * 1e-9:.9f} s, {what}")
-        self.core.accept(ns, tau)
+        self.core.accept(ns, tau, forces)
         try:
-            self.core.advance(tau)
+            self.core.advance(tau, forces)
         except PlantDiverged as exc:
             return self._finish(1, f"error: {exc}")
         self._publish_actuators(ns)
@@ -350,8 +375,9 @@ class SimNode(Node):
             return
         fresh = (self.last_cmd_wall is not None
                  and time.monotonic() - self.last_cmd_wall <= self.cfg["command_timeout"])
+        forces = None
         if fresh:
-            tau = self.core.last_tau
+            tau, forces = self.core.last_tau, self.core.last_forces
         else:
             if self.last_cmd_wall is not None:
                 if self.stale_periods == 0:
@@ -361,7 +387,7 @@ class SimNode(Node):
             tau = np.zeros(6)
         now_ns = self.get_clock().now().nanoseconds
         try:
-            self.core.advance(tau)
+            self.core.advance(tau, forces)
         except PlantDiverged as exc:
             return self._finish(1, f"error: {exc}")
         self._publish_actuators(now_ns)

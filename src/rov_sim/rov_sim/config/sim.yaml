@@ -48,6 +48,8 @@
     odom_topic: /rov/odom
     cmd_topic: /rov/cmd_wrench
     min_odom_subscribers: 1
+    command_input: wrench            # wrench | thrusters (per-thruster forces, JointState effort)
+    thruster_command_topic: /rov/thrusters/command
     min_clock_subscribers: 0
     wait_for_topics: ""              # e.g. "/rov/reference,/rov/controller/state"
     stats_file: ""
