@@ -21,6 +21,7 @@ the two agree to the last bit by construction.
 """
 from __future__ import annotations
 
+import inspect
 from typing import NamedTuple
 
 import numpy as np
@@ -55,6 +56,12 @@ class ControllerCore:
 
     def __init__(self, controller, euler_seed=None):
         self.ctrl = controller
+        # the sample's time for a plugin whose compute takes it (a law with memory);
+        # a plugin written against compute(meas, ref) keeps working
+        try:
+            self._with_t = "t" in inspect.signature(controller.compute).parameters
+        except (TypeError, ValueError):
+            self._with_t = False
         self.unwrapper = AttitudeUnwrapper(seed=euler_seed)
         self.last_safe_tau = np.zeros(6)
         self.rejected: dict[str, int] = {}
@@ -74,7 +81,8 @@ class ControllerCore:
         try:
             p, q, nu = odometry_to_ned_frd(position, quaternion, twist, world, body)
             meas = measurement_from_state(p, q, nu, self.unwrapper)
-            out = self.ctrl.compute(meas, ref, t=stamp_ns * 1e-9)
+            out = (self.ctrl.compute(meas, ref, t=stamp_ns * 1e-9) if self._with_t
+                   else self.ctrl.compute(meas, ref))
         except (MessageError, ValueError) as exc:
             # not a unit quaternion, J(eta) nu overflows: 'odometry'; a law that
             # overflows (LawNonFinite) or a plugin that refuses the step names its
