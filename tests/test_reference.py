@@ -76,7 +76,7 @@ def test_setpoint_is_constant_with_zero_derivatives():
 
 
 def test_bad_names_and_parameters_are_errors_naming_them():
-    assert available_trajectories() == ["helix", "setpoint", "spiral36"]
+    assert available_trajectories() == ["helix", "setpoint", "spiral36", "spiral36_slowed"]
     with pytest.raises(TrajectoryConfigError, match="'circle'.*helix, setpoint, spiral36"):
         make_trajectory("circle")
     with pytest.raises(TrajectoryConfigError, match="parameter 'radius' = -1.0.*0 <= value"):
@@ -91,3 +91,21 @@ def test_bad_names_and_parameters_are_errors_naming_them():
         make_trajectory("spiral36", {"radius": 1.0})  # eq. (36) has no parameters
     with pytest.raises(ValueError, match="finite"):
         Spiral36().sample(float("nan"))
+
+
+def test_spiral36_slowed_is_eq36_on_a_slower_clock():
+    """time_scale s: eta_d(t) = eq36(s t), its rates s and s^2 times eq36's; s = 1 is eq. (36)."""
+    from rov_control.reference import make_trajectory
+
+    eq36 = make_trajectory("spiral36")
+    one = make_trajectory("spiral36_slowed", {"time_scale": 1.0})
+    quarter = make_trajectory("spiral36_slowed", {"time_scale": 0.25})
+    for t in (0.0, 3.7, 18.85, 57.0):
+        a, b, c = eq36.sample(t), one.sample(t), quarter.sample(4.0 * t)
+        for x, y in zip(a, b):
+            np.testing.assert_array_equal(x, y)
+        np.testing.assert_allclose(c.eta_d, a.eta_d, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(c.eta_d_dot, 0.25 * a.eta_d_dot, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(c.eta_d_ddot, 0.0625 * a.eta_d_ddot, rtol=1e-12, atol=1e-15)
+    with pytest.raises(ValueError, match="time_scale"):
+        make_trajectory("spiral36_slowed", {"time_scale": 0.0})
