@@ -7,6 +7,7 @@
     rov-bringup suite A|B|C|paper|FILE --out DIR [--engine graph|batch] [--jobs N]
     rov-bringup sweep FILE --out DIR [--jobs N] [--max-runs N]
     rov-bringup play BAG [--rate R] [--topics T...] [--start S] [--duration D] [--loop] [--clock [HZ]]
+    rov-bringup replay BAG [--controller NAME] [--param NAME=VALUE]... --out DIR
     rov-bringup list
 
 EXPERIMENT is a shipped name (``rov-bringup list``) or a YAML path. Every
@@ -227,6 +228,8 @@ def main(argv=None) -> int:
     add_foxglove_argument(r)
     from .play import add_play_parser
     add_play_parser(sub)
+    from .replay import add_replay_parser
+    add_replay_parser(sub, _param)
     s = sub.add_parser("suite", help="run a suite of experiments (A, B, C, paper)")
     s.add_argument("suite", help="A, B, C, paper, or a suite YAML path")
     s.add_argument("--out", type=Path, required=True, help="folder for the suite (must not exist)")
@@ -262,6 +265,9 @@ def main(argv=None) -> int:
         if args.cmd == "play":
             from .play import run_play
             return run_play(args)
+        if args.cmd == "replay":
+            from .replay import run_replay
+            return run_replay(args)
         if args.cmd == "suite":
             name, runs = load_suite(args.suite)
             ov = _overrides(args)

@@ -145,16 +145,18 @@ def check_types(reader: BagReader, topics) -> dict:
     return out
 
 
-def ordered(reader: BagReader, sel: Selection, window_ns: int = REORDER_NS
-            ) -> Iterator[tuple[str, int, bytes]]:
-    """``(topic, log_ns, data)`` of the selection in log-time order (ties in file order)."""
+def ordered(reader: BagReader, sel: Selection, window_ns: int = REORDER_NS, *,
+            full: bool = False) -> Iterator[tuple]:
+    """``(topic, log_ns, data)`` of the selection in log-time order (ties in file order);
+    ``full``: ``(topic, log_ns, (publish_ns, sequence, data))``, all of a record (replay
+    copies it)."""
     heap: list = []
     newest = -1
     i = 0
-    for topic, log, _pub, data in reader.messages(list(sel.topics)):
+    for topic, log, pub, seq, data in reader.records(list(sel.topics)):
         if log < sel.begin_ns or log > sel.end_ns:
             continue
-        heapq.heappush(heap, (log, i, topic, data))
+        heapq.heappush(heap, (log, i, topic, (pub, seq, data) if full else data))
         i += 1
         if log > newest:
             newest = log
