@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from rov_bringup import launcher
-from rov_bringup.bag import BagReader, BagWriter
+from rov_bringup.bag import BagReader, BagWriter, deserialize
 from rov_bringup.replay import REPLAY_CMD, REPLAY_STATE, replay
 from rov_control.messages import (odometry_from_cdr, run_encoder, wrench_from_cdr)
 from rov_description import contract, frames
@@ -107,7 +107,7 @@ def test_other_gains_give_other_commands_and_the_report_says_so(tmp_path, batch_
     assert "controller ftsmc (recorded: ptnftsmc)" in (tmp_path / "r2" / "report.md").read_text()
 
 
-def _bag_with(tmp, src, topics, name="b"):
+def _bag_with(tmp, src, topics, name="b", record=True):
     """A copy of ``topics`` of ``src`` (and its rov_run record) in a new bag."""
     with BagReader(src) as a:
         w = BagWriter(tmp / name)
@@ -115,7 +115,8 @@ def _bag_with(tmp, src, topics, name="b"):
             w.add_topic(t, a.topics[t].type)
         for t, lg, pb, d in a.messages(topics):
             w.write(t, d, lg, pb)
-        w.add_metadata("rov_run", a.metadata["rov_run"])
+        if record:
+            w.add_metadata("rov_run", a.metadata["rov_run"])
         w.close()
     return tmp / name
 
@@ -133,11 +134,16 @@ def test_bad_input_one_line_exit_2(tmp_path, batch_bag, capsys):
     out = tmp_path / "out"
     no_odom = _bag_with(tmp_path, batch_bag, [contract.REFERENCE], "no_odom")
     no_ref = _bag_with(tmp_path, batch_bag, [contract.ODOM], "no_ref")
+    no_record = _bag_with(tmp_path, batch_bag, [contract.ODOM, contract.REFERENCE], "no_record",
+                          record=False)
     cases = [
         ((tmp_path / "missing", "--out", out), "does not exist"),
         ((no_odom, "--out", out), "no odometry topic /rov/odom"),
         ((no_ref, "--out", out), "no reference topic /rov/reference"),
         ((batch_bag, "--controller", "nosuch", "--out", out), "--controller: "),
+        ((no_record, "--out", out), "--controller: the bag has no rov_run record"),
+        ((no_record, "--controller", "ptnftsmc", "--vehicle", "nosuch", "--out", out),
+         "--vehicle: "),
         ((batch_bag, "--param", "nosuch=1", "--out", out), "--param: controller 'ptnftsmc' has no gain 'nosuch'"),
         ((batch_bag, "--param", "k1=-1", "--out", out), "--param: "),
         ((batch_bag, "--param", "k1", "--out", out), "must be NAME=VALUE"),
@@ -186,3 +192,89 @@ def test_enu_flu_odometry_is_answered_in_flu(tmp_path, batch_bag):
     assert worst < 1e-9
     # not trivially: the FLU numbers differ from the FRD ones (y, z, K? no: Y, Z, M, N flip)
     assert max(np.max(np.abs(np.subtract(rep[k][2], rec[k][2]))) for k in rec) > 1.0
+
+
+def test_latest_pairing_is_the_nodes_real_time_path(tmp_path, batch_bag):
+    """--pairing latest: each odometry with the latest reference logged before it
+    (here the previous tick's: the batch bag logs odometry first), zero before the
+    first reference and once the reference is older than --timeout."""
+    from rov_bringup.replay import Setup, make_core, resolve_setup
+    from rov_control.controllers.base import Reference
+    from rov_control.messages import reference_from_cdr
+
+    t_end = None
+    with BagReader(batch_bag) as a:
+        t_end = a.start_ns + 150_000_000   # references only for the first 0.15 s
+        w = BagWriter(tmp_path / "cut")
+        for t in (contract.ODOM, contract.REFERENCE):
+            w.add_topic(t, a.topics[t].type)
+        odom, refs = [], []
+        for t, lg, pb, d in a.messages([contract.ODOM, contract.REFERENCE]):
+            if t == contract.REFERENCE and lg > t_end:
+                continue
+            w.write(t, d, lg, pb)
+            (odom if t == contract.ODOM else refs).append(bytes(d))
+        w.add_metadata("rov_run", a.metadata["rov_run"])
+        w.close()
+        setup = resolve_setup(a, None, {}, None)
+    s = replay(tmp_path / "cut", tmp_path / "r", pairing="latest", timeout=0.05, stream=None)
+    assert s["pairing"] == "latest" and s["counts"]["commands"] == 301
+    # 1 before the first reference, then every odometry logged > 0.05 s after the last one
+    assert s["unanswered"] == {"no_reference_yet": 1, "stale_reference": 301 - 151 - 50}
+    rep = [wrench_from_cdr(v)[2] for v in _by_stamp(tmp_path / "r" / "bag", REPLAY_CMD).values()]
+    core = make_core(Setup(**{**setup.__dict__}))
+    expect = [(0.0,) * 6]
+    for k in range(1, 201):  # odometry k with reference k-1, while it is fresh
+        st, p, q, nu, world, body, *_ = odometry_from_cdr(odom[k])
+        _s, e, ed, edd = reference_from_cdr(refs[min(k - 1, 150)])
+        expect.append(tuple(core.step(st, p, q, nu, world, body, Reference(e, ed, edd)).tau_out))
+    assert [tuple(r) for r in rep[:201]] == expect
+    assert all(tuple(r) == (0.0,) * 6 for r in rep[201:])
+
+
+def test_non_finite_odometry_is_held_and_counted(tmp_path, batch_bag):
+    """One NaN odometry sample: the last safe command is held (no state), counted
+    'odometry'; the state rows after it carry rejected = 1, as the node's would."""
+    enc = run_encoder()
+    with BagReader(batch_bag) as a:
+        w = BagWriter(tmp_path / "nan")
+        for t in (contract.ODOM, contract.REFERENCE):
+            w.add_topic(t, a.topics[t].type)
+        k = 0
+        for t, lg, pb, d in a.messages([contract.ODOM, contract.REFERENCE]):
+            if t == contract.ODOM:
+                k += 1
+                if k == 100:
+                    st, p, q, nu, *_ = odometry_from_cdr(d)
+                    d = enc.odometry(st, [float("nan"), 0.0, 0.0], q, nu)
+                    nan_stamp = st
+            w.write(t, d, lg, pb)
+        w.add_metadata("rov_run", a.metadata["rov_run"])
+        w.close()
+    s = replay(tmp_path / "nan", tmp_path / "r", stream=None)
+    assert s["held"] == {"odometry": 1} and s["rejected"] == {"odometry": 1}
+    assert s["counts"]["commands"] == 301 and s["counts"]["states"] == 300
+    rep = _by_stamp(tmp_path / "r" / "bag", REPLAY_CMD)
+    stamps = sorted(rep)
+    i = stamps.index(nan_stamp)
+    assert wrench_from_cdr(rep[nan_stamp])[2] == wrench_from_cdr(rep[stamps[i - 1]])[2]
+    states = _by_stamp(tmp_path / "r" / "bag", REPLAY_STATE)
+    assert nan_stamp not in states
+    rejected = {st: deserialize(contract.TOPICS[STATE], v).position[-1]
+                for st, v in states.items()}
+    assert {rejected[st] for st in stamps[:i]} == {0.0}
+    assert {rejected[st] for st in stamps[i + 1:]} == {1.0}
+    assert "held (the last safe command sent), per reason: odometry 1" in \
+        (tmp_path / "r" / "report.md").read_text()
+
+
+def test_a_bag_without_a_run_record(tmp_path, batch_bag):
+    """A recording of another origin (no rov_run): --controller is needed, the
+    pairing is found from the stamps, the shipped vehicle and no Euler seed."""
+    bag = _bag_with(tmp_path, batch_bag, [contract.ODOM, contract.REFERENCE, CMD], record=False)
+    s = replay(bag, tmp_path / "r", controller="ptnftsmc", params={"Tc": 1.0}, stream=None)
+    assert s["pairing"] == "stamp" and "each of the first 100 odometry stamps" in s["pairing_why"]
+    assert s["vehicle"] == "bluerov2_heavy" and s["euler_seed"] is None
+    assert s["comparison"]["matched_steps"] == 301 and s["recorded_controller"] == ""
+    with BagReader(tmp_path / "r" / "bag") as b:
+        assert set(b.metadata) - {"rosbag2"} == {"rov_replay"}
