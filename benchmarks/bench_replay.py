@@ -5,7 +5,7 @@
 Makes a bag with the batch engine (smoke, ptnftsmc, 1 kHz), then replays it
 in this process with ``replay.replay``: first with the recorded controller and
 gains (the first call includes loading the compiled kernels from numba's
-cache), then ``--repeat`` times more, then with other gains (k1 doubled) and
+cache, timed apart as ``load``), then ``--repeat`` times more, then with other gains (k1 doubled) and
 with another controller (ftsmc). Prints per replay: steps, wall time of the
 replay loop (reading, pairing, the controller, writing the output bag, the
 comparison), steps/s, and the fraction of commands identical to the recorded.
@@ -38,8 +38,8 @@ def main(argv=None) -> int:
         s = replay(src / "bag", tmp / f"r{i}", ctrl, params, stream=None)
         c = s["comparison"]
         print(f"{what:22s}: {s['counts']['commands']} steps in {s['wall_s']:.3f} s = "
-              f"{s['steps_per_s']:,.0f} steps/s; identical commands {c['identical_commands']}/"
-              f"{c['matched_steps']}", flush=True)
+              f"{s['steps_per_s']:,.0f} steps/s (load {s['load_s']:.3f} s); identical commands "
+              f"{c['identical_commands']}/{c['matched_steps']}", flush=True)
     return 0
 
 

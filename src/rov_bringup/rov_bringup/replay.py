@@ -175,6 +175,17 @@ def make_core(setup: Setup):
     return ControllerCore(ctrl, euler_seed=setup.euler_seed)
 
 
+def warm_up(setup: Setup) -> None:
+    """One step of a throwaway core on a still vehicle at the origin: the
+    compiled kernels load from numba's cache here (~0.4 s on the first call of
+    a process), not inside the timed loop."""
+    from rov_control.controllers.base import Reference
+
+    z = np.zeros(6)
+    make_core(setup).step(0, z[:3], np.array([1.0, 0.0, 0.0, 0.0]), z, "ned", "frd",
+                          Reference(z, z, z))
+
+
 # ------------------------------------------------------------------ pairing
 class Answer:
     """One command of the replayed controller: odometry stamp, log time of the
@@ -499,7 +510,10 @@ def replay(bag, out: Path, controller: str | None = None, params: dict | None = 
         why = "given"
         if pairing == "auto":
             pairing, why = probe_pairing(reader, odom_topic, ref_topic, recorded_setup(reader))
+        t_load = time.perf_counter()
         core = make_core(setup)
+        warm_up(setup)
+        t_load = time.perf_counter() - t_load
         pairer = Pairer(core, pairing, round(timeout * 1e9))
         cmp = Comparison()
         cmd_topic = contract.CMD_WRENCH if contract.CMD_WRENCH in reader.topics else None
@@ -573,7 +587,7 @@ def replay(bag, out: Path, controller: str | None = None, params: dict | None = 
                 "held": held, "rejected": dict(core.rejected),
                 "unanswered": dict(pairer.unanswered),
                 "skipped_republished": pairer.skipped_republished,
-                "comparison": cmp.summary(), "wall_s": wall,
+                "comparison": cmp.summary(), "wall_s": wall, "load_s": t_load,
                 "steps_per_s": counts["commands"] / wall if wall > 0 else math.nan,
             }
             for a in reader.attachments:
@@ -596,12 +610,18 @@ def replay(bag, out: Path, controller: str | None = None, params: dict | None = 
 
 
 def header_stamp(data) -> int:
-    """The header stamp of a CDR message that starts with a std_msgs/Header."""
-    import struct
-    if len(data) < 12:
-        raise ValueError("too short for a header")
-    sec, nsec = struct.unpack_from("<iI", data, 4)
-    return sec * 1_000_000_000 + nsec
+    """The header stamp of a CDR JointState (ValueError if malformed)."""
+    from rov_description import cdr
+    global _STATE_DECODER
+    if _STATE_DECODER is None:
+        _STATE_DECODER = cdr.Decoder(cdr.JOINT_STATE)
+    try:
+        return _STATE_DECODER.decode(data)[0]["stamp"]
+    except cdr.CdrError as exc:
+        raise ValueError(str(exc)) from None
+
+
+_STATE_DECODER = None
 
 
 def replay_record(summary: dict, setup: Setup) -> dict:
@@ -657,7 +677,8 @@ def report_md(s: dict) -> str:
         f"{s['counts']['odometry']} odometry and {s['counts']['reference']} reference messages "
         f"-> {s['counts']['commands']} commands ({s['counts']['held']} held), "
         f"{s['counts']['states']} controller states, in {s['wall_s']:.3f} s "
-        f"({s['steps_per_s']:,.0f} steps/s).", "",
+        f"({s['steps_per_s']:,.0f} steps/s; building the controller and loading its "
+        f"kernels took {s['load_s']:.3f} s before).", "",
         "## |tau_replay - tau_recorded| per axis", "",
         f"Over the {n} stamps with a recorded and a replayed command "
         f"(N, N m; body frame of the recorded command).", "",
