@@ -190,8 +190,24 @@ def test_enu_flu_odometry_is_answered_in_flu(tmp_path, batch_bag):
     worst = max(np.max(np.abs(frames.wrench_to_frd(rep[k][2], "flu") - np.array(rec[k][2])))
                 for k in rec)
     assert worst < 1e-9
-    # not trivially: the FLU numbers differ from the FRD ones (y, z, K? no: Y, Z, M, N flip)
+    # not trivially: the FLU numbers differ from the FRD ones (Y, Z, M, N change sign)
     assert max(np.max(np.abs(np.subtract(rep[k][2], rec[k][2]))) for k in rec) > 1.0
+    # what controller_node does with these bytes (decode -> core -> encode in the
+    # odometry's child frame), bit for bit
+    from rov_bringup.replay import make_core, resolve_setup
+    from rov_control.controllers.base import Reference
+    from rov_control.messages import reference_from_cdr
+    with BagReader(tmp_path / "flu") as b:
+        core = make_core(resolve_setup(b, None, {}, None))
+        msgs = list(b.messages([contract.ODOM, contract.REFERENCE]))
+    odom = [d for t, *_x, d in msgs if t == contract.ODOM]
+    refs = [d for t, *_x, d in msgs if t == contract.REFERENCE]
+    raw = _by_stamp(tmp_path / "r" / "bag", REPLAY_CMD)
+    for o, r in zip(odom, refs):
+        st, p, q, nu, world, body, _fid, child = odometry_from_cdr(o)
+        _s, e, ed, edd = reference_from_cdr(r)
+        step = core.step(st, p, q, nu, world, body, Reference(e, ed, edd))
+        assert raw[st] == run_encoder(body_frame=child).wrench(st, step.tau_out)
 
 
 def test_latest_pairing_is_the_nodes_real_time_path(tmp_path, batch_bag):
