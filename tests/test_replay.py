@@ -126,8 +126,9 @@ def _cli(capsys, *args):
         rc = launcher.main(["replay", *map(str, args)])
     except SystemExit as exc:   # argparse's own refusals
         rc = exc.code
-    err = capsys.readouterr().err
-    return rc, err
+    cap = capsys.readouterr()
+    _cli.out = cap.out
+    return rc, cap.err
 
 
 def test_bad_input_one_line_exit_2(tmp_path, batch_bag, capsys):
@@ -160,7 +161,7 @@ def test_bad_input_one_line_exit_2(tmp_path, batch_bag, capsys):
     assert list(out.iterdir()) == []
     # a replay's own output is not replayed again
     rc, _ = _cli(capsys, batch_bag, "--out", tmp_path / "once")
-    assert rc == 0
+    assert rc == 0 and "identical commands 301/301 (100 %)" in _cli.out
     rc, err = _cli(capsys, tmp_path / "once" / "bag", "--out", tmp_path / "twice")
     assert rc == 2 and "already holds /rov/replay/cmd_wrench" in err
 

@@ -483,9 +483,10 @@ def _check_bag(reader, odom_topic: str, ref_topic: str) -> None:
 def replay(bag, out: Path, controller: str | None = None, params: dict | None = None, *,
            vehicle: str | None = None, pairing: str = "auto",
            timeout: float = DEFAULT_TIMEOUT, odom_topic: str = contract.ODOM,
-           ref_topic: str = contract.REFERENCE, stream=sys.stdout) -> dict:
+           ref_topic: str = contract.REFERENCE, stream="stdout") -> dict:
     """Replay ``bag`` into the new folder ``out`` -> the comparison (the numbers
-    of report.md). ReplayError for bad input, before anything is created."""
+    of report.md). ReplayError for bad input, before anything is created.
+    ``stream``: where the short summary goes (default sys.stdout; None: nowhere)."""
     from rov_control.messages import run_encoder, wrench_from_cdr
 
     from .bag.writer import BagWriter
@@ -604,6 +605,8 @@ def replay(bag, out: Path, controller: str | None = None, params: dict | None = 
     (out / "comparison.json").write_text(json.dumps(summary, indent=1, sort_keys=True,
                                                     default=float) + "\n")
     (out / "report.md").write_text(report_md(summary))
+    if stream == "stdout":
+        stream = sys.stdout
     if stream is not None:
         print(brief(summary, out), file=stream, flush=True)
     return summary
