@@ -1,8 +1,9 @@
 """How fast ``rov-bringup replay`` feeds a recording through a controller.
 
-    python benchmarks/bench_replay.py [--duration S] [--repeat N]
+    python benchmarks/bench_replay.py [--experiment NAME] [--duration S] [--repeat N]
 
-Makes a bag with the batch engine (smoke, ptnftsmc, 1 kHz), then replays it
+Makes a bag with the batch engine (default smoke: ptnftsmc, 1 kHz; realistic:
+robust_ptnftsmc, 50 Hz, sensing and thrusters), then replays it
 in this process with ``replay.replay``: first with the recorded controller and
 gains (the first call includes loading the compiled kernels from numba's
 cache, timed apart as ``load``), then ``--repeat`` times more, then with other gains (k1 doubled) and
@@ -21,6 +22,7 @@ from pathlib import Path
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--experiment", default="smoke", help="shipped experiment (default smoke)")
     ap.add_argument("--duration", type=float, default=5.0, help="s of bag (default 5)")
     ap.add_argument("--repeat", type=int, default=3, help="replays after the first (default 3)")
     args = ap.parse_args(argv)
@@ -28,12 +30,14 @@ def main(argv=None) -> int:
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_replay_"))
     src = tmp / "run"
-    subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", "smoke", "--duration",
+    subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", args.experiment, "--duration",
                     str(args.duration), "--engine", "batch", "--out", str(src)], check=True,
                    capture_output=True)
     runs = [("recorded (first call)", {}, None)] + \
         [(f"recorded #{i + 2}", {}, None) for i in range(args.repeat)] + \
         [("k1 doubled", {"k1": 0.8}, None), ("ftsmc", {}, "ftsmc")]
+    if args.experiment != "smoke":   # the recorded gains need not hold k1 = 0.4
+        runs = runs[:-2] + [("ftsmc", {}, "ftsmc")]
     for i, (what, params, ctrl) in enumerate(runs):
         s = replay(src / "bag", tmp / f"r{i}", ctrl, params, stream=None)
         c = s["comparison"]

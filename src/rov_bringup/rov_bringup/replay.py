@@ -510,7 +510,8 @@ def replay(bag, out: Path, controller: str | None = None, params: dict | None = 
         setup = resolve_setup(reader, controller, dict(params or {}), vehicle)
         why = "given"
         if pairing == "auto":
-            pairing, why = probe_pairing(reader, odom_topic, ref_topic, recorded_setup(reader))
+            pairing, why = probe_pairing(reader, odom_topic, ref_topic,
+                                         {"engine": setup.record.get("engine", "")})
         t_load = time.perf_counter()
         core = make_core(setup)
         warm_up(setup)
