@@ -19,10 +19,10 @@ from rov_description import contract, frames
 CMD, STATE = contract.CMD_WRENCH, contract.CONTROLLER_STATE
 
 
-def _run(tmp, engine):
+def _run(tmp, engine, experiment="smoke", duration="0.3"):
     out = tmp / "run"
-    args = [sys.executable, "-m", "rov_bringup.launcher", "run", "smoke", "--duration", "0.3",
-            "--out", str(out)] + (["--engine", "batch"] if engine == "batch" else [])
+    args = [sys.executable, "-m", "rov_bringup.launcher", "run", experiment, "--duration",
+            duration, "--out", str(out)] + (["--engine", "batch"] if engine == "batch" else [])
     r = subprocess.run(args, capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stdout + r.stderr
     return out / "bag"
@@ -32,6 +32,13 @@ def _run(tmp, engine):
 def batch_bag(tmp_path_factory):
     """0.3 s of smoke through the batch engine (301 steps)."""
     return _run(tmp_path_factory.mktemp("replay_batch"), "batch")
+
+
+@pytest.fixture(scope="module")
+def realistic_bag(tmp_path_factory):
+    """1 s of realistic through the batch engine: robust_ptnftsmc (a law with
+    memory) at 50 Hz, noisy delayed odometry, thrusters (51 steps, eight topics)."""
+    return _run(tmp_path_factory.mktemp("replay_realistic"), "batch", "realistic", "1.0")
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +58,7 @@ def _by_stamp(bag, topic):
     return out
 
 
-@pytest.mark.parametrize("which", ["batch", "graph"])
+@pytest.mark.parametrize("which", ["batch", "graph", "realistic"])
 def test_recorded_controller_reproduces_the_recorded_commands_bit_for_bit(
         tmp_path, request, which):
     src = request.getfixturevalue(f"{which}_bag")
@@ -59,7 +66,8 @@ def test_recorded_controller_reproduces_the_recorded_commands_bit_for_bit(
     out = tmp_path / "r" / "bag"
     rec_cmd, rep_cmd = _by_stamp(src, CMD), _by_stamp(out, REPLAY_CMD)
     rec_st, rep_st = _by_stamp(src, STATE), _by_stamp(out, REPLAY_STATE)
-    assert len(rec_cmd) >= 300 and set(rep_cmd) == set(rec_cmd)
+    assert len(rec_cmd) >= (51 if which == "realistic" else 300)
+    assert set(rep_cmd) == set(rec_cmd)
     assert all(rep_cmd[k] == rec_cmd[k] for k in rec_cmd)   # bytes: stamp, frame, six doubles
     assert set(rep_st) == set(rec_st) and all(rep_st[k] == rec_st[k] for k in rec_st)
     c = s["comparison"]
@@ -76,7 +84,8 @@ def test_recorded_controller_reproduces_the_recorded_commands_bit_for_bit(
             assert got == sorted((lg, pb, bytes(d)) for _t, lg, pb, d in a.messages([t])), t
         assert b.metadata["rov_run"] == a.metadata["rov_run"]
         meta = b.metadata["rov_replay"]
-        assert meta["controller"] == "ptnftsmc" and meta["source_bag"] == str(src)
+        assert meta["controller"] == a.metadata["rov_run"]["controller"]
+        assert meta["source_bag"] == str(src)
         assert json.loads(meta["gains_json"]) == json.loads(a.metadata["rov_run"]["gains_json"])
         logs = [lg for _t, lg, _p, _d in b.messages()]
         assert all(x <= y + 2_000_000_000 for x, y in zip(logs, logs[1:]))
