@@ -15,6 +15,7 @@ setup(
         ("share/" + package_name + "/experiments", glob(package_name + "/experiments/*.yaml")),
     ],
     install_requires=["setuptools", "numpy", "PyYAML", "mcap", "matplotlib",
+                      "dask[distributed]", "psutil",
                       "rov_description", "rov_sim", "rov_control"],
     zip_safe=False,
     maintainer="ROV toolkit developers",

@@ -24,7 +24,6 @@ import math
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -177,6 +176,69 @@ def _put_row(row, pos, quat, twist, eta_d, eta_d_dot, eta_d_ddot, tau, state):
         row[37 + j] = state[j]
 
 
+class MemoryRows:
+    """A run's recorded numbers kept in memory instead of a bag: per control
+    step its stamp and the doubles a bag row holds (``_put_row``'s layout:
+    odometry, reference, wrench, controller state), whether the wrench and the
+    state were sent (a held command has no state; the step an exception cut
+    short has neither). ``to_run`` gives the analysis' Run through the same
+    function ``rov-analyze`` builds it with from a bag
+    (``analysis.load.run_from_series``), so the metrics are the same
+    (tests/test_montecarlo.py compares them with the metrics of the run's bag).
+    60 s at 1 kHz: 60,001 rows x 81 doubles, 39 MB."""
+
+    def __init__(self, rows: int):
+        rows = max(1, int(rows))
+        self.T = np.empty(rows, dtype=np.int64)
+        self.V = np.empty((rows, _ROW_WIDTH))
+        self.has_tau = np.zeros(rows, dtype=bool)
+        self.has_state = np.zeros(rows, dtype=bool)
+        self.n = 0
+        self._nan_state = np.full(len(contract.STATE_NAMES), np.nan)
+        self._nan_tau = np.full(6, np.nan)
+
+    def add(self, t_ns: int, odom, ref, tau=None, state=None) -> None:
+        i = self.n
+        if i >= self.T.size:  # a run past its planned end (never in a batch run): grow
+            grow = max(1024, self.T.size)
+            self.T = np.concatenate([self.T, np.empty(grow, np.int64)])
+            self.V = np.concatenate([self.V, np.empty((grow, _ROW_WIDTH))])
+            self.has_tau = np.concatenate([self.has_tau, np.zeros(grow, bool)])
+            self.has_state = np.concatenate([self.has_state, np.zeros(grow, bool)])
+        self.T[i] = t_ns
+        _put_row(self.V[i], odom[0], odom[1], odom[2], ref.eta_d, ref.eta_d_dot, ref.eta_d_ddot,
+                 self._nan_tau if tau is None else tau,
+                 self._nan_state if state is None else state)
+        self.has_tau[i] = tau is not None
+        self.has_state[i] = state is not None
+        self.n = i + 1
+
+    def digest(self) -> str:
+        """BLAKE2b of every recorded stamp, double and flag: equal digests = the
+        same run to the last bit."""
+        import hashlib
+        h = hashlib.blake2b(digest_size=16)
+        n = self.n
+        for a in (self.T[:n], self.V[:n], self.has_tau[:n], self.has_state[:n]):
+            h.update(np.ascontiguousarray(a).tobytes())
+        return h.hexdigest()
+
+    def to_run(self, record: dict, label: str, path: str = ""):
+        """The analysis' Run of these rows (frames NED/FRD, as the batch engine
+        publishes them)."""
+        from .analysis.load import run_from_series
+
+        n = self.n
+        T, V = self.T[:n], self.V[:n]
+        q = V[:, [6, 3, 4, 5]]       # the message's x y z w -> [w x y z], as load.py
+        st, wt = self.has_state[:n], self.has_tau[:n]
+        return run_from_series(
+            path, label, record, T, V[:, 0:3].copy(), q, V[:, 7:10].copy(), V[:, 10:13].copy(),
+            T, V[:, 13:19].copy(), T[st], contract.STATE_NAMES, V[st, 37:], T[wt], V[wt, 31:37],
+            counts={contract.ODOM: n, contract.REFERENCE: n, contract.CMD_WRENCH: int(wt.sum()),
+                    contract.CONTROLLER_STATE: int(st.sum())})
+
+
 def make_cores(exp: dict, gains: dict | None = None):
     """The run's step objects for an experiment: (SimCore, ControllerCore,
     trajectory), built as the three nodes build theirs from the same fields."""
@@ -206,11 +268,12 @@ def make_cores(exp: dict, gains: dict | None = None):
 
 
 def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace | None = None,
-             progress=None, block_steps: int = 512) -> tuple[str, float]:
+             progress=None, block_steps: int = 512, memory: MemoryRows | None = None
+             ) -> tuple[str, float]:
     """Run one experiment; -> (exit message, final sim time). Writes every
     message a graph run would record to ``writer`` (a BagWriter) if given:
     ``block_steps`` steps at a time (``StepBlocks``), or message by message
-    with ``block_steps=0``."""
+    with ``block_steps=0``; and the same numbers to ``memory`` if given."""
     from rov_control.messages import run_encoder
     from rov_sim.plant import PlantDiverged
 
@@ -225,6 +288,7 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
             blocks = StepBlocks(writer, rec, len(contract.STATE_NAMES), block_steps)
     message, t_end = "duration reached", 0.0
     head = None  # a step's first three messages, until its wrench and state are known
+    cut = None   # the same for memory
     try:
         while True:
             t_ns = sim.stamp_ns
@@ -236,7 +300,12 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
                 writer.write(contract.CLOCK, rec.clock(t_ns), t_ns, t_ns)
                 writer.write(contract.ODOM, rec.odometry(t_ns, *odom), t_ns, t_ns)
                 writer.write(contract.REFERENCE, rec.reference(t_ns, r), t_ns, t_ns)
+            if memory is not None:
+                cut = (t_ns, odom, r)
             step = core.step(t_ns, *odom, world, body, r)   # what controller_node answers
+            if memory is not None:
+                memory.add(t_ns, odom, r, step.tau_out, step.state)
+                cut = None
             if step.state is None and rec is not None:
                 # a held command (rejected input): the wrench alone, as controller_node
                 # publishes it, so this step is written message by message
@@ -275,6 +344,8 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
             if progress is not None and sim.k % 1000 == 1:
                 progress(sim.k - 1)
     finally:
+        if cut is not None:   # the step an exception cut short: its odometry and reference
+            memory.add(*cut)
         if blocks is not None:
             blocks.flush()
             if head is not None:  # the step an exception cut short: what a graph run records
@@ -313,14 +384,33 @@ def warm_up() -> float:
     return time.perf_counter() - t0
 
 
-def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None):
+def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag: bool = True,
+             bag_on_failure: bool = False, metrics: bool = True, settings=None):
+    """One run in this process -> RunResult, with the run's metrics (the same
+    code as rov-analyze, from the numbers kept in memory: ``MemoryRows``) and
+    the digest of those numbers in ``info``. ``bag``: write the bag to
+    ``run_dir``/bag; ``bag_on_failure``: no bag, but a failed run is run
+    again with one (runs are deterministic: the same numbers, tested).
+
+    The bag is written into a hidden sibling folder and renamed to ``run_dir``
+    when complete, so a run attempted twice (a Dask worker lost mid-run and its
+    task re-run elsewhere) leaves one complete folder: if ``run_dir`` exists,
+    an earlier attempt finished it (with the same numbers) and it is kept."""
+    import resource
+    import shutil
+    import uuid
+
     from .bag.writer import BagWriter
 
     t0 = time.monotonic()
-    run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=False)
-    bag_dir = run_dir / "bag"
-    writer = BagWriter(bag_dir)
+    run_dir = Path(run_dir) if run_dir is not None else None
+    writer = tmp = None
+    if bag:
+        tmp = run_dir.parent / f".{run_dir.name}.partial-{uuid.uuid4().hex[:8]}"
+        tmp.mkdir(parents=True)
+        writer = BagWriter(tmp / "bag")
+    memory = MemoryRows(int(math.ceil(exp["duration"] / exp["control_period"] - 1e-9)) + 1) \
+        if metrics else None
     ok, message, t_end = False, "", 0.0
 
     def progress(k):
@@ -330,16 +420,47 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None):
         if tick is not None:
             tick()
 
+    record = None
     try:
-        message, t_end = simulate(exp, gains, writer=writer, progress=progress)
+        message, t_end = simulate(exp, gains, writer=writer, progress=progress, memory=memory)
         ok = not message.startswith("error")
     except Exception as exc:  # report, never lose the bag
         message = f"error: {type(exc).__name__}: {exc}"
     finally:
         stats = {"batch": {"exit": message}}
-        writer.add_metadata("rov_run", run_record(exp, label, suite, "batch", gains, stats))
-        writer.close()
-    return RunResult(label, run_dir, bag_dir, ok, message, time.monotonic() - t0, t_end)
+        record = run_record(exp, label, suite, "batch", gains, stats)
+        if writer is not None:
+            writer.add_metadata("rov_run", record)
+            writer.close()
+    bag_dir = None
+    if tmp is not None:
+        try:
+            tmp.rename(run_dir)
+        except OSError:
+            if not (run_dir / "bag").is_dir():
+                raise
+            shutil.rmtree(tmp)   # an earlier attempt of this run finished the folder
+        bag_dir = run_dir / "bag"
+    info = {"steps": memory.n if memory is not None else None}
+    m = None
+    if memory is not None and memory.n:
+        from .analysis.load import SkipBag
+        from .analysis.metrics import Settings, run_metrics
+        info["digest"] = memory.digest()
+        try:
+            m = run_metrics(memory.to_run(record, label, str(bag_dir or "")),
+                            settings or Settings())
+        except SkipBag as exc:
+            info["metrics_error"] = str(exc)
+    info["maxrss_kb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    res = RunResult(label, run_dir, bag_dir, ok, message, time.monotonic() - t0, t_end,
+                    metrics=m, info=info)
+    if not ok and not bag and bag_on_failure and run_dir is not None:
+        again = _run_one(label, exp, gains, run_dir, suite, bag=True, metrics=metrics,
+                         settings=settings)
+        res.bag_dir = again.bag_dir
+        res.info["bag_rerun_digest"] = again.info.get("digest")
+    return res
 
 
 class _Counter:
@@ -350,79 +471,88 @@ class _Counter:
         return contextlib.nullcontext()
 
 
-_COUNTER = None
-
-
-def _init_worker(counter):
-    global _COUNTER
-    _COUNTER = counter
-
-
-def _worker(args):
-    return _run_one(*args, counter=_COUNTER)
-
-
 def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int | None = None,
-              stream=sys.stderr) -> list[RunResult]:
-    """Run [(label, experiment)] in-process on ``jobs`` worker processes."""
-    import multiprocessing as mp
+              stream=sys.stderr, *, scheduler: str | None = None, bags="all",
+              meta: list | None = None, sweep_info: dict | None = None) -> list[RunResult]:
+    """Run [(label, experiment)] in-process: on ``jobs`` local worker processes,
+    or on the Dask cluster at ``scheduler`` (rov_bringup.engine). Each run's
+    metrics are computed where it runs; ``bags`` (``all``, ``none``,
+    ``failed``, ``first N``; rov_bringup.montecarlo.bag_policy) says which
+    runs write a bag. ``meta``: per run, what to record with its result (seed,
+    draws). Unless ``single``, the results go to ``out/results.jsonl`` (one
+    line per run, as they finish) and ``out/results.csv`` (ordered by run id),
+    and ``sweep_info`` to ``out/sweep.json``."""
+    import json
+
+    from . import engine
+    from .montecarlo import bag_policy, write_results_csv
 
     out = Path(out)
     if out.exists():
         raise ExperimentError(f"output folder {out} already exists")
-    work = []
-    for label, exp in runs:
+    policy = bag_policy(bags)
+    tasks = []
+    for i, (label, exp) in enumerate(runs):
         run_dir = out if single else out / run_dir_name(label)
-        work.append((label, exp, resolved_gains(exp), str(run_dir), suite))
+        bag, on_fail = policy(i)
+        tasks.append(engine.Task(i, label, exp, resolved_gains(exp), str(run_dir), suite,
+                                 bag, on_fail, dict(meta[i]) if meta else {}))
     if not single:
         out.mkdir(parents=True)
-    total_steps = sum(int(round(e["duration"] / e["control_period"])) for _, e, *_ in work)
-    jobs = max(1, min(jobs or os.cpu_count() or 1, len(work)))
-    results = []
+        if sweep_info is not None:
+            (out / "sweep.json").write_text(json.dumps(sweep_info, indent=1, sort_keys=True))
+    total_steps = sum(int(round(t.exp["duration"] / t.exp["control_period"])) for t in tasks)
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(tasks)))
+    col = engine.Collector(len(tasks))
     line = ProgressLine(stream, period=0.2)
+    jsonl = None if single else open(out / "results.jsonl", "w")
 
     def show(steps):
         frac = min(1.0, steps / max(total_steps, 1))
-        line.show(steps, total_steps, f"[{'#' * int(frac * 30):.<30}] runs {len(results)}/"
-                  f"{len(work)}  {line.rate(steps):,.0f} steps/s")
+        line.show(steps, total_steps, f"[{'#' * int(frac * 30):.<30}] runs {len(col.results)}/"
+                  f"{len(tasks)}  {line.rate(steps):,.0f} steps/s")
 
-    if jobs == 1:  # in this process, one after the other
-        counter = _Counter()
-        for w in work:
-            res = _run_one(*w, counter=counter, tick=lambda: show(counter.value))
-            results.append(res)
+    def on_result(res):
+        if not col.add(res):
+            return
+        if jsonl is not None:
+            jsonl.write(json.dumps(res, sort_keys=True, allow_nan=False) + "\n")
+            jsonl.flush()
+        if scheduler is not None:
+            show(sum(int(r.get("steps") or 0) for r in col.results.values()))
+        if not line.tty or jobs == 1:
             if line.tty:
                 line.newline()
             _report(res, stream)
-        return results
-    ctx = mp.get_context("spawn")  # rclpy and forked DDS state do not mix
-    counter = ctx.Value("q", 0)
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
-                             initargs=(counter,)) as pool:
-        futs = [pool.submit(_worker, w) for w in work]
-        pending = set(futs)
-        while pending:
-            done = {f for f in pending if f.done()}
-            for f in done:
-                res = f.result()
-                results.append(res)
-                if not line.tty:
-                    _report(res, stream)
-            pending -= done
-            show(counter.value)
-            time.sleep(0.2)
+
+    try:
+        if scheduler is not None:
+            engine.run_dask(tasks, scheduler, on_result)
+        else:
+            engine.run_local(tasks, jobs, on_result, on_tick=show)
+    finally:
+        if jsonl is not None:
+            jsonl.close()
     line.newline()
-    order = {lab: i for i, (lab, *_) in enumerate(work)}
-    results.sort(key=lambda r: order[r.label])
-    if line.tty:
-        for res in results:
+    ordered = [col.results[t.run_id] for t in tasks if t.run_id in col.results]
+    if line.tty and jobs > 1:
+        for res in ordered:
             _report(res, stream)
-    return results
+    if col.duplicates:
+        print(f"{col.duplicates} result(s) of runs already reported were ignored "
+              f"({col.mismatched} with other numbers)", file=stream, flush=True)
+    if not single:
+        write_results_csv(ordered, out / "results.csv")
+    return [RunResult(r["label"], Path(r["run_dir"]) if r.get("run_dir") else None,
+                      Path(r["bag"]) if r.get("bag") else None, r["ok"], r["message"],
+                      r["wall_s"], r["sim_s"], metrics=r.get("metrics"),
+                      info={k: v for k, v in r.items() if k != "metrics"}) for r in ordered]
 
 
 def _report(res, stream):
-    status = "ok" if res.ok else "FAILED"
-    print(f"[{res.label}] {status}: {res.message} ({res.wall_s:.1f} s wall); bag: {res.bag_dir}",
+    status = "ok" if res["ok"] else "FAILED"
+    where = f"bag: {res['bag']}" if res.get("bag") else "no bag"
+    print(f"[{res['label']}] {status}: {res['message']} ({res['wall_s']:.1f} s wall); {where}",
           file=stream, flush=True)
 
 
@@ -472,22 +602,34 @@ def _expand_values(field_name, spec, src):
     return spec
 
 
-def expand_sweep(path) -> list[tuple[str, dict]]:
+def expand_sweep(path, meta: dict | None = None) -> list[tuple[str, dict]]:
     """A sweep file: ``base`` (an experiment name/path or mapping), ``sweep``
     (field -> list of values, ``{range: [a, b, step]}`` or ``{linspace: [a, b, n]}``;
     ``gains.<name>`` sweeps one gain; ``disturbance.<name>``/``uncertainty.<name>``
-    one entry), ``mode`` (``product``, default, or ``zip``), optional ``name``."""
+    one entry), ``mode`` (``product``, default, or ``zip``), optional ``name``;
+    and the Monte Carlo fields ``runs``, ``draws``, ``seed``, ``bags``
+    (rov_bringup.montecarlo: N random draws per grid point). ``meta``, a dict
+    if given, receives per run what to record with it (``runs``: seed, draw
+    index, values drawn), the ``bags`` policy and the sweep's own record."""
+    from . import montecarlo
+
     p = _resolve(path)
     data = _read_yaml(p)
     src = str(p)
-    bad = set(data) - {"name", "base", "sweep", "mode"}
+    allowed = {"name", "base", "sweep", "mode", *montecarlo.SWEEP_FIELDS}
+    bad = set(data) - allowed
     if bad:
-        raise ExperimentError(f"{src}: unknown field '{sorted(bad)[0]}' (allowed: base, mode, name, sweep)")
+        raise ExperimentError(f"{src}: unknown field '{sorted(bad)[0]}' (allowed: "
+                              f"{', '.join(sorted(allowed))})")
     base = data.get("base", {})
     base_exp = validate(base, src) if isinstance(base, dict) else load_experiment(base)
+    draws = montecarlo.sweep_draws(data, base_exp, src)
     sweep = data.get("sweep")
-    if not isinstance(sweep, dict) or not sweep:
+    if draws is not None and sweep is None:
+        sweep = {}
+    if not isinstance(sweep, dict) or (not sweep and draws is None):
         raise ExperimentError(f"{src}: field 'sweep' must map fields to lists of values")
+    montecarlo.bag_policy(data.get("bags", "all"))   # a bad policy fails here, before any run
     keys = list(sweep)
     values = [_expand_values(k, sweep[k], src) for k in keys]
     mode = data.get("mode", "product")
@@ -500,7 +642,8 @@ def expand_sweep(path) -> list[tuple[str, dict]]:
     else:
         raise ExperimentError(f"{src}: field 'mode' must be 'product' or 'zip', got {mode!r}")
     name = str(data.get("name", p.stem))
-    runs = []
+    runs, metas = [], []
+    width = len(str(len(draws) - 1)) if draws else 0
     for combo in combos:
         ov: dict = {}
         parts = []
@@ -515,10 +658,21 @@ def expand_sweep(path) -> list[tuple[str, dict]]:
             else:
                 ov[k] = v
             parts.append(f"{k.split('.')[-1]}={_short(v)}")
-        label = f"{name}/{','.join(parts)}"
-        exp = with_overrides(base_exp, ov, f"{src} ({label})")
-        exp["name"] = label
-        runs.append((label, exp))
+        for d in (draws if draws is not None else [None]):
+            run_ov = ov if d is None else montecarlo.overrides_of(d["draws"], base_exp, src, ov)
+            tag = [] if d is None else ["draw=" + str(d["draw"]).zfill(width)]
+            label = f"{name}/{','.join(parts + tag)}"
+            exp = with_overrides(base_exp, run_ov, f"{src} ({label})")
+            exp["name"] = label
+            runs.append((label, exp))
+            metas.append({} if d is None else dict(d))
+    if meta is not None:
+        meta["runs"] = metas
+        meta["bags"] = data.get("bags", "all")
+        meta["sweep"] = {"name": name, "source": src, "text": p.read_text(),
+                         "base": base_exp, "master_seed": data.get("seed", 0),
+                         "draws_per_point": len(draws) if draws else None,
+                         "bags": data.get("bags", "all"), "n_runs": len(runs)}
     return runs
 
 

@@ -143,6 +143,11 @@ def main(argv=None) -> int:
     r.add_argument("--initial-state", type=float, nargs=6, metavar=("X", "Y", "Z", "PHI", "THETA", "PSI"),
                    help="m and rad, NED position and ZYX Euler angles")
     r.add_argument("--out", type=Path, help="run folder (default results/<name>-<time>)")
+    r.add_argument("--from-sweep", nargs=2, metavar=("DIR", "RUN_ID"),
+                   help="re-run one run of a sweep alone (batch engine, with a bag): DIR the "
+                        "sweep's output folder, RUN_ID its run id (results.jsonl) or label; "
+                        "its experiment is re-derived from the sweep's file and seeds and the "
+                        "result compared with the recorded one")
     common(r)
     s = sub.add_parser("suite", help="run a suite of experiments (A, B, C, paper)")
     s.add_argument("suite", help="A, B, C, paper, or a suite YAML path")
@@ -157,6 +162,12 @@ def main(argv=None) -> int:
     w.add_argument("--out", type=Path, required=True, help="folder for the sweep (must not exist)")
     w.add_argument("--jobs", type=_jobs, default=0,
                    help="worker processes, 0 = one per core (default)")
+    w.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on the Dask cluster of this scheduler (tcp://HOST:PORT, a running "
+                        "'dask scheduler') instead of local worker processes")
+    w.add_argument("--bags", metavar="POLICY",
+                   help="which runs write a bag: all, none, failed, 'first N' (overrides the "
+                        "sweep file's 'bags'; default all)")
     sub.add_parser("list", help="list shipped experiments and suites")
     args = ap.parse_args(argv)
 
@@ -165,6 +176,13 @@ def main(argv=None) -> int:
             print("experiments:", ", ".join(shipped_experiments()))
             print("suites:", ", ".join(shipped_suites()))
             return 0
+        if args.cmd == "run" and args.from_sweep:
+            if _overrides(args) or args.experiment != "paper_base":
+                raise ExperimentError("--from-sweep: the run's experiment comes from the sweep; "
+                                      "give no EXPERIMENT, --controller, --tc, --initial-state, "
+                                      "--duration or --param with it")
+            from .montecarlo import rerun
+            return rerun(Path(args.from_sweep[0]), args.from_sweep[1], args.out)
         if args.cmd == "run":
             exp = with_overrides(load_experiment(args.experiment), _overrides(args))
             out = args.out or Path("results") / f"{exp['name']}-{time.strftime('%Y%m%d-%H%M%S')}"
@@ -177,12 +195,24 @@ def main(argv=None) -> int:
             return _execute(runs, args.out, name, args.engine, single=False, jobs=args.jobs)
         if args.cmd == "sweep":
             from .batch import expand_sweep, run_batch
-            runs = expand_sweep(args.file)
-            # run_batch validates every run and refuses an existing folder before it starts,
-            # and reports each run (FAILED ones with their message)
-            results = run_batch(runs, args.out, suite="sweep", jobs=args.jobs or None)
+            from .montecarlo import bag_policy
+            meta: dict = {}
+            runs = expand_sweep(args.file, meta=meta)
+            bags = args.bags if args.bags is not None else meta["bags"]
+            bag_policy(bags)
+            for label, exp in runs:  # validate everything before starting anything
+                resolved_gains(exp)
+                resolved_trajectory_params(exp)
+            info = dict(meta["sweep"], bags=bags,
+                        engine=f"dask {args.scheduler}" if args.scheduler else "local")
+            # run_batch refuses an existing folder before it starts, and reports each run
+            # (FAILED ones with their message)
+            results = run_batch(runs, args.out, suite="sweep", jobs=args.jobs or None,
+                                scheduler=args.scheduler, bags=bags, meta=meta["runs"],
+                                sweep_info=info)
             bad = [r for r in results if not r.ok]
-            print(f"{len(results) - len(bad)} of {len(results)} runs done; bags under {args.out}")
+            print(f"{len(results) - len(bad)} of {len(results)} runs done; results in "
+                  f"{args.out / 'results.jsonl'}")
             return 1 if bad else 0
     except ExperimentError as exc:
         print(f"rov-bringup: error: {exc}", file=sys.stderr)

@@ -21,7 +21,8 @@ class RunResult:
     sim_s: float
     counts: dict = field(default_factory=dict)
     node_stats: dict = field(default_factory=dict)
-
+    metrics: dict | None = None      # the run's metrics (analysis.metrics.run_metrics), batch runs
+    info: dict = field(default_factory=dict)   # batch: steps, digest, maxrss_kb, run id, seed...
 
 
 class ProgressLine:

@@ -288,15 +288,6 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
         lin[flu] *= sgn
         ang[flu] *= sgn
         warnings.append(f"{TOPIC_ODOM}: body frame FLU converted to FRD")
-    qn = np.linalg.norm(q, axis=1)
-    good = np.isfinite(pos).all(1) & np.isfinite(q).all(1) & (qn > 0.5)
-    if not good.all():
-        warnings.append(f"{TOPIC_ODOM}: {int((~good).sum())} sample(s) with non-finite or "
-                        "non-unit pose ignored")
-        t_od, pos, q, lin, ang, qn = t_od[good], pos[good], q[good], lin[good], ang[good], qn[good]
-    if t_od.size == 0:
-        raise SkipBag(f"{TOPIC_ODOM}: no usable sample")
-    q = q / qn[:, None]
 
     # -- reference
     rf = dec[TOPIC_REFERENCE]
@@ -313,6 +304,72 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
     if enu_ref:
         raise SkipBag(f"{TOPIC_REFERENCE}: reference in the ENU frame {enu_ref[0]!r}; this "
                       "toolkit's reference is NED ('odom_ned', docs/architecture.md)")
+
+    # -- controller state
+    s_ns, names, vals = None, [], None
+    if TOPIC_STATE in dec and dec[TOPIC_STATE].n:
+        sd = dec[TOPIC_STATE]
+        sst = sd.stamp_ns()
+        sidx, _ = _dedupe(np.where(sd.valid, sst, np.iinfo(np.int64).max))
+        sidx = sidx[sd.valid[sidx]]
+        for nm in sd.infos("name"):
+            for n in nm or ():
+                if n not in names:
+                    names.append(n)
+        vals = sd.named("position", "name", tuple(names))[sidx]
+        s_ns = sst[sidx]
+
+    # -- wrench
+    w_ns, tau = None, None
+    if TOPIC_WRENCH in dec and dec[TOPIC_WRENCH].n:
+        wd = dec[TOPIC_WRENCH]
+        wst = wd.stamp_ns()
+        widx, _ = _dedupe(np.where(wd.valid, wst, np.iinfo(np.int64).max))
+        widx = widx[wd.valid[widx]]
+        tau = np.hstack([wd.f64("force", 3), wd.f64("torque", 3)])[widx]
+        wbody = _frame_conventions(wd.info("frame_id")[widx], "body", TOPIC_WRENCH)
+        wflu = wbody == "flu"
+        if wflu.any():
+            tau[wflu] *= np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])   # frames.wrench_to_frd
+        w_ns = wst[widx]
+    elif TOPIC_WRENCH in dec:
+        warnings.append(f"topic {TOPIC_WRENCH} holds no message: command metrics unavailable")
+
+    # -- configuration
+    meta = getattr(reader, "metadata", {}) or {}
+    rec = dict(meta.get(RUN_RECORD) or {})
+    if not rec:
+        warnings.append(f"no '{RUN_RECORD}' metadata record: label from the folder name, "
+                        "configuration unknown")
+    name = bag_dir.stem if bag_dir.is_file() else bag_dir.name
+    label = rec.get("label") or (bag_dir.parent.name if name == "bag" and bag_dir.parent.name
+                                 else name)
+    return run_from_series(str(bag_dir), label, rec, t_od, pos, q, lin, ang, t_rf, eta_d_all,
+                           s_ns, names, vals, w_ns, tau, warnings=warnings, counts=counts,
+                           truncated=truncated)
+
+
+def run_from_series(path: str, label: str, rec: dict, t_od, pos, q, lin, ang, t_rf, eta_d_all,
+                    s_ns=None, state_names=(), state_vals=None, w_ns=None, tau=None, *,
+                    warnings=None, counts=None, truncated=False) -> Run:
+    """A Run from a run's time series in the world/body frames NED/FRD: what a
+    bag's topics decode to (``load_run``) or what the batch engine kept in
+    memory (``rov_bringup.batch``), so both give the same Run and the same
+    metrics. Stamps in ns (int64), sorted and unique; odometry ``pos`` (N, 3),
+    ``q`` (N, 4) [w x y z], ``lin``/``ang`` (N, 3); reference ``eta_d_all``
+    (R, 6) at ``t_rf``; controller state ``state_vals`` (K, len(state_names))
+    at ``s_ns`` (or None); wrench ``tau`` (M, 6) at ``w_ns`` (or None);
+    ``rec``: the rov_run record (strings)."""
+    warnings = [] if warnings is None else warnings
+    qn = np.linalg.norm(q, axis=1)
+    good = np.isfinite(pos).all(1) & np.isfinite(q).all(1) & (qn > 0.5)
+    if not good.all():
+        warnings.append(f"{TOPIC_ODOM}: {int((~good).sum())} sample(s) with non-finite or "
+                        "non-unit pose ignored")
+        t_od, pos, q, lin, ang, qn = t_od[good], pos[good], q[good], lin[good], ang[good], qn[good]
+    if t_od.size == 0:
+        raise SkipBag(f"{TOPIC_ODOM}: no usable sample")
+    q = q / qn[:, None]
     keep = np.isfinite(eta_d_all).all(1)
     t_rf, eta_d_all = t_rf[keep], eta_d_all[keep]
     if t_rf.size == 0:
@@ -355,18 +412,9 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
     # -- controller state
     t_state = np.zeros(0)
     state: dict = {}
-    if TOPIC_STATE in dec and dec[TOPIC_STATE].n:
-        sd = dec[TOPIC_STATE]
-        sst = sd.stamp_ns()
-        sidx, _ = _dedupe(np.where(sd.valid, sst, np.iinfo(np.int64).max))
-        sidx = sidx[sd.valid[sidx]]
-        names = []
-        for nm in sd.infos("name"):
-            for n in nm or ():
-                if n not in names:
-                    names.append(n)
-        vals = sd.named("position", "name", tuple(names))[sidx]
-        s_ns = sst[sidx]
+    if s_ns is not None and len(s_ns):
+        vals = state_vals
+        names = list(state_names)
         t_state = (s_ns - t0) * 1e-9
         state = {n: vals[:, j] for j, n in enumerate(names)}
         k = _match(s_ns, t_ns)
@@ -396,38 +444,20 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
 
     # -- wrench
     t_tau = np.zeros(0)
-    tau = np.zeros((0, 6))
-    if TOPIC_WRENCH in dec and dec[TOPIC_WRENCH].n:
-        wd = dec[TOPIC_WRENCH]
-        wst = wd.stamp_ns()
-        widx, _ = _dedupe(np.where(wd.valid, wst, np.iinfo(np.int64).max))
-        widx = widx[wd.valid[widx]]
-        tau = np.hstack([wd.f64("force", 3), wd.f64("torque", 3)])[widx]
-        wbody = _frame_conventions(wd.info("frame_id")[widx], "body", TOPIC_WRENCH)
-        wflu = wbody == "flu"
-        if wflu.any():
-            tau[wflu] *= np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])   # frames.wrench_to_frd
+    tau_out = np.zeros((0, 6))
+    if w_ns is not None and len(w_ns):
         bad = ~np.isfinite(tau).all(1)
         if bad.any():
             warnings.append(f"{TOPIC_WRENCH}: {int(bad.sum())} non-finite wrench(es) ignored")
-        tau = tau[~bad]
-        t_tau = (wst[widx][~bad] - t0) * 1e-9
-    elif TOPIC_WRENCH in dec:
-        warnings.append(f"topic {TOPIC_WRENCH} holds no message: command metrics unavailable")
+        tau_out = tau[~bad]
+        t_tau = (w_ns[~bad] - t0) * 1e-9
+    tau = tau_out
 
     # -- configuration
-    meta = getattr(reader, "metadata", {}) or {}
-    rec = dict(meta.get(RUN_RECORD) or {})
-    if not rec:
-        warnings.append(f"no '{RUN_RECORD}' metadata record: label from the folder name, "
-                        "configuration unknown")
-    name = bag_dir.stem if bag_dir.is_file() else bag_dir.name
-    label = rec.get("label") or (bag_dir.parent.name if name == "bag" and bag_dir.parent.name
-                                 else name)
     gains = _json_or(rec.get("gains_json"), {})
     tc = _float_or_none(rec.get("tc"))
     return Run(
-        path=str(bag_dir), label=label, suite=rec.get("suite", ""),
+        path=path, label=label, suite=rec.get("suite", ""),
         controller=rec.get("controller", ""), tc=tc,
         initial_state=_json_or(rec.get("initial_state_json"), None),
         trajectory=rec.get("trajectory", ""), engine=rec.get("engine", ""),
@@ -435,7 +465,8 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
         node_stats=_json_or(rec.get("node_stats_json"), {}),
         t=t, eta=eta, eta_d=eta_d, e=e, q=q, nu=np.hstack([lin, ang]),
         t_tau=t_tau, tau=tau, t_state=t_state, state=state, t0_ns=t0,
-        e_source=e_source, counts=counts, warnings=warnings, truncated=truncated)
+        e_source=e_source, counts=counts if counts is not None else {}, warnings=warnings,
+        truncated=truncated)
 
 
 @dataclass

@@ -1,0 +1,179 @@
+"""Where a sweep's runs execute: local worker processes (default) or a Dask
+distributed cluster (``--scheduler ADDRESS``).
+
+A run is a ``Task`` (plain data: its id, label, resolved experiment, gains,
+folder and bag choice); a worker turns it into a result dict with
+``run_task`` (``batch._run_one``: the run, its metrics where the run is, the
+digest of its numbers). Both executors hand every result to ``on_result``
+in the order they finish; the caller (``batch.run_batch``) keeps the first
+result of each run id and counts any further one (``Collector``), so a run
+is reported exactly once whatever the executor retried.
+
+Worker loss: Dask re-runs the tasks of a worker that died (the scheduler's
+``distributed.scheduler.allowed-failures``, 3 by default, after which the
+task is reported failed with ``KilledWorker``); each task has a fixed key
+(``rov-run-<sweep token>-<run id>``), so a run is one task however often it
+is attempted, and ``_run_one`` writes a bag into a hidden folder renamed
+when complete, so a re-run leaves one complete folder. tests/test_engine.py
+kills a worker process mid-sweep and counts. The local executor
+(``concurrent.futures.ProcessPoolExecutor``, spawn) does not retry: a worker
+process that dies breaks the pool, and the runs it had not reported are
+reported failed (``BrokenProcessPool``).
+
+Why Dask and not Ray: the issue asks for an existing engine that reaches
+SLURM/PBS (dask-jobqueue starts Dask workers as batch jobs); Dask's
+distributed scheduler needs no service of its own beyond ``dask scheduler``,
+installs from pip with a pinned version and runs on the loopback address for
+the tests.
+"""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class Task:
+    run_id: int
+    label: str
+    exp: dict
+    gains: dict
+    run_dir: str | None
+    suite: str = ""
+    bag: bool = True
+    bag_on_failure: bool = False
+    meta: dict = field(default_factory=dict)   # recorded with the result (seed, draws, ...)
+
+
+def run_task(task: Task, counter=None, tick=None) -> dict:
+    """One run in this process -> its result as a JSON-friendly dict."""
+    import socket
+
+    from .batch import _run_one
+
+    res = _run_one(task.label, task.exp, task.gains, task.run_dir, task.suite, counter=counter,
+                   tick=tick, bag=task.bag, bag_on_failure=task.bag_on_failure)
+    out = {"run_id": task.run_id, "label": task.label, **task.meta,
+           "controller": task.exp["controller"], "ok": res.ok, "message": res.message,
+           "sim_s": res.sim_s, "wall_s": res.wall_s,
+           "run_dir": str(res.run_dir) if res.bag_dir is not None else None,
+           "bag": str(res.bag_dir) if res.bag_dir is not None else None,
+           "host": socket.gethostname(), "pid": os.getpid(), **res.info,
+           "metrics": res.metrics}
+    return out
+
+
+class Collector:
+    """Results by run id: the first of each kept, later ones counted in
+    ``duplicates`` (and compared: ``mismatched`` counts those whose digest
+    differs, which a deterministic run never gives)."""
+
+    def __init__(self, n_expected: int):
+        self.n_expected = n_expected
+        self.results: dict = {}
+        self.duplicates = 0
+        self.mismatched = 0
+
+    def add(self, res: dict) -> bool:
+        """-> True if this is the run's first result."""
+        rid = res["run_id"]
+        if rid in self.results:
+            self.duplicates += 1
+            if self.results[rid].get("digest") != res.get("digest"):
+                self.mismatched += 1
+            return False
+        self.results[rid] = res
+        return True
+
+
+_COUNTER = None
+
+
+def _init_worker(counter):
+    global _COUNTER
+    _COUNTER = counter
+
+
+def _local_worker(task):
+    return run_task(task, counter=_COUNTER)
+
+
+def _failed(task: Task, message: str) -> dict:
+    return {"run_id": task.run_id, "label": task.label, **task.meta,
+            "controller": task.exp["controller"], "ok": False, "message": message,
+            "sim_s": 0.0, "wall_s": 0.0, "run_dir": None, "bag": None, "metrics": None}
+
+
+def run_local(tasks, jobs: int, on_result, on_tick=None, counter_out=None) -> None:
+    """The tasks on ``jobs`` spawned worker processes (in this process if
+    jobs == 1). ``on_tick(steps_done)`` about every 0.2 s."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    if jobs <= 1:
+        from .batch import _Counter
+        counter = _Counter()
+        tick = None if on_tick is None else (lambda: on_tick(counter.value))
+        for t in tasks:
+            on_result(run_task(t, counter=counter, tick=tick))
+            if on_tick is not None:
+                on_tick(counter.value)
+        return
+    ctx = mp.get_context("spawn")  # rclpy and forked DDS state do not mix
+    counter = ctx.Value("q", 0)
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
+                             initargs=(counter,)) as pool:
+        futs = {pool.submit(_local_worker, t): t for t in tasks}
+        pending = set(futs)
+        while pending:
+            done = {f for f in pending if f.done()}
+            for f in done:
+                try:
+                    on_result(f.result())
+                except BrokenProcessPool as exc:
+                    on_result(_failed(futs[f], f"error: worker process lost ({exc})"))
+            pending -= done
+            if on_tick is not None:
+                on_tick(counter.value)
+            if pending:
+                time.sleep(0.2)
+
+
+def sweep_token(tasks) -> str:
+    """A short digest of the sweep's tasks: the Dask keys of two different
+    sweeps never collide on one scheduler."""
+    import hashlib
+    import json
+
+    h = hashlib.blake2b(digest_size=6)
+    for t in tasks:
+        h.update(json.dumps([t.run_id, t.label, t.exp, t.run_dir], sort_keys=True,
+                            default=str).encode())
+    h.update(str(time.time_ns()).encode())   # and two submissions of the same sweep
+    return h.hexdigest()
+
+
+def run_dask(tasks, address, on_result, timeout_s: float = 30.0) -> None:
+    """The tasks on the Dask cluster whose scheduler is at ``address``
+    (``tcp://HOST:PORT``), one task per run; results as they finish."""
+    from distributed import Client, as_completed
+
+    client = Client(address, timeout=timeout_s, set_as_default=False)
+    try:
+        token = sweep_token(tasks)
+        futs = {}
+        for t in tasks:
+            f = client.submit(run_task, t, key=f"rov-run-{token}-{t.run_id}", pure=False)
+            futs[f.key] = (f, t)
+        for f in as_completed([f for f, _ in futs.values()]):
+            t = futs[f.key][1]
+            try:
+                on_result(f.result())
+            except Exception as exc:  # noqa: BLE001 - KilledWorker and the like: report it
+                on_result(_failed(t, f"error: {type(exc).__name__}: {exc}"))
+            f.release()
+    finally:
+        client.close()
+

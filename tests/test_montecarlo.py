@@ -1,0 +1,179 @@
+"""Monte Carlo sweeps (issue 17): metrics where the run is, bag policy, draws and seeds,
+one run of a sweep re-run alone."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from rov_bringup import batch, launcher, montecarlo
+from rov_bringup.analysis.load import load_run
+from rov_bringup.analysis.metrics import Settings, run_metrics
+from rov_bringup.experiment import ExperimentError, load_experiment, with_overrides
+from rov_bringup.runrecord import resolved_gains
+
+SWEEP = """
+name: mc
+base: smoke
+sweep: {controller: [ptnftsmc, nftsmc]}
+runs: 3
+seed: 5
+draws:
+  uncertainty.dM: {uniform: [-0.2, 0.2]}
+  initial_state[0]: {normal: [11.0, 0.5]}
+  disturbance.amplitude: {uniform: [0.0, 2.0]}
+  gains.k1: {loguniform: [0.5, 2.0]}
+  seed: {integers: [1, 1000]}
+bags: first 1
+"""
+
+
+def _sweep_file(tmp_path, text=SWEEP, duration=0.3):
+    p = tmp_path / "mc.yaml"
+    p.write_text(text.replace("base: smoke", f"base: {{controller: ptnftsmc, tc: 1.0, duration: "
+                                             f"{duration}, initial_state: [11.0, 6.0, 1.0, 0.2, "
+                                             f"0.1, -0.1]}}"))
+    return p
+
+
+def test_metrics_from_memory_equal_the_metrics_of_the_runs_bag(tmp_path):
+    """_run_one's metrics (from the numbers kept in memory) are rov-analyze's
+    metrics of the bag the same run wrote, equal to the last bit, on a disturbed,
+    uncertain run with a held command (an input the controller rejects)."""
+    exp = with_overrides(load_experiment("smoke"), {
+        "duration": 0.6, "uncertainty": {"dM": 0.1, "dD": -0.2},
+        "disturbance": {"amplitude": [2.0] * 6, "frequency_hz": [0.7] * 6,
+                        "current_ned": [0.1, 0.0, 0.0]}})
+    res = batch._run_one("m", exp, resolved_gains(exp), tmp_path / "r", "")
+    assert res.ok and res.metrics is not None and res.info["steps"] == 601
+    from_bag = run_metrics(load_run(res.bag_dir), Settings())
+    assert json.dumps(from_bag, sort_keys=True) == json.dumps(res.metrics, sort_keys=True)
+    assert from_bag["samples"] == 601 and from_bag["peak_tau"]["X"]["value"] > 0
+
+
+def test_a_held_command_reaches_memory_as_the_bag_has_it(tmp_path, monkeypatch):
+    """A step whose state is None (held command): wrench recorded, state not,
+    in memory as in the bag."""
+    from rov_control.core import ControllerCore
+
+    real = ControllerCore.step
+    calls = {"n": 0}
+
+    def step(self, *a, **k):
+        out = real(self, *a, **k)
+        calls["n"] += 1
+        if calls["n"] == 50:
+            out = out._replace(state=None)   # what a held command answers
+        return out
+    monkeypatch.setattr(ControllerCore, "step", step)
+    exp = with_overrides(load_experiment("smoke"), {"duration": 0.2})
+    res = batch._run_one("h", exp, resolved_gains(exp), tmp_path / "r", "")
+    run = load_run(res.bag_dir)
+    assert run.t_state.size == run.t.size - 1 and run.t_tau.size == run.t.size
+    assert json.dumps(run_metrics(run, Settings()), sort_keys=True) == \
+        json.dumps(res.metrics, sort_keys=True)
+
+
+def test_sweep_with_draws_records_seeds_and_bags_by_policy(tmp_path):
+    p = _sweep_file(tmp_path)
+    out = tmp_path / "out"
+    assert launcher.main(["sweep", str(p), "--out", str(out), "--jobs", "1"]) == 0
+    rows = montecarlo.read_results(out)
+    assert [r["run_id"] for r in rows] == list(range(6))      # every run exactly once
+    assert [r["draw"] for r in rows] == [0, 1, 2, 0, 1, 2]
+    assert [r["controller"] for r in rows] == ["ptnftsmc"] * 3 + ["nftsmc"] * 3
+    # bags: first 1 -> one bag folder, the rest metrics only
+    assert [r["bag"] is not None for r in rows] == [True] + [False] * 5
+    assert sorted(x.name for x in out.iterdir()) == ["controller=ptnftsmc_draw=0", "results.csv",
+                                                    "results.jsonl", "sweep.json"]
+    # common random numbers: each draw index gives both controllers the same values
+    for i in range(3):
+        assert rows[i]["draws"] == rows[3 + i]["draws"] and rows[i]["seed"] == rows[3 + i]["seed"]
+    assert len({r["seed"] for r in rows}) == 3
+    # a run's values are drawn again from its recorded seed alone
+    base = json.loads((out / "sweep.json").read_text())["base"]
+    draws = montecarlo.parse_draws({
+        "uncertainty.dM": {"uniform": [-0.2, 0.2]}, "initial_state[0]": {"normal": [11.0, 0.5]},
+        "disturbance.amplitude": {"uniform": [0.0, 2.0]}, "gains.k1": {"loguniform": [0.5, 2.0]},
+        "seed": {"integers": [1, 1000]}}, "t")
+    for r in rows:
+        assert montecarlo.draw_values(draws, r["seed"], base) == r["draws"]
+        v = r["draws"]
+        assert -0.2 <= v["uncertainty.dM"] < 0.2 and 0.5 <= v["gains.k1"] <= 2.0
+        assert len(v["disturbance.amplitude"]) == 6 and 1 <= v["seed"] <= 1000
+        assert r["ok"] and r["metrics"]["samples"] == 301
+    # the drawn values are what the run ran with (its bag's record)
+    rec = load_run(rows[0]["bag"]).record
+    assert json.loads(rec["gains_json"])["k1"] == rows[0]["draws"]["gains.k1"]
+    csv = (out / "results.csv").read_text().splitlines()
+    assert len(csv) == 7 and csv[0].startswith("run_id,label,controller,ok,seed")
+
+
+def test_one_run_of_a_sweep_re_run_alone_is_bit_identical(tmp_path, capsys):
+    p = _sweep_file(tmp_path, SWEEP.replace("bags: first 1", "bags: none"))
+    out = tmp_path / "out"
+    assert launcher.main(["sweep", str(p), "--out", str(out), "--jobs", "1"]) == 0
+    rows = montecarlo.read_results(out)
+    capsys.readouterr()
+    assert launcher.main(["run", "--from-sweep", str(out), "4", "--out", str(tmp_path / "r4")]) == 0
+    text = capsys.readouterr().out
+    assert "bit-identical" in text and "metrics equal" in text
+    again = json.loads((tmp_path / "r4" / "result.json").read_text())
+    assert again["digest"] == rows[4]["digest"] and again["seed"] == rows[4]["seed"]
+    assert json.dumps(again["metrics"], sort_keys=True) == json.dumps(rows[4]["metrics"],
+                                                                      sort_keys=True)
+    # and the bag of the re-run gives the same metrics again
+    assert json.dumps(run_metrics(load_run(tmp_path / "r4" / "bag"), Settings()),
+                      sort_keys=True) == json.dumps(rows[4]["metrics"], sort_keys=True)
+    # by label too; a digest that differs is reported, exit 1
+    lines = (out / "results.jsonl").read_text().splitlines()
+    r1 = json.loads(lines[1])
+    r1["digest"] = "0" * 32
+    lines[1] = json.dumps(r1)
+    (out / "results.jsonl").write_text("\n".join(lines) + "\n")
+    assert launcher.main(["run", "--from-sweep", str(out), r1["label"],
+                          "--out", str(tmp_path / "r1")]) == 1
+    assert "DIFFERENT" in capsys.readouterr().out
+    assert launcher.main(["run", "--from-sweep", str(out), "99"]) == 2
+
+
+def test_bags_failed_writes_the_bag_of_a_failed_run_only(tmp_path, monkeypatch):
+    exp_ok = with_overrides(load_experiment("smoke"), {"duration": 0.2})
+    exp_bad = with_overrides(exp_ok, {"initial_velocity": [1e6, 0.0, 0.0, 0.0, 0.0, 0.0],
+                                      "duration": 0.2})
+    res = batch.run_batch([("s/ok", exp_ok), ("s/bad", exp_bad)], tmp_path / "o", jobs=1,
+                          bags="failed")
+    assert [r.ok for r in res] == [True, False], [r.message for r in res]
+    assert res[0].bag_dir is None and res[1].bag_dir is not None
+    assert (res[1].bag_dir / "metadata.yaml").is_file()
+    assert res[1].info["bag_rerun_digest"] == res[1].info["digest"]   # the same run again
+
+
+@pytest.mark.parametrize("spec, msg", [
+    ({"uncertainty.dM": {"uniform": [1, 0]}}, "draws.uncertainty.dM.uniform: needs a < b"),
+    ({"tc": {"loguniform": [0, 1]}}, "draws.tc.loguniform: needs 0 < a < b"),
+    ({"tc": {"gauss": [0, 1]}}, "draws.tc: one of"),
+    ({"nope": {"uniform": [0, 1]}}, "draws.nope: no experiment field 'nope'"),
+    ({"initial_state[6]": {"uniform": [0, 1]}}, "draws.initial_state[6]: index 6 out of range"),
+    ({"tc": {"normal": [1, -1]}}, "sigma must be >= 0"),
+])
+def test_bad_draws_are_named(tmp_path, spec, msg):
+    import yaml
+    p = tmp_path / "bad.yaml"
+    p.write_text(yaml.safe_dump({"base": "smoke", "runs": 2, "draws": spec}))
+    with pytest.raises(ExperimentError) as e:
+        batch.expand_sweep(p)
+    assert msg in str(e.value) and "\n" not in str(e.value)
+
+
+def test_bag_policy_and_seeds():
+    assert [montecarlo.bag_policy("first 2")(i) for i in range(3)] == \
+        [(True, False), (True, False), (False, False)]
+    assert montecarlo.bag_policy({"first": 0})(0) == (False, False)
+    with pytest.raises(ExperimentError, match="bags: must be all, none, failed"):
+        montecarlo.bag_policy("some")
+    # run i's seed is the i-th child of SeedSequence(master).spawn, independent of N
+    kids = np.random.SeedSequence(7).spawn(4)
+    for i, k in enumerate(kids):
+        assert montecarlo.run_seed(7, i) == int(k.generate_state(1, np.uint64)[0] >> np.uint64(1))
