@@ -543,6 +543,13 @@ def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int 
               f"({col.mismatched} with other numbers)", file=stream, flush=True)
     if not single:
         write_results_csv(ordered, out / "results.csv")
+        import shutil
+        left = sorted(out.glob(".*.partial-*"))   # bags of attempts cut short (a lost worker)
+        for d in left:
+            shutil.rmtree(d, ignore_errors=True)
+        if left:
+            print(f"removed {len(left)} bag folder(s) of run attempts cut short (their runs "
+                  "were run again)", file=stream, flush=True)
     return [RunResult(r["label"], Path(r["run_dir"]) if r.get("run_dir") else None,
                       Path(r["bag"]) if r.get("bag") else None, r["ok"], r["message"],
                       r["wall_s"], r["sim_s"], metrics=r.get("metrics"),

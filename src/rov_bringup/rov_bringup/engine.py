@@ -167,7 +167,7 @@ def run_dask(tasks, address, on_result, timeout_s: float = 30.0) -> None:
         for t in tasks:
             f = client.submit(run_task, t, key=f"rov-run-{token}-{t.run_id}", pure=False)
             futs[f.key] = (f, t)
-        for f in as_completed([f for f, _ in futs.values()]):
+        for f in as_completed([f for f, _ in futs.values()], loop=client.loop):
             t = futs[f.key][1]
             try:
                 on_result(f.result())
