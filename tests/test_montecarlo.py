@@ -177,3 +177,40 @@ def test_bag_policy_and_seeds():
     kids = np.random.SeedSequence(7).spawn(4)
     for i, k in enumerate(kids):
         assert montecarlo.run_seed(7, i) == int(k.generate_state(1, np.uint64)[0] >> np.uint64(1))
+
+
+def test_monte_carlo_report_from_the_results_alone(tmp_path):
+    """rov-analyze --montecarlo: success rates, distributions, the worst runs with
+    their seeds, the claims table and the figures, from results.jsonl (no bag)."""
+    from rov_bringup.analysis import cli
+    from rov_bringup.analysis import montecarlo as mca
+
+    p = _sweep_file(tmp_path, SWEEP.replace("bags: first 1", "bags: none"), duration=1.0)
+    out = tmp_path / "out"
+    assert launcher.main(["sweep", str(p), "--out", str(out), "--jobs", "1"]) == 0
+    rows = montecarlo.read_results(out)
+    assert cli.main(["--montecarlo", str(out), "--out", str(tmp_path / "rep")]) == 0
+    md = (tmp_path / "rep" / "montecarlo.md").read_text()
+    js = json.loads((tmp_path / "rep" / "montecarlo.json").read_text())
+    for ctrl in ("ptnftsmc", "nftsmc"):
+        rs = [r for r in rows if r["controller"] == ctrl]
+        succ = sum(r["ok"] and r["metrics"]["convergence_s"]["all"] is not None for r in rs)
+        assert js["summary"][ctrl]["success"] == succ and js["summary"][ctrl]["runs"] == 3
+        q = js["summary"][ctrl]["quantities"]["steady_error"]
+        vals = sorted(r["metrics"]["last_third"]["rms"]["position_norm"] for r in rs)
+        assert q["median"] == vals[1] and q["max"] == vals[2]
+    # the worst steady error is listed with its seed and the command that re-runs it
+    w = max(rows, key=lambda r: r["metrics"]["last_third"]["rms"]["position_norm"])
+    assert js["worst"]["steady_error"][0]["run_id"] == w["run_id"]
+    assert f"| {w['run_id']} | {w['label']} |" in md and str(w["seed"]) in md
+    assert f"rov-bringup run --from-sweep {out} {w['run_id']}" in md
+    # claims in rov-analyze's form; runs of 1 s cannot judge the steady state
+    ids = [c["id"] for c in js["claims"]]
+    assert ids == ["MC1", "MC2", "MC3"] and "| MC2 |" in md
+    assert js["claims"][1]["verdict"] == "not comparable"
+    assert all(k in c for c in js["claims"] for k in ("claim", "criterion", "verdict",
+                                                      "measured", "why"))
+    for f in ("montecarlo_ecdf.png", "montecarlo_hist.png"):
+        assert (tmp_path / "rep" / f).stat().st_size > 10_000
+    assert mca.t_conv_rel({"metrics": {"convergence_s": {"all": None}}, "tc": 1.0}) == float("inf")
+    assert cli.main(["--montecarlo", str(tmp_path), "--out", str(tmp_path / "r2")]) == 2

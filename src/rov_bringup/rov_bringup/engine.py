@@ -55,7 +55,8 @@ def run_task(task: Task, counter=None, tick=None) -> dict:
     res = _run_one(task.label, task.exp, task.gains, task.run_dir, task.suite, counter=counter,
                    tick=tick, bag=task.bag, bag_on_failure=task.bag_on_failure)
     out = {"run_id": task.run_id, "label": task.label, **task.meta,
-           "controller": task.exp["controller"], "ok": res.ok, "message": res.message,
+           "controller": task.exp["controller"], "tc": task.gains.get("Tc"),
+           "ok": res.ok, "message": res.message,
            "sim_s": res.sim_s, "wall_s": res.wall_s,
            "run_dir": str(res.run_dir) if res.bag_dir is not None else None,
            "bag": str(res.bag_dir) if res.bag_dir is not None else None,

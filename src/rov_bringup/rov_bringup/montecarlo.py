@@ -45,6 +45,7 @@ import re
 
 import numpy as np
 
+from .analysis.montecarlo import metric, peak_force
 from .experiment import ExperimentError
 
 #: the sweep-file fields this module reads
@@ -234,23 +235,6 @@ CSV_METRICS = (
     ("tv_moment_per_s", ("chattering", "tv_per_s_moment_sum")),
     ("rejected", ("rejected_by_controller",)),
 )
-
-
-def metric(m: dict | None, path):
-    for k in path:
-        if not isinstance(m, dict):
-            return None
-        m = m.get(k)
-    return m
-
-
-def peak_force(m: dict | None):
-    """Largest |tau| over the force axes X, Y, Z (N), None without a wrench."""
-    pk = metric(m, ("peak_tau",))
-    if not pk:
-        return None
-    vals = [pk[a]["value"] for a in ("X", "Y", "Z") if pk[a]["value"] is not None]
-    return max(vals) if vals else None
 
 
 def write_results_csv(results, path) -> None:

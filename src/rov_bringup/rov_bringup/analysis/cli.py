@@ -47,11 +47,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--f-hf", type=_positive("--f-hf"), default=10.0, metavar="HZ",
                    help="chattering: report the share of the wrench's power above this frequency [10]")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--montecarlo", action="store_true",
+                   help="PATHs are sweep output folders (results.jsonl): write the Monte Carlo "
+                        "report (montecarlo.md, ECDF and histogram figures) from the metrics the "
+                        "runs computed, reading no bag")
     return p
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.montecarlo:
+        from .montecarlo import report
+        try:
+            mc = report(args.paths, args.out, figures_too=not args.no_figures)
+        except FileNotFoundError as exc:
+            print(f"rov-analyze: error: {exc}", file=sys.stderr)
+            return 2
+        print(f"Monte Carlo report of {len(mc['rows'])} run(s): {mc['files']['report']}")
+        for ctrl, s in mc["summary"].items():
+            print(f"  {ctrl}: {s['success']}/{s['runs']} succeeded")
+        for _cap, p in mc["figures"]:
+            print(f"figure:  {p}")
+        return 0 if mc["rows"] else 1
     base = Settings()
     band = args.band
     s = Settings(band_pos=args.band_pos or band or base.band_pos,
