@@ -441,8 +441,10 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag:
                 raise
             shutil.rmtree(tmp)   # an earlier attempt of this run finished the folder
         bag_dir = run_dir / "bag"
-    info = {"steps": memory.n if memory is not None else None}
+    info = {"steps": memory.n if memory is not None else None,
+            "run_wall_s": time.monotonic() - t0}
     m = None
+    t_m = time.monotonic()
     if memory is not None and memory.n:
         from .analysis.load import SkipBag
         from .analysis.metrics import Settings, run_metrics
@@ -452,6 +454,7 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag:
                             settings or Settings())
         except SkipBag as exc:
             info["metrics_error"] = str(exc)
+    info["metrics_wall_s"] = time.monotonic() - t_m
     info["maxrss_kb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     res = RunResult(label, run_dir, bag_dir, ok, message, time.monotonic() - t0, t_end,
                     metrics=m, info=info)
