@@ -18,8 +18,6 @@ the nodes publish with, so the bytes are the same. No ROS is imported here.
 from __future__ import annotations
 
 import contextlib
-import copy
-import itertools
 import math
 import os
 import sys
@@ -31,8 +29,7 @@ import numpy as np
 from rov_description import contract
 from rov_description.kernels import njit
 
-from .experiment import (ExperimentError, _read_yaml, _resolve, load_experiment, run_dir_name,
-                         validate, with_overrides)
+from .experiment import ExperimentError, load_experiment, run_dir_name, with_overrides
 from .runs import ProgressLine, RunResult
 from .runrecord import resolved_gains, run_record
 
@@ -247,19 +244,13 @@ def make_cores(exp: dict, gains: dict | None = None):
     from rov_control.reference import make_trajectory
     from rov_description.model import VehicleModel
     from rov_description.vehicle import load_vehicle
+    from rov_sim import schema
     from rov_sim.core import SimCore
-    from rov_sim.plant import Disturbance, Plant, Uncertainty
 
     gains = resolved_gains(exp) if gains is None else gains
-    plant = Plant(load_vehicle(exp["vehicle"]), dt=exp["dt"],
-                  uncertainty=Uncertainty(**exp["uncertainty"]),
-                  disturbance=Disturbance(**exp["disturbance"]), saturate=exp["saturate"])
-    plant.reset(exp["initial_state"], exp["initial_velocity"], 0.0)
-    n_sub = int(round(exp["control_period"] / exp["dt"]))
-    period_ns = int(round(exp["control_period"] * 1e9))
-    # the run ends at the first control instant at or after duration (as sim_node)
-    k_end = math.ceil(exp["duration"] / exp["control_period"] - 1e-9)
-    sim = SimCore(plant, n_sub, period_ns, k_end, contract.WORLD_FRAME, contract.BODY_FRAME)
+    fields = schema.check(schema.SimFields, {k: exp[k] for k in schema.SimFields.model_fields})
+    sim = SimCore.build(fields, load_vehicle(exp["vehicle"]), exp["initial_state"],
+                        exp["initial_velocity"], contract.WORLD_FRAME, contract.BODY_FRAME)
     ctrl = load_controller(exp["controller"])(
         VehicleModel(load_vehicle(exp["controller_vehicle"] or exp["vehicle"])), gains)
     core = ControllerCore(ctrl, euler_seed=list(exp["initial_state"][3:]))
@@ -279,12 +270,18 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
 
     sim, core, traj = make_cores(exp, gains)
     world, body = sim.world, sim.body
-    rec = blocks = None
+    act = sim.actuators
+    rec = blocks = thrust_enc = None
     if writer is not None:
         rec = run_encoder(sim.world_frame, sim.body_frame)
-        for topic, typ in contract.TOPICS.items():
+        for topic, typ in contract.run_topics(act.kind if act is not None else "ideal").items():
             writer.add_topic(topic, typ)
-        if block_steps:
+        if act is not None and act.kind == "thrusters":
+            from rov_description.cdr import JointStateEncoder
+            thrust_enc = JointStateEncoder(contract.BODY_FRAME, act.names)
+        # the five topics of every step in blocks; with an actuator model the
+        # run has more topics (and a slower control rate): message by message
+        if block_steps and act is None:
             blocks = StepBlocks(writer, rec, len(contract.STATE_NAMES), block_steps)
     message, t_end = "duration reached", 0.0
     head = None  # a step's first three messages, until its wrench and state are known
@@ -341,6 +338,11 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
             except PlantDiverged as exc:
                 message = f"error: {exc}"
                 break
+            if act is not None and rec is not None:   # what sim_node publishes after it
+                writer.write(contract.APPLIED_WRENCH, rec.wrench(t_ns, sim.applied), t_ns, t_ns)
+                if thrust_enc is not None:
+                    writer.write(contract.THRUSTERS,
+                                 thrust_enc.encode(t_ns, act.f_cmd, sim.thrust), t_ns, t_ns)
             if progress is not None and sim.k % 1000 == 1:
                 progress(sim.k - 1)
     finally:
@@ -566,129 +568,5 @@ def _report(res, stream):
           file=stream, flush=True)
 
 
-# ---- sweep files ------------------------------------------------------------------
-def _sweep_numbers(field_name, what, args, src) -> list[float]:
-    if not all(isinstance(a, (int, float)) and not isinstance(a, bool) and math.isfinite(a)
-               for a in args):
-        raise ExperimentError(f"{src}: sweep.{field_name}: {what} takes finite numbers, got {args!r}")
-    return [float(a) for a in args]
-
-
-def _expand_values(field_name, spec, src):
-    """A sweep field's values. ``range`` is Python's (stop excluded), each value
-    ``start + i*step`` rounded to 12 significant digits, so [1, 2, 0.1] gives
-    1.2 and not 1.2000000000000002; ``linspace`` is numpy's (stop included)."""
-    if isinstance(spec, dict):
-        if set(spec) == {"range"}:
-            args = spec["range"]
-            if not (isinstance(args, list) and 1 <= len(args) <= 3):
-                raise ExperimentError(f"{src}: sweep.{field_name}: range wants [stop], [start, stop] or [start, stop, step]")
-            nums = _sweep_numbers(field_name, "range", args, src)
-            if len(nums) == 1:
-                nums = [0.0, *nums]
-            start, stop, step = nums if len(nums) == 3 else (*nums, 1.0)
-            if step == 0.0:
-                raise ExperimentError(f"{src}: sweep.{field_name}: range step must not be 0")
-            n = max(0, math.ceil((stop - start) / step - 1e-9))
-            if n == 0:
-                raise ExperimentError(f"{src}: sweep.{field_name}: range {args} has no values "
-                                      f"(stop is excluded; step {step:g} does not lead from "
-                                      f"{start:g} towards {stop:g})")
-            ints = all(isinstance(a, int) for a in args)
-            return [int(start + i * step) if ints else float(f"{start + i * step:.12g}")
-                    for i in range(n)]
-        if set(spec) == {"linspace"}:
-            a = spec["linspace"]
-            if not (isinstance(a, list) and len(a) == 3):
-                raise ExperimentError(f"{src}: sweep.{field_name}: linspace wants [start, stop, count]")
-            a = _sweep_numbers(field_name, "linspace", a, src)
-            if not (a[2] == int(a[2]) and a[2] >= 1):
-                raise ExperimentError(f"{src}: sweep.{field_name}: linspace count must be an "
-                                      f"integer >= 1, got {a[2]:g}")
-            return np.linspace(a[0], a[1], int(a[2])).tolist()
-        raise ExperimentError(f"{src}: sweep.{field_name}: a list, {{range: [...]}} or {{linspace: [...]}}")
-    if not isinstance(spec, list) or not spec:
-        raise ExperimentError(f"{src}: sweep.{field_name}: must be a non-empty list of values")
-    return spec
-
-
-def expand_sweep(path, meta: dict | None = None) -> list[tuple[str, dict]]:
-    """A sweep file: ``base`` (an experiment name/path or mapping), ``sweep``
-    (field -> list of values, ``{range: [a, b, step]}`` or ``{linspace: [a, b, n]}``;
-    ``gains.<name>`` sweeps one gain; ``disturbance.<name>``/``uncertainty.<name>``
-    one entry), ``mode`` (``product``, default, or ``zip``), optional ``name``;
-    and the Monte Carlo fields ``runs``, ``draws``, ``seed``, ``bags``
-    (rov_bringup.montecarlo: N random draws per grid point). ``meta``, a dict
-    if given, receives per run what to record with it (``runs``: seed, draw
-    index, values drawn), the ``bags`` policy and the sweep's own record."""
-    from . import montecarlo
-
-    p = _resolve(path)
-    data = _read_yaml(p)
-    src = str(p)
-    allowed = {"name", "base", "sweep", "mode", *montecarlo.SWEEP_FIELDS}
-    bad = set(data) - allowed
-    if bad:
-        raise ExperimentError(f"{src}: unknown field '{sorted(bad)[0]}' (allowed: "
-                              f"{', '.join(sorted(allowed))})")
-    base = data.get("base", {})
-    base_exp = validate(base, src) if isinstance(base, dict) else load_experiment(base)
-    draws = montecarlo.sweep_draws(data, base_exp, src)
-    sweep = data.get("sweep")
-    if draws is not None and sweep is None:
-        sweep = {}
-    if not isinstance(sweep, dict) or (not sweep and draws is None):
-        raise ExperimentError(f"{src}: field 'sweep' must map fields to lists of values")
-    montecarlo.bag_policy(data.get("bags", "all"))   # a bad policy fails here, before any run
-    keys = list(sweep)
-    values = [_expand_values(k, sweep[k], src) for k in keys]
-    mode = data.get("mode", "product")
-    if mode == "product":
-        combos = list(itertools.product(*values))
-    elif mode == "zip":
-        if len({len(v) for v in values}) != 1:
-            raise ExperimentError(f"{src}: mode 'zip' needs lists of equal length")
-        combos = list(zip(*values))
-    else:
-        raise ExperimentError(f"{src}: field 'mode' must be 'product' or 'zip', got {mode!r}")
-    name = str(data.get("name", p.stem))
-    runs, metas = [], []
-    width = len(str(len(draws) - 1)) if draws else 0
-    for combo in combos:
-        ov: dict = {}
-        parts = []
-        for k, v in zip(keys, combo):
-            head, _, sub = k.partition(".")
-            if head in ("gains", "uncertainty", "disturbance") and sub:
-                d = ov.setdefault(head, copy.deepcopy(base_exp[head]) if head != "gains" else {})
-                d[sub] = v
-            elif sub:
-                raise ExperimentError(f"{src}: sweep field '{k}': only gains.*, uncertainty.* "
-                                      "and disturbance.* take a sub-field")
-            else:
-                ov[k] = v
-            parts.append(f"{k.split('.')[-1]}={_short(v)}")
-        for d in (draws if draws is not None else [None]):
-            run_ov = ov if d is None else montecarlo.overrides_of(d["draws"], base_exp, src, ov)
-            tag = [] if d is None else ["draw=" + str(d["draw"]).zfill(width)]
-            label = f"{name}/{','.join(parts + tag)}"
-            exp = with_overrides(base_exp, run_ov, f"{src} ({label})")
-            exp["name"] = label
-            runs.append((label, exp))
-            metas.append({} if d is None else dict(d))
-    if meta is not None:
-        meta["runs"] = metas
-        meta["bags"] = data.get("bags", "all")
-        meta["sweep"] = {"name": name, "source": src, "text": p.read_text(),
-                         "base": base_exp, "master_seed": data.get("seed", 0),
-                         "draws_per_point": len(draws) if draws else None,
-                         "bags": data.get("bags", "all"), "n_runs": len(runs)}
-    return runs
-
-
-def _short(v):
-    if isinstance(v, float):
-        return f"{v:g}"
-    if isinstance(v, list):
-        return "[" + " ".join(_short(x) for x in v) + "]"
-    return str(v)
+# ---- sweep files: rov_bringup/sweep.py (re-exported here) -------------------------
+from .sweep import expand_sweep  # noqa: E402,F401

@@ -19,8 +19,9 @@ Distributions (numpy Generator methods): ``uniform: [a, b]`` on [a, b);
 0 < a < b; ``choice: [v, ...]``, one of the values with equal probability;
 ``integers: [a, b]``, an integer in [a, b] (both included). Field paths: a
 top-level experiment field (``tc``, ``duration``, ``seed``, ...), one entry of
-``gains``, ``uncertainty``, ``disturbance`` or ``trajectory_params``
-(``head.name``), and one element of a list field (``initial_state[2]``,
+a group (``gains``, ``uncertainty``, ``disturbance``, ``trajectory_params``,
+``actuators``, ``sensing``: ``head.name``, e.g. ``sensing.seed``, the sensor
+noise seed), and one element of a list field (``initial_state[2]``,
 ``disturbance.phase[5]``); a list field without an index gets every
 element drawn from the distribution, independently.
 
@@ -51,7 +52,6 @@ from .experiment import ExperimentError
 #: the sweep-file fields this module reads
 SWEEP_FIELDS = ("runs", "draws", "seed", "bags")
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice", "integers")
-SUBFIELD_HEADS = ("gains", "uncertainty", "disturbance", "trajectory_params")
 _PATH = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\.([A-Za-z_][A-Za-z0-9_]*))?(?:\[(\d+)\])?$")
 
 
@@ -125,9 +125,13 @@ def _current(base: dict, path: str, src: str):
     if head not in base:
         raise ExperimentError(f"{src}: draws.{path}: no experiment field '{head}'")
     if sub is not None:
-        if head not in SUBFIELD_HEADS:
-            raise ExperimentError(f"{src}: draws.{path}: only {', '.join(h + '.*' for h in SUBFIELD_HEADS)} "
-                                  "take a sub-field")
+        if not isinstance(base[head], dict):
+            heads = [h for h, v in base.items() if isinstance(v, dict)]
+            raise ExperimentError(f"{src}: draws.{path}: '{head}' is not a group of fields; "
+                                  f"sub-fields exist in {', '.join(heads)}")
+        if head != "gains" and sub not in base[head]:
+            raise ExperimentError(f"{src}: draws.{path}: '{head}' has no field '{sub}' (fields: "
+                                  f"{', '.join(sorted(base[head]))})")
         cur = base[head].get(sub) if head != "gains" else base["gains"].get(sub, 0.0)
     else:
         cur = base[head]
@@ -200,7 +204,7 @@ def sweep_draws(data: dict, base: dict, src: str) -> list[dict] | None:
 
 
 # ---- bags --------------------------------------------------------------------------
-def bag_policy(spec):
+def bag_policy(spec, src: str = ""):
     """``all`` | ``none`` | ``failed`` | ``first N`` (or {first: N}) ->
     f(run index) -> (write a bag, write one only if the run failed)."""
     if isinstance(spec, dict) and set(spec) == {"first"}:
@@ -216,7 +220,8 @@ def bag_policy(spec):
     if m:
         n = int(m.group(1))
         return lambda i: (i < n, False)
-    raise ExperimentError(f"bags: must be all, none, failed or 'first N' (N >= 0), got {spec!r}")
+    raise ExperimentError(f"{src + ': ' if src else ''}bags: must be all, none, failed or "
+                          f"'first N' (N >= 0), got {spec!r}")
 
 
 # ---- results files -----------------------------------------------------------------
@@ -279,7 +284,7 @@ def sweep_run(folder, run_id: str):
 
     import yaml
 
-    from .batch import expand_sweep
+    from .sweep import expand_sweep
 
     folder = Path(folder)
     info_p = folder / "sweep.json"
