@@ -69,18 +69,27 @@ def main(argv=None):
     ap.add_argument("--duration", type=float, default=60.0, help="s of sim time per run")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--engines", default="local,dask")
+    ap.add_argument("--sweep", type=Path, help="a sweep file to run instead (its bag policy is "
+                    "replaced by none), e.g. benchmarks/mc_realistic.yaml")
+    ap.add_argument("--report", type=Path, help="write the Monte Carlo report of the local "
+                    "engine's results here (rov-analyze --montecarlo)")
     args = ap.parse_args(argv)
 
     from rov_bringup.batch import expand_sweep, run_batch
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_mc_"))
-    sweep = tmp / "bench.yaml"
-    _sweep(sweep, args.runs, args.duration)
+    if args.sweep:
+        sweep = args.sweep
+    else:
+        sweep = tmp / "bench.yaml"
+        _sweep(sweep, args.runs, args.duration)
     meta: dict = {}
     runs = expand_sweep(sweep, meta=meta)
     steps_total = sum(int(round(e["duration"] / e["control_period"])) + 1 for _, e in runs)
     import os
-    print(f"sweep: {len(runs)} runs x {args.duration:g} s at 1 kHz, metrics only, "
+    e0 = runs[0][1]
+    print(f"sweep {sweep.name}: {len(runs)} runs x {e0['duration']:g} s, control at "
+          f"{1 / e0['control_period']:g} Hz, RK4 at {1 / e0['dt']:g} Hz, metrics only, "
           f"{args.jobs} workers; load average before: {os.getloadavg()[0]:.2f} on "
           f"{os.cpu_count()} cores")
     out = {}
@@ -88,7 +97,7 @@ def main(argv=None):
     for eng in args.engines.split(","):
         if eng == "local":
             t0 = time.perf_counter()
-            res = run_batch(runs, tmp / "local", jobs=args.jobs, bags="none", meta=meta["runs"],
+            res = run_batch(runs, tmp / "local", jobs=args.jobs, bags="none", meta=meta["runs"], sweep_info=meta["sweep"],
                             stream=quiet)
             wall = time.perf_counter() - t0
             out[eng] = _figures("local processes", res, wall,
@@ -102,7 +111,8 @@ def main(argv=None):
             try:
                 t1 = time.perf_counter()
                 res = run_batch(runs, tmp / "dask", scheduler=cluster.scheduler_address,
-                                bags="none", meta=meta["runs"], stream=quiet)
+                                bags="none", meta=meta["runs"], stream=quiet,
+                                sweep_info=meta["sweep"])
                 wall = time.perf_counter() - t1
             finally:
                 cluster.close()
@@ -116,10 +126,24 @@ def main(argv=None):
         print(f"local and Dask digests {'identical' if same else 'DIFFERENT'} "
               f"({len(runs)} runs)")
     for eng, f in out.items():
+        if args.sweep:
+            t = 1000 / f["runs_per_s"]
+            print(f"extrapolation, {eng}: 1,000 runs of this sweep at {f['runs_per_s']:.2f} "
+                  f"runs/s -> {t / 60:.1f} min on {args.jobs} workers; not measured")
+            continue
         t = 60e6 / f["steps_per_s"]
         print(f"extrapolation, {eng}: 1,000 runs x 60 s (60 M steps) at {f['steps_per_s']:,.0f} "
               f"steps/s -> {t / 60:.0f} min on {args.jobs} workers (target < 5 min); "
               f"not measured")
+    if args.report and "local" in out:
+        from rov_bringup.analysis.montecarlo import report
+        mc = report([tmp / "local"], args.report)
+        print(f"Monte Carlo report: {mc['files']['report']}")
+        for ctrl, s in mc["summary"].items():
+            q = s["quantities"]
+            print(f"  {ctrl}: {s['success']}/{s['runs']} succeeded; T_conv/Tc median "
+                  f"{q['t_conv']['median']}, steady error median {q['steady_error']['median']} m, "
+                  f"peak force median {q['peak_thrust']['median']} N")
 
 
 if __name__ == "__main__":

@@ -111,7 +111,8 @@ def test_sweep_with_draws_records_seeds_and_bags_by_policy(tmp_path):
 
 
 def test_one_run_of_a_sweep_re_run_alone_is_bit_identical(tmp_path, capsys):
-    p = _sweep_file(tmp_path, SWEEP.replace("bags: first 1", "bags: none"))
+    """With the sweep's own metric settings (a wider band), recorded and used again."""
+    p = _sweep_file(tmp_path, SWEEP.replace("bags: first 1", "bags: none\nmetrics: {band_pos: 0.3}"))
     out = tmp_path / "out"
     assert launcher.main(["sweep", str(p), "--out", str(out), "--jobs", "1"]) == 0
     rows = montecarlo.read_results(out)
@@ -123,9 +124,12 @@ def test_one_run_of_a_sweep_re_run_alone_is_bit_identical(tmp_path, capsys):
     assert again["digest"] == rows[4]["digest"] and again["seed"] == rows[4]["seed"]
     assert json.dumps(again["metrics"], sort_keys=True) == json.dumps(rows[4]["metrics"],
                                                                       sort_keys=True)
-    # and the bag of the re-run gives the same metrics again
-    assert json.dumps(run_metrics(load_run(tmp_path / "r4" / "bag"), Settings()),
+    # and the bag of the re-run gives the same metrics again, with the sweep's band
+    wide = Settings(band_pos=0.3)
+    assert json.dumps(run_metrics(load_run(tmp_path / "r4" / "bag"), wide),
                       sort_keys=True) == json.dumps(rows[4]["metrics"], sort_keys=True)
+    assert run_metrics(load_run(tmp_path / "r4" / "bag"), Settings()) != rows[4]["metrics"]
+    assert json.loads((out / "sweep.json").read_text())["metrics_settings"]["band_pos"] == 0.3
     # by label too; a digest that differs is reported, exit 1
     lines = (out / "results.jsonl").read_text().splitlines()
     r1 = json.loads(lines[1])
@@ -157,6 +161,7 @@ def test_bags_failed_writes_the_bag_of_a_failed_run_only(tmp_path, monkeypatch):
     ({"nope": {"uniform": [0, 1]}}, "draws.nope: no experiment field 'nope'"),
     ({"initial_state[6]": {"uniform": [0, 1]}}, "draws.initial_state[6]: index 6 out of range"),
     ({"tc": {"normal": [1, -1]}}, "sigma must be >= 0"),
+    ({"sensing.nope": {"uniform": [0, 1]}}, "draws.sensing.nope: 'sensing' has no field 'nope'"),
 ])
 def test_bad_draws_are_named(tmp_path, spec, msg):
     import yaml
@@ -173,6 +178,10 @@ def test_bag_policy_and_seeds():
     assert montecarlo.bag_policy({"first": 0})(0) == (False, False)
     with pytest.raises(ExperimentError, match="bags: must be all, none, failed"):
         montecarlo.bag_policy("some")
+    with pytest.raises(ExperimentError, match="metrics: 'band' is not a setting"):
+        montecarlo.metric_settings({"metrics": {"band": 1}}, "f")
+    with pytest.raises(ExperimentError, match="metrics: band_pos must be a finite number > 0"):
+        montecarlo.metric_settings({"metrics": {"band_pos": -1}}, "f")
     # run i's seed is the i-th child of SeedSequence(master).spawn, independent of N
     kids = np.random.SeedSequence(7).spawn(4)
     for i, k in enumerate(kids):
@@ -194,7 +203,9 @@ def test_monte_carlo_report_from_the_results_alone(tmp_path):
     js = json.loads((tmp_path / "rep" / "montecarlo.json").read_text())
     for ctrl in ("ptnftsmc", "nftsmc"):
         rs = [r for r in rows if r["controller"] == ctrl]
-        succ = sum(r["ok"] and r["metrics"]["convergence_s"]["all"] is not None for r in rs)
+        succ = sum(r["ok"] and r["metrics"]["convergence_s"]["all"] is not None
+                   and r["metrics"]["convergence_s"]["all"] <= r["metrics"]["last_third"]["from_s"]
+                   for r in rs)
         assert js["summary"][ctrl]["success"] == succ and js["summary"][ctrl]["runs"] == 3
         q = js["summary"][ctrl]["quantities"]["steady_error"]
         vals = sorted(r["metrics"]["last_third"]["rms"]["position_norm"] for r in rs)

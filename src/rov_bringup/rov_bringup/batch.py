@@ -478,13 +478,14 @@ class _Counter:
 
 def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int | None = None,
               stream=sys.stderr, *, scheduler: str | None = None, bags="all",
-              meta: list | None = None, sweep_info: dict | None = None) -> list[RunResult]:
+              meta: list | None = None, sweep_info: dict | None = None,
+              settings: dict | None = None) -> list[RunResult]:
     """Run [(label, experiment)] in-process: on ``jobs`` local worker processes,
     or on the Dask cluster at ``scheduler`` (rov_bringup.engine). Each run's
     metrics are computed where it runs; ``bags`` (``all``, ``none``,
     ``failed``, ``first N``; rov_bringup.montecarlo.bag_policy) says which
     runs write a bag. ``meta``: per run, what to record with its result (seed,
-    draws). Unless ``single``, the results go to ``out/results.jsonl`` (one
+    draws); ``settings``: the metrics' Settings fields (bands, f_hf). Unless ``single``, the results go to ``out/results.jsonl`` (one
     line per run, as they finish) and ``out/results.csv`` (ordered by run id),
     and ``sweep_info`` to ``out/sweep.json``."""
     import json
@@ -501,7 +502,8 @@ def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int 
         run_dir = out if single else out / run_dir_name(label)
         bag, on_fail = policy(i)
         tasks.append(engine.Task(i, label, exp, resolved_gains(exp), str(run_dir), suite,
-                                 bag, on_fail, dict(meta[i]) if meta else {}))
+                                 bag, on_fail, dict(meta[i]) if meta else {},
+                                 dict(settings) if settings else None))
     if not single:
         out.mkdir(parents=True)
         if sweep_info is not None:

@@ -44,16 +44,19 @@ class Task:
     bag: bool = True
     bag_on_failure: bool = False
     meta: dict = field(default_factory=dict)   # recorded with the result (seed, draws, ...)
+    settings: dict | None = None               # analysis.metrics.Settings fields (None: defaults)
 
 
 def run_task(task: Task, counter=None, tick=None) -> dict:
     """One run in this process -> its result as a JSON-friendly dict."""
     import socket
 
+    from .analysis.metrics import Settings
     from .batch import _run_one
 
     res = _run_one(task.label, task.exp, task.gains, task.run_dir, task.suite, counter=counter,
-                   tick=tick, bag=task.bag, bag_on_failure=task.bag_on_failure)
+                   tick=tick, bag=task.bag, bag_on_failure=task.bag_on_failure,
+                   settings=Settings(**task.settings) if task.settings else None)
     out = {"run_id": task.run_id, "label": task.label, **task.meta,
            "controller": task.exp["controller"], "tc": task.gains.get("Tc"),
            "ok": res.ok, "message": res.message,

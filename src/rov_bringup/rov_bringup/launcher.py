@@ -302,7 +302,7 @@ def main(argv=None) -> int:
             # run_batch reports each run (FAILED ones with their message)
             results = run_batch(runs, args.out, suite="sweep", jobs=args.jobs or None,
                                 scheduler=args.scheduler, bags=bags, meta=meta["runs"],
-                                sweep_info=info)
+                                sweep_info=info, settings=meta["settings"])
             bad = [r for r in results if not r.ok]
             print(f"{len(results) - len(bad)} of {len(results)} runs done; results in "
                   f"{args.out / 'results.jsonl'}")

@@ -13,6 +13,7 @@ A sweep file (rov_bringup.sweep / batch.expand_sweep) may add to ``base``,
       trajectory: {choice: [spiral36, helix]}
       seed: {integers: [1, 1000000]}                 # the experiment's own seed (phases)
     bags: failed              # all (default) | none | failed | first N
+    metrics: {band_pos: 0.1}  # the metrics' settings (analysis.metrics.Settings), default theirs
 
 Distributions (numpy Generator methods): ``uniform: [a, b]`` on [a, b);
 ``normal: [mu, sigma]``; ``loguniform: [a, b]``, exp(uniform(log a, log b)),
@@ -50,7 +51,7 @@ from .analysis.montecarlo import metric, peak_force
 from .experiment import ExperimentError
 
 #: the sweep-file fields this module reads
-SWEEP_FIELDS = ("runs", "draws", "seed", "bags")
+SWEEP_FIELDS = ("runs", "draws", "seed", "bags", "metrics")
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice", "integers")
 _PATH = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\.([A-Za-z_][A-Za-z0-9_]*))?(?:\[(\d+)\])?$")
 
@@ -203,6 +204,27 @@ def sweep_draws(data: dict, base: dict, src: str) -> list[dict] | None:
     return out
 
 
+def metric_settings(data: dict, src: str) -> dict | None:
+    """The sweep file's ``metrics`` (fields of analysis.metrics.Settings:
+    band_pos, band_att, f_hf, coarse_factor), validated; None if absent."""
+    if "metrics" not in data:
+        return None
+    from dataclasses import fields
+
+    from .analysis.metrics import Settings
+
+    m = data["metrics"]
+    names = [f.name for f in fields(Settings)]
+    if not isinstance(m, dict) or set(m) - set(names):
+        bad = sorted(set(m) - set(names))[0] if isinstance(m, dict) else m
+        raise ExperimentError(f"{src}: metrics: {bad!r} is not a setting (settings: "
+                              f"{', '.join(names)})")
+    try:
+        return Settings(**m).to_dict()
+    except (TypeError, ValueError) as exc:
+        raise ExperimentError(f"{src}: metrics: {exc}") from None
+
+
 # ---- bags --------------------------------------------------------------------------
 def bag_policy(spec, src: str = ""):
     """``all`` | ``none`` | ``failed`` | ``first N`` (or {first: N}) ->
@@ -276,7 +298,7 @@ def read_results(folder) -> list[dict]:
 
 # ---- one run of a sweep alone ------------------------------------------------------
 def sweep_run(folder, run_id: str):
-    """(label, experiment, meta, recorded result) of one run of a sweep's output
+    """(label, experiment, meta, recorded result, metrics settings) of one run of a sweep's output
     folder, the experiment re-derived from the sweep file kept in sweep.json
     (its ``base`` the resolved base experiment) and the master seed."""
     import tempfile
@@ -311,7 +333,7 @@ def sweep_run(folder, run_id: str):
         raise ExperimentError(f"{folder}: run {rid} re-derives as {label!r} (seed "
                               f"{meta['runs'][i].get('seed')}), but results.jsonl has "
                               f"{rec['label']!r} (seed {rec.get('seed')})")
-    return label, exp, meta["runs"][i], rec
+    return label, exp, meta["runs"][i], rec, meta.get("settings")
 
 
 def rerun(folder, run_id: str, out=None, stream=None) -> int:
@@ -325,11 +347,14 @@ def rerun(folder, run_id: str, out=None, stream=None) -> int:
     from .runrecord import resolved_gains
 
     stream = stream or sys.stdout
-    label, exp, meta, rec = sweep_run(folder, run_id)
+    label, exp, meta, rec, settings = sweep_run(folder, run_id)
     out = Path(out) if out else Path(folder) / f"rerun-{meta.get('draw', run_id)}-{run_id}"
     if out.exists():
         raise ExperimentError(f"output folder {out} already exists: choose a new one")
-    res = _run_one(label, exp, resolved_gains(exp), out, "sweep", bag=True)
+    from .analysis.metrics import Settings
+
+    res = _run_one(label, exp, resolved_gains(exp), out, "sweep", bag=True,
+                   settings=Settings(**settings) if settings else None)
     print(f"[{label}] {'ok' if res.ok else 'FAILED'}: {res.message} ({res.wall_s:.1f} s wall); "
           f"bag: {res.bag_dir}", file=stream, flush=True)
     (out / "result.json").write_text(json.dumps(

@@ -106,6 +106,7 @@ def expand_sweep(path, max_runs: int = MAX_RUNS, meta: dict | None = None) -> li
     if not isinstance(sweep, dict) or (not sweep and draws is None):
         raise ExperimentError(f"{src}: sweep: must map fields to lists of values")
     montecarlo.bag_policy(data.get("bags", "all"), src)   # a bad policy fails before any run
+    settings = montecarlo.metric_settings(data, src)
     keys = list(sweep)
     values = [_expand_values(k, sweep[k], src, max_runs) for k in keys]
     mode = data.get("mode", "product")
@@ -155,7 +156,8 @@ def expand_sweep(path, max_runs: int = MAX_RUNS, meta: dict | None = None) -> li
     if meta is not None:
         meta["runs"] = metas
         meta["bags"] = data.get("bags", "all")
-        meta["sweep"] = {"name": name, "source": src, "text": p.read_text(),
+        meta["settings"] = settings
+        meta["sweep"] = {"metrics_settings": settings, "name": name, "source": src, "text": p.read_text(),
                          "base": base_exp, "master_seed": data.get("seed", 0),
                          "draws_per_point": len(draws) if draws else None,
                          "bags": data.get("bags", "all"), "n_runs": len(runs)}

@@ -88,11 +88,15 @@ def main(argv=None) -> int:
         except FileNotFoundError as exc:
             print(f"rov-analyze: error: {exc}", file=sys.stderr)
             return 2
-        print(f"Monte Carlo report of {len(mc['rows'])} run(s): {mc['files']['report']}")
-        for ctrl, s in mc["summary"].items():
-            print(f"  {ctrl}: {s['success']}/{s['runs']} succeeded")
-        for _cap, p in mc["figures"]:
-            print(f"figure:  {p}")
+        try:
+            print(f"Monte Carlo report of {len(mc['rows'])} run(s): {mc['files']['report']}")
+            for ctrl, s in mc["summary"].items():
+                print(f"  {ctrl}: {s['success']}/{s['runs']} succeeded")
+            for _cap, p in mc["figures"]:
+                print(f"figure:  {p}")
+            sys.stdout.flush()
+        except BrokenPipeError:  # e.g. piped into head: the outputs are written anyway
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0 if mc["rows"] else 1
     base = Settings()
     band = args.band

@@ -11,8 +11,10 @@ one line per controller), ``montecarlo_hist.png`` (histograms), and
 ``montecarlo.json`` (the same numbers).
 
 Success of a run: it ended without an error and every DOF converged into
-its band by the end (``convergence_s.all`` is not "never"; bands as in the
-run's metrics, ``Settings``). The quantities: T_conv / Tc (controllers with
+its band by the start of the last third of the run and stayed there
+(``convergence_s.all`` <= ``last_third.from_s``; bands as in the run's
+metrics, ``Settings``). The errors are those of the published odometry, as
+rov-analyze computes them from a bag: with sensor noise they include it. The quantities: T_conv / Tc (controllers with
 a Tc; T_conv in s for the others), the steady error (RMS of ||e_xyz|| over
 the last third, m), the peak thrust (largest |force| over X, Y, Z, N: the
 commanded body wrench, which is what the metrics have; per-thruster forces
@@ -77,7 +79,13 @@ QUANTITIES = (
 
 
 def success(r) -> bool:
-    return bool(r.get("ok")) and metric(r.get("metrics"), ("convergence_s", "all")) is not None
+    """Ended without an error, and every DOF converged by the start of the
+    last third and stayed in its band to the end (a run that enters the band
+    in its last seconds does not count)."""
+    m = r.get("metrics")
+    c = metric(m, ("convergence_s", "all"))
+    t_late = metric(m, ("last_third", "from_s"))
+    return bool(r.get("ok")) and c is not None and t_late is not None and c <= t_late
 
 
 def read_results(folder) -> list[dict]:
@@ -316,7 +324,8 @@ def report(folders, out, figures_too: bool = True) -> dict:
          f"Made by `{TOOL}` from {', '.join(f'`{f}/results.jsonl`' for f in folders)} (the "
          "metrics each run's worker computed with rov-analyze's code; no bag read). A run "
          "succeeds when it ends without an error and every DOF has converged into its band by "
-         "the end.", ""]
+         "the start of the last third of the run and stayed there. Errors are those of the "
+         "published odometry (with sensor noise, if any).", ""]
     L += ["## Per controller", ""]
     hdr = ["controller", "runs", "ok", "success", "success rate", "Tc (s)"]
     L += _table(hdr, [[c.upper(), s["runs"], s["ok"], s["success"],
