@@ -229,9 +229,14 @@ class MemoryRows:
         T, V = self.T[:n], self.V[:n]
         q = V[:, [6, 3, 4, 5]]       # the message's x y z w -> [w x y z], as load.py
         st, wt = self.has_state[:n], self.has_tau[:n]
+        # views where every step has its state / wrench (the usual case): no copy of
+        # the 44 state columns (21 MB for 60 s at 1 kHz)
+        s_sel = slice(None) if st.all() else st
+        w_sel = slice(None) if wt.all() else wt
         return run_from_series(
-            path, label, record, T, V[:, 0:3].copy(), q, V[:, 7:10].copy(), V[:, 10:13].copy(),
-            T, V[:, 13:19].copy(), T[st], contract.STATE_NAMES, V[st, 37:], T[wt], V[wt, 31:37],
+            path, label, record, T, V[:, 0:3], q, V[:, 7:10], V[:, 10:13],
+            T, V[:, 13:19], T[s_sel], contract.STATE_NAMES, V[s_sel, 37:], T[w_sel],
+            V[w_sel, 31:37],
             counts={contract.ODOM: n, contract.REFERENCE: n, contract.CMD_WRENCH: int(wt.sum()),
                     contract.CONTROLLER_STATE: int(st.sum())})
 
