@@ -52,6 +52,17 @@ def test_metrics_from_memory_equal_the_metrics_of_the_runs_bag(tmp_path):
     assert from_bag["samples"] == 601 and from_bag["peak_tau"]["X"]["value"] > 0
 
 
+def test_metrics_from_memory_equal_the_bags_with_thrusters_and_sensing(tmp_path):
+    """The realistic experiment (thrusters, 50 Hz noisy odometry with latency): the
+    actuator metrics too (applied wrench and thruster forces kept in memory)."""
+    exp = with_overrides(load_experiment("realistic"), {"duration": 1.0})
+    res = batch._run_one("t", exp, resolved_gains(exp), tmp_path / "r", "")
+    assert res.ok, res.message
+    from_bag = run_metrics(load_run(res.bag_dir), Settings())
+    assert "actuators" in res.metrics and res.metrics["samples"] == 51
+    assert json.dumps(from_bag, sort_keys=True) == json.dumps(res.metrics, sort_keys=True)
+
+
 def test_a_held_command_reaches_memory_as_the_bag_has_it(tmp_path, monkeypatch):
     """A step whose state is None (held command): wrench recorded, state not,
     in memory as in the bag."""

@@ -193,6 +193,19 @@ class MemoryRows:
         self.n = 0
         self._nan_state = np.full(len(contract.STATE_NAMES), np.nan)
         self._nan_tau = np.full(6, np.nan)
+        # runs with an actuator model: what sim_node publishes after each period
+        # (/rov/applied_wrench; /rov/thrusters with thrusters), as the bag has them
+        self.actuated = False
+        self.thruster_names: tuple = ()
+        self._app_t, self._app_w, self._thr_t, self._thr_a, self._thr_r = [], [], [], [], []
+
+    def add_actuation(self, t_ns: int, applied, f_alloc=None, f_real=None) -> None:
+        self._app_t.append(t_ns)
+        self._app_w.append(np.array(applied, dtype=float))
+        if f_alloc is not None:
+            self._thr_t.append(t_ns)
+            self._thr_a.append(np.array(f_alloc, dtype=float))
+            self._thr_r.append(np.array(f_real, dtype=float))
 
     def add(self, t_ns: int, odom, ref, tau=None, state=None) -> None:
         i = self.n
@@ -218,6 +231,9 @@ class MemoryRows:
         n = self.n
         for a in (self.T[:n], self.V[:n], self.has_tau[:n], self.has_state[:n]):
             h.update(np.ascontiguousarray(a).tobytes())
+        for a in (self._app_t, self._app_w, self._thr_t, self._thr_a, self._thr_r):
+            if a:
+                h.update(np.ascontiguousarray(np.array(a)).tobytes())
         return h.hexdigest()
 
     def to_run(self, record: dict, label: str, path: str = ""):
@@ -233,12 +249,20 @@ class MemoryRows:
         # the 44 state columns (21 MB for 60 s at 1 kHz)
         s_sel = slice(None) if st.all() else st
         w_sel = slice(None) if wt.all() else wt
+        act = None
+        if self.actuated:
+            k = len(self.thruster_names)
+            act = (np.array(self._app_t, dtype=np.int64), np.array(self._app_w).reshape(-1, 6),
+                   np.array(self._thr_t, dtype=np.int64), self.thruster_names,
+                   np.array(self._thr_a).reshape(-1, k), np.array(self._thr_r).reshape(-1, k))
         return run_from_series(
             path, label, record, T, V[:, 0:3], q, V[:, 7:10], V[:, 10:13],
             T, V[:, 13:19], T[s_sel], contract.STATE_NAMES, V[s_sel, 37:], T[w_sel],
-            V[w_sel, 31:37],
+            V[w_sel, 31:37], ref_dot=V[:, 19:25], ref_ddot=V[:, 25:31], actuation=act,
             counts={contract.ODOM: n, contract.REFERENCE: n, contract.CMD_WRENCH: int(wt.sum()),
-                    contract.CONTROLLER_STATE: int(st.sum())})
+                    contract.CONTROLLER_STATE: int(st.sum()),
+                    **({contract.APPLIED_WRENCH: len(self._app_t)} if self.actuated else {}),
+                    **({contract.THRUSTERS: len(self._thr_t)} if self._thr_t else {})})
 
 
 def make_cores(exp: dict, gains: dict | None = None):
@@ -288,6 +312,9 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
         # run has more topics (and a slower control rate): message by message
         if block_steps and act is None:
             blocks = StepBlocks(writer, rec, len(contract.STATE_NAMES), block_steps)
+    if memory is not None and act is not None:
+        memory.actuated = True
+        memory.thruster_names = tuple(act.names) if act.kind == "thrusters" else ()
     message, t_end = "duration reached", 0.0
     head = None  # a step's first three messages, until its wrench and state are known
     cut = None   # the same for memory
@@ -343,6 +370,11 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
             except PlantDiverged as exc:
                 message = f"error: {exc}"
                 break
+            if act is not None and memory is not None:
+                if act.kind == "thrusters":
+                    memory.add_actuation(t_ns, sim.applied, act.f_cmd, sim.thrust)
+                else:
+                    memory.add_actuation(t_ns, sim.applied)
             if act is not None and rec is not None:   # what sim_node publishes after it
                 writer.write(contract.APPLIED_WRENCH, rec.wrench(t_ns, sim.applied), t_ns, t_ns)
                 if thrust_enc is not None:
