@@ -252,9 +252,10 @@ class MemoryRows:
         act = None
         if self.actuated:
             k = len(self.thruster_names)
+            thr = ((np.array(self._thr_a).reshape(-1, k), np.array(self._thr_r).reshape(-1, k))
+                   if self._thr_t else (np.zeros((0, 0)), np.zeros((0, 0))))
             act = (np.array(self._app_t, dtype=np.int64), np.array(self._app_w).reshape(-1, 6),
-                   np.array(self._thr_t, dtype=np.int64), self.thruster_names,
-                   np.array(self._thr_a).reshape(-1, k), np.array(self._thr_r).reshape(-1, k))
+                   np.array(self._thr_t, dtype=np.int64), self.thruster_names, *thr)
         return run_from_series(
             path, label, record, T, V[:, 0:3], q, V[:, 7:10], V[:, 10:13],
             T, V[:, 13:19], T[s_sel], contract.STATE_NAMES, V[s_sel, 37:], T[w_sel],
