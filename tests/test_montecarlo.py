@@ -61,6 +61,9 @@ def test_metrics_from_memory_equal_the_bags_with_thrusters_and_sensing(tmp_path)
     from_bag = run_metrics(load_run(res.bag_dir), Settings())
     assert "actuators" in res.metrics and res.metrics["samples"] == 51
     assert json.dumps(from_bag, sort_keys=True) == json.dumps(res.metrics, sort_keys=True)
+    # the errors are measured on the ground truth, in memory as from the bag
+    run = load_run(res.bag_dir)
+    assert run.e_source["x"].startswith("ground truth")
     # and a box actuator (applied wrench, no thrusters)
     exp = with_overrides(load_experiment("smoke"), {"duration": 0.3, "actuators": {"kind": "box"}})
     res = batch._run_one("b", exp, resolved_gains(exp), tmp_path / "b", "")

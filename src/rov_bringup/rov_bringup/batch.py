@@ -195,6 +195,7 @@ class MemoryRows:
         self._nan_tau = np.full(6, np.nan)
         # runs with an actuator model: what sim_node publishes after each period
         # (/rov/applied_wrench; /rov/thrusters with thrusters), as the bag has them
+        self.X = None   # (rows, 13) the exact state (/rov/ground_truth), runs with a sensing model
         self.actuated = False
         self.thruster_names: tuple = ()
         self._app_t, self._app_w, self._thr_t, self._thr_a, self._thr_r = [], [], [], [], []
@@ -207,7 +208,7 @@ class MemoryRows:
             self._thr_a.append(np.array(f_alloc, dtype=float))
             self._thr_r.append(np.array(f_real, dtype=float))
 
-    def add(self, t_ns: int, odom, ref, tau=None, state=None) -> None:
+    def add(self, t_ns: int, odom, ref, tau=None, state=None, truth=None) -> None:
         i = self.n
         if i >= self.T.size:  # a run past its planned end (never in a batch run): grow
             grow = max(1024, self.T.size)
@@ -215,12 +216,18 @@ class MemoryRows:
             self.V = np.concatenate([self.V, np.empty((grow, _ROW_WIDTH))])
             self.has_tau = np.concatenate([self.has_tau, np.zeros(grow, bool)])
             self.has_state = np.concatenate([self.has_state, np.zeros(grow, bool)])
+            if self.X is not None:
+                self.X = np.concatenate([self.X, np.empty((grow, 13))])
         self.T[i] = t_ns
         _put_row(self.V[i], odom[0], odom[1], odom[2], ref.eta_d, ref.eta_d_dot, ref.eta_d_ddot,
                  self._nan_tau if tau is None else tau,
                  self._nan_state if state is None else state)
         self.has_tau[i] = tau is not None
         self.has_state[i] = state is not None
+        if truth is not None:
+            if self.X is None:
+                self.X = np.full((self.T.size, 13), np.nan)
+            self.X[i, 0:3], self.X[i, 3:7], self.X[i, 7:13] = truth
         self.n = i + 1
 
     def digest(self) -> str:
@@ -231,6 +238,8 @@ class MemoryRows:
         n = self.n
         for a in (self.T[:n], self.V[:n], self.has_tau[:n], self.has_state[:n]):
             h.update(np.ascontiguousarray(a).tobytes())
+        if self.X is not None:
+            h.update(np.ascontiguousarray(self.X[:n]).tobytes())
         for a in (self._app_t, self._app_w, self._thr_t, self._thr_a, self._thr_r):
             if a:
                 h.update(np.ascontiguousarray(np.array(a)).tobytes())
@@ -244,6 +253,11 @@ class MemoryRows:
         n = self.n
         T, V = self.T[:n], self.V[:n]
         q = V[:, [6, 3, 4, 5]]       # the message's x y z w -> [w x y z], as load.py
+        pos, lin, ang = V[:, 0:3], V[:, 7:10], V[:, 10:13]
+        truth = self.X is not None
+        if truth:   # what rov-analyze measures when the bag has /rov/ground_truth
+            X = self.X[:n]
+            pos, q, lin, ang = X[:, 0:3], X[:, 3:7], X[:, 7:10], X[:, 10:13]
         st, wt = self.has_state[:n], self.has_tau[:n]
         # views where every step has its state / wrench (the usual case): no copy of
         # the 44 state columns (21 MB for 60 s at 1 kHz)
@@ -257,9 +271,10 @@ class MemoryRows:
             act = (np.array(self._app_t, dtype=np.int64), np.array(self._app_w).reshape(-1, 6),
                    np.array(self._thr_t, dtype=np.int64), self.thruster_names, *thr)
         return run_from_series(
-            path, label, record, T, V[:, 0:3], q, V[:, 7:10], V[:, 10:13],
+            path, label, record, T, pos, q, lin, ang,
             T, V[:, 13:19], T[s_sel], contract.STATE_NAMES, V[s_sel, 37:], T[w_sel],
             V[w_sel, 31:37], ref_dot=V[:, 19:25], ref_ddot=V[:, 25:31], actuation=act,
+            truth=truth,
             counts={contract.ODOM: n, contract.REFERENCE: n, contract.CMD_WRENCH: int(wt.sum()),
                     contract.CONTROLLER_STATE: int(st.sum()),
                     **({contract.APPLIED_WRENCH: len(self._app_t)} if self.actuated else {}),
@@ -336,10 +351,11 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
                                  t_ns)
                 writer.write(contract.REFERENCE, rec.reference(t_ns, r), t_ns, t_ns)
             if memory is not None:
-                cut = (t_ns, odom, r)
+                truth = sim.truth() if sim.sensor is not None else None
+                cut = (t_ns, odom, r, None, None, truth)
             step = core.step(t_ns, *odom, world, body, r)   # what controller_node answers
             if memory is not None:
-                memory.add(t_ns, odom, r, step.tau_out, step.state)
+                memory.add(t_ns, odom, r, step.tau_out, step.state, truth)
                 cut = None
             if step.state is None and rec is not None:
                 # a held command (rejected input): the wrench alone, as controller_node

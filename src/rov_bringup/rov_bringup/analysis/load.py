@@ -405,14 +405,14 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
     act = _actuation_series(dec, warnings) if extra else None
     return run_from_series(str(bag_dir), label, rec, t_od, pos, q, lin, ang, t_rf, eta_d_all,
                            s_ns, names, vals, w_ns, tau, ref_dot=ref_dot_all,
-                           ref_ddot=ref_ddot_all, actuation=act, warnings=warnings,
-                           counts=counts, truncated=truncated)
+                           ref_ddot=ref_ddot_all, actuation=act, truth=truth,
+                           warnings=warnings, counts=counts, truncated=truncated)
 
 
 def run_from_series(path: str, label: str, rec: dict, t_od, pos, q, lin, ang, t_rf, eta_d_all,
                     s_ns=None, state_names=(), state_vals=None, w_ns=None, tau=None, *,
-                    ref_dot=None, ref_ddot=None, actuation=None, warnings=None, counts=None,
-                    truncated=False) -> Run:
+                    ref_dot=None, ref_ddot=None, actuation=None, truth=False, warnings=None,
+                    counts=None, truncated=False) -> Run:
     """A Run from a run's time series in the world/body frames NED/FRD: what a
     bag's topics decode to (``load_run``) or what the batch engine kept in
     memory (``rov_bringup.batch.MemoryRows``), so both give the same Run and
@@ -421,7 +421,10 @@ def run_from_series(path: str, label: str, rec: dict, t_od, pos, q, lin, ang, t_
     ``eta_d_all``, ``ref_dot``, ``ref_ddot`` (R, 6) at ``t_rf``; controller state
     ``state_vals`` (K, len(state_names)) at ``s_ns`` (or None); wrench ``tau``
     (M, 6) at ``w_ns`` (or None); ``actuation``: the applied wrench and thruster
-    series (``_actuation_series``) or None; ``rec``: the rov_run record."""
+    series (``_actuation_series``) or None; ``truth``: the pose and twist are
+    the simulator's exact state (/rov/ground_truth), not the noisy odometry, so
+    the controller's recorded angle errors are not used; ``rec``: the rov_run
+    record."""
     warnings = [] if warnings is None else warnings
     qn = np.linalg.norm(q, axis=1)
     good = np.isfinite(pos).all(1) & np.isfinite(q).all(1) & (qn > 0.5)
