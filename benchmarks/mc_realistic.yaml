@@ -1,10 +1,10 @@
 # A Monte Carlo of the realistic experiment (thrusters at 16 V, 50 Hz noisy odometry,
-# model error, current, waves; experiments/realistic.yaml): PTNFTSMC and NFTSMC on the
+# model error, current, waves; experiments/realistic.yaml): robust PTNFTSMC, PTNFTSMC and NFTSMC on the
 # same N drawn conditions. python benchmarks/bench_montecarlo.py --sweep benchmarks/mc_realistic.yaml
 name: mc_realistic
 base: realistic
-sweep: {controller: [ptnftsmc, nftsmc]}
-runs: 20
+sweep: {controller: [robust_ptnftsmc, ptnftsmc, nftsmc]}
+runs: 16
 seed: 2026
 draws:
   uncertainty.dM: {uniform: [-0.2, 0.2]}

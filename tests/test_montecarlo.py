@@ -244,4 +244,6 @@ def test_monte_carlo_report_from_the_results_alone(tmp_path):
     for f in ("montecarlo_ecdf.png", "montecarlo_hist.png"):
         assert (tmp_path / "rep" / f).stat().st_size > 10_000
     assert mca.t_conv_rel({"metrics": {"convergence_s": {"all": None}}, "tc": 1.0}) == float("inf")
+    assert mca.t_conv_rel({"metrics": {"convergence_s": {"all": 2.0}}, "tc": None}) is None
+    assert mca.peak_thrust({"metrics": {"actuators": {"thrusters": {"t1": {"peak_N": 3.0}, "t2": {"peak_N": 5.0}}}}}) == 5.0
     assert cli.main(["--montecarlo", str(tmp_path), "--out", str(tmp_path / "r2")]) == 2

@@ -10,16 +10,19 @@ same table form as rov-analyze's), ``montecarlo_ecdf.png`` (empirical CDFs,
 one line per controller), ``montecarlo_hist.png`` (histograms), and
 ``montecarlo.json`` (the same numbers).
 
+Quantities: T_conv / Tc (controllers with a Tc) and T_conv (s); the steady
+error (RMS of ||e_xyz|| over the last third, m); the peak thrust (with
+thrusters the largest per-thruster force, else the largest |force| of the
+commanded body wrench, N); the time in saturation (an actuator model's time
+at a limit, else the controller's |tau| bound, s); the chattering (total
+variation of the force per second after convergence, N/s).
+
 Success of a run: it ended without an error and every DOF converged into
 its band by the start of the last third of the run and stayed there
 (``convergence_s.all`` <= ``last_third.from_s``; bands as in the run's
-metrics, ``Settings``). The errors are those of the published odometry, as
-rov-analyze computes them from a bag: with sensor noise they include it. The quantities: T_conv / Tc (controllers with
-a Tc; T_conv in s for the others), the steady error (RMS of ||e_xyz|| over
-the last third, m), the peak thrust (largest |force| over X, Y, Z, N: the
-commanded body wrench, which is what the metrics have; per-thruster forces
-are not in them), the time in saturation (s) and the chattering (total
-variation of the force per second after convergence, N/s).
+metrics, ``Settings``). The errors are what rov-analyze measures from a bag:
+the simulator's exact state when the run has a sensing model
+(/rov/ground_truth), else the odometry.
 """
 from __future__ import annotations
 
@@ -54,25 +57,52 @@ def peak_force(m):
     return max(vals) if vals else None
 
 
-def t_conv_rel(r):
-    """T_conv / Tc for a controller with a Tc, else T_conv (s); inf = never."""
+def t_conv_s(r):
+    """T_conv (s, latest DOF); inf = never; None without metrics."""
     m = r.get("metrics")
-    c = metric(m, ("convergence_s", "all"))
     if m is None:
         return None
-    if c is None:
-        return math.inf
-    return c / r["tc"] if r.get("tc") else c
+    c = metric(m, ("convergence_s", "all"))
+    return math.inf if c is None else c
+
+
+def t_conv_rel(r):
+    """T_conv / Tc for a controller with a Tc (inf = never), None for one without."""
+    c = t_conv_s(r)
+    if c is None or not r.get("tc"):
+        return None
+    return c / r["tc"]
+
+
+def peak_thrust(r):
+    """The largest thrust of a run: with thrusters the largest per-thruster peak
+    (N, actuators.thrusters.*.peak_N); otherwise the largest |force| of the
+    commanded body wrench (X, Y, Z)."""
+    m = r.get("metrics")
+    thr = metric(m, ("actuators", "thrusters"))
+    if isinstance(thr, dict) and thr:
+        vals = [v.get("peak_N") for v in thr.values() if v.get("peak_N") is not None]
+        return max(vals) if vals else None
+    return peak_force(m)
+
+
+def saturation_s(r):
+    """Time in saturation (s): with an actuator model, the time any actuator was
+    at its limit (actuators.any_saturated_s); otherwise the time the
+    controller's |tau| bound acted (saturation.time_s)."""
+    m = r.get("metrics")
+    a = metric(m, ("actuators", "any_saturated_s"))
+    return a if a is not None else metric(m, ("saturation", "time_s"))
 
 
 #: (key, axis label, value of a result) of the distributions
 QUANTITIES = (
-    ("t_conv", "T_conv / Tc (T_conv in s without a Tc)", t_conv_rel),
+    ("t_conv_over_tc", "T_conv / Tc (controllers with a Tc)", t_conv_rel),
+    ("t_conv", "T_conv, all DOFs (s)", t_conv_s),
     ("steady_error", "steady error: RMS ||e_xyz||, last third (m)",
      lambda r: metric(r.get("metrics"), ("last_third", "rms", "position_norm"))),
-    ("peak_thrust", "peak thrust: max |force| (N)", lambda r: peak_force(r.get("metrics"))),
-    ("saturation", "time in saturation (s)",
-     lambda r: metric(r.get("metrics"), ("saturation", "time_s"))),
+    ("peak_thrust", "peak thrust (N): per thruster, else |force| commanded", peak_thrust),
+    ("saturation", "time in saturation (s): actuators, else the |tau| bound", saturation_s),
     ("chattering", "chattering: TV of force per s (N/s)",
      lambda r: metric(r.get("metrics"), ("chattering", "tv_per_s_force_sum"))),
 )
@@ -234,7 +264,7 @@ def figures(rows, out: Path) -> list[tuple[str, Path]]:
     groups = by_controller(rows)
     made = []
     for kind in ("ecdf", "hist"):
-        fig, axs = plt.subplots(2, 3, figsize=(13, 7.5))
+        fig, axs = plt.subplots(2, 4, figsize=(17, 7.5))
         for ax, (key, label, f) in zip(axs.flat, QUANTITIES):
             drawn = False
             for ctrl, rs in groups.items():
@@ -262,6 +292,8 @@ def figures(rows, out: Path) -> list[tuple[str, Path]]:
             ax.grid(alpha=0.3)
             if drawn:
                 ax.legend(fontsize=7)
+        for ax in list(axs.flat)[len(QUANTITIES):-1]:
+            ax.axis("off")
         ax = axs.flat[-1]
         summ = summarise(rows)
         names = list(summ)
@@ -324,8 +356,8 @@ def report(folders, out, figures_too: bool = True) -> dict:
          f"Made by `{TOOL}` from {', '.join(f'`{f}/results.jsonl`' for f in folders)} (the "
          "metrics each run's worker computed with rov-analyze's code; no bag read). A run "
          "succeeds when it ends without an error and every DOF has converged into its band by "
-         "the start of the last third of the run and stayed there. Errors are those of the "
-         "published odometry (with sensor noise, if any).", ""]
+         "the start of the last third of the run and stayed there. Errors as rov-analyze "
+         "measures them (on the ground truth when the run has a sensing model).", ""]
     L += ["## Per controller", ""]
     hdr = ["controller", "runs", "ok", "success", "success rate", "Tc (s)"]
     L += _table(hdr, [[c.upper(), s["runs"], s["ok"], s["success"],
@@ -343,7 +375,7 @@ def report(folders, out, figures_too: bool = True) -> dict:
     L += ["## Worst runs", "",
           "Each re-runs alone, bit-identically, with `rov-bringup run --from-sweep DIR RUN_ID` "
           "(a bag included).", ""]
-    for key, label in (("t_conv", "slowest convergence"), ("steady_error", "largest steady error"),
+    for key, label in (("t_conv", "slowest convergence (s)"), ("steady_error", "largest steady error"),
                        ("peak_thrust", "largest peak thrust")):
         f = dict((k, fn) for k, _, fn in QUANTITIES)[key]
         L += [f"**{label}**", ""]
