@@ -118,3 +118,34 @@ def test_a_worker_killed_mid_sweep_loses_no_run_and_counts_none_twice(tmp_path):
     # and the numbers are the local engine's
     local = run_batch(runs, tmp_path / "local", jobs=1, bags="none")
     assert _key(res) == _key(local)
+
+
+def test_a_local_worker_killed_mid_sweep_is_replaced_and_its_runs_rerun(tmp_path):
+    """The local engine: a worker process killed mid-sweep breaks the pool; the runs
+    not reported are run again on a new pool, every run reported once, same numbers."""
+    runs = _runs(6, 0.5)
+    out = tmp_path / "local"
+    killed = {}
+    t0 = time.monotonic()
+
+    def kill_first_worker():
+        p = out / "results.jsonl"
+        while time.monotonic() - t0 < 120:
+            if p.is_file() and p.read_text().strip():
+                pid = json.loads(p.read_text().splitlines()[0])["pid"]
+                os.kill(pid, signal.SIGKILL)
+                killed["pid"] = pid
+                return
+            time.sleep(0.02)
+    th = threading.Thread(target=kill_first_worker, daemon=True)
+    th.start()
+    import io
+    err = io.StringIO()
+    res = run_batch(runs, out, jobs=2, bags="all", stream=err)
+    th.join(5)
+    assert killed
+    ids = [json.loads(x)["run_id"] for x in (out / "results.jsonl").read_text().splitlines()]
+    assert sorted(ids) == list(range(6)) and all(r.ok for r in res), [r.message for r in res]
+    assert len({r.info["pid"] for r in res}) >= 3          # a new pool's workers took over
+    assert sorted(d.name for d in out.iterdir() if d.is_dir()) == [str(i) for i in range(6)]
+    assert _key(res) == _key(run_batch(runs, tmp_path / "one", jobs=1, bags="none"))

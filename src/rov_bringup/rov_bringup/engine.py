@@ -16,9 +16,9 @@ task is reported failed with ``KilledWorker``); each task has a fixed key
 is attempted, and ``_run_one`` writes a bag into a hidden folder renamed
 when complete, so a re-run leaves one complete folder. tests/test_engine.py
 kills a worker process mid-sweep and counts. The local executor
-(``concurrent.futures.ProcessPoolExecutor``, spawn) does not retry: a worker
-process that dies breaks the pool, and the runs it had not reported are
-reported failed (``BrokenProcessPool``).
+(``concurrent.futures.ProcessPoolExecutor``, spawn): a worker process that
+dies breaks the pool (and ends the other workers); the runs not reported by
+then are run again on a new pool, twice at most, then reported failed.
 
 Why Dask and not Ray: the issue asks for an existing engine that reaches
 SLURM/PBS (dask-jobqueue starts Dask workers as batch jobs); Dask's
@@ -109,9 +109,12 @@ def _failed(task: Task, message: str) -> dict:
             "sim_s": 0.0, "wall_s": 0.0, "run_dir": None, "bag": None, "metrics": None}
 
 
-def run_local(tasks, jobs: int, on_result, on_tick=None, counter_out=None) -> None:
+def run_local(tasks, jobs: int, on_result, on_tick=None, retries: int = 2) -> None:
     """The tasks on ``jobs`` spawned worker processes (in this process if
-    jobs == 1). ``on_tick(steps_done)`` about every 0.2 s."""
+    jobs == 1). ``on_tick(steps_done)`` about every 0.2 s. A worker process
+    that dies (killed, out of memory) breaks the pool: the runs not reported
+    by then are run again on a new pool, at most ``retries`` times, then
+    reported failed."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
     from concurrent.futures.process import BrokenProcessPool
@@ -127,22 +130,34 @@ def run_local(tasks, jobs: int, on_result, on_tick=None, counter_out=None) -> No
         return
     ctx = mp.get_context("spawn")  # rclpy and forked DDS state do not mix
     counter = ctx.Value("q", 0)
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
-                             initargs=(counter,)) as pool:
-        futs = {pool.submit(_local_worker, t): t for t in tasks}
-        pending = set(futs)
-        while pending:
-            done = {f for f in pending if f.done()}
-            for f in done:
-                try:
-                    on_result(f.result())
-                except BrokenProcessPool as exc:
-                    on_result(_failed(futs[f], f"error: worker process lost ({exc})"))
-            pending -= done
-            if on_tick is not None:
-                on_tick(counter.value)
-            if pending:
-                time.sleep(0.2)
+    todo = list(tasks)
+    for attempt in range(retries + 1):
+        lost = []
+        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx,
+                                 initializer=_init_worker, initargs=(counter,)) as pool:
+            futs = {pool.submit(_local_worker, t): t for t in todo}
+            pending = set(futs)
+            while pending:
+                done = {f for f in pending if f.done()}
+                for f in done:
+                    try:
+                        on_result(f.result())
+                    except BrokenProcessPool:
+                        lost.append(futs[f])
+                pending -= done
+                if on_tick is not None:
+                    on_tick(counter.value)
+                if pending:
+                    time.sleep(0.2)
+        if not lost:
+            return
+        todo = sorted(lost, key=lambda t: t.run_id)
+        if attempt < retries:
+            import sys
+            print(f"a worker process was lost: running its {len(todo)} unreported run(s) "
+                  f"again (attempt {attempt + 2} of {retries + 1})", file=sys.stderr, flush=True)
+    for t in todo:
+        on_result(_failed(t, f"error: worker process lost {retries + 1} times"))
 
 
 def sweep_token(tasks) -> str:
