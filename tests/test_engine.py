@@ -149,3 +149,27 @@ def test_a_local_worker_killed_mid_sweep_is_replaced_and_its_runs_rerun(tmp_path
     assert len({r.info["pid"] for r in res}) >= 3          # a new pool's workers took over
     assert sorted(d.name for d in out.iterdir() if d.is_dir()) == [str(i) for i in range(6)]
     assert _key(res) == _key(run_batch(runs, tmp_path / "one", jobs=1, bags="none"))
+
+
+def test_a_scheduler_that_does_not_answer_is_one_line_and_makes_no_folder(tmp_path, monkeypatch):
+    import socket
+
+    from rov_bringup.engine import check_scheduler
+    from rov_bringup.experiment import ExperimentError
+
+    with socket.socket() as s:   # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(ExperimentError) as e:
+        check_scheduler(f"tcp://127.0.0.1:{port}", timeout_s=1.0)
+    assert f"--scheduler tcp://127.0.0.1:{port}: no Dask scheduler answered" in str(e.value)
+    assert "\n" not in str(e.value)
+    from rov_bringup import launcher
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text("base: smoke\nruns: 2\ndraws: {tc: {uniform: [1, 2]}}\n")
+    import rov_bringup.engine as eng
+    monkeypatch.setattr(eng, "check_scheduler",
+                        lambda a, real=eng.check_scheduler: real(a, timeout_s=1.0))
+    assert launcher.main(["sweep", str(sweep), "--out", str(tmp_path / "o"),
+                          "--scheduler", f"tcp://127.0.0.1:{port}"]) == 2
+    assert not (tmp_path / "o").exists()

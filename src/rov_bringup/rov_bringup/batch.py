@@ -556,6 +556,10 @@ def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int 
     if out.exists():
         raise ExperimentError(f"output folder {out} already exists")
     policy = bag_policy(bags)
+    if scheduler is not None:   # a scheduler that does not answer: one line, no folder made
+        cl = engine.check_scheduler(scheduler)
+        print(f"Dask scheduler {scheduler}: {cl['workers']} worker(s), {cl['threads']} "
+              "thread(s)", file=stream, flush=True)
     tasks = []
     for i, (label, exp) in enumerate(runs):
         run_dir = out if single else out / run_dir_name(label)

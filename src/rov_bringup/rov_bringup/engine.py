@@ -174,6 +174,25 @@ def sweep_token(tasks) -> str:
     return h.hexdigest()
 
 
+def check_scheduler(address: str, timeout_s: float = 10.0) -> dict:
+    """Connect to the Dask scheduler at ``address`` once: -> {"workers": n,
+    "threads": n}; ExperimentError (one line) when none answers in time."""
+    from distributed import Client
+
+    from .experiment import ExperimentError
+
+    try:
+        with Client(address, timeout=timeout_s, set_as_default=False) as c:
+            info = c.scheduler_info()
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ExperimentError(f"--scheduler {address}: no Dask scheduler answered within "
+                              f"{timeout_s:g} s ({type(exc).__name__}: "
+                              f"{str(exc).splitlines()[0] if str(exc) else ''}); start one "
+                              "with 'dask scheduler' and give its tcp://HOST:PORT") from None
+    ws = info.get("workers", {})
+    return {"workers": len(ws), "threads": sum(int(w.get("nthreads", 1)) for w in ws.values())}
+
+
 def run_dask(tasks, address, on_result, timeout_s: float = 30.0) -> None:
     """The tasks on the Dask cluster whose scheduler is at ``address``
     (``tcp://HOST:PORT``), one task per run; results as they finish."""
