@@ -18,10 +18,10 @@ the nodes publish with, so the bytes are the same. No ROS is imported here.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -173,6 +173,114 @@ def _put_row(row, pos, quat, twist, eta_d, eta_d_dot, eta_d_ddot, tau, state):
         row[37 + j] = state[j]
 
 
+class MemoryRows:
+    """A run's recorded numbers kept in memory instead of a bag: per control
+    step its stamp and the doubles a bag row holds (``_put_row``'s layout:
+    odometry, reference, wrench, controller state), whether the wrench and the
+    state were sent (a held command has no state; the step an exception cut
+    short has neither). ``to_run`` gives the analysis' Run through the same
+    function ``rov-analyze`` builds it with from a bag
+    (``analysis.load.run_from_series``), so the metrics are the same
+    (tests/test_montecarlo.py compares them with the metrics of the run's bag).
+    60 s at 1 kHz: 60,001 rows x 81 doubles, 39 MB."""
+
+    def __init__(self, rows: int):
+        rows = max(1, int(rows))
+        self.T = np.empty(rows, dtype=np.int64)
+        self.V = np.empty((rows, _ROW_WIDTH))
+        self.has_tau = np.zeros(rows, dtype=bool)
+        self.has_state = np.zeros(rows, dtype=bool)
+        self.n = 0
+        self._nan_state = np.full(len(contract.STATE_NAMES), np.nan)
+        self._nan_tau = np.full(6, np.nan)
+        # runs with an actuator model: what sim_node publishes after each period
+        # (/rov/applied_wrench; /rov/thrusters with thrusters), as the bag has them
+        self.X = None   # (rows, 13) the exact state (/rov/ground_truth), runs with a sensing model
+        self.actuated = False
+        self.thruster_names: tuple = ()
+        self._app_t, self._app_w, self._thr_t, self._thr_a, self._thr_r = [], [], [], [], []
+
+    def add_actuation(self, t_ns: int, applied, f_alloc=None, f_real=None) -> None:
+        self._app_t.append(t_ns)
+        self._app_w.append(np.array(applied, dtype=float))
+        if f_alloc is not None:
+            self._thr_t.append(t_ns)
+            self._thr_a.append(np.array(f_alloc, dtype=float))
+            self._thr_r.append(np.array(f_real, dtype=float))
+
+    def add(self, t_ns: int, odom, ref, tau=None, state=None, truth=None) -> None:
+        i = self.n
+        if i >= self.T.size:  # a run past its planned end (never in a batch run): grow
+            grow = max(1024, self.T.size)
+            self.T = np.concatenate([self.T, np.empty(grow, np.int64)])
+            self.V = np.concatenate([self.V, np.empty((grow, _ROW_WIDTH))])
+            self.has_tau = np.concatenate([self.has_tau, np.zeros(grow, bool)])
+            self.has_state = np.concatenate([self.has_state, np.zeros(grow, bool)])
+            if self.X is not None:
+                self.X = np.concatenate([self.X, np.empty((grow, 13))])
+        self.T[i] = t_ns
+        _put_row(self.V[i], odom[0], odom[1], odom[2], ref.eta_d, ref.eta_d_dot, ref.eta_d_ddot,
+                 self._nan_tau if tau is None else tau,
+                 self._nan_state if state is None else state)
+        self.has_tau[i] = tau is not None
+        self.has_state[i] = state is not None
+        if truth is not None:
+            if self.X is None:
+                self.X = np.full((self.T.size, 13), np.nan)
+            self.X[i, 0:3], self.X[i, 3:7], self.X[i, 7:13] = truth
+        self.n = i + 1
+
+    def digest(self) -> str:
+        """BLAKE2b of every recorded stamp, double and flag: equal digests = the
+        same run to the last bit."""
+        import hashlib
+        h = hashlib.blake2b(digest_size=16)
+        n = self.n
+        for a in (self.T[:n], self.V[:n], self.has_tau[:n], self.has_state[:n]):
+            h.update(np.ascontiguousarray(a).tobytes())
+        if self.X is not None:
+            h.update(np.ascontiguousarray(self.X[:n]).tobytes())
+        for a in (self._app_t, self._app_w, self._thr_t, self._thr_a, self._thr_r):
+            if a:
+                h.update(np.ascontiguousarray(np.array(a)).tobytes())
+        return h.hexdigest()
+
+    def to_run(self, record: dict, label: str, path: str = ""):
+        """The analysis' Run of these rows (frames NED/FRD, as the batch engine
+        publishes them)."""
+        from .analysis.load import run_from_series
+
+        n = self.n
+        T, V = self.T[:n], self.V[:n]
+        q = V[:, [6, 3, 4, 5]]       # the message's x y z w -> [w x y z], as load.py
+        pos, lin, ang = V[:, 0:3], V[:, 7:10], V[:, 10:13]
+        truth = self.X is not None
+        if truth:   # what rov-analyze measures when the bag has /rov/ground_truth
+            X = self.X[:n]
+            pos, q, lin, ang = X[:, 0:3], X[:, 3:7], X[:, 7:10], X[:, 10:13]
+        st, wt = self.has_state[:n], self.has_tau[:n]
+        # views where every step has its state / wrench (the usual case): no copy of
+        # the 44 state columns (21 MB for 60 s at 1 kHz)
+        s_sel = slice(None) if st.all() else st
+        w_sel = slice(None) if wt.all() else wt
+        act = None
+        if self.actuated:
+            k = len(self.thruster_names)
+            thr = ((np.array(self._thr_a).reshape(-1, k), np.array(self._thr_r).reshape(-1, k))
+                   if self._thr_t else (np.zeros((0, 0)), np.zeros((0, 0))))
+            act = (np.array(self._app_t, dtype=np.int64), np.array(self._app_w).reshape(-1, 6),
+                   np.array(self._thr_t, dtype=np.int64), self.thruster_names, *thr)
+        return run_from_series(
+            path, label, record, T, pos, q, lin, ang,
+            T, V[:, 13:19], T[s_sel], contract.STATE_NAMES, V[s_sel, 37:], T[w_sel],
+            V[w_sel, 31:37], ref_dot=V[:, 19:25], ref_ddot=V[:, 25:31], actuation=act,
+            truth=truth,
+            counts={contract.ODOM: n, contract.REFERENCE: n, contract.CMD_WRENCH: int(wt.sum()),
+                    contract.CONTROLLER_STATE: int(st.sum()),
+                    **({contract.APPLIED_WRENCH: len(self._app_t)} if self.actuated else {}),
+                    **({contract.THRUSTERS: len(self._thr_t)} if self._thr_t else {})})
+
+
 def make_cores(exp: dict, gains: dict | None = None):
     """The run's step objects for an experiment: (SimCore, ControllerCore,
     trajectory), built as the three nodes build theirs from the same fields."""
@@ -196,11 +304,12 @@ def make_cores(exp: dict, gains: dict | None = None):
 
 
 def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace | None = None,
-             progress=None, block_steps: int = 512) -> tuple[str, float]:
+             progress=None, block_steps: int = 512, memory: MemoryRows | None = None
+             ) -> tuple[str, float]:
     """Run one experiment; -> (exit message, final sim time). Writes every
     message a graph run would record to ``writer`` (a BagWriter) if given:
     ``block_steps`` steps at a time (``StepBlocks``), or message by message
-    with ``block_steps=0``."""
+    with ``block_steps=0``; and the same numbers to ``memory`` if given."""
     from rov_control.messages import run_encoder
     from rov_sim.plant import PlantDiverged
 
@@ -221,8 +330,12 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
         # run has more topics (and a slower control rate): message by message
         if block_steps and act is None and sim.sensor is None:
             blocks = StepBlocks(writer, rec, len(contract.STATE_NAMES), block_steps)
+    if memory is not None and act is not None:
+        memory.actuated = True
+        memory.thruster_names = tuple(act.names) if act.kind == "thrusters" else ()
     message, t_end = "duration reached", 0.0
     head = None  # a step's first three messages, until its wrench and state are known
+    cut = None   # the same for memory
     try:
         while True:
             t_ns = sim.stamp_ns
@@ -237,7 +350,13 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
                     writer.write(contract.GROUND_TRUTH, rec.odometry(t_ns, *sim.truth()), t_ns,
                                  t_ns)
                 writer.write(contract.REFERENCE, rec.reference(t_ns, r), t_ns, t_ns)
+            if memory is not None:
+                truth = sim.truth() if sim.sensor is not None else None
+                cut = (t_ns, odom, r, None, None, truth)
             step = core.step(t_ns, *odom, world, body, r)   # what controller_node answers
+            if memory is not None:
+                memory.add(t_ns, odom, r, step.tau_out, step.state, truth)
+                cut = None
             if step.state is None and rec is not None:
                 # a held command (rejected input): the wrench alone, as controller_node
                 # publishes it, so this step is written message by message
@@ -273,6 +392,11 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
             except PlantDiverged as exc:
                 message = f"error: {exc}"
                 break
+            if act is not None and memory is not None:
+                if act.kind == "thrusters":
+                    memory.add_actuation(t_ns, sim.applied, act.f_cmd, sim.thrust)
+                else:
+                    memory.add_actuation(t_ns, sim.applied)
             if act is not None and rec is not None:   # what sim_node publishes after it
                 writer.write(contract.APPLIED_WRENCH, rec.wrench(t_ns, sim.applied), t_ns, t_ns)
                 if thrust_enc is not None:
@@ -281,6 +405,8 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
             if progress is not None and sim.k % 1000 == 1:
                 progress(sim.k - 1)
     finally:
+        if cut is not None:   # the step an exception cut short: its odometry and reference
+            memory.add(*cut)
         if blocks is not None:
             blocks.flush()
             if head is not None:  # the step an exception cut short: what a graph run records
@@ -319,14 +445,33 @@ def warm_up() -> float:
     return time.perf_counter() - t0
 
 
-def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None):
+def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag: bool = True,
+             bag_on_failure: bool = False, metrics: bool = True, settings=None):
+    """One run in this process -> RunResult, with the run's metrics (the same
+    code as rov-analyze, from the numbers kept in memory: ``MemoryRows``) and
+    the digest of those numbers in ``info``. ``bag``: write the bag to
+    ``run_dir``/bag; ``bag_on_failure``: no bag, but a failed run is run
+    again with one (runs are deterministic: the same numbers, tested).
+
+    The bag is written into a hidden sibling folder and renamed to ``run_dir``
+    when complete, so a run attempted twice (a Dask worker lost mid-run and its
+    task re-run elsewhere) leaves one complete folder: if ``run_dir`` exists,
+    an earlier attempt finished it (with the same numbers) and it is kept."""
+    import resource
+    import shutil
+    import uuid
+
     from .bag.writer import BagWriter
 
     t0 = time.monotonic()
-    run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=False)
-    bag_dir = run_dir / "bag"
-    writer = BagWriter(bag_dir)
+    run_dir = Path(run_dir) if run_dir is not None else None
+    writer = tmp = None
+    if bag:
+        tmp = run_dir.parent / f".{run_dir.name}.partial-{uuid.uuid4().hex[:8]}"
+        tmp.mkdir(parents=True)
+        writer = BagWriter(tmp / "bag")
+    memory = MemoryRows(int(math.ceil(exp["duration"] / exp["control_period"] - 1e-9)) + 1) \
+        if metrics else None
     ok, message, t_end = False, "", 0.0
 
     def progress(k):
@@ -336,16 +481,50 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None):
         if tick is not None:
             tick()
 
+    record = None
     try:
-        message, t_end = simulate(exp, gains, writer=writer, progress=progress)
+        message, t_end = simulate(exp, gains, writer=writer, progress=progress, memory=memory)
         ok = not message.startswith("error")
     except Exception as exc:  # report, never lose the bag
         message = f"error: {type(exc).__name__}: {exc}"
     finally:
         stats = {"batch": {"exit": message}}
-        writer.add_metadata("rov_run", run_record(exp, label, suite, "batch", gains, stats))
-        writer.close()
-    return RunResult(label, run_dir, bag_dir, ok, message, time.monotonic() - t0, t_end)
+        record = run_record(exp, label, suite, "batch", gains, stats)
+        if writer is not None:
+            writer.add_metadata("rov_run", record)
+            writer.close()
+    bag_dir = None
+    if tmp is not None:
+        try:
+            tmp.rename(run_dir)
+        except OSError:
+            if not (run_dir / "bag").is_dir():
+                raise
+            shutil.rmtree(tmp)   # an earlier attempt of this run finished the folder
+        bag_dir = run_dir / "bag"
+    info = {"steps": memory.n if memory is not None else None,
+            "run_wall_s": time.monotonic() - t0}
+    m = None
+    t_m = time.monotonic()
+    if memory is not None and memory.n:
+        from .analysis.load import SkipBag
+        from .analysis.metrics import Settings, run_metrics
+        info["digest"] = memory.digest()
+        try:
+            m = run_metrics(memory.to_run(record, label, str(bag_dir or "")),
+                            settings or Settings())
+        except SkipBag as exc:
+            info["metrics_error"] = str(exc)
+    info["metrics_wall_s"] = time.monotonic() - t_m
+    info["maxrss_kb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    res = RunResult(label, run_dir, bag_dir, ok, message, time.monotonic() - t0, t_end,
+                    metrics=m, info=info)
+    if not ok and not bag and bag_on_failure and run_dir is not None:
+        again = _run_one(label, exp, gains, run_dir, suite, bag=True, metrics=metrics,
+                         settings=settings)
+        res.bag_dir = again.bag_dir
+        res.info["bag_rerun_digest"] = again.info.get("digest")
+    return res
 
 
 class _Counter:
@@ -356,79 +535,101 @@ class _Counter:
         return contextlib.nullcontext()
 
 
-_COUNTER = None
-
-
-def _init_worker(counter):
-    global _COUNTER
-    _COUNTER = counter
-
-
-def _worker(args):
-    return _run_one(*args, counter=_COUNTER)
-
-
 def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int | None = None,
-              stream=sys.stderr) -> list[RunResult]:
-    """Run [(label, experiment)] in-process on ``jobs`` worker processes."""
-    import multiprocessing as mp
+              stream=sys.stderr, *, scheduler: str | None = None, bags="all",
+              meta: list | None = None, sweep_info: dict | None = None,
+              settings: dict | None = None) -> list[RunResult]:
+    """Run [(label, experiment)] in-process: on ``jobs`` local worker processes,
+    or on the Dask cluster at ``scheduler`` (rov_bringup.engine). Each run's
+    metrics are computed where it runs; ``bags`` (``all``, ``none``,
+    ``failed``, ``first N``; rov_bringup.montecarlo.bag_policy) says which
+    runs write a bag. ``meta``: per run, what to record with its result (seed,
+    draws); ``settings``: the metrics' Settings fields (bands, f_hf). Unless ``single``, the results go to ``out/results.jsonl`` (one
+    line per run, as they finish) and ``out/results.csv`` (ordered by run id),
+    and ``sweep_info`` to ``out/sweep.json``."""
+    import json
+
+    from . import engine
+    from .montecarlo import bag_policy, write_results_csv
 
     out = Path(out)
     if out.exists():
         raise ExperimentError(f"output folder {out} already exists")
-    work = []
-    for label, exp in runs:
+    policy = bag_policy(bags)
+    if scheduler is not None:   # a scheduler that does not answer: one line, no folder made
+        cl = engine.check_scheduler(scheduler)
+        print(f"Dask scheduler {scheduler}: {cl['workers']} worker(s), {cl['threads']} "
+              "thread(s)", file=stream, flush=True)
+    tasks = []
+    for i, (label, exp) in enumerate(runs):
         run_dir = out if single else out / run_dir_name(label)
-        work.append((label, exp, resolved_gains(exp), str(run_dir), suite))
+        bag, on_fail = policy(i)
+        tasks.append(engine.Task(i, label, exp, resolved_gains(exp), str(run_dir), suite,
+                                 bag, on_fail, dict(meta[i]) if meta else {},
+                                 dict(settings) if settings else None))
     if not single:
         out.mkdir(parents=True)
-    total_steps = sum(int(round(e["duration"] / e["control_period"])) for _, e, *_ in work)
-    jobs = max(1, min(jobs or os.cpu_count() or 1, len(work)))
-    results = []
+        if sweep_info is not None:
+            (out / "sweep.json").write_text(json.dumps(sweep_info, indent=1, sort_keys=True))
+    total_steps = sum(int(round(t.exp["duration"] / t.exp["control_period"])) for t in tasks)
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(tasks)))
+    col = engine.Collector(len(tasks))
     line = ProgressLine(stream, period=0.2)
+    jsonl = None if single else open(out / "results.jsonl", "w")
 
     def show(steps):
         frac = min(1.0, steps / max(total_steps, 1))
-        line.show(steps, total_steps, f"[{'#' * int(frac * 30):.<30}] runs {len(results)}/"
-                  f"{len(work)}  {line.rate(steps):,.0f} steps/s")
+        line.show(steps, total_steps, f"[{'#' * int(frac * 30):.<30}] runs {len(col.results)}/"
+                  f"{len(tasks)}  {line.rate(steps):,.0f} steps/s")
 
-    if jobs == 1:  # in this process, one after the other
-        counter = _Counter()
-        for w in work:
-            res = _run_one(*w, counter=counter, tick=lambda: show(counter.value))
-            results.append(res)
+    def on_result(res):
+        if not col.add(res):
+            return
+        if jsonl is not None:
+            jsonl.write(json.dumps(res, sort_keys=True, allow_nan=False) + "\n")
+            jsonl.flush()
+        if scheduler is not None:
+            show(sum(int(r.get("steps") or 0) for r in col.results.values()))
+        if not line.tty or jobs == 1:
             if line.tty:
                 line.newline()
             _report(res, stream)
-        return results
-    ctx = mp.get_context("spawn")  # rclpy and forked DDS state do not mix
-    counter = ctx.Value("q", 0)
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
-                             initargs=(counter,)) as pool:
-        futs = [pool.submit(_worker, w) for w in work]
-        pending = set(futs)
-        while pending:
-            done = {f for f in pending if f.done()}
-            for f in done:
-                res = f.result()
-                results.append(res)
-                if not line.tty:
-                    _report(res, stream)
-            pending -= done
-            show(counter.value)
-            time.sleep(0.2)
+
+    try:
+        if scheduler is not None:
+            engine.run_dask(tasks, scheduler, on_result)
+        else:
+            engine.run_local(tasks, jobs, on_result, on_tick=show)
+    finally:
+        if jsonl is not None:
+            jsonl.close()
     line.newline()
-    order = {lab: i for i, (lab, *_) in enumerate(work)}
-    results.sort(key=lambda r: order[r.label])
-    if line.tty:
-        for res in results:
+    ordered = [col.results[t.run_id] for t in tasks if t.run_id in col.results]
+    if line.tty and jobs > 1:
+        for res in ordered:
             _report(res, stream)
-    return results
+    if col.duplicates:
+        print(f"{col.duplicates} result(s) of runs already reported were ignored "
+              f"({col.mismatched} with other numbers)", file=stream, flush=True)
+    if not single:
+        write_results_csv(ordered, out / "results.csv")
+        import shutil
+        left = sorted(out.glob(".*.partial-*"))   # bags of attempts cut short (a lost worker)
+        for d in left:
+            shutil.rmtree(d, ignore_errors=True)
+        if left:
+            print(f"removed {len(left)} bag folder(s) of run attempts cut short (their runs "
+                  "were run again)", file=stream, flush=True)
+    return [RunResult(r["label"], Path(r["run_dir"]) if r.get("run_dir") else None,
+                      Path(r["bag"]) if r.get("bag") else None, r["ok"], r["message"],
+                      r["wall_s"], r["sim_s"], metrics=r.get("metrics"),
+                      info={k: v for k, v in r.items() if k != "metrics"}) for r in ordered]
 
 
 def _report(res, stream):
-    status = "ok" if res.ok else "FAILED"
-    print(f"[{res.label}] {status}: {res.message} ({res.wall_s:.1f} s wall); bag: {res.bag_dir}",
+    status = "ok" if res["ok"] else "FAILED"
+    where = f"bag: {res['bag']}" if res.get("bag") else "no bag"
+    print(f"[{res['label']}] {status}: {res['message']} ({res['wall_s']:.1f} s wall); {where}",
           file=stream, flush=True)
 
 

@@ -71,26 +71,40 @@ def _expand_values(field_name, spec, src, max_runs=MAX_RUNS):
     return spec
 
 
-def expand_sweep(path, max_runs: int = MAX_RUNS) -> list[tuple[str, dict]]:
+def expand_sweep(path, max_runs: int = MAX_RUNS, meta: dict | None = None) -> list[tuple[str, dict]]:
     """A sweep file: ``base`` (an experiment name/path or mapping), ``sweep``
     (field -> list of values, ``{range: [a, b, step]}`` or ``{linspace: [a, b, n]}``;
     ``gains.<name>`` sweeps one gain; ``disturbance.<name>``/``uncertainty.<name>``/
-    ``trajectory_params.<name>`` one entry), ``mode`` (``product``, default, or ``zip``), optional ``name``."""
+    ``trajectory_params.<name>`` one entry), ``mode`` (``product``, default, or ``zip``), optional ``name``;
+    and the Monte Carlo fields ``runs``, ``draws``, ``seed``, ``bags``
+    (rov_bringup.montecarlo: N random draws per grid point, docs/montecarlo.md).
+    ``meta``, a dict if given, receives per run what to record with it
+    (``runs``: seed, draw index, values drawn), the ``bags`` policy and the
+    sweep's own record (``sweep``)."""
+    from . import montecarlo
+
     p = _resolve(path)
     data = _read_yaml(p)
     src = str(p)
-    bad = set(data) - {"name", "base", "sweep", "mode"}
+    allowed = {"name", "base", "sweep", "mode", *montecarlo.SWEEP_FIELDS}
+    bad = set(data) - allowed
     if bad:
-        raise ExperimentError(f"{src}: unknown field '{sorted(bad)[0]}' (allowed: base, mode, name, sweep)")
+        raise ExperimentError(f"{src}: unknown field '{sorted(bad)[0]}' (allowed: "
+                              f"{', '.join(sorted(allowed))})")
     base_exp = resolve_base(data.get("base", {}), src)
+    draws = montecarlo.sweep_draws(data, base_exp, src)
     sweep = data.get("sweep")
-    if not isinstance(sweep, dict) or not sweep:
+    if draws is not None and sweep is None:
+        sweep = {}      # draws alone: one grid point
+    if not isinstance(sweep, dict) or (not sweep and draws is None):
         raise ExperimentError(f"{src}: sweep: must map fields to lists of values")
+    montecarlo.bag_policy(data.get("bags", "all"), src)   # a bad policy fails before any run
+    settings = montecarlo.metric_settings(data, src)
     keys = list(sweep)
     values = [_expand_values(k, sweep[k], src, max_runs) for k in keys]
     mode = data.get("mode", "product")
     if mode == "product":
-        n = math.prod(len(v) for v in values)
+        n = math.prod(len(v) for v in values) * (len(draws) if draws else 1)
         if n > max_runs:
             raise ExperimentError(f"{src}: sweep: {n:,} runs ({' x '.join(str(len(v)) for v in values)}) "
                                   f"exceed the maximum of {max_runs:,}: split the sweep or raise "
@@ -102,8 +116,13 @@ def expand_sweep(path, max_runs: int = MAX_RUNS) -> list[tuple[str, dict]]:
         combos = list(zip(*values))
     else:
         raise ExperimentError(f"{src}: mode: must be 'product' or 'zip', got {mode!r}")
+    if draws and len(combos) * len(draws) > max_runs:
+        raise ExperimentError(f"{src}: runs: {len(combos):,} grid points x {len(draws):,} draws "
+                              f"exceed the maximum of {max_runs:,}: split the sweep or raise it "
+                              "with --max-runs")
     name = str(data.get("name", p.stem))
-    runs = []
+    runs, metas = [], []
+    width = len(str(len(draws) - 1)) if draws else 0
     for combo in combos:
         ov: dict = {}
         parts = []
@@ -118,11 +137,23 @@ def expand_sweep(path, max_runs: int = MAX_RUNS) -> list[tuple[str, dict]]:
             else:
                 ov[k] = v
             parts.append(f"{k.split('.')[-1]}={_short(v)}")
-        label = f"{name}/{','.join(parts)}"
-        exp = with_overrides(base_exp, ov, src, f"run {label}: ")
-        exp["name"] = label
-        runs.append((label, exp))
+        for d in (draws if draws is not None else [None]):
+            run_ov = ov if d is None else montecarlo.overrides_of(d["draws"], base_exp, src, ov)
+            tag = [] if d is None else ["draw=" + str(d["draw"]).zfill(width)]
+            label = f"{name}/{','.join(parts + tag)}"
+            exp = with_overrides(base_exp, run_ov, src, f"run {label}: ")
+            exp["name"] = label
+            runs.append((label, exp))
+            metas.append({} if d is None else dict(d))
     check_run_folders(runs, src)
+    if meta is not None:
+        meta["runs"] = metas
+        meta["bags"] = data.get("bags", "all")
+        meta["settings"] = settings
+        meta["sweep"] = {"metrics_settings": settings, "name": name, "source": src, "text": p.read_text(),
+                         "base": base_exp, "master_seed": data.get("seed", 0),
+                         "draws_per_point": len(draws) if draws else None,
+                         "bags": data.get("bags", "all"), "n_runs": len(runs)}
     return runs
 
 

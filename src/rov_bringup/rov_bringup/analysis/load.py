@@ -355,16 +355,6 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
         lin[flu] *= sgn
         ang[flu] *= sgn
         warnings.append(f"{TOPIC_ODOM}: body frame FLU converted to FRD")
-    qn = np.linalg.norm(q, axis=1)
-    good = np.isfinite(pos).all(1) & np.isfinite(q).all(1) & (qn > 0.5)
-    if not good.all():
-        warnings.append(f"{TOPIC_ODOM}: {int((~good).sum())} sample(s) with non-finite or "
-                        "non-unit pose ignored")
-        t_od, pos, q, lin, ang, qn = t_od[good], pos[good], q[good], lin[good], ang[good], qn[good]
-    if t_od.size == 0:
-        raise SkipBag(f"{TOPIC_ODOM}: no usable sample")
-    q = q / qn[:, None]
-
     # -- reference
     rf = dec[TOPIC_REFERENCE]
     rst = rf.stamp_ns()
@@ -380,10 +370,83 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
     if enu_ref:
         raise SkipBag(f"{TOPIC_REFERENCE}: reference in the ENU frame {enu_ref[0]!r}; this "
                       "toolkit's reference is NED ('odom_ned', docs/architecture.md)")
+    ref_dot_all = rf.named("velocities", "joint_names", DOFS)[ridx]
+    ref_ddot_all = rf.named("accelerations", "joint_names", DOFS)[ridx]
+
+    # -- controller state
+    s_ns, names, vals = None, [], None
+    if TOPIC_STATE in dec and dec[TOPIC_STATE].n:
+        sd = dec[TOPIC_STATE]
+        sst = sd.stamp_ns()
+        sidx, _ = _dedupe(np.where(sd.valid, sst, np.iinfo(np.int64).max))
+        sidx = sidx[sd.valid[sidx]]
+        names = _all_names(sd)
+        vals = sd.named("position", "name", names)[sidx]
+        s_ns = sst[sidx]
+
+    # -- wrench
+    w_ns, tau = None, None
+    if TOPIC_WRENCH in dec and dec[TOPIC_WRENCH].n:
+        wd = dec[TOPIC_WRENCH]
+        wst = wd.stamp_ns()
+        widx, _ = _dedupe(np.where(wd.valid, wst, np.iinfo(np.int64).max))
+        widx = widx[wd.valid[widx]]
+        tau = np.hstack([wd.f64("force", 3), wd.f64("torque", 3)])[widx]
+        wbody = _frame_conventions(wd.info("frame_id")[widx], "body", TOPIC_WRENCH)
+        wflu = wbody == "flu"
+        if wflu.any():
+            tau[wflu] *= np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])   # frames.wrench_to_frd
+        w_ns = wst[widx]
+    elif TOPIC_WRENCH in dec:
+        warnings.append(f"topic {TOPIC_WRENCH} holds no message: command metrics unavailable")
+
+    # -- configuration
+    meta = getattr(reader, "metadata", {}) or {}
+    rec = dict(meta.get(RUN_RECORD) or {})
+    if not rec:
+        warnings.append(f"no '{RUN_RECORD}' metadata record: label from the folder name, "
+                        "configuration unknown")
+    name = bag_dir.stem if bag_dir.is_file() else bag_dir.name
+    label = rec.get("label") or (bag_dir.parent.name if name == "bag" and bag_dir.parent.name
+                                 else name)
+    act = _actuation_series(dec, warnings) if extra else None
+    return run_from_series(str(bag_dir), label, rec, t_od, pos, q, lin, ang, t_rf, eta_d_all,
+                           s_ns, names, vals, w_ns, tau, ref_dot=ref_dot_all,
+                           ref_ddot=ref_ddot_all, actuation=act, truth=truth,
+                           warnings=warnings, counts=counts, truncated=truncated)
+
+
+def run_from_series(path: str, label: str, rec: dict, t_od, pos, q, lin, ang, t_rf, eta_d_all,
+                    s_ns=None, state_names=(), state_vals=None, w_ns=None, tau=None, *,
+                    ref_dot=None, ref_ddot=None, actuation=None, truth=False, warnings=None,
+                    counts=None, truncated=False) -> Run:
+    """A Run from a run's time series in the world/body frames NED/FRD: what a
+    bag's topics decode to (``load_run``) or what the batch engine kept in
+    memory (``rov_bringup.batch.MemoryRows``), so both give the same Run and
+    the same metrics. Stamps in ns (int64), sorted and unique; odometry ``pos``
+    (N, 3), ``q`` (N, 4) [w x y z], ``lin``/``ang`` (N, 3); reference
+    ``eta_d_all``, ``ref_dot``, ``ref_ddot`` (R, 6) at ``t_rf``; controller state
+    ``state_vals`` (K, len(state_names)) at ``s_ns`` (or None); wrench ``tau``
+    (M, 6) at ``w_ns`` (or None); ``actuation``: the applied wrench and thruster
+    series (``_actuation_series``) or None; ``truth``: the pose and twist are
+    the simulator's exact state (/rov/ground_truth), not the noisy odometry, so
+    the controller's recorded angle errors are not used; ``rec``: the rov_run
+    record."""
+    warnings = [] if warnings is None else warnings
+    qn = np.linalg.norm(q, axis=1)
+    good = np.isfinite(pos).all(1) & np.isfinite(q).all(1) & (qn > 0.5)
+    if not good.all():
+        warnings.append(f"{TOPIC_ODOM}: {int((~good).sum())} sample(s) with non-finite or "
+                        "non-unit pose ignored")
+        t_od, pos, q, lin, ang, qn = t_od[good], pos[good], q[good], lin[good], ang[good], qn[good]
+    if t_od.size == 0:
+        raise SkipBag(f"{TOPIC_ODOM}: no usable sample")
+    q = q / qn[:, None]
     keep = np.isfinite(eta_d_all).all(1)
     t_rf, eta_d_all = t_rf[keep], eta_d_all[keep]
-    ref_dot = rf.named("velocities", "joint_names", DOFS)[ridx][keep]
-    ref_ddot = rf.named("accelerations", "joint_names", DOFS)[ridx][keep]
+    nan6 = np.full((keep.size, 6), np.nan)
+    ref_dot = (nan6 if ref_dot is None else ref_dot)[keep]
+    ref_ddot = (nan6 if ref_ddot is None else ref_ddot)[keep]
     if t_rf.size == 0:
         raise SkipBag(f"{TOPIC_REFERENCE}: no sample with all six positions finite")
 
@@ -425,14 +488,9 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
     # -- controller state
     t_state = np.zeros(0)
     state: dict = {}
-    if TOPIC_STATE in dec and dec[TOPIC_STATE].n:
-        sd = dec[TOPIC_STATE]
-        sst = sd.stamp_ns()
-        sidx, _ = _dedupe(np.where(sd.valid, sst, np.iinfo(np.int64).max))
-        sidx = sidx[sd.valid[sidx]]
-        names = _all_names(sd)
-        vals = sd.named("position", "name", names)[sidx]
-        s_ns = sst[sidx]
+    if s_ns is not None and len(s_ns):
+        vals = state_vals
+        names = list(state_names)
         t_state = (s_ns - t0) * 1e-9
         state = {n: vals[:, j] for j, n in enumerate(names)}
         k = _match(s_ns, t_ns)
@@ -463,40 +521,23 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
     # -- wrench
     t_tau = np.zeros(0)
     t_tau_ns = np.zeros(0, dtype=np.int64)
-    tau = np.zeros((0, 6))
-    if TOPIC_WRENCH in dec and dec[TOPIC_WRENCH].n:
-        wd = dec[TOPIC_WRENCH]
-        wst = wd.stamp_ns()
-        widx, _ = _dedupe(np.where(wd.valid, wst, np.iinfo(np.int64).max))
-        widx = widx[wd.valid[widx]]
-        tau = np.hstack([wd.f64("force", 3), wd.f64("torque", 3)])[widx]
-        wbody = _frame_conventions(wd.info("frame_id")[widx], "body", TOPIC_WRENCH)
-        wflu = wbody == "flu"
-        if wflu.any():
-            tau[wflu] *= np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])   # frames.wrench_to_frd
+    tau_out = np.zeros((0, 6))
+    if w_ns is not None and len(w_ns):
         bad = ~np.isfinite(tau).all(1)
         if bad.any():
             warnings.append(f"{TOPIC_WRENCH}: {int(bad.sum())} non-finite wrench(es) ignored")
-        tau = tau[~bad]
-        t_tau_ns = wst[widx][~bad]
+        tau_out = tau[~bad]
+        t_tau_ns = w_ns[~bad]
         t_tau = (t_tau_ns - t0) * 1e-9
-    elif TOPIC_WRENCH in dec:
-        warnings.append(f"topic {TOPIC_WRENCH} holds no message: command metrics unavailable")
+    tau = tau_out
 
     # -- configuration
-    meta = getattr(reader, "metadata", {}) or {}
-    rec = dict(meta.get(RUN_RECORD) or {})
-    if not rec:
-        warnings.append(f"no '{RUN_RECORD}' metadata record: label from the folder name, "
-                        "configuration unknown")
-    name = bag_dir.stem if bag_dir.is_file() else bag_dir.name
-    label = rec.get("label") or (bag_dir.parent.name if name == "bag" and bag_dir.parent.name
-                                 else name)
     gains = _json_or(rec.get("gains_json"), {})
     tc = _float_or_none(rec.get("tc"))
-    actuation = _actuation(dec, rec, t0, t_tau_ns, tau, warnings) if extra else None
+    actuation = (_actuation(rec, t0, t_tau_ns, tau, warnings, *actuation)
+                 if actuation is not None else None)
     return Run(
-        path=str(bag_dir), label=label, suite=rec.get("suite", ""),
+        path=path, label=label, suite=rec.get("suite", ""),
         controller=rec.get("controller", ""), tc=tc,
         initial_state=_json_or(rec.get("initial_state_json"), None),
         trajectory=rec.get("trajectory", ""), engine=rec.get("engine", ""),
@@ -504,9 +545,9 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
         node_stats=_json_or(rec.get("node_stats_json"), {}),
         t=t, eta=eta, eta_d=eta_d, e=e, q=q, nu=np.hstack([lin, ang]),
         t_tau=t_tau, tau=tau, t_state=t_state, state=state, t0_ns=t0,
-        e_source=e_source, counts=counts, warnings=warnings, truncated=truncated,
-        t_ref=(t_rf - t0) * 1e-9, ref_eta_d=eta_d_all, ref_eta_d_dot=ref_dot,
-        ref_eta_d_ddot=ref_ddot, actuation=actuation)
+        e_source=e_source, counts=counts if counts is not None else {}, warnings=warnings,
+        truncated=truncated, t_ref=(t_rf - t0) * 1e-9, ref_eta_d=eta_d_all,
+        ref_eta_d_dot=ref_dot, ref_eta_d_ddot=ref_ddot, actuation=actuation)
 
 
 def _experiment(rec: dict, warnings: list) -> dict:
@@ -525,15 +566,12 @@ def _experiment(rec: dict, warnings: list) -> dict:
     return exp if isinstance(exp, dict) else {}
 
 
-def _actuation(dec: dict, rec: dict, t0: int, t_tau_ns, tau, warnings: list) -> Actuation | None:
-    """/rov/applied_wrench and /rov/thrusters of this run, their stamps deduplicated
-    and rows with non-finite values dropped (warning); the commanded wrench of
-    the same stamp matched to each applied one."""
-    exp = _experiment(rec, warnings)
-    cfg = exp.get("actuators") if isinstance(exp.get("actuators"), dict) else {}
-    t_app = np.zeros(0)
-    tau_app = np.zeros((0, 6))
-    tau_cmd = np.zeros((0, 6))
+def _actuation_series(dec: dict, warnings: list):
+    """/rov/applied_wrench and /rov/thrusters as decoded: (applied stamps ns,
+    applied wrench FRD (A, 6), thruster stamps ns, thruster names, allocated
+    forces (T, n), realised forces (T, n)), stamps deduplicated."""
+    app_ns = np.zeros(0, dtype=np.int64)
+    app_w = np.zeros((0, 6))
     if TOPIC_APPLIED in dec and dec[TOPIC_APPLIED].n:
         d = dec[TOPIC_APPLIED]
         st = d.stamp_ns()
@@ -548,10 +586,39 @@ def _actuation(dec: dict, rec: dict, t0: int, t_tau_ns, tau, warnings: list) -> 
             w = w[:0]
             flu = np.zeros(0, dtype=bool)
         w[flu] *= np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])       # frames.wrench_to_frd
+        app_ns, app_w = st[idx], w
+    thr_ns = np.zeros(0, dtype=np.int64)
+    names: tuple = ()
+    fa = fr = np.zeros((0, 0))
+    if TOPIC_THRUSTERS in dec and dec[TOPIC_THRUSTERS].n:
+        d = dec[TOPIC_THRUSTERS]
+        st = d.stamp_ns()
+        idx, _ = _dedupe(np.where(d.valid, st, np.iinfo(np.int64).max))
+        idx = idx[d.valid[idx]]
+        names = _all_names(d)
+        fa = d.named("position", "name", names)[idx]
+        fr = d.named("effort", "name", names)[idx]
+        thr_ns = st[idx]
+    return app_ns, app_w, thr_ns, names, fa, fr
+
+
+def _actuation(rec: dict, t0: int, t_tau_ns, tau, warnings: list, app_ns, app_w, thr_ns,
+               names, fa, fr) -> Actuation | None:
+    """The Actuation of a run from its applied wrench and thruster series
+    (``_actuation_series``, or the batch engine's memory): rows with non-finite
+    values dropped (warning); the commanded wrench of the same stamp matched to
+    each applied one."""
+    exp = _experiment(rec, warnings)
+    cfg = exp.get("actuators") if isinstance(exp.get("actuators"), dict) else {}
+    t_app = np.zeros(0)
+    tau_app = np.zeros((0, 6))
+    tau_cmd = np.zeros((0, 6))
+    if len(app_ns):
+        w = app_w
         ok = np.isfinite(w).all(1)
         if not ok.all():
             warnings.append(f"{TOPIC_APPLIED}: {int((~ok).sum())} non-finite wrench(es) ignored")
-        s_ns = st[idx][ok]
+        s_ns = app_ns[ok]
         tau_app = w[ok]
         t_app = (s_ns - t0) * 1e-9
         tau_cmd = np.full(tau_app.shape, np.nan)
@@ -562,28 +629,20 @@ def _actuation(dec: dict, rec: dict, t0: int, t_tau_ns, tau, warnings: list) -> 
             hit = k >= 0
             tau_cmd[hit] = np.asarray(tau)[order][k[hit]]
     t_thr = np.zeros(0)
-    names: tuple = ()
     f_alloc = f_real = np.zeros((0, 0))
-    if TOPIC_THRUSTERS in dec and dec[TOPIC_THRUSTERS].n:
-        d = dec[TOPIC_THRUSTERS]
-        st = d.stamp_ns()
-        idx, _ = _dedupe(np.where(d.valid, st, np.iinfo(np.int64).max))
-        idx = idx[d.valid[idx]]
-        names = _all_names(d)
-        fa = d.named("position", "name", names)[idx]
-        fr = d.named("effort", "name", names)[idx]
+    if len(thr_ns):
         ok = np.isfinite(fa).all(1) & np.isfinite(fr).all(1)
         if not ok.all():
             warnings.append(f"{TOPIC_THRUSTERS}: {int((~ok).sum())} message(s) with a missing "
                             "or non-finite force ignored")
-        t_thr = (st[idx][ok] - t0) * 1e-9
+        t_thr = (thr_ns[ok] - t0) * 1e-9
         f_alloc, f_real = fa[ok], fr[ok]
     kind = cfg.get("kind") if isinstance(cfg.get("kind"), str) else (
         "thrusters" if t_thr.size else "box")
     return Actuation(kind=kind, config=dict(cfg), vehicle=exp.get("vehicle"),
                      vehicle_record=_json_or(rec.get("vehicle_json"), {}),
                      t_applied=t_app, tau_applied=tau_app, tau_cmd=tau_cmd, t_thr=t_thr,
-                     names=names, f_alloc=f_alloc, f_real=f_real)
+                     names=tuple(names), f_alloc=f_alloc, f_real=f_real)
 
 
 @dataclass
