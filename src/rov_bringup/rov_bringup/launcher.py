@@ -5,6 +5,7 @@
                     [--param NAME=VALUE]... [--out DIR] [--engine graph|batch]
     rov-bringup suite A|B|C|paper|FILE --out DIR [--engine graph|batch] [--jobs N]
     rov-bringup sweep FILE --out DIR [--jobs N]
+    rov-bringup vehicle [EXPERIMENT] [--controller NAME] [--arm] [--duration S] [--out DIR]
     rov-bringup list
 
 EXPERIMENT is a shipped name (``rov-bringup list``) or a YAML path. Every
@@ -158,9 +159,13 @@ def main(argv=None) -> int:
     w.add_argument("--jobs", type=_jobs, default=0,
                    help="worker processes, 0 = one per core (default)")
     sub.add_parser("list", help="list shipped experiments and suites")
+    from .vehicle import add_parser as _vehicle_parser, main_vehicle
+    _vehicle_parser(sub)
     args = ap.parse_args(argv)
 
     try:
+        if args.cmd == "vehicle":
+            return main_vehicle(args)
         if args.cmd == "list":
             print("experiments:", ", ".join(shipped_experiments()))
             print("suites:", ", ".join(shipped_suites()))

@@ -7,7 +7,16 @@ publishes the body wrench (``/rov/cmd_wrench``, in the odometry's body frame)
 and the controller's internals (``/rov/controller/state``). The plugin is
 chosen by name (entry-point group ``rov_control.controllers``, the Nav2
 controller-server pattern); every gain is the ROS parameter
-``<controller>.<gain>``. Topics, frames, QoS and timeouts: docs/interfaces.md.
+``<controller>.<gain>``. Topics, frames, QoS, time, arming and timeouts:
+docs/interfaces.md.
+
+Real time (``lockstep:=false``, a real vehicle): nothing but the zero wrench
+is commanded before the arm service ``/controller_node/arm``
+(std_srvs/srv/SetBool) is called with ``data: true``; every odometry stamp is
+judged against the node clock (``rov_control.core.StampCheck``), the command
+is the one for the odometry's stamp (``ReferenceTrack``) and is bounded by the
+vehicle's envelope (``envelope``); disarm, shutdown, stale or rejected input
+give the zero wrench within ``timeout``.
 """
 from __future__ import annotations
 
@@ -18,68 +27,104 @@ import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
 from rov_description import contract, frames
 from rov_description.contract import BODY_FRAME
 from rov_description.model import VehicleModel
-from rov_description.ros_params import topic_qos, undeclared_overrides
+from rov_description.ros_params import (NamesUndeclared, ReasonThrottle, armed_qos, qos_overrides,
+                                        realtime_odometry_qos, topic_qos, undeclared_overrides)
 from rov_description.vehicle import VehicleError, load_vehicle
 
 from .controllers import available_controllers, default_params, load_controller
 from .controllers.base import ControllerConfigError, Reference
+from .core import FUTURE_TOLERANCE_S, ControllerCore, ReferenceTrack, StampCheck
 from .executors import run_node
-from .core import ControllerCore
 from .messages import (FrameError, MessageError, NonFiniteError, odometry_from_cdr,
                        reference_from_cdr, run_encoder)
 from .rosparams import declare_plugin_params
 
-QOS = topic_qos()  # every topic of the node, as the contract says
+QOS = topic_qos()  # every topic of the node, as the contract says (real time: odometry aside)
 
 
 class StartupError(RuntimeError):
     """The node cannot start: the message says which parameter and why."""
 
 
-def _desc(text, read_only=False):
-    return ParameterDescriptor(description=text, read_only=read_only)
+def _desc(text, read_only=False, lo=None, hi=None, dynamic=False):
+    d = ParameterDescriptor(description=text, read_only=read_only, dynamic_typing=dynamic)
+    if lo is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    return d
 
 
-class ControllerNode(Node):
+def euler_seed_value(value):
+    """The ``euler_seed`` parameter -> None (no seed) or 3 finite floats;
+    StartupError naming the rule. [] or one value (the default [0.0]) = none."""
+    seq = [] if value is None else value
+    if isinstance(seq, (str, bytes, bool, int, float)):
+        seq = [seq] if not isinstance(seq, (str, bytes)) else None
+    if seq is None or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                              for v in seq):
+        raise StartupError(f"parameter 'euler_seed': must be [] (none) or 3 finite angles "
+                           f"[phi, theta, psi] in rad, got {value!r}")
+    seq = [float(v) for v in seq]
+    if len(seq) <= 1:
+        return None
+    if len(seq) != 3 or not all(np.isfinite(seq)):
+        raise StartupError(f"parameter 'euler_seed': must be [] (none) or 3 finite angles "
+                           f"[phi, theta, psi] in rad, got {seq}")
+    return seq
+
+
+class ControllerNode(NamesUndeclared, Node):
     def __init__(self, **kw):
         super().__init__("controller_node", **kw)
-        dp = self.declare_parameter
-        name = dp("controller", "ptnftsmc", _desc(
+        name = self._declare("controller", "ptnftsmc", _desc(
             "controller plugin, by entry-point name: " + ", ".join(available_controllers()),
-            read_only=True)).value
-        vehicle = dp("vehicle", "bluerov2_heavy", _desc(
-            "nominal vehicle model (shipped name or YAML path)", read_only=True)).value
-        self.lockstep = dp("lockstep", True, _desc(
+            read_only=True))
+        vehicle = self._declare("vehicle", "bluerov2_heavy", _desc(
+            "nominal vehicle model (shipped name or YAML path)", read_only=True))
+        self.lockstep = self._declare("lockstep", True, _desc(
             "true: compute once per odometry stamp with the reference for exactly that stamp; "
-            "false: real time, latest reference", read_only=True)).value
-        timeout_desc = _desc("s; real time: odometry or reference older than this -> zero "
-                             "wrench (node clock) [0.001, 3600]")
-        # the range is on the descriptor, so rclpy enforces it at start-up and at every set
-        timeout_desc.floating_point_range = [FloatingPointRange(from_value=1e-3, to_value=3600.0,
-                                                                step=0.0)]
-        try:
-            self.timeout = dp("timeout", 0.5, timeout_desc).value
-        except Exception as exc:  # out of range or not a float, from the command line / file
-            raise StartupError(f"parameter 'timeout': {exc}; must be a float in [0.001, 3600] s") \
-                from None
-        seed = list(dp("euler_seed", [0.0], _desc(
+            "false: real time (arming, stamps judged against the clock, envelope bound)",
+            read_only=True))
+        self.timeout = self._declare("timeout", 0.5, _desc(
+            "s; real time: odometry or reference older than this (by stamp, node clock) -> zero "
+            "wrench [0.001, 3600]", lo=1e-3, hi=3600.0), "a float in [0.001, 3600] s")
+        self.future_tolerance = self._declare("future_tolerance", FUTURE_TOLERANCE_S, _desc(
+            "s; real time: a stamp further ahead of the node clock than this is refused "
+            "[0, 60]", read_only=True, lo=0.0, hi=60.0), "a float in [0, 60] s")
+        self.use_envelope = self._declare("envelope", True, _desc(
+            "real time: clip every command per axis to the vehicle's thrust envelope "
+            "(Vehicle.tau_max); lockstep ignores it (the paper's ideal actuators)",
+            read_only=True))
+        seed = euler_seed_value(self._declare("euler_seed", [0.0], _desc(
             "initial Euler angles [phi, theta, psi] used to pick the unwrapped branch at the "
             "first sample (e.g. the experiment's initial state); [] or one value = none",
-            read_only=True)).value)
-        topics = {k: dp(f"{k}_topic", v, _desc(f"{k} topic", read_only=True)).value for k, v in (
-            ("odom", contract.ODOM), ("reference", contract.REFERENCE),
-            ("cmd", contract.CMD_WRENCH), ("state", contract.CONTROLLER_STATE))}
-        self.stats_file = dp("stats_file", "", _desc(
+            read_only=True, dynamic=True)))
+        topics = {k: self._declare(f"{k}_topic", v, _desc(f"{k} topic", read_only=True))
+                  for k, v in (("odom", contract.ODOM), ("reference", contract.REFERENCE),
+                               ("cmd", contract.CMD_WRENCH), ("state", contract.CONTROLLER_STATE))}
+        self.stats_file = self._declare("stats_file", "", _desc(
             "if set, write published/received/rejected counts here (JSON) on exit",
-            read_only=True)).value
+            read_only=True))
+        if not isinstance(self.lockstep, bool):
+            raise StartupError(f"parameter 'lockstep': must be true or false, got {self.lockstep!r}")
+        if not self.lockstep and self.get_parameter("use_sim_time").value:
+            raise StartupError("parameter 'use_sim_time': real time (lockstep false) runs on the "
+                               "wall clock; use_sim_time must be false")
+        for k, t in topics.items():
+            _check_topic(f"{k}_topic", t)
 
+        if not name:
+            raise StartupError("parameter 'controller': empty; must be one of "
+                               + ", ".join(available_controllers()))
         try:
             cls = load_controller(name)
         except (KeyError, ValueError, LookupError) as exc:
@@ -100,43 +145,81 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         # the step itself, ROS-free (rov_control.core): this node decodes, pairs
-        # odometry with its reference, calls the core and encodes its answer
-        self.core = ControllerCore(self.ctrl, euler_seed=seed if len(seed) == 3 else None)
-        self.pub_cmd = self.create_publisher(WrenchStamped, topics["cmd"], QOS)
-        self.pub_state = self.create_publisher(JointState, topics["state"], QOS)
+        # odometry with its reference, calls the core and encodes its answer.
+        # Real time: the output bound (until the thruster allocation lands, the
+        # per-axis Vehicle.tau_max: the output_saturation semantics)
+        envelope = model.vehicle.tau_max if (not self.lockstep and self.use_envelope) else None
+        self.envelope = envelope
+        self.core = ControllerCore(self.ctrl, euler_seed=seed, envelope=envelope)
+        qo = qos_overrides()
+        self.pub_cmd = self.create_publisher(WrenchStamped, topics["cmd"], QOS,
+                                             qos_overriding_options=qo)
+        self.pub_state = self.create_publisher(JointState, topics["state"], QOS,
+                                               qos_overriding_options=qo)
         # raw CDR in and out (rov_description.cdr: a third of the step was message
         # objects); the bytes are those rclpy would send for the same values
-        self.create_subscription(Odometry, topics["odom"], self._on_odom, QOS, raw=True)
+        self.create_subscription(Odometry, topics["odom"], self._on_odom,
+                                 QOS if self.lockstep else realtime_odometry_qos(), raw=True,
+                                 qos_overriding_options=qo)
         self.create_subscription(JointTrajectory, topics["reference"], self._on_reference, QOS,
-                                 raw=True)
+                                 raw=True, qos_overriding_options=qo)
         self.refs: dict[int, Reference] = {}  # lockstep: stamp ns -> reference for it
         self.pending = None                  # lockstep: odometry waiting for its reference
-        self.latest_ref = None               # (stamp ns, Reference, wall ns received)
+        self.track = ReferenceTrack()        # real time: the references, by stamp
+        self.stamps = StampCheck(self.timeout, self.future_tolerance)  # real time: odometry
         self.last_stamp = None               # stamp of the last odometry we answered
-        self.last_odom_ns = None
+        self.last_odom_ns = None             # real time: a valid odometry was seen (clock)
         self.last_body_frame = BODY_FRAME
         self.zeroed = False
+        self.armed = self.lockstep           # lockstep is simulation: always armed
+        self.arm_ns = None
         self.published = {topics["cmd"]: 0, topics["state"]: 0}
         self.received = {topics["odom"]: 0, topics["reference"]: 0}
         self.rejected = self.core.rejected  # reason -> count (the core counts)
         self.topics = topics
-        # Real time: a staleness watchdog on the node clock. Lockstep has none: a
-        # command is computed only for odometry and reference of the same stamp,
+        self.throttle = ReasonThrottle(self.get_logger())
+        # Real time: a staleness watchdog on a steady clock (a use_sim_time flip
+        # cannot stop it), re-created when ``timeout`` changes. Lockstep has none:
+        # a command is computed only for odometry and reference of the same stamp,
         # and a missing one stops the simulator (its command_timeout).
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._watchdog_timer = None
         if not self.lockstep:
-            self.create_timer(max(self.timeout / 4.0, 0.01), self._watchdog)
+            self._start_watchdog()
+            self.pub_armed = self.create_publisher(Header, contract.ARMED, armed_qos(),
+                                                   qos_overriding_options=qo)
+            self.create_service(SetBool, "~/arm", self._on_arm)
+            self._publish_armed()
         self.get_logger().info(
             f"controller '{name}' on {topics['odom']} + {topics['reference']} -> {topics['cmd']} "
-            f"({'lockstep' if self.lockstep else 'real time'})")
+            + ("(lockstep)" if self.lockstep else
+               f"(real time, disarmed: call {self.get_fully_qualified_name()}/arm; envelope "
+               f"{'per-axis tau_max' if envelope is not None else 'off'})"))
         for w in undeclared_overrides(self):
             self.get_logger().warn(w)
 
     # ---- parameters -------------------------------------------------------------
+    def _declare(self, name, default, desc, rule=None):
+        """declare_parameter, a refused value as one line naming the parameter."""
+        try:
+            value = self.declare_parameter(name, default, desc).value
+        except Exception as exc:  # wrong type, out of range (command line, params file)
+            want = rule or ("true or false" if isinstance(default, bool)
+                            else f"a {type(default).__name__}")
+            raise StartupError(f"parameter '{name}': {exc}; must be {want}") from None
+        if isinstance(default, bool) and not isinstance(value, bool):
+            raise StartupError(f"parameter '{name}': must be true or false, got {value!r}")
+        return value
+
     def _on_set_parameters(self, params):
         changes = {}
         for p in params:
             if p.name.startswith(self.prefix + "."):
                 changes[p.name[len(self.prefix) + 1:]] = p.value
+            if p.name == "use_sim_time" and p.value and not self.lockstep:
+                return SetParametersResult(successful=False, reason=(
+                    "parameter 'use_sim_time': real time (lockstep false) runs on the wall "
+                    "clock; it cannot be switched to sim time"))
         if changes:
             try:
                 self.ctrl.configure(changes)   # atomic: all or nothing
@@ -145,7 +228,73 @@ class ControllerNode(Node):
         for p in params:
             if p.name == "timeout":
                 self.timeout = p.value
+                self.stamps.set_timeout(p.value)
+                if not self.lockstep:
+                    self._start_watchdog()
         return SetParametersResult(successful=True)
+
+    # ---- arming (real time) ---------------------------------------------------------
+    def _on_arm(self, request, response):
+        now = self._now_ns()
+        if not request.data:
+            was = self.armed
+            self._disarm("disarm requested")
+            response.success, response.message = True, "disarmed" if was else "already disarmed"
+            return response
+        if self.armed:
+            response.success, response.message = True, "already armed"
+            return response
+        age = self.stamps.age_ns(now)
+        if self.last_odom_ns is None or age is None or age > self.timeout * 1e9:
+            response.success = False
+            response.message = (f"not armed: no valid odometry on {self.topics['odom']} within "
+                                f"timeout = {self.timeout} s")
+            return response
+        newest = self.track.newest_ns
+        if newest is None or now - newest > self.timeout * 1e9:
+            response.success = False
+            response.message = (f"not armed: no reference on {self.topics['reference']} within "
+                                f"timeout = {self.timeout} s")
+            return response
+        self.armed, self.arm_ns = True, now
+        self.track.clear()      # references from before arming are the trajectory's t = 0 hold
+        self.core.zero()
+        self.zeroed = False
+        self._publish_armed()
+        self.get_logger().info(f"armed at {now * 1e-9:.3f} s: the reference starts (t = 0)")
+        response.success, response.message = True, f"armed at {now * 1e-9:.9f} s"
+        return response
+
+    def _disarm(self, why: str):
+        was = self.armed
+        self.armed = False
+        self.core.zero()
+        if self.last_odom_ns is not None:
+            self._publish(self._now_ns(), np.zeros(6))
+        if was:
+            self._publish_armed()
+            self.get_logger().info(f"disarmed ({why}): zero wrench")
+
+    def _publish_armed(self):
+        h = Header()
+        h.stamp = Clock(clock_type=ClockType.SYSTEM_TIME).now().to_msg() if self.arm_ns is None \
+            else _time_msg(self.arm_ns)
+        h.frame_id = "armed" if self.armed else "disarmed"
+        self.pub_armed.publish(h)
+
+    def on_shutdown(self):
+        """Called by run_node before the node goes: real time, zero wrench once
+        more (if anything could have been commanded), delivered before exit."""
+        if self.lockstep or self.last_odom_ns is None:
+            return
+        from rclpy.duration import Duration
+        self.armed = False
+        self.core.zero()
+        self._publish(self._now_ns(), np.zeros(6))
+        try:
+            self.pub_cmd.wait_for_all_acked(Duration(seconds=0.5))
+        except Exception:  # noqa: BLE001 - best effort at exit
+            pass
 
     # ---- inputs -------------------------------------------------------------------
     def _reject(self, reason: str, detail: str):
@@ -154,21 +303,35 @@ class ControllerNode(Node):
         self._log_reject(reason, detail)
 
     def _log_reject(self, reason: str, detail: str):
-        self.get_logger().warn(f"rejected input ({reason}): {detail}", throttle_duration_sec=2.0)
+        self.throttle.warn(reason, f"rejected input ({reason}): {detail}",
+                           self.core.rejected.get(reason))
 
     def _on_reference(self, data: bytes):
         self.received[self.topics["reference"]] += 1
         try:
             stamp, eta_d, eta_d_dot, eta_d_ddot = reference_from_cdr(data)
+        except FrameError as exc:
+            self._reject("reference_frame", str(exc))
+            return
         except MessageError as exc:
             self._reject("reference", str(exc))
             return
         ref = Reference(eta_d, eta_d_dot, eta_d_ddot)
-        self.latest_ref = (stamp, ref, self._now_ns())
         if self.lockstep:
             self.refs[stamp] = ref
             if self.pending is not None and self.pending[0] == stamp:
                 self._compute(*self.pending)
+            return
+        now = self._now_ns()
+        if stamp - now > self.future_tolerance * 1e9:
+            self._reject("reference_future", f"reference stamp {stamp * 1e-9:.3f} s is "
+                         f"{(stamp - now) * 1e-9:.3f} s ahead of the clock")
+            return
+        if now - stamp > self.timeout * 1e9:
+            self._reject("reference_stale", f"reference stamp {stamp * 1e-9:.3f} s is "
+                         f"{(now - stamp) * 1e-9:.3f} s old (timeout {self.timeout} s)")
+            return
+        self.track.add(stamp, ref)
 
     def _on_odom(self, data: bytes):
         self.received[self.topics["odom"]] += 1
@@ -186,15 +349,22 @@ class ControllerNode(Node):
             self._reject("odometry", str(exc))
             return
         stamp = item[0]
-        if self.lockstep and stamp == self.last_stamp:
-            return  # a re-published state we already answered
         if self.lockstep:
+            if stamp == self.last_stamp:
+                return  # a re-published state we already answered
             if stamp in self.refs:
                 self._compute(*item)
             else:
                 self.pending = item
-        else:
-            self._compute(*item)
+            return
+        bad = self.stamps.check(stamp, self._now_ns())
+        if bad is not None:    # stale, future, backwards: refused and counted
+            reason, detail = bad
+            if reason == "stale":
+                self.core.zero()   # a command for an old state is no command
+            self._answer(self.core.hold(self._now_ns(), item[5], reason, detail), item[7])
+            return
+        self._compute(*item)
 
     # ---- the step ---------------------------------------------------------------------
     def _compute(self, stamp, pos, quat, nu, world, body, _frame_id, child):
@@ -204,15 +374,22 @@ class ControllerNode(Node):
             for k in [k for k in self.refs if k < stamp]:
                 del self.refs[k]
         else:
-            ref = self.latest_ref[1] if self.latest_ref is not None else None
-            if ref is None or self._stale(self.latest_ref[2]):
-                self._seen(child)
-                return  # the watchdog sends zeros
+            self._seen(child)
+            if not self.armed:
+                self._publish(stamp, np.zeros(6), child)   # disarmed: the zero wrench
+                return
+            # the reference for the odometry's stamp (core.ReferenceTrack)
+            ref = self.track.at(stamp, int(self.timeout * 1e9))
+            if ref is None:
+                self.core.zero()
+                self._publish(stamp, np.zeros(6), child)
+                return
         step = self.core.step(stamp, pos, quat, nu, world, body, ref)
         if step.reason is not None:  # rejected: the last safe command, held
             self._answer(step._replace(stamp_ns=self._out_stamp(stamp)), child)
             return
-        self._seen(child)
+        if self.lockstep:
+            self._seen(child)
         self.last_stamp = stamp
         self.zeroed = False
         self._answer(step, child)
@@ -247,24 +424,31 @@ class ControllerNode(Node):
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _stale(self, t_ns) -> bool:
-        return t_ns is None or (self._now_ns() - t_ns) > self.timeout * 1e9
+    def _start_watchdog(self):
+        if self._watchdog_timer is not None:
+            self.destroy_timer(self._watchdog_timer)
+        self._watchdog_timer = self.create_timer(min(max(self.timeout / 4.0, 0.005), 0.25),
+                                                 self._watchdog, clock=self._steady)
 
     def _watchdog(self):
-        if self.last_odom_ns is None:
-            # no odometry yet: nothing was commanded, and the body frame a
-            # zero would be stamped in is unknown (a reference alone used to
-            # send zeros in the default base_link_frd to a base_link vehicle)
+        if self.last_odom_ns is None or not self.armed:
+            # no odometry yet: nothing was commanded, and the body frame a zero
+            # would be stamped in is unknown; disarmed: every odometry is answered
+            # with the zero wrench already
             return
-        odom_stale = self._stale(self.last_odom_ns)
-        ref_stale = self.latest_ref is None or self._stale(self.latest_ref[2])
+        now = self._now_ns()
+        limit = self.timeout * 1e9
+        odom_age = self.stamps.age_ns(now)
+        newest = self.track.newest_ns
+        odom_stale = odom_age is None or odom_age > limit
+        ref_stale = newest is None or now - newest > limit
         if odom_stale or ref_stale:
             if not self.zeroed:
                 what = "odometry" if odom_stale else "reference"
                 self.get_logger().warn(f"{what} older than {self.timeout} s: commanding zero wrench")
             self.zeroed = True
             self.core.zero()
-            self._publish(self._now_ns(), np.zeros(6))
+            self._publish(now, np.zeros(6))
 
     def write_stats(self, exit_reason: str):
         if not self.stats_file:
@@ -273,6 +457,24 @@ class ControllerNode(Node):
             json.dump({"node": "controller_node", "published": self.published,
                        "received": self.received, "rejected": self.rejected,
                        "exit": exit_reason}, fh)
+
+
+def _time_msg(ns: int):
+    from builtin_interfaces.msg import Time
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def _check_topic(param: str, topic) -> None:
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_topic_name import validate_topic_name
+
+    try:
+        if not isinstance(topic, str) or not topic:
+            raise InvalidTopicNameException(topic, "empty", 0)
+        validate_topic_name(topic)
+    except InvalidTopicNameException:
+        raise StartupError(f"parameter '{param}' = {topic!r}: not a valid ROS topic name "
+                           "(letters, digits, '_' and '/', not starting with a digit)") from None
 
 
 def main(argv=None):

@@ -26,6 +26,7 @@ from typing import NamedTuple
 import numpy as np
 
 from rov_description import frames
+from rov_description.contract import STATE_NAMES
 
 from .controllers.base import LawNonFinite
 from .measurement import AttitudeUnwrapper, measurement_from_state
@@ -54,8 +55,11 @@ class ControllerCore:
     (module docstring). State: the unwrapper's branch, the last safe command,
     the reject counts."""
 
-    def __init__(self, controller, euler_seed=None):
+    def __init__(self, controller, euler_seed=None, envelope=None):
         self.ctrl = controller
+        #: None, or the per-axis bound every command is clipped to (the real-time
+        #: output bound, ``clip_to_envelope``); the batch engine leaves it None
+        self.envelope = None if envelope is None else np.asarray(envelope, dtype=float)
         self.unwrapper = AttitudeUnwrapper(seed=euler_seed)
         self.last_safe_tau = np.zeros(6)
         self.rejected: dict[str, int] = {}
@@ -81,9 +85,13 @@ class ControllerCore:
         except (MessageError, ValueError) as exc:  # not a unit quaternion, J(eta) nu overflows
             return self.hold(stamp_ns, body, "odometry", str(exc))
         tau = out.tau
+        row = state_row(out, self.n_rejected)
+        if self.envelope is not None:
+            tau, clipped = clip_to_envelope(tau, self.envelope)
+            if clipped:
+                row[STATE_NAMES.index("saturated")] = 1.0
         self.last_safe_tau = tau
-        return Step(stamp_ns, tau, frames.wrench_from_frd(tau, body),
-                    state_row(out, self.n_rejected))
+        return Step(stamp_ns, tau, frames.wrench_from_frd(tau, body), row)
 
     def count(self, reason: str) -> None:
         """Count a rejected input (also those the transport refuses: a frame id, a
@@ -102,3 +110,114 @@ class ControllerCore:
         """From now on the last safe command is the zero wrench."""
         self.last_safe_tau = np.zeros(6)
 
+
+
+# ---- real time: stamps and the reference for a stamp ---------------------------------
+#: s; a stamp up to this far ahead of the node's clock is accepted (clock offset
+#: between the driver's computer and this one, NTP-synchronised: ~ms)
+FUTURE_TOLERANCE_S = 0.05
+
+
+class StampCheck:
+    """The real-time stamp policy (docs/interfaces.md, "Time and stamps"), ROS-free.
+
+    A sample stamped ``stamp_ns`` that arrives when the node's clock reads
+    ``now_ns`` is refused, with its reason, when it is
+
+        stale       now - stamp > timeout            (older than the timeout)
+        future      stamp - now > future_tolerance   (ahead of the clock)
+        backwards   stamp <= the last accepted stamp (not newer than what was answered)
+
+    and accepted otherwise (the accepted stamp becomes the last one). The
+    tolerance applies to the future only: a backwards or repeated stamp is
+    never newer information."""
+
+    def __init__(self, timeout_s: float, future_tolerance_s: float = FUTURE_TOLERANCE_S):
+        self.timeout_ns = int(timeout_s * 1e9)
+        self.future_ns = int(future_tolerance_s * 1e9)
+        self.last_ns: int | None = None
+
+    def set_timeout(self, timeout_s: float) -> None:
+        self.timeout_ns = int(timeout_s * 1e9)
+
+    def check(self, stamp_ns: int, now_ns: int):
+        """-> None (accepted) or (reason, detail)."""
+        age = now_ns - stamp_ns
+        if age > self.timeout_ns:
+            return "stale", (f"stamp {stamp_ns * 1e-9:.3f} s is {age * 1e-9:.3f} s older than "
+                             f"the clock (timeout {self.timeout_ns * 1e-9:g} s)")
+        if -age > self.future_ns:
+            return "future", (f"stamp {stamp_ns * 1e-9:.3f} s is {-age * 1e-9:.3f} s ahead of "
+                              f"the clock (tolerance {self.future_ns * 1e-9:g} s)")
+        if self.last_ns is not None and stamp_ns <= self.last_ns:
+            return "backwards", (f"stamp {stamp_ns * 1e-9:.9f} s is not newer than the last "
+                                 f"accepted one ({self.last_ns * 1e-9:.9f} s)")
+        self.last_ns = stamp_ns
+        return None
+
+    def age_ns(self, now_ns: int) -> int | None:
+        """How old the last accepted stamp is on the clock (None before the first)."""
+        return None if self.last_ns is None else now_ns - self.last_ns
+
+
+class ReferenceTrack:
+    """The references received in real time, and the one for a given stamp.
+
+    ``at(stamp)``: the newest reference stamped at or before ``stamp`` (the
+    oldest one kept if every reference is newer) carried to ``stamp`` along
+    its own derivatives over the gap dt = stamp - its stamp (a second-order
+    Taylor step, exact for eq. 36's z_d, phi_d, theta_d and for a set-point):
+
+        eta_d(stamp)     = eta_d + eta_d_dot dt + eta_d_ddot dt^2 / 2
+        eta_d_dot(stamp) = eta_d_dot + eta_d_ddot dt,   eta_d_ddot held
+
+    None when |dt| exceeds ``max_gap_ns`` (no reference close enough in time:
+    the caller treats that as a stale reference). Keeps the last ``size``."""
+
+    def __init__(self, size: int = 64):
+        self.size = size
+        self.items: list[tuple[int, object]] = []   # (stamp ns, Reference), stamp-sorted
+
+    def clear(self) -> None:
+        self.items = []
+
+    def add(self, stamp_ns: int, ref) -> None:
+        if self.items and stamp_ns <= self.items[-1][0]:
+            # out of order (or repeated): insert in place, replacing an equal stamp
+            self.items = [it for it in self.items if it[0] != stamp_ns]
+            self.items.append((stamp_ns, ref))
+            self.items.sort(key=lambda it: it[0])
+        else:
+            self.items.append((stamp_ns, ref))
+        if len(self.items) > self.size:
+            del self.items[: len(self.items) - self.size]
+
+    @property
+    def newest_ns(self) -> int | None:
+        return self.items[-1][0] if self.items else None
+
+    def at(self, stamp_ns: int, max_gap_ns: int):
+        if not self.items:
+            return None
+        base = self.items[0]
+        for it in reversed(self.items):
+            if it[0] <= stamp_ns:
+                base = it
+                break
+        dt_ns = stamp_ns - base[0]
+        if abs(dt_ns) > max_gap_ns:
+            return None
+        ref = base[1]
+        if dt_ns == 0:
+            return ref
+        dt = dt_ns * 1e-9
+        eta_d = ref.eta_d + ref.eta_d_dot * dt + 0.5 * ref.eta_d_ddot * dt * dt
+        return type(ref)(eta_d, ref.eta_d_dot + ref.eta_d_ddot * dt, ref.eta_d_ddot)
+
+
+def clip_to_envelope(tau, envelope):
+    """tau clipped per axis to +-envelope (the real-time output bound; the
+    per-axis Vehicle.tau_max until the thruster envelope replaces it) and
+    whether it changed."""
+    out = np.minimum(np.maximum(tau, -envelope), envelope)
+    return out, bool(np.any(out != tau))

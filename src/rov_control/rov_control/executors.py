@@ -56,12 +56,33 @@ def spin(executor, context=None, period: float = 0.1, logger=None) -> int:
 
 def run_node(factory, startup_errors, name: str, argv=None) -> int:
     """``main`` of a node: init, build (a startup error -> one line, exit 2),
-    spin until SIGINT or shutdown, write the node's stats, exit 0.
+    spin until SIGINT, SIGTERM or shutdown, let the node say goodbye
+    (``on_shutdown``, if it has one: the real-time controller's zero wrench),
+    write the node's stats, exit 0.
+
+    rclpy's own signal handlers are not installed: they shut the context down
+    at SIGINT, before the node could publish its last zero wrench; SIGINT and
+    SIGTERM raise KeyboardInterrupt here instead (SIGTERM is what a dying
+    parent sends, ``watch_parent``).
 
     ``factory()`` returns a node with ``lockstep`` and ``write_stats(reason)``."""
+    import signal
     import sys
 
-    rclpy.init(args=argv)
+    from rclpy.signals import SignalHandlerOptions
+
+    from rclpy._rclpy_pybind11 import RCLError
+
+    watch_parent()
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as exc:  # an unparsable command line, e.g. '-p controller:='
+        text = str(exc).split(", at ")[0]
+        print(f"{name}: error: the command line cannot be parsed: {text} (an empty value is "
+              f"written NAME:=\'\')", file=sys.stderr)
+        return 2
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
     node = None
     reason = "shutdown"
     try:
@@ -79,8 +100,48 @@ def run_node(factory, startup_errors, name: str, argv=None) -> int:
         reason = "external shutdown"
     finally:
         if node is not None:
+            if hasattr(node, "on_shutdown") and rclpy.ok():
+                try:
+                    node.on_shutdown()
+                except KeyboardInterrupt:
+                    pass
             node.write_stats(reason)
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
     return 0
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+#: the environment variable a launcher sets to have its node processes follow it
+#: (value: the launcher's pid)
+PARENT_ENV = "ROV_PARENT_PID"
+
+
+def watch_parent() -> None:
+    """If started by a launcher that set ROV_PARENT_PID: get SIGTERM when it dies
+    (Linux ``prctl(PR_SET_PDEATHSIG)`` through ctypes), so a ``kill -9`` of
+    rov-bringup does not leave nodes running; if the launcher is already gone
+    (it died between fork and here), SIGTERM now. A no-op elsewhere."""
+    import os
+    import signal
+
+    want = os.environ.get(PARENT_ENV)
+    if not want:
+        return
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux
+        return
+    try:
+        os.kill(int(want), 0)
+    except ProcessLookupError:      # the launcher died before prctl: follow it now
+        os.kill(os.getpid(), signal.SIGTERM)
+    except (ValueError, PermissionError):
+        pass

@@ -96,8 +96,20 @@ def _reference_checked(joint_names, n_points: int, positions, velocities, accele
     return arrs
 
 
+def reference_frame_checked(frame_id: str) -> str:
+    """The reference's header.frame_id: eta_d is NED / ZYX Euler (the paper's
+    convention), so only a NED world frame is accepted; FrameError otherwise
+    (an ENU ``odom`` reference used as NED would send the vehicle elsewhere)."""
+    if frame_id not in frames.NED_WORLD_FRAMES:
+        raise FrameError(f"reference header.frame_id {frame_id!r}: must be a NED world frame "
+                         f"({', '.join(frames.NED_WORLD_FRAMES)}); eta_d is NED")
+    return frame_id
+
+
 def reference_from_msg(msg: JointTrajectory):
-    """-> (stamp_ns, eta_d, eta_d_dot, eta_d_ddot); MessageError if malformed."""
+    """-> (stamp_ns, eta_d, eta_d_dot, eta_d_ddot); MessageError if malformed,
+    FrameError if its frame is not NED."""
+    reference_frame_checked(msg.header.frame_id)
     pt = msg.points[0] if len(msg.points) == 1 else None
     fields = [list(getattr(pt, f)) for f in ("positions", "velocities", "accelerations")] \
         if pt is not None else [[]] * 3
@@ -140,13 +152,21 @@ def odometry_arrays(msg):
     return stamp, pos, quat, nu, world, body
 
 
+#: | |q| - 1 | above this: the orientation is refused as not a unit quaternion.
+#: A float32 quaternion normalised by the sender (MAVROS, ArduSub) is within
+#: ~1e-7 of 1; 1e-3 leaves room for a sender that normalises loosely and refuses
+#: a quaternion that is not a rotation (|q|^2 0.64..1.69 used to pass).
+QUAT_NORM_TOLERANCE = 1e-3
+
+
 def odometry_to_ned_frd(pos, quat, nu, world: str, body: str):
     """Odometry arrays in any accepted convention -> NED/FRD (pos, unit quat, nu).
 
     The one conversion the controller node and the batch engine share."""
     qn = float(quat @ quat)
-    if not 0.5 < qn < 2.0:
-        raise MessageError(f"orientation is not a unit quaternion (|q|^2 = {qn:.3g})")
+    if not abs(math.sqrt(qn) - 1.0) <= QUAT_NORM_TOLERANCE:
+        raise MessageError(f"orientation is not a unit quaternion (|q| = {math.sqrt(qn):.6g}, "
+                           f"must be within {QUAT_NORM_TOLERANCE:g} of 1)")
     pos, quat = frames.pose_to_ned_frd(pos, quat / math.sqrt(qn), world, body)
     return pos, quat, frames.twist_to_frd(nu, body)
 
@@ -222,6 +242,7 @@ def reference_from_cdr(data: bytes):
     """CDR JointTrajectory -> (stamp_ns, eta_d, eta_d_dot, eta_d_ddot); the
     checks of ``reference_from_msg``."""
     v, info = _decode(_REF, data, "reference")
+    reference_frame_checked(info["frame_id"])
     fields = [v.get(f, ()) for f in ("positions", "velocities", "accelerations")]
     return (v["stamp"], *_reference_checked(info["joint_names"], info["n_points"], *fields))
 

@@ -4,7 +4,11 @@
 
 Lockstep (default): one sample per ``/clock`` tick, stamped with that sim
 time, so the controller gets the reference for exactly the odometry's time.
-Real time: a wall-clock timer at ``rate`` Hz. Message layout: docs/interfaces.md.
+Real time: a wall-clock timer at ``rate`` Hz; each sample is stamped with the
+node clock (Unix time) and is the trajectory at t = stamp - t_arm, where
+t_arm is the moment the controller was armed (``/rov/armed``); before arming
+(and after a disarm) it is the trajectory at t = 0, held. Never the epoch:
+eq. (36) at Unix time is z_d = -4.5e8 m. Message layout: docs/interfaces.md.
 """
 from __future__ import annotations
 
@@ -16,8 +20,11 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
-from rov_description import contract
-from rov_description.ros_params import topic_qos, undeclared_overrides
+from std_msgs.msg import Header
+
+from rov_description import contract, frames
+from rov_description.ros_params import (NamesUndeclared, armed_qos, qos_overrides, topic_qos,
+                                        undeclared_overrides)
 
 from .controllers.base import ControllerConfigError
 from .executors import run_node
@@ -36,10 +43,15 @@ class StartupError(RuntimeError):
     pass
 
 
-class TrajectoryNode(Node):
+class TrajectoryNode(NamesUndeclared, Node):
     def __init__(self, **kw):
         super().__init__("trajectory_node", **kw)
-        dp = self.declare_parameter
+
+        def dp(name, default, desc):
+            try:
+                return self.declare_parameter(name, default, desc)
+            except Exception as exc:  # wrong type or out of range
+                raise StartupError(f"parameter '{name}': {exc}") from None
         name = dp("trajectory", "spiral36", _desc(
             "reference: " + ", ".join(TRAJECTORIES), read_only=True)).value
         self.lockstep = dp("lockstep", True, _desc(
@@ -56,6 +68,11 @@ class TrajectoryNode(Node):
         self.frame_id = dp("frame_id", contract.WORLD_FRAME, _desc("world frame of eta_d", read_only=True)).value
         topic = dp("topic", contract.REFERENCE, _desc("reference topic", read_only=True)).value
         self.stats_file = dp("stats_file", "", _desc("write counts here (JSON) on exit", read_only=True)).value
+        if self.frame_id not in frames.NED_WORLD_FRAMES:
+            raise StartupError(f"parameter 'frame_id' = {self.frame_id!r}: must be a NED world "
+                               f"frame ({', '.join(frames.NED_WORLD_FRAMES)}); eta_d is NED")
+        if not isinstance(self.lockstep, bool):
+            raise StartupError(f"parameter 'lockstep': must be true or false, got {self.lockstep!r}")
         if name not in TRAJECTORIES:
             raise StartupError(f"parameter 'trajectory': unknown trajectory {name!r} "
                                f"(available: {', '.join(TRAJECTORIES)})")
@@ -71,7 +88,8 @@ class TrajectoryNode(Node):
             raise StartupError(f"trajectory '{name}': {exc}") from None
         self.prefix = name
         self.add_on_set_parameters_callback(self._on_set)
-        self.pub = self.create_publisher(JointTrajectory, topic, QOS)
+        qo = qos_overrides()
+        self.pub = self.create_publisher(JointTrajectory, topic, QOS, qos_overriding_options=qo)
         self.topic = topic
         self.last_tick_ns = None   # lockstep: the latest /clock tick
         self.last_sent_ns = -1     # lockstep: the latest stamp published
@@ -79,8 +97,12 @@ class TrajectoryNode(Node):
         self.received = {contract.CLOCK: 0}
         if self.lockstep:
             # raw CDR in and out (rov_description.cdr says why)
-            self.create_subscription(Clock, contract.CLOCK, self._on_clock, QOS, raw=True)
+            self.create_subscription(Clock, contract.CLOCK, self._on_clock, QOS, raw=True,
+                                     qos_overriding_options=qo)
         else:
+            self.t_arm_ns = None   # the controller's arm time: the reference's t = 0
+            self.create_subscription(Header, contract.ARMED, self._on_armed, armed_qos(),
+                                     qos_overriding_options=qo)
             self.create_timer(1.0 / rate, self._on_timer)
         self.get_logger().info(f"trajectory '{name}' on {topic} ({'lockstep' if self.lockstep else f'{rate} Hz'})")
         for w in undeclared_overrides(self):
@@ -96,8 +118,9 @@ class TrajectoryNode(Node):
                 return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
-    def publish_at(self, t_ns: int):
-        r = self.traj.sample(t_ns * 1e-9)
+    def publish_at(self, t_ns: int, t0_ns: int = 0):
+        """The sample for trajectory time (t_ns - t0_ns), stamped t_ns."""
+        r = self.traj.sample((t_ns - t0_ns) * 1e-9)
         self.pub.publish(run_encoder(self.frame_id).reference(t_ns, r))
         self.published[self.topic] += 1
 
@@ -124,8 +147,21 @@ class TrajectoryNode(Node):
                     self.publish_at(tj)
                     self.last_sent_ns = tj
 
+    def _on_armed(self, msg: Header):
+        """The controller's arming state: armed -> t = 0 at its stamp; disarmed -> hold t = 0."""
+        if msg.frame_id == "armed":
+            self.t_arm_ns = msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
+            self.get_logger().info(f"controller armed at {self.t_arm_ns * 1e-9:.3f} s: "
+                                   f"the trajectory starts (t = 0)")
+        else:
+            if self.t_arm_ns is not None:
+                self.get_logger().info("controller disarmed: holding the trajectory at t = 0")
+            self.t_arm_ns = None
+
     def _on_timer(self):
-        self.publish_at(self.get_clock().now().nanoseconds)
+        now = self.get_clock().now().nanoseconds
+        # before arming: t = 0 (the start pose), stamped now
+        self.publish_at(now, now if self.t_arm_ns is None else min(self.t_arm_ns, now))
 
     def write_stats(self, exit_reason):
         if self.stats_file:

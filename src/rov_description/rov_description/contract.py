@@ -22,6 +22,10 @@ ODOM = "/rov/odom"
 REFERENCE = "/rov/reference"
 CMD_WRENCH = "/rov/cmd_wrench"
 CONTROLLER_STATE = "/rov/controller/state"
+#: real time only: the controller's arming state (std_msgs/Header: stamp = the
+#: moment it was armed, the reference's t = 0; frame_id = "armed" | "disarmed"),
+#: reliable, transient local, depth 1 (docs/interfaces.md, "Arming")
+ARMED = "/rov/armed"
 
 #: the topics of a run, in the order a step publishes them (the lockstep protocol),
 #: with their ROS 2 types
@@ -32,6 +36,11 @@ TOPICS = {
     CMD_WRENCH: "geometry_msgs/msg/WrenchStamped",
     CONTROLLER_STATE: "sensor_msgs/msg/JointState",
 }
+
+#: the topics of a real-time run (a vehicle driver publishes the odometry):
+#: the run's topics without /clock, with the arming state
+REALTIME_TOPICS = {**{t: ty for t, ty in TOPICS.items() if t != CLOCK},
+                   ARMED: "std_msgs/msg/Header"}
 
 #: which node publishes which topics (the graph waits for them at start-up)
 PUBLISHERS = {

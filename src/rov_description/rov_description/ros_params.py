@@ -45,3 +45,74 @@ def undeclared_overrides(node) -> list[str]:
         out.append(f"parameter '{name}' was given but this node has no such parameter: ignored"
                    + (f" (did you mean {', '.join(near)}?)" if near else ""))
     return out
+
+
+def qos_overrides():
+    """``qos_overriding_options`` for every publisher and subscription of the
+    nodes: the standard ``qos_overrides.<topic>.<publisher|subscription>.<policy>``
+    parameters (history, depth, reliability, durability) act on it. Without it
+    rclpy ignores them without a word (ros2-facts.md)."""
+    from rclpy.qos_overriding_options import QoSOverridingOptions
+
+    return QoSOverridingOptions.with_default_policies()
+
+
+def realtime_odometry_qos():
+    """The odometry subscription in real time: best effort (matches best-effort
+    and reliable publishers: MAVROS uses the sensor-data QoS), keep_last 1 (only
+    the newest sample is ever answered, no queue of minutes-old ones)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def armed_qos():
+    """/rov/armed: reliable, transient local, depth 1 (a late subscriber gets
+    the current state)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class NamesUndeclared:
+    """Mixin for a Node: a run-time set of a parameter the node does not have
+    is refused naming it (rclpy's own reason, "Invalid access to undeclared
+    parameter(s): []", names nothing), with the nearest declared names."""
+
+    def set_parameters_atomically(self, parameter_list):
+        from rcl_interfaces.msg import SetParametersResult
+
+        declared = set(self.list_parameters([], 0).names)
+        unknown = [p.name for p in parameter_list if p.name not in declared]
+        if unknown and not self._allow_undeclared_parameters:
+            texts = []
+            for name in unknown:
+                near = difflib.get_close_matches(name, sorted(declared), n=3, cutoff=0.5)
+                texts.append(f"parameter '{name}' is not a parameter of this node"
+                             + (f" (did you mean {', '.join(near)}?)" if near else ""))
+            return SetParametersResult(successful=False, reason="; ".join(texts))
+        return super().set_parameters_atomically(parameter_list)
+
+
+class ReasonThrottle:
+    """One log throttle per reject reason (rclpy's ``throttle_duration_sec`` is
+    one per call site, so a frequent reason hid every other)."""
+
+    def __init__(self, logger, period_s: float = 2.0):
+        import time
+
+        self._time = time.monotonic
+        self.logger, self.period = logger, period_s
+        self.last: dict[str, float] = {}
+
+    def warn(self, reason: str, text: str, count: int | None = None) -> bool:
+        now = self._time()
+        if now - self.last.get(reason, -1e18) < self.period:
+            return False
+        self.last[reason] = now
+        self.logger.warn(text + (f" [{count} so far]" if count is not None else ""))
+        return True

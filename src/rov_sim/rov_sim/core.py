@@ -73,15 +73,28 @@ class SimCore:
         return p, q, frames.twist_from_frd(x[7:13], self.body)
 
     # ---- the command policy -----------------------------------------------------------
-    def check_command(self, stamp_ns: int, frame_id: str, tau):
+    def check_command(self, stamp_ns: int, frame_id: str, tau, now_ns: int | None = None,
+                      future_tolerance_ns: int = 0, timeout_ns: int | None = None):
         """-> (tau_frd, None, "") for a command to accept, (None, "duplicate", "") for
         the one already accepted (an answer to a re-published state), or
         (None, reason, text) for one to reject: a frame other than ``body_frame``,
-        NaN/Inf, a stamp older than the last accepted command."""
+        NaN/Inf, a stamp older than the last accepted command.
+
+        Real time (``now_ns``, the simulator's wall clock): also a stamp more than
+        ``future_tolerance_ns`` ahead of it ("future": one command stamped 1 h
+        ahead used to lock out every later, correctly stamped one until the
+        clock passed it) or more than ``timeout_ns`` behind it ("stale")."""
         if frame_id != self.body_frame:
             return None, "wrong_frame", f"frame_id {frame_id!r}, expected {self.body_frame!r}"
         if not all(map(math.isfinite, tau)):
             return None, "non_finite", f"wrench {list(tau)} holds NaN/Inf"
+        if now_ns is not None:
+            if stamp_ns - now_ns > future_tolerance_ns:
+                return None, "future", (f"stamp {stamp_ns * 1e-9:.3f} s is "
+                                        f"{(stamp_ns - now_ns) * 1e-9:.3f} s ahead of the clock")
+            if timeout_ns is not None and now_ns - stamp_ns > timeout_ns:
+                return None, "stale", (f"stamp {stamp_ns * 1e-9:.3f} s is "
+                                       f"{(now_ns - stamp_ns) * 1e-9:.3f} s old")
         if stamp_ns == self.last_applied_ns:
             return None, "duplicate", ""
         if self.last_applied_ns is not None and stamp_ns < self.last_applied_ns:

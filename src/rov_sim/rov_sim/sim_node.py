@@ -31,7 +31,7 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
 from rov_description import cdr, contract, frames
-from rov_description.ros_params import topic_qos, undeclared_overrides
+from rov_description.ros_params import qos_overrides, topic_qos, undeclared_overrides
 from rov_description.vehicle import VehicleError, load_vehicle
 
 from .core import SimCore
@@ -40,6 +40,8 @@ from .plant import Disturbance, Plant, PlantDiverged, Uncertainty
 QOS = topic_qos()  # every topic of the sim, as the contract says
 CLOCK_TOPIC = contract.CLOCK
 NS = 1_000_000_000
+#: real time: a command stamped further ahead of the wall clock is refused
+FUTURE_TOLERANCE_NS = 50_000_000
 
 
 class StartupError(RuntimeError):
@@ -207,10 +209,14 @@ class SimNode(Node):
         self.exit_reason = None
         self.exit_code = 0
 
-        self.pub_odom = self.create_publisher(Odometry, self.odom_topic, QOS)
-        self.pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, QOS) if self.lockstep else None
+        qo = qos_overrides()   # qos_overrides.<topic>.<publisher|subscription>.<policy>
+        self.pub_odom = self.create_publisher(Odometry, self.odom_topic, QOS,
+                                              qos_overriding_options=qo)
+        self.pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, QOS, qos_overriding_options=qo) \
+            if self.lockstep else None
         # raw CDR in and out (rov_description.cdr says why)
-        self.create_subscription(WrenchStamped, self.cmd_topic, self._on_cmd, QOS, raw=True)
+        self.create_subscription(WrenchStamped, self.cmd_topic, self._on_cmd, QOS, raw=True,
+                                 qos_overriding_options=qo)
         self.published = {self.odom_topic: 0}
         if self.lockstep:
             self.published[CLOCK_TOPIC] = 0
@@ -268,8 +274,15 @@ class SimNode(Node):
         except cdr.CdrError as exc:
             return self._reject("malformed", f"wrench: {exc}")
         ns = values["stamp"]
-        tau, reason, text = self.core.check_command(ns, info["frame_id"],
-                                                    values["force"] + values["torque"])
+        if self.lockstep:
+            tau, reason, text = self.core.check_command(ns, info["frame_id"],
+                                                        values["force"] + values["torque"])
+        else:  # real time: the stamp judged against the wall clock (no lock-out)
+            tau, reason, text = self.core.check_command(
+                ns, info["frame_id"], values["force"] + values["torque"],
+                now_ns=self.get_clock().now().nanoseconds,
+                future_tolerance_ns=FUTURE_TOLERANCE_NS,
+                timeout_ns=int(self.cfg["command_timeout"] * NS))
         if reason == "duplicate":
             self.duplicates += 1  # an answer to a re-published state: already applied
             return
