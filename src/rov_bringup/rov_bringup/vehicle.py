@@ -169,7 +169,9 @@ def run_vehicle(exp: dict, out: Path, *, arm: bool = False, duration: float = 0.
     qos = {t: recorder_qos() for t in contract.REALTIME_TOPICS}
     qos[contract.ODOM] = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                                     reliability=ReliabilityPolicy.BEST_EFFORT)
-    recorder = Recorder(node, writer, contract.REALTIME_TOPICS, qos, times="receive")
+    # log time = the stamp (wall clock in real time; the recorder drains without a
+    # time source, recorder.py)
+    recorder = Recorder(node, writer, contract.REALTIME_TOPICS, qos, times="stamp")
     stop_rec = threading.Event()
     rec_errors: list = []
 

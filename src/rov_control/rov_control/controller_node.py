@@ -151,6 +151,8 @@ class ControllerNode(NamesUndeclared, Node):
         envelope = model.vehicle.tau_max if (not self.lockstep and self.use_envelope) else None
         self.envelope = envelope
         self.core = ControllerCore(self.ctrl, euler_seed=seed, envelope=envelope)
+        if not self.lockstep:
+            self._warm_up(seed)
         qo = qos_overrides()
         self.pub_cmd = self.create_publisher(WrenchStamped, topics["cmd"], QOS,
                                              qos_overriding_options=qo)
@@ -197,6 +199,15 @@ class ControllerNode(NamesUndeclared, Node):
                f"{'per-axis tau_max' if envelope is not None else 'off'})"))
         for w in undeclared_overrides(self):
             self.get_logger().warn(w)
+
+    def _warm_up(self, seed):
+        """Real time: one step on a dummy state before anything can be armed, so
+        the first real command does not wait for the compiled kernels to load
+        (or, with a stale cache, compile: seconds)."""
+        z = np.zeros(6)
+        self.core.step(0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), z, "ned", "frd",
+                       Reference(z, z, z))
+        self.core.reset(seed)
 
     # ---- parameters -------------------------------------------------------------
     def _declare(self, name, default, desc, rule=None):
