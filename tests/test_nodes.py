@@ -233,9 +233,10 @@ def test_nan_unknown_frame_and_stale_odometry(procs, driver, tmp_path):
     def computed():
         return [wrench(m) for _, m in driver.commands() if wrench(m).any()]
 
+    _arm(driver, send)   # real time: nothing but zero before the arm service (issue 14)
     for _ in range(5):
         send()
-        time.sleep(0.02)
+        time.sleep(0.05)
     # (until both odometry and reference have arrived the watchdog may send zeros)
     assert wait_for(lambda: len(computed()) >= 3, 5.0)
     good = computed()[-1]
@@ -245,9 +246,11 @@ def test_nan_unknown_frame_and_stale_odometry(procs, driver, tmp_path):
     last = wrench(driver.commands()[-1][1])
     send(pos=(math.nan, 0, 0))                        # NaN: rejected, last safe output held
     assert wait_for(lambda: len(driver.commands()) > n0, 3.0)
+    time.sleep(0.15)
     held = wrench(driver.commands()[n0][1])
     assert np.array_equal(held, last)
     send(world="map_enu_typo")                        # unknown frame: refused, never guessed
+    time.sleep(0.15)  # (real time keeps only the newest odometry sample)
     send(body="base_footprint")
     time.sleep(0.2)
     # stale: stop publishing -> zero wrench within the timeout (0.4 s) plus a watchdog period
@@ -279,6 +282,7 @@ def test_malformed_cdr_is_rejected_and_counted(procs, driver, tmp_path):
                                       (1, 0, 0, 0), np.zeros(6)))
     for data in (good[:60], b"\x00\x01\x00\x00" + b"\xff" * 40, b"\x00\x01"):
         driver.pub_odom.publish(data)
+        time.sleep(0.15)  # real time keeps only the newest odometry sample
     driver.pub_ref.publish(b"\x00\x01\x00\x00\x01\x00")
     time.sleep(1.0)
     assert p.poll() is None
@@ -349,12 +353,17 @@ def _real_driver_checks(procs, driver):
     rng = np.random.default_rng(1)
     pos_ned = np.array([10.0, 5.0, 0.5])
     q_ned = frames.euler_to_quat(0.0, 0.0, 0.3)
-    t_end = time.monotonic() + 2.0
-    while time.monotonic() < t_end:
+
+    def one():
         p_enu, q_enu = frames.pose_from_ned_frd(pos_ned + rng.normal(0, 0.01, 3), q_ned, "enu", "flu")
         nu = frames.twist_from_frd(rng.normal(0, 0.01, 6), "flu")
         driver.pub_odom.publish(odom_msg(node.get_clock().now().to_msg(), p_enu, q_enu, nu,
                                          "odom", "base_link"))
+
+    _arm(driver, one)
+    t_end = time.monotonic() + 2.0
+    while time.monotonic() < t_end:
+        one()
         time.sleep(0.02)
     cmds = driver.commands()
     assert len(cmds) >= 50, len(cmds)
@@ -366,6 +375,19 @@ def _real_driver_checks(procs, driver):
     for p in (ctrl, traj):
         rc, out = procs.stop(p)
         assert rc == 0, out
+
+
+def _arm(driver, send):
+    from std_srvs.srv import SetBool
+    c = driver.node.create_client(SetBool, "/controller_node/arm")
+    assert c.wait_for_service(timeout_sec=20.0)
+    for _ in range(40):
+        send()
+        time.sleep(0.05)
+        r = _call(driver.node, c, SetBool.Request(data=True))
+        if r.success:
+            return
+    pytest.fail(f"not armed: {r.message}")
 
 
 def test_trajectory_lockstep_one_tick_ahead_and_no_double_answers(procs, rclpy_context):
