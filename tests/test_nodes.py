@@ -207,7 +207,7 @@ def test_runtime_parameter_changes(procs, driver):
 def test_unknown_plugin_refused_and_each_plugin_selected_by_name(procs):
     for name in ("ptnftsmc", "nftsmc", "ftsmc", "ptsmc"):
         p = procs.start(controller_args("-p", f"controller:={name}"))
-        time.sleep(2.0)
+        time.sleep(4.0)  # start-up ~2 s here, the real-time warm-up step included
         assert p.poll() is None
         rc, out = procs.stop(p)
         assert rc == 0 and f"controller '{name}'" in out, out
