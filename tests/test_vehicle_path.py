@@ -410,9 +410,11 @@ def test_sim_node_future_command_does_not_lock_out(procs, rclpy_context, tmp_pat
     ("odom_topic:=bad_topic!", ["odom_topic", "bad_topic!"]),
     ("controller:=", ["controller"]),
     ("euler_seed:=[.nan,0.0,0.0]", ["euler_seed", "finite"]),
+    ("use_sim_time:=true", ["use_sim_time", "wall clock"]),
 ])
 def test_controller_startup_errors_are_one_line(procs, arg, words):
-    p = procs.start([str(BIN / "controller_node"), "--ros-args", "-p", arg])
+    p = procs.start([str(BIN / "controller_node"), "--ros-args", "-p", "lockstep:=false",
+                     "-p", arg])
     out, _ = p.communicate(timeout=30)
     assert p.returncode == 2, out
     assert "Traceback" not in out, out

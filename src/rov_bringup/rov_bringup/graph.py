@@ -86,8 +86,11 @@ class _Progress:
 
 def _start(name, module, params_file, env, log_dir):
     log = open(log_dir / f"{name}.log", "w")
+    # ROV_PARENT_PID: the node follows this process (a kill -9 of it leaves no node
+    # running; rov_control.executors.watch_parent)
     p = subprocess.Popen([sys.executable, "-m", module, "--ros-args", "--params-file", str(params_file)],
-                         env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+                         env={**env, "ROV_PARENT_PID": str(os.getpid())}, stdout=log,
+                         stderr=subprocess.STDOUT, start_new_session=True)
     p._log = log  # noqa: SLF001 - closed in _stop
     return p
 
