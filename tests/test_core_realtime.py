@@ -43,8 +43,9 @@ def test_reference_track_carries_the_reference_to_the_stamp():
     assert tr.at(10 * NS, NS) is r
     assert tr.at(12 * NS, NS) is None                          # gap beyond the limit
     tr.add(11 * NS, Reference(np.zeros(6), np.zeros(6), np.zeros(6)))
-    assert tr.at(11 * NS + 1, NS).eta_d[0] == 0.0              # the newest at or before
+    assert tr.at(11 * NS + 1, NS).eta_d[0] == 0.0              # the nearest in time
     assert tr.at(10 * NS + 1, NS).eta_d[0] == pytest.approx(1.0, abs=1e-6)
+    assert tr.at(10 * NS + 6 * NS // 10, NS).eta_d[0] == 0.0   # nearer to the later one
     for k in range(10):
         tr.add((20 + k) * NS, r)
     assert len(tr.items) == 4 and tr.newest_ns == 29 * NS

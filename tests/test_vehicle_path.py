@@ -87,6 +87,7 @@ def sender(driver, ref=REF):
         rr = r or ref.sample(0.0)
         driver.pub_ref.publish(reference_to_msg(now if ref_stamp_ns is None else ref_stamp_ns,
                                                 rr.eta_d, rr.eta_d_dot, rr.eta_d_ddot, ref_frame))
+        time.sleep(0.02)   # the reference first (two topics: no order across them)
         driver.pub_odom.publish(odom_msg(_time(now if stamp_ns is None else stamp_ns), pos, quat,
                                          nu, world, body))
     return send
@@ -107,6 +108,9 @@ def armed(procs, driver, tmp_path):
     send = sender(driver)
     r = arm(driver, send=send)
     assert r.success, r.message
+    for _ in range(3):
+        send()
+        time.sleep(GAP)
     return p, send, stats
 
 
@@ -312,7 +316,7 @@ def test_overflowing_odometry_answered_with_last_safe_command_not_a_traceback(pr
     assert p.poll() is None
     assert all(np.all(np.isfinite(wrench(m))) for _, m in driver.commands())
     st, out = stats_of(procs, p, stats)
-    assert sum(st["rejected"].values()) >= 2, st
+    assert st["rejected"].get("odometry") == 2, st   # eta_dot = J(eta) nu overflows: held
 
 
 def test_absurd_finite_inputs_are_held_and_counted(procs, driver, armed):
@@ -333,9 +337,9 @@ def test_absurd_finite_inputs_are_held_and_counted(procs, driver, armed):
     assert all(np.all(np.isfinite(wrench(m))) for _, m in driver.commands())
     assert all(np.all(np.isfinite(s.position)) for s in states)
     st, _ = stats_of(procs, p, stats)
-    # |p| and the twist 1e300 overflow the law, q1 = 1e-320 is no unit quaternion: held,
-    # counted. A reference 1e300 away is answered (finite state, the bounded command).
-    assert st["rejected"].get("law_non_finite", 0) + st["rejected"].get("odometry", 0) == 3, st
+    # |p|, the twist and the reference 1e300 overflow the law, q1 = 1e-320 is no unit
+    # quaternion: each held and counted
+    assert st["rejected"].get("law_non_finite", 0) + st["rejected"].get("odometry", 0) == 4, st
 
 
 # ---- 6. reference frame ----------------------------------------------------------------
@@ -413,8 +417,8 @@ def test_sim_node_future_command_does_not_lock_out(procs, rclpy_context, tmp_pat
     ("use_sim_time:=true", ["use_sim_time", "wall clock"]),
 ])
 def test_controller_startup_errors_are_one_line(procs, arg, words):
-    p = procs.start([str(BIN / "controller_node"), "--ros-args", "-p", "lockstep:=false",
-                     "-p", arg])
+    extra = [] if arg.startswith("lockstep") else ["-p", "lockstep:=false"]
+    p = procs.start([str(BIN / "controller_node"), "--ros-args", *extra, "-p", arg])
     out, _ = p.communicate(timeout=30)
     assert p.returncode == 2, out
     assert "Traceback" not in out, out

@@ -163,10 +163,11 @@ class StampCheck:
 class ReferenceTrack:
     """The references received in real time, and the one for a given stamp.
 
-    ``at(stamp)``: the newest reference stamped at or before ``stamp`` (the
-    oldest one kept if every reference is newer) carried to ``stamp`` along
-    its own derivatives over the gap dt = stamp - its stamp (a second-order
-    Taylor step, exact for eq. 36's z_d, phi_d, theta_d and for a set-point):
+    ``at(stamp)``: the reference stamped nearest to ``stamp`` (before or
+    after: the reference and the odometry come on two topics, so the one for
+    a sample may arrive just after it) carried to ``stamp`` along its own
+    derivatives over the gap dt = stamp - its stamp (a second-order Taylor
+    step, exact for eq. 36's z_d, phi_d, theta_d and for a set-point):
 
         eta_d(stamp)     = eta_d + eta_d_dot dt + eta_d_ddot dt^2 / 2
         eta_d_dot(stamp) = eta_d_dot + eta_d_ddot dt,   eta_d_ddot held
@@ -199,11 +200,7 @@ class ReferenceTrack:
     def at(self, stamp_ns: int, max_gap_ns: int):
         if not self.items:
             return None
-        base = self.items[0]
-        for it in reversed(self.items):
-            if it[0] <= stamp_ns:
-                base = it
-                break
+        base = min(self.items, key=lambda it: abs(stamp_ns - it[0]))
         dt_ns = stamp_ns - base[0]
         if abs(dt_ns) > max_gap_ns:
             return None
