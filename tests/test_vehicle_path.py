@@ -67,8 +67,8 @@ def arm(driver, data=True, send=None, tries=40):
     return r
 
 
-def set_param(driver, name, value, kind=ParameterType.PARAMETER_DOUBLE):
-    c = driver.node.create_client(SetParameters, "/controller_node/set_parameters")
+def set_param(driver, name, value, kind=ParameterType.PARAMETER_DOUBLE, node="controller_node"):
+    c = driver.node.create_client(SetParameters, f"/{node}/set_parameters")
     v = ParameterValue(type=kind)
     if kind == ParameterType.PARAMETER_DOUBLE:
         v.double_value = value
@@ -448,11 +448,16 @@ def test_non_unit_quaternions_are_rejected(procs, driver, armed):
     assert st["rejected"].get("odometry") == 3, st
 
 
-def test_unknown_parameter_is_refused_naming_it(procs, driver):
-    p = procs.start(controller_args())
-    r = set_param(driver, "timout", 1.0)
+@pytest.mark.parametrize("exe, given, near", [
+    ("controller_node", "timout", "timeout"),
+    ("trajectory_node", "rat", "rate"),
+    ("sim_node", "duraton", "duration"),
+])
+def test_unknown_parameter_is_refused_naming_it(procs, driver, exe, given, near):
+    p = procs.start([str(BIN / exe), "--ros-args", "-p", "lockstep:=false"])
+    r = set_param(driver, given, 1.0, node=exe)
     assert not r.successful
-    assert "timout" in r.reason and "timeout" in r.reason, r.reason
+    assert f"'{given}'" in r.reason and near in r.reason, r.reason
     procs.stop(p)
 
 

@@ -109,6 +109,11 @@ class TrajectoryNode(NamesUndeclared, Node):
             self.get_logger().warn(w)
 
     def _on_set(self, params):
+        for p in params:
+            if p.name == "use_sim_time" and p.value and not self.lockstep:
+                return SetParametersResult(successful=False, reason=(
+                    "parameter 'use_sim_time': real time (lockstep false) stamps the reference "
+                    "with the wall clock; it cannot be switched to sim time"))
         changes = {p.name[len(self.prefix) + 1:]: p.value for p in params
                    if p.name.startswith(self.prefix + ".")}
         if changes:

@@ -31,7 +31,8 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
 from rov_description import cdr, contract, frames
-from rov_description.ros_params import qos_overrides, topic_qos, undeclared_overrides
+from rov_description.ros_params import (NamesUndeclared, qos_overrides, topic_qos,
+                                        undeclared_overrides)
 from rov_description.vehicle import VehicleError, load_vehicle
 
 from .core import SimCore
@@ -177,7 +178,7 @@ def build_config(values: dict) -> dict:
     return c
 
 
-class SimNode(Node):
+class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is refused naming it
     def __init__(self, **kw):
         super().__init__("sim_node", **kw)
         values = {}
