@@ -557,3 +557,54 @@ def _state_errors(bag):
                          np.linalg.norm([m.position[j] for j in i])))
     t_last = rows[-1][0]
     return max(e for t, e in rows if t > t_last - 4.0)
+
+
+def _readme_real_vehicle_commands():
+    """The README's real-vehicle `ros2 run` lines (after 'Beside the driver')."""
+    text = (HERE.parent / "README.md").read_text()
+    part = text[text.index("Beside the"):]
+    lines = [ln.strip() for ln in part.splitlines() if ln.strip().startswith("ros2 run")][:2]
+    assert len(lines) == 2 and all("lockstep:=false" in ln for ln in lines), lines
+    return [ln.split()[3:] for ln in lines]   # [exe, --ros-args, ...]
+
+
+def test_readme_ros2_run_commands_track_a_mavros_like_driver(procs, tmp_path, driver):
+    """The README's commands verbatim (console scripts for `ros2 run <pkg>`, a
+    SetBool client for `ros2 service call`) beside the MAVROS-like driver."""
+    from rov_description.vehicle import load_vehicle
+    log = tmp_path / "driver.jsonl"
+    nodes = [procs.start([str(BIN / cmd[0]), *cmd[1:]]) for cmd in _readme_real_vehicle_commands()]
+    drv = procs.start([sys.executable, str(HERE / "mavros_driver.py"), "--log", str(log),
+                       "--run-for", "14", "--silent-after", "11",
+                       "--initial-eta", "10.3", "5.2", "0.2", "0.0", "0.0", "1.4"])
+    c = driver.node.create_client(SetBool, "/controller_node/arm")
+    assert c.wait_for_service(timeout_sec=20.0)
+    r = None
+    for _ in range(100):
+        r = _call(driver.node, c, SetBool.Request(data=True))
+        if r.success:
+            break
+        time.sleep(0.1)
+    assert r.success, r.message
+    t_arm = time.time()
+    drv.wait(timeout=30)
+    ev = [json.loads(line) for line in log.read_text().splitlines()]
+    cmds = [e for e in ev if e["ev"] == "cmd"]
+    silent = next(e["t"] for e in ev if e["ev"] == "silent")
+    nonzero = [e for e in cmds if any(e["tau"])]
+    assert nonzero and nonzero[0]["t"] - t_arm < 5.0
+    tau = np.array([frames.wrench_to_frd(np.array(e["tau"]), "flu") for e in cmds])
+    assert np.all(np.isfinite(tau))
+    assert np.all(np.abs(tau) <= load_vehicle("bluerov2_heavy").tau_max * (1 + 1e-9))
+    # tracking: the true position against the helix at the driver's last armed second
+    odo = [e for e in ev if e["ev"] == "odom" and silent - 1.0 < e["t"] <= silent]
+    helix = make_trajectory("helix")
+    err = max(np.linalg.norm(np.array(e["eta"][:3]) - helix.sample(e["t"] - t_arm).eta_d[:3])
+              for e in odo)
+    print(f"README commands: |e_pos| over the last armed second {err:.3f} m")
+    assert err < 1.0
+    zero = next(e["t"] for e in cmds if e["t"] > silent and not any(e["tau"]))
+    assert zero - silent < 1.0
+    for p in nodes:
+        rc, out = procs.stop(p)
+        assert rc == 0, out
