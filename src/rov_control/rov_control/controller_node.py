@@ -438,7 +438,8 @@ class ControllerNode(NamesUndeclared, Node):
     def _start_watchdog(self):
         if self._watchdog_timer is not None:
             self.destroy_timer(self._watchdog_timer)
-        self._watchdog_timer = self.create_timer(min(max(self.timeout / 4.0, 0.005), 0.25),
+        # timeout / 10 (at most 0.1 s): the zero follows the timeout within 10 %
+        self._watchdog_timer = self.create_timer(min(max(self.timeout / 10.0, 0.005), 0.1),
                                                  self._watchdog, clock=self._steady)
 
     def _watchdog(self):
