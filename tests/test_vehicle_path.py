@@ -608,3 +608,20 @@ def test_readme_ros2_run_commands_track_a_mavros_like_driver(procs, tmp_path, dr
     for p in nodes:
         rc, out = procs.stop(p)
         assert rc == 0, out
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--duration", "-1"], ["--duration", ">= 0"]),
+    (["--silence", "0"], ["--silence", "> 0"]),
+    (["no_such_experiment"], ["no_such_experiment"]),
+])
+def test_vehicle_command_refuses_bad_input_in_one_line(args, words, tmp_path):
+    r = subprocess.run([str(BIN / "rov-bringup"), "vehicle", *args, "--out",
+                        str(tmp_path / "x")], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "Traceback" not in r.stderr
+    line = r.stderr.strip().splitlines()[-1]
+    assert line.startswith("rov-bringup: error:"), r.stderr
+    for w in words:
+        assert w in line, line
+    assert not (tmp_path / "x").exists()
