@@ -93,9 +93,9 @@ def test_parameter_table_matches_the_declared_parameters(rclpy_context):
 
 @pytest.mark.parametrize("reason", ["stale", "future", "backwards", "reference_future",
                                     "reference_stale", "reference_frame", "frame_id",
-                                    "law_non_finite"])
+                                    "law_non_finite", "infeasible_tc"])
 def test_every_reject_reason_of_the_code_is_documented(reason):
     src = (Path(__file__).resolve().parents[1] / "src" / "rov_control" / "rov_control")
-    code = (src / "controller_node.py").read_text() + (src / "core.py").read_text()
+    code = "".join(f.read_text() for f in src.rglob("*.py"))
     assert f'"{reason}"' in code
     assert f"`{reason}`" in DOC.read_text()

@@ -21,6 +21,7 @@ the two agree to the last bit by construction.
 """
 from __future__ import annotations
 
+import inspect
 from typing import NamedTuple
 
 import numpy as np
@@ -28,7 +29,6 @@ import numpy as np
 from rov_description import frames
 from rov_description.contract import STATE_NAMES
 
-from .controllers.base import LawNonFinite
 from .measurement import AttitudeUnwrapper, measurement_from_state
 from .messages import MessageError, odometry_to_ned_frd, state_row
 
@@ -60,6 +60,12 @@ class ControllerCore:
         #: None, or the per-axis bound every command is clipped to (the real-time
         #: output bound, ``clip_to_envelope``); the batch engine leaves it None
         self.envelope = None if envelope is None else np.asarray(envelope, dtype=float)
+        # the sample's time for a plugin whose compute takes it (a law with memory);
+        # a plugin written against compute(meas, ref) keeps working
+        try:
+            self._with_t = "t" in inspect.signature(controller.compute).parameters
+        except (TypeError, ValueError):
+            self._with_t = False
         self.unwrapper = AttitudeUnwrapper(seed=euler_seed)
         self.last_safe_tau = np.zeros(6)
         self.rejected: dict[str, int] = {}
@@ -79,11 +85,14 @@ class ControllerCore:
         try:
             p, q, nu = odometry_to_ned_frd(position, quaternion, twist, world, body)
             meas = measurement_from_state(p, q, nu, self.unwrapper)
-            out = self.ctrl.compute(meas, ref)
-        except LawNonFinite as exc:   # absurd but finite inputs
-            return self.hold(stamp_ns, body, "law_non_finite", str(exc))
-        except (MessageError, ValueError) as exc:  # not a unit quaternion, J(eta) nu overflows
-            return self.hold(stamp_ns, body, "odometry", str(exc))
+            out = (self.ctrl.compute(meas, ref, t=stamp_ns * 1e-9) if self._with_t
+                   else self.ctrl.compute(meas, ref))
+        except (MessageError, ValueError) as exc:
+            # not a unit quaternion, J(eta) nu overflows: 'odometry'; a law that
+            # overflows (LawNonFinite) or a plugin that refuses the step names its
+            # own reason (exc.reason)
+            return self.hold(stamp_ns, body, getattr(exc, "reason", None) or "odometry",
+                             str(exc))
         tau = out.tau
         row = state_row(out, self.n_rejected)
         if self.envelope is not None:

@@ -28,6 +28,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.task import Future
+from sensor_msgs.msg import JointState
 from rosgraph_msgs.msg import Clock
 
 from rov_description import cdr, contract, frames
@@ -35,8 +36,9 @@ from rov_description.ros_params import (NamesUndeclared, qos_overrides, topic_qo
                                         undeclared_overrides)
 from rov_description.vehicle import VehicleError, load_vehicle
 
+from . import schema
 from .core import SimCore
-from .plant import Disturbance, Plant, PlantDiverged, Uncertainty
+from .plant import Disturbance, PlantDiverged, Uncertainty
 
 QOS = topic_qos()  # every topic of the sim, as the contract says
 CLOCK_TOPIC = contract.CLOCK
@@ -68,114 +70,86 @@ def _desc(text, lo=None, hi=None, ilo=None, ihi=None):
     return d
 
 
-#: name -> (default, descriptor). Floats are written as floats (ROS is strict).
-PARAMS = {
-    "vehicle": ("bluerov2_heavy", _desc("true plant's vehicle: shipped name or YAML path")),
-    "dt": (0.001, _desc("RK4 step, s", 1e-6, 0.1)),
-    "control_period": (0.001, _desc(
-        "s between published states (an integer multiple of dt; the wrench is held over it)",
-        1e-6, 10.0)),
-    "initial_eta": ([0.0] * 6, _desc(
-        "initial pose [x y z phi theta psi], m and rad, NED / ZYX Euler (any real angles)")),
-    "initial_nu": ([0.0] * 6, _desc("initial body velocity [u v w p q r], m/s and rad/s, FRD")),
-    "uncertainty.dM": (0.0, _desc("true M = (1 + dM) M (relative error, > -1)", -1.0, 100.0)),
-    "uncertainty.dC": (0.0, _desc("true C(nu) = (1 + dC) C(nu) (> -1)", -1.0, 100.0)),
-    "uncertainty.dD": (0.0, _desc("true D(nu) = (1 + dD) D(nu) (> -1)", -1.0, 100.0)),
-    "uncertainty.dg": (0.0, _desc("true g = (1 + dg) g (> -1)", -1.0, 100.0)),
-    "disturbance.constant": ([0.0] * 6, _desc(
-        "constant part of tau_d, body [X Y Z K M N], N and N m")),
-    "disturbance.amplitude": ([0.0] * 6, _desc(
-        "amplitude of the sinusoidal part of tau_d (>= 0), per axis")),
-    "disturbance.frequency_hz": ([0.0] * 6, _desc("frequency of the sinusoid (>= 0), Hz")),
-    "disturbance.phase": ([0.0] * 6, _desc("phase of the sinusoid, rad")),
-    "disturbance.current_ned": ([0.0] * 3, _desc(
-        "constant irrotational water current, NED m/s (enters C_A and D via nu_r)")),
-    "saturate": (False, _desc("clip the wrench per axis to the vehicle's thruster limits")),
-    "lockstep": (True, _desc(
-        "true: sim time, publish /clock, wait for each command; false: real time (wall clock)")),
-    "duration": (0.0, _desc("sim s to run, then publish the final state and exit; 0 = forever",
-                            0.0, 1e7)),
-    "command_timeout": (5.0, _desc(
-        "wall s; lockstep: stop with an error if the awaited command does not come; "
-        "real time: a command older than this is zeroed", 1e-3, 3600.0)),
-    "startup_timeout": (60.0, _desc(
-        "wall s to wait for the graph and for the first command (lockstep)", 1e-3, 3600.0)),
-    "republish_period": (0.5, _desc(
-        "wall s; lockstep: publish the current /clock + odometry again if no command came",
-        1e-3, 3600.0)),
-    "world_frame": (contract.WORLD_FRAME, _desc(
-        "odometry header.frame_id: " + ", ".join(frames.NED_WORLD_FRAMES + frames.ENU_WORLD_FRAMES)
-        + " (NED or ENU pose)")),
-    "body_frame": (contract.BODY_FRAME, _desc(
-        "odometry child_frame_id and the required command frame: "
-        + ", ".join(frames.FRD_BODY_FRAMES + frames.FLU_BODY_FRAMES) + " (FRD or FLU)")),
-    "odom_topic": (contract.ODOM, _desc("nav_msgs/Odometry output")),
-    "cmd_topic": (contract.CMD_WRENCH, _desc("geometry_msgs/WrenchStamped input")),
-    "min_odom_subscribers": (1, _desc(
-        "lockstep: matched odometry subscribers (and >= 1 command publisher) to wait for "
-        "before the first publication", ilo=0, ihi=1000)),
-    "stats_file": ("", _desc("if set, JSON counts written here on exit")),
-    "executor": ("events", _desc(
-        "rclpy executor: 'events' (rclpy.experimental.EventsExecutor, the faster one) or "
-        "'single' (SingleThreadedExecutor)")),
-}
+def _params() -> dict:
+    """name -> (default, descriptor), generated from ``rov_sim.schema.SimNodeParams``
+    (the one schema of the plant and simulator fields). Floats are floats (ROS
+    types a parameter by its default and refuses 1 for a double)."""
+    out = {}
+    for name, default, text, rng, rule in schema.flat_fields(schema.SimNodeParams):
+        if isinstance(default, int) and not isinstance(default, bool):
+            d = _desc(text, ilo=rng[0], ihi=rng[1]) if rng else _desc(text)
+        elif isinstance(default, float) and rng:
+            d = _desc(text, rng[0], rng[1])
+        else:
+            d = _desc(text)
+        if not rng and rule not in ("true or false",):
+            d.description += f": {rule}"
+        out[name] = (default, d)
+    return out
 
 
-def _num(name, v):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise StartupError(f"parameter '{name}': must be a finite number, got {v!r}")
-    return float(v)
+#: name -> (default, descriptor), from the schema
+PARAMS = _params()
+
+
+def _rule(name: str) -> str:
+    """What parameter ``name`` allows, in words (from the schema)."""
+    return schema.allowed(schema.SimNodeParams, tuple(name.split(".", 1)))
 
 
 def build_config(values: dict) -> dict:
     """Validate raw parameter values (name -> value) into the run's configuration.
 
-    Pure (no ROS); raises StartupError naming the parameter and the rule."""
+    Pure (no ROS); every rule is ``rov_sim.schema.SimNodeParams``'s; raises
+    StartupError naming the parameter, the rule and the value."""
+    try:
+        spec = schema.check(schema.SimNodeParams, schema.nest(dict(values)))
+    except schema.SchemaError as exc:
+        name = exc.field.split("[", 1)[0]
+        raise StartupError(f"parameter '{name}': "
+                           + (exc.rule if exc.field == name else str(exc))) from None
     c = dict(values)
-    dt, cp = _num("dt", c["dt"]), _num("control_period", c["control_period"])
-    n_sub = round(cp / dt)
-    if n_sub < 1 or abs(n_sub * dt - cp) > 1e-9 * cp:
-        raise StartupError(f"parameter 'control_period' = {cp}: must be an integer multiple "
-                           f"of dt = {dt} (>= dt)")
-    cp_ns = round(cp * NS)
-    if abs(cp_ns - cp * NS) > 1e-3:
-        raise StartupError(f"parameter 'control_period' = {cp}: must be a whole number of ns")
-    c["n_sub"], c["cp_ns"] = n_sub, cp_ns
-    dur = _num("duration", c["duration"])
-    if dur < 0:
-        raise StartupError(f"parameter 'duration' = {dur}: must be >= 0 (0 = run forever)")
+    for name, _d, _t, _r, _w in schema.flat_fields(schema.SimNodeParams):
+        head, _, sub = name.partition(".")
+        c[name] = getattr(getattr(spec, head), sub) if sub else getattr(spec, head)
+    dt, cp = c["dt"], c["control_period"]
+    c["n_sub"], c["cp_ns"] = round(cp / dt), round(cp * NS)
+    dur = c["duration"]
     # the run ends at the first control instant at or after duration
     c["k_end"] = math.ceil(dur / cp - 1e-9) if dur > 0 else 0
-    for name in ("initial_eta", "initial_nu"):
-        a = list(c[name])
-        if len(a) != 6 or not all(isinstance(v, float) and math.isfinite(v) for v in a):
-            raise StartupError(f"parameter '{name}': must be 6 finite doubles, got {a}")
-    try:
-        c["uncertainty"] = Uncertainty(**{k: c[f"uncertainty.{k}"] for k in ("dM", "dC", "dD", "dg")})
-        c["disturbance"] = Disturbance(**{k: list(c[f"disturbance.{k}"]) for k in (
-            "constant", "amplitude", "frequency_hz", "phase", "current_ned")})
-    except ValueError as exc:
-        name = str(exc).split(":")[0].split(" ")[0]
-        pname = name.replace("Uncertainty.", "uncertainty.").replace("Disturbance.", "disturbance.")
-        raise StartupError(f"parameter '{pname}': {exc}") from None
-    try:
-        c["world"] = frames.world_convention(c["world_frame"])
-    except ValueError as exc:
-        raise StartupError(f"parameter 'world_frame': {exc}") from None
-    try:
-        c["body"] = frames.body_convention(c["body_frame"])
-    except ValueError as exc:
-        raise StartupError(f"parameter 'body_frame': {exc}") from None
-    if c["executor"] not in ("events", "single"):
-        raise StartupError(f"parameter 'executor' = {c['executor']!r}: must be 'events' or 'single'")
-    for name in ("odom_topic", "cmd_topic"):
-        if not c[name] or not c[name].startswith("/"):
-            raise StartupError(f"parameter '{name}' = {c[name]!r}: must be an absolute topic name")
+    c["spec"] = spec
+    c["uncertainty"] = Uncertainty(**spec.uncertainty.model_dump())
+    c["disturbance"] = Disturbance(**spec.disturbance.model_dump())
+    c["world"] = frames.world_convention(c["world_frame"])
+    c["body"] = frames.body_convention(c["body_frame"])
     try:
         c["vehicle_obj"] = load_vehicle(c["vehicle"])
-    except VehicleError as exc:
+    except VehicleError as exc:  # pragma: no cover - the schema loaded it already
         raise StartupError(f"parameter 'vehicle': {exc}") from None
     return c
+
+
+def _given(node, name):
+    """The value given for ``name`` on the command line or in a params file."""
+    p = (getattr(node, "_parameter_overrides", None) or {}).get(name)
+    return None if p is None else p.value
+
+
+def _refused(name, default, given, exc) -> StartupError:
+    """One line for a value rclpy refused at declaration (wrong type, out of range)."""
+    shown = schema.show(list(given) if given is not None and not isinstance(
+        given, (str, bool, int, float)) else given)
+    hint = ""
+    floaty = isinstance(default, float) or (isinstance(default, list) and default
+                                            and isinstance(default[0], float))
+    if floaty and (isinstance(given, int) and not isinstance(given, bool)
+                   or (given is not None and not isinstance(given, (str, bool, int, float))
+                       and any(isinstance(x, int) and not isinstance(x, bool) for x in given))):
+        hint = " (ROS reads 1 as an integer: write floats as floats, 1.0, not 1)"
+    if given is None:
+        return StartupError(f"parameter '{name}': must be {_rule(name)}; rclpy refused the "
+                            f"given value ({str(exc).splitlines()[0]})")
+    return StartupError(f"parameter '{name}': must be {_rule(name)}, got {shown}{hint}")
 
 
 class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is refused naming it
@@ -185,25 +159,22 @@ class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is re
         for name, (default, desc) in PARAMS.items():
             try:
                 values[name] = self.declare_parameter(name, default, desc).value
-            except Exception as exc:  # wrong type or out of range from a params file
-                floaty = isinstance(default, float) or (
-                    isinstance(default, list) and isinstance(default[0], float))
-                hint = " (write floats as floats: 1.0, not 1)" if floaty else ""
-                raise StartupError(f"parameter '{name}': {exc}{hint}; "
-                                   f"{desc.description}") from None
+            except Exception as exc:  # wrong type or out of range (command line, params file)
+                raise _refused(name, default, _given(self, name), exc) from None
+            if values[name] is None:
+                # '-p initial_eta:=[]': ROS cannot type an empty list and leaves it unset
+                raise StartupError(f"parameter '{name}': must be {_rule(name)}, got an empty "
+                                   f"value (ROS leaves [] untyped)")
         if self.get_parameter("use_sim_time").value:
             raise StartupError("parameter 'use_sim_time': the simulator makes the clock; "
                                "it must run on the wall clock (use_sim_time false)")
         c = self.cfg = build_config(values)
         self.lockstep = bool(c["lockstep"])
-        plant = Plant(c["vehicle_obj"], dt=c["dt"], uncertainty=c["uncertainty"],
-                      disturbance=c["disturbance"], saturate=c["saturate"])
-        plant.reset(c["initial_eta"], c["initial_nu"], t0=0.0)
         # the step itself, ROS-free (rov_sim.core): this node decodes commands,
         # calls the core and encodes its odometry
-        self.core = SimCore(plant, c["n_sub"], c["cp_ns"], c["k_end"], c["world_frame"],
-                            c["body_frame"])
-        self.plant = plant
+        self.core = SimCore.build(c["spec"], c["vehicle_obj"], c["initial_eta"], c["initial_nu"],
+                                  c["world_frame"], c["body_frame"])
+        self.plant = self.core.plant
         self.world_frame, self.body_frame = c["world_frame"], c["body_frame"]
         self.odom_topic, self.cmd_topic = c["odom_topic"], c["cmd_topic"]
         self.done = Future()
@@ -211,14 +182,35 @@ class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is re
         self.exit_code = 0
 
         qo = qos_overrides()   # qos_overrides.<topic>.<publisher|subscription>.<policy>
-        self.pub_odom = self.create_publisher(Odometry, self.odom_topic, QOS,
-                                              qos_overriding_options=qo)
-        self.pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, QOS, qos_overriding_options=qo) \
-            if self.lockstep else None
+        self.pub_odom = self.create_publisher(Odometry, self.odom_topic, QOS, qos_overriding_options=qo)
+        # with a sensor model the exact state as well (contract.GROUND_TRUTH)
+        self.pub_truth = None
+        if self.core.sensor is not None:
+            self.pub_truth = self.create_publisher(Odometry, contract.GROUND_TRUTH, QOS, qos_overriding_options=qo)
+            self._enc_truth = cdr.Encoder(contract.WORLD_FRAME, contract.BODY_FRAME, (), ())
+        # what the actuator model did over each control period (contract.ACTUATOR_TOPICS)
+        act = self.core.actuators
+        self.pub_applied = self.pub_thrust = None
+        if act is not None:
+            self.pub_applied = self.create_publisher(WrenchStamped, contract.APPLIED_WRENCH, QOS, qos_overriding_options=qo)
+            self._enc_applied = cdr.Encoder(self.world_frame, contract.BODY_FRAME, (), ())
+            if act.kind == "thrusters":
+                self.pub_thrust = self.create_publisher(JointState, contract.THRUSTERS, QOS, qos_overriding_options=qo)
+                self._enc_thrust = cdr.JointStateEncoder(contract.BODY_FRAME, act.names)
+        self.pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, QOS, qos_overriding_options=qo) if self.lockstep else None
         # raw CDR in and out (rov_description.cdr says why)
-        self.create_subscription(WrenchStamped, self.cmd_topic, self._on_cmd, QOS, raw=True,
-                                 qos_overriding_options=qo)
+        if c["command_input"] == "thrusters":
+            self.sub_cmd = self.create_subscription(JointState, c["thruster_command_topic"],
+                                                    self._on_thrust_cmd, QOS, raw=True, qos_overriding_options=qo)
+            self._joint = cdr.Decoder(cdr.JOINT_STATE)
+            self.cmd_topic = c["thruster_command_topic"]
+        else:
+            self.sub_cmd = self.create_subscription(WrenchStamped, self.cmd_topic, self._on_cmd,
+                                                    QOS, raw=True, qos_overriding_options=qo)
         self.published = {self.odom_topic: 0}
+        for pub in (self.pub_applied, self.pub_thrust, self.pub_truth):
+            if pub is not None:
+                self.published[pub.topic_name] = 0
         if self.lockstep:
             self.published[CLOCK_TOPIC] = 0
         self.received = {self.cmd_topic: 0}
@@ -229,6 +221,8 @@ class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is re
         self.awaited_ns = None          # lockstep: stamp of the state waiting for its command
         self.last_cmd_wall = None       # real time: monotonic time of the last accepted command
         self.started = False
+        self.t_ready = None
+        self.wait_for_topics = [t.strip() for t in c["wait_for_topics"].split(",") if t.strip()]
         self.t_start = time.monotonic()
         self.t_pub = self.t_wait = self.t_start
         # odometry and /clock as CDR bytes; the reference and state names are unused here
@@ -251,6 +245,9 @@ class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is re
     def _publish_state(self, ns: int):
         self.pub_odom.publish(self._enc.odometry(ns, *self.core.odometry()))
         self.published[self.odom_topic] += 1
+        if self.pub_truth is not None:
+            self.pub_truth.publish(self._enc_truth.odometry(ns, *self.core.truth()))
+            self.published[contract.GROUND_TRUTH] += 1
         # /clock after the odometry: the odometry is on the critical path of the
         # lockstep loop (the controller answers it), the tick is not (the
         # trajectory node publishes its samples one tick ahead; docs/architecture.md,
@@ -284,13 +281,32 @@ class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is re
                 now_ns=self.get_clock().now().nanoseconds,
                 future_tolerance_ns=FUTURE_TOLERANCE_NS,
                 timeout_ns=int(self.cfg["command_timeout"] * NS))
+        self._command(ns, tau, None, reason, text)
+
+    def _on_thrust_cmd(self, data: bytes):
+        """Per-thruster forces (command_input thrusters): JointState effort by name."""
+        topic = self.cfg["thruster_command_topic"]
+        self.received[topic] += 1
+        if self.done.done():
+            return
+        try:
+            values, info = self._joint.decode(data)
+        except cdr.CdrError as exc:
+            return self._reject("malformed", f"thruster command: {exc}")
+        ns = values["stamp"]
+        f, reason, text = self.core.check_thrust_command(ns, info["name"], values["effort"])
+        tau = None if f is None else self.core.actuators.model.B @ f
+        self._command(ns, tau, f, reason, text)
+
+    def _command(self, ns, tau, forces, reason, text):
+        """A checked command (wrench, or per-thruster forces with their wrench B f)."""
         if reason == "duplicate":
             self.duplicates += 1  # an answer to a re-published state: already applied
             return
         if reason is not None:
             return self._reject(reason, text)
         if not self.lockstep:
-            self.core.accept(ns, tau)
+            self.core.accept(ns, tau, forces)
             self.last_cmd_wall = time.monotonic()
             return
         if ns != self.awaited_ns:
@@ -299,17 +315,28 @@ class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is re
             reason = "stamp_in_past" if self.awaited_ns is not None and ns < self.awaited_ns \
                 else "not_awaited_stamp"
             return self._reject(reason, f"stamp {ns * 1e-9:.9f} s, {what}")
-        self.core.accept(ns, tau)
+        self.core.accept(ns, tau, forces)
         try:
-            self.core.advance(tau)
+            self.core.advance(tau, forces)
         except PlantDiverged as exc:
             return self._finish(1, f"error: {exc}")
+        self._publish_actuators(ns)
         if self.core.finished:
             self._publish_state(self.core.stamp_ns)
             return self._finish(0, "duration_reached")
         self.awaited_ns = self.core.stamp_ns
         self._publish_state(self.awaited_ns)
         self.t_wait = self.t_pub
+
+    def _publish_actuators(self, ns: int):
+        """The realised wrench and thruster forces of the period that started at ``ns``."""
+        core = self.core
+        if self.pub_applied is not None:
+            self.pub_applied.publish(self._enc_applied.wrench(ns, core.applied))
+            self.published[contract.APPLIED_WRENCH] += 1
+        if self.pub_thrust is not None:
+            self.pub_thrust.publish(self._enc_thrust.encode(ns, core.actuators.f_cmd, core.thrust))
+            self.published[contract.THRUSTERS] += 1
 
     # ---- lockstep watchdog --------------------------------------------------------------
     def _watchdog(self):
@@ -319,8 +346,16 @@ class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is re
         c = self.cfg
         if not self.started:
             n_sub = self.pub_odom.get_subscription_count()
-            n_pub = self.count_publishers(self.cmd_topic)
-            if n_sub >= c["min_odom_subscribers"] and n_pub >= 1:
+            n_pub = self.sub_cmd.get_publisher_count()   # matched, not just discovered
+            n_clk = self.pub_clock.get_subscription_count() if self.pub_clock is not None else 0
+            missing = [t for t in self.wait_for_topics if self.count_publishers(t) < 1]
+            ready = (n_sub >= c["min_odom_subscribers"] and n_pub >= 1 and not missing
+                     and n_clk >= c["min_clock_subscribers"])
+            if ready and self.t_ready is None:
+                self.t_ready = now   # discovery -> matching: the launcher's 0.2 s settle
+            if not ready:
+                self.t_ready = None
+            if ready and now - self.t_ready >= (0.2 if self.wait_for_topics else 0.0):
                 self.started = True
                 self.awaited_ns = 0
                 self._publish_state(0)
@@ -331,7 +366,9 @@ class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is re
                 self._finish(1, f"error: graph not ready after startup_timeout = "
                              f"{c['startup_timeout']} s: {n_sub} of {c['min_odom_subscribers']} "
                              f"odometry subscribers matched on {self.odom_topic}, {n_pub} "
-                             f"publisher(s) on {self.cmd_topic} (need >= 1)")
+                             f"publisher(s) on {self.cmd_topic} (need >= 1), {n_clk} of "
+                             f"{c['min_clock_subscribers']} /clock subscribers"
+                             + (f", no publisher on {', '.join(missing)}" if missing else ""))
             return
         first = self.core.last_applied_ns is None
         limit = c["startup_timeout"] if first else c["command_timeout"]
@@ -349,8 +386,9 @@ class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is re
             return
         fresh = (self.last_cmd_wall is not None
                  and time.monotonic() - self.last_cmd_wall <= self.cfg["command_timeout"])
+        forces = None
         if fresh:
-            tau = self.core.last_tau
+            tau, forces = self.core.last_tau, self.core.last_forces
         else:
             if self.last_cmd_wall is not None:
                 if self.stale_periods == 0:
@@ -358,10 +396,12 @@ class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is re
                                            f"{self.cfg['command_timeout']} s: zero wrench")
                 self.stale_periods += 1
             tau = np.zeros(6)
+        now_ns = self.get_clock().now().nanoseconds
         try:
-            self.core.advance(tau)
+            self.core.advance(tau, forces)
         except PlantDiverged as exc:
             return self._finish(1, f"error: {exc}")
+        self._publish_actuators(now_ns)
         self._publish_state(self.get_clock().now().nanoseconds)
         if self.core.finished:
             self._finish(0, "duration_reached")
@@ -416,8 +456,65 @@ def make_executor(kind: str = "events", context=None):
     return SingleThreadedExecutor(context=context)
 
 
+def _yaml_problem(exc) -> str:
+    mark = getattr(exc, "problem_mark", None)
+    where = f"line {mark.line + 1}: " if mark is not None else ""
+    return where + (getattr(exc, "problem", None) or str(exc).splitlines()[0])
+
+
+def check_ros_args(argv) -> None:
+    """StartupError for what rcl would refuse at ``rclpy.init`` with a traceback
+    (and a log line of its own): an empty or unparsable ``-p NAME:=VALUE``, a
+    list of mixed types, and a ``--params-file`` that cannot be read or is
+    not YAML. rcl reads values as YAML, as here."""
+    import yaml
+
+    args = list(argv)
+    if "--ros-args" not in args:
+        return
+    args = args[args.index("--ros-args") + 1:]
+    for i, a in enumerate(args):
+        nxt = args[i + 1] if i + 1 < len(args) else None
+        if a in ("-p", "--param") and nxt is not None and ":=" in nxt:
+            name, _, value = nxt.partition(":=")
+            rule = _rule(name) if name in PARAMS else "a value"
+            if value == "":
+                raise StartupError(f"parameter '{name}': empty value in '{a} {nxt}': must be "
+                                   f"{rule}")
+            try:
+                v = yaml.safe_load(value)
+            except yaml.YAMLError as exc:
+                raise StartupError(f"parameter '{name}': {value!r} is not a YAML value "
+                                   f"({_yaml_problem(exc)}): must be {rule}") from None
+            if isinstance(v, list) and len({type(x) for x in v}) > 1:
+                raise StartupError(f"parameter '{name}': a list must hold values of one type "
+                                   f"(floats as floats: 1.0, not 1), got {value}: must be {rule}")
+        if a == "--params-file" and nxt is not None:
+            try:
+                with open(nxt, "rb") as fh:
+                    raw = fh.read()
+            except OSError as exc:
+                raise StartupError(f"--params-file {nxt}: cannot be read "
+                                   f"({exc.strerror or exc}): give a readable ROS 2 "
+                                   f"parameters YAML file") from None
+            try:
+                yaml.safe_load(raw)
+            except yaml.YAMLError as exc:
+                raise StartupError(f"--params-file {nxt}: not valid YAML "
+                                   f"({_yaml_problem(exc)})") from None
+
+
 def main(argv=None):
-    rclpy.init(args=argv)
+    try:
+        check_ros_args(sys.argv if argv is None else argv)
+        rclpy.init(args=argv)
+    except StartupError as exc:
+        print(f"sim_node: error: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:  # rcl refused the ROS arguments (RCLError)
+        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"sim_node: error: bad ROS arguments: {why}", file=sys.stderr)
+        return 2
     node = None
     code = 0
     try:

@@ -38,7 +38,41 @@ CONTRACT = {
     TOPIC_WRENCH: (cdr.WRENCH_STAMPED, False),
     TOPIC_STATE: (cdr.JOINT_STATE, False),
 }
+#: optional topics of runs with an actuator model (contract.ACTUATOR_TOPICS):
+#: read when present, no warning when absent (the paper's runs have none)
+TOPIC_APPLIED = contract.APPLIED_WRENCH
+TOPIC_THRUSTERS = contract.THRUSTERS
+ACTUATOR_CONTRACT = {
+    TOPIC_APPLIED: cdr.WRENCH_STAMPED,
+    TOPIC_THRUSTERS: cdr.JOINT_STATE,
+    # the simulator's exact state, next to the noisy odometry of a run with a
+    # sensing model: the errors are measured on it when it is there
+    contract.GROUND_TRUTH: cdr.ODOMETRY,
+}
 RUN_RECORD = "rov_run"
+
+
+@dataclass
+class Actuation:
+    """What the simulator's actuator model recorded (``/rov/applied_wrench``,
+    ``/rov/thrusters``) and its configuration from the run record. Each
+    message stamped t_k covers the control period [t_k, t_k+1). Times in s
+    from the run's first odometry stamp, like Run.t."""
+    kind: str                    # actuators.kind of the record, else from the topics
+    config: dict                 # the record's experiment 'actuators' section ({} if unknown)
+    vehicle: str | None          # the record's experiment 'vehicle' (name or path)
+    vehicle_record: dict         # rov_run 'vehicle_json' ({} if absent)
+    t_applied: np.ndarray        # (A,) s
+    tau_applied: np.ndarray      # (A, 6) realised body FRD wrench
+    tau_cmd: np.ndarray          # (A, 6) /rov/cmd_wrench of the same stamp (NaN rows: none)
+    t_thr: np.ndarray            # (T,) s
+    names: tuple                 # thruster names, column order of f_alloc / f_real
+    f_alloc: np.ndarray          # (T, n) N, allocated force after the dead band (position[])
+    f_real: np.ndarray           # (T, n) N, realised mean force over the period (effort[])
+
+    @property
+    def has_thrusters(self) -> bool:
+        return self.t_thr.size > 0
 
 
 class SkipBag(Exception):
@@ -73,6 +107,12 @@ class Run:
     counts: dict = field(default_factory=dict)     # topic -> messages read
     warnings: list = field(default_factory=list)
     truncated: bool = False
+    # the whole reference (own stamps, not aligned): for the wrench it needs
+    t_ref: np.ndarray | None = None          # (R,) s
+    ref_eta_d: np.ndarray | None = None      # (R, 6)
+    ref_eta_d_dot: np.ndarray | None = None  # (R, 6), NaN where not recorded
+    ref_eta_d_ddot: np.ndarray | None = None  # (R, 6), NaN where not recorded
+    actuation: Actuation | None = None       # runs with an actuator model
 
     @property
     def duration(self) -> float:
@@ -184,6 +224,16 @@ def _open_reader(bag_dir: Path):
         raise SkipBag(f"cannot read the bag: {type(exc).__name__}: {exc}") from None
 
 
+def _all_names(decoded) -> tuple:
+    """Every ``name`` of a JointState stream, in order of first appearance."""
+    out: list = []
+    for row in decoded.infos("name"):
+        for n in row or ():
+            if n not in out:
+                out.append(n)
+    return tuple(out)
+
+
 def load_run(bag_dir) -> Run:
     """Read one bag directory into a Run; raises SkipBag with the reason."""
     bag_dir = Path(bag_dir)
@@ -232,8 +282,19 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
         raise SkipBag(f"missing topic(s) {', '.join(missing)}; the bag holds "
                       f"{_describe_topics(topics)}")
 
+    extra = []
+    for t, ty in ACTUATOR_CONTRACT.items():
+        ti = topics.get(t)
+        if ti is None:
+            continue
+        if ti.type != ty:
+            warnings.append(f"{t} has type {ti.type}, expected {ty}: ignored (no actuator "
+                            "metrics from it)")
+            continue
+        extra.append(t)
+
     truncated = bool(getattr(reader, "truncated", False))
-    wanted = [t for t in CONTRACT if t in topics]
+    wanted = [t for t in CONTRACT if t in topics] + extra
     raw: dict[str, list] = {t: [] for t in wanted}
     try:
         for topic, _log, _pub, data in reader.messages(topics=wanted):
@@ -252,7 +313,8 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
             raise SkipBag(f"topic {t} is in the bag but holds no message"
                           + (" (the bag is truncated)" if truncated else ""))
 
-    dec = {t: cdr.decode_many(CONTRACT[t][0], raw[t]) for t in wanted}
+    dec = {t: cdr.decode_many(CONTRACT[t][0] if t in CONTRACT else ACTUATOR_CONTRACT[t], raw[t])
+           for t in wanted}
     raw.clear()
     for t, d in dec.items():
         if d.bad:
@@ -260,8 +322,13 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
             warnings.append(f"{t}: {len(d.bad)} message(s) could not be decoded "
                             f"(first, #{i}: {why}); ignored")
 
-    # -- odometry
+    # -- odometry: the errors are the vehicle's, so the simulator's exact state
+    # when the run has a sensing model (the odometry then carries the sensor's
+    # noise and latency; the controller saw that, the metrics judge the vehicle)
     od = dec[TOPIC_ODOM]
+    truth = dec.get(contract.GROUND_TRUTH) is not None and dec[contract.GROUND_TRUTH].valid.any()
+    if truth:
+        od = dec[contract.GROUND_TRUTH]
     st = od.stamp_ns()
     idx, dup = _dedupe(np.where(od.valid, st, np.iinfo(np.int64).max))
     idx = idx[od.valid[idx]]
@@ -315,6 +382,8 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
                       "toolkit's reference is NED ('odom_ned', docs/architecture.md)")
     keep = np.isfinite(eta_d_all).all(1)
     t_rf, eta_d_all = t_rf[keep], eta_d_all[keep]
+    ref_dot = rf.named("velocities", "joint_names", DOFS)[ridx][keep]
+    ref_ddot = rf.named("accelerations", "joint_names", DOFS)[ridx][keep]
     if t_rf.size == 0:
         raise SkipBag(f"{TOPIC_REFERENCE}: no sample with all six positions finite")
 
@@ -348,9 +417,10 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
     e = np.empty((t.size, 6))
     e[:, :3] = pos - eta_d[:, :3]
     e[:, 3:] = att - eta_d[:, 3:]
-    e_source = {d: "odometry - reference" for d in DOFS}
+    src = "ground truth" if truth else "odometry"
+    e_source = {d: f"{src} - reference" for d in DOFS}
     for d in ATT_DOFS:
-        e_source[d] = "odometry - reference (nearest 2 pi branch / ZYX twin)"
+        e_source[d] = f"{src} - reference (nearest 2 pi branch / ZYX twin)"
 
     # -- controller state
     t_state = np.zeros(0)
@@ -360,19 +430,15 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
         sst = sd.stamp_ns()
         sidx, _ = _dedupe(np.where(sd.valid, sst, np.iinfo(np.int64).max))
         sidx = sidx[sd.valid[sidx]]
-        names = []
-        for nm in sd.infos("name"):
-            for n in nm or ():
-                if n not in names:
-                    names.append(n)
-        vals = sd.named("position", "name", tuple(names))[sidx]
+        names = _all_names(sd)
+        vals = sd.named("position", "name", names)[sidx]
         s_ns = sst[sidx]
         t_state = (s_ns - t0) * 1e-9
         state = {n: vals[:, j] for j, n in enumerate(names)}
         k = _match(s_ns, t_ns)
         hit = k >= 0
         for i, d in enumerate(DOFS):
-            if i < 3:
+            if i < 3 or truth:   # the controller's errors are of its noisy measurement
                 continue
             col = state.get(f"e.{d}")
             if col is None:
@@ -388,7 +454,7 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
                     e[~ok, i] = ref + wrap_angle(e[~ok, i] - ref)
                 e_source[d] = ("controller state e." + d
                                + ("" if ok.all() else f" ({int(ok.sum())} of {ok.size} samples)"))
-        if not any(f"e.{d}" in state for d in ATT_DOFS):
+        if not truth and not any(f"e.{d}" in state for d in ATT_DOFS):
             warnings.append(f"{TOPIC_STATE} has no 'e.<angle>' values: Euler errors from "
                             "odometry vs reference")
     eta = eta_d + e
@@ -396,6 +462,7 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
 
     # -- wrench
     t_tau = np.zeros(0)
+    t_tau_ns = np.zeros(0, dtype=np.int64)
     tau = np.zeros((0, 6))
     if TOPIC_WRENCH in dec and dec[TOPIC_WRENCH].n:
         wd = dec[TOPIC_WRENCH]
@@ -411,7 +478,8 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
         if bad.any():
             warnings.append(f"{TOPIC_WRENCH}: {int(bad.sum())} non-finite wrench(es) ignored")
         tau = tau[~bad]
-        t_tau = (wst[widx][~bad] - t0) * 1e-9
+        t_tau_ns = wst[widx][~bad]
+        t_tau = (t_tau_ns - t0) * 1e-9
     elif TOPIC_WRENCH in dec:
         warnings.append(f"topic {TOPIC_WRENCH} holds no message: command metrics unavailable")
 
@@ -426,6 +494,7 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
                                  else name)
     gains = _json_or(rec.get("gains_json"), {})
     tc = _float_or_none(rec.get("tc"))
+    actuation = _actuation(dec, rec, t0, t_tau_ns, tau, warnings) if extra else None
     return Run(
         path=str(bag_dir), label=label, suite=rec.get("suite", ""),
         controller=rec.get("controller", ""), tc=tc,
@@ -435,7 +504,86 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
         node_stats=_json_or(rec.get("node_stats_json"), {}),
         t=t, eta=eta, eta_d=eta_d, e=e, q=q, nu=np.hstack([lin, ang]),
         t_tau=t_tau, tau=tau, t_state=t_state, state=state, t0_ns=t0,
-        e_source=e_source, counts=counts, warnings=warnings, truncated=truncated)
+        e_source=e_source, counts=counts, warnings=warnings, truncated=truncated,
+        t_ref=(t_rf - t0) * 1e-9, ref_eta_d=eta_d_all, ref_eta_d_dot=ref_dot,
+        ref_eta_d_ddot=ref_ddot, actuation=actuation)
+
+
+def _experiment(rec: dict, warnings: list) -> dict:
+    """The record's resolved experiment (``experiment_yaml``), {} if absent."""
+    text = rec.get("experiment_yaml")
+    if not text:
+        return {}
+    import yaml
+
+    try:
+        exp = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        warnings.append(f"rov_run experiment_yaml cannot be read ({type(exc).__name__}): "
+                        "actuator configuration unknown")
+        return {}
+    return exp if isinstance(exp, dict) else {}
+
+
+def _actuation(dec: dict, rec: dict, t0: int, t_tau_ns, tau, warnings: list) -> Actuation | None:
+    """/rov/applied_wrench and /rov/thrusters of this run, their stamps deduplicated
+    and rows with non-finite values dropped (warning); the commanded wrench of
+    the same stamp matched to each applied one."""
+    exp = _experiment(rec, warnings)
+    cfg = exp.get("actuators") if isinstance(exp.get("actuators"), dict) else {}
+    t_app = np.zeros(0)
+    tau_app = np.zeros((0, 6))
+    tau_cmd = np.zeros((0, 6))
+    if TOPIC_APPLIED in dec and dec[TOPIC_APPLIED].n:
+        d = dec[TOPIC_APPLIED]
+        st = d.stamp_ns()
+        idx, _ = _dedupe(np.where(d.valid, st, np.iinfo(np.int64).max))
+        idx = idx[d.valid[idx]]
+        w = np.hstack([d.f64("force", 3), d.f64("torque", 3)])[idx]
+        try:
+            flu = _frame_conventions(d.info("frame_id")[idx], "body", TOPIC_APPLIED) == "flu"
+        except SkipBag as exc:          # an optional topic: ignore it, analyse the rest
+            warnings.append(f"{exc}: ignored (no wrench gap)")
+            idx = idx[:0]
+            w = w[:0]
+            flu = np.zeros(0, dtype=bool)
+        w[flu] *= np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])       # frames.wrench_to_frd
+        ok = np.isfinite(w).all(1)
+        if not ok.all():
+            warnings.append(f"{TOPIC_APPLIED}: {int((~ok).sum())} non-finite wrench(es) ignored")
+        s_ns = st[idx][ok]
+        tau_app = w[ok]
+        t_app = (s_ns - t0) * 1e-9
+        tau_cmd = np.full(tau_app.shape, np.nan)
+        if len(t_tau_ns):
+            # the commanded wrench of the same stamp (sorted, unique stamps)
+            order = np.argsort(t_tau_ns, kind="stable")
+            k = _match(np.asarray(t_tau_ns)[order], s_ns)
+            hit = k >= 0
+            tau_cmd[hit] = np.asarray(tau)[order][k[hit]]
+    t_thr = np.zeros(0)
+    names: tuple = ()
+    f_alloc = f_real = np.zeros((0, 0))
+    if TOPIC_THRUSTERS in dec and dec[TOPIC_THRUSTERS].n:
+        d = dec[TOPIC_THRUSTERS]
+        st = d.stamp_ns()
+        idx, _ = _dedupe(np.where(d.valid, st, np.iinfo(np.int64).max))
+        idx = idx[d.valid[idx]]
+        names = _all_names(d)
+        fa = d.named("position", "name", names)[idx]
+        fr = d.named("effort", "name", names)[idx]
+        ok = np.isfinite(fa).all(1) & np.isfinite(fr).all(1)
+        if not ok.all():
+            warnings.append(f"{TOPIC_THRUSTERS}: {int((~ok).sum())} message(s) with a missing "
+                            "or non-finite force ignored")
+        t_thr = (st[idx][ok] - t0) * 1e-9
+        f_alloc, f_real = fa[ok], fr[ok]
+    kind = cfg.get("kind") if isinstance(cfg.get("kind"), str) else (
+        "thrusters" if t_thr.size else "box")
+    return Actuation(kind=kind, config=dict(cfg), vehicle=exp.get("vehicle"),
+                     vehicle_record=_json_or(rec.get("vehicle_json"), {}),
+                     t_applied=t_app, tau_applied=tau_app, tau_cmd=tau_cmd, t_thr=t_thr,
+                     names=names, f_alloc=f_alloc, f_real=f_real)
 
 
 @dataclass
