@@ -87,3 +87,12 @@ def test_sim_core_real_time_refuses_future_and_stale_commands_without_lock_out()
     tau, reason, _ = core.check_command(now, "base_link_frd", [1.0] * 6, **kw)
     assert reason is None               # the future one locked nothing out
     core.accept(now, tau)
+
+
+def test_sim_core_thruster_commands_follow_the_same_real_time_stamp_rules():
+    from rov_sim.core import _clock_check
+    now = 1_800_000_000 * NS
+    assert _clock_check(now + 3600 * NS, now, 50_000_000, 5 * NS)[1] == "future"
+    assert _clock_check(now - 10 * NS, now, 50_000_000, 5 * NS)[1] == "stale"
+    assert _clock_check(now, now, 50_000_000, 5 * NS) is None
+    assert _clock_check(now + 3600 * NS, None, 0, None) is None      # lockstep: no clock

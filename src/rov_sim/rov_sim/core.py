@@ -158,13 +158,9 @@ class SimCore:
             return None, "wrong_frame", f"frame_id {frame_id!r}, expected {self.body_frame!r}"
         if not all(map(math.isfinite, tau)):
             return None, "non_finite", f"wrench {list(tau)} holds NaN/Inf"
-        if now_ns is not None:
-            if stamp_ns - now_ns > future_tolerance_ns:
-                return None, "future", (f"stamp {stamp_ns * 1e-9:.3f} s is "
-                                        f"{(stamp_ns - now_ns) * 1e-9:.3f} s ahead of the clock")
-            if timeout_ns is not None and now_ns - stamp_ns > timeout_ns:
-                return None, "stale", (f"stamp {stamp_ns * 1e-9:.3f} s is "
-                                       f"{(now_ns - stamp_ns) * 1e-9:.3f} s old")
+        bad = _clock_check(stamp_ns, now_ns, future_tolerance_ns, timeout_ns)
+        if bad is not None:
+            return bad
         if stamp_ns == self.last_applied_ns:
             return None, "duplicate", ""
         if self.last_applied_ns is not None and stamp_ns < self.last_applied_ns:
@@ -175,11 +171,13 @@ class SimCore:
             return frames.wrench_to_frd(tau, "flu"), None, ""
         return np.array(tau, dtype=float), None, ""
 
-    def check_thrust_command(self, stamp_ns: int, names, forces):
+    def check_thrust_command(self, stamp_ns: int, names, forces, now_ns: int | None = None,
+                             future_tolerance_ns: int = 0, timeout_ns: int | None = None):
         """The command policy for per-thruster forces (a driver's thruster
         commands, rov_control's allocator_node): -> (forces in the order of the
         actuator model's thrusters, None, "") or (None, reason, text) as
-        ``check_command``; every thruster named once, the forces finite."""
+        ``check_command`` (with its real-time stamp rules); every thruster named
+        once, the forces finite."""
         act = self.actuators
         if act is None or act.kind != "thrusters":
             return None, "no_thrusters", "per-thruster commands need actuators.kind thrusters"
@@ -188,6 +186,9 @@ class SimCore:
                                          f"{list(act.names)} once")
         if not all(map(math.isfinite, forces)):
             return None, "non_finite", f"forces {list(forces)} hold NaN/Inf"
+        bad = _clock_check(stamp_ns, now_ns, future_tolerance_ns, timeout_ns)
+        if bad is not None:
+            return bad
         if stamp_ns == self.last_applied_ns:
             return None, "duplicate", ""
         if self.last_applied_ns is not None and stamp_ns < self.last_applied_ns:
@@ -242,3 +243,18 @@ class SimCore:
                 if got is not None:
                     self._meas = got[1]
         self.k += 1
+
+
+def _clock_check(stamp_ns, now_ns, future_tolerance_ns, timeout_ns):
+    """Real time (``now_ns`` given): (None, reason, text) for a command stamped
+    more than ``future_tolerance_ns`` ahead of the clock ("future") or more than
+    ``timeout_ns`` behind it ("stale"); None otherwise or in lockstep."""
+    if now_ns is None:
+        return None
+    if stamp_ns - now_ns > future_tolerance_ns:
+        return None, "future", (f"stamp {stamp_ns * 1e-9:.3f} s is "
+                                f"{(stamp_ns - now_ns) * 1e-9:.3f} s ahead of the clock")
+    if timeout_ns is not None and now_ns - stamp_ns > timeout_ns:
+        return None, "stale", (f"stamp {stamp_ns * 1e-9:.3f} s is "
+                               f"{(now_ns - stamp_ns) * 1e-9:.3f} s old")
+    return None

@@ -294,7 +294,10 @@ class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is re
         except cdr.CdrError as exc:
             return self._reject("malformed", f"thruster command: {exc}")
         ns = values["stamp"]
-        f, reason, text = self.core.check_thrust_command(ns, info["name"], values["effort"])
+        rt = {} if self.lockstep else dict(   # real time: the stamp against the wall clock
+            now_ns=self.get_clock().now().nanoseconds, future_tolerance_ns=FUTURE_TOLERANCE_NS,
+            timeout_ns=int(self.cfg["command_timeout"] * NS))
+        f, reason, text = self.core.check_thrust_command(ns, info["name"], values["effort"], **rt)
         tau = None if f is None else self.core.actuators.model.B @ f
         self._command(ns, tau, f, reason, text)
 
