@@ -625,3 +625,18 @@ def test_vehicle_command_refuses_bad_input_in_one_line(args, words, tmp_path):
     for w in words:
         assert w in line, line
     assert not (tmp_path / "x").exists()
+
+
+def test_vehicle_command_with_a_live_view(procs, tmp_path):
+    """--foxglove: the bridge serves the driver's graph while the run lasts, and goes with it."""
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    p = procs.start([str(BIN / "rov-bringup"), "vehicle", "--duration", "3", "--out",
+                     str(tmp_path / "v"), "--foxglove", str(port)])
+    out, _ = p.communicate(timeout=90)
+    assert p.returncode == 0, out
+    assert "foxglove bridge listening on" in out and "[vehicle] stopped: duration 3 s" in out, out
+    with socket.socket() as s:   # the bridge is gone with the run
+        assert s.connect_ex(("127.0.0.1", port)) != 0

@@ -2,7 +2,7 @@
 against whatever driver publishes ``/rov/odom``, every topic recorded.
 
     rov-bringup vehicle [EXPERIMENT] [--controller NAME] [--arm] [--duration S]
-                        [--out DIR] [--silence S]
+                        [--out DIR] [--silence S] [--foxglove [PORT]]
 
 The experiment gives the controller, its gains, the trajectory and the
 nominal vehicle (its initial state and duration are unused: the vehicle is
@@ -277,6 +277,8 @@ def add_parser(sub, common_out_help="run folder (default results/vehicle-<time>)
     v.add_argument("--silence", type=float, default=2.0,
                    help="s without odometry after which the run stops (default 2)")
     v.add_argument("--out", type=Path, help=common_out_help)
+    from .live import add_foxglove_argument
+    add_foxglove_argument(v)   # --foxglove [PORT]: a live view of the driver's graph
     return v
 
 
@@ -294,4 +296,18 @@ def main_vehicle(args) -> int:
     out = args.out or Path("results") / f"vehicle-{time.strftime('%Y%m%d-%H%M%S')}"
     if out.exists():
         raise ExperimentError(f"output folder {out} already exists: choose a new one")
-    return run_vehicle(exp, out, arm=args.arm, duration=args.duration, silence=args.silence)
+    bridge = None
+    if getattr(args, "foxglove", None) is not None:
+        # the live view subscribes the driver's graph (this environment's domain)
+        from .live import check_port, start_bridge
+        try:
+            check_port(args.foxglove)
+        except ValueError as exc:
+            raise ExperimentError(str(exc)) from None
+        bridge = start_bridge(args.foxglove, source="dds")
+    try:
+        return run_vehicle(exp, out, arm=args.arm, duration=args.duration,
+                           silence=args.silence)
+    finally:
+        if bridge is not None:
+            bridge.stop()
