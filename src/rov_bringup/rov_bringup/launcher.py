@@ -8,6 +8,7 @@
     rov-bringup sweep FILE --out DIR [--jobs N] [--max-runs N]
     rov-bringup play BAG [--rate R] [--topics T...] [--start S] [--duration D] [--loop] [--clock [HZ]]
     rov-bringup replay BAG [--controller NAME] [--param NAME=VALUE]... --out DIR
+    rov-bringup vehicle [EXPERIMENT] [--controller NAME] [--arm] [--duration S] [--out DIR]
     rov-bringup list
 
 EXPERIMENT is a shipped name (``rov-bringup list``) or a YAML path. Every
@@ -257,9 +258,13 @@ def main(argv=None) -> int:
     w.add_argument("--max-runs", type=_max_runs, default=MAX_RUNS, metavar="N",
                    help=f"refuse a sweep of more runs than this (default {MAX_RUNS:,})")
     sub.add_parser("list", help="list shipped experiments and suites")
+    from .vehicle import add_parser as _vehicle_parser, main_vehicle
+    _vehicle_parser(sub)
     args = ap.parse_args(argv)
 
     try:
+        if args.cmd == "vehicle":
+            return main_vehicle(args)
         if args.cmd == "list":
             print("experiments:", ", ".join(shipped_experiments()))
             print("suites:", ", ".join(shipped_suites()))

@@ -32,7 +32,8 @@ from sensor_msgs.msg import JointState
 from rosgraph_msgs.msg import Clock
 
 from rov_description import cdr, contract, frames
-from rov_description.ros_params import topic_qos, undeclared_overrides
+from rov_description.ros_params import (NamesUndeclared, qos_overrides, topic_qos,
+                                        undeclared_overrides)
 from rov_description.vehicle import VehicleError, load_vehicle
 
 from . import schema
@@ -42,6 +43,8 @@ from .plant import Disturbance, PlantDiverged, Uncertainty
 QOS = topic_qos()  # every topic of the sim, as the contract says
 CLOCK_TOPIC = contract.CLOCK
 NS = 1_000_000_000
+#: real time: a command stamped further ahead of the wall clock is refused
+FUTURE_TOLERANCE_NS = 50_000_000
 
 
 class StartupError(RuntimeError):
@@ -149,7 +152,7 @@ def _refused(name, default, given, exc) -> StartupError:
     return StartupError(f"parameter '{name}': must be {_rule(name)}, got {shown}{hint}")
 
 
-class SimNode(Node):
+class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is refused naming it
     def __init__(self, **kw):
         super().__init__("sim_node", **kw)
         values = {}
@@ -178,31 +181,32 @@ class SimNode(Node):
         self.exit_reason = None
         self.exit_code = 0
 
-        self.pub_odom = self.create_publisher(Odometry, self.odom_topic, QOS)
+        qo = qos_overrides()   # qos_overrides.<topic>.<publisher|subscription>.<policy>
+        self.pub_odom = self.create_publisher(Odometry, self.odom_topic, QOS, qos_overriding_options=qo)
         # with a sensor model the exact state as well (contract.GROUND_TRUTH)
         self.pub_truth = None
         if self.core.sensor is not None:
-            self.pub_truth = self.create_publisher(Odometry, contract.GROUND_TRUTH, QOS)
+            self.pub_truth = self.create_publisher(Odometry, contract.GROUND_TRUTH, QOS, qos_overriding_options=qo)
             self._enc_truth = cdr.Encoder(contract.WORLD_FRAME, contract.BODY_FRAME, (), ())
         # what the actuator model did over each control period (contract.ACTUATOR_TOPICS)
         act = self.core.actuators
         self.pub_applied = self.pub_thrust = None
         if act is not None:
-            self.pub_applied = self.create_publisher(WrenchStamped, contract.APPLIED_WRENCH, QOS)
+            self.pub_applied = self.create_publisher(WrenchStamped, contract.APPLIED_WRENCH, QOS, qos_overriding_options=qo)
             self._enc_applied = cdr.Encoder(self.world_frame, contract.BODY_FRAME, (), ())
             if act.kind == "thrusters":
-                self.pub_thrust = self.create_publisher(JointState, contract.THRUSTERS, QOS)
+                self.pub_thrust = self.create_publisher(JointState, contract.THRUSTERS, QOS, qos_overriding_options=qo)
                 self._enc_thrust = cdr.JointStateEncoder(contract.BODY_FRAME, act.names)
-        self.pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, QOS) if self.lockstep else None
+        self.pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, QOS, qos_overriding_options=qo) if self.lockstep else None
         # raw CDR in and out (rov_description.cdr says why)
         if c["command_input"] == "thrusters":
             self.sub_cmd = self.create_subscription(JointState, c["thruster_command_topic"],
-                                                    self._on_thrust_cmd, QOS, raw=True)
+                                                    self._on_thrust_cmd, QOS, raw=True, qos_overriding_options=qo)
             self._joint = cdr.Decoder(cdr.JOINT_STATE)
             self.cmd_topic = c["thruster_command_topic"]
         else:
             self.sub_cmd = self.create_subscription(WrenchStamped, self.cmd_topic, self._on_cmd,
-                                                    QOS, raw=True)
+                                                    QOS, raw=True, qos_overriding_options=qo)
         self.published = {self.odom_topic: 0}
         for pub in (self.pub_applied, self.pub_thrust, self.pub_truth):
             if pub is not None:
@@ -268,8 +272,15 @@ class SimNode(Node):
         except cdr.CdrError as exc:
             return self._reject("malformed", f"wrench: {exc}")
         ns = values["stamp"]
-        tau, reason, text = self.core.check_command(ns, info["frame_id"],
-                                                    values["force"] + values["torque"])
+        if self.lockstep:
+            tau, reason, text = self.core.check_command(ns, info["frame_id"],
+                                                        values["force"] + values["torque"])
+        else:  # real time: the stamp judged against the wall clock (no lock-out)
+            tau, reason, text = self.core.check_command(
+                ns, info["frame_id"], values["force"] + values["torque"],
+                now_ns=self.get_clock().now().nanoseconds,
+                future_tolerance_ns=FUTURE_TOLERANCE_NS,
+                timeout_ns=int(self.cfg["command_timeout"] * NS))
         self._command(ns, tau, None, reason, text)
 
     def _on_thrust_cmd(self, data: bytes):
@@ -283,7 +294,10 @@ class SimNode(Node):
         except cdr.CdrError as exc:
             return self._reject("malformed", f"thruster command: {exc}")
         ns = values["stamp"]
-        f, reason, text = self.core.check_thrust_command(ns, info["name"], values["effort"])
+        rt = {} if self.lockstep else dict(   # real time: the stamp against the wall clock
+            now_ns=self.get_clock().now().nanoseconds, future_tolerance_ns=FUTURE_TOLERANCE_NS,
+            timeout_ns=int(self.cfg["command_timeout"] * NS))
+        f, reason, text = self.core.check_thrust_command(ns, info["name"], values["effort"], **rt)
         tau = None if f is None else self.core.actuators.model.B @ f
         self._command(ns, tau, f, reason, text)
 
