@@ -96,3 +96,30 @@ def test_sim_core_thruster_commands_follow_the_same_real_time_stamp_rules():
     assert _clock_check(now - 10 * NS, now, 50_000_000, 5 * NS)[1] == "stale"
     assert _clock_check(now, now, 50_000_000, 5 * NS) is None
     assert _clock_check(now + 3600 * NS, None, 0, None) is None      # lockstep: no clock
+
+
+def test_the_thrust_envelope_projects_a_command_onto_what_the_thrusters_give():
+    """The real-time default bound: B alloc(tau). Inside the envelope the command
+    passes (to rounding), outside it comes back feasible and flagged."""
+    from rov_control.core import ThrustEnvelope
+    from rov_description.thrusters import ThrusterModel
+
+    vehicle = load_vehicle("bluerov2_heavy")
+    env = ThrustEnvelope(vehicle)
+    model = ThrusterModel(vehicle)
+    small = np.array([10.0, -5.0, 8.0, 0.5, -0.3, 0.2])
+    out, changed = clip_to_envelope(small, env)
+    assert not changed and np.allclose(out, small, atol=1e-9)
+    big = np.array([500.0, 300.0, -400.0, 20.0, 10.0, 30.0])
+    out, changed = clip_to_envelope(big, env)
+    f = model.alloc(big)   # what the thrusters give for it: forces within their limits
+    assert changed and np.all(f >= model.f_min) and np.all(f <= model.f_max)
+    np.testing.assert_allclose(out, model.B @ f, atol=1e-12)
+    assert np.all(np.abs(out) < np.abs(big))
+    ctrl = load_controller("ptnftsmc")(VehicleModel(vehicle), default_params("ptnftsmc"))
+    core = ControllerCore(ctrl, envelope=env)
+    far = Reference(np.array([50.0, -40, 20, 0, 0, 1.0]), np.zeros(6), np.zeros(6))
+    nu = np.array([2.0, -2.0, 1.0, 0.5, 0.5, 0.5])
+    st = core.step(0, np.zeros(3), np.array([1.0, 0, 0, 0]), nu, "ned", "frd", far)
+    np.testing.assert_allclose(st.tau, model.B @ model.alloc(st.tau), atol=1e-6)  # realisable
+    assert st.state[STATE_NAMES.index("saturated")] == 1.0

@@ -43,7 +43,7 @@ from rov_description.vehicle import VehicleError, load_vehicle
 
 from .controllers import available_controllers, default_params, load_controller
 from .controllers.base import ControllerConfigError, Reference
-from .core import FUTURE_TOLERANCE_S, ControllerCore, ReferenceTrack, StampCheck
+from .core import FUTURE_TOLERANCE_S, ControllerCore, ReferenceTrack, StampCheck, ThrustEnvelope
 from .executors import run_node
 from .messages import (FrameError, MessageError, NonFiniteError, odometry_from_cdr,
                        reference_from_cdr, run_encoder)
@@ -101,8 +101,9 @@ class ControllerNode(NamesUndeclared, Node):
             "s; real time: a stamp further ahead of the node clock than this is refused "
             "[0, 60]", read_only=True, lo=0.0, hi=60.0), "a float in [0, 60] s")
         self.use_envelope = self._declare("envelope", True, _desc(
-            "real time: clip every command per axis to the vehicle's thrust envelope "
-            "(Vehicle.tau_max); lockstep ignores it (the paper's ideal actuators)",
+            "real time: bound every command by the vehicle's thrust envelope (the wrench "
+            "its thrusters can give, B alloc(tau); the per-axis Vehicle.tau_max for a vehicle "
+            "file without a thrust curve); lockstep ignores it (the paper's ideal actuators)",
             read_only=True))
         seed = euler_seed_value(self._declare("euler_seed", [0.0], _desc(
             "initial Euler angles [phi, theta, psi] used to pick the unwrapped branch at the "
@@ -148,7 +149,12 @@ class ControllerNode(NamesUndeclared, Node):
         # odometry with its reference, calls the core and encodes its answer.
         # Real time: the output bound (until the thruster allocation lands, the
         # per-axis Vehicle.tau_max: the output_saturation semantics)
-        envelope = model.vehicle.tau_max if (not self.lockstep and self.use_envelope) else None
+        envelope = None
+        if not self.lockstep and self.use_envelope:
+            try:   # the thrusters' envelope when the vehicle file has a thrust curve
+                envelope = ThrustEnvelope(model.vehicle)
+            except (ValueError, TypeError):   # no curve or voltage: the per-axis box
+                envelope = model.vehicle.tau_max
         self.envelope = envelope
         self.core = ControllerCore(self.ctrl, euler_seed=seed, envelope=envelope)
         if not self.lockstep:
@@ -196,7 +202,7 @@ class ControllerNode(NamesUndeclared, Node):
             f"controller '{name}' on {topics['odom']} + {topics['reference']} -> {topics['cmd']} "
             + ("(lockstep)" if self.lockstep else
                f"(real time, disarmed: call {self.get_fully_qualified_name()}/arm; envelope "
-               f"{'per-axis tau_max' if envelope is not None else 'off'})"))
+               f"{'off' if envelope is None else 'the thrusters' if hasattr(envelope, 'project') else 'per-axis tau_max'})"))
         for w in undeclared_overrides(self):
             self.get_logger().warn(w)
 

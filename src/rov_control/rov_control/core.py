@@ -57,9 +57,11 @@ class ControllerCore:
 
     def __init__(self, controller, euler_seed=None, envelope=None):
         self.ctrl = controller
-        #: None, or the per-axis bound every command is clipped to (the real-time
-        #: output bound, ``clip_to_envelope``); the batch engine leaves it None
-        self.envelope = None if envelope is None else np.asarray(envelope, dtype=float)
+        #: None; or the real-time output bound (``clip_to_envelope``): a
+        #: ``ThrustEnvelope`` (the wrench the thrusters can give) or a per-axis bound
+        #: array; the batch engine leaves it None
+        self.envelope = (None if envelope is None else envelope if hasattr(envelope, "project")
+                         else np.asarray(envelope, dtype=float))
         # the sample's time for a plugin whose compute takes it (a law with memory);
         # a plugin written against compute(meas, ref) keeps working
         try:
@@ -221,9 +223,27 @@ class ReferenceTrack:
         return type(ref)(eta_d, ref.eta_d_dot + ref.eta_d_ddot * dt, ref.eta_d_ddot)
 
 
+class ThrustEnvelope:
+    """The wrench the vehicle's thrusters can give: tau -> B alloc(tau), the
+    allocation policy of rov_description.thrusters (exact inside the envelope,
+    weighted bounded least squares with heave, roll and pitch first outside it),
+    so what is sent is what the thrusters can realise."""
+
+    def __init__(self, vehicle, voltage=None):
+        from rov_description.thrusters import ThrusterModel
+
+        self.model = ThrusterModel(vehicle, voltage=voltage)
+
+    def project(self, tau) -> np.ndarray:
+        return self.model.B @ self.model.alloc(tau)
+
+
 def clip_to_envelope(tau, envelope):
-    """tau clipped per axis to +-envelope (the real-time output bound; the
-    per-axis Vehicle.tau_max until the thruster envelope replaces it) and
-    whether it changed."""
+    """The real-time output bound: tau projected onto the thrust envelope (a
+    ThrustEnvelope) or clipped per axis to +-envelope (an array), and whether
+    it changed (beyond 1e-9 N of the projection's rounding)."""
+    if hasattr(envelope, "project"):
+        out = envelope.project(tau)
+        return out, bool(np.max(np.abs(out - tau)) > 1e-9)
     out = np.minimum(np.maximum(tau, -envelope), envelope)
     return out, bool(np.any(out != tau))

@@ -13,6 +13,7 @@ timer runs under either, tests/test_sim_node.py.)
 """
 from __future__ import annotations
 
+from rov_description.ros_params import PARENT_ENV, watch_parent  # noqa: F401  (shared with rov_sim)
 import rclpy
 import rclpy.executors
 from rclpy.executors import SingleThreadedExecutor
@@ -115,33 +116,3 @@ def run_node(factory, startup_errors, name: str, argv=None) -> int:
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
-
-#: the environment variable a launcher sets to have its node processes follow it
-#: (value: the launcher's pid)
-PARENT_ENV = "ROV_PARENT_PID"
-
-
-def watch_parent() -> None:
-    """If started by a launcher that set ROV_PARENT_PID: get SIGTERM when it dies
-    (Linux ``prctl(PR_SET_PDEATHSIG)`` through ctypes), so a ``kill -9`` of
-    rov-bringup does not leave nodes running; if the launcher is already gone
-    (it died between fork and here), SIGTERM now. A no-op elsewhere."""
-    import os
-    import signal
-
-    want = os.environ.get(PARENT_ENV)
-    if not want:
-        return
-    try:
-        import ctypes
-        libc = ctypes.CDLL(None, use_errno=True)
-        PR_SET_PDEATHSIG = 1
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-    except (OSError, AttributeError):  # not Linux
-        return
-    try:
-        os.kill(int(want), 0)
-    except ProcessLookupError:      # the launcher died before prctl: follow it now
-        os.kill(os.getpid(), signal.SIGTERM)
-    except (ValueError, PermissionError):
-        pass

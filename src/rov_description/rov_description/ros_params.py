@@ -116,3 +116,34 @@ class ReasonThrottle:
         self.last[reason] = now
         self.logger.warn(text + (f" [{count} so far]" if count is not None else ""))
         return True
+
+
+#: the environment variable a launcher sets to have its node processes follow it
+#: (value: the launcher's pid)
+PARENT_ENV = "ROV_PARENT_PID"
+
+
+def watch_parent() -> None:
+    """If started by a launcher that set ROV_PARENT_PID: get SIGTERM when it dies
+    (Linux ``prctl(PR_SET_PDEATHSIG)`` through ctypes), so a ``kill -9`` of
+    rov-bringup does not leave nodes running; if the launcher is already gone
+    (it died between fork and here), SIGTERM now. A no-op elsewhere."""
+    import os
+    import signal
+
+    want = os.environ.get(PARENT_ENV)
+    if not want:
+        return
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux
+        return
+    try:
+        os.kill(int(want), 0)
+    except ProcessLookupError:      # the launcher died before prctl: follow it now
+        os.kill(os.getpid(), signal.SIGTERM)
+    except (ValueError, PermissionError):
+        pass

@@ -32,7 +32,7 @@ from sensor_msgs.msg import JointState
 from rosgraph_msgs.msg import Clock
 
 from rov_description import cdr, contract, frames
-from rov_description.ros_params import (NamesUndeclared, qos_overrides, topic_qos,
+from rov_description.ros_params import (NamesUndeclared, qos_overrides, topic_qos, watch_parent,
                                         undeclared_overrides)
 from rov_description.vehicle import VehicleError, load_vehicle
 
@@ -508,6 +508,7 @@ def check_ros_args(argv) -> None:
 
 
 def main(argv=None):
+    watch_parent()   # started by a launcher: follow it (a kill -9 of it leaves no node)
     try:
         check_ros_args(sys.argv if argv is None else argv)
         rclpy.init(args=argv)
