@@ -523,11 +523,10 @@ def test_mavros_like_driver_is_tracked_through_rov_bringup_vehicle(procs, tmp_pa
     assert first < 5.0
     assert all(e["t"] >= armed_at for e in nonzero), "a non-zero command before arming"
     assert {e["frame"] for e in cmds} == {"base_link"}
-    env = load_vehicle("bluerov2_heavy").tau_max
     taus = np.array([e["tau"] for e in cmds])
     assert np.all(np.isfinite(taus))
     tau_frd = np.array([frames.wrench_to_frd(t, "flu") for t in taus])
-    assert np.all(np.abs(tau_frd) <= env * (1 + 1e-9))
+    _assert_inside_the_thrust_envelope(tau_frd)
     after = [e for e in cmds if e["t"] > silent]
     zero_t = next(e["t"] for e in after if not any(e["tau"]))
     print(f"zero {zero_t - silent:.3f} s after the driver went silent (timeout 0.5 s)")
@@ -595,7 +594,7 @@ def test_readme_ros2_run_commands_track_a_mavros_like_driver(procs, tmp_path, dr
     assert nonzero and nonzero[0]["t"] - t_arm < 5.0
     tau = np.array([frames.wrench_to_frd(np.array(e["tau"]), "flu") for e in cmds])
     assert np.all(np.isfinite(tau))
-    assert np.all(np.abs(tau) <= load_vehicle("bluerov2_heavy").tau_max * (1 + 1e-9))
+    _assert_inside_the_thrust_envelope(tau)
     # tracking: the true position against the helix at the driver's last armed second
     odo = [e for e in ev if e["ev"] == "odom" and silent - 1.0 < e["t"] <= silent]
     helix = make_trajectory("helix")
@@ -640,3 +639,17 @@ def test_vehicle_command_with_a_live_view(procs, tmp_path):
     assert "foxglove bridge listening on" in out and "[vehicle] stopped: duration 3 s" in out, out
     with socket.socket() as s:   # the bridge is gone with the run
         assert s.connect_ex(("127.0.0.1", port)) != 0
+
+
+def _assert_inside_the_thrust_envelope(taus):
+    """Every command is a wrench the eight thrusters can give: some forces within
+    their limits realise it (the allocation reproduces it, to 1 mN: a command on
+    the envelope's boundary is re-allocated with a residual of ~1e-5 N)."""
+    from rov_description import load_vehicle
+    from rov_description.thrusters import ThrusterModel
+
+    model = ThrusterModel(load_vehicle("bluerov2_heavy"))
+    for tau in taus:
+        f = model.alloc(tau)
+        assert np.all(f >= model.f_min - 1e-9) and np.all(f <= model.f_max + 1e-9)
+        np.testing.assert_allclose(model.B @ f, tau, rtol=0, atol=1e-3)
