@@ -314,9 +314,11 @@ def test_sim_consumes_per_thruster_commands_from_the_allocator_node(procs, rclpy
     from rov_description.thrusters import ThrusterModel
 
     got = {"thrust": [], "applied": [], "cmd": {}}
+    # every odometry is answered, re-published ones too (the simulator drops a
+    # command for a stamp it already applied): a wrench the allocator missed while
+    # its subscription was still matching is sent again
     tester = GraphTester(rclpy_context,
-                         answer=lambda ns, first: [wrench(ns, [20.0, -5.0, 10.0, 0.5, 0.0, 0.2])]
-                         if first else [])
+                         answer=lambda ns, first: [wrench(ns, [20.0, -5.0, 10.0, 0.5, 0.0, 0.2])])
     tester.node.create_subscription(JointState, "/rov/thrusters", lambda m: got["thrust"].append(m),
                                     QOS)
     tester.node.create_subscription(JointState, "/rov/thrusters/command",
@@ -326,6 +328,7 @@ def test_sim_consumes_per_thruster_commands_from_the_allocator_node(procs, rclpy
                                     lambda m: got["applied"].append(m), QOS)
     try:
         alloc = procs.python("rov_control.allocator_node", "--ros-args", "-p", "voltage:=16.0")
+        assert tester.spin_until(lambda: tester.pub.get_subscription_count() >= 1, 60)
         p = start_sim(procs, control_period=0.02, duration=0.2, **{
             "actuators.kind": "thrusters", "actuators.voltage": 16.0,
             "command_input": "thrusters"})
