@@ -267,7 +267,7 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
             message = ("the bag misses messages the nodes published (recorded / published): "
                        + ", ".join(f"{t} {r} / {p}" for t, (r, p) in missing.items()))
     res = RunResult(label, run_dir, bag_dir, ok, message, time.monotonic() - t_start,
-                    max(last_t, 0.0), dict(recorder.counts), node_stats, phases)
+                    max(last_t, 0.0), dict(recorder.counts), node_stats, phases=phases)
     if interrupted:
         raise KeyboardInterrupt
     return res
