@@ -158,6 +158,16 @@ class SimCore:
             return None, "wrong_frame", f"frame_id {frame_id!r}, expected {self.body_frame!r}"
         if not all(map(math.isfinite, tau)):
             return None, "non_finite", f"wrench {list(tau)} holds NaN/Inf"
+        bad = self._check_stamp(stamp_ns, now_ns, future_tolerance_ns, timeout_ns)
+        if bad is not None:
+            return bad
+        if self.body == "flu":
+            return frames.wrench_to_frd(tau, "flu"), None, ""
+        return np.array(tau, dtype=float), None, ""
+
+    def _check_stamp(self, stamp_ns, now_ns, future_tolerance_ns, timeout_ns):
+        """The stamp rules every command follows: None, or (None, reason, text) for
+        one off the clock (real time), already applied, or older than the last."""
         bad = _clock_check(stamp_ns, now_ns, future_tolerance_ns, timeout_ns)
         if bad is not None:
             return bad
@@ -167,9 +177,7 @@ class SimCore:
             return None, "stamp_in_past", (
                 f"stamp {stamp_ns * 1e-9:.9f} s is older than the last applied command "
                 f"({self.last_applied_ns * 1e-9:.9f} s)")
-        if self.body == "flu":
-            return frames.wrench_to_frd(tau, "flu"), None, ""
-        return np.array(tau, dtype=float), None, ""
+        return None
 
     def check_thrust_command(self, stamp_ns: int, names, forces, now_ns: int | None = None,
                              future_tolerance_ns: int = 0, timeout_ns: int | None = None):
@@ -186,15 +194,9 @@ class SimCore:
                                          f"{list(act.names)} once")
         if not all(map(math.isfinite, forces)):
             return None, "non_finite", f"forces {list(forces)} hold NaN/Inf"
-        bad = _clock_check(stamp_ns, now_ns, future_tolerance_ns, timeout_ns)
+        bad = self._check_stamp(stamp_ns, now_ns, future_tolerance_ns, timeout_ns)
         if bad is not None:
             return bad
-        if stamp_ns == self.last_applied_ns:
-            return None, "duplicate", ""
-        if self.last_applied_ns is not None and stamp_ns < self.last_applied_ns:
-            return None, "stamp_in_past", (
-                f"stamp {stamp_ns * 1e-9:.9f} s is older than the last applied command "
-                f"({self.last_applied_ns * 1e-9:.9f} s)")
         by_name = dict(zip(names, forces))
         return np.array([by_name[n] for n in act.names], dtype=float), None, ""
 
