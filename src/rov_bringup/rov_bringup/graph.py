@@ -243,12 +243,7 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
         _stop_all([procs[n] for n in ("sim_node", "controller_node", "trajectory_node")
                    if n in procs])
         mark("nodes_stopped")
-        node_stats = {}
-        for f in sorted(stats.glob("*.json")):
-            try:
-                node_stats[f.stem] = json.loads(f.read_text())
-            except (OSError, ValueError):
-                node_stats[f.stem] = {"error": "unreadable stats file"}
+        node_stats = read_node_stats(stats)
         try:
             stop_rec.set()
             spin.join(timeout=2.0)
@@ -271,6 +266,17 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
     if interrupted:
         raise KeyboardInterrupt
     return res
+
+
+def read_node_stats(stats_dir: Path) -> dict:
+    """node name -> the stats file it wrote on exit (published/received/rejected counts)."""
+    out = {}
+    for f in sorted(Path(stats_dir).glob("*.json")):
+        try:
+            out[f.stem] = json.loads(f.read_text())
+        except (OSError, ValueError):
+            out[f.stem] = {"error": "unreadable stats file"}
+    return out
 
 
 def missing_messages(node_stats: dict, recorded: dict) -> dict:

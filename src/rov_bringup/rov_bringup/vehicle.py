@@ -23,7 +23,6 @@ next to it: each run folder holds ``vehicle.pid`` while it runs.
 """
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
@@ -35,7 +34,7 @@ import yaml
 
 from rov_description import contract
 
-from .graph import _stop, _tail
+from .graph import _stop, _tail, read_node_stats
 from .runrecord import resolved_gains, resolved_trajectory_params, run_record
 
 #: the environment variable the nodes read to follow this process (executors.PARENT_ENV)
@@ -237,12 +236,7 @@ def run_vehicle(exp: dict, out: Path, *, arm: bool = False, duration: float = 0.
         for name in ("controller_node", "trajectory_node"):
             if name in procs:
                 _stop(procs[name])
-        node_stats = {}
-        for f in sorted(stats.glob("*.json")):
-            try:
-                node_stats[f.stem] = json.loads(f.read_text())
-            except (OSError, ValueError):
-                node_stats[f.stem] = {"error": "unreadable stats file"}
+        node_stats = read_node_stats(stats)
         try:
             time.sleep(0.2)
             stop_rec.set()
