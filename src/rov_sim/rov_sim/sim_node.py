@@ -272,15 +272,9 @@ class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is re
         except cdr.CdrError as exc:
             return self._reject("malformed", f"wrench: {exc}")
         ns = values["stamp"]
-        if self.lockstep:
-            tau, reason, text = self.core.check_command(ns, info["frame_id"],
-                                                        values["force"] + values["torque"])
-        else:  # real time: the stamp judged against the wall clock (no lock-out)
-            tau, reason, text = self.core.check_command(
-                ns, info["frame_id"], values["force"] + values["torque"],
-                now_ns=self.get_clock().now().nanoseconds,
-                future_tolerance_ns=FUTURE_TOLERANCE_NS,
-                timeout_ns=int(self.cfg["command_timeout"] * NS))
+        tau, reason, text = self.core.check_command(ns, info["frame_id"],
+                                                    values["force"] + values["torque"],
+                                                    **self._clock_rules())
         self._command(ns, tau, None, reason, text)
 
     def _on_thrust_cmd(self, data: bytes):
@@ -294,12 +288,19 @@ class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is re
         except cdr.CdrError as exc:
             return self._reject("malformed", f"thruster command: {exc}")
         ns = values["stamp"]
-        rt = {} if self.lockstep else dict(   # real time: the stamp against the wall clock
-            now_ns=self.get_clock().now().nanoseconds, future_tolerance_ns=FUTURE_TOLERANCE_NS,
-            timeout_ns=int(self.cfg["command_timeout"] * NS))
-        f, reason, text = self.core.check_thrust_command(ns, info["name"], values["effort"], **rt)
+        f, reason, text = self.core.check_thrust_command(ns, info["name"], values["effort"],
+                                                         **self._clock_rules())
         tau = None if f is None else self.core.actuators.model.B @ f
         self._command(ns, tau, f, reason, text)
+
+    def _clock_rules(self) -> dict:
+        """Lockstep: none (the awaited stamp decides). Real time: a command's stamp
+        is judged against the wall clock (no lock-out by a future stamp)."""
+        if self.lockstep:
+            return {}
+        return {"now_ns": self.get_clock().now().nanoseconds,
+                "future_tolerance_ns": FUTURE_TOLERANCE_NS,
+                "timeout_ns": int(self.cfg["command_timeout"] * NS)}
 
     def _command(self, ns, tau, forces, reason, text):
         """A checked command (wrench, or per-thruster forces with their wrench B f)."""
