@@ -177,6 +177,14 @@ def _dedupe(stamps: np.ndarray):
     return order[keep], int(s.size - keep.sum())
 
 
+def _valid_by_stamp(decoded):
+    """(indices of the decodable messages of a stream sorted by stamp, first of each
+    stamp; the stamps of all messages, ns; how many duplicates were dropped)."""
+    st = decoded.stamp_ns()
+    idx, dup = _dedupe(np.where(decoded.valid, st, np.iinfo(np.int64).max))
+    return idx[decoded.valid[idx]], st, dup
+
+
 def _match(src_stamps: np.ndarray, dst_stamps: np.ndarray):
     """For each dst stamp, the index in (sorted, unique) src with that exact
     stamp, or -1."""
@@ -329,9 +337,7 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
     truth = dec.get(contract.GROUND_TRUTH) is not None and dec[contract.GROUND_TRUTH].valid.any()
     if truth:
         od = dec[contract.GROUND_TRUTH]
-    st = od.stamp_ns()
-    idx, dup = _dedupe(np.where(od.valid, st, np.iinfo(np.int64).max))
-    idx = idx[od.valid[idx]]
+    idx, st, dup = _valid_by_stamp(od)
     if dup > 1:
         warnings.append(f"{TOPIC_ODOM}: {dup} duplicate stamp(s) dropped (re-published states)")
     t_od = st[idx]
@@ -357,9 +363,7 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
         warnings.append(f"{TOPIC_ODOM}: body frame FLU converted to FRD")
     # -- reference
     rf = dec[TOPIC_REFERENCE]
-    rst = rf.stamp_ns()
-    ridx, rdup = _dedupe(np.where(rf.valid, rst, np.iinfo(np.int64).max))
-    ridx = ridx[rf.valid[ridx]]
+    ridx, rst, rdup = _valid_by_stamp(rf)
     t_rf = rst[ridx]
     eta_d_all = rf.named("positions", "joint_names", DOFS)[ridx]
     names_seen = rf.infos("joint_names")
@@ -377,9 +381,7 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
     s_ns, names, vals = None, [], None
     if TOPIC_STATE in dec and dec[TOPIC_STATE].n:
         sd = dec[TOPIC_STATE]
-        sst = sd.stamp_ns()
-        sidx, _ = _dedupe(np.where(sd.valid, sst, np.iinfo(np.int64).max))
-        sidx = sidx[sd.valid[sidx]]
+        sidx, sst, _ = _valid_by_stamp(sd)
         names = _all_names(sd)
         vals = sd.named("position", "name", names)[sidx]
         s_ns = sst[sidx]
@@ -388,9 +390,7 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
     w_ns, tau = None, None
     if TOPIC_WRENCH in dec and dec[TOPIC_WRENCH].n:
         wd = dec[TOPIC_WRENCH]
-        wst = wd.stamp_ns()
-        widx, _ = _dedupe(np.where(wd.valid, wst, np.iinfo(np.int64).max))
-        widx = widx[wd.valid[widx]]
+        widx, wst, _ = _valid_by_stamp(wd)
         tau = np.hstack([wd.f64("force", 3), wd.f64("torque", 3)])[widx]
         wbody = _frame_conventions(wd.info("frame_id")[widx], "body", TOPIC_WRENCH)
         wflu = wbody == "flu"
@@ -574,9 +574,7 @@ def _actuation_series(dec: dict, warnings: list):
     app_w = np.zeros((0, 6))
     if TOPIC_APPLIED in dec and dec[TOPIC_APPLIED].n:
         d = dec[TOPIC_APPLIED]
-        st = d.stamp_ns()
-        idx, _ = _dedupe(np.where(d.valid, st, np.iinfo(np.int64).max))
-        idx = idx[d.valid[idx]]
+        idx, st, _ = _valid_by_stamp(d)
         w = np.hstack([d.f64("force", 3), d.f64("torque", 3)])[idx]
         try:
             flu = _frame_conventions(d.info("frame_id")[idx], "body", TOPIC_APPLIED) == "flu"
@@ -592,9 +590,7 @@ def _actuation_series(dec: dict, warnings: list):
     fa = fr = np.zeros((0, 0))
     if TOPIC_THRUSTERS in dec and dec[TOPIC_THRUSTERS].n:
         d = dec[TOPIC_THRUSTERS]
-        st = d.stamp_ns()
-        idx, _ = _dedupe(np.where(d.valid, st, np.iinfo(np.int64).max))
-        idx = idx[d.valid[idx]]
+        idx, st, _ = _valid_by_stamp(d)
         names = _all_names(d)
         fa = d.named("position", "name", names)[idx]
         fr = d.named("effort", "name", names)[idx]
