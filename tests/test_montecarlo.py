@@ -223,9 +223,10 @@ def test_monte_carlo_report_from_the_results_alone(tmp_path):
     js = json.loads((tmp_path / "rep" / "montecarlo.json").read_text())
     for ctrl in ("ptnftsmc", "nftsmc"):
         rs = [r for r in rows if r["controller"] == ctrl]
+        # issue 16: converged and stayed in the band to the end, for at least STAY_S
         succ = sum(r["ok"] and r["metrics"]["convergence_s"]["all"] is not None
-                   and r["metrics"]["convergence_s"]["all"] <= r["metrics"]["last_third"]["from_s"]
-                   for r in rs)
+                   and r["metrics"]["duration_s"] - r["metrics"]["convergence_s"]["all"]
+                   >= mca.STAY_S for r in rs)
         assert js["summary"][ctrl]["success"] == succ and js["summary"][ctrl]["runs"] == 3
         q = js["summary"][ctrl]["quantities"]["steady_error"]
         vals = sorted(r["metrics"]["last_third"]["rms"]["position_norm"] for r in rs)
@@ -247,3 +248,38 @@ def test_monte_carlo_report_from_the_results_alone(tmp_path):
     assert mca.t_conv_rel({"metrics": {"convergence_s": {"all": 2.0}}, "tc": None}) is None
     assert mca.peak_thrust({"metrics": {"actuators": {"thrusters": {"t1": {"peak_N": 3.0}, "t2": {"peak_N": 5.0}}}}}) == 5.0
     assert cli.main(["--montecarlo", str(tmp_path), "--out", str(tmp_path / "r2")]) == 2
+
+
+def test_success_and_the_tc_a_run_is_judged_against():
+    """Success = ended ok, converged and stayed in the band for STAY_S before the
+    end (however long the run); T_conv/Tc uses the planned Tc where the run has
+    it (the metrics' tc_planned from the state row, else the sweep's
+    tc_planned), else the configured one."""
+    from rov_bringup.analysis import montecarlo as mca
+
+    def row(c, d, ok=True, **kw):
+        return {"ok": ok, "metrics": {"convergence_s": {"all": c}, "duration_s": d}, **kw}
+    assert mca.success(row(40.0, 60.0)) and mca.success(row(135.0, 150.0))
+    assert not mca.success(row(55.0, 60.0))            # in the band for 5 s only
+    assert not mca.success(row(None, 60.0)) and not mca.success(row(5.0, 60.0, ok=False))
+    r = row(18.0, 90.0, tc=0.1, tc_planned=20.0)
+    assert mca.tc_of(r) == (20.0, "planned") and mca.t_conv_rel(r) == pytest.approx(0.9)
+    r["metrics"]["tc_planned"] = {"value": 22.5}
+    assert mca.tc_of(r) == (22.5, "planned")
+    assert mca.tc_of(row(1.0, 60.0, tc=2.5)) == (2.5, "configured")
+    assert mca.tc_of(row(1.0, 60.0, tc=None)) == (None, None)
+
+
+def test_groups_split_a_controller_run_at_several_sweep_points():
+    """A controller at several sweep points (robust at 1 x and 2 x tc_min) is
+    reported per point; one at a single point under its name."""
+    from rov_bringup.analysis import montecarlo as mca
+
+    rows = [{"controller": "robust_ptnftsmc", "label": f"s/controller=robust_ptnftsmc,tc=0.1,"
+             f"tc_margin={m},draw={i}"} for m in (1, 2) for i in range(2)]
+    rows += [{"controller": "ptnftsmc", "label": f"s/controller=ptnftsmc,tc=2.5,draw={i}"}
+             for i in range(2)]
+    g = mca.by_controller(rows)
+    assert list(g) == ["ptnftsmc", "robust_ptnftsmc [tc=0.1,tc_margin=1]",
+                       "robust_ptnftsmc [tc=0.1,tc_margin=2]"]
+    assert all(len(v) == 2 for v in g.values())

@@ -27,7 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 from rov_description import frames
-from rov_description.contract import STATE_NAMES
+from rov_description.contract import STATE_NAMES, state_names
 
 from .measurement import AttitudeUnwrapper, measurement_from_state
 from .messages import MessageError, odometry_to_ned_frd, state_row
@@ -38,7 +38,8 @@ class Step(NamedTuple):
     stamp_ns  the odometry's stamp (the wrench is stamped with it)
     tau       body wrench in FRD (what the plant gets, after conversion by the receiver)
     tau_out   the same wrench in the odometry's body convention (what is sent)
-    state     the controller-state row (STATE_NAMES order), or None for a held command
+    state     the controller-state row (ControllerCore.state_names order: STATE_NAMES,
+              then the plugin's extras if asked for), or None for a held command
     reason    None, or why the input was rejected and the last safe command held
     detail    what was wrong with it, for the log
     """
@@ -55,8 +56,16 @@ class ControllerCore:
     (module docstring). State: the unwrapper's branch, the last safe command,
     the reject counts."""
 
-    def __init__(self, controller, euler_seed=None, envelope=None):
+    def __init__(self, controller, euler_seed=None, envelope=None, extra_state: bool = False):
         self.ctrl = controller
+        #: the state row's names: STATE_NAMES, then (``extra_state``, opt-in) the
+        #: plugin's own ``STATE_EXTRA`` (contract.state_names; none for the paper's
+        #: four, whose rows stay as they are either way). Whoever encodes the row
+        #: (``messages.run_encoder(..., state_names=core.state_names)``) and
+        #: records it takes the names from here.
+        extra = tuple(getattr(controller, "STATE_EXTRA", ())) if extra_state else ()
+        self.state_names = state_names(extra)
+        self._extra = bool(extra)
         #: None; or the real-time output bound (``clip_to_envelope``): a
         #: ``ThrustEnvelope`` (the wrench the thrusters can give) or a per-axis bound
         #: array; the batch engine leaves it None
@@ -97,6 +106,8 @@ class ControllerCore:
                              str(exc))
         tau = out.tau
         row = state_row(out, self.n_rejected)
+        if self._extra:
+            row = np.concatenate((row, self.ctrl.state_extra(out)))
         if self.envelope is not None:
             tau, clipped = clip_to_envelope(tau, self.envelope)
             if clipped:

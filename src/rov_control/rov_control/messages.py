@@ -173,9 +173,12 @@ def odometry_to_ned_frd(pos, quat, nu, world: str, body: str):
 
 # ---- raw CDR (the nodes' path) ----------------------------------------------------
 @functools.lru_cache(maxsize=16)
-def run_encoder(world_frame: str = WORLD_FRAME, body_frame: str = BODY_FRAME) -> cdr.Encoder:
-    """The CDR encoder of the contract's five types for these frame ids."""
-    return cdr.Encoder(world_frame, body_frame, DOFS, STATE_NAMES)
+def run_encoder(world_frame: str = WORLD_FRAME, body_frame: str = BODY_FRAME,
+                state_names: tuple = STATE_NAMES) -> cdr.Encoder:
+    """The CDR encoder of the contract's five types for these frame ids (and the
+    controller-state names: ``ControllerCore.state_names``, STATE_NAMES unless the
+    core was asked for a plugin's extras)."""
+    return cdr.Encoder(world_frame, body_frame, DOFS, tuple(state_names))
 
 
 def state_row(out, rejected: int) -> np.ndarray:

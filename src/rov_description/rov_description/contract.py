@@ -100,3 +100,22 @@ STATE_QUANTITIES = ("e", "e_dot", "s", "reaching", "cv", "phase", "tau_raw")
 #: name[i] of /rov/controller/state: '<quantity>.<dof>', then the scalars
 STATE_SCALARS = ("saturated", "rejected")
 STATE_NAMES = tuple(f"{q}.{d}" for q in STATE_QUANTITIES for d in DOFS) + STATE_SCALARS
+
+#: opt-in per plugin: names a plugin appends to the row (its ``STATE_EXTRA``)
+#: when the controller core is built with ``extra_state=True``; the paper's four
+#: plugins append none, so their rows stay STATE_NAMES. robust_ptnftsmc's:
+#: the T its error profile was planned with, the smallest feasible Tc at that
+#: step, the time since planning (s), and the disturbance observer's estimate
+#: d_hat (body wrench, N and N m, DOFS order)
+PLAN_STATE_SCALARS = ("plan.tc", "plan.tc_min", "plan.t")
+ROBUST_STATE_EXTRA = PLAN_STATE_SCALARS + tuple(f"d_hat.{d}" for d in DOFS)
+
+
+def state_names(extra=()) -> tuple:
+    """The names of a controller-state row: STATE_NAMES, then a plugin's extras."""
+    extra = tuple(extra)
+    clash = set(extra) & set(STATE_NAMES)
+    if clash or len(set(extra)) != len(extra):
+        raise ValueError(f"state extra names {list(extra)}: must be unique and not in "
+                         f"STATE_NAMES")
+    return STATE_NAMES + extra

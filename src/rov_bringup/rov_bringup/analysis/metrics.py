@@ -356,6 +356,19 @@ def time_in(t, flag) -> float | None:
 
 # ---- all metrics of a run ---------------------------------------------------
 
+def planned_tc(run, name: str = "plan.tc"):
+    """The Tc the controller planned the run with (s), from its recorded state
+    ``plan.tc`` (contract.PLAN_STATE_SCALARS; the first finite value, the plan is
+    made once per run), None when the run has no such record."""
+    st = getattr(run, "state", None) or {}
+    v = st.get(name)
+    if v is None:
+        return None
+    v = np.asarray(v, dtype=float)
+    fin = v[np.isfinite(v)]
+    return float(fin[0]) if fin.size else None
+
+
 def run_metrics(run, s: Settings) -> dict:
     """Every metric of one run (see DEFINITIONS). ``run`` needs the arrays of
     load.Run: t, e (N, 6), q (N, 4), eta_d (N, 6), t_tau, tau (M, 6),
@@ -378,7 +391,15 @@ def run_metrics(run, s: Settings) -> dict:
     # tumbling reference, where the Euler errors are not defined at theta = +-pi/2
     conv["pose"] = latest([conv["position"], conv["attitude"]])
     out["convergence_s"] = conv
-    out["convergence_over_tc"] = {k: ratio(v, run.tc) for k, v in conv.items()} if run.tc else None
+    # the Tc to divide by: the one the controller planned with when the run
+    # recorded it (state 'plan.tc', robust_ptnftsmc with the core's extra_state),
+    # else the configured one (rov_run 'tc')
+    tc, planned = run.tc, planned_tc(run)
+    if planned is not None:
+        tc = planned
+        out["tc_planned"] = {"value": planned, "tc_min": planned_tc(run, "plan.tc_min"),
+                             "configured": run.tc}
+    out["convergence_over_tc"] = {k: ratio(v, tc) for k, v in conv.items()} if tc else None
     coarse = {k: convergence_time(t, v, band[k] * s.coarse_factor) for k, v in series.items()}
     coarse["position"] = latest(coarse[d] for d in POS_DOFS)
     coarse["euler"] = latest(coarse[d] for d in ATT_DOFS)
@@ -398,6 +419,19 @@ def run_metrics(run, s: Settings) -> dict:
     out["rms_after_convergence"] = after_rms
     out["max_after_convergence"] = after_max
     out["iae"] = {k: iae(t, v) for k, v in series.items()}
+
+    # the steady error the way the issue states it: from the convergence of every
+    # DOF to the end (a run whose planned Tc is long has its transient in the
+    # last third); None when it never converges or converges in the last second
+    c_all = conv["all"]
+    if c_all is not None and t[-1] - c_all >= 1.0:
+        m = t >= c_all
+        out["after_convergence"] = {
+            "from_s": _f(c_all), "to_s": _f(t[-1]),
+            "rms": {"position_norm": rms(np.linalg.norm(run.e[m, :3], axis=1)),
+                    "attitude": rms(geo[m])}}
+    else:
+        out["after_convergence"] = None
 
     # a window common to every run of a comparison: the last third (40-60 s
     # of the paper's 60 s runs, after every convergence time the paper states)
@@ -490,8 +524,13 @@ DEFINITIONS = [
      "'pose' = the latest of position and the geodesic attitude error (the measure for a "
      "tumbling reference, whose Euler errors are undefined at theta = +-pi/2). "
      "Time is from the run's first odometry sample."),
-    ("convergence_over_tc", "Convergence time divided by the controller's predefined time Tc "
-     "(rov_run 'tc'); only for controllers that have one."),
+    ("convergence_over_tc", "Convergence time divided by the controller's predefined time Tc: "
+     "the Tc it planned the run with when the run records it (robust_ptnftsmc's state "
+     "'plan.tc'; then also 'tc_planned': value, tc_min, configured), else the configured "
+     "one (rov_run 'tc'); only for controllers that have one."),
+    ("after_convergence", "RMS of ||e_xyz|| (position_norm, m) and of the geodesic attitude "
+     "error (rad) from the convergence of every DOF ('all') to the end; none when the run "
+     "never converges or converges less than 1 s before its end."),
     ("coarse_convergence_s", "The same with a band {coarse_factor} x wider ({coarse_pos} m / "
      "{coarse_att} rad): when the error has come 'within a smaller range' (the paper's words "
      "for FTSMC at ~3 s)."),

@@ -66,12 +66,36 @@ def t_conv_s(r):
     return math.inf if c is None else c
 
 
+def tc_of(r):
+    """(Tc, source) a run's T_conv is divided by: the Tc the controller planned
+    the run with when the run has it ('planned': the state's plan.tc in the
+    metrics' tc_planned, or the sweep's tc_planned, engine.planned_tc), else the
+    configured one ('configured'); (None, None) for a controller without a Tc."""
+    v = metric(r.get("metrics"), ("tc_planned", "value"))
+    if v is None:
+        v = r.get("tc_planned")
+    if v:
+        return float(v), "planned"
+    if r.get("tc"):
+        return float(r["tc"]), "configured"
+    return None, None
+
+
 def t_conv_rel(r):
-    """T_conv / Tc for a controller with a Tc (inf = never), None for one without."""
+    """T_conv / Tc (``tc_of``) for a controller with a Tc (inf = never), None for one
+    without."""
     c = t_conv_s(r)
-    if c is None or not r.get("tc"):
+    tc, _src = tc_of(r)
+    if c is None or not tc:
         return None
-    return c / r["tc"]
+    return c / tc
+
+
+def after_conv(r, key):
+    """RMS of ||e_xyz|| ('position_norm', m) or of the geodesic attitude error
+    ('attitude', rad) from the convergence of every DOF to the end (metrics
+    after_convergence), None when the run did not converge."""
+    return metric(r.get("metrics"), ("after_convergence", "rms", key))
 
 
 def peak_thrust(r):
@@ -101,6 +125,10 @@ QUANTITIES = (
     ("t_conv", "T_conv, all DOFs (s)", t_conv_s),
     ("steady_error", "steady error: RMS ||e_xyz||, last third (m)",
      lambda r: metric(r.get("metrics"), ("last_third", "rms", "position_norm"))),
+    ("steady_pos_after", "steady error: RMS ||e_xyz|| from convergence to the end (m)",
+     lambda r: after_conv(r, "position_norm")),
+    ("steady_att_after", "steady error: RMS geodesic attitude error from convergence to the "
+     "end (rad)", lambda r: after_conv(r, "attitude")),
     ("peak_thrust", "peak thrust (N): per thruster, else |force| commanded", peak_thrust),
     ("saturation", "time in saturation (s): actuators, else the |tau| bound", saturation_s),
     ("chattering", "chattering: TV of force per s (N/s)",
@@ -108,14 +136,39 @@ QUANTITIES = (
 )
 
 
+#: s: a run succeeds when it stays in the band for at least this long before it
+#: ends (issue 16: "converge ... and stay there"; a run that enters the band in
+#: its last seconds has not shown that it stays)
+STAY_S = 10.0
+
+
 def success(r) -> bool:
-    """Ended without an error, and every DOF converged by the start of the
-    last third and stayed in its band to the end (a run that enters the band
-    in its last seconds does not count)."""
+    """Ended without an error, and every DOF converged into its band and stayed
+    there to the end of the run, for at least STAY_S (issue 16's "converge to the
+    band and stay there", within the run: however long the run or its Tc; the
+    sweep sizes the run so that a convergence at its Tc leaves that time)."""
     m = r.get("metrics")
     c = metric(m, ("convergence_s", "all"))
-    t_late = metric(m, ("last_third", "from_s"))
-    return bool(r.get("ok")) and c is not None and t_late is not None and c <= t_late
+    d = metric(m, ("duration_s",))
+    return bool(r.get("ok")) and c is not None and d is not None and d - c >= STAY_S
+
+
+def group_of(r, points=None) -> str:
+    """The name a run is reported under: its controller, and, when the rows hold
+    that controller at several sweep points (e.g. robust_ptnftsmc at 1 x and 2 x
+    its smallest feasible Tc), the point too: 'robust_ptnftsmc [tc=0.1,tc_margin=2,
+    duration=150]' (the label's fields other than the controller and the draw)."""
+    c = r["controller"]
+    if not points or len(points.get(c, ())) < 2:
+        return c
+    return f"{c} [{_point(r)}]"
+
+
+def _point(r) -> str:
+    lab = r.get("label", "")
+    lab = lab.split("/", 1)[-1]
+    parts = [p for p in lab.split(",") if not p.startswith(("controller=", "draw="))]
+    return ",".join(parts)
 
 
 def read_results(folder) -> list[dict]:
@@ -131,9 +184,13 @@ def _order(names):
 
 
 def by_controller(rows) -> dict:
+    """Rows by ``group_of`` (the controller, and its sweep point when it has several)."""
+    points: dict = {}
+    for r in rows:
+        points.setdefault(r["controller"], set()).add(_point(r))
     out: dict = {}
     for r in rows:
-        out.setdefault(r["controller"], []).append(r)
+        out.setdefault(group_of(r, points), []).append(r)
     return {k: out[k] for k in _order(out)}
 
 
@@ -155,8 +212,13 @@ def summarise(rows) -> dict:
         n = len(rs)
         ok = sum(bool(r.get("ok")) for r in rs)
         succ = sum(success(r) for r in rs)
+        src = [tc_of(r)[1] for r in rs]
         out[ctrl] = {"runs": n, "ok": ok, "success": succ, "success_rate": succ / n if n else None,
                      "tc": sorted({r.get("tc") for r in rs if r.get("tc")}),
+                     "tc_source": {k: src.count(k) for k in ("planned", "configured")
+                                   if src.count(k)},
+                     "tc_planned": _quantiles([tc_of(r)[0] for r in rs
+                                               if tc_of(r)[1] == "planned"]),
                      "quantities": {k: _quantiles([f(r) for r in rs]) for k, _, f in QUANTITIES}}
     return out
 
@@ -202,7 +264,8 @@ def claims(rows) -> list[dict]:
                 bad.append(r)
                 continue
             c = metric(r["metrics"], ("convergence_s", "all"))
-            j = judge(c, metric(r["metrics"], ("duration_s",)) or 0.0, 0.0, (1 + ABOUT) * r["tc"])
+            j = judge(c, metric(r["metrics"], ("duration_s",)) or 0.0, 0.0,
+                      (1 + ABOUT) * tc_of(r)[0])
             (bad if j == "out" else open_ if j == "open" else []).append(r)
         rel = [t_conv_rel(r) for r in pt if r.get("ok")]
         fin = [v for v in rel if v is not None and math.isfinite(v)]
@@ -251,6 +314,113 @@ def claims(rows) -> list[dict]:
     return out
 
 
+# ---- issue 16's targets for robust_ptnftsmc ------------------------------------------
+ROBUST = "robust_ptnftsmc"
+#: issue 16's figures
+TARGET_SUCCESS = 0.99
+TARGET_TCONV = (0.8, 1.0)
+TARGET_POS_RMS = 0.02
+TARGET_ATT_RMS = 0.02
+TARGET_TV_RATIO = 0.1
+MET, NOT_MET, NO_DATA = "met", "not met", "no data"
+
+#: (quantity key, what, unit, lower is better) of the comparison with the paper's laws
+_COMPARE = (("success", "success rate", "", False),
+            ("steady_pos_after", "steady RMS position (median)", "m", True),
+            ("steady_att_after", "steady RMS attitude (median)", "rad", True),
+            ("chattering", "TV of force per s (median)", "N/s", True),
+            ("peak_thrust", "peak thrust (median)", "N", True),
+            ("t_conv", "T_conv (median, s)", "s", True))
+
+
+def _median_of(rs, key):
+    if key == "success":
+        return sum(success(r) for r in rs) / len(rs) if rs else None
+    f = dict((k, fn) for k, _, fn in QUANTITIES)[key]
+    v = [f(r) for r in rs if r.get("ok") and f(r) is not None]
+    v = [math.inf if x is None else x for x in v]
+    if not v:
+        return None
+    return float(np.median(v))
+
+
+def targets(rows) -> list[dict]:
+    """Issue 16's targets, per robust_ptnftsmc group of the sweep, measured:
+    R1 success, R2 T_conv/Tc (against the planned Tc), R3 steady RMS, R4 TV
+    against PTNFTSMC with 'sign' on the same draws, R5 better than each paper law
+    on each figure (where not, the row says so). Each a dict: id, group, target,
+    measured, verdict (met / not met / no data), note."""
+    groups = by_controller(rows)
+    rob = {g: rs for g, rs in groups.items() if g.split(" ")[0] == ROBUST}
+    paper = {g: rs for g, rs in groups.items() if g in PAPER_ORDER}
+    out = []
+
+    def add(cid, g, target, measured, verdict, note=""):
+        out.append({"id": cid, "group": g, "target": target, "measured": measured,
+                    "verdict": verdict, "note": note})
+    for g, rs in rob.items():
+        n = len(rs)
+        k = sum(success(r) for r in rs)
+        add("R1", g, f">= {TARGET_SUCCESS:.0%} of runs converge to the band and stay there "
+            f"(>= {STAY_S:g} s, within the run)", f"{k}/{n} = {k / n:.1%}",
+            MET if k / n >= TARGET_SUCCESS else NOT_MET)
+        rel = [t_conv_rel(r) for r in rs if r.get("ok")]
+        rel = [x for x in rel if x is not None]
+        src = {tc_of(r)[1] for r in rs}
+        lo, hi = TARGET_TCONV
+        if rel:
+            fin = np.array([x for x in rel if math.isfinite(x)])
+            inside = int(((fin >= lo) & (fin <= hi)).sum())
+            q = np.quantile(fin, [0.0, 0.05, 0.5, 0.95, 1.0]) if fin.size else [math.nan] * 5
+            meas = (f"{inside}/{len(rel)} in [{lo:g}, {hi:g}]; min {q[0]:.3g}, p05 {q[1]:.3g}, "
+                    f"median {q[2]:.3g}, p95 {q[3]:.3g}, max {q[4]:.3g}"
+                    + (f"; {len(rel) - fin.size} never" if len(rel) > fin.size else ""))
+            add("R2", g, f"T_conv/Tc within [{lo:g}, {hi:g}] (Tc: {', '.join(sorted(src))})",
+                meas, MET if inside / len(rel) >= TARGET_SUCCESS else NOT_MET,
+                f"judged like R1: >= {TARGET_SUCCESS:.0%} of the runs in the range")
+        else:
+            add("R2", g, f"T_conv/Tc within [{lo:g}, {hi:g}]", "—", NO_DATA)
+        for cid, key, lim, unit in (("R3a", "steady_pos_after", TARGET_POS_RMS, "m"),
+                                    ("R3b", "steady_att_after", TARGET_ATT_RMS, "rad")):
+            q = _quantiles([dict((kk, fn) for kk, _, fn in QUANTITIES)[key](r) for r in rs])
+            if q["median"] is None:
+                add(cid, g, f"steady RMS <= {lim:g} {unit}", "—", NO_DATA)
+                continue
+            add(cid, g, f"steady RMS <= {lim:g} {unit} (median over the runs, from "
+                "convergence to the end, true state)",
+                f"median {q['median']:.3g}, p95 {q['p95']:.3g}, max {q['max']:.3g} {unit}",
+                MET if q["median"] <= lim else NOT_MET,
+                "p95 within too" if q["p95"] <= lim else f"p95 above {lim:g} {unit}")
+        pt = {r.get("draw"): r for r in paper.get("ptnftsmc", []) if r.get("ok")}
+        tv = dict((kk, fn) for kk, _, fn in QUANTITIES)["chattering"]
+        ratios = [tv(r) / tv(pt[r.get("draw")]) for r in rs
+                  if r.get("ok") and r.get("draw") in pt and tv(r) is not None
+                  and tv(pt[r.get("draw")])]
+        if ratios:
+            q = np.quantile(ratios, [0.5, 0.95, 1.0])
+            add("R4", g, f"TV of the thruster forces per s <= {TARGET_TV_RATIO:g} x PTNFTSMC "
+                "('sign') on the same draws (median of the per-draw ratio)",
+                f"median {q[0]:.3g}, p95 {q[1]:.3g}, max {q[2]:.3g} ({len(ratios)} pairs)",
+                MET if q[0] <= TARGET_TV_RATIO else NOT_MET,
+                "every pair within too" if q[2] <= TARGET_TV_RATIO else
+                f"{sum(x > TARGET_TV_RATIO for x in ratios)} pair(s) above")
+        else:
+            add("R4", g, f"TV <= {TARGET_TV_RATIO:g} x PTNFTSMC", "—", NO_DATA,
+                "needs PTNFTSMC on the same draws")
+        for p, prs in paper.items():
+            worse = []
+            for key, what, unit, lower in _COMPARE:
+                a, b = _median_of(rs, key), _median_of(prs, key)
+                if a is None or b is None:
+                    continue
+                if (a > b) if lower else (a < b):
+                    worse.append(f"{what}: {a:.3g} vs {b:.3g} {unit}".rstrip())
+            add("R5", g, f"better than {p.upper()} on each figure",
+                "better on every figure" if not worse else "; ".join(worse),
+                MET if not worse else NOT_MET)
+    return out
+
+
 # ---- figures ----------------------------------------------------------------------
 def _plt():
     import matplotlib
@@ -264,7 +434,7 @@ def figures(rows, out: Path) -> list[tuple[str, Path]]:
     groups = by_controller(rows)
     made = []
     for kind in ("ecdf", "hist"):
-        fig, axs = plt.subplots(2, 4, figsize=(17, 7.5))
+        fig, axs = plt.subplots(3, 3, figsize=(15, 11))
         for ax, (key, label, f) in zip(axs.flat, QUANTITIES):
             drawn = False
             for ctrl, rs in groups.items():
@@ -314,6 +484,12 @@ def figures(rows, out: Path) -> list[tuple[str, Path]]:
 
 
 # ---- the report -------------------------------------------------------------------
+def _name(g: str) -> str:
+    """A group's name for the report: the controller upper-cased, its point as is."""
+    c, _, rest = g.partition(" ")
+    return c.upper() + (" " + rest if rest else "")
+
+
 def _fmt(v, nd=3):
     if v is None:
         return "—"
@@ -351,24 +527,45 @@ def report(folders, out, figures_too: bool = True) -> dict:
             rows.append(r)
     summ = summarise(rows)
     cl = claims(rows)
+    tg = targets(rows)
     figs = figures(rows, out) if figures_too and rows else []
     L = [f"# Monte Carlo report: {len(rows)} runs", "",
          f"Made by `{TOOL}` from {', '.join(f'`{f}/results.jsonl`' for f in folders)} (the "
          "metrics each run's worker computed with rov-analyze's code; no bag read). A run "
-         "succeeds when it ends without an error and every DOF has converged into its band by "
-         "the start of the last third of the run and stayed there. Errors as rov-analyze "
-         "measures them (on the ground truth when the run has a sensing model).", ""]
+         f"succeeds when it ends without an error and every DOF has converged into its band and "
+         f"stayed there to the end, for at least {STAY_S:g} s. T_conv/Tc is taken against the Tc "
+         "the controller planned the run with where the run records it (robust_ptnftsmc: "
+         "'planned'), else the configured Tc ('configured'); the table says which. Errors as "
+         "rov-analyze measures them (on the ground truth when the run has a sensing model).", ""]
     L += ["## Per controller", ""]
-    hdr = ["controller", "runs", "ok", "success", "success rate", "Tc (s)"]
-    L += _table(hdr, [[c.upper(), s["runs"], s["ok"], s["success"],
+    hdr = ["controller", "runs", "ok", "success", "success rate", "Tc configured (s)",
+           "Tc divided by", "planned Tc (s): p05 / median / p95 / max"]
+
+    def _planned(s):
+        q = s["tc_planned"]
+        return "—" if q["median"] is None else " / ".join(
+            _fmt(q[k]) for k in ("p05", "median", "p95", "max"))
+    L += _table(hdr, [[_name(c), s["runs"], s["ok"], s["success"],
                        f"{s['success_rate']:.1%}" if s["success_rate"] is not None else "—",
-                       ", ".join(f"{t:g}" for t in s["tc"]) or "—"] for c, s in summ.items()])
+                       ", ".join(f"{t:g}" for t in s["tc"]) or "—",
+                       ", ".join(f"{k} ({v})" for k, v in s["tc_source"].items()) or "—",
+                       _planned(s)] for c, s in summ.items()])
     L.append("")
+    if tg:
+        L += ["## Issue 16's targets (robust_ptnftsmc)", "",
+              "Each target of the issue, measured on these runs; R5 compares medians (success "
+              "rate: higher is better; the rest: lower is better) and lists every figure on "
+              "which robust_ptnftsmc is not better (docs/controllers.md says why). The steady "
+              "RMS is over the runs that converged, from their convergence to the end.", ""]
+        L += _table(["", "group", "target", "measured", "verdict", "note"],
+                    [[t["id"], _name(t["group"]), t["target"], t["measured"],
+                      f"**{t['verdict']}**", t["note"]] for t in tg])
+        L.append("")
     L += ["## Distributions (5 %, median, 95 %, max; 'never' = runs that never converged)", ""]
     for key, label, _f in QUANTITIES:
         L += [f"**{label}**", ""]
         L += _table(["controller", "n", "p05", "median", "p95", "max", "never"],
-                    [[c.upper(), q["n"], _fmt(q["p05"]), _fmt(q["median"]), _fmt(q["p95"]),
+                    [[_name(c), q["n"], _fmt(q["p05"]), _fmt(q["median"]), _fmt(q["p95"]),
                       _fmt(q["max"]), q["never"]]
                      for c, s in summ.items() for q in [s["quantities"][key]]])
         L.append("")
@@ -401,10 +598,11 @@ def report(folders, out, figures_too: bool = True) -> dict:
     md.write_text("\n".join(L) + "\n", encoding="utf-8")
     js = out / "montecarlo.json"
     js.write_text(json.dumps(_clean({"runs": len(rows), "summary": summ, "claims": cl,
+                                     "targets": tg,
                               "worst": {k: [{"run_id": r["run_id"], "label": r["label"],
                                              "seed": r.get("seed"), "value": f(r)}
                                             for r in worst(rows, k)]
                                         for k, _, f in QUANTITIES}}),
                              indent=1, allow_nan=False))
     return {"files": {"report": md, "json": js}, "figures": figs, "summary": summ, "claims": cl,
-            "rows": rows}
+            "targets": tg, "rows": rows}

@@ -66,6 +66,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rov_description.contract import ROBUST_STATE_EXTRA
 from rov_description.frames import euler_to_quat, quat_mul, quat_to_R
 
 from . import so3
@@ -157,10 +158,19 @@ def _profile_eval(A, V, T, Tv, t):
 
 class RobustPTNFTSMC(Controller):
     name = "robust_ptnftsmc"
+    #: what this plugin adds to the controller-state row when the core is asked
+    #: for it (``ControllerCore(extra_state=True)``; contract.ROBUST_STATE_EXTRA):
+    #: plan.tc, plan.tc_min, plan.t, d_hat.<dof>; ``state_extra`` gives the values
+    STATE_EXTRA = ROBUST_STATE_EXTRA
     PARAMS = {
         "Tc": Param(20.0, "predefined time: the error profile reaches zero at Tc after the "
                     "first step (or at the smallest feasible time if Tc is shorter, see "
                     "tc_policy)", lo=0.0, lo_open=True, unit="s"),
+        "tc_margin": Param(1.0, "factor on the smallest feasible Tc: the profile is planned "
+                           "with T = max(Tc, tc_margin x tc_min) (tc_policy 'stretch'), so "
+                           "a Tc below tc_min (e.g. 0.1 s) and tc_margin 1 or 2 run at the smallest feasible "
+                           "Tc or at twice it (issue 16); 1 = the smallest feasible Tc "
+                           "itself when Tc is shorter", lo=1.0, hi=100.0),
         "tc_policy": Param("stretch", "when Tc is shorter than the thrust envelope allows from "
                            "the first step's error: 'stretch' = plan with the smallest feasible "
                            "Tc and report it (RobustControlOutput.tc, .tc_min); 'error' = raise "
@@ -269,6 +279,14 @@ class RobustPTNFTSMC(Controller):
         self._wfv = p["filter_bandwidth_v"]
         # restoring wrench bound over all attitudes: |g_t| <= |W - B|, |g_r| <= |W r_g - B r_b|
         self._g_max = np.array([abs(self.model._WB)] * 3 + [float(np.linalg.norm(self.model._rW))] * 3)
+
+    @staticmethod
+    def state_extra(out) -> np.ndarray:
+        """The STATE_EXTRA values of one RobustControlOutput, in that order: the
+        planned T (s), the smallest feasible Tc at planning (s; inf when the
+        reference alone exceeds the envelope), the time since planning (s), the
+        observer's d_hat (body wrench, N, N m)."""
+        return np.concatenate(([out.tc, out.tc_min, out.t], out.d_hat))
 
     def _after_configure(self):
         self._plan = None  # a new gain set: plan again at the next step
@@ -427,8 +445,9 @@ class RobustPTNFTSMC(Controller):
     def _plan_profile(self, xi, xi_dot, parts):
         tc = self.params["Tc"]
         tc_min = self._tc_min(xi, xi_dot, parts)
-        if tc < tc_min:
-            if self.params["tc_policy"] == "error":
+        want = self.params["tc_margin"] * tc_min       # inf when tc_min is
+        if tc < want:
+            if self.params["tc_policy"] == "error" and tc < tc_min:
                 raise InfeasibleTcError(
                     f"gain 'Tc' = {tc:g} s is infeasible from the current error "
                     f"(|e_p| = {np.linalg.norm(xi[:3]):.3g} m, attitude error "
@@ -436,7 +455,7 @@ class RobustPTNFTSMC(Controller):
                     + (f"must be >= {tc_min:.3g} s (the smallest feasible Tc for tau_limit "
                        f"{np.round(self.tau_limit, 2).tolist()})" if math.isfinite(tc_min) else
                        "the reference alone exceeds the thrust envelope"))
-            T = tc_min if math.isfinite(tc_min) else tc   # inf: the box clips, reported
+            T = want if math.isfinite(want) else tc   # inf: the box clips, reported
         else:
             T = tc
         Tv = min(T, self.params["velocity_horizon"])
