@@ -61,6 +61,8 @@ def test_registered_with_defaults_equal_to_the_class():
     ("tau_limit", [1.0] * 5 + [math.nan], "a list of 6 floats"),
     ("model_uncertainty", 1.0, "value < 1"),
     ("tc_policy", "maybe", "one of: stretch, error"),
+    ("tc_margin", 0.5, "1 <= value"),
+    ("filter_reference_period", -0.01, "0 <= value"),
 ])
 def test_bad_gain_is_an_error_naming_it(gain, value, rule):
     with pytest.raises(ControllerConfigError, match=f"'{gain}'.*{rule}"):
@@ -172,6 +174,111 @@ def test_min_feasible_tc_grows_with_the_error_and_is_reported():
     # a reference beyond the envelope: inf
     fast = Reference(np.zeros(6), np.array([3.0, 0, 0, 0, 0, 0]), np.zeros(6))
     assert ctrl.min_feasible_tc(meas_of([1, 0, 0, 0, 0, 0], np.zeros(6)), fast) == math.inf
+
+
+def test_tc_margin_plans_at_a_multiple_of_the_smallest_feasible_tc():
+    """T = max(Tc, tc_margin x tc_min): with a Tc below tc_min, margin 1 plans at
+    tc_min and margin 2 at twice it; a Tc above both is kept; with tc_policy
+    'error' a feasible Tc below the margin is stretched, an infeasible one refused."""
+    ref = Reference(np.zeros(6), np.zeros(6), np.zeros(6))
+    m = meas_of([5, 0, 0, 0, 0, 0], np.zeros(6))
+    t5 = make().min_feasible_tc(m, ref)
+    one = make(Tc=0.1).compute(m, ref)
+    two = make(Tc=0.1, tc_margin=2.0).compute(m, ref)
+    assert one.tc == pytest.approx(t5) and two.tc == pytest.approx(2 * t5)
+    assert two.tc_min == pytest.approx(t5)
+    big = make(Tc=3 * t5, tc_margin=2.0).compute(m, ref)
+    assert big.tc == 3 * t5
+    mid = make(Tc=1.5 * t5, tc_margin=2.0, tc_policy="error").compute(m, ref)
+    assert mid.tc == pytest.approx(2 * t5)
+    with pytest.raises(InfeasibleTcError):
+        make(Tc=0.5 * t5, tc_margin=2.0, tc_policy="error").compute(m, ref)
+
+
+def test_filter_bandwidths_scale_with_a_longer_control_period_only():
+    """At or below filter_reference_period (0.02 s) the bandwidths are the gains
+    exactly; at 20 Hz they are x sqrt(0.02 / 0.05); 0 turns the scaling off."""
+    a = make(control_period=0.02)
+    assert (a._wfp, a._wfv) == (8.0, 6.0)
+    assert make(control_period=0.01)._wfp == 8.0
+    b = make(control_period=0.05)
+    assert b._wfp == pytest.approx(8.0 * math.sqrt(0.4)) and b._wfv == pytest.approx(6.0 * math.sqrt(0.4))
+    assert make(control_period=0.05, filter_reference_period=0.0)._wfp == 8.0
+
+
+# ---- the state row's extras (opt-in) ------------------------------------------------------
+def test_state_extras_are_opt_in_and_carry_the_plan():
+    """ControllerCore(extra_state=True) appends the plugin's STATE_EXTRA (plan.tc,
+    plan.tc_min, plan.t, d_hat.<dof>) to the row, with the values of its output;
+    without it, and for a paper plugin either way, the row is STATE_NAMES as before."""
+    from rov_description import contract
+    from rov_control.core import ControllerCore
+    ref = Reference(np.array([0.0, 0, 0, 0, 0, 0.2]), np.zeros(6), np.zeros(6))
+    pos, q, nu = np.array([3.0, 1.0, 0.5]), euler_to_quat(0.1, 0.0, 0.3), np.zeros(6)
+    plain = ControllerCore(make(Tc=0.1))
+    extra = ControllerCore(make(Tc=0.1), extra_state=True)
+    assert plain.state_names == contract.STATE_NAMES
+    assert extra.state_names == contract.STATE_NAMES + contract.ROBUST_STATE_EXTRA
+    for k in range(3):
+        t_ns = k * 20_000_000
+        a = plain.step(t_ns, pos, q, nu, "ned", "frd", ref)
+        b = extra.step(t_ns, pos, q, nu, "ned", "frd", ref)
+        assert a.state.size == 44 and b.state.size == 44 + 9
+        assert np.array_equal(a.state, b.state[:44]) and np.array_equal(a.tau, b.tau)
+        row = dict(zip(extra.state_names, b.state))
+        assert row["plan.tc"] == extra.ctrl.tc and row["plan.tc_min"] == extra.ctrl.tc_min
+        assert row["plan.tc"] >= row["plan.tc_min"] > 0.1
+        assert row["plan.t"] == pytest.approx(0.02 * k)
+        assert [row[f"d_hat.{d}"] for d in contract.DOFS] == extra.ctrl._d_hat.tolist()
+    for name in ("ptnftsmc", "nftsmc", "ftsmc", "ptsmc"):
+        cls = load_controller(name)
+        c1 = ControllerCore(cls(MODEL, default_params(name)))
+        c2 = ControllerCore(cls(MODEL, default_params(name)), extra_state=True)
+        assert c2.state_names == contract.STATE_NAMES
+        s1 = c1.step(0, pos, q, nu, "ned", "frd", ref)
+        s2 = c2.step(0, pos, q, nu, "ned", "frd", ref)
+        assert np.array_equal(s1.state, s2.state)
+    with pytest.raises(ValueError, match="unique and not in STATE_NAMES"):
+        contract.state_names(("e.x",))
+
+
+def test_sweep_records_the_plan_of_the_run_itself():
+    """engine.planned_tc (what a sweep records as tc_planned, tc_min) is the plan
+    the run makes: equal to the plan.tc / plan.tc_min of the state rows of the
+    same experiment stepped to the end with an opt-in core; {} for a paper law.
+    The metrics divide T_conv by the recorded plan when the state has it."""
+    from types import SimpleNamespace
+    from rov_bringup.analysis.metrics import planned_tc as recorded
+    from rov_bringup.batch import make_cores
+    from rov_bringup.engine import planned_tc
+    from rov_bringup.experiment import load_experiment, with_overrides
+    from rov_bringup.runrecord import resolved_gains
+    from rov_control.core import ControllerCore
+    exp = with_overrides(load_experiment("realistic"),
+                         {"tc": 0.1, "gains": {"tc_margin": 2.0}, "duration": 0.5})
+    gains = resolved_gains(exp)
+    got = planned_tc(exp, gains)
+    sim, core, traj = make_cores(exp, gains)
+    core = ControllerCore(core.ctrl, euler_seed=list(exp["initial_state"][3:]), extra_state=True)
+    rows = []
+    while True:
+        t_ns = sim.stamp_ns
+        step = core.step(t_ns, *sim.odometry(), sim.world, sim.body, traj.sample(t_ns * 1e-9))
+        rows.append(step.state)
+        if sim.finished:
+            break
+        tau, reason, _ = sim.check_command(t_ns, sim.body_frame, step.tau_out)
+        sim.accept(t_ns, tau)
+        sim.advance(tau)
+    st = dict(zip(core.state_names, np.array(rows).T))
+    assert len(rows) > 10 and np.all(st["plan.tc"] == st["plan.tc"][0])
+    assert got == {"tc_planned": st["plan.tc"][0], "tc_min": st["plan.tc_min"][0]}
+    assert got["tc_planned"] == pytest.approx(2 * got["tc_min"])
+    run = SimpleNamespace(state=st)
+    assert recorded(run) == got["tc_planned"] and recorded(run, "plan.tc_min") == got["tc_min"]
+    assert recorded(SimpleNamespace(state={"e.x": np.zeros(3)})) is None
+    pt = with_overrides(load_experiment("realistic"), {"controller": "ptnftsmc", "tc": 2.5})
+    assert planned_tc(pt, resolved_gains(pt)) == {}
 
 
 # ---- closed loops --------------------------------------------------------------------------

@@ -214,6 +214,12 @@ class RobustPTNFTSMC(Controller):
                                     "the measurement as is)", lo=0.0, lo_open=True, unit="1/s"),
         "filter_bandwidth_v": Param(6.0, "bandwidth of the velocity filter (1/s; large = "
                                     "the measurement as is)", lo=0.0, lo_open=True, unit="1/s"),
+        "filter_reference_period": Param(0.02, "the control period the filter bandwidths are "
+                                         "tuned for (s): at a longer control_period h both are "
+                                         "scaled by sqrt(filter_reference_period / h) (20 Hz: "
+                                         "x 0.63), which keeps the wrench's noise-driven total "
+                                         "variation within a tenth of PTNFTSMC's there (docs); "
+                                         "0 = no scaling", lo=0.0, hi=1.0, unit="s"),
         "actuator_time_constant": Param(0.1, "T_a of the thrusters' first-order response (s): "
                                         "the disturbance observer models the wrench actually "
                                         "given (default: the T200's ~0.1 s, suite R's "
@@ -275,8 +281,14 @@ class RobustPTNFTSMC(Controller):
         self._Ta = p["actuator_time_constant"]
         self._lead = 0.5 * p["control_period"]
         self._lat = p["latency"] + self._lead
-        self._wfp = p["filter_bandwidth_p"]
-        self._wfv = p["filter_bandwidth_v"]
+        # filter bandwidths for this control period (measured rule, docs: at 20 Hz
+        # the 50 Hz bandwidths let the noise through to the wrench, TV 0.114 x
+        # PTNFTSMC's; x sqrt(0.02/0.05) = 0.63 gives 0.08); exactly 1 at or below
+        # the reference period, so 50 Hz runs are unchanged to the bit
+        h_ref, h = p["filter_reference_period"], p["control_period"]
+        scale = math.sqrt(h_ref / h) if 0.0 < h_ref < h else 1.0
+        self._wfp = p["filter_bandwidth_p"] * scale
+        self._wfv = p["filter_bandwidth_v"] * scale
         # restoring wrench bound over all attitudes: |g_t| <= |W - B|, |g_r| <= |W r_g - B r_b|
         self._g_max = np.array([abs(self.model._WB)] * 3 + [float(np.linalg.norm(self.model._rW))] * 3)
 
