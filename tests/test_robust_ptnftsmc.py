@@ -195,6 +195,37 @@ def test_tc_margin_plans_at_a_multiple_of_the_smallest_feasible_tc():
         make(Tc=0.5 * t5, tc_margin=2.0, tc_policy="error").compute(m, ref)
 
 
+def test_profile_blend_starts_at_the_state_ends_at_zero_and_enters_a_band_later():
+    """The error profile with profile_end_blend w: xi*(0) = A, xi*_dot(0) = V,
+    xi*_ddot(0) = 0, zero with zero rate and acceleration from T on, its
+    derivatives those of xi* (finite differences); w = 0 is the quintic; with
+    w = 0.4 an error 20 x the band enters it later than with the quintic, and
+    before T."""
+    from rov_control.controllers.robust_ptnftsmc import _profile_eval
+    A, V, T, Tv = np.array([2.0, -0.5, 0.3]), np.array([0.1, 0.0, -0.2]), 10.0, 3.0
+    for w in (0.0, 0.4, 1.0):
+        x, xd, xdd = _profile_eval(A, V, T, Tv, 0.0, w)
+        assert np.allclose(x, A) and np.allclose(xd, V) and np.allclose(xdd, 0.0)
+        for t in (T, T + 0.5, 3 * T):
+            x, xd, xdd = _profile_eval(A, V, T, Tv, t, w)
+            assert np.allclose(x, 0.0, atol=1e-12) and np.allclose(xd, 0.0, atol=1e-12)
+            assert np.all(xdd == 0.0)
+        for t in (0.7, 2.9, 4.0, 8.5, 9.9):
+            h = 1e-5
+            xp, xdp, _ = _profile_eval(A, V, T, Tv, t + h, w)
+            xm, xdm, _ = _profile_eval(A, V, T, Tv, t - h, w)
+            _, xd, xdd = _profile_eval(A, V, T, Tv, t, w)
+            assert np.allclose(xd, (xp - xm) / (2 * h), atol=1e-6)
+            assert np.allclose(xdd, (xdp - xdm) / (2 * h), atol=1e-5)
+    t = np.linspace(0.0, T, 10001)
+    one = np.ones(1)
+
+    def entry(w):
+        x = _profile_eval(one, 0 * one, T, Tv, t[:, None], w)[0][:, 0]
+        return t[np.argmax(np.abs(x) <= 0.05)] / T
+    assert 0.80 < entry(0.0) < 0.82 and 0.85 < entry(0.4) < 0.87 < 1.0
+
+
 def test_filter_bandwidths_scale_with_a_longer_control_period_only():
     """At or below filter_reference_period (0.02 s) the bandwidths are the gains
     exactly; at 20 Hz they are x sqrt(0.02 / 0.05); 0 turns the scaling off."""

@@ -344,6 +344,24 @@ def _median_of(rs, key):
     return float(np.median(v))
 
 
+def _paired_medians(rs, prs, key):
+    """Medians of a quantity over the draws where both groups have it: (ours,
+    theirs, number of draws)."""
+    f = dict((k, fn) for k, _, fn in QUANTITIES)[key]
+    # a steady error only where both reached a steady state (succeeded: in the band
+    # for STAY_S at least); a run that enters the band in its last seconds has an
+    # "after convergence" window made of the samples that happen to be inside it
+    keep = success if key in ("steady_pos_after", "steady_att_after") else \
+        (lambda r: bool(r.get("ok")))
+    theirs = {r.get("draw"): f(r) for r in prs if keep(r) and f(r) is not None}
+    pairs = [(f(r), theirs[r.get("draw")]) for r in rs
+             if keep(r) and f(r) is not None and r.get("draw") in theirs]
+    if not pairs:
+        return None, None, 0
+    a, b = np.array(pairs, dtype=float).T
+    return float(np.median(a)), float(np.median(b)), len(pairs)
+
+
 def targets(rows) -> list[dict]:
     """Issue 16's targets, per robust_ptnftsmc group of the sweep, measured:
     R1 success, R2 T_conv/Tc (against the planned Tc), R3 steady RMS, R4 TV
@@ -408,16 +426,26 @@ def targets(rows) -> list[dict]:
             add("R4", g, f"TV <= {TARGET_TV_RATIO:g} x PTNFTSMC", "—", NO_DATA,
                 "needs PTNFTSMC on the same draws")
         for p, prs in paper.items():
-            worse = []
+            worse, few = [], []
             for key, what, unit, lower in _COMPARE:
-                a, b = _median_of(rs, key), _median_of(prs, key)
+                if key == "success":
+                    a, b, n = _median_of(rs, key), _median_of(prs, key), len(rs)
+                else:
+                    # on the draws where both have the figure (a steady error exists only
+                    # for a run that converged: the paper laws' few converged runs are not
+                    # compared with all of ours)
+                    a, b, n = _paired_medians(rs, prs, key)
                 if a is None or b is None:
                     continue
                 if (a > b) if lower else (a < b):
-                    worse.append(f"{what}: {a:.3g} vs {b:.3g} {unit}".rstrip())
+                    worse.append(f"{what}: {a:.3g} vs {b:.3g} {unit}".rstrip()
+                                 + (f" (on the {n} draws both succeeded)"
+                                    if key in ("steady_pos_after", "steady_att_after") else ""))
+                if n < 10:
+                    few.append(f"{what}: compared on {n} draw(s) only")
             add("R5", g, f"better than {p.upper()} on each figure",
                 "better on every figure" if not worse else "; ".join(worse),
-                MET if not worse else NOT_MET)
+                MET if not worse else NOT_MET, "; ".join(few))
     return out
 
 

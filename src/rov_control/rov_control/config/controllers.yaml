@@ -100,6 +100,7 @@ ptsmc:
 robust_ptnftsmc:
   ros__parameters:
     Tc: 20.0
+    tc_margin: 1.0
     tc_policy: stretch
     lambda_p: 1.3
     lambda_q: 3.0
@@ -118,8 +119,10 @@ robust_ptnftsmc:
     actuator_time_constant: 0.1
     filter_bandwidth_p: 8.0
     filter_bandwidth_v: 6.0
+    filter_reference_period: 0.02
     tau_limit: [62.0, 62.0, 87.0, 8.9, 5.7, 6.0]
     tau_limit_fraction: 0.3
+    profile_end_blend: 0.4
     velocity_horizon: 3.0
     current_bound: 0.2
     feasibility_reserve: 0.3

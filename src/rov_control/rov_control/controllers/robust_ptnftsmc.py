@@ -20,10 +20,11 @@ s(e, e_dot), whose time bound needs unbounded inputs): at the first step
 (after ``reset``) an error profile xi*(t) is planned per coordinate from the
 measured (xi, xi_dot, xi_ddot = 0) to (0, 0, 0) at t = T (``_profile_eval``:
 the velocity error decays monotonically over min(T, velocity_horizon), the
-position error follows a quintic over T), T = Tc, or the
-smallest T the thrust envelope allows (``min_feasible_tc``) if Tc is shorter
-(``tc_policy``: 'stretch' uses it and reports it, 'error' raises
-InfeasibleTcError at that first step). The law then keeps the deviation
+position error follows a quintic blended with a quartic over T,
+``profile_end_blend``), T = max(Tc, tc_margin x tc_min), tc_min the
+smallest T the thrust envelope allows (``min_feasible_tc``) (``tc_policy``:
+'stretch' uses it and reports it, 'error' raises InfeasibleTcError at that
+first step when Tc < tc_min). The law then keeps the deviation
 delta = xi - xi* on a sliding surface:
 
     sigma = delta_dot + Lambda delta                                  (sliding variable)
@@ -50,8 +51,12 @@ common |tau| bound; NaN -> 0).
 Sampled-data parts, outside the proof (measured; docs): the pose is carried
 forward by latency + control_period/2 and the reference taken at t +
 control_period/2; position and NED velocity pass a filter that predicts with
-the last commanded acceleration; the observer models the thrusters' first-
-order lag (actuator_time_constant).
+the last commanded acceleration (its bandwidths scaled down for control
+periods above filter_reference_period); the observer models the thrusters'
+first-order lag (actuator_time_constant).
+
+State row extras (opt-in, ``ControllerCore(extra_state=True)``): STATE_EXTRA =
+plan.tc, plan.tc_min, plan.t, d_hat.<dof> (``state_extra``).
 
 Interface notes (for the core): the plugin needs the time between steps; it
 takes ``compute(meas, ref, t=None)``: with t it uses the differences of t,
@@ -131,18 +136,24 @@ _TAU = np.linspace(0.0, 1.0, 129)
 _I3 = np.eye(3)
 
 
-def _profile_eval(A, V, T, Tv, t):
+def _profile_eval(A, V, T, Tv, t, w=0.0):
     """The error profile xi*(t) and its two derivatives (everything broadcasts; A =
     xi(0), V = xi_dot(0), per coordinate; Tv <= T):
 
         velocity part, u = min(t/Tv, 1):  x_v = V Tv (u - u^3 + u^4/2),
             x_v_dot = V (1 - 3u^2 + 2u^3) (monotone from V to 0, no overshoot),
             displacement D = V Tv / 2 at u = 1;
-        position part, s = min(t/T, 1):   x_p = -D + (A + D) (1 - 10 s^3 + 15 s^4 - 6 s^5)
-            (the quintic with zero rate and acceleration at both ends).
+        position part, s = min(t/T, 1):   x_p = -D + (A + D) (1 - S(s)),
+            S = (1 - w) (10 s^3 - 15 s^4 + 6 s^5) + w (4 s^3 - 3 s^4)
+            (w = 0: the quintic, zero rate and acceleration at both ends; w > 0
+            blends in the quartic 4 s^3 - 3 s^4, zero rate at both ends and zero
+            acceleration at the start, whose end is a second-order zero, less
+            flat: |x_p| enters a band later, closer to T; ``profile_end_blend``,
+            docs).
 
     xi* = x_v + x_p: xi*(0) = A, xi*_dot(0) = V, xi*_ddot(0) = 0, and xi* = 0 with
-    zero derivatives for t >= T."""
+    zero rate for t >= T (and zero acceleration; with w > 0 the acceleration
+    steps from -12 w (A + D)/T^2 to 0 at T)."""
     u = np.minimum(t / Tv, 1.0)
     s = np.minimum(t / T, 1.0)
     D = 0.5 * V * Tv
@@ -150,9 +161,18 @@ def _profile_eval(A, V, T, Tv, t):
     xd = V * (1.0 - 3.0 * u ** 2 + 2.0 * u ** 3)
     xdd = V / Tv * (6.0 * u ** 2 - 6.0 * u)
     c = A + D
-    x = x - D + c * (1.0 - 10.0 * s ** 3 + 15.0 * s ** 4 - 6.0 * s ** 5)
-    xd = xd + c * (-30.0 * s ** 2 + 60.0 * s ** 3 - 30.0 * s ** 4) / T
-    xdd = xdd + c * (-60.0 * s + 180.0 * s ** 2 - 120.0 * s ** 3) / T ** 2
+    if w == 0.0:   # the quintic alone (as before the blend: the same numbers)
+        x = x - D + c * (1.0 - 10.0 * s ** 3 + 15.0 * s ** 4 - 6.0 * s ** 5)
+        xd = xd + c * (-30.0 * s ** 2 + 60.0 * s ** 3 - 30.0 * s ** 4) / T
+        xdd = xdd + c * (-60.0 * s + 180.0 * s ** 2 - 120.0 * s ** 3) / T ** 2
+        return x, xd, xdd
+    S = (1.0 - w) * (10.0 * s ** 3 - 15.0 * s ** 4 + 6.0 * s ** 5) + w * (4.0 * s ** 3 - 3.0 * s ** 4)
+    S1 = (1.0 - w) * (30.0 * s ** 2 - 60.0 * s ** 3 + 30.0 * s ** 4) + w * (12.0 * s ** 2 - 12.0 * s ** 3)
+    S2 = (1.0 - w) * (60.0 * s - 180.0 * s ** 2 + 120.0 * s ** 3) + w * (24.0 * s - 36.0 * s ** 2)
+    S2 = np.where(t < T, S2, 0.0)        # the profile is 0 from T on: no acceleration
+    x = x - D + c * (1.0 - S)
+    xd = xd - c * S1 / T
+    xdd = xdd - c * S2 / T ** 2
     return x, xd, xdd
 
 
@@ -235,6 +255,11 @@ class RobustPTNFTSMC(Controller):
         "tau_limit_fraction": Param(0.3, "fraction of Vehicle.tau_max used where tau_limit is 0 "
                                     "(the uniform box inscribed in the BlueROV2 Heavy's thruster "
                                     "envelope is 0.317 x tau_max)", lo=0.0, hi=1.0, lo_open=True),
+        "profile_end_blend": Param(0.4, "w: share of the quartic 4s^3 - 3s^4 in the position "
+                                   "profile (0 = the quintic alone): a less flat end, so the "
+                                   "error enters a band closer to T (issue 16: T_conv/Tc in "
+                                   "[0.8, 1]; with the quintic 0.75-0.95 measured, docs)",
+                                   lo=0.0, hi=1.0),
         "velocity_horizon": Param(3.0, "Tv: the initial velocity error is removed over "
                                   "min(T, Tv) (s), the initial position error over T",
                                   lo=0.0, lo_open=True, unit="s"),
@@ -412,7 +437,7 @@ class RobustPTNFTSMC(Controller):
         T = np.atleast_1d(np.asarray(T, dtype=float))[:, None, None]      # (m, 1, 1)
         Tv = np.minimum(T, self.params["velocity_horizon"])
         t = np.concatenate((T * _TAU[None, :, None], Tv * _TAU[None, :, None]), axis=1)
-        _x, xd, xdd = _profile_eval(xi, xi_dot, T, Tv, t)                  # (m, 258, 6)
+        _x, xd, xdd = _profile_eval(xi, xi_dot, T, Tv, t, self.params["profile_end_blend"])
         R = parts["R"]
         v_b = np.abs(parts["v_d"] @ R + xd[..., :3] @ R) + self.params["current_bound"]
         a_b = np.abs(parts["a_d"] @ R + xdd[..., :3] @ R)
@@ -477,7 +502,7 @@ class RobustPTNFTSMC(Controller):
     def _profile(self, t):
         """xi*, xi*_dot, xi*_ddot at controller time t (``_profile_eval``)."""
         t0, T, A, Tv, V, _ = self._plan
-        return _profile_eval(A, V, T, Tv, t - t0)
+        return _profile_eval(A, V, T, Tv, t - t0, self.params["profile_end_blend"])
 
     # ---- the step -----------------------------------------------------------------
     def compute(self, meas, ref, t: float | None = None) -> RobustControlOutput:
