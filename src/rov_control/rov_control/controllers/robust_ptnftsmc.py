@@ -452,7 +452,7 @@ class RobustPTNFTSMC(Controller):
         return need.max(axis=1)
 
     def min_feasible_tc(self, meas, ref) -> float:
-        """The smallest T (s) for which the quintic error profile planned from this
+        """The smallest T (s) for which the error profile planned from this
         measured error fits the envelope box with the feasibility reserve
         (``_demand`` <= (1 - feasibility_reserve) tau_limit on every axis);
         inf if the reference alone (T -> inf) does not fit. Estimated on a log grid
