@@ -452,3 +452,34 @@ def test_realistic_experiment_on_the_batch_engine_converges_within_tc():
     last = t >= t[-1] - 15.0
     assert np.sqrt(np.mean(ep[last] ** 2)) <= 0.02
     assert np.sqrt(np.mean(ea[last] ** 2)) <= 0.02
+
+
+def test_metrics_divide_t_conv_by_the_recorded_plan():
+    """A run whose state has plan.tc (an opt-in core's row) gets T_conv/Tc against
+    it, with tc_planned (value, tc_min, configured) beside; without it, against
+    the configured Tc, and no tc_planned key (the paper's runs unchanged)."""
+    from rov_bringup.analysis.metrics import Settings, run_metrics
+    from rov_bringup.batch import MemoryRows, simulate
+    from rov_bringup.engine import planned_tc
+    from rov_bringup.experiment import load_experiment, with_overrides
+    from rov_bringup.runrecord import resolved_gains, run_record
+    exp = with_overrides(load_experiment("realistic"), {"tc": 0.1, "duration": 40.0})
+    gains = resolved_gains(exp)
+    plan = planned_tc(exp, gains)
+    mem = MemoryRows(2001)
+    assert simulate(exp, gains, memory=mem)[0] == "duration reached"
+    rec = run_record(exp, "t", "", "batch", gains, {})
+    plain = run_metrics(mem.to_run(rec, "t"), Settings())
+    run = mem.to_run(rec, "t")
+    n = run.t_state.size
+    run.state["plan.tc"] = np.full(n, plan["tc_planned"])
+    run.state["plan.tc_min"] = np.full(n, plan["tc_min"])
+    m = run_metrics(run, Settings())
+    c = m["convergence_s"]["all"]
+    assert c is not None and 0.8 <= c / plan["tc_planned"] <= 1.0
+    assert m["convergence_over_tc"]["all"] == pytest.approx(c / plan["tc_planned"])
+    assert m["tc_planned"] == {"value": plan["tc_planned"], "tc_min": plan["tc_min"],
+                               "configured": 0.1}
+    assert "tc_planned" not in plain
+    assert plain["convergence_over_tc"]["all"] == pytest.approx(c / 0.1)
+    assert m["after_convergence"]["rms"]["position_norm"] <= 0.02
