@@ -18,6 +18,7 @@ the nodes publish with, so the bytes are the same. No ROS is imported here.
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import os
 import sys
@@ -32,6 +33,8 @@ from rov_description.kernels import njit
 from .experiment import ExperimentError, load_experiment, run_dir_name, with_overrides
 from .runs import ProgressLine, RunResult
 from .runrecord import resolved_gains, run_record
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -198,6 +201,10 @@ class MemoryRows:
         self.X = None   # (rows, 13) the exact state (/rov/ground_truth), runs with a sensing model
         self.actuated = False
         self.thruster_names: tuple = ()
+        #: which step loop filled these rows ('compiled', 'python'; batch.simulate) and,
+        #: for a run the compiled loop does not support, why (rov_bringup.fused.unsupported)
+        self.step: str | None = None
+        self.step_fallback: str | None = None
         self._app_t, self._app_w, self._thr_t, self._thr_a, self._thr_r = [], [], [], [], []
 
     def add_actuation(self, t_ns: int, applied, f_alloc=None, f_real=None) -> None:
@@ -303,17 +310,59 @@ def make_cores(exp: dict, gains: dict | None = None):
     return sim, core, traj
 
 
+#: how ``simulate`` runs a run's steps: ``auto`` (the compiled loop of
+#: rov_bringup.fused where it supports the run, else the Python loop), ``compiled``
+#: (the compiled loop or an error saying why not), ``python`` (the Python loop)
+STEPS = ("auto", "compiled", "python")
+#: the environment variable that sets the default of ``step`` (e.g. ROV_BATCH_STEP=python)
+STEP_ENV = "ROV_BATCH_STEP"
+
+
+def step_choice(step: str | None = None) -> str:
+    """``step``, or $ROV_BATCH_STEP, or 'auto'; ExperimentError for another value."""
+    value = step if step is not None else (os.environ.get(STEP_ENV) or "auto")
+    if value not in STEPS:
+        src = "step" if step is not None else STEP_ENV
+        raise ExperimentError(f"{src}: must be one of {', '.join(STEPS)}, got {value!r}")
+    return value
+
+
 def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace | None = None,
-             progress=None, block_steps: int = 512, memory: MemoryRows | None = None
-             ) -> tuple[str, float]:
+             progress=None, block_steps: int = 512, memory: MemoryRows | None = None,
+             step: str | None = None) -> tuple[str, float]:
     """Run one experiment; -> (exit message, final sim time). Writes every
     message a graph run would record to ``writer`` (a BagWriter) if given:
     ``block_steps`` steps at a time (``StepBlocks``), or message by message
-    with ``block_steps=0``; and the same numbers to ``memory`` if given."""
+    with ``block_steps=0``; and the same numbers to ``memory`` if given.
+
+    ``step`` (``STEPS``; default $ROV_BATCH_STEP or 'auto'): a run with no
+    ``writer`` and no ``trace`` takes the compiled loop (rov_bringup.fused,
+    the same numbers to the last bit) when it supports the run; otherwise the
+    Python loop below, with the reason logged at debug level and kept in
+    ``memory.step_fallback``. ``memory.step`` says which loop ran."""
     from rov_control.messages import run_encoder
     from rov_sim.plant import PlantDiverged
 
+    step = step_choice(step)
     sim, core, traj = make_cores(exp, gains)
+    if step != "python":
+        why = ("a bag is written" if writer is not None else "a Trace is kept"
+               if trace is not None else None)
+        if why is None:
+            from . import fused
+            why = fused.unsupported(sim, core, traj)
+        if why is None:
+            if memory is None:   # the loop writes its rows somewhere
+                memory = MemoryRows(sim.k_end + 1)
+            memory.step, memory.step_fallback = "compiled", None
+            return fused.run(sim, core, traj, memory, progress)
+        if step == "compiled":
+            raise ExperimentError(f"step: compiled is not supported for this run ({why})")
+        _log.debug("batch run of %r: the Python step loop (%s)", exp.get("name"), why)
+        if memory is not None:
+            memory.step_fallback = why
+    if memory is not None:
+        memory.step = "python"
     world, body = sim.world, sim.body
     act = sim.actuators
     rec = blocks = thrust_enc = None
