@@ -495,7 +495,8 @@ def warm_up() -> float:
 
 
 def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag: bool = True,
-             bag_on_failure: bool = False, metrics: bool = True, settings=None):
+             bag_on_failure: bool = False, metrics: bool = True, settings=None,
+             step: str | None = None):
     """One run in this process -> RunResult, with the run's metrics (the same
     code as rov-analyze, from the numbers kept in memory: ``MemoryRows``) and
     the digest of those numbers in ``info``. ``bag``: write the bag to
@@ -505,7 +506,11 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag:
     The bag is written into a hidden sibling folder and renamed to ``run_dir``
     when complete, so a run attempted twice (a Dask worker lost mid-run and its
     task re-run elsewhere) leaves one complete folder: if ``run_dir`` exists,
-    an earlier attempt finished it (with the same numbers) and it is kept."""
+    an earlier attempt finished it (with the same numbers) and it is kept.
+
+    ``step``: ``simulate``'s; a run without a bag takes the compiled loop where
+    it supports the run (``info['step']`` says which loop ran, and
+    ``info['step_fallback']`` why not the compiled one)."""
     import resource
     import shutil
     import uuid
@@ -532,7 +537,8 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag:
 
     record = None
     try:
-        message, t_end = simulate(exp, gains, writer=writer, progress=progress, memory=memory)
+        message, t_end = simulate(exp, gains, writer=writer, progress=progress, memory=memory,
+                                  step=step)
         ok = not message.startswith("error")
     except Exception as exc:  # report, never lose the bag
         message = f"error: {type(exc).__name__}: {exc}"
@@ -553,6 +559,10 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag:
         bag_dir = run_dir / "bag"
     info = {"steps": memory.n if memory is not None else None,
             "run_wall_s": time.monotonic() - t0}
+    if memory is not None and memory.step is not None:
+        info["step"] = memory.step
+        if memory.step_fallback:
+            info["step_fallback"] = memory.step_fallback
     m = None
     t_m = time.monotonic()
     if memory is not None and memory.n:
@@ -570,7 +580,7 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag:
                     metrics=m, info=info)
     if not ok and not bag and bag_on_failure and run_dir is not None:
         again = _run_one(label, exp, gains, run_dir, suite, bag=True, metrics=metrics,
-                         settings=settings)
+                         settings=settings, step=step)
         res.bag_dir = again.bag_dir
         res.info["bag_rerun_digest"] = again.info.get("digest")
     return res
@@ -587,13 +597,15 @@ class _Counter:
 def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int | None = None,
               stream=sys.stderr, *, scheduler: str | None = None, bags="all",
               meta: list | None = None, sweep_info: dict | None = None,
-              settings: dict | None = None) -> list[RunResult]:
+              settings: dict | None = None, step: str | None = None) -> list[RunResult]:
     """Run [(label, experiment)] in-process: on ``jobs`` local worker processes,
     or on the Dask cluster at ``scheduler`` (rov_bringup.engine). Each run's
     metrics are computed where it runs; ``bags`` (``all``, ``none``,
     ``failed``, ``first N``; rov_bringup.montecarlo.bag_policy) says which
     runs write a bag. ``meta``: per run, what to record with its result (seed,
-    draws); ``settings``: the metrics' Settings fields (bands, f_hf). Unless ``single``, the results go to ``out/results.jsonl`` (one
+    draws); ``settings``: the metrics' Settings fields (bands, f_hf); ``step``: how
+    the runs without a bag run their steps (``STEPS``, default $ROV_BATCH_STEP or
+    'auto': the compiled loop where supported). Unless ``single``, the results go to ``out/results.jsonl`` (one
     line per run, as they finish) and ``out/results.csv`` (ordered by run id),
     and ``sweep_info`` to ``out/sweep.json``."""
     import json
@@ -605,6 +617,7 @@ def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int 
     if out.exists():
         raise ExperimentError(f"output folder {out} already exists")
     policy = bag_policy(bags)
+    step = step_choice(step)   # a bad value: one line before any folder is made
     if scheduler is not None:   # a scheduler that does not answer: one line, no folder made
         cl = engine.check_scheduler(scheduler)
         print(f"Dask scheduler {scheduler}: {cl['workers']} worker(s), {cl['threads']} "
@@ -615,7 +628,7 @@ def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int 
         bag, on_fail = policy(i)
         tasks.append(engine.Task(i, label, exp, resolved_gains(exp), str(run_dir), suite,
                                  bag, on_fail, dict(meta[i]) if meta else {},
-                                 dict(settings) if settings else None))
+                                 dict(settings) if settings else None, step))
     if not single:
         out.mkdir(parents=True)
         if sweep_info is not None:

@@ -45,6 +45,7 @@ class Task:
     bag_on_failure: bool = False
     meta: dict = field(default_factory=dict)   # recorded with the result (seed, draws, ...)
     settings: dict | None = None               # analysis.metrics.Settings fields (None: defaults)
+    step: str = "auto"                         # batch.STEPS: the compiled step loop where supported
 
 
 def run_task(task: Task, counter=None, tick=None) -> dict:
@@ -56,7 +57,8 @@ def run_task(task: Task, counter=None, tick=None) -> dict:
 
     res = _run_one(task.label, task.exp, task.gains, task.run_dir, task.suite, counter=counter,
                    tick=tick, bag=task.bag, bag_on_failure=task.bag_on_failure,
-                   settings=Settings(**task.settings) if task.settings else None)
+                   settings=Settings(**task.settings) if task.settings else None,
+                   step=task.step)
     out = {"run_id": task.run_id, "label": task.label, **task.meta,
            "controller": task.exp["controller"], "tc": task.gains.get("Tc"),
            "ok": res.ok, "message": res.message,

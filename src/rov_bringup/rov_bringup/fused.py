@@ -434,6 +434,39 @@ def _run_steps(k_stop, I, F, P, Pc, kv, tmax_p, tmax_c, dist, cur, x, meas, traj
 
 
 # ---- the Python side -----------------------------------------------------------------------
+def _followed():
+    """The Python functions the loop reproduces, as (owner, name): a run where one of
+    them is not the one written in its own module (a test's monkeypatch) keeps the
+    Python loop."""
+    from rov_control import measurement, messages
+    from rov_control.core import ControllerCore
+    from rov_control.reference import TRAJECTORIES as TRAJ_CLASSES
+    from rov_sim.actuators import Actuators
+    from rov_sim.core import SimCore
+    from rov_sim.plant import Plant
+    from rov_sim.sensing import OdometrySensor
+
+    names = {ControllerCore: ("step", "hold", "count"), SimCore: ("odometry", "truth",
+             "check_command", "accept", "advance"), Plant: ("step", "saturated"),
+             Actuators: ("command", "advance", "advance_steps"),
+             OdometrySensor: ("sample", "measure"), Controller: ("compute", "_law_rows"),
+             messages: ("odometry_to_ned_frd", "state_row"),
+             measurement: ("measurement_from_state",)}
+    for cls in TRAJ_CLASSES.values():
+        names[cls] = ("sample",)
+    return [(owner, n) for owner, ns in names.items() for n in ns]
+
+
+def _patched(owner, name) -> bool:
+    fn = getattr(owner, name)
+    if isinstance(owner, type):
+        home = next((c for c in owner.__mro__ if name in c.__dict__), owner)
+        return (getattr(fn, "__module__", None) != home.__module__
+                or getattr(fn, "__qualname__", None) != f"{home.__name__}.{name}")
+    return (getattr(fn, "__module__", None) != owner.__name__
+            or getattr(fn, "__qualname__", None) != name)
+
+
 def unsupported(sim, core, traj) -> str | None:
     """Why this run cannot take the compiled loop (None: it can)."""
     from rov_control.core import ControllerCore
@@ -443,6 +476,9 @@ def unsupported(sim, core, traj) -> str | None:
     from rov_sim.plant import Plant
     from rov_sim.sensing import OdometrySensor
 
+    for owner, name in _followed():
+        if _patched(owner, name):
+            return f"{owner.__name__}.{name} is not the one the compiled loop follows"
     ctrl = core.ctrl
     if type(core) is not ControllerCore or core.envelope is not None:
         return "controller core: not the batch engine's ControllerCore"

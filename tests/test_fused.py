@@ -1,0 +1,245 @@
+"""One compiled step (issue 17): rov_bringup.fused runs a batch run's whole step
+loop compiled, and its numbers are those of the Python loop to the last bit."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from rov_bringup import batch, fused
+from rov_bringup.batch import MemoryRows, simulate
+from rov_bringup.experiment import (ExperimentError, load_experiment, load_suite,
+                                    shipped_experiments, with_overrides)
+from rov_bringup.runrecord import resolved_gains
+
+LAWS = ("ptnftsmc", "nftsmc", "ftsmc", "ptsmc")
+
+
+def _rows(exp):
+    return int(np.ceil(exp["duration"] / exp["control_period"] - 1e-9)) + 1
+
+
+def _both(exp, gains=None):
+    """(python, compiled): each (result or exception text, MemoryRows, progress calls)."""
+    out = []
+    for step in ("python", "compiled"):
+        m, calls = MemoryRows(_rows(exp)), []
+        try:
+            res = simulate(exp, gains, memory=m, step=step, progress=calls.append)
+        except RuntimeError as exc:
+            res = f"raised: {exc}"
+        assert m.step == step
+        out.append((res, m, calls))
+    return out
+
+
+def _assert_same(exp, gains=None):
+    (r_py, m_py, p_py), (r_c, m_c, p_c) = _both(exp, gains)
+    assert r_c == r_py
+    assert m_c.n == m_py.n and m_c.n > 0
+    assert m_c.digest() == m_py.digest()
+    assert p_c == p_py
+    return r_py, m_py, m_c
+
+
+def _short(exp):
+    """A run of a few control periods past the sensing latency and a second or so."""
+    d = 2.0 if exp["control_period"] >= 0.01 else 0.6
+    return with_overrides(exp, {"duration": d})
+
+
+def _suite_runs():
+    out = []
+    for suite in ("A", "B", "C", "R"):
+        _, runs = load_suite(suite)
+        out += [(f"{suite}:{label}", exp) for label, exp in runs]
+    return out
+
+
+@pytest.mark.parametrize("name", sorted(shipped_experiments()))
+@pytest.mark.parametrize("law", LAWS)
+def test_compiled_loop_equals_the_python_loop_for_every_shipped_experiment(name, law):
+    """Every shipped experiment with each of the four paper laws: the same
+    recorded numbers (stamps, odometry, reference, wrench, state row, truth,
+    applied wrench and thruster forces), exit and progress calls."""
+    exp = _short(with_overrides(load_experiment(name), {"controller": law}))
+    r, m_py, m_c = _assert_same(exp)
+    assert r[0] == "duration reached"
+    assert m_c.has_state[:m_c.n].all()
+    if exp.get("sensing", {}).get("enabled"):
+        assert m_c.X is not None and np.array_equal(m_c.X[:m_c.n], m_py.X[:m_py.n])
+
+
+@pytest.mark.parametrize("label, exp", _suite_runs(), ids=[lab for lab, _ in _suite_runs()])
+def test_compiled_loop_equals_the_python_loop_for_every_suite_run(label, exp):
+    """The runs of suites A, B, C and R; robust_ptnftsmc (a numpy law) keeps the
+    Python loop and says why."""
+    exp = with_overrides(exp, {"duration": 1.0 if exp["control_period"] >= 0.01 else 0.3})
+    if exp["controller"] == "robust_ptnftsmc":
+        m = MemoryRows(_rows(exp))
+        simulate(exp, memory=m)
+        assert m.step == "python" and "robust_ptnftsmc" in m.step_fallback
+        with pytest.raises(ExperimentError, match="step: compiled is not supported"):
+            simulate(exp, memory=MemoryRows(_rows(exp)), step="compiled")
+        return
+    _assert_same(exp)
+
+
+VARIANTS = {
+    "box": {"actuators": {"kind": "box"}},
+    "thrusters_no_lag": {"actuators": {"kind": "thrusters", "time_constant": 0.0}},
+    "thrusters_no_dead_band": {"actuators": {"kind": "thrusters", "dead_band": False},
+                               "control_period": 0.01},
+    "thrusters_and_perfect_sensing": {
+        "actuators": {"kind": "thrusters"},
+        "sensing": {"enabled": True, "rate_hz": 100.0, "latency": 0.0,
+                    "position_std": [0.0] * 3, "attitude_std": [0.0] * 3,
+                    "linear_velocity_std": [0.0] * 3, "angular_velocity_std": [0.0] * 3},
+        "control_period": 0.01},
+    "sensing_bias_only_latency": {
+        "sensing": {"enabled": True, "rate_hz": 100.0, "latency": 0.035, "seed": 3,
+                    "position_std": [0.0] * 3, "attitude_std": [0.0] * 3,
+                    "linear_velocity_std": [0.0] * 3, "angular_velocity_std": [0.0] * 3,
+                    "position_bias": [0.1, -0.1, 0.02], "attitude_bias": [0.01, 0.0, -0.02]},
+        "control_period": 0.01},
+    "sensing_noise_ideal_actuators": {
+        "sensing": {"enabled": True, "rate_hz": 50.0, "latency": 0.06, "seed": 9},
+        "control_period": 0.02},
+    "saturate": {"saturate": True},
+    "saturate_and_sensing": {"saturate": True, "control_period": 0.01,
+                             "sensing": {"enabled": True, "rate_hz": 100.0, "latency": 0.01}},
+    "disturbance_current_uncertainty": {
+        "uncertainty": {"dM": 0.1, "dC": -0.1, "dD": 0.3, "dg": 0.05},
+        "disturbance": {"constant": [1.0, 0.0, -2.0, 0.0, 0.1, 0.0],
+                        "amplitude": [2.0] * 6, "frequency_hz": [0.7] * 6,
+                        "phase": [0.1] * 6, "current_ned": [0.1, -0.2, 0.05]}},
+    "setpoint": {"trajectory": "setpoint", "trajectory_params": {"x": 1.0, "yaw": 0.5}},
+    "helix_late_start": {"trajectory": "helix",
+                         "trajectory_params": {"start_time": 0.25, "angular_rate": -0.2}},
+    "helix_vertical": {"trajectory": "helix", "trajectory_params": {"angular_rate": 0.0}},
+    "spiral_slowed": {"trajectory": "spiral36_slowed", "trajectory_params": {"time_scale": 0.5}},
+    "tanh_tight_bounded": {"gains": {"switching": "tanh", "boundary_layer": 0.05,
+                                     "output_saturation": True}},
+    "sat_switching_small_bound": {"gains": {"switching": "sat", "tau_bound": 50.0}},
+    "coarse_control": {"control_period": 0.005},
+}
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+@pytest.mark.parametrize("law", LAWS)
+def test_compiled_loop_equals_the_python_loop_for_every_option(variant, law):
+    ov = dict(VARIANTS[variant])
+    gains = ov.pop("gains", {})
+    if law in ("ftsmc", "nftsmc") and "cv_mode" in gains:
+        gains.pop("cv_mode")
+    if law in ("ptnftsmc", "ptsmc") and variant == "tanh_tight_bounded":
+        gains["cv_mode"] = "tight"
+    exp = with_overrides(load_experiment("smoke"), {"controller": law, "duration": 0.4,
+                                                   "gains": gains, **ov})
+    _assert_same(exp)
+
+
+def test_a_diverging_plant_ends_both_loops_with_the_same_message():
+    exp = with_overrides(load_experiment("smoke"), {
+        "duration": 0.2, "initial_velocity": [1e6, 0.0, 0.0, 0.0, 0.0, 0.0]})
+    (msg, t_end), m_py, m_c = _assert_same(exp)
+    assert msg.startswith("error: plant state diverged at t = "), msg
+    assert m_c.n < _rows(exp)
+
+
+def test_a_law_that_overflows_holds_the_last_safe_command_in_both_loops():
+    """A set-point at 1e300 m: the law overflows at every step (LawNonFinite), the
+    zero wrench is held, no state row is recorded; the same in both loops."""
+    exp = with_overrides(load_experiment("smoke"), {
+        "duration": 0.1, "trajectory": "setpoint", "trajectory_params": {"x": 1e300}})
+    (msg, _), m_py, m_c = _assert_same(exp)
+    assert msg == "duration reached"
+    assert not m_c.has_state[:m_c.n].any() and m_c.has_tau[:m_c.n].all()
+    assert np.all(m_c.V[:m_c.n, 31:37] == 0.0)
+
+
+def test_a_refused_command_raises_the_same_error_in_both_loops(monkeypatch):
+    """A held command that is not finite (a last safe command made NaN) is refused
+    by the simulator's command policy: the same RuntimeError and rows."""
+    real = batch.make_cores
+
+    def make_cores(exp, gains=None):
+        sim, core, traj = real(exp, gains)
+        core.last_safe_tau = np.full(6, np.nan)
+        return sim, core, traj
+    monkeypatch.setattr(batch, "make_cores", make_cores)
+    exp = with_overrides(load_experiment("smoke"), {
+        "duration": 0.1, "trajectory": "setpoint", "trajectory_params": {"x": 1e300}})
+    r, m_py, m_c = _assert_same(exp)
+    assert r.startswith("raised: simulator rejected the controller's command at t = 0.000000000 s"
+                        " (non_finite"), r
+    assert m_c.n == 1
+
+
+def test_the_step_choice_and_the_fallbacks_are_named(monkeypatch, tmp_path):
+    exp = with_overrides(load_experiment("smoke"), {"duration": 0.05})
+    with pytest.raises(ExperimentError, match="step: must be one of auto, compiled, python"):
+        simulate(exp, step="fast")
+    monkeypatch.setenv(batch.STEP_ENV, "python")
+    m = MemoryRows(_rows(exp))
+    simulate(exp, memory=m)
+    assert m.step == "python" and m.step_fallback is None
+    monkeypatch.setenv(batch.STEP_ENV, "nope")
+    with pytest.raises(ExperimentError, match="ROV_BATCH_STEP: must be one of"):
+        simulate(exp)
+    monkeypatch.delenv(batch.STEP_ENV)
+    m = MemoryRows(_rows(exp))
+    assert simulate(exp, memory=m) == ("duration reached", 0.05) and m.step == "compiled"
+    # a bag, a trace or a monkeypatched step object: the Python loop
+    from rov_bringup.bag.writer import BagWriter
+    w = BagWriter(tmp_path / "bag")
+    m = MemoryRows(_rows(exp))
+    simulate(exp, writer=w, memory=m)
+    w.close()
+    assert m.step == "python" and m.step_fallback == "a bag is written"
+    m = MemoryRows(_rows(exp))
+    simulate(exp, trace=batch.Trace(), memory=m)
+    assert m.step_fallback == "a Trace is kept"
+    from rov_sim.core import SimCore
+    real = SimCore.advance
+    monkeypatch.setattr(SimCore, "advance", lambda self, *a, **k: real(self, *a, **k))
+    m = MemoryRows(_rows(exp))
+    simulate(exp, memory=m)
+    assert m.step == "python" and "SimCore.advance" in m.step_fallback
+
+
+def test_dot_mode_reproduces_numpys_four_entry_dot_product():
+    """The loop's |q|^2 is numpy's q @ q bit for bit (BLAS ddot), on quaternions
+    other than the probe's."""
+    mode = fused.dot_mode()
+    assert mode in (0, 1)
+    rng = np.random.default_rng(7)
+    Q = rng.standard_normal((5000, 4))
+    Q /= np.linalg.norm(Q, axis=1)[:, None]
+    got = np.empty(len(Q))
+    fused._dot4_probe(Q, mode, got)
+    assert np.array_equal(got, [float(q @ q) for q in Q])
+
+
+def test_a_run_without_a_bag_takes_the_compiled_loop_with_the_bags_metrics(tmp_path):
+    """_run_one without a bag (the Monte Carlo case): the compiled loop, the same
+    digest and metrics as the run with a bag (the Python loop)."""
+    exp = with_overrides(load_experiment("realistic"), {"duration": 1.0,
+                                                        "controller": "ptsmc"})
+    g = resolved_gains(exp)
+    with_bag = batch._run_one("b", exp, g, tmp_path / "b", "")
+    no_bag = batch._run_one("n", exp, g, tmp_path / "n", "", bag=False)
+    assert with_bag.info["step"] == "python" and no_bag.info["step"] == "compiled"
+    assert no_bag.info["digest"] == with_bag.info["digest"]
+    assert json.dumps(no_bag.metrics, sort_keys=True) == json.dumps(with_bag.metrics,
+                                                                     sort_keys=True)
+    res = batch.run_batch([("s/a", exp), ("s/b", with_overrides(exp, {"controller":
+                                                                      "robust_ptnftsmc"}))],
+                          tmp_path / "sweep", jobs=1, bags="none")
+    assert [r.info["step"] for r in res] == ["compiled", "python"]
+    assert "robust_ptnftsmc" in res[1].info["step_fallback"]
+    assert res[0].info["digest"] == with_bag.info["digest"]
+    res = batch.run_batch([("s/a", exp)], tmp_path / "sweep2", jobs=1, bags="none",
+                          step="python")
+    assert res[0].info["step"] == "python" and res[0].info["digest"] == with_bag.info["digest"]
