@@ -288,23 +288,48 @@ class MemoryRows:
                     **({contract.THRUSTERS: len(self._thr_t)} if self._thr_t else {})})
 
 
+_VEHICLES: dict = {}
+_CONTROLLERS: dict = {}
+
+
+def _vehicle(name):
+    """load_vehicle(name), parsed once per process and file version (a Vehicle is
+    frozen, its arrays read-only): a sweep's runs skip re-reading the YAML
+    (~25 ms a file, twice a run, measured)."""
+    from rov_description.vehicle import load_vehicle, vehicle_path
+
+    path = vehicle_path(name)
+    key = (str(path), path.stat().st_mtime_ns)
+    if key not in _VEHICLES:
+        _VEHICLES[key] = load_vehicle(name)
+    return _VEHICLES[key]
+
+
+def _controller_class(name):
+    """load_controller(name), looked up once per process (the entry-point scan
+    takes ~20 ms)."""
+    from rov_control.controllers import load_controller
+
+    if name not in _CONTROLLERS:
+        _CONTROLLERS[name] = load_controller(name)
+    return _CONTROLLERS[name]
+
+
 def make_cores(exp: dict, gains: dict | None = None):
     """The run's step objects for an experiment: (SimCore, ControllerCore,
     trajectory), built as the three nodes build theirs from the same fields."""
-    from rov_control.controllers import load_controller
     from rov_control.core import ControllerCore
     from rov_control.reference import make_trajectory
     from rov_description.model import VehicleModel
-    from rov_description.vehicle import load_vehicle
     from rov_sim import schema
     from rov_sim.core import SimCore
 
     gains = resolved_gains(exp) if gains is None else gains
     fields = schema.check(schema.SimFields, {k: exp[k] for k in schema.SimFields.model_fields})
-    sim = SimCore.build(fields, load_vehicle(exp["vehicle"]), exp["initial_state"],
+    sim = SimCore.build(fields, _vehicle(exp["vehicle"]), exp["initial_state"],
                         exp["initial_velocity"], contract.WORLD_FRAME, contract.BODY_FRAME)
-    ctrl = load_controller(exp["controller"])(
-        VehicleModel(load_vehicle(exp["controller_vehicle"] or exp["vehicle"])), gains)
+    ctrl = _controller_class(exp["controller"])(
+        VehicleModel(_vehicle(exp["controller_vehicle"] or exp["vehicle"])), gains)
     core = ControllerCore(ctrl, euler_seed=list(exp["initial_state"][3:]))
     traj = make_trajectory(exp["trajectory"], exp["trajectory_params"] or None)
     return sim, core, traj
