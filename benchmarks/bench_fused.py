@@ -11,9 +11,9 @@ Prints, in one script:
      one (paper_base 10 s at 1 kHz, and realistic 60 s, ptnftsmc, at 50 Hz with
      1 kHz RK4, thrusters and sensing: its control step is 20 plant steps),
      make_cores included, and the ratio; the digests of the two are compared;
-  3. one run against the lockstep ROS graph measured here (benchmarks/
-     bench_graph.py's start-up, a 3 s smoke run, steps/s between the sim's
-     'graph ready' and 'duration reached'), the ratio per control step;
+  3. one run against the lockstep ROS graph measured here (a 3 s paper_base
+     run through rov_bringup.graph.run_graph, recorder on, steps/s between the
+     first /clock and the simulator's end), the ratio per control step;
   4. a 60 s paper_base and a 60 s realistic run: wall time of the run and of its
      metrics (the same code as rov-analyze);
   5. N runs x 60 s of paper_base with random draws on J local worker processes,
@@ -31,8 +31,6 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-
-HERE = Path(__file__).resolve().parent
 
 _FIRST_CALL = r"""
 import os, sys, time
@@ -66,6 +64,32 @@ def first_call(fresh: bool) -> tuple[float, float]:
     return a, b
 
 
+_GRAPH = r"""
+import json, sys, tempfile
+from pathlib import Path
+from rov_bringup.experiment import load_experiment, with_overrides
+from rov_bringup.graph import run_graph
+exp = with_overrides(load_experiment("paper_base"), {"duration": float(sys.argv[1])})
+res = run_graph(exp, Path(tempfile.mkdtemp(prefix="bench_fused_graph_")) / "run", "bench")
+print(json.dumps({"ok": res.ok, "message": res.message, "phases": res.phases}))
+"""
+
+
+def graph_rate(duration: float) -> dict:
+    """A lockstep graph run (rov_bringup.graph.run_graph, as rov-bringup run starts it,
+    in its own process): control steps per second of wall time between its first
+    /clock and the simulator's end (start-up and shut-down not counted)."""
+    import json
+    r = subprocess.run([sys.executable, "-c", _GRAPH, str(duration)], capture_output=True,
+                       text=True, timeout=300)
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    if not out["ok"]:
+        raise RuntimeError(f"graph run failed: {out['message']}")
+    ph = out["phases"]
+    steps = int(round(duration / 0.001))
+    return {"steps_per_s": steps / (ph["sim_done"] - ph["first_clock"])}
+
+
 def timed(exp, step, repeat=3):
     from rov_bringup.batch import MemoryRows, simulate
     best, digest = float("inf"), None
@@ -80,7 +104,7 @@ def timed(exp, step, repeat=3):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--runs", type=int, default=16, help="runs of 60 s for the sweep figure")
+    ap.add_argument("--runs", type=int, default=40, help="runs of 60 s for the sweep figure")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--no-graph", action="store_true")
     ap.add_argument("--no-compile", action="store_true", help="skip the empty-cache compile")
@@ -118,13 +142,12 @@ def main(argv=None):
 
     # ---- 3. against the lockstep graph ------------------------------------------------
     if not args.no_graph:
-        sys.path.insert(0, str(HERE))
-        import bench_graph
-        g = bench_graph.run(3.0, "ptnftsmc", observer=False)
+        g = graph_rate(3.0)
         us_graph = 1e6 / g["steps_per_s"]
         us_c = rows["paper_base 10 s, 1 kHz"][1]
         us_py = rows["paper_base 10 s, 1 kHz"][0]
-        print(f"lockstep graph (smoke, 3 s, 1 kHz): {g['steps_per_s']:.0f} steps/s = "
+        print(f"lockstep graph (paper_base, 3 s, 1 kHz, recorder on; run_graph, steps between "
+              f"the first /clock and the simulator done): {g['steps_per_s']:.0f} steps/s = "
               f"{us_graph:.0f} us per step; one batch run: Python loop {us_graph / us_py:.0f}x "
               f"the graph, compiled loop {us_graph / us_c:.0f}x the graph (target >= 100x)")
 
@@ -170,8 +193,12 @@ def main(argv=None):
     print("  max RSS per worker process: "
           + ", ".join(f"{v / 1024:.0f} MB" for v in sorted(per_pid.values())) + " (target <= 300 MB)")
     rate = len(res) / wall
-    print(f"extrapolation: 1,000 runs x 60 s (60 M steps) at {rate:.2f} runs/s -> "
-          f"{1000 / rate / 60:.1f} min on {args.jobs} workers (target < 5 min); not measured")
+    steady = 1000 * (sim + met) / args.jobs
+    print(f"extrapolation: 1,000 runs x 60 s (60 M steps) at this sweep's {rate:.2f} runs/s -> "
+          f"{1000 / rate / 60:.1f} min on {args.jobs} workers; at the per-run medians "
+          f"(simulation + metrics, spawn and first-call cost left out) -> {steady / 60:.1f} min, "
+          f"of which the metrics {1000 * met / args.jobs / 60:.1f} min (target < 5 min); "
+          f"not measured")
     return 0
 
 
