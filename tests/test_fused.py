@@ -243,3 +243,19 @@ def test_a_run_without_a_bag_takes_the_compiled_loop_with_the_bags_metrics(tmp_p
     res = batch.run_batch([("s/a", exp)], tmp_path / "sweep2", jobs=1, bags="none",
                           step="python")
     assert res[0].info["step"] == "python" and res[0].info["digest"] == with_bag.info["digest"]
+
+
+def test_without_compilation_the_python_loop_runs_and_says_why():
+    """NUMBA_DISABLE_JIT=1 (every kernel as plain Python): no compiled loop."""
+    import os
+    import subprocess
+    import sys
+    code = ("from rov_bringup.batch import simulate, MemoryRows\n"
+            "from rov_bringup.experiment import load_experiment, with_overrides\n"
+            "m = MemoryRows(11)\n"
+            "r = simulate(with_overrides(load_experiment('smoke'), {'duration': 0.01}), memory=m)\n"
+            "print(r[0], m.step, m.step_fallback)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**os.environ, "NUMBA_DISABLE_JIT": "1"}, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "duration reached python NUMBA_DISABLE_JIT=1 (nothing is compiled)"

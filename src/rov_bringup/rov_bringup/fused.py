@@ -476,6 +476,10 @@ def unsupported(sim, core, traj) -> str | None:
     from rov_sim.plant import Plant
     from rov_sim.sensing import OdometrySensor
 
+    from numba import config
+
+    if config.DISABLE_JIT:   # the loop as plain Python would be slower than the Python loop
+        return "NUMBA_DISABLE_JIT=1 (nothing is compiled)"
     for owner, name in _followed():
         if _patched(owner, name):
             return f"{owner.__name__}.{name} is not the one the compiled loop follows"
