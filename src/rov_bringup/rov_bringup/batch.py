@@ -496,7 +496,8 @@ def warm_up() -> float:
     (rov_description.jit): a 10 ms batch run with a bag, a disturbance and a
     water current; and remove cache digests unused for a week. scripts/env.sh
     calls it after installing, so the first node or run does not pay the
-    compilation (~5 s once per machine, measured).
+    compilation (~5 s once per machine for the kernels, ~11 s more for the
+    compiled step loop, measured).
     -> seconds taken."""
     import tempfile
 
@@ -516,6 +517,9 @@ def warm_up() -> float:
             simulate(exp, writer=w)
         finally:
             w.close()
+    # the compiled step loop (rov_bringup.fused; ~11 s to compile, measured): one
+    # specialisation serves every run it supports
+    simulate(exp, memory=MemoryRows(16))
     return time.perf_counter() - t0
 
 

@@ -554,8 +554,12 @@ def run(sim, core, traj, memory, progress=None) -> tuple[str, float]:
     F[PREV0], F[PREV1], F[PREV2], I[HAS_PREV] = ref[0], ref[1], ref[2], ref[3]
     last_tau = np.array(core.last_safe_tau, dtype=float)
     e0, e2 = np.zeros((0,)), np.zeros((0, 0))
-    A = Bm = e2
-    wts = lo = hi = fcmd = f = fbar = fmean = ab = e0
+    r0, r2 = np.zeros((0,)), np.zeros((0, 0))   # read-only as the thruster model's arrays:
+    r0.setflags(write=False)                     # one compiled specialisation for every run
+    r2.setflags(write=False)
+    A = Bm = r2
+    wts = lo = hi = r0
+    fcmd = f = fbar = fmean = ab = e0
     astate = np.zeros(0, np.int64)
     taus = np.zeros((sim.n_sub, 6))
     app_w, thr_a, thr_r = np.zeros((0, 6)), e2, e2
