@@ -32,7 +32,9 @@ from rov_description.kernels import njit
 
 from .experiment import ExperimentError, load_experiment, run_dir_name, with_overrides
 from .runs import ProgressLine, RunResult
+from .runrecord import controller_class as _controller_class
 from .runrecord import resolved_gains, run_record
+from .runrecord import vehicle as _vehicle
 
 _log = logging.getLogger(__name__)
 
@@ -286,33 +288,6 @@ class MemoryRows:
                     contract.CONTROLLER_STATE: int(st.sum()),
                     **({contract.APPLIED_WRENCH: len(self._app_t)} if self.actuated else {}),
                     **({contract.THRUSTERS: len(self._thr_t)} if self._thr_t else {})})
-
-
-_VEHICLES: dict = {}
-_CONTROLLERS: dict = {}
-
-
-def _vehicle(name):
-    """load_vehicle(name), parsed once per process and file version (a Vehicle is
-    frozen, its arrays read-only): a sweep's runs skip re-reading the YAML
-    (~25 ms a file, twice a run, measured)."""
-    from rov_description.vehicle import load_vehicle, vehicle_path
-
-    path = vehicle_path(name)
-    key = (str(path), path.stat().st_mtime_ns)
-    if key not in _VEHICLES:
-        _VEHICLES[key] = load_vehicle(name)
-    return _VEHICLES[key]
-
-
-def _controller_class(name):
-    """load_controller(name), looked up once per process (the entry-point scan
-    takes ~20 ms)."""
-    from rov_control.controllers import load_controller
-
-    if name not in _CONTROLLERS:
-        _CONTROLLERS[name] = load_controller(name)
-    return _CONTROLLERS[name]
 
 
 def make_cores(exp: dict, gains: dict | None = None):
