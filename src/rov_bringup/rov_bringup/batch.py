@@ -18,6 +18,7 @@ the nodes publish with, so the bytes are the same. No ROS is imported here.
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import os
 import sys
@@ -31,7 +32,11 @@ from rov_description.kernels import njit
 
 from .experiment import ExperimentError, load_experiment, run_dir_name, with_overrides
 from .runs import ProgressLine, RunResult
+from .runrecord import controller_class as _controller_class
 from .runrecord import resolved_gains, run_record
+from .runrecord import vehicle as _vehicle
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -198,6 +203,10 @@ class MemoryRows:
         self.X = None   # (rows, 13) the exact state (/rov/ground_truth), runs with a sensing model
         self.actuated = False
         self.thruster_names: tuple = ()
+        #: which step loop filled these rows ('compiled', 'python'; batch.simulate) and,
+        #: for a run the compiled loop does not support, why (rov_bringup.fused.unsupported)
+        self.step: str | None = None
+        self.step_fallback: str | None = None
         self._app_t, self._app_w, self._thr_t, self._thr_a, self._thr_r = [], [], [], [], []
 
     def add_actuation(self, t_ns: int, applied, f_alloc=None, f_real=None) -> None:
@@ -284,36 +293,76 @@ class MemoryRows:
 def make_cores(exp: dict, gains: dict | None = None):
     """The run's step objects for an experiment: (SimCore, ControllerCore,
     trajectory), built as the three nodes build theirs from the same fields."""
-    from rov_control.controllers import load_controller
     from rov_control.core import ControllerCore
     from rov_control.reference import make_trajectory
     from rov_description.model import VehicleModel
-    from rov_description.vehicle import load_vehicle
     from rov_sim import schema
     from rov_sim.core import SimCore
 
     gains = resolved_gains(exp) if gains is None else gains
     fields = schema.check(schema.SimFields, {k: exp[k] for k in schema.SimFields.model_fields})
-    sim = SimCore.build(fields, load_vehicle(exp["vehicle"]), exp["initial_state"],
+    sim = SimCore.build(fields, _vehicle(exp["vehicle"]), exp["initial_state"],
                         exp["initial_velocity"], contract.WORLD_FRAME, contract.BODY_FRAME)
-    ctrl = load_controller(exp["controller"])(
-        VehicleModel(load_vehicle(exp["controller_vehicle"] or exp["vehicle"])), gains)
+    ctrl = _controller_class(exp["controller"])(
+        VehicleModel(_vehicle(exp["controller_vehicle"] or exp["vehicle"])), gains)
     core = ControllerCore(ctrl, euler_seed=list(exp["initial_state"][3:]))
     traj = make_trajectory(exp["trajectory"], exp["trajectory_params"] or None)
     return sim, core, traj
 
 
+#: how ``simulate`` runs a run's steps: ``auto`` (the compiled loop of
+#: rov_bringup.fused where it supports the run, else the Python loop), ``compiled``
+#: (the compiled loop or an error saying why not), ``python`` (the Python loop)
+STEPS = ("auto", "compiled", "python")
+#: the environment variable that sets the default of ``step`` (e.g. ROV_BATCH_STEP=python)
+STEP_ENV = "ROV_BATCH_STEP"
+
+
+def step_choice(step: str | None = None) -> str:
+    """``step``, or $ROV_BATCH_STEP, or 'auto'; ExperimentError for another value."""
+    value = step if step is not None else (os.environ.get(STEP_ENV) or "auto")
+    if value not in STEPS:
+        src = "step" if step is not None else STEP_ENV
+        raise ExperimentError(f"{src}: must be one of {', '.join(STEPS)}, got {value!r}")
+    return value
+
+
 def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace | None = None,
-             progress=None, block_steps: int = 512, memory: MemoryRows | None = None
-             ) -> tuple[str, float]:
+             progress=None, block_steps: int = 512, memory: MemoryRows | None = None,
+             step: str | None = None) -> tuple[str, float]:
     """Run one experiment; -> (exit message, final sim time). Writes every
     message a graph run would record to ``writer`` (a BagWriter) if given:
     ``block_steps`` steps at a time (``StepBlocks``), or message by message
-    with ``block_steps=0``; and the same numbers to ``memory`` if given."""
+    with ``block_steps=0``; and the same numbers to ``memory`` if given.
+
+    ``step`` (``STEPS``; default $ROV_BATCH_STEP or 'auto'): a run with no
+    ``writer`` and no ``trace`` takes the compiled loop (rov_bringup.fused,
+    the same numbers to the last bit) when it supports the run; otherwise the
+    Python loop below, with the reason logged at debug level and kept in
+    ``memory.step_fallback``. ``memory.step`` says which loop ran."""
     from rov_control.messages import run_encoder
     from rov_sim.plant import PlantDiverged
 
+    step = step_choice(step)
     sim, core, traj = make_cores(exp, gains)
+    if step != "python":
+        why = ("a bag is written" if writer is not None else "a Trace is kept"
+               if trace is not None else None)
+        if why is None:
+            from . import fused
+            why = fused.unsupported(sim, core, traj)
+        if why is None:
+            if memory is None:   # the loop writes its rows somewhere
+                memory = MemoryRows(sim.k_end + 1)
+            memory.step, memory.step_fallback = "compiled", None
+            return fused.run(sim, core, traj, memory, progress)
+        if step == "compiled":
+            raise ExperimentError(f"step: compiled is not supported for this run ({why})")
+        _log.debug("batch run of %r: the Python step loop (%s)", exp.get("name"), why)
+        if memory is not None:
+            memory.step_fallback = why
+    if memory is not None:
+        memory.step = "python"
     world, body = sim.world, sim.body
     act = sim.actuators
     rec = blocks = thrust_enc = None
@@ -422,7 +471,8 @@ def warm_up() -> float:
     (rov_description.jit): a 10 ms batch run with a bag, a disturbance and a
     water current; and remove cache digests unused for a week. scripts/env.sh
     calls it after installing, so the first node or run does not pay the
-    compilation (~5 s once per machine, measured).
+    compilation (~5 s once per machine for the kernels, ~11 s more for the
+    compiled step loop, measured).
     -> seconds taken."""
     import tempfile
 
@@ -442,11 +492,15 @@ def warm_up() -> float:
             simulate(exp, writer=w)
         finally:
             w.close()
+    # the compiled step loop (rov_bringup.fused; ~11 s to compile, measured): one
+    # specialisation serves every run it supports
+    simulate(exp, memory=MemoryRows(16))
     return time.perf_counter() - t0
 
 
 def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag: bool = True,
-             bag_on_failure: bool = False, metrics: bool = True, settings=None):
+             bag_on_failure: bool = False, metrics: bool = True, settings=None,
+             step: str | None = None):
     """One run in this process -> RunResult, with the run's metrics (the same
     code as rov-analyze, from the numbers kept in memory: ``MemoryRows``) and
     the digest of those numbers in ``info``. ``bag``: write the bag to
@@ -456,7 +510,11 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag:
     The bag is written into a hidden sibling folder and renamed to ``run_dir``
     when complete, so a run attempted twice (a Dask worker lost mid-run and its
     task re-run elsewhere) leaves one complete folder: if ``run_dir`` exists,
-    an earlier attempt finished it (with the same numbers) and it is kept."""
+    an earlier attempt finished it (with the same numbers) and it is kept.
+
+    ``step``: ``simulate``'s; a run without a bag takes the compiled loop where
+    it supports the run (``info['step']`` says which loop ran, and
+    ``info['step_fallback']`` why not the compiled one)."""
     import resource
     import shutil
     import uuid
@@ -483,7 +541,8 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag:
 
     record = None
     try:
-        message, t_end = simulate(exp, gains, writer=writer, progress=progress, memory=memory)
+        message, t_end = simulate(exp, gains, writer=writer, progress=progress, memory=memory,
+                                  step=step)
         ok = not message.startswith("error")
     except Exception as exc:  # report, never lose the bag
         message = f"error: {type(exc).__name__}: {exc}"
@@ -504,6 +563,10 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag:
         bag_dir = run_dir / "bag"
     info = {"steps": memory.n if memory is not None else None,
             "run_wall_s": time.monotonic() - t0}
+    if memory is not None and memory.step is not None:
+        info["step"] = memory.step
+        if memory.step_fallback:
+            info["step_fallback"] = memory.step_fallback
     m = None
     t_m = time.monotonic()
     if memory is not None and memory.n:
@@ -521,7 +584,7 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag:
                     metrics=m, info=info)
     if not ok and not bag and bag_on_failure and run_dir is not None:
         again = _run_one(label, exp, gains, run_dir, suite, bag=True, metrics=metrics,
-                         settings=settings)
+                         settings=settings, step=step)
         res.bag_dir = again.bag_dir
         res.info["bag_rerun_digest"] = again.info.get("digest")
     return res
@@ -538,13 +601,15 @@ class _Counter:
 def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int | None = None,
               stream=sys.stderr, *, scheduler: str | None = None, bags="all",
               meta: list | None = None, sweep_info: dict | None = None,
-              settings: dict | None = None) -> list[RunResult]:
+              settings: dict | None = None, step: str | None = None) -> list[RunResult]:
     """Run [(label, experiment)] in-process: on ``jobs`` local worker processes,
     or on the Dask cluster at ``scheduler`` (rov_bringup.engine). Each run's
     metrics are computed where it runs; ``bags`` (``all``, ``none``,
     ``failed``, ``first N``; rov_bringup.montecarlo.bag_policy) says which
     runs write a bag. ``meta``: per run, what to record with its result (seed,
-    draws); ``settings``: the metrics' Settings fields (bands, f_hf). Unless ``single``, the results go to ``out/results.jsonl`` (one
+    draws); ``settings``: the metrics' Settings fields (bands, f_hf); ``step``: how
+    the runs without a bag run their steps (``STEPS``, default $ROV_BATCH_STEP or
+    'auto': the compiled loop where supported). Unless ``single``, the results go to ``out/results.jsonl`` (one
     line per run, as they finish) and ``out/results.csv`` (ordered by run id),
     and ``sweep_info`` to ``out/sweep.json``."""
     import json
@@ -556,6 +621,7 @@ def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int 
     if out.exists():
         raise ExperimentError(f"output folder {out} already exists")
     policy = bag_policy(bags)
+    step = step_choice(step)   # a bad value: one line before any folder is made
     if scheduler is not None:   # a scheduler that does not answer: one line, no folder made
         cl = engine.check_scheduler(scheduler)
         print(f"Dask scheduler {scheduler}: {cl['workers']} worker(s), {cl['threads']} "
@@ -566,7 +632,7 @@ def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int 
         bag, on_fail = policy(i)
         tasks.append(engine.Task(i, label, exp, resolved_gains(exp), str(run_dir), suite,
                                  bag, on_fail, dict(meta[i]) if meta else {},
-                                 dict(settings) if settings else None))
+                                 dict(settings) if settings else None, step))
     if not single:
         out.mkdir(parents=True)
         if sweep_info is not None:
