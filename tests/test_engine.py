@@ -131,8 +131,9 @@ def test_a_local_worker_killed_mid_sweep_is_replaced_and_its_runs_rerun(tmp_path
     def kill_first_worker():
         p = out / "results.jsonl"
         while time.monotonic() - t0 < 120:
-            if p.is_file() and p.read_text().strip():
-                pid = json.loads(p.read_text().splitlines()[0])["pid"]
+            text = p.read_text() if p.is_file() else ""
+            if "\n" in text:   # a whole first line (the writer may be mid-line)
+                pid = json.loads(text.split("\n", 1)[0])["pid"]
                 os.kill(pid, signal.SIGKILL)
                 killed["pid"] = pid
                 return

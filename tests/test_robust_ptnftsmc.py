@@ -273,43 +273,37 @@ def test_state_extras_are_opt_in_and_carry_the_plan():
         contract.state_names(("e.x",))
 
 
-def test_sweep_records_the_plan_of_the_run_itself():
-    """engine.planned_tc (what a sweep records as tc_planned, tc_min) is the plan
-    the run makes: equal to the plan.tc / plan.tc_min of the state rows of the
-    same experiment stepped to the end with an opt-in core; {} for a paper law.
-    The metrics divide T_conv by the recorded plan when the state has it."""
+def test_batch_and_sweep_runs_record_the_plan_of_the_run_itself():
+    """The batch engine builds its core with extra_state=True: a robust run's rows
+    carry plan.tc / plan.tc_min, constant over the run and equal to the plan the
+    controller made (tc_margin 2: twice tc_min), and a sweep's metrics divide by
+    it; a paper law's rows are the 44 STATE_NAMES, as before."""
     from types import SimpleNamespace
+    from rov_bringup.analysis.metrics import Settings, run_metrics
     from rov_bringup.analysis.metrics import planned_tc as recorded
-    from rov_bringup.batch import make_cores
-    from rov_bringup.engine import planned_tc
+    from rov_bringup.batch import MemoryRows, simulate
     from rov_bringup.experiment import load_experiment, with_overrides
-    from rov_bringup.runrecord import resolved_gains
-    from rov_control.core import ControllerCore
+    from rov_bringup.runrecord import resolved_gains, run_record
+    from rov_description import contract
     exp = with_overrides(load_experiment("realistic"),
                          {"tc": 0.1, "gains": {"tc_margin": 2.0}, "duration": 0.5})
     gains = resolved_gains(exp)
-    got = planned_tc(exp, gains)
-    sim, core, traj = make_cores(exp, gains)
-    core = ControllerCore(core.ctrl, euler_seed=list(exp["initial_state"][3:]), extra_state=True)
-    rows = []
-    while True:
-        t_ns = sim.stamp_ns
-        step = core.step(t_ns, *sim.odometry(), sim.world, sim.body, traj.sample(t_ns * 1e-9))
-        rows.append(step.state)
-        if sim.finished:
-            break
-        tau, reason, _ = sim.check_command(t_ns, sim.body_frame, step.tau_out)
-        sim.accept(t_ns, tau)
-        sim.advance(tau)
-    st = dict(zip(core.state_names, np.array(rows).T))
-    assert len(rows) > 10 and np.all(st["plan.tc"] == st["plan.tc"][0])
-    assert got == {"tc_planned": st["plan.tc"][0], "tc_min": st["plan.tc_min"][0]}
-    assert got["tc_planned"] == pytest.approx(2 * got["tc_min"])
-    run = SimpleNamespace(state=st)
-    assert recorded(run) == got["tc_planned"] and recorded(run, "plan.tc_min") == got["tc_min"]
+    mem = MemoryRows(26)
+    assert simulate(exp, gains, memory=mem)[0] == "duration reached"
+    assert mem.state_names == contract.STATE_NAMES + contract.ROBUST_STATE_EXTRA
+    run = mem.to_run(run_record(exp, "t", "", "batch", gains, {}), "t")
+    st = run.state
+    assert run.t_state.size > 10 and np.all(st["plan.tc"] == st["plan.tc"][0])
+    assert st["plan.tc"][0] == pytest.approx(2 * st["plan.tc_min"][0])
+    assert st["plan.tc_min"][0] > 0.1
+    assert recorded(run) == st["plan.tc"][0] and recorded(run, "plan.tc_min") == st["plan.tc_min"][0]
+    assert run_metrics(run, Settings())["tc_planned"]["value"] == st["plan.tc"][0]
     assert recorded(SimpleNamespace(state={"e.x": np.zeros(3)})) is None
-    pt = with_overrides(load_experiment("realistic"), {"controller": "ptnftsmc", "tc": 2.5})
-    assert planned_tc(pt, resolved_gains(pt)) == {}
+    pt = with_overrides(load_experiment("realistic"),
+                        {"controller": "ptnftsmc", "tc": 2.5, "duration": 0.1})
+    m2 = MemoryRows(6)
+    simulate(pt, resolved_gains(pt), memory=m2)
+    assert m2.state_names == contract.STATE_NAMES and m2.V.shape[1] == 37 + 44
 
 
 # ---- closed loops --------------------------------------------------------------------------
@@ -455,26 +449,26 @@ def test_realistic_experiment_on_the_batch_engine_converges_within_tc():
 
 
 def test_metrics_divide_t_conv_by_the_recorded_plan():
-    """A run whose state has plan.tc (an opt-in core's row) gets T_conv/Tc against
-    it, with tc_planned (value, tc_min, configured) beside; without it, against
-    the configured Tc, and no tc_planned key (the paper's runs unchanged)."""
+    """A run whose state has plan.tc (the robust plugin's rows) gets T_conv/Tc
+    against it, with tc_planned (value, tc_min, configured) beside; without it,
+    against the configured Tc, and no tc_planned key (the paper's runs unchanged)."""
     from rov_bringup.analysis.metrics import Settings, run_metrics
     from rov_bringup.batch import MemoryRows, simulate
-    from rov_bringup.engine import planned_tc
     from rov_bringup.experiment import load_experiment, with_overrides
     from rov_bringup.runrecord import resolved_gains, run_record
     exp = with_overrides(load_experiment("realistic"), {"tc": 0.1, "duration": 40.0})
     gains = resolved_gains(exp)
-    plan = planned_tc(exp, gains)
     mem = MemoryRows(2001)
     assert simulate(exp, gains, memory=mem)[0] == "duration reached"
     rec = run_record(exp, "t", "", "batch", gains, {})
-    plain = run_metrics(mem.to_run(rec, "t"), Settings())
     run = mem.to_run(rec, "t")
-    n = run.t_state.size
-    run.state["plan.tc"] = np.full(n, plan["tc_planned"])
-    run.state["plan.tc_min"] = np.full(n, plan["tc_min"])
+    plan = {"tc_planned": float(run.state["plan.tc"][0]),
+            "tc_min": float(run.state["plan.tc_min"][0])}
     m = run_metrics(run, Settings())
+    plain_run = mem.to_run(rec, "t")
+    for k in ("plan.tc", "plan.tc_min"):
+        del plain_run.state[k]
+    plain = run_metrics(plain_run, Settings())
     c = m["convergence_s"]["all"]
     assert c is not None and 0.8 <= c / plan["tc_planned"] <= 1.0
     assert m["convergence_over_tc"]["all"] == pytest.approx(c / plan["tc_planned"])

@@ -155,9 +155,11 @@ class StepBlocks:
         return buf.tobytes(), indexes, int(T[0]), int(T[-1])
 
 
-#: doubles per step in StepBlocks.FIELDS order: odometry 13, reference 18, wrench 6,
-#: controller state 44 (contract.STATE_NAMES)
-_ROW_WIDTH = 13 + 18 + 6 + len(contract.STATE_NAMES)
+#: doubles per step in StepBlocks.FIELDS order before the controller state: odometry 13,
+#: reference 18, wrench 6; then the state row (contract.STATE_NAMES, 44, and a plugin's
+#: STATE_EXTRA: ControllerCore.state_names)
+_ROW_HEAD = 13 + 18 + 6
+_ROW_WIDTH = _ROW_HEAD + len(contract.STATE_NAMES)
 
 
 @njit
@@ -187,11 +189,14 @@ class MemoryRows:
     function ``rov-analyze`` builds it with from a bag
     (``analysis.load.run_from_series``), so the metrics are the same
     (tests/test_montecarlo.py compares them with the metrics of the run's bag).
-    60 s at 1 kHz: 60,001 rows x 81 doubles, 39 MB."""
+    60 s at 1 kHz: 60,001 rows x 81 doubles, 39 MB. The state columns follow
+    the core's ``state_names`` (``use_state_names``, called by ``simulate``
+    before the first row: STATE_NAMES and a plugin's STATE_EXTRA)."""
 
     def __init__(self, rows: int):
         rows = max(1, int(rows))
         self.T = np.empty(rows, dtype=np.int64)
+        self.state_names: tuple = contract.STATE_NAMES
         self.V = np.empty((rows, _ROW_WIDTH))
         self.has_tau = np.zeros(rows, dtype=bool)
         self.has_state = np.zeros(rows, dtype=bool)
@@ -209,6 +214,17 @@ class MemoryRows:
         self.step_fallback: str | None = None
         self._app_t, self._app_w, self._thr_t, self._thr_a, self._thr_r = [], [], [], [], []
 
+    def use_state_names(self, names) -> None:
+        """The controller-state columns of these rows (before the first row)."""
+        names = tuple(names)
+        if names == self.state_names:
+            return
+        if self.n:
+            raise ValueError("state_names: must be set before the first row")
+        self.state_names = names
+        self.V = np.empty((self.T.size, _ROW_HEAD + len(names)))
+        self._nan_state = np.full(len(names), np.nan)
+
     def add_actuation(self, t_ns: int, applied, f_alloc=None, f_real=None) -> None:
         self._app_t.append(t_ns)
         self._app_w.append(np.array(applied, dtype=float))
@@ -222,7 +238,7 @@ class MemoryRows:
         if i >= self.T.size:  # a run past its planned end (never in a batch run): grow
             grow = max(1024, self.T.size)
             self.T = np.concatenate([self.T, np.empty(grow, np.int64)])
-            self.V = np.concatenate([self.V, np.empty((grow, _ROW_WIDTH))])
+            self.V = np.concatenate([self.V, np.empty((grow, self.V.shape[1]))])
             self.has_tau = np.concatenate([self.has_tau, np.zeros(grow, bool)])
             self.has_state = np.concatenate([self.has_state, np.zeros(grow, bool)])
             if self.X is not None:
@@ -281,7 +297,7 @@ class MemoryRows:
                    np.array(self._thr_t, dtype=np.int64), self.thruster_names, *thr)
         return run_from_series(
             path, label, record, T, pos, q, lin, ang,
-            T, V[:, 13:19], T[s_sel], contract.STATE_NAMES, V[s_sel, 37:], T[w_sel],
+            T, V[:, 13:19], T[s_sel], self.state_names, V[s_sel, 37:], T[w_sel],
             V[w_sel, 31:37], ref_dot=V[:, 19:25], ref_ddot=V[:, 25:31], actuation=act,
             truth=truth,
             counts={contract.ODOM: n, contract.REFERENCE: n, contract.CMD_WRENCH: int(wt.sum()),
@@ -305,7 +321,7 @@ def make_cores(exp: dict, gains: dict | None = None):
                         exp["initial_velocity"], contract.WORLD_FRAME, contract.BODY_FRAME)
     ctrl = _controller_class(exp["controller"])(
         VehicleModel(_vehicle(exp["controller_vehicle"] or exp["vehicle"])), gains)
-    core = ControllerCore(ctrl, euler_seed=list(exp["initial_state"][3:]))
+    core = ControllerCore(ctrl, euler_seed=list(exp["initial_state"][3:]), extra_state=True)
     traj = make_trajectory(exp["trajectory"], exp["trajectory_params"] or None)
     return sim, core, traj
 
@@ -363,11 +379,12 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
             memory.step_fallback = why
     if memory is not None:
         memory.step = "python"
+        memory.use_state_names(core.state_names)
     world, body = sim.world, sim.body
     act = sim.actuators
     rec = blocks = thrust_enc = None
     if writer is not None:
-        rec = run_encoder(sim.world_frame, sim.body_frame)
+        rec = run_encoder(sim.world_frame, sim.body_frame, core.state_names)
         topics = contract.run_topics(act.kind if act is not None else "ideal",
                                      sim.sensor is not None)
         for topic, typ in topics.items():
@@ -378,7 +395,7 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
         # the five topics of every step in blocks; with an actuator model the
         # run has more topics (and a slower control rate): message by message
         if block_steps and act is None and sim.sensor is None:
-            blocks = StepBlocks(writer, rec, len(contract.STATE_NAMES), block_steps)
+            blocks = StepBlocks(writer, rec, len(core.state_names), block_steps)
     if memory is not None and act is not None:
         memory.actuated = True
         memory.thruster_names = tuple(act.names) if act.kind == "thrusters" else ()

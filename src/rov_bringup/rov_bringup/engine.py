@@ -28,7 +28,6 @@ the tests.
 """
 from __future__ import annotations
 
-import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -62,7 +61,6 @@ def run_task(task: Task, counter=None, tick=None) -> dict:
                    step=task.step)
     out = {"run_id": task.run_id, "label": task.label, **task.meta,
            "controller": task.exp["controller"], "tc": task.gains.get("Tc"),
-           **planned_tc(task.exp, task.gains),
            "ok": res.ok, "message": res.message,
            "sim_s": res.sim_s, "wall_s": res.wall_s,
            "run_dir": str(res.run_dir) if res.bag_dir is not None else None,
@@ -70,37 +68,6 @@ def run_task(task: Task, counter=None, tick=None) -> dict:
            "host": socket.gethostname(), "pid": os.getpid(), **res.info,
            "metrics": res.metrics}
     return out
-
-
-def planned_tc(exp: dict, gains: dict) -> dict:
-    """The Tc a plugin that plans its own (robust_ptnftsmc: ``plan.tc`` in its
-    STATE_EXTRA) planned the run with, and its smallest feasible Tc: ``{"tc_planned":
-    s, "tc_min": s}`` (None for inf), ``{}`` for the other plugins.
-
-    The plan is made at the first step from the first odometry sample and the
-    reference at t = 0, so it is taken here from that step alone, on cores built
-    as the run builds them (``batch.make_cores``: same experiment, same seeds,
-    same first sample), which gives the run's own plan to the last bit
-    (tests/test_robust_ptnftsmc.py compares it with the plan.tc of the run's
-    state rows). Why not from the recorded rows: the batch engine records
-    STATE_NAMES only until it builds its core with ``extra_state=True``
-    (docs/interfaces.md, "Controller state")."""
-    from rov_description.contract import PLAN_STATE_SCALARS
-
-    from .batch import make_cores
-
-    sim, core, traj = make_cores(exp, gains)
-    ctrl = core.ctrl
-    if PLAN_STATE_SCALARS[0] not in getattr(ctrl, "STATE_EXTRA", ()):
-        return {}
-    t_ns = sim.stamp_ns
-    step = core.step(t_ns, *sim.odometry(), sim.world, sim.body, traj.sample(t_ns * 1e-9))
-    if step.state is None:   # the first step refused (tc_policy 'error'): no plan
-        return {"tc_planned": None, "tc_min": None}
-
-    def fin(x):
-        return float(x) if x is not None and math.isfinite(x) else None
-    return {"tc_planned": fin(ctrl.tc), "tc_min": fin(ctrl.tc_min)}
 
 
 class Collector:

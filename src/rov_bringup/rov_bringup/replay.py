@@ -52,7 +52,7 @@ Output, in ``DIR``:
 * ``bag/``: every recorded topic copied as recorded (bytes, log and publish
   times, sequence; schemas, QoS; the metadata records and attachments), plus
   ``/rov/replay/cmd_wrench`` (WrenchStamped, in the odometry's body frame)
-  and ``/rov/replay/controller/state`` (JointState, ``contract.STATE_NAMES``)
+  and ``/rov/replay/controller/state`` (JointState, ``ControllerCore.state_names``: STATE_NAMES and the plugin's STATE_EXTRA)
   stamped with the odometry's stamp and logged at the log time of the message
   that completed the pair; encoded by ``messages.run_encoder``, the node's
   encoder, so a replay with the recorded controller and gains of a lockstep
@@ -172,7 +172,7 @@ def make_core(setup: Setup):
 
     ctrl = load_controller(setup.controller)(VehicleModel(load_vehicle(setup.vehicle)),
                                              setup.gains)
-    return ControllerCore(ctrl, euler_seed=setup.euler_seed)
+    return ControllerCore(ctrl, euler_seed=setup.euler_seed, extra_state=True)
 
 
 def warm_up(setup: Setup) -> None:
@@ -542,7 +542,8 @@ def replay(bag, out: Path, controller: str | None = None, params: dict | None = 
                 for a in answers:
                     e = enc.get(a.frame)
                     if e is None:
-                        e = enc[a.frame] = run_encoder(body_frame=a.frame)
+                        e = enc[a.frame] = run_encoder(body_frame=a.frame,
+                                                       state_names=core.state_names)
                     data = e.wrench(a.stamp, a.tau_out)
                     write(REPLAY_CMD, data, a.log, a.log)
                     counts["commands"] += 1

@@ -156,7 +156,10 @@ class ControllerNode(NamesUndeclared, Node):
             except (ValueError, TypeError):   # no curve or voltage: the per-axis box
                 envelope = model.vehicle.tau_max
         self.envelope = envelope
-        self.core = ControllerCore(self.ctrl, euler_seed=seed, envelope=envelope)
+        # extra_state: the plugin's own STATE_EXTRA after STATE_NAMES (robust_ptnftsmc's
+        # plan.tc, plan.tc_min, plan.t, d_hat.*; none for the paper's four laws)
+        self.core = ControllerCore(self.ctrl, euler_seed=seed, envelope=envelope,
+                                   extra_state=True)
         if not self.lockstep:
             self._warm_up(seed)
         qo = qos_overrides()
@@ -428,7 +431,8 @@ class ControllerNode(NamesUndeclared, Node):
         if step.state is None:
             self._log_reject(step.reason, step.detail)
             return
-        self.pub_state.publish(run_encoder(body_frame=body_frame).state(
+        self.pub_state.publish(run_encoder(body_frame=body_frame,
+                                           state_names=self.core.state_names).state(
             step.stamp_ns, step.state.tolist()))
         self.published[self.topics["state"]] += 1
 

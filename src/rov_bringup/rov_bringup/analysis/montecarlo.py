@@ -69,7 +69,8 @@ def t_conv_s(r):
 def tc_of(r):
     """(Tc, source) a run's T_conv is divided by: the Tc the controller planned
     the run with when the run has it ('planned': the state's plan.tc in the
-    metrics' tc_planned, or the sweep's tc_planned, engine.planned_tc), else the
+    metrics' tc_planned, or a results.jsonl's own tc_planned, which sweeps
+    wrote before the state row carried the plan), else the
     configured one ('configured'); (None, None) for a controller without a Tc."""
     v = metric(r.get("metrics"), ("tc_planned", "value"))
     if v is None:
