@@ -21,6 +21,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-distributed</exec_depend>
   <exec_depend>python3-psutil</exec_depend>
+  <exec_depend>python3-setproctitle</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -23,8 +23,9 @@ from pathlib import Path
 import yaml
 from rov_description import contract
 
-from .rosenv import claim_domain, graph_env
+from .rosenv import claim_domain, graph_env, use_graph_profiles
 from .runs import ProgressLine, RunResult, interrupt_and_wait  # noqa: F401  (re-exported)
+from .zygote import Zygote
 from .runrecord import resolved_gains, resolved_trajectory_params, run_record
 TOPICS = contract.TOPICS  # the run's topics, recorded
 #: a topic the launcher offers (and never publishes on) once its recorder is
@@ -35,6 +36,12 @@ NODES = {  # name -> (module, published topics)
     "trajectory_node": ("rov_control.trajectory_node", contract.PUBLISHERS["trajectory_node"]),
     "controller_node": ("rov_control.controller_node", contract.PUBLISHERS["controller_node"]),
 }
+
+
+#: topics whose publishers send nothing before their own subscribers are matched
+#: (sim_node's min_odom_subscribers / min_clock_subscribers, trajectory_node's
+#: min_subscribers): the recorder's settle (``_wait_matched``) skips them
+SELF_GATED = (contract.ODOM, contract.CLOCK, contract.REFERENCE)
 
 
 class RunFailed(RuntimeError):
@@ -101,9 +108,17 @@ def _start(name, module, params_file, env, log_dir):
     return p
 
 
+def _fork_spec(name, params_file, env, log_dir) -> dict:
+    """What the zygote needs to fork node ``name`` as ``_start`` would start it."""
+    return {"name": name, "module": NODES[name][0], "env": env,
+            "argv": ["--ros-args", "--params-file", str(params_file)],
+            "log": str(log_dir / f"{name}.log")}
+
+
 def _stop(p, timeout=10.0):
     interrupt_and_wait(p, timeout)
-    p._log.close()
+    if getattr(p, "_log", None) is not None:
+        p._log.close()
     return p.returncode
 
 
@@ -129,8 +144,12 @@ def _tail(path: Path, n=8) -> str:
 
 def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
               startup_timeout: float = 60.0, stall_timeout: float = 30.0,
-              domain_id: int | None = None, progress=None) -> RunResult:
+              domain_id: int | None = None, progress=None, fork: bool = True) -> RunResult:
     """Run one experiment through the graph; always leaves a finalised bag.
+
+    ``fork``: the node processes are forked by one fork server
+    (rov_bringup/zygote.py: the imports once, not once per node); False
+    starts each as ``python -m <module>`` (``_start``).
 
     ``progress``: an object with ``update(sim_t)`` and ``done()`` (default: a
     progress line on stderr when it is a terminal)."""
@@ -158,6 +177,10 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
 
     claim = claim_domain(domain_id)
     env = graph_env(claim.domain_id)
+    # the node processes come from one fork server (rov_bringup/zygote.py), whose
+    # imports and kernel loading run while this process sets up its recorder
+    zygote = Zygote(env, logs / "zygote.log", warm=exp, run=str(run_dir)) if fork else None
+    use_graph_profiles()  # this process's participant too (rosenv.FASTDDS_PROFILES)
     ctx = Context()
     rclpy.init(context=ctx, domain_id=claim.domain_id)
     # no executor spins this node (parameter services would go unanswered)
@@ -194,10 +217,18 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
         # offers once the recorder is matched to every node's publishers; the
         # trajectory node answers no tick before its subscribers are matched
         # (min_subscribers). So no node publishes before all its readers listen.
-        for name in ("trajectory_node", "controller_node", "sim_node"):
-            procs[name] = _start(name, NODES[name][0], params_file, env, logs)
+        order = ("trajectory_node", "controller_node", "sim_node")
+        if zygote is not None:
+            try:
+                procs.update(zygote.fork([_fork_spec(n, params_file, env, logs) for n in order]))
+            except RuntimeError as exc:
+                raise RunFailed(f"the nodes could not be started: {exc}") from None
+            mark("nodes_forked")
+        else:
+            for name in order:
+                procs[name] = _start(name, NODES[name][0], params_file, env, logs)
         _wait_matched(recorder, procs, logs, [t for n in procs for t in NODES[n][1]],
-                      startup_timeout)
+                      startup_timeout, settle_exempt=SELF_GATED)
         from std_msgs.msg import Empty
 
         node.create_publisher(Empty, GRAPH_READY, 1)
@@ -230,8 +261,12 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
                                 f"t = {max(t, 0):.3f} s (logs in {logs})")
             time.sleep(0.05)
         mark("sim_done")
-        # let the controller answer the final state before stopping it
-        _quiesce(recorder)
+        # let the controller answer the final state (and the trajectory node the
+        # final tick) before stopping them
+        cp_ns = round(exp["control_period"] * 1e9)
+        final = recorder.last_ns[contract.CLOCK]
+        # (the look-ahead sample: stamped one control period after the final tick)
+        _quiesce(recorder, {contract.CMD_WRENCH: final, contract.REFERENCE: final + cp_ns // 2})
         mark("quiesced")
         ok, message = True, "duration reached"
     except RunFailed as exc:
@@ -242,6 +277,8 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
         progress.done()
         _stop_all([procs[n] for n in ("sim_node", "controller_node", "trajectory_node")
                    if n in procs])
+        if zygote is not None:
+            zygote.close()
         mark("nodes_stopped")
         node_stats = read_node_stats(stats)
         try:
@@ -290,34 +327,55 @@ def missing_messages(node_stats: dict, recorded: dict) -> dict:
             if t in recorded and recorded.get(t, 0) < n}
 
 
-def _wait_matched(recorder, procs, logs, topics, timeout):
-    """Until the recorder's subscription of every topic has a matched publisher."""
+def _wait_matched(recorder, procs, logs, topics, timeout, settle=0.2, settle_exempt=()):
+    """Until the recorder's subscription of every topic has a matched publisher,
+    and ``settle`` s have passed since each topic not in ``settle_exempt`` matched
+    (discovery -> matching: the publisher's side matches a moment after this
+    subscription did; the exempt topics' publishers wait for their own matched
+    subscribers before they publish)."""
     matched = recorder.matched_publishers
+    since: dict[str, float] = {}
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         for name, p in procs.items():
             if p.poll() is not None:
                 raise RunFailed(f"{name} exited during start-up (code {p.returncode}):\n"
                                 f"{_tail(logs / (name + '.log'))}")
-        if all(matched(t) >= 1 for t in topics):
-            time.sleep(0.2)  # discovery -> matching
+        now = time.monotonic()
+        for t in topics:
+            if t not in since and matched(t) >= 1:
+                since[t] = now
+        if len(since) == len(set(topics)):
+            wait = max([since[t] + settle - now for t in since if t not in settle_exempt],
+                       default=0.0)
+            if wait > 0:
+                time.sleep(wait)
             return
-        time.sleep(0.05)
+        time.sleep(0.01)
     missing = [t for t in topics if matched(t) < 1]
     raise RunFailed(f"start-up timed out after {timeout:.0f} s: no publisher on {', '.join(missing)}")
 
 
-def _quiesce(recorder, quiet=0.3, limit=5.0):
-    """Wait until no message arrived for ``quiet`` s (at most ``limit`` s)."""
+def _quiesce(recorder, expected: dict | None = None, quiet=0.3, settled=0.05, limit=5.0):
+    """Wait until no message arrived for ``quiet`` s (at most ``limit`` s), or only
+    ``settled`` s once every topic of ``expected`` (topic -> stamp, ns) has a
+    message stamped at or after it: the answers to the simulator's final state
+    (the controller's wrench, then its state right after it; the trajectory
+    node's last look-ahead sample). Whatever arrives later than that is still
+    caught by the count check (``missing_messages``) and fails the run."""
     end = time.monotonic() + limit
     last = sum(recorder.counts.values())
     last_change = time.monotonic()
     while time.monotonic() < end:
-        time.sleep(0.05)
+        time.sleep(0.01)
         n = sum(recorder.counts.values())
+        now = time.monotonic()
         if n != last:
-            last, last_change = n, time.monotonic()
-        elif time.monotonic() - last_change > quiet:
+            last, last_change = n, now
+            continue
+        answered = bool(expected) and all(recorder.last_ns.get(t, -1) >= ns
+                                          for t, ns in expected.items())
+        if now - last_change > (settled if answered else quiet):
             return
 
 

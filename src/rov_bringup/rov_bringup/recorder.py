@@ -119,6 +119,8 @@ class Recorder:
                 raise ValueError(f"topic {topic!r}: {exc}") from None
             self._types[topic] = t
         self.counts: dict[str, int] = {t: 0 for t in self._types}
+        #: topic -> log time (ns) of its latest recorded message (stamp mode: its stamp)
+        self.last_ns: dict[str, int] = {t: -1 for t in self._types}
         self.dropped: dict[str, int] = {t: 0 for t in self._types}
         self._added: set[str] = set()
         self._clock_topics = {t for t, ty in self._types.items() if ty == "rosgraph_msgs/msg/Clock"}
@@ -176,6 +178,7 @@ class Recorder:
             self._drop(topic, exc)
             return
         self.counts[topic] += 1
+        self.last_ns[topic] = log
         if topic in self._clock_topics:
             # rosgraph_msgs/Clock is one builtin_interfaces/Time, read like a header stamp
             self._last_clock_ns = log if info is None else self._stamp_of(data)

@@ -107,9 +107,26 @@ def venv_prefix() -> str:
     return sys.prefix
 
 
+#: Fast DDS defaults for every graph (faster discovery and acknowledgements; the
+#: file says why, with the figures): FASTRTPS_DEFAULT_PROFILES_FILE, unless set
+PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
+FASTDDS_PROFILES = Path(__file__).resolve().parent / "config" / "fastdds_graph.xml"
+
+
+def use_graph_profiles(env=None) -> None:
+    """Point ``env`` (default: this process's ``os.environ``) at FASTDDS_PROFILES,
+    unless it names a profiles file already. For this process it must happen
+    before its first DDS participant (Fast DDS reads the file once per process):
+    ``run_graph`` calls it before ``rclpy.init``, tests/conftest.py at start."""
+    env = os.environ if env is None else env
+    if not env.get(PROFILES_ENV) and FASTDDS_PROFILES.is_file():
+        env[PROFILES_ENV] = str(FASTDDS_PROFILES)
+
+
 def graph_env(domain_id: int, base: dict | None = None) -> dict:
     """Environment for processes of one isolated graph."""
     env = dict(os.environ if base is None else base)
+    use_graph_profiles(env)
     prefix = venv_prefix()
     paths = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     if prefix not in paths:

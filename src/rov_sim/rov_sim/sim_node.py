@@ -353,11 +353,16 @@ class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is re
             n_pub = self.sub_cmd.get_publisher_count()   # matched, not just discovered
             n_clk = self.pub_clock.get_subscription_count() if self.pub_clock is not None else 0
             missing = [t for t in self.wait_for_topics if self.count_publishers(t) < 1]
-            ready = (n_sub >= c["min_odom_subscribers"] and n_pub >= 1 and not missing
-                     and n_clk >= c["min_clock_subscribers"])
-            if ready and self.t_ready is None:
-                self.t_ready = now   # discovery -> matching: the launcher's 0.2 s settle
-            if not ready:
+            matched = (n_sub >= c["min_odom_subscribers"] and n_pub >= 1
+                       and n_clk >= c["min_clock_subscribers"])
+            ready = matched and not missing
+            # discovery -> matching: 0.2 s after this node's own endpoints matched,
+            # for the command publisher's side to match this subscription too
+            # (counted from the match, not from the start gate, which comes later:
+            # the two waits overlap; issue 17)
+            if matched and self.t_ready is None:
+                self.t_ready = now
+            if not matched:
                 self.t_ready = None
             if ready and now - self.t_ready >= (0.2 if self.wait_for_topics else 0.0):
                 self.started = True

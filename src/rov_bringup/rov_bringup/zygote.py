@@ -1,0 +1,302 @@
+"""A fork server for the graph's node processes (issue 17: start-up).
+
+Each node process used to be a fresh interpreter that imported rclpy, numpy,
+numba and its own modules (1.1-1.8 s of CPU each, measured with
+``python -X importtime``; on 2 cores the three at once plus the launcher took
+~3 s of wall time). The zygote is one fresh interpreter that imports the
+node modules once and then ``os.fork()``s the node processes: each child
+starts with every module already imported and runs the node's own ``main()``,
+which calls ``rclpy.init`` itself, so every child has its own rclpy context
+and DDS participant, exactly as a process started by ``python -m``. Nothing of
+ROS is initialised in the zygote before the fork (no context, no DDS thread),
+and it is single-threaded when it forks (checked: ``threading.active_count()``).
+
+Why a process of its own and not a fork of the launcher: the launcher (and a
+test process calling ``run_graph``) may hold live rclpy contexts, whose DDS
+threads and locks do not survive a fork.
+
+Protocol (text lines; the launcher is ``Zygote``):
+
+* launcher -> zygote (stdin): one JSON list of nodes
+  ``{"name", "module", "argv", "env", "log"}``; the zygote forks them all.
+* zygote -> launcher (stdout): ``ready`` after the imports, ``pid NAME PID``
+  per child, ``exit PID CODE`` as each child ends (CODE as ``Popen``: -N for
+  a signal), then the zygote exits when no child is left.
+
+Each child: a session of its own (as ``Popen(start_new_session=True)``, so
+``os.killpg(pid, SIGINT)`` reaches it alone), stdout and stderr to its log,
+the given environment, ``sys.argv`` as ``python -m module argv...`` would
+set it, and ``ROV_PARENT_PID`` = the zygote, so the node's ``watch_parent``
+(``PR_SET_PDEATHSIG``) ties it to the zygote, and the zygote's to the
+launcher: a ``kill -9`` of the launcher ends the zygote (SIGTERM), which
+ends the nodes (SIGTERM), as before.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+
+#: the modules every child gets already imported (the three lockstep nodes)
+NODE_MODULES = ("rov_sim.sim_node", "rov_control.trajectory_node", "rov_control.controller_node")
+
+
+# ---- the zygote process ------------------------------------------------------------
+def _set_title(title: str) -> None:
+    """The child's command line as ``ps`` and ``pgrep -f`` show it: what
+    ``python -m <module> <argv>`` would show (a node is found by name and by
+    its params file, as before). setproctitle (a well-kept library) rewrites
+    the process's argv area; without it the zygote's command line stays."""
+    try:
+        import setproctitle
+    except ImportError:  # pragma: no cover - a declared dependency
+        return
+    setproctitle.setproctitle(title)
+
+
+def _child(spec: dict) -> None:
+    """In the forked child: become the node process and never return."""
+    code = 1
+    try:
+        # first: setproctitle needs the environment block as the process got it
+        _set_title(" ".join([sys.executable, "-m", spec["module"], *spec["argv"]]))
+        os.setsid()
+        fd = os.open(spec["log"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        os.dup2(fd, 1)
+        os.dup2(fd, 2)
+        os.close(fd)
+        devnull = os.open(os.devnull, os.O_RDONLY)
+        os.dup2(devnull, 0)
+        os.close(devnull)
+        os.environ.clear()
+        os.environ.update(spec["env"])
+        os.environ["ROV_PARENT_PID"] = str(os.getppid())
+        import importlib
+
+        mod = importlib.import_module(spec["module"])
+        sys.argv = [mod.__file__, *spec["argv"]]
+        code = mod.main()
+        code = 0 if code is None else int(code)
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    except BaseException:  # noqa: BLE001 - report, then leave as a process would
+        import traceback
+
+        traceback.print_exc()
+        code = 1
+    finally:
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        finally:
+            os._exit(code)
+
+
+def warm(exp: dict | None) -> float:
+    """Load the compiled kernels the nodes call, before the fork, so that the
+    children inherit them: two control steps of ``exp`` through the objects
+    the simulator and controller nodes step (``batch.make_cores``: the same
+    SimCore, ControllerCore and trajectory), and the CDR conversions they
+    publish and read. Measured: the first compiled call of a process costs
+    ~0.55 s (numba loads its cached code and, once, its target registries,
+    scipy.linalg included), then 0.05 s for the next run. -> seconds."""
+    t0 = time.perf_counter()
+    if not exp:
+        return 0.0
+    from rov_bringup.batch import make_cores
+    from rov_control.messages import odometry_from_cdr, reference_from_cdr, run_encoder
+
+    sim, core, traj = make_cores(exp)
+    enc = run_encoder(sim.world_frame, sim.body_frame)
+    for _ in range(2):
+        t_ns = sim.stamp_ns
+        odom = sim.odometry()
+        r = traj.sample(t_ns * 1e-9)
+        odometry_from_cdr(enc.odometry(t_ns, *odom))
+        reference_from_cdr(enc.reference(t_ns, r))
+        step = core.step(t_ns, *odom, sim.world, sim.body, r)
+        enc.wrench(t_ns, step.tau_out)
+        if step.state is not None:
+            enc.state(t_ns, step.state.tolist())
+        if sim.finished:
+            break
+        tau, reason, _ = sim.check_command(t_ns, sim.body_frame, step.tau_out)
+        if reason is not None:
+            break
+        sim.accept(t_ns, tau)
+        sim.advance(tau)
+    return time.perf_counter() - t0
+
+
+def serve(modules=NODE_MODULES, stdin=None, stdout=None) -> int:
+    """The zygote's main: import ``modules``, load the kernels for the
+    experiment on the first line (JSON, or ``null``), say ``ready``, fork the
+    nodes of the next line, report their pids and exits; -> 0 when all have
+    exited."""
+    from rov_description.ros_params import watch_parent
+
+    stdin = stdin or sys.stdin
+    stdout = stdout or sys.stdout
+    watch_parent()  # follow the launcher (ROV_PARENT_PID)
+    import importlib
+
+    t0 = time.perf_counter()
+    for m in modules:
+        importlib.import_module(m)
+    t_import = time.perf_counter() - t0
+    exp = json.loads(stdin.readline() or "null")
+    try:
+        t_warm = warm(exp)
+    except Exception as exc:  # noqa: BLE001 - only slower: each node loads its own
+        import traceback
+
+        traceback.print_exc()
+        print(f"zygote: warm-up failed ({type(exc).__name__}: {exc}); the nodes load "
+              f"their kernels themselves", file=sys.stderr)
+        t_warm = float("nan")
+    print(f"zygote: imports {t_import:.2f} s, kernels {t_warm:.2f} s", file=sys.stderr,
+          flush=True)
+    print("ready", file=stdout, flush=True)
+    line = stdin.readline()
+    if not line.strip():
+        return 0
+    specs = json.loads(line)
+    if threading.active_count() != 1:  # pragma: no cover - a module started a thread
+        print(f"error the zygote has {threading.active_count()} threads; fork is unsafe",
+              file=stdout, flush=True)
+        return 1
+    children = {}
+    for spec in specs:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:
+            _child(spec)
+        children[pid] = spec["name"]
+        print(f"pid {spec['name']} {pid}", file=stdout, flush=True)
+    while children:
+        try:
+            pid, status = os.waitpid(-1, 0)
+        except ChildProcessError:
+            break
+        except InterruptedError:  # pragma: no cover - PEP 475 retries
+            continue
+        if pid in children:
+            del children[pid]
+            print(f"exit {pid} {os.waitstatus_to_exitcode(status)}", file=stdout, flush=True)
+    return 0
+
+
+# ---- the launcher's side -----------------------------------------------------------
+class ForkedNode:
+    """A node process forked by the zygote, with the part of ``Popen``'s API
+    the launcher uses: ``pid``, ``poll()``, ``wait(timeout)``, ``returncode``
+    (the zygote reports the exit; the launcher is not the parent)."""
+
+    def __init__(self, name: str, pid: int, zygote: "Zygote"):
+        self.name, self.pid, self._zygote = name, pid, zygote
+        self.returncode = None
+        self._done = threading.Event()
+
+    def _exited(self, code: int):
+        self.returncode = code
+        self._done.set()
+
+    def poll(self):
+        return self.returncode
+
+    def wait(self, timeout=None):
+        if not self._done.wait(timeout):
+            raise subprocess.TimeoutExpired(f"{self.name} (pid {self.pid})", timeout)
+        return self.returncode
+
+
+class Zygote:
+    """Start the zygote (``python -m rov_bringup.zygote``) at once, so that its
+    imports overlap the launcher's own start; ``fork(nodes)`` -> {name: ForkedNode}."""
+
+    def __init__(self, env: dict, log_path, modules=NODE_MODULES, warm: dict | None = None,
+                 run: str = ""):
+        self._log = open(log_path, "w")
+        # --run: only to name the run in the command line (ps, pgrep -f)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "rov_bringup.zygote", *(["--run", run] if run else []),
+             *modules],
+            env={**env, "ROV_PARENT_PID": str(os.getpid())}, stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE, stderr=self._log, text=True, bufsize=1,
+            start_new_session=True)
+        self._nodes: dict[int, ForkedNode] = {}
+        try:
+            line = json.dumps(warm)
+        except (TypeError, ValueError):  # not plain data: no warm-up, only slower
+            line = "null"
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+
+    def _expect(self, word: str) -> str:
+        line = self.proc.stdout.readline()
+        if not line.startswith(word):
+            self.proc.poll()
+            raise RuntimeError(f"the node fork server did not answer '{word}' "
+                               f"(got {line.strip()!r}, exit code {self.proc.returncode}); "
+                               f"see {self._log.name}")
+        return line
+
+    def fork(self, nodes: list[dict]) -> dict:
+        """nodes: [{"name", "module", "argv", "env", "log"}] -> {name: ForkedNode}.
+        Blocks until the zygote's imports are done (a start-up timeout is the
+        caller's: a zygote that hangs is killed by ``close``)."""
+        self._expect("ready")
+        self.proc.stdin.write(json.dumps(nodes) + "\n")
+        self.proc.stdin.flush()
+        out = {}
+        for _ in nodes:
+            _, name, pid = self._expect("pid ").split()
+            out[name] = self._nodes[int(pid)] = ForkedNode(name, int(pid), self)
+        self._reader = threading.Thread(target=self._read_exits, name="zygote", daemon=True)
+        self._reader.start()
+        return out
+
+    def _read_exits(self):
+        for line in self.proc.stdout:
+            parts = line.split()
+            if len(parts) == 3 and parts[0] == "exit":
+                node = self._nodes.get(int(parts[1]))
+                if node is not None:
+                    node._exited(int(parts[2]))
+        for node in self._nodes.values():  # the zygote went away: its children with it
+            if node.returncode is None:
+                node._exited(-15)
+
+    def close(self, timeout: float = 5.0):
+        try:
+            if self.proc.stdin and not self.proc.stdin.closed:
+                self.proc.stdin.close()
+        except OSError:
+            pass
+        try:
+            self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self._log.close()
+
+
+def main(argv=None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if args[:1] == ["--run"]:  # the run folder, for ps and pgrep -f only
+        args = args[2:]
+    return serve(tuple(args) or NODE_MODULES)
+
+
+if __name__ == "__main__":
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # Nothing to clean up (no context, files flushed): skip the interpreter's
+    # teardown of numba, numpy and rclpy (measured ~0.3 s), which the launcher
+    # would wait for.
+    os._exit(code)
