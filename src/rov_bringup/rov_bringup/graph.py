@@ -25,7 +25,7 @@ from rov_description import contract
 
 from .rosenv import claim_domain, graph_env, use_graph_profiles
 from .runs import ProgressLine, RunResult, interrupt_and_wait  # noqa: F401  (re-exported)
-from .zygote import Zygote
+from .zygote import take as take_zygote
 from .runrecord import resolved_gains, resolved_trajectory_params, run_record
 TOPICS = contract.TOPICS  # the run's topics, recorded
 #: a topic the launcher offers (and never publishes on) once its recorder is
@@ -159,7 +159,7 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
     from .bag.writer import BagWriter
     from .recorder import Recorder
 
-    t0 = time.monotonic()
+    t0, t0_unix = time.monotonic(), time.time()
     phases: dict[str, float] = {}   # wall s since the call, where start-up time goes
 
     def mark(name):
@@ -179,7 +179,10 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
     env = graph_env(claim.domain_id)
     # the node processes come from one fork server (rov_bringup/zygote.py), whose
     # imports and kernel loading run while this process sets up its recorder
-    zygote = Zygote(env, logs / "zygote.log", warm=exp, run=str(run_dir)) if fork else None
+    zygote = None
+    if fork:
+        zygote = take_zygote(env)   # prestarted by rov-bringup run, or started now
+        zygote.begin(logs / "zygote.log", warm=exp, run=str(run_dir))
     use_graph_profiles()  # this process's participant too (rosenv.FASTDDS_PROFILES)
     ctx = Context()
     rclpy.init(context=ctx, domain_id=claim.domain_id)
@@ -292,6 +295,12 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
             rclpy.shutdown(context=ctx)
             claim.close()
             mark("bag_closed")
+    # where the start-up time went (benchmarks/bench_startup.py reads it): wall
+    # seconds since this call, and the call's Unix time to place the node logs
+    try:
+        (logs / "phases.json").write_text(json.dumps({"t0_unix": t0_unix, "phases": phases}))
+    except OSError:
+        pass
     if ok:
         missing = missing_messages(node_stats, recorder.counts)
         if missing:

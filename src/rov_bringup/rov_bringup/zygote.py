@@ -131,6 +131,34 @@ def warm(exp: dict | None) -> float:
     return time.perf_counter() - t0
 
 
+def _line_waiting(stream) -> bool:
+    """Whether a line can be read from ``stream`` (a pipe) without blocking."""
+    import select
+
+    try:
+        return bool(select.select([stream], [], [], 0)[0])
+    except (OSError, ValueError):  # not selectable: read it
+        return True
+
+
+def _try_warm(exp) -> float:
+    """``warm(exp)`` (None: the shipped paper_base); a failure only costs time
+    (each node then loads its own kernels) and is logged."""
+    try:
+        if exp is None:
+            from rov_bringup.experiment import load_experiment, with_overrides
+
+            exp = with_overrides(load_experiment("paper_base"), {"duration": 0.01})
+        return warm(exp)
+    except Exception as exc:  # noqa: BLE001
+        import traceback
+
+        traceback.print_exc()
+        print(f"zygote: warm-up failed ({type(exc).__name__}: {exc}); the nodes load "
+              f"their kernels themselves", file=sys.stderr)
+        return 0.0
+
+
 def serve(modules=NODE_MODULES, stdin=None, stdout=None) -> int:
     """The zygote's main: import ``modules``, load the kernels for the
     experiment on the first line (JSON, or ``null``), say ``ready``, fork the
@@ -147,16 +175,19 @@ def serve(modules=NODE_MODULES, stdin=None, stdout=None) -> int:
     for m in modules:
         importlib.import_module(m)
     t_import = time.perf_counter() - t0
-    exp = json.loads(stdin.readline() or "null")
-    try:
-        t_warm = warm(exp)
-    except Exception as exc:  # noqa: BLE001 - only slower: each node loads its own
-        import traceback
-
-        traceback.print_exc()
-        print(f"zygote: warm-up failed ({type(exc).__name__}: {exc}); the nodes load "
-              f"their kernels themselves", file=sys.stderr)
-        t_warm = float("nan")
+    t_warm = 0.0
+    if not _line_waiting(stdin):
+        # prestarted (rov_bringup.cli): the launcher is still importing and
+        # checking; load the kernels of the shipped default experiment meanwhile
+        # (the model, plant and measurement kernels every run shares), so the
+        # run's own warm-up below finds most of them loaded
+        t_warm += _try_warm(None)
+    run = json.loads(stdin.readline() or "null") or {}
+    if run.get("run"):  # name the run in this process's command line (ps, pgrep -f)
+        _set_title(" ".join([sys.executable, "-m", "rov_bringup.zygote", "--run", run["run"],
+                             *modules]))
+    if run.get("warm"):
+        t_warm += _try_warm(run["warm"])
     print(f"zygote: imports {t_import:.2f} s, kernels {t_warm:.2f} s", file=sys.stderr,
           flush=True)
     print("ready", file=stdout, flush=True)
@@ -216,23 +247,34 @@ class ForkedNode:
 
 class Zygote:
     """Start the zygote (``python -m rov_bringup.zygote``) at once, so that its
-    imports overlap the launcher's own start; ``fork(nodes)`` -> {name: ForkedNode}."""
+    imports overlap the launcher's own start; ``begin(...)`` names the run and
+    the experiment whose kernels it loads, ``fork(nodes)`` -> {name: ForkedNode}.
 
-    def __init__(self, env: dict, log_path, modules=NODE_MODULES, warm: dict | None = None,
-                 run: str = ""):
-        self._log = open(log_path, "w")
-        # --run: only to name the run in the command line (ps, pgrep -f)
+    ``env``: the zygote's own environment (default this process's); each node
+    gets the environment of its fork request."""
+
+    def __init__(self, env: dict | None = None, modules=NODE_MODULES):
+        import tempfile
+
+        self._log = tempfile.TemporaryFile("w+")  # copied to the run's log by close()
+        self.log_path = None
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "rov_bringup.zygote", *(["--run", run] if run else []),
-             *modules],
-            env={**env, "ROV_PARENT_PID": str(os.getpid())}, stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE, stderr=self._log, text=True, bufsize=1,
-            start_new_session=True)
+            [sys.executable, "-m", "rov_bringup.zygote", *modules],
+            env={**(os.environ if env is None else env), "ROV_PARENT_PID": str(os.getpid()),
+                 "PYTHONUNBUFFERED": "1"},  # the nodes inherit its stdout and stderr objects
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._log, text=True,
+            bufsize=1, start_new_session=True)
         self._nodes: dict[int, ForkedNode] = {}
+
+    def begin(self, log_path, warm: dict | None = None, run: str = "") -> None:
+        """The run: its zygote log file, the experiment to load the kernels for
+        (plain data; None: none), and its folder (shown in the zygote's command
+        line, for ps and pgrep -f)."""
+        self.log_path = log_path
         try:
-            line = json.dumps(warm)
+            line = json.dumps({"warm": warm, "run": run})
         except (TypeError, ValueError):  # not plain data: no warm-up, only slower
-            line = "null"
+            line = json.dumps({"warm": None, "run": run})
         self.proc.stdin.write(line + "\n")
         self.proc.stdin.flush()
 
@@ -242,7 +284,7 @@ class Zygote:
             self.proc.poll()
             raise RuntimeError(f"the node fork server did not answer '{word}' "
                                f"(got {line.strip()!r}, exit code {self.proc.returncode}); "
-                               f"see {self._log.name}")
+                               f"see {self.log_path}")
         return line
 
     def fork(self, nodes: list[dict]) -> dict:
@@ -272,6 +314,7 @@ class Zygote:
                 node._exited(-15)
 
     def close(self, timeout: float = 5.0):
+        """Let the zygote go (it exits once its children have) and copy its log."""
         try:
             if self.proc.stdin and not self.proc.stdin.closed:
                 self.proc.stdin.close()
@@ -282,13 +325,33 @@ class Zygote:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
+        if self.log_path is not None:
+            try:
+                self._log.seek(0)
+                with open(self.log_path, "w") as fh:
+                    fh.write(self._log.read())
+            except OSError:
+                pass
         self._log.close()
 
 
+_prestarted: list = []
+
+
+def prestart() -> None:
+    """Start a zygote now, for the next ``take()`` (``rov-bringup run`` calls it
+    first, so the zygote's imports overlap the launcher's own imports and checks)."""
+    if not _prestarted and hasattr(os, "fork"):
+        _prestarted.append(Zygote())
+
+
+def take(env: dict | None = None) -> Zygote:
+    """The prestarted zygote if there is one, else a new one with ``env``."""
+    return _prestarted.pop() if _prestarted else Zygote(env)
+
+
 def main(argv=None) -> int:
-    args = list(sys.argv[1:] if argv is None else argv)
-    if args[:1] == ["--run"]:  # the run folder, for ps and pgrep -f only
-        args = args[2:]
+    args = sys.argv[1:] if argv is None else argv
     return serve(tuple(args) or NODE_MODULES)
 
 
