@@ -1,7 +1,18 @@
 #!/usr/bin/env bash
 # Run the whole test suite. Creates/reuses .venv first. Extra arguments go to pytest.
+# The tests run in 2 worker processes (pytest-xdist, -n 2: the machine's 2 cores;
+# each graph test claims its own ROS_DOMAIN_ID through rov_bringup.rosenv's
+# machine-wide locks). ROV_TEST_WORKERS=N sets the count, 0 runs them in this
+# process; an -n/--numprocesses or -p no:xdist of your own is left alone.
 set -euo pipefail
 source "$(dirname "$0")/env.sh"
 rov_setup requirements-test.txt
 cd "$ROV_ROOT"
-exec python -m pytest "$@"
+workers=("-n" "${ROV_TEST_WORKERS:-2}" "--dist" "worksteal")
+for a in "$@"; do
+    case "$a" in
+        -n|-n[0-9]*|--numprocesses|--numprocesses=*|no:xdist|-pno:xdist) workers=() ;;
+    esac
+done
+if [ "${ROV_TEST_WORKERS:-2}" = "0" ]; then workers=(); fi
+exec python -m pytest "${workers[@]}" "$@"

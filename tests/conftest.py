@@ -13,7 +13,12 @@ from pathlib import Path
 
 import pytest
 
-from rov_bringup.rosenv import claim_domain, graph_env
+from rov_bringup.rosenv import claim_domain, graph_env, use_graph_profiles
+
+# this process's own participants (rclpy_context, the in-process recorders) with
+# the graphs' Fast DDS profile too (rosenv.FASTDDS_PROFILES): Fast DDS reads the
+# file once, at a process's first participant
+use_graph_profiles()
 
 
 @pytest.fixture
@@ -51,11 +56,22 @@ class Procs:
         self.env = env
         self.procs = []
 
-    def start(self, args, **kw):
-        p = subprocess.Popen(args, env=kw.pop("env", self.env), stdout=subprocess.PIPE,
+    def start(self, args, log=None, **kw):
+        """``log``: a file for the output (read by ``output`` while it runs, and
+        returned by ``stop``) instead of a pipe."""
+        out = open(log, "w") if log is not None else subprocess.PIPE
+        p = subprocess.Popen(args, env=kw.pop("env", self.env), stdout=out,
                              stderr=subprocess.STDOUT, text=True, start_new_session=True, **kw)
+        p._log_path = log
+        if log is not None:
+            out.close()
         self.procs.append(p)
         return p
+
+    @staticmethod
+    def output(p) -> str:
+        """What a process started with ``log=`` has written so far."""
+        return Path(p._log_path).read_text(errors="replace")
 
     def python(self, module, *args, **kw):
         return self.start([sys.executable, "-m", module, *args], **kw)
@@ -72,6 +88,8 @@ class Procs:
         except subprocess.TimeoutExpired:
             os.killpg(p.pid, signal.SIGKILL)
             out, _ = p.communicate()
+        if getattr(p, "_log_path", None) is not None:
+            out = self.output(p)
         return p.returncode, out
 
     def close(self):
@@ -102,11 +120,29 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="session")
 def colcon_install(tmp_path_factory):
-    """The four packages built with colcon (from pip) into a temporary install space."""
+    """The four packages built with colcon (from pip) into a temporary install space;
+    built once per test session, also when pytest-xdist runs it in several workers
+    (the first builds under a file lock in the session's shared temporary folder,
+    the others reuse that build)."""
+    import fcntl
+
     colcon = shutil.which("colcon") or str(Path(sys.executable).with_name("colcon"))
     if not os.path.exists(colcon):
         pytest.fail("colcon is not installed (requirements-test.txt installs colcon-common-extensions)")
-    base = tmp_path_factory.mktemp("colcon")
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        shared = tmp_path_factory.getbasetemp().parent / "colcon_shared"
+        shared.mkdir(exist_ok=True)
+        with open(shared / "lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if (shared / "built").is_file():
+                return shared / "install"
+            install = _colcon_build(colcon, shared)
+            (shared / "built").write_text("ok")
+            return install
+    return _colcon_build(colcon, tmp_path_factory.mktemp("colcon"))
+
+
+def _colcon_build(colcon, base):
     r = subprocess.run(
         [colcon, "--log-base", str(base / "log"), "build", "--base-paths", str(ROOT / "src"),
          "--build-base", str(base / "build"), "--install-base", str(base / "install")],

@@ -204,11 +204,18 @@ def test_runtime_parameter_changes(procs, driver):
     assert p.poll() is None
 
 
-def test_unknown_plugin_refused_and_each_plugin_selected_by_name(procs):
-    for name in ("ptnftsmc", "nftsmc", "ftsmc", "ptsmc"):
-        p = procs.start(controller_args("-p", f"controller:={name}"))
-        time.sleep(4.0)  # start-up ~2 s here, the real-time warm-up step included
-        assert p.poll() is None
+def test_unknown_plugin_refused_and_each_plugin_selected_by_name(procs, tmp_path):
+    # the four at once (one after the other, 4 s each, was the suite's slowest test)
+    names = ("ptnftsmc", "nftsmc", "ftsmc", "ptsmc")
+    ps = {name: procs.start(controller_args("-p", f"controller:={name}"),
+                            log=tmp_path / f"{name}.log") for name in names}
+    for name, p in ps.items():
+        # up: its start line (start-up ~2 s alone, the real-time warm-up step included)
+        assert wait_for(lambda: f"controller '{name}'" in procs.output(p) or p.poll() is not None,
+                        60.0)
+    time.sleep(1.0)  # and still running a while later
+    for name, p in ps.items():
+        assert p.poll() is None, procs.output(p)
         rc, out = procs.stop(p)
         assert rc == 0 and f"controller '{name}'" in out, out
 
