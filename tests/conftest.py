@@ -20,6 +20,47 @@ from rov_bringup.rosenv import claim_domain, graph_env, use_graph_profiles
 # file once, at a process's first participant
 use_graph_profiles()
 
+# A shell without job control starts a background command (`cmd &`, `nohup ...
+# &`) with SIGINT ignored, and an ignored signal stays ignored through fork and
+# exec, so every process a test started ignored the SIGINT the test sent it
+# (seen: the suite run in the background failed every Ctrl-C test). A test
+# process takes SIGINT as usual, however it was started (the master and each
+# pytest-xdist worker import this file).
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def _sigint_off() -> str:
+    """'ignored' or 'blocked' if SIGINT is so for this thread (what a child it
+    starts inherits: an ignored or blocked SIGINT survives exec), else ''."""
+    try:
+        text = Path("/proc/thread-self/status").read_text()
+    except OSError:
+        return ""
+    bit = 1 << (signal.SIGINT - 1)
+    for line in text.splitlines():
+        key, _, value = line.partition(":")
+        if key in ("SigIgn", "SigBlk") and int(value.strip(), 16) & bit:
+            return "ignored" if key == "SigIgn" else "blocked"
+    return ""
+
+
+@pytest.fixture(autouse=True)
+def _sigint_restored(request):
+    """Every test starts with SIGINT delivered as usual, in this process and so
+    in the processes it starts: a test that left SIGINT ignored or blocked in
+    its process (the processes it starts would inherit that) is named in a
+    warning, and the
+    disposition is reset for the next test (a guard; none is known to)."""
+    yield
+    off = _sigint_off()
+    if off:
+        import warnings
+
+        warnings.warn(f"SIGINT left {off} by {request.node.nodeid}; reset for the next test")
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
 
 @pytest.fixture
 def ros_domain():

@@ -17,9 +17,12 @@ threads and locks do not survive a fork.
 
 Protocol (text lines; the launcher is ``Zygote``):
 
-* launcher -> zygote (stdin): one JSON list of nodes
+* launcher -> zygote (stdin): first ``{"warm": experiment or null, "run":
+  run folder}`` (``Zygote.begin``; the zygote loads that experiment's kernels,
+  ``warm``; a prestarted zygote loads the shipped default's while it waits
+  for this line); then one JSON list of nodes
   ``{"name", "module", "argv", "env", "log"}``; the zygote forks them all.
-* zygote -> launcher (stdout): ``ready`` after the imports, ``pid NAME PID``
+* zygote -> launcher (stdout): ``ready`` after the imports and kernels, ``pid NAME PID``
   per child, ``exit PID CODE`` as each child ends (CODE as ``Popen``: -N for
   a signal), then the zygote exits when no child is left.
 
