@@ -184,14 +184,20 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
         zygote = take_zygote(env)   # prestarted by rov-bringup run, or started now
         zygote.begin(logs / "zygote.log", warm=exp, run=str(run_dir))
     use_graph_profiles()  # this process's participant too (rosenv.FASTDDS_PROFILES)
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=claim.domain_id)
-    # no executor spins this node (parameter services would go unanswered)
-    node = rclpy.create_node("rov_recorder", context=ctx, start_parameter_services=False)
-    writer = BagWriter(bag_dir)
-    # log/publish time = the message's stamp (sim time in lockstep), see recorder.py
-    recorder = Recorder(node, writer, contract.run_topics(exp["actuators"]["kind"],
-                                                      exp["sensing"]["enabled"]), times="stamp")
+    try:
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=claim.domain_id)
+        # no executor spins this node (parameter services would go unanswered)
+        node = rclpy.create_node("rov_recorder", context=ctx, start_parameter_services=False)
+        writer = BagWriter(bag_dir)
+        # log/publish time = the message's stamp (sim time in lockstep), see recorder.py
+        recorder = Recorder(node, writer, contract.run_topics(exp["actuators"]["kind"],
+                                                          exp["sensing"]["enabled"]),
+                            times="stamp")
+    except BaseException:  # the fork server goes too (it forked nothing yet)
+        if zygote is not None:
+            zygote.close()
+        raise
     mark("recorder_ready")
     # the recorder's own drain loop: ~1/3 of an executor's CPU per message (recorder.py)
     stop_rec = threading.Event()
