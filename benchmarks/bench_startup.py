@@ -70,7 +70,7 @@ def one_run(duration: float, fork: bool) -> dict:
         wall = time.monotonic() - t0
         if r.returncode != 0:
             raise RuntimeError(f"the run failed (exit {r.returncode}):\n{r.stdout}{r.stderr}")
-        run = out if fork else out
+        run = out
         d = json.loads((run / "logs" / "phases.json").read_text())
         ev = {"run_graph called": d["t0_unix"] - t_unix}
         ev.update({k: v + ev["run_graph called"] for k, v in d["phases"].items()})

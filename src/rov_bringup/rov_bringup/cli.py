@@ -25,8 +25,7 @@ def _graph_run(args) -> bool:
 
 def main(argv=None) -> int:
     args = sys.argv[1:] if argv is None else list(argv)
-    graph_run = _graph_run(args)
-    if graph_run:
+    if _graph_run(args):
         from . import zygote
 
         zygote.prestart()
