@@ -243,18 +243,25 @@ class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is re
 
     # ---- output -------------------------------------------------------------------
     def _publish_state(self, ns: int):
-        self.pub_odom.publish(self._enc.odometry(ns, *self.core.odometry()))
+        # counted before each publish: a SIGINT (KeyboardInterrupt, raised between any
+        # two bytecodes) after a publish and before its count would report one message
+        # fewer than a subscriber received; counted first, the stats are never below
+        # what was delivered
+        data = self._enc.odometry(ns, *self.core.odometry())
         self.published[self.odom_topic] += 1
+        self.pub_odom.publish(data)
         if self.pub_truth is not None:
-            self.pub_truth.publish(self._enc_truth.odometry(ns, *self.core.truth()))
+            data = self._enc_truth.odometry(ns, *self.core.truth())
             self.published[contract.GROUND_TRUTH] += 1
+            self.pub_truth.publish(data)
         # /clock after the odometry: the odometry is on the critical path of the
         # lockstep loop (the controller answers it), the tick is not (the
         # trajectory node publishes its samples one tick ahead; docs/architecture.md,
         # design measurements). Nodes on sim time see the tick just after the odometry.
         if self.pub_clock is not None:
-            self.pub_clock.publish(self._enc.clock(ns))
+            data = self._enc.clock(ns)
             self.published[CLOCK_TOPIC] += 1
+            self.pub_clock.publish(data)
         self.t_pub = time.monotonic()
 
     # ---- input ----------------------------------------------------------------------
