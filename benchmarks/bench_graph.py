@@ -39,6 +39,9 @@ def run(duration: float, controller: str, observer: bool = True) -> dict:
     tmp = Path(tempfile.mkdtemp(prefix="bench_graph_"))
     params = node_parameters(exp, resolved_gains(exp), tmp)
     params["sim_node"]["ros__parameters"]["min_odom_subscribers"] = 2 if observer else 1
+    # the start gates count the launcher's recorder among the readers; here there is
+    # none: the trajectory's reader is the controller alone
+    params["trajectory_node"]["ros__parameters"]["min_subscribers"] = 1
     pfile = tmp / "params.yaml"
     pfile.write_text(yaml.safe_dump(params))
     claim = claim_domain()
@@ -56,6 +59,14 @@ def run(duration: float, controller: str, observer: bool = True) -> dict:
         node.create_subscription(Odometry, "/rov/odom", lambda m: t_odom.setdefault(stamp(m), time.perf_counter()), qos)
         node.create_subscription(WrenchStamped, "/rov/cmd_wrench",
                                  lambda m: t_cmd.setdefault(stamp(m), time.perf_counter()), qos)
+    # the start gate sim_node waits for (graph.GRAPH_READY, which the launcher offers
+    # once its recorder is subscribed): offered here once the observer is
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Empty
+
+    from rov_bringup.graph import GRAPH_READY
+    node.create_publisher(Empty, GRAPH_READY, 1)
+    node.create_subscription(Clock, "/clock", lambda m: None, qos)   # as the recorder does
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     th = threading.Thread(target=ex.spin, daemon=True)

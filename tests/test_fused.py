@@ -209,6 +209,31 @@ def test_the_step_choice_and_the_fallbacks_are_named(monkeypatch, tmp_path):
     assert m.step == "python" and "SimCore.advance" in m.step_fallback
 
 
+def test_sweep_step_flag_picks_the_loop_and_both_give_the_same_numbers(tmp_path, capsys):
+    """rov-bringup sweep --step python|compiled: results.jsonl says which loop ran each
+    run, the digests and metrics agree; a value outside the three is refused by name."""
+    import json
+
+    from rov_bringup import launcher
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text("base: smoke\nruns: 2\nseed: 3\nbags: none\n"
+                     "draws: {uncertainty.dM: {uniform: [-0.1, 0.1]}}\n")
+    got = {}
+    for step in ("python", "compiled"):
+        out = tmp_path / step
+        assert launcher.main(["sweep", str(sweep), "--out", str(out), "--jobs", "1",
+                              "--step", step]) == 0
+        rows = [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()]
+        assert [r["step"] for r in rows] == [step, step]
+        got[step] = {r["run_id"]: (r["digest"], json.dumps(r["metrics"], sort_keys=True))
+                     for r in rows}
+    assert got["python"] == got["compiled"]
+    with pytest.raises(SystemExit) as e:
+        launcher.main(["sweep", str(sweep), "--out", str(tmp_path / "x"), "--step", "fast"])
+    assert e.value.code == 2 and "--step: invalid choice: 'fast'" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
 def test_dot_mode_reproduces_numpys_four_entry_dot_product():
     """The loop's |q|^2 is numpy's q @ q bit for bit (BLAS ddot), on quaternions
     other than the probe's."""

@@ -238,6 +238,9 @@ def test_real_time_holds_then_zeroes_command_and_exits_on_sigint(procs, rclpy_co
         p = start_sim(procs, lockstep=False, control_period=0.01, command_timeout=0.3,
                       stats_file=str(stats))
         assert tester.spin_until(lambda: len(tester.odom) > 5, 30), "no odometry"
+        # the commands are sent once the simulator's subscription has matched the
+        # tester's publisher (odometry flowing is the other direction's match)
+        assert tester.spin_until(lambda: tester.pub.get_subscription_count() >= 1, 30)
         t_end = time.monotonic() + 1.0
         while time.monotonic() < t_end:  # hold 20 N surge, 10 Hz
             tester.pub.publish(wrench(tester.node.get_clock().now().nanoseconds,
@@ -255,8 +258,8 @@ def test_real_time_holds_then_zeroes_command_and_exits_on_sigint(procs, rclpy_co
     assert u_on > 0.05 and u_off < 0.5 * u_on
     assert n_on > 50  # ~100 Hz for > 1 s
     s = json.loads(stats.read_text())
-    assert s["exit"] == "sigint" and s["stale_periods"] > 0
-    assert s["published"]["/rov/odom"] >= len(tester.odom)
+    assert s["exit"] == "sigint" and s["stale_periods"] > 0, s
+    assert s["published"]["/rov/odom"] >= len(tester.odom), s
 
 
 def test_bad_parameters_exit_2(procs):

@@ -255,6 +255,10 @@ def main(argv=None) -> int:
     w.add_argument("--bags", metavar="POLICY",
                    help="which runs write a bag: all, none, failed, 'first N' (overrides the "
                         "sweep file's 'bags'; default all)")
+    w.add_argument("--step", choices=("auto", "compiled", "python"), default=None,
+                   help="how runs without a bag step: auto (the compiled loop where it supports "
+                        "the run, default; $ROV_BATCH_STEP), compiled (refuse a run it does "
+                        "not support), python (the Python loop)")
     w.add_argument("--max-runs", type=_max_runs, default=MAX_RUNS, metavar="N",
                    help=f"refuse a sweep of more runs than this (default {MAX_RUNS:,})")
     sub.add_parser("list", help="list shipped experiments and suites")
@@ -313,7 +317,7 @@ def main(argv=None) -> int:
             # run_batch reports each run (FAILED ones with their message)
             results = run_batch(runs, args.out, suite="sweep", jobs=args.jobs or None,
                                 scheduler=args.scheduler, bags=bags, meta=meta["runs"],
-                                sweep_info=info, settings=meta["settings"])
+                                sweep_info=info, settings=meta["settings"], step=args.step)
             bad = [r for r in results if not r.ok]
             print(f"{len(results) - len(bad)} of {len(results)} runs done; results in "
                   f"{args.out / 'results.jsonl'}")
