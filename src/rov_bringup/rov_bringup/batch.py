@@ -115,6 +115,15 @@ class StepBlocks:
         self._V = np.empty((self.steps, col))
         self._n = 0
 
+    def grow(self, extra: int) -> None:
+        """Room for ``extra`` more rows."""
+        self.T = np.concatenate([self.T, np.empty(extra, np.int64)])
+        self.V = np.concatenate([self.V, np.empty((extra, self.V.shape[1]))])
+        self.has_tau = np.concatenate([self.has_tau, np.zeros(extra, bool)])
+        self.has_state = np.concatenate([self.has_state, np.zeros(extra, bool)])
+        if self.X is not None:
+            self.X = np.concatenate([self.X, np.empty((extra, 13))])
+
     def add(self, t_ns: int, odom, ref, tau, state) -> None:
         """One step: its stamp, the odometry (position, quaternion [w x y z], twist)
         as published, the Reference, the wrench sent and the controller-state row."""
@@ -236,13 +245,7 @@ class MemoryRows:
     def add(self, t_ns: int, odom, ref, tau=None, state=None, truth=None) -> None:
         i = self.n
         if i >= self.T.size:  # a run past its planned end (never in a batch run): grow
-            grow = max(1024, self.T.size)
-            self.T = np.concatenate([self.T, np.empty(grow, np.int64)])
-            self.V = np.concatenate([self.V, np.empty((grow, self.V.shape[1]))])
-            self.has_tau = np.concatenate([self.has_tau, np.zeros(grow, bool)])
-            self.has_state = np.concatenate([self.has_state, np.zeros(grow, bool)])
-            if self.X is not None:
-                self.X = np.concatenate([self.X, np.empty((grow, 13))])
+            self.grow(max(1024, self.T.size))
         self.T[i] = t_ns
         _put_row(self.V[i], odom[0], odom[1], odom[2], ref.eta_d, ref.eta_d_dot, ref.eta_d_ddot,
                  self._nan_tau if tau is None else tau,

@@ -527,13 +527,7 @@ def run(sim, core, traj, memory, progress=None) -> tuple[str, float]:
     k_end = int(sim.k_end)
     rows = k_end + 1
     if memory.T.size < memory.n + rows:   # room for every step (as MemoryRows.add grows)
-        extra = memory.n + rows - memory.T.size
-        memory.T = np.concatenate([memory.T, np.empty(extra, np.int64)])
-        memory.V = np.concatenate([memory.V, np.empty((extra, memory.V.shape[1]))])
-        memory.has_tau = np.concatenate([memory.has_tau, np.zeros(extra, bool)])
-        memory.has_state = np.concatenate([memory.has_state, np.zeros(extra, bool)])
-        if memory.X is not None:
-            memory.X = np.concatenate([memory.X, np.empty((extra, 13))])
+        memory.grow(memory.n + rows - memory.T.size)
     if act is not None:
         memory.actuated = True
         memory.thruster_names = tuple(act.names) if act.kind == "thrusters" else ()
