@@ -62,6 +62,18 @@ def _sigint_restored(request):
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
+@pytest.fixture(scope="session")
+def run_bag(tmp_path_factory):
+    """A 0.5 s smoke run of the batch engine (1 kHz: 501 messages per topic), made
+    once per test process and only read by the tests that take it."""
+    out = tmp_path_factory.mktemp("batchsrc") / "run"
+    r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", "smoke", "--duration",
+                        "0.5", "--engine", "batch", "--out", str(out)],
+                       capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return out / "bag"
+
+
 @pytest.fixture
 def ros_domain():
     """A claimed domain id, held for the test's lifetime."""

@@ -28,16 +28,6 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="module")
-def run_bag(tmp_path_factory):
-    out = tmp_path_factory.mktemp("livesrc") / "run"
-    r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", "smoke", "--duration",
-                        "0.5", "--engine", "batch", "--out", str(out)],
-                       capture_output=True, text=True, timeout=240)
-    assert r.returncode == 0, r.stdout + r.stderr
-    return out / "bag"
-
-
 def _by_stamp(bag, topic):
     """stamp ns -> (bytes, message) of a stamped topic (first per stamp)."""
     out = {}

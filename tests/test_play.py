@@ -16,7 +16,7 @@ from conftest import wait_for
 
 from rov_bringup.bag import BagReader, BagWriter, qos_profile
 from rov_bringup import play as playmod
-from rov_bringup.play import Pacer, Player, PlayError, open_bag, ordered, select
+from rov_bringup.play import Pacer, Player, open_bag, ordered, select
 
 ALL = {
     "/clock": "rosgraph_msgs/msg/Clock",
@@ -25,17 +25,6 @@ ALL = {
     "/rov/cmd_wrench": "geometry_msgs/msg/WrenchStamped",
     "/rov/controller/state": "sensor_msgs/msg/JointState",
 }
-
-
-@pytest.fixture(scope="session")
-def run_bag(tmp_path_factory):
-    """A 0.5 s run of the project's batch engine (1 kHz: 501 messages per topic)."""
-    out = tmp_path_factory.mktemp("playsrc") / "run"
-    r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", "smoke", "--duration",
-                        "0.5", "--engine", "batch", "--out", str(out)],
-                       capture_output=True, text=True, timeout=240)
-    assert r.returncode == 0, r.stdout + r.stderr
-    return out / "bag"
 
 
 @pytest.fixture(scope="session")

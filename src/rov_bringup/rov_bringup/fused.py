@@ -469,6 +469,7 @@ def _patched(owner, name) -> bool:
 
 def unsupported(sim, core, traj) -> str | None:
     """Why this run cannot take the compiled loop (None: it can)."""
+    from rov_description.contract import STATE_NAMES
     from rov_control.core import ControllerCore
     from rov_control.reference import TRAJECTORIES as TRAJ_CLASSES
     from rov_sim.actuators import Actuators
@@ -488,6 +489,8 @@ def unsupported(sim, core, traj) -> str | None:
         return "controller core: not the batch engine's ControllerCore"
     if getattr(ctrl, "_kernel", None) not in LAWS:
         return f"controller {ctrl.name!r}: no compiled law of the four paper laws"
+    if core.state_names != STATE_NAMES:
+        return f"controller {ctrl.name!r}: state extras (the loop writes the 44 STATE_NAMES)"
     for meth in ("compute", "_law_rows"):
         if getattr(type(ctrl), meth) is not getattr(Controller, meth):
             return f"controller {ctrl.name!r}: overrides Controller.{meth}"

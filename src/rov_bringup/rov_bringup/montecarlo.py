@@ -286,14 +286,14 @@ def write_results_csv(results, path) -> None:
 
 
 def read_results(folder) -> list[dict]:
-    """results.jsonl of a sweep folder, ordered by run id."""
-    from pathlib import Path
+    """results.jsonl of a sweep folder, ordered by run id (analysis.montecarlo's
+    reader; a folder without one is an ExperimentError, the command line's)."""
+    from .analysis.montecarlo import read_results as read
 
-    p = Path(folder) / "results.jsonl"
-    if not p.is_file():
-        raise ExperimentError(f"{folder}: no results.jsonl (not the output folder of a sweep)")
-    rows = [json.loads(line) for line in p.read_text().splitlines() if line.strip()]
-    return sorted(rows, key=lambda r: r["run_id"])
+    try:
+        return read(folder)
+    except FileNotFoundError as exc:
+        raise ExperimentError(str(exc)) from None
 
 
 # ---- one run of a sweep alone ------------------------------------------------------

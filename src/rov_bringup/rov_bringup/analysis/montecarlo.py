@@ -173,6 +173,7 @@ def _point(r) -> str:
 
 
 def read_results(folder) -> list[dict]:
+    """results.jsonl of a sweep folder, ordered by run id (FileNotFoundError if none)."""
     p = Path(folder) / "results.jsonl"
     if not p.is_file():
         raise FileNotFoundError(f"{folder}: no results.jsonl (not the output folder of a sweep)")
