@@ -10,7 +10,6 @@ from importlib import metadata
 from rov_control.controllers import default_params, load_controller
 from rov_control.controllers.base import ControllerConfigError
 from rov_description.model import VehicleModel
-from rov_description.vehicle import load_vehicle, vehicle_path
 
 from .experiment import ExperimentError, to_yaml
 
@@ -35,19 +34,16 @@ def versions() -> dict:
     return dict(_versions())
 
 
-_VEHICLES: dict = {}
 _CONTROLLERS: dict = {}
 
 
 def vehicle(name):
     """load_vehicle(name), parsed once per process and file version (a Vehicle is
     frozen, its arrays read-only): a sweep's runs skip re-reading the YAML
-    (~20-25 ms a file, up to three times a run, measured)."""
-    path = vehicle_path(name)
-    key = (str(path), path.stat().st_mtime_ns)
-    if key not in _VEHICLES:
-        _VEHICLES[key] = load_vehicle(name)
-    return _VEHICLES[key]
+    (~20-25 ms a file, up to three times a run, measured). The schema's cache."""
+    from rov_sim.schema import load_vehicle_cached
+
+    return load_vehicle_cached(name)
 
 
 def controller_class(name):
