@@ -2,11 +2,14 @@
 file lock, see rov_bringup.rosenv) and localhost-only discovery."""
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
 import subprocess
 import sys
+import tempfile
+import threading
 import time
 
 from pathlib import Path
@@ -14,6 +17,8 @@ from pathlib import Path
 import pytest
 
 from rov_bringup.rosenv import claim_domain, graph_env, use_graph_profiles
+
+BIN = Path(sys.executable).parent
 
 # this process's own participants (rclpy_context, the in-process recorders) with
 # the graphs' Fast DDS profile too (rosenv.FASTDDS_PROFILES): Fast DDS reads the
@@ -102,16 +107,160 @@ def rclpy_context(ros_domain):
         pass
 
 
+class ForkedProcess:
+    """A node process forked by tests/forkserver.py, with the part of ``Popen``'s
+    API the tests use: ``pid`` (its own session: ``os.killpg(pid, sig)``),
+    ``poll``, ``wait(timeout)``, ``communicate(timeout)`` -> (output, None) and
+    ``returncode``; the server reports its exit (it is the server's child)."""
+
+    def __init__(self, pid: int, log_path, own_log: bool):
+        self.pid, self._log_path = pid, None if own_log else log_path
+        self._out_path = log_path
+        self.returncode = None
+        self._done = threading.Event()
+
+    def _exited(self, code: int) -> None:
+        self.returncode = code
+        self._done.set()
+
+    def poll(self):
+        return self.returncode
+
+    def wait(self, timeout=None):
+        if not self._done.wait(timeout):
+            raise subprocess.TimeoutExpired(f"forked node (pid {self.pid})", timeout)
+        return self.returncode
+
+    def communicate(self, timeout=None):
+        self.wait(timeout)
+        return Path(self._out_path).read_text(errors="replace"), None
+
+
+class NodeForks:
+    """The test process's fork server (tests/forkserver.py), started once, at the
+    first node a test starts; ``spawn(module, argv, env, log)`` -> ForkedProcess."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._dir = tempfile.mkdtemp(prefix="rov-forks-")
+        self._pids: dict[str, threading.Event] = {}
+        self._answers: dict[str, int] = {}
+        self._procs: dict[int, ForkedProcess] = {}
+        self._early: dict[int, int] = {}  # exits reported before the pid was handed out
+        self._n = 0
+        self.proc = subprocess.Popen(
+            [sys.executable, str(Path(__file__).with_name("forkserver.py"))],
+            env={**os.environ, "ROV_PARENT_PID": str(os.getpid()), "PYTHONUNBUFFERED": "1"},
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=None, text=True, bufsize=1,
+            start_new_session=True)
+        self._ready = threading.Event()
+        threading.Thread(target=self._read, name="forkserver", daemon=True).start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            parts = line.split()
+            if parts[:1] == ["ready"]:
+                self._ready.set()
+            elif len(parts) == 3 and parts[0] == "pid":
+                with self._lock:
+                    self._answers[parts[1]] = int(parts[2])
+                    self._pids[parts[1]].set()
+            elif len(parts) == 3 and parts[0] == "exit":
+                pid, code = int(parts[1]), int(parts[2])
+                with self._lock:
+                    p = self._procs.get(pid)
+                    if p is None:
+                        self._early[pid] = code
+                if p is not None:
+                    p._exited(code)
+        with self._lock:  # the server went away, and its children with it
+            left = [p for p in self._procs.values() if p.returncode is None]
+        for p in left:
+            p._exited(-15)
+        self._ready.set()
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def spawn(self, module, argv, env, log=None) -> ForkedProcess:
+        if not self._ready.wait(60.0) or not self.alive():
+            raise RuntimeError("the test fork server (tests/forkserver.py) did not start")
+        with self._lock:
+            self._n += 1
+            rid = str(self._n)
+            ev = self._pids[rid] = threading.Event()
+        path = log if log is not None else os.path.join(self._dir, f"{rid}.log")
+        open(path, "w").close()  # there when this returns (the child truncates it again)
+        self.proc.stdin.write(json.dumps({"id": rid, "module": module, "argv": list(argv),
+                                          "env": dict(env), "log": str(path)}) + "\n")
+        self.proc.stdin.flush()
+        if not ev.wait(30.0):
+            raise RuntimeError(f"the test fork server did not fork {module}")
+        with self._lock:
+            pid = self._answers.pop(rid)
+            p = self._procs[pid] = ForkedProcess(pid, path, own_log=log is None)
+            early = self._early.pop(pid, None)
+        if early is not None:
+            p._exited(early)
+        return p
+
+    def close(self):
+        try:
+            self.proc.stdin.close()
+        except OSError:
+            pass
+        try:
+            self.proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+        shutil.rmtree(self._dir, ignore_errors=True)
+
+
+_forks: list[NodeForks] = []
+
+
+def node_forks() -> NodeForks:
+    """This test process's fork server (started at the first call)."""
+    if not _forks or not _forks[0].alive():
+        _forks[:] = [NodeForks()]
+    return _forks[0]
+
+
+def _node_module(args) -> tuple[str, list] | None:
+    """(module, argv) when ``args`` starts a node (its console script, or
+    ``python -m`` of its module), else None."""
+    from forkserver import NODE_SCRIPTS
+    args = [str(a) for a in args]
+    if args and Path(args[0]).parent == BIN and Path(args[0]).name in NODE_SCRIPTS:
+        return NODE_SCRIPTS[Path(args[0]).name], args[1:]
+    if len(args) >= 3 and args[0] == sys.executable and args[1] == "-m" and \
+            args[2] in NODE_SCRIPTS.values():
+        return args[2], args[3:]
+    return None
+
+
 class Procs:
-    """Start processes of a test graph; all are stopped at teardown."""
+    """Start processes of a test graph; all are stopped at teardown.
+
+    A node (a console script of the four nodes, or ``python -m`` of its module)
+    is forked from the test process's fork server (tests/forkserver.py: the
+    nodes' code as ``rov-bringup run`` starts it, without the ~0.85 s of CPU of
+    a fresh interpreter's imports); ``fork=False`` execs it instead, for the
+    tests that are about the console scripts themselves. Everything else is
+    exec'd."""
 
     def __init__(self, env):
         self.env = env
         self.procs = []
 
-    def start(self, args, log=None, **kw):
+    def start(self, args, log=None, fork=True, **kw):
         """``log``: a file for the output (read by ``output`` while it runs, and
         returned by ``stop``) instead of a pipe."""
+        node = _node_module(args) if fork and not kw.keys() - {"env"} else None
+        if node is not None:
+            p = node_forks().spawn(node[0], node[1], kw.pop("env", self.env), log)
+            self.procs.append(p)
+            return p
         out = open(log, "w") if log is not None else subprocess.PIPE
         p = subprocess.Popen(args, env=kw.pop("env", self.env), stdout=out,
                              stderr=subprocess.STDOUT, text=True, start_new_session=True, **kw)
@@ -125,6 +274,12 @@ class Procs:
     def output(p) -> str:
         """What a process started with ``log=`` has written so far."""
         return Path(p._log_path).read_text(errors="replace")
+
+    def wait_output(self, p, text: str, timeout: float = 30.0) -> bool:
+        """Wait until a process started with ``log=`` has written ``text`` (False
+        when it exits or ``timeout`` passes first)."""
+        return bool(wait_for(lambda: text in self.output(p) or p.poll() is not None, timeout)
+                    and text in self.output(p))
 
     def python(self, module, *args, **kw):
         return self.start([sys.executable, "-m", module, *args], **kw)
@@ -149,6 +304,18 @@ class Procs:
         for p in self.procs:
             if p.poll() is None:
                 self.stop(p, timeout=5.0)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _node_fork_server(request):
+    """Start this test process's fork server with the session when a test of it
+    starts processes (its imports and kernels, ~2 s, overlap the first tests),
+    and stop it at the end."""
+    if any("procs" in getattr(item, "fixturenames", ()) for item in request.session.items):
+        node_forks()
+    yield
+    for f in _forks:
+        f.close()
 
 
 @pytest.fixture

@@ -78,7 +78,8 @@ def test_a_worker_killed_mid_sweep_loses_no_run_and_counts_none_twice(tmp_path):
                 [sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads",
                  "1", "--no-nanny", "--no-dashboard", "--host", "127.0.0.1"],
                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env))
-        runs = _runs(6, 0.5)
+        runs = [(rid, with_overrides(exp, {"duration": 0.5 if i < 2 else 3.0}))  # as below
+                for i, (rid, exp) in enumerate(_runs(6, 0.5))]
         out = tmp_path / "dask"
         killed = {}
 
@@ -122,8 +123,12 @@ def test_a_worker_killed_mid_sweep_loses_no_run_and_counts_none_twice(tmp_path):
 
 def test_a_local_worker_killed_mid_sweep_is_replaced_and_its_runs_rerun(tmp_path):
     """The local engine: a worker process killed mid-sweep breaks the pool; the runs
-    not reported are run again on a new pool, every run reported once, same numbers."""
-    runs = _runs(6, 0.5)
+    not reported are run again on a new pool, every run reported once, same numbers.
+    Runs 2-5 are 3 s long, so the kill (at the first result) lands while they run
+    however loaded the machine is (with all six at 0.5 s, a loaded machine once
+    saw the sweep finish before the kill, and no new pool)."""
+    runs = [(rid, with_overrides(exp, {"duration": 0.5 if i < 2 else 3.0}))
+            for i, (rid, exp) in enumerate(_runs(6, 0.5))]
     out = tmp_path / "local"
     killed = {}
     t0 = time.monotonic()

@@ -131,25 +131,33 @@ def test_dds_bridge_subscribes_to_any_graph(run_bag, ros_env):
 
 
 def test_run_foxglove_streams_the_live_graph(tmp_path):
+    """A viewer that connects while the run goes gets live samples equal to the
+    bag's at the same stamps. The run is long (30 s of sim time) and stopped with
+    Ctrl-C once every topic has shown 5 samples, so a slow start of the viewer on
+    a loaded machine cannot leave it with too few; the interrupted run's bag is
+    finalised and holds every sample the viewer saw."""
     port = _free_port()
     out = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "rov_bringup.launcher", "run", "smoke", "--duration",
-                          "3", "--out", str(out), "--foxglove", str(port)],
+                          "30", "--out", str(out), "--foxglove", str(port)],
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          start_new_session=True)
     try:
         probe = Probe(port, timeout=90)
         probe.subscribe(list(RAW), timeout=60)
         end = time.monotonic() + 120
-        while p.poll() is None and time.monotonic() < end:
-            probe.pump(0.5)
-        probe.close()
+        while p.poll() is None and time.monotonic() < end and \
+                min(len(probe.messages.get(t, [])) for t in RAW) < 5:
+            probe.pump(0.2)
+        assert p.poll() is None, "the run ended before the viewer saw 5 samples of each topic"
+        os.killpg(p.pid, signal.SIGINT)
         log, _ = p.communicate(timeout=60)
+        probe.close()
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
             p.communicate()
-    assert p.returncode == 0, log
+    assert p.returncode == 130, log
     # live samples of the run, equal to what its bag recorded at the same stamps
     _check_against_bag(probe, out / "bag", min_count=5)
 

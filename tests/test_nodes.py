@@ -103,10 +103,12 @@ def driver(rclpy_context):
 
 # ---- start/stop ----------------------------------------------------------------------
 @pytest.mark.parametrize("exe", ["controller_node", "trajectory_node", "sim_node"])
-def test_console_script_starts_and_stops_on_sigint(procs, exe):
-    p = procs.start([str(BIN / exe)])
-    time.sleep(3.0)
-    assert p.poll() is None, p.communicate()[0]
+def test_console_script_starts_and_stops_on_sigint(procs, exe, tmp_path):
+    """The node comes up (its start-up line), keeps running, and exits 0 on SIGINT."""
+    p = procs.start([str(BIN / exe)], log=tmp_path / "out.log", fork=False)  # the script itself
+    assert procs.wait_output(p, f"[{exe}]: "), procs.output(p)
+    time.sleep(0.5)
+    assert p.poll() is None, procs.output(p)
     rc, out = procs.stop(p)
     assert rc == 0, out
     assert "Traceback" not in out, out
@@ -135,18 +137,23 @@ def test_parameters_a_node_does_not_have_are_named_at_start(procs, exe, given, d
     assert declared in out.split(f"parameter '{name}'")[1].splitlines()[0], out
 
 
-def test_colcon_executables_start(procs, colcon_install):
+def test_colcon_executables_start(procs, colcon_install, tmp_path):
     env = dict(procs.env)
     sp = [str(p) for p in colcon_install.glob("*/lib/python3*/site-packages")]
     env["PYTHONPATH"] = ":".join(sp + [env.get("PYTHONPATH", "")])
+    started = {}
     for pkg, exe in (("rov_control", "controller_node"), ("rov_control", "trajectory_node"),
                      ("rov_sim", "sim_node")):
         path = colcon_install / pkg / "lib" / pkg / exe
-        p = procs.start([str(path)], env=env)
-        time.sleep(2.5)
-        assert p.poll() is None, p.communicate()[0]
+        started[exe] = procs.start([str(path)], env=env, log=tmp_path / f"{exe}.log")
+    for exe, p in started.items():  # each comes up (its start-up line) and keeps running
+        assert procs.wait_output(p, f"[{exe}]: "), procs.output(p)
+    time.sleep(0.5)
+    for exe, p in started.items():
+        assert p.poll() is None, procs.output(p)
         rc, out = procs.stop(p)
         assert rc == 0, out
+        assert "Traceback" not in out, out
 
 
 # ---- parameters ------------------------------------------------------------------------

@@ -428,10 +428,12 @@ def test_controller_startup_errors_are_one_line(procs, arg, words):
         assert w in line[0], out
 
 
-def test_euler_seed_empty_means_none(procs):
-    p = procs.start([str(BIN / "controller_node"), "--ros-args", "-p", "euler_seed:=[]"])
-    time.sleep(3.0)
-    assert p.poll() is None, p.communicate()[0]
+def test_euler_seed_empty_means_none(procs, tmp_path):
+    p = procs.start([str(BIN / "controller_node"), "--ros-args", "-p", "euler_seed:=[]"],
+                    log=tmp_path / "out.log")
+    assert procs.wait_output(p, "[controller_node]: controller "), procs.output(p)
+    time.sleep(0.5)
+    assert p.poll() is None, procs.output(p)
     rc, out = procs.stop(p)
     assert rc == 0 and "Traceback" not in out, out
 
@@ -505,7 +507,7 @@ def test_mavros_like_driver_is_tracked_through_rov_bringup_vehicle(procs, tmp_pa
     log = tmp_path / "driver.jsonl"
     out = tmp_path / "run"
     drv = procs.start([sys.executable, str(HERE / "mavros_driver.py"), "--log", str(log),
-                       "--silent-after", "14", "--run-for", "17"])
+                       "--silent-after", "8", "--run-for", "10"])
     veh = procs.start([str(BIN / "rov-bringup"), "vehicle", "--arm", "--out", str(out),
                        "--silence", "1.5"])
     text, _ = veh.communicate(timeout=60)
@@ -572,9 +574,10 @@ def test_readme_ros2_run_commands_track_a_mavros_like_driver(procs, tmp_path, dr
     SetBool client for `ros2 service call`) beside the MAVROS-like driver."""
     from rov_description.vehicle import load_vehicle
     log = tmp_path / "driver.jsonl"
-    nodes = [procs.start([str(BIN / cmd[0]), *cmd[1:]]) for cmd in _readme_real_vehicle_commands()]
+    nodes = [procs.start([str(BIN / cmd[0]), *cmd[1:]], fork=False)  # the scripts themselves
+             for cmd in _readme_real_vehicle_commands()]
     drv = procs.start([sys.executable, str(HERE / "mavros_driver.py"), "--log", str(log),
-                       "--run-for", "14", "--silent-after", "11",
+                       "--run-for", "9", "--silent-after", "7",
                        "--initial-eta", "10.3", "5.2", "0.2", "0.0", "0.0", "1.4"])
     c = driver.node.create_client(SetBool, "/controller_node/arm")
     assert c.wait_for_service(timeout_sec=20.0)
