@@ -46,6 +46,12 @@ rov_setup() {
         echo "$sum" > "$stamp"
         local installed=1
     fi
+    # Byte-compile the four packages (an editable install leaves them as source).
+    # With PYTHONDONTWRITEBYTECODE set (this machine's default environment sets
+    # it) Python never caches them, and every process -- each node, run and
+    # test process -- compiled them again: 80-100 ms of CPU each, measured.
+    # compileall writes regardless of that setting and skips what is current.
+    "$ROV_VENV/bin/python" -m compileall -q "$ROV_ROOT/src" >/dev/null || true
     export PATH="$ROV_VENV/bin:$PATH"
     # The pip wheels install .msg files and the ament index under the venv.
     export AMENT_PREFIX_PATH="$ROV_VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"

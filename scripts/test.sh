@@ -8,6 +8,9 @@ set -euo pipefail
 source "$(dirname "$0")/env.sh"
 rov_setup requirements-test.txt
 cd "$ROV_ROOT"
+# pytest caches its rewritten test modules as bytecode, unless told not to:
+# the ~300 processes the suite starts read bytecode instead of compiling again
+unset PYTHONDONTWRITEBYTECODE
 workers=("-n" "${ROV_TEST_WORKERS:-2}" "--dist" "worksteal")
 for a in "$@"; do
     case "$a" in

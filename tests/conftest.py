@@ -148,9 +148,14 @@ class NodeForks:
         self._procs: dict[int, ForkedProcess] = {}
         self._early: dict[int, int] = {}  # exits reported before the pid was handed out
         self._n = 0
+        if os.environ.get("ROV_TEST_FORKS_LOG"):  # debugging: when servers start
+            with open(os.environ["ROV_TEST_FORKS_LOG"], "a") as fh:
+                fh.write(f"{os.getpid()} {os.environ.get('PYTEST_XDIST_WORKER')} {time.time():.1f} "
+                         f"{threading.current_thread().name}\n")
+        self.env = dict(os.environ)  # what the server's imports saw
         self.proc = subprocess.Popen(
             [sys.executable, str(Path(__file__).with_name("forkserver.py"))],
-            env={**os.environ, "ROV_PARENT_PID": str(os.getpid()), "PYTHONUNBUFFERED": "1"},
+            env={**self.env, "ROV_PARENT_PID": str(os.getpid()), "PYTHONUNBUFFERED": "1"},
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=None, text=True, bufsize=1,
             start_new_session=True)
         self._ready = threading.Event()
@@ -181,6 +186,20 @@ class NodeForks:
 
     def alive(self) -> bool:
         return self.proc.poll() is None
+
+    #: what a child may have set differently from the server: read when used,
+    #: not when imported (a different PYTHONPATH or NUMBA_DISABLE_JIT, say, is not)
+    RUNTIME_ENV = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY",
+                   "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",
+                   "PYTHONUNBUFFERED", "ROV_BATCH_STEP", "ROV_PARENT_PID")
+
+    def can_fork(self, env) -> bool:
+        """Whether a child with ``env`` behaves as an exec'd one would
+        (``ROV_TEST_FORK=0``: never; every process exec'd, as a user starts it)."""
+        if os.environ.get("ROV_TEST_FORK", "1") == "0":
+            return False
+        keys = (set(env) | set(self.env)) - set(self.RUNTIME_ENV)
+        return all(env.get(k) == self.env.get(k) for k in keys)
 
     def spawn(self, module, argv, env, log=None) -> ForkedProcess:
         if not self._ready.wait(60.0) or not self.alive():
@@ -257,8 +276,9 @@ class Procs:
         """``log``: a file for the output (read by ``output`` while it runs, and
         returned by ``stop``) instead of a pipe."""
         node = _node_module(args) if fork and not kw.keys() - {"env"} else None
-        if node is not None:
-            p = node_forks().spawn(node[0], node[1], kw.pop("env", self.env), log)
+        env = kw.get("env", self.env)
+        if node is not None and node_forks().can_fork(env):
+            p = node_forks().spawn(node[0], node[1], env, log)
             self.procs.append(p)
             return p
         out = open(log, "w") if log is not None else subprocess.PIPE

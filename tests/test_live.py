@@ -146,10 +146,15 @@ def test_run_foxglove_streams_the_live_graph(tmp_path):
         probe = Probe(port, timeout=90)
         probe.subscribe(list(RAW), timeout=60)
         end = time.monotonic() + 120
-        while p.poll() is None and time.monotonic() < end and \
+        while p.poll() is None and time.monotonic() < end and not probe.closed and \
                 min(len(probe.messages.get(t, [])) for t in RAW) < 5:
             probe.pump(0.2)
-        assert p.poll() is None, "the run ended before the viewer saw 5 samples of each topic"
+        assert not probe.closed, ("the server closed the viewer's connection", probe.close_reason,
+                                  {t: len(probe.messages.get(t, [])) for t in RAW})
+        assert p.poll() is None, ("the run ended before the viewer saw 5 samples of each topic",
+                                  {t: len(probe.messages.get(t, [])) for t in RAW},
+                                  probe.closed, probe.close_reason, probe.channels,
+                                  p.communicate()[0][-3000:])
         os.killpg(p.pid, signal.SIGINT)
         log, _ = p.communicate(timeout=60)
         probe.close()

@@ -141,16 +141,15 @@ def test_colcon_executables_start(procs, colcon_install, tmp_path):
     env = dict(procs.env)
     sp = [str(p) for p in colcon_install.glob("*/lib/python3*/site-packages")]
     env["PYTHONPATH"] = ":".join(sp + [env.get("PYTHONPATH", "")])
-    started = {}
+    # one at a time: the three together would make a lockstep graph and run it
+    # (and numba would compile the install space's copy of every kernel first)
     for pkg, exe in (("rov_control", "controller_node"), ("rov_control", "trajectory_node"),
                      ("rov_sim", "sim_node")):
         path = colcon_install / pkg / "lib" / pkg / exe
-        started[exe] = procs.start([str(path)], env=env, log=tmp_path / f"{exe}.log")
-    for exe, p in started.items():  # each comes up (its start-up line) and keeps running
-        assert procs.wait_output(p, f"[{exe}]: "), procs.output(p)
-    time.sleep(0.5)
-    for exe, p in started.items():
-        assert p.poll() is None, procs.output(p)
+        p = procs.start([str(path)], env=env, log=tmp_path / f"{exe}.log")
+        assert procs.wait_output(p, f"[{exe}]: "), procs.output(p)  # it comes up
+        time.sleep(0.5)
+        assert p.poll() is None, procs.output(p)                  # and keeps running
         rc, out = procs.stop(p)
         assert rc == 0, out
         assert "Traceback" not in out, out
@@ -220,7 +219,7 @@ def test_unknown_plugin_refused_and_each_plugin_selected_by_name(procs, tmp_path
         # up: its start line (start-up ~2 s alone, the real-time warm-up step included)
         assert wait_for(lambda: f"controller '{name}'" in procs.output(p) or p.poll() is not None,
                         60.0)
-    time.sleep(1.0)  # and still running a while later
+    time.sleep(0.5)  # and still running a while later
     for name, p in ps.items():
         assert p.poll() is None, procs.output(p)
         rc, out = procs.stop(p)

@@ -205,7 +205,7 @@ def test_republish_then_command_timeout(procs, rclpy_context, tmp_path):
     stats = tmp_path / "stats.json"
     tester = GraphTester(rclpy_context, answer=None)  # never answers
     try:
-        p = start_sim(procs, startup_timeout=4.0, republish_period=0.2, stats_file=str(stats))
+        p = start_sim(procs, startup_timeout=2.0, republish_period=0.2, stats_file=str(stats))
         assert tester.spin_until(lambda: p.poll() is not None, 30)
         rc, out = procs.stop(p)
     finally:

@@ -1,7 +1,6 @@
 """rov_description.thrusters: B, the T200 curve, allocation policy, envelope (issue 15)."""
 from __future__ import annotations
 
-import copy
 import itertools
 import math
 from importlib import resources
@@ -11,7 +10,7 @@ import pytest
 import yaml
 
 from rov_description import VehicleError, load_vehicle
-from rov_description.thrusters import Allocator, ThrustCurve, ThrusterModel
+from rov_description.thrusters import Allocator, ThrusterModel
 from rov_description.vehicle import vehicle_from_dict
 
 

@@ -19,7 +19,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import ReliabilityPolicy, qos_profile_sensor_data
 from std_srvs.srv import SetBool
 
 from conftest import wait_for
@@ -482,7 +482,7 @@ def test_kill_9_of_rov_bringup_leaves_no_nodes_and_the_bag_is_finalised(procs, t
     out = tmp_path / "runs" / "v1"
     p = procs.start([str(BIN / "rov-bringup"), "vehicle", "--out", str(out)])
     assert wait_for(lambda: len(_node_pids(out)) == 2, 20.0), p
-    time.sleep(2.0)
+    time.sleep(1.0)
     os.kill(p.pid, signal.SIGKILL)
     p.wait(timeout=10)
     assert wait_for(lambda: not _node_pids(out), 10.0), "nodes outlived rov-bringup"
@@ -502,7 +502,6 @@ def test_mavros_like_driver_is_tracked_through_rov_bringup_vehicle(procs, tmp_pa
     finite, inside the envelope, tracking error bounded, zero within the timeout
     after the driver goes silent; the bag holds every topic."""
     from rov_bringup.bag.reader import BagReader
-    from rov_description.vehicle import load_vehicle
 
     log = tmp_path / "driver.jsonl"
     out = tmp_path / "run"
@@ -572,7 +571,6 @@ def _readme_real_vehicle_commands():
 def test_readme_ros2_run_commands_track_a_mavros_like_driver(procs, tmp_path, driver):
     """The README's commands verbatim (console scripts for `ros2 run <pkg>`, a
     SetBool client for `ros2 service call`) beside the MAVROS-like driver."""
-    from rov_description.vehicle import load_vehicle
     log = tmp_path / "driver.jsonl"
     nodes = [procs.start([str(BIN / cmd[0]), *cmd[1:]], fork=False)  # the scripts themselves
              for cmd in _readme_real_vehicle_commands()]
@@ -635,11 +633,11 @@ def test_vehicle_command_with_a_live_view(procs, tmp_path):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    p = procs.start([str(BIN / "rov-bringup"), "vehicle", "--duration", "3", "--out",
+    p = procs.start([str(BIN / "rov-bringup"), "vehicle", "--duration", "1.5", "--out",
                      str(tmp_path / "v"), "--foxglove", str(port)])
     out, _ = p.communicate(timeout=90)
     assert p.returncode == 0, out
-    assert "foxglove bridge listening on" in out and "[vehicle] stopped: duration 3 s" in out, out
+    assert "foxglove bridge listening on" in out and "[vehicle] stopped: duration 1.5 s" in out, out
     with socket.socket() as s:   # the bridge is gone with the run
         assert s.connect_ex(("127.0.0.1", port)) != 0
 

@@ -585,6 +585,7 @@ class Probe:
                 time.sleep(0.1)
         self.subprotocol = self.ws.subprotocol
         self.closed = False
+        self.close_reason = ""
         self.channels: dict[int, dict] = {}  # id -> advertised channel
         self.server_info = None
         self._subs: dict[int, str] = {}  # subscription id -> topic
@@ -619,8 +620,9 @@ class Probe:
                 self._handle(self.ws.recv(timeout=left))
             except TimeoutError:
                 return
-            except ConnectionClosed:
+            except ConnectionClosed as exc:
                 self.closed = True
+                self.close_reason = str(exc)  # who closed it, with code and reason
 
     def topics(self) -> dict[str, dict]:
         return {c["topic"]: c for c in self.channels.values()}
