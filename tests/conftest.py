@@ -345,6 +345,28 @@ def procs(ros_env):
     ps.close()
 
 
+def call_service(client, req, timeout=10.0, resend_after=1.0):
+    """Call a ROS service from a node another thread spins; -> the response.
+
+    A request not answered within ``resend_after`` s is sent again: a service
+    is "available" once its request reader matched the client, which can be
+    before its response writer has matched the client's reader, and the
+    answer to a request sent in between is lost (seen: a parameter set on a
+    node forked a moment earlier never answered). The calls of these tests
+    are idempotent (set a parameter, arm, disarm)."""
+    assert client.wait_for_service(timeout_sec=20.0), "service not available"
+    end = time.monotonic() + timeout
+    while True:
+        fut = client.call_async(req)
+        until = min(end, time.monotonic() + resend_after)
+        while not fut.done() and time.monotonic() < until:
+            time.sleep(0.02)
+        if fut.done():
+            return fut.result()
+        client.remove_pending_request(fut)
+        assert time.monotonic() < end, f"no answer from {client.srv_name} in {timeout} s"
+
+
 def wait_for(pred, timeout=10.0, period=0.02):
     """Poll pred() until truthy or timeout; returns its last value."""
     end = time.monotonic() + timeout

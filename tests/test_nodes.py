@@ -27,7 +27,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory
 
-from conftest import wait_for
+from conftest import call_service, wait_for
 from rov_control.messages import reference_to_msg
 from rov_control.reference import make_trajectory
 from rov_description import frames
@@ -182,12 +182,7 @@ def _param_client(node, srv_type, name):
 
 
 def _call(node, client, req):
-    fut = client.call_async(req)
-    end = time.monotonic() + 10
-    while not fut.done() and time.monotonic() < end:
-        time.sleep(0.02)
-    assert fut.done()
-    return fut.result()
+    return call_service(client, req)
 
 
 def test_runtime_parameter_changes(procs, driver):

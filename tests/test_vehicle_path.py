@@ -22,7 +22,7 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.qos import ReliabilityPolicy, qos_profile_sensor_data
 from std_srvs.srv import SetBool
 
-from conftest import wait_for
+from conftest import call_service, wait_for
 from test_nodes import BIN, controller_args, driver, odom_msg, wrench  # noqa: F401 (fixture)
 from rov_control.messages import reference_to_msg
 from rov_control.reference import make_trajectory
@@ -43,13 +43,7 @@ def _time(ns):
 
 
 def _call(node, client, req, timeout=10.0):
-    assert client.wait_for_service(timeout_sec=20.0), "service not available"
-    fut = client.call_async(req)
-    end = time.monotonic() + timeout
-    while not fut.done() and time.monotonic() < end:
-        time.sleep(0.02)
-    assert fut.done()
-    return fut.result()
+    return call_service(client, req, timeout)
 
 
 def arm(driver, data=True, send=None, tries=40):
