@@ -67,6 +67,15 @@ def _sigint_restored(request):
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
+def pytest_collection_modifyitems(session, config, items):
+    """The tests marked ``slow`` first (in their order), then the rest: with
+    them where the files put them, one worker ran the two driver tests
+    (12 s each) alone at the end while the others were done (measured: 10 s
+    of the 3-worker run's 165 s)."""
+    items[:] = ([i for i in items if i.get_closest_marker("slow")] +
+                [i for i in items if not i.get_closest_marker("slow")])
+
+
 @pytest.fixture(scope="session")
 def run_bag(tmp_path_factory):
     """A 0.5 s smoke run of the batch engine (1 kHz: 501 messages per topic), made

@@ -232,6 +232,7 @@ def _png_size(path):
     return struct.unpack(">II", head[16:24])
 
 
+@pytest.mark.slow
 def test_figures_and_report_for_a_multi_run_set(tmp_path):
     synth.paper_like_runs(tmp_path / "runs", duration=6.0, dt=0.01)
     out = tmp_path / "analysis"

@@ -8,6 +8,8 @@ import struct
 import subprocess
 import sys
 
+import pytest
+
 from rov_bringup.analysis.cli import main as cli_main
 
 
@@ -17,6 +19,7 @@ def _png_size(path):
     return struct.unpack(">II", head[16:24])
 
 
+@pytest.mark.slow
 def test_real_short_suite_c(tmp_path, ros_env, capsys):
     runs = tmp_path / "suiteC"
     p = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "suite", "C", "--out",

@@ -43,6 +43,7 @@ def _ref_vec(m):
     return np.array(list(pt.positions) + list(pt.velocities) + list(pt.accelerations))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["ptnftsmc", "ftsmc"])
 def test_graph_and_batch_agree_at_every_step(tmp_path, controller):
     """One experiment through the ROS graph in lockstep and through the batch
@@ -239,6 +240,7 @@ def _joint_vec(m):
     return np.array(list(m.position) + list(m.effort))
 
 
+@pytest.mark.slow
 def test_graph_and_batch_agree_with_thrusters_and_sensing(tmp_path):
     """The realistic experiment (eight thrusters with lag and dead band, 50 Hz
     odometry with seeded noise and 20 ms latency, model error, current, waves)

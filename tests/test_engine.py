@@ -61,6 +61,7 @@ def _scheduler_story(address):
     return Counter(k for k, finish in log if finish == "processing" and "rov-run-" in str(k))
 
 
+@pytest.mark.slow
 def test_a_worker_killed_mid_sweep_loses_no_run_and_counts_none_twice(tmp_path):
     sched_file = tmp_path / "scheduler.json"
     env = dict(os.environ, DASK_DISTRIBUTED__WORKER__DAEMON="False")
@@ -121,6 +122,7 @@ def test_a_worker_killed_mid_sweep_loses_no_run_and_counts_none_twice(tmp_path):
     assert _key(res) == _key(local)
 
 
+@pytest.mark.slow
 def test_a_local_worker_killed_mid_sweep_is_replaced_and_its_runs_rerun(tmp_path):
     """The local engine: a worker process killed mid-sweep breaks the pool; the runs
     not reported are run again on a new pool, every run reported once, same numbers.

@@ -138,6 +138,7 @@ def _wait_progress(run_dir: Path, sim_s: float, timeout: float):
     return False
 
 
+@pytest.mark.slow
 def test_node_killed_mid_run(tmp_path):
     out = tmp_path / "killed"
     p = subprocess.Popen([sys.executable, "-m", "rov_bringup.launcher", "run", "smoke", "--duration", "60",
@@ -185,6 +186,7 @@ def test_ctrl_c_leaves_a_finalised_bag(tmp_path):
     assert left.stdout.strip() == "", left.stdout
 
 
+@pytest.mark.slow
 def test_suite_runs_concurrently_with_jobs(short_run, tmp_path):
     """--jobs 2: two graphs at once, each in its own domain; every run's bag is
     complete (published == recorded) and a run gives bit for bit the wrenches
@@ -224,6 +226,7 @@ def test_negative_jobs_refused(tmp_path):
     assert not (tmp_path / "y").exists()
 
 
+@pytest.mark.slow
 def test_ctrl_c_with_jobs_finalises_running_bags_and_starts_nothing_new(tmp_path):
     out = tmp_path / "par_int"
     rc, stderr = _interrupt(["suite", "C", "--jobs", "2", "--duration", "60", "--out", str(out)],

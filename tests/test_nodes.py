@@ -137,6 +137,7 @@ def test_parameters_a_node_does_not_have_are_named_at_start(procs, exe, given, d
     assert declared in out.split(f"parameter '{name}'")[1].splitlines()[0], out
 
 
+@pytest.mark.slow
 def test_colcon_executables_start(procs, colcon_install, tmp_path):
     env = dict(procs.env)
     sp = [str(p) for p in colcon_install.glob("*/lib/python3*/site-packages")]

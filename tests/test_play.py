@@ -71,6 +71,7 @@ def _play(procs, *args):
     return procs.start([sys.executable, "-m", "rov_bringup.launcher", "play", *map(str, args)])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["batch", "graph"])
 def test_play_then_record_gives_the_same_messages(tmp_path, request, which, rclpy_context, procs):
     run_bag = request.getfixturevalue("run_bag" if which == "batch" else "graph_bag")

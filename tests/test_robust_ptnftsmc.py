@@ -344,6 +344,7 @@ def closed_loop(ctrl, traj, eta0, duration, period, latency=0.0, noise=(0, 0, 0,
     return np.array(t_l), np.array(ep), np.array(ea), outs
 
 
+@pytest.mark.slow
 def test_predefined_time_under_the_stated_bounds_1ms():
     """Model error at the stated rho on every term, a disturbance at the stated
     force / moment bounds (constant plus a sinusoid, norms within the bounds),

@@ -142,6 +142,7 @@ def test_power_model(tm):
 
 # ---- allocation
 
+@pytest.mark.slow
 def test_alloc_exact_when_feasible_and_inside_limits(tm):
     taus = random_wrenches(tm, 400, 1, 0.999)
     for tau in taus:

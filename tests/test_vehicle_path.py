@@ -472,6 +472,7 @@ def _node_pids(out_dir):
     return pids
 
 
+@pytest.mark.slow
 def test_kill_9_of_rov_bringup_leaves_no_nodes_and_the_bag_is_finalised(procs, tmp_path):
     out = tmp_path / "runs" / "v1"
     p = procs.start([str(BIN / "rov-bringup"), "vehicle", "--out", str(out)])
@@ -491,6 +492,7 @@ def test_kill_9_of_rov_bringup_leaves_no_nodes_and_the_bag_is_finalised(procs, t
 
 
 # ---- the driver test -------------------------------------------------------------------------
+@pytest.mark.slow
 def test_mavros_like_driver_is_tracked_through_rov_bringup_vehicle(procs, tmp_path):
     """README's command with a MAVROS-like driver: commands within 5 s of arming,
     finite, inside the envelope, tracking error bounded, zero within the timeout
@@ -562,6 +564,7 @@ def _readme_real_vehicle_commands():
     return [ln.split()[3:] for ln in lines]   # [exe, --ros-args, ...]
 
 
+@pytest.mark.slow
 def test_readme_ros2_run_commands_track_a_mavros_like_driver(procs, tmp_path, driver):
     """The README's commands verbatim (console scripts for `ros2 run <pkg>`, a
     SetBool client for `ros2 service call`) beside the MAVROS-like driver."""
@@ -621,6 +624,7 @@ def test_vehicle_command_refuses_bad_input_in_one_line(args, words, tmp_path):
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow
 def test_vehicle_command_with_a_live_view(procs, tmp_path):
     """--foxglove: the bridge serves the driver's graph while the run lasts, and goes with it."""
     import socket
