@@ -41,6 +41,8 @@ def spin(executor, context=None, period: float = 0.1, logger=None) -> int:
     absorbed; 100 in a row still stop the node. Returns the count."""
     dropped = consecutive = 0
     while rclpy.ok(context=context):
+        if _interrupted:  # a SIGINT or SIGTERM whose KeyboardInterrupt was lost (_interrupt)
+            raise KeyboardInterrupt
         try:
             executor.spin_once(timeout_sec=period)
             consecutive = 0
@@ -113,6 +115,19 @@ def run_node(factory, startup_errors, name: str, argv=None) -> int:
     return 0
 
 
+#: set by ``_interrupt``: a SIGINT or SIGTERM came
+_interrupted = False
+
+
 def _interrupt(signum, frame):
+    """SIGINT and SIGTERM: raise KeyboardInterrupt, and remember it. The
+    exception is lost when the signal lands inside a ctypes callback (Python
+    prints "Exception ignored on calling ctypes callback function" and goes
+    on): numba compiles a kernel the first time a node calls it through
+    llvmlite's callbacks, and a Ctrl-C during that compilation (seen: a
+    colcon install space's first start, whose kernel cache is empty) left the
+    node running until SIGKILL. ``spin`` raises it again."""
+    global _interrupted
+    _interrupted = True
     raise KeyboardInterrupt
 
