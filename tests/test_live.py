@@ -167,6 +167,20 @@ def test_run_foxglove_streams_the_live_graph(tmp_path):
     _check_against_bag(probe, out / "bag", min_count=5)
 
 
+def test_run_foxglove_ends_with_the_run(tmp_path):
+    """A run with --foxglove that reaches its duration exits 0, and its bridge
+    goes with it (the test above stops its run with Ctrl-C)."""
+    port = _free_port()
+    r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", "smoke", "--duration",
+                        "0.3", "--out", str(tmp_path / "run"), "--foxglove", str(port)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "foxglove bridge listening on" in r.stdout + r.stderr, r.stdout + r.stderr
+    assert (tmp_path / "run" / "bag" / "metadata.yaml").is_file()
+    with socket.socket() as s:   # the bridge is gone with the run
+        assert s.connect_ex(("127.0.0.1", port)) != 0
+
+
 def test_foxglove_needs_the_graph_engine(tmp_path):
     r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", "smoke", "--engine",
                         "batch", "--foxglove", "--out", str(tmp_path / "x")],
