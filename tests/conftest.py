@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from rov_bringup.rosenv import claim_domain, graph_env, use_graph_profiles
+from rov_bringup.zygote import ForkedNode
 
 BIN = Path(sys.executable).parent
 
@@ -116,29 +117,16 @@ def rclpy_context(ros_domain):
         pass
 
 
-class ForkedProcess:
-    """A node process forked by tests/forkserver.py, with the part of ``Popen``'s
-    API the tests use: ``pid`` (its own session: ``os.killpg(pid, sig)``),
-    ``poll``, ``wait(timeout)``, ``communicate(timeout)`` -> (output, None) and
-    ``returncode``; the server reports its exit (it is the server's child)."""
+class ForkedProcess(ForkedNode):
+    """A node process forked by tests/forkserver.py: the zygote's ``ForkedNode``
+    (``pid``, its own session: ``os.killpg(pid, sig)``; ``poll``,
+    ``wait(timeout)``, ``returncode``, reported by the server, whose child it
+    is) and ``communicate(timeout)`` -> (output, None), as ``Popen``."""
 
     def __init__(self, pid: int, log_path, own_log: bool):
-        self.pid, self._log_path = pid, None if own_log else log_path
+        super().__init__("forked node", pid, None)
+        self._log_path = None if own_log else log_path
         self._out_path = log_path
-        self.returncode = None
-        self._done = threading.Event()
-
-    def _exited(self, code: int) -> None:
-        self.returncode = code
-        self._done.set()
-
-    def poll(self):
-        return self.returncode
-
-    def wait(self, timeout=None):
-        if not self._done.wait(timeout):
-            raise subprocess.TimeoutExpired(f"forked node (pid {self.pid})", timeout)
-        return self.returncode
 
     def communicate(self, timeout=None):
         self.wait(timeout)
