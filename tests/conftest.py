@@ -145,10 +145,6 @@ class NodeForks:
         self._procs: dict[int, ForkedProcess] = {}
         self._early: dict[int, int] = {}  # exits reported before the pid was handed out
         self._n = 0
-        if os.environ.get("ROV_TEST_FORKS_LOG"):  # debugging: when servers start
-            with open(os.environ["ROV_TEST_FORKS_LOG"], "a") as fh:
-                fh.write(f"{os.getpid()} {os.environ.get('PYTEST_XDIST_WORKER')} {time.time():.1f} "
-                         f"{threading.current_thread().name}\n")
         self.env = dict(os.environ)  # what the server's imports saw
         self.proc = subprocess.Popen(
             [sys.executable, str(Path(__file__).with_name("forkserver.py"))],
@@ -205,11 +201,11 @@ class NodeForks:
             self._n += 1
             rid = str(self._n)
             ev = self._pids[rid] = threading.Event()
-        path = log if log is not None else os.path.join(self._dir, f"{rid}.log")
-        open(path, "w").close()  # there when this returns (the child truncates it again)
-        self.proc.stdin.write(json.dumps({"id": rid, "module": module, "argv": list(argv),
-                                          "env": dict(env), "log": str(path)}) + "\n")
-        self.proc.stdin.flush()
+            path = log if log is not None else os.path.join(self._dir, f"{rid}.log")
+            open(path, "w").close()  # there when this returns (the child truncates it again)
+            self.proc.stdin.write(json.dumps({"id": rid, "module": module, "argv": list(argv),
+                                              "env": dict(env), "log": str(path)}) + "\n")
+            self.proc.stdin.flush()
         if not ev.wait(30.0):
             raise RuntimeError(f"the test fork server did not fork {module}")
         with self._lock:
