@@ -386,9 +386,19 @@ def test_sim_node_future_command_does_not_lock_out(procs, rclpy_context, tmp_pat
                      "-p", f"stats_file:={stats}"])
     try:
         assert wait_for(lambda: pub.get_subscription_count() >= 1, 20.0)
+        # the simulator's odometry here too: both participants have matched each
+        # other's endpoints, so the one future-stamped command is not sent before
+        # the simulator's reader knows this writer (then repaired late, it came in
+        # with the commands below and its depth-1 queue kept only the newest: seen
+        # once, 'future' 0)
+        end = time.monotonic() + 20.0
+        while not odoms and time.monotonic() < end:
+            spin_once(0.02)
+        assert odoms, "no odometry from the simulator"
+        time.sleep(0.3)
         now = node.get_clock().now().nanoseconds
         pub.publish(wrench_to_msg(now + 3600 * NS, [0.0] * 6, "base_link_frd"))
-        time.sleep(0.1)
+        time.sleep(0.3)
         end = time.monotonic() + 3.0
         while time.monotonic() < end:
             pub.publish(wrench_to_msg(node.get_clock().now().nanoseconds, [50.0, 0, 0, 0, 0, 0],
