@@ -43,3 +43,44 @@ def test_a_sigint_lost_in_a_ctypes_callback_still_stops_the_spin(rclpy_context, 
         guard.cancel()
         signal.signal(signal.SIGINT, previous)
         ex.shutdown()
+
+
+def test_a_node_whose_parent_died_unreaped_before_it_watched_follows_it(tmp_path):
+    """watch_parent when the process to follow died before the prctl and is a
+    zombie nobody reaped yet (its pid still answers kill(pid, 0)): the node
+    must not run on (seen once: a kill -9 of rov-bringup left a node running).
+    The parent here starts the child and exits at once; this test, its own
+    parent, does not reap it, so it stays a zombie while the child, 0.5 s
+    later, calls watch_parent and must get SIGTERM."""
+    import subprocess
+    import sys
+
+    child = ("import os, sys, time; time.sleep(0.5)\n"
+             "from rov_description.ros_params import watch_parent\n"
+             "watch_parent()\n"
+             "time.sleep(0.5)\n"
+             "open(sys.argv[1], 'w').write('ran on')\n")
+    parent = ("import os, subprocess, sys\n"
+              "env = dict(os.environ, ROV_PARENT_PID=str(os.getpid()))\n"
+              "c = subprocess.Popen([sys.executable, '-c', sys.argv[1], sys.argv[2]], env=env)\n"
+              "print(c.pid, flush=True)\n"
+              "os._exit(0)\n")
+    flag = tmp_path / "ran_on"
+    p = subprocess.Popen([sys.executable, "-c", parent, child, str(flag)], stdout=subprocess.PIPE,
+                         text=True)
+    pid = int(p.stdout.readline())
+    time.sleep(0.2)
+    with open(f"/proc/{p.pid}/stat") as fh:
+        assert fh.read().split(") ")[1].split()[0] == "Z"   # the parent: dead, not reaped
+    end = time.monotonic() + 10
+    while time.monotonic() < end and os.path.exists(f"/proc/{pid}"):
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                if fh.read().split(") ")[1].split()[0] == "Z":
+                    break
+        except OSError:
+            break
+        time.sleep(0.05)
+    time.sleep(0.7)
+    p.wait()
+    assert not flag.exists(), "the child ran on after its parent had died"

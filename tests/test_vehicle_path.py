@@ -487,7 +487,7 @@ def test_kill_9_of_rov_bringup_leaves_no_nodes_and_the_bag_is_finalised(procs, t
     out = tmp_path / "runs" / "v1"
     p = procs.start([str(BIN / "rov-bringup"), "vehicle", "--out", str(out)])
     assert wait_for(lambda: len(_node_pids(out)) == 2, 20.0), p
-    time.sleep(1.0)
+    time.sleep(2.0)   # running (a kill during start-up: test_executors.py)
     os.kill(p.pid, signal.SIGKILL)
     p.wait(timeout=10)
     assert wait_for(lambda: not _node_pids(out), 10.0), "nodes outlived rov-bringup"

@@ -142,8 +142,13 @@ def watch_parent() -> None:
     except (OSError, AttributeError):  # not Linux
         return
     try:
-        os.kill(int(want), 0)
-    except ProcessLookupError:      # the launcher died before prctl: follow it now
+        parent = int(want)
+    except ValueError:
+        return
+    # The launcher died before prctl: follow it now. Asked as "is it still my
+    # parent", not "does its pid exist": a launcher killed a moment earlier can
+    # still be a zombie nobody has reaped (its pid answers os.kill(pid, 0)), and
+    # a node that asked that way ran on after a kill -9 of rov-bringup (seen
+    # once, tests/test_vehicle_path.py); an orphan's parent is no longer it.
+    if os.getppid() != parent:
         os.kill(os.getpid(), signal.SIGTERM)
-    except (ValueError, PermissionError):
-        pass
