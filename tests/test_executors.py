@@ -49,16 +49,19 @@ def test_a_node_whose_parent_died_unreaped_before_it_watched_follows_it(tmp_path
     """watch_parent when the process to follow died before the prctl and is a
     zombie nobody reaped yet (its pid still answers kill(pid, 0)): the node
     must not run on (seen once: a kill -9 of rov-bringup left a node running).
-    The parent here starts the child and exits at once; this test, its own
-    parent, does not reap it, so it stays a zombie while the child, 0.5 s
-    later, calls watch_parent and must get SIGTERM."""
+    The parent starts the child and exits at once; this test, its parent, does
+    not reap it until the end, so it is a zombie when the child, once it sees
+    it has been orphaned, calls watch_parent: it must get SIGTERM there."""
     import subprocess
     import sys
 
-    child = ("import os, sys, time; time.sleep(0.5)\n"
+    child = ("import os, sys, time\n"
+             "first = int(os.environ['ROV_PARENT_PID'])\n"
+             "end = time.monotonic() + 10\n"
+             "while os.getppid() == first and time.monotonic() < end:\n"
+             "    time.sleep(0.01)\n"   # until the parent has exited
              "from rov_description.ros_params import watch_parent\n"
              "watch_parent()\n"
-             "time.sleep(0.5)\n"
              "open(sys.argv[1], 'w').write('ran on')\n")
     parent = ("import os, subprocess, sys\n"
               "env = dict(os.environ, ROV_PARENT_PID=str(os.getpid()))\n"
@@ -66,21 +69,23 @@ def test_a_node_whose_parent_died_unreaped_before_it_watched_follows_it(tmp_path
               "print(c.pid, flush=True)\n"
               "os._exit(0)\n")
     flag = tmp_path / "ran_on"
-    p = subprocess.Popen([sys.executable, "-c", parent, child, str(flag)], stdout=subprocess.PIPE,
-                         text=True)
-    pid = int(p.stdout.readline())
-    time.sleep(0.2)
-    with open(f"/proc/{p.pid}/stat") as fh:
-        assert fh.read().split(") ")[1].split()[0] == "Z"   # the parent: dead, not reaped
-    end = time.monotonic() + 10
-    while time.monotonic() < end and os.path.exists(f"/proc/{pid}"):
+
+    def state(pid):
         try:
             with open(f"/proc/{pid}/stat") as fh:
-                if fh.read().split(") ")[1].split()[0] == "Z":
-                    break
+                return fh.read().rsplit(") ", 1)[1].split()[0]
         except OSError:
-            break
-        time.sleep(0.05)
-    time.sleep(0.7)
-    p.wait()
-    assert not flag.exists(), "the child ran on after its parent had died"
+            return "gone"
+
+    p = subprocess.Popen([sys.executable, "-c", parent, child, str(flag)], stdout=subprocess.PIPE,
+                         text=True)
+    try:
+        pid = int(p.stdout.readline())
+        end = time.monotonic() + 20
+        while time.monotonic() < end and state(pid) not in ("Z", "gone") and not flag.exists():
+            time.sleep(0.02)
+        assert state(p.pid) == "Z"          # the parent: dead, and not reaped all along
+        assert not flag.exists(), "the child ran on after its parent had died"
+        assert state(pid) in ("Z", "gone"), "the child neither ended nor ran on"
+    finally:
+        p.wait()

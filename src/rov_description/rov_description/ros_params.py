@@ -127,7 +127,10 @@ def watch_parent() -> None:
     """If started by a launcher that set ROV_PARENT_PID: get SIGTERM when it dies
     (Linux ``prctl(PR_SET_PDEATHSIG)`` through ctypes), so a ``kill -9`` of
     rov-bringup does not leave nodes running; if the launcher is already gone
-    (it died between fork and here), SIGTERM now. A no-op elsewhere."""
+    (it died between fork and here), SIGTERM now. ROV_PARENT_PID is this
+    process's direct parent (the launcher's ``Popen``, the zygote's fork: both
+    set it so), as PR_SET_PDEATHSIG follows the direct parent. A no-op
+    elsewhere (not set, or not a pid)."""
     import os
     import signal
 
