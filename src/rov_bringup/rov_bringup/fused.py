@@ -235,7 +235,9 @@ def _clip(tau, tmax, out):
 
 @njit
 def _measure(x, z, std, bias, dot_mode, m):
-    """OdometrySensor.measure of x with the 12 standard normals z, into m."""
+    """OdometrySensor.measure of x with the 12 standard normals z, into m: its
+    twin, not a call (that one is numpy, and its q @ q is BLAS ddot, which
+    ``dot_mode`` reproduces); tests/test_fused.py holds them bit-identical."""
     for j in range(13):
         m[j] = x[j]
     e = np.empty(12)

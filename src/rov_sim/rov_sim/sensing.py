@@ -187,7 +187,12 @@ class OdometrySensor:
         self.dropped = 0
 
     def measure(self, x) -> np.ndarray:
-        """One noisy measurement of state x (draws 12 normals when noisy)."""
+        """One noisy measurement of state x (draws 12 normals when noisy).
+
+        rov_bringup/fused.py ``_measure`` is its compiled twin for the batch
+        engine's one-loop step (the same draws, q (x) exp(delta), and |q|^2 in
+        BLAS ddot's order); tests/test_fused.py holds the two bit-identical, so a
+        change here is made there too."""
         x = np.asarray(x, dtype=float)
         if x.shape != (13,) or not np.all(np.isfinite(x)):
             raise ValueError(f"x: must be 13 finite numbers [p(3) q(4) nu(6)], got shape {x.shape}")
