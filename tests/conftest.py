@@ -77,6 +77,23 @@ def pytest_collection_modifyitems(session, config, items):
                 [i for i in items if not i.get_closest_marker("slow")])
 
 
+@pytest.fixture(autouse=True)
+def _environ_restored():
+    """Every test leaves this process's environment as it found it. A library
+    can change it for good: distributed's nanny (a LocalCluster of processes)
+    writes its pre-spawn settings (OMP_NUM_THREADS, MALLOC_TRIM_THRESHOLD_, ...)
+    into os.environ, which every graph_env after it copied, so no later node
+    of that test process could be forked (NodeForks.can_fork)."""
+    before = dict(os.environ)
+    yield
+    if dict(os.environ) != before:
+        current = os.environ.get("PYTEST_CURRENT_TEST")
+        os.environ.clear()
+        os.environ.update(before)
+        if current is not None:
+            os.environ["PYTEST_CURRENT_TEST"] = current
+
+
 @pytest.fixture(scope="session")
 def run_bag(tmp_path_factory):
     """A 0.5 s smoke run of the batch engine (1 kHz: 501 messages per topic), made
@@ -181,10 +198,12 @@ class NodeForks:
         return self.proc.poll() is None
 
     #: what a child may have set differently from the server: read when used,
-    #: not when imported (a different PYTHONPATH or NUMBA_DISABLE_JIT, say, is not)
+    #: not when imported (a different PYTHONPATH or NUMBA_DISABLE_JIT, say, is not);
+    #: PYTEST_CURRENT_TEST is pytest's own, set anew for every test phase (a
+    #: graph_env copies it: without it here every test after the first exec'd)
     RUNTIME_ENV = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY",
                    "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",
-                   "PYTHONUNBUFFERED", "ROV_BATCH_STEP", "ROV_PARENT_PID")
+                   "PYTHONUNBUFFERED", "ROV_BATCH_STEP", "ROV_PARENT_PID", "PYTEST_CURRENT_TEST")
 
     def can_fork(self, env) -> bool:
         """Whether a child with ``env`` behaves as an exec'd one would
