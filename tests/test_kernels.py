@@ -138,3 +138,52 @@ def test_importing_the_description_needs_no_numba():
             "print(bad[:5]); sys.exit(1 if bad else 0)\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_the_compiled_modules_import_without_numba_until_a_kernel_is_used():
+    """rov-bringup's own imports (the launcher, the controllers, the plant, the
+    thrusters) load no numba (jit.CompiledFunction); the first call of a
+    kernel loads it, makes every pending function a dispatcher and gives the
+    modules' globals the dispatchers; a proxy held elsewhere still computes
+    the same, and pickles to the very object it was."""
+    code = (
+        "import pickle, sys\n"
+        "import numpy as np\n"
+        "import rov_bringup.launcher, rov_control, rov_sim.plant, rov_description.thrusters\n"
+        "from rov_control.controllers import ptnftsmc\n"
+        "from rov_description import jit, kernels\n"
+        "proxy = ptnftsmc._law_kernel\n"
+        "assert 'numba' not in sys.modules, 'numba imported by the imports'\n"
+        "assert isinstance(proxy, jit.CompiledFunction) and isinstance(kernels.nu_dot, jit.CompiledFunction)\n"
+        "assert pickle.loads(pickle.dumps(proxy)) is proxy\n"
+        "from rov_description import VehicleModel, load_vehicle\n"
+        "c = rov_control.load_controller('ptnftsmc')(VehicleModel(load_vehicle('bluerov2_heavy')))\n"
+        "assert 'numba' not in sys.modules, 'numba imported by configuring a controller'\n"
+        "e = np.full(6, 0.1); z = np.zeros(6); out = np.zeros((5, 6))\n"
+        "proxy(e, z, z, c._kv, out)\n"
+        "assert 'numba' in sys.modules\n"
+        "from numba.core.registry import CPUDispatcher\n"
+        "assert isinstance(ptnftsmc._law_kernel, CPUDispatcher), type(ptnftsmc._law_kernel)\n"
+        "assert isinstance(kernels.nu_dot, CPUDispatcher), 'every pending function made at once'\n"
+        "assert jit.py_func(ptnftsmc._law_kernel) is jit.py_func(proxy)\n"
+        "out2 = np.zeros((5, 6)); ptnftsmc._law_kernel(e, z, z, c._kv, out2)\n"
+        "assert (out == out2).all() and np.isfinite(out).all()\n"
+        "assert pickle.loads(pickle.dumps(proxy)) is ptnftsmc._law_kernel\n"
+        "print('ok')\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "ok" in r.stdout, r.stdout + r.stderr
+
+
+def test_an_argument_error_of_rov_bringup_loads_no_numba(tmp_path):
+    """The launcher refuses a bad gain, found by validating the experiment with
+    the controllers' own code, without numba (python -X importtime lists every
+    module a process imports)."""
+    r = subprocess.run([sys.executable, "-X", "importtime", "-m", "rov_bringup.launcher", "run",
+                        "smoke", "--param", "Tc=-1", "--out", str(tmp_path / "x")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stdout + r.stderr[-2000:]
+    assert "gain 'Tc' = -1.0 is invalid" in r.stderr
+    imported = [ln.rsplit("|", 1)[-1].strip() for ln in r.stderr.splitlines() if "import time:" in ln]
+    assert "rov_control.controllers.base" in imported and "rov_description.kernels" in imported
+    assert "numba" not in imported
+    assert not (tmp_path / "x").exists()

@@ -84,6 +84,7 @@ from rov_control.controllers import ptsmc as _ptsmc
 from rov_control.controllers.base import Controller, _all_finite, _wrench
 from rov_control.measurement import _measurement
 from rov_control.messages import QUAT_NORM_TOLERANCE, _state_row
+from rov_description.jit import py_func
 from rov_description.kernels import njit
 from rov_sim.actuators import thrusters_advance_steps, thrusters_command
 from rov_sim.plant import _rk4_steps
@@ -96,8 +97,10 @@ log = logging.getLogger(__name__)
 #: progress(k) for k = 0, 1000, 2000, ...)
 PROGRESS_EVERY = 1000
 
-#: the compiled laws, by law id (the branches of ``_law``)
-LAWS = (_ptnftsmc._law_kernel, _nftsmc._law_kernel, _ftsmc._law_kernel, _ptsmc._law_kernel)
+#: the compiled laws' Python functions, by law id (the branches of ``_law``;
+#: compared by ``jit.py_func``: a module's global is its dispatcher once made)
+LAWS = tuple(py_func(k) for k in (_ptnftsmc._law_kernel, _nftsmc._law_kernel,
+                                  _ftsmc._law_kernel, _ptsmc._law_kernel))
 #: the shipped trajectories, by kind id (the branches of ``_reference``)
 TRAJECTORIES = ("spiral36", "spiral36_slowed", "helix", "setpoint")
 
@@ -489,7 +492,7 @@ def unsupported(sim, core, traj) -> str | None:
     ctrl = core.ctrl
     if type(core) is not ControllerCore or core.envelope is not None:
         return "controller core: not the batch engine's ControllerCore"
-    if getattr(ctrl, "_kernel", None) not in LAWS:
+    if py_func(getattr(ctrl, "_kernel", None)) not in LAWS:
         return f"controller {ctrl.name!r}: no compiled law of the four paper laws"
     if core.state_names != STATE_NAMES:
         return f"controller {ctrl.name!r}: state extras (the loop writes the 44 STATE_NAMES)"
@@ -541,7 +544,7 @@ def run(sim, core, traj, memory, progress=None) -> tuple[str, float]:
     I = np.zeros(I_SIZE, np.int64)
     F = np.zeros(F_SIZE)
     I[K], I[PK], I[KEND], I[NSUB], I[CPNS] = sim.k, plant.steps, k_end, sim.n_sub, sim.cp_ns
-    I[LAW] = LAWS.index(ctrl._kernel)
+    I[LAW] = LAWS.index(py_func(ctrl._kernel))
     I[TRAJ] = TRAJECTORIES.index(traj.name)
     I[DIST_ON], I[HAS_CUR], I[SAT] = plant._dist_on, plant._has_current, plant.saturate
     I[SAT_OUT], I[DOT_MODE] = ctrl._sat_out, dot_mode()

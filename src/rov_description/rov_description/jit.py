@@ -12,22 +12,31 @@ leave the controllers' cached laws stale), so the cache directory is named by
 a digest of every source file of the four packages that defines compiled
 functions: any change there starts a fresh cache (``cache_dir``).
 
-When it is set up: ``setup_cache()`` is called by the entry points that run
-compiled code (the nodes' ``main``, ``rov-bringup``, ``batch.warm_up``); it
-must happen before the first function is decorated (numba fixes a function's
-cache location then), so a program that imports a compiled module without
-going through an entry point (a test, a notebook) gets it at that first
-decoration. Importing ``rov_description`` itself, its vehicle files, frames,
-CDR or the run contract needs neither numba nor this set-up (``rov-analyze``
-runs without numba). Old digests are removed only by ``prune_caches`` (run by
-``batch.warm_up`` after installing), not on every start.
+When numba comes in: not at import. ``njit`` returns a ``CompiledFunction``,
+which holds the Python function until the first compiled function of the
+process is used (called, or typed by numba while compiling a caller). Then
+numba is imported, ``setup_cache()`` points it at the cache, every function
+decorated so far is made a numba dispatcher at once, and the project's
+module globals that held a ``CompiledFunction`` are given its dispatcher
+(callers that look a kernel up by name call it directly); a function
+decorated after that is a dispatcher from the start. So a process that only
+imports the compiled modules (``rov-bringup`` validating an experiment, or
+starting a graph whose nodes are other processes; an argument error) never
+imports numba: ~0.35 s of CPU and ~0.2 s of wall time less for each. Importing
+``rov_description`` itself, its vehicle files, frames, CDR or the run
+contract needs neither (``rov-analyze`` runs without numba). Old digests are
+removed only by ``prune_caches`` (run by ``batch.warm_up`` after installing),
+not on every start.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.util
 import os
 import shutil
+import sys
+import threading
 import time
 
 #: the packages whose compiled functions share the cache (and its digest)
@@ -90,8 +99,8 @@ def cache_dir() -> str | None:
 
 
 def setup_cache() -> str | None:
-    """Point numba's cache at ``cache_dir()`` (once per process; the entry points
-    call it first). -> the directory, or None."""
+    """Point numba's cache at ``cache_dir()`` (once per process, before the first
+    dispatcher is made: ``_make_all`` calls it). -> the directory, or None."""
     if not _state["done"]:
         from numba import config
 
@@ -128,9 +137,104 @@ def prune_caches(now: float | None = None) -> list[str]:
     return removed
 
 
-def njit(fn):
-    """numba.njit with the on-disk cache (``setup_cache``), no fast-math, the GIL released."""
-    from numba import njit as _numba_njit
+class CompiledFunction:
+    """A compiled function made on first use (module docstring): calling it,
+    or numba typing it inside a compiled caller (``_numba_type_``), makes
+    every pending function a numba dispatcher, which it then forwards to.
 
-    setup_cache()
-    return _numba_njit(cache=True, nogil=True)(fn)
+    Identity is kept: it pickles and copies as a reference to itself by name
+    (``__reduce__``), so a controller holding its law compares equal in
+    another process. Compare functions by ``py_func`` (a dispatcher has the
+    same), not by ``is``: a module global is replaced by its dispatcher."""
+
+    def __init__(self, fn):
+        functools.update_wrapper(self, fn)
+        self.py_func = fn
+        self._dispatcher = None
+
+    def dispatcher(self):
+        """The numba dispatcher (the Python function under NUMBA_DISABLE_JIT=1)."""
+        if self._dispatcher is None:
+            _make_all()
+        return self._dispatcher
+
+    def __call__(self, *args):
+        d = self._dispatcher
+        return (d if d is not None else self.dispatcher())(*args)
+
+    def __getattr__(self, name):
+        # only for what this object lacks: numba's _numba_type_, overloads, _cache, ...
+        if name.startswith("__") or name in ("py_func", "_dispatcher"):
+            raise AttributeError(name)
+        return getattr(self.dispatcher(), name)
+
+    def __reduce__(self):
+        return _by_name, (self.__module__, self.__qualname__)
+
+    def __repr__(self):
+        state = "pending" if self._dispatcher is None else "made"
+        return f"<CompiledFunction {self.__module__}.{self.__qualname__} ({state})>"
+
+
+def _by_name(module: str, qualname: str):
+    import importlib
+
+    obj = importlib.import_module(module)
+    for part in qualname.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+_pending: list = []          # CompiledFunctions not yet made, in decoration order
+_made = {"numba": None}      # numba's njit once _make_all ran
+_lock = threading.RLock()
+
+
+def _numba_njit(fn):
+    return _made["numba"](cache=True, nogil=True)(fn)
+
+
+def _make_all() -> None:
+    """Import numba, set the cache up, make every pending function a dispatcher
+    and give the project's modules the dispatchers in place of the proxies."""
+    with _lock:
+        if _made["numba"] is None:
+            from numba import njit as numba_njit
+
+            setup_cache()
+            _made["numba"] = numba_njit
+        pending, _pending[:] = list(_pending), []
+        for f in pending:
+            if f._dispatcher is None:
+                f._dispatcher = _numba_njit(f.py_func)
+        if not pending:
+            return
+        made = {id(f): f for f in pending}
+        for name, mod in list(sys.modules.items()):
+            if mod is None or name.split(".")[0] not in PACKAGES:
+                continue
+            space = getattr(mod, "__dict__", None)
+            if not isinstance(space, dict):
+                continue
+            for key, value in list(space.items()):
+                f = made.get(id(value))
+                if f is not None and f is value:
+                    space[key] = f._dispatcher
+
+
+def py_func(f):
+    """The Python function behind a compiled function (a ``CompiledFunction``,
+    a numba dispatcher, or, under NUMBA_DISABLE_JIT=1, the function itself)."""
+    return getattr(f, "py_func", f)
+
+
+def njit(fn):
+    """numba.njit with the on-disk cache (``setup_cache``), no fast-math, the GIL
+    released; made when first used (``CompiledFunction``), a dispatcher at once
+    once numba is in."""
+    with _lock:
+        if _made["numba"] is not None:
+            return _numba_njit(fn)
+        f = CompiledFunction(fn)
+        _pending.append(f)
+        return f
