@@ -158,9 +158,9 @@ class CompiledFunction:
             _make_all()
         return self._dispatcher
 
-    def __call__(self, *args):
+    def __call__(self, *args, **kwargs):
         d = self._dispatcher
-        return (d if d is not None else self.dispatcher())(*args)
+        return (d if d is not None else self.dispatcher())(*args, **kwargs)
 
     def __getattr__(self, name):
         # only for what this object lacks: numba's _numba_type_, overloads, _cache, ...
