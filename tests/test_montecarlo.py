@@ -182,6 +182,10 @@ def test_bags_failed_writes_the_bag_of_a_failed_run_only(tmp_path, monkeypatch):
     ({"initial_state[6]": {"uniform": [0, 1]}}, "draws.initial_state[6]: index 6 out of range"),
     ({"tc": {"normal": [1, -1]}}, "sigma must be >= 0"),
     ({"sensing.nope": {"uniform": [0, 1]}}, "draws.sensing.nope: 'sensing' has no field 'nope'"),
+    # finite but absurd: numpy refused these with a traceback
+    ({"sensing.seed": {"integers": [0, 1e300]}}, "draws.sensing.seed.integers: a and b must lie in"),
+    ({"tc": {"uniform": [-1e308, 1e308]}}, "draws.tc.uniform: b - a must be a finite number"),
+    ({"tc": {"choice": []}}, "draws.tc.choice: must be a non-empty list, got []"),
 ])
 def test_bad_draws_are_named(tmp_path, spec, msg):
     import yaml
@@ -190,6 +194,31 @@ def test_bad_draws_are_named(tmp_path, spec, msg):
     with pytest.raises(ExperimentError) as e:
         batch.expand_sweep(p)
     assert msg in str(e.value) and "\n" not in str(e.value)
+
+
+def test_runs_beyond_the_maximum_are_refused_before_drawing(tmp_path, monkeypatch):
+    """runs: 10^9 drew a billion runs (hours, gigabytes) before the count was
+    checked; now it is refused before the first draw, naming the field and the
+    maximum."""
+    import yaml
+    drawn = []
+
+    def draw_values(*a):
+        drawn.append(a)
+        raise AssertionError("a run was drawn before runs was checked")
+    monkeypatch.setattr(montecarlo, "draw_values", draw_values)
+    p = tmp_path / "big.yaml"
+    p.write_text(yaml.safe_dump({"base": "smoke", "runs": 10 ** 9,
+                                 "draws": {"uncertainty.dM": {"uniform": [-0.2, 0.2]}}}))
+    with pytest.raises(ExperimentError) as e:
+        batch.expand_sweep(p)
+    assert "runs: 1,000,000,000 exceed the maximum of 100,000 runs" in str(e.value)
+    assert "--max-runs" in str(e.value) and drawn == []
+    p.write_text(yaml.safe_dump({"base": "smoke", "runs": 3,
+                                 "draws": {"uncertainty.dM": {"uniform": [-0.2, 0.2]}}}))
+    with pytest.raises(ExperimentError, match="runs: 3 exceed the maximum of 2 runs"):
+        batch.expand_sweep(p, max_runs=2)
+    assert drawn == []
 
 
 def test_bag_policy_and_seeds():

@@ -44,6 +44,7 @@ import csv
 import json
 import math
 import re
+import sys
 
 import numpy as np
 
@@ -53,6 +54,9 @@ from .experiment import ExperimentError
 #: the sweep-file fields this module reads
 SWEEP_FIELDS = ("runs", "draws", "seed", "bags", "metrics")
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice", "integers")
+#: |a|, |b| of {integers: [a, b]}: read as floats, exact integers only up to 2^53
+#: (and numpy draws 64-bit integers)
+INT_DRAW_MAX = 2 ** 53
 _PATH = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\.([A-Za-z_][A-Za-z0-9_]*))?(?:\[(\d+)\])?$")
 
 
@@ -76,11 +80,11 @@ def parse_draws(spec, src: str) -> list[tuple[str, str, list]]:
                                   "field[i] or head.name[i])")
         if not (isinstance(d, dict) and len(d) == 1 and next(iter(d)) in DISTRIBUTIONS):
             raise ExperimentError(f"{src}: {where}: one of {{uniform: [a, b]}}, {{normal: [mu, "
-                                  "sigma]}}, {loguniform: [a, b]}, {choice: [...]}, "
+                                  "sigma]}, {loguniform: [a, b]}, {choice: [...]}, "
                                   f"{{integers: [a, b]}}; got {d!r}")
         kind, args = next(iter(d.items()))
         if not isinstance(args, list) or not args:
-            raise ExperimentError(f"{src}: {where}.{kind}: must be a list, got {args!r}")
+            raise ExperimentError(f"{src}: {where}.{kind}: must be a non-empty list, got {args!r}")
         if kind == "choice":
             out.append((path, kind, list(args)))
             continue
@@ -89,6 +93,9 @@ def parse_draws(spec, src: str) -> list[tuple[str, str, list]]:
         a, b = _finite(src, f"{where}.{kind}", args)
         if kind == "uniform" and not a < b:
             raise ExperimentError(f"{src}: {where}.uniform: needs a < b, got [{a:g}, {b:g}]")
+        if kind == "uniform" and not math.isfinite(b - a):
+            raise ExperimentError(f"{src}: {where}.uniform: b - a must be a finite number "
+                                  f"(at most {sys.float_info.max:g}), got [{a:g}, {b:g}]")
         if kind == "normal" and not b >= 0:
             raise ExperimentError(f"{src}: {where}.normal: sigma must be >= 0, got {b:g}")
         if kind == "loguniform" and not 0 < a < b:
@@ -97,6 +104,9 @@ def parse_draws(spec, src: str) -> list[tuple[str, str, list]]:
         if kind == "integers" and not (a == int(a) and b == int(b) and a <= b):
             raise ExperimentError(f"{src}: {where}.integers: needs integers a <= b, got "
                                   f"[{a:g}, {b:g}]")
+        if kind == "integers" and not (-INT_DRAW_MAX <= a and b <= INT_DRAW_MAX):
+            raise ExperimentError(f"{src}: {where}.integers: a and b must lie in "
+                                  f"[-{INT_DRAW_MAX}, {INT_DRAW_MAX}] (2^53), got [{a:g}, {b:g}]")
         out.append((path, kind, [a, b]))
     return out
 
@@ -181,10 +191,11 @@ def overrides_of(values: dict, base: dict, src: str = "<sweep>", ov: dict | None
     return ov
 
 
-def sweep_draws(data: dict, base: dict, src: str) -> list[dict] | None:
+def sweep_draws(data: dict, base: dict, src: str, max_runs: int | None = None) -> list[dict] | None:
     """The draws of a sweep file (``runs``, ``draws``, ``seed``): per draw
     index i, {"draw": i, "seed": run seed, "draws": values}; None when the file
-    has neither ``runs`` nor ``draws``."""
+    has neither ``runs`` nor ``draws``. ``runs`` above ``max_runs`` is refused
+    before anything is drawn (each grid point has ``runs`` runs)."""
     if "runs" not in data and "draws" not in data:
         if "seed" in data:
             raise ExperimentError(f"{src}: seed: the master seed of 'draws'; the file has no "
@@ -193,6 +204,9 @@ def sweep_draws(data: dict, base: dict, src: str) -> list[dict] | None:
     n = data.get("runs", 1)
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ExperimentError(f"{src}: runs: must be an integer >= 1, got {n!r}")
+    if max_runs is not None and n > max_runs:
+        raise ExperimentError(f"{src}: runs: {n:,} exceed the maximum of {max_runs:,} runs: "
+                              "split the sweep or raise it with --max-runs")
     master = data.get("seed", 0)
     if isinstance(master, bool) or not isinstance(master, int) or master < 0:
         raise ExperimentError(f"{src}: seed: must be an integer >= 0, got {master!r}")

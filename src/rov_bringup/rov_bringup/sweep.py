@@ -92,7 +92,7 @@ def expand_sweep(path, max_runs: int = MAX_RUNS, meta: dict | None = None) -> li
         raise ExperimentError(f"{src}: unknown field '{sorted(bad)[0]}' (allowed: "
                               f"{', '.join(sorted(allowed))})")
     base_exp = resolve_base(data.get("base", {}), src)
-    draws = montecarlo.sweep_draws(data, base_exp, src)
+    draws = montecarlo.sweep_draws(data, base_exp, src, max_runs)
     sweep = data.get("sweep")
     if draws is not None and sweep is None:
         sweep = {}      # draws alone: one grid point
