@@ -277,3 +277,34 @@ def test_graph_and_batch_agree_with_thrusters_and_sensing(tmp_path):
     od = _series(runs["batch"], "/rov/odom")
     z = np.array([_odom_vec(m)[2] for m in od.values()])
     assert np.std(np.diff(z)) > 1e-4
+
+
+def test_a_run_too_long_for_memory_is_refused_before_anything_starts(tmp_path):
+    """A valid but absurd duration (1e6 s at 1 kHz: a billion steps, whose rows
+    for the metrics would need ~700 GiB) ended in numpy's MemoryError
+    traceback; now one line naming the fields, exit 2, no folder made."""
+    r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", "smoke",
+                        "--engine", "batch", "--duration", "1e6", "--out", str(tmp_path / "r")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stdout + r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "duration 1e+06 s at control_period 0.001 s" in lines[0]
+    assert "1,000,000,000 steps in memory" in lines[0] and "GiB" in lines[0]
+    assert not (tmp_path / "r").exists()
+
+
+def test_memory_check_follows_the_machine_and_the_run():
+    from rov_bringup import batch
+    e = load_experiment("smoke")
+    gib = 2 ** 30
+    long = with_overrides(e, {"duration": 3600.0})   # 3.6 M steps, ~2.7 GB of rows
+    batch._check_memory([("a", long)], physical=64 * gib)           # fits a large machine
+    with pytest.raises(ExperimentError) as exc:
+        batch._check_memory([("ok", e), ("a", long)], physical=4 * gib)
+    msg = str(exc.value)
+    assert msg.startswith("a: duration 3600 s at control_period 0.001 s") and "4.0 GiB" in msg
+    most = float(msg.split("at most about ")[1].split(" s")[0].replace(",", ""))
+    assert 2500 < most < 3100    # half of 4 GiB at ~0.76 kB a step of 1 ms: ~2,800 s
+    slow = with_overrides(long, {"control_period": 0.02})             # 20 x fewer rows
+    batch._check_memory([("a", slow)], physical=4 * gib)

@@ -223,6 +223,16 @@ class MemoryRows:
         self.step_fallback: str | None = None
         self._app_t, self._app_w, self._thr_t, self._thr_a, self._thr_r = [], [], [], [], []
 
+    @staticmethod
+    def planned_bytes(exp: dict) -> int:
+        """An estimate of what the rows of run ``exp`` take (its steps x the row,
+        the exact state of a sensing run and, with an actuator model, the
+        per-period wrench and thruster forces kept as Python objects, ~0.6 kB)."""
+        rows = int(math.ceil(exp["duration"] / exp["control_period"] - 1e-9)) + 1
+        actuated = (exp.get("actuators") or {}).get("kind", "ideal") != "ideal"
+        per_row = 8 * (_ROW_WIDTH + 13) + 10 + (600 if actuated else 0)
+        return rows * per_row
+
     def use_state_names(self, names) -> None:
         """The controller-state columns of these rows (before the first row)."""
         names = tuple(names)
@@ -610,6 +620,34 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag:
     return res
 
 
+def _physical_memory() -> int | None:
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _check_memory(runs, physical: int | None = None) -> None:
+    """Refuse, in one line naming the fields, a run whose rows for its metrics
+    (``MemoryRows``, all of a run's steps in memory) would take more than half
+    of this machine's memory: a valid but absurd duration (1e6 s at 1 kHz,
+    600 GiB) ended in numpy's MemoryError traceback, or in swapping."""
+    physical = _physical_memory() if physical is None else physical
+    if not physical:
+        return
+    for label, exp in runs:
+        need = MemoryRows.planned_bytes(exp)
+        if need > physical // 2:
+            steps = int(math.ceil(exp["duration"] / exp["control_period"] - 1e-9))
+            most = exp["control_period"] * (physical // 2) / (need / max(steps, 1))
+            raise ExperimentError(
+                f"{label}: duration {exp['duration']:g} s at control_period "
+                f"{exp['control_period']:g} s: the run's metrics keep its {steps:,} steps in "
+                f"memory, about {need / 2 ** 30:,.1f} GiB, more than half of this machine's "
+                f"{physical / 2 ** 30:,.1f} GiB: at most about {most:,.0f} s at this control "
+                "period (split the run, or lengthen control_period)")
+
+
 class _Counter:
     """multiprocessing.Value's interface for the steps counter of a run in this process."""
     value = 0
@@ -646,6 +684,8 @@ def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int 
         cl = engine.check_scheduler(scheduler)
         print(f"Dask scheduler {scheduler}: {cl['workers']} worker(s), {cl['threads']} "
               "thread(s)", file=stream, flush=True)
+    if scheduler is None:
+        _check_memory(runs)    # before any folder is made
     tasks = []
     for i, (label, exp) in enumerate(runs):
         run_dir = out if single else out / run_dir_name(label)
