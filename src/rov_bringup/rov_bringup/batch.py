@@ -31,7 +31,7 @@ from rov_description import contract
 from rov_description.kernels import njit
 
 from .experiment import ExperimentError, load_experiment, run_dir_name, with_overrides
-from .runs import ProgressLine, RunResult
+from .runs import ProgressLine, RunResult, finish_bag, unfinished_bag_message
 from .runrecord import controller_class as _controller_class
 from .runrecord import resolved_gains, run_record
 from .runrecord import vehicle as _vehicle
@@ -569,7 +569,7 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag:
         if tick is not None:
             tick()
 
-    record = None
+    record = bag_error = None
     try:
         message, t_end = simulate(exp, gains, writer=writer, progress=progress, memory=memory,
                                   step=step)
@@ -580,8 +580,7 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag:
         stats = {"batch": {"exit": message}}
         record = run_record(exp, label, suite, "batch", gains, stats)
         if writer is not None:
-            writer.add_metadata("rov_run", record)
-            writer.close()
+            bag_error = finish_bag(writer, "rov_run", record)
     bag_dir = None
     if tmp is not None:
         try:
@@ -591,6 +590,12 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag:
                 raise
             shutil.rmtree(tmp)   # an earlier attempt of this run finished the folder
         bag_dir = run_dir / "bag"
+    if bag_error is not None:   # a full disk: the run failed, its partial bag is kept
+        ok = False
+        moved = str(tmp), str(run_dir)   # the paths in the errors: where the bag is now
+        message = unfinished_bag_message(str(bag_error).replace(*moved), bag_dir,
+                                         message.replace(*moved) if message.startswith("error")
+                                         else "error")
     info = {"steps": memory.n if memory is not None else None,
             "run_wall_s": time.monotonic() - t0}
     if memory is not None and memory.step is not None:
@@ -712,8 +717,12 @@ def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int 
         if not col.add(res):
             return
         if jsonl is not None:
-            jsonl.write(json.dumps(res, sort_keys=True, allow_nan=False) + "\n")
-            jsonl.flush()
+            try:
+                jsonl.write(json.dumps(res, sort_keys=True, allow_nan=False) + "\n")
+                jsonl.flush()
+            except OSError as exc:
+                exc.filename = exc.filename or str(out / "results.jsonl")
+                raise
         if scheduler is not None:
             show(sum(int(r.get("steps") or 0) for r in col.results.values()))
         if not line.tty or jobs == 1:
@@ -721,14 +730,21 @@ def run_batch(runs, out: Path, suite: str = "", single: bool = False, jobs: int 
                 line.newline()
             _report(res, stream)
 
+    ran = False
     try:
         if scheduler is not None:
             engine.run_dask(tasks, scheduler, on_result)
         else:
             engine.run_local(tasks, jobs, on_result, on_tick=show)
+        ran = True
     finally:
         if jsonl is not None:
-            jsonl.close()
+            try:
+                jsonl.close()
+            except OSError as exc:   # a full disk: say which file; an earlier error goes first
+                if ran:
+                    exc.filename = exc.filename or str(out / "results.jsonl")
+                    raise
     line.newline()
     ordered = [col.results[t.run_id] for t in tasks if t.run_id in col.results]
     if line.tty and jobs > 1:

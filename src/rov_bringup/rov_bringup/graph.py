@@ -24,7 +24,8 @@ import yaml
 from rov_description import contract
 
 from .rosenv import claim_domain, graph_env, use_graph_profiles
-from .runs import ProgressLine, RunResult, interrupt_and_wait  # noqa: F401  (re-exported)
+from .runs import (ProgressLine, RunResult, finish_bag, interrupt_and_wait,  # noqa: F401
+                   unfinished_bag_message)  # (ProgressLine, interrupt_and_wait: re-exported)
 from .zygote import take as take_zygote
 from .runrecord import resolved_gains, resolved_trajectory_params, run_record
 TOPICS = contract.TOPICS  # the run's topics, recorded
@@ -290,13 +291,14 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
             zygote.close()
         mark("nodes_stopped")
         node_stats = read_node_stats(stats)
+        bag_error = None
         try:
             stop_rec.set()
             spin.join(timeout=2.0)
             recorder.stop()  # adds the topics that never got a message
-            writer.add_metadata("rov_run", run_record(exp, label, suite, "graph", gains, node_stats))
         finally:
-            writer.close()
+            bag_error = finish_bag(writer, "rov_run",
+                                   run_record(exp, label, suite, "graph", gains, node_stats))
             node.destroy_node()
             rclpy.shutdown(context=ctx)
             claim.close()
@@ -307,6 +309,10 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
         (logs / "phases.json").write_text(json.dumps({"t0_unix": t0_unix, "phases": phases}))
     except OSError:
         pass
+    if bag_error is not None:
+        ok = False
+        message = unfinished_bag_message(bag_error, bag_dir,
+                                         "" if message == "duration reached" else message)
     if ok:
         missing = missing_messages(node_stats, recorder.counts)
         if missing:

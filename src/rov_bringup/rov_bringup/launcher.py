@@ -328,6 +328,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("rov-bringup: interrupted; bags recorded so far are finalised", file=sys.stderr)
         return 130
+    except OSError as exc:   # the output cannot be written (a full disk, a removed folder)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"rov-bringup: error: {where}cannot write the output: {exc.strerror or exc}; "
+              "stopped (the runs' own folders keep what they wrote)", file=sys.stderr)
+        return 1
     return 2
 
 

@@ -76,3 +76,32 @@ def interrupt_and_wait(p, timeout: float = 10.0) -> int:
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
     return p.returncode
+
+
+def finish_bag(writer, name: str, record: dict) -> Exception | None:
+    """Add the run's record to its bag and close it, never raising for the bag
+    itself: a disk that filled up mid-run made both fail again after the run's
+    own error, with a traceback, and skipped the clean-up after them. -> the
+    first BagError (None when the bag was finalised)."""
+    from .bag.errors import BagError
+
+    error = None
+    try:
+        writer.add_metadata(name, record)
+    except BagError as exc:
+        error = exc
+    try:
+        writer.close()
+    except BagError as exc:
+        error = error or exc
+    return error
+
+
+def unfinished_bag_message(error, bag_dir, message: str = "") -> str:
+    """``message`` (the run's own, "" if it had none) with what a run reports
+    when its bag could not be finalised (its error named once)."""
+    why = "" if str(error) in message else f" ({error})"
+    note = (f"the bag could not be finalised{why}; what reached the disk before is kept in "
+            f"{bag_dir}: BagReader and rov-analyze read it as it is, "
+            "rov_bringup.bag.recover finalises it once there is room")
+    return f"{message}; {note}" if message else note

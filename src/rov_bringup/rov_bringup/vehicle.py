@@ -36,6 +36,7 @@ from rov_description import contract
 
 from .graph import _stop, _tail, read_node_stats
 from .runrecord import resolved_gains, resolved_trajectory_params, run_record
+from .runs import finish_bag, unfinished_bag_message
 
 #: the environment variable the nodes read to follow this process (executors.PARENT_ENV)
 PARENT_ENV = "ROV_PARENT_PID"
@@ -237,19 +238,21 @@ def run_vehicle(exp: dict, out: Path, *, arm: bool = False, duration: float = 0.
             if name in procs:
                 _stop(procs[name])
         node_stats = read_node_stats(stats)
+        bag_error = None
         try:
             time.sleep(0.2)
             stop_rec.set()
             spin.join(timeout=2.0)
             recorder.stop()
-            writer.add_metadata("rov_run", run_record(exp, exp["name"], "", "vehicle", gains,
-                                                      node_stats))
         finally:
-            writer.close()
+            bag_error = finish_bag(writer, "rov_run", run_record(exp, exp["name"], "", "vehicle",
+                                                                 gains, node_stats))
             armer.close()
             node.destroy_node()
             rclpy.shutdown(context=ctx)
             (out / PID_FILE).unlink(missing_ok=True)
+    if bag_error is not None:   # a full disk: the vehicle was disarmed, the bag kept as written
+        reason, code = unfinished_bag_message(bag_error, out / "bag", reason), 1
     say(f"stopped: {reason}; {sum(recorder.counts.values())} messages recorded "
         f"({', '.join(f'{t} {c}' for t, c in recorder.counts.items())}); bag: {out / 'bag'}")
     if code:
