@@ -312,3 +312,35 @@ def test_groups_split_a_controller_run_at_several_sweep_points():
     assert list(g) == ["ptnftsmc", "robust_ptnftsmc [tc=0.1,tc_margin=1]",
                        "robust_ptnftsmc [tc=0.1,tc_margin=2]"]
     assert all(len(v) == 2 for v in g.values())
+
+
+def test_damaged_sweep_records_are_named_not_tracebacks(tmp_path, capsys):
+    """What a killed sweep, a disk error or an edit can leave: a last line cut
+    short is left out (the sweep was writing it), any other line that is not a
+    result names its line, a sweep.json that is not JSON names the file; each
+    one line from rov-bringup and rov-analyze (were JSONDecodeError tracebacks)."""
+    from rov_bringup.analysis import cli as analyze
+    from rov_bringup.analysis.montecarlo import ResultsError, read_results
+
+    good = [{"run_id": i, "label": f"mc/draw={i}", "controller": "ptnftsmc", "ok": True}
+            for i in range(3)]
+    d = tmp_path / "sweep"
+    d.mkdir()
+    lines = "".join(json.dumps(r) + "\n" for r in good)
+    (d / "results.jsonl").write_text(lines + '{"run_id": 3, "lab')      # killed mid-line
+    assert [r["run_id"] for r in read_results(d)] == [0, 1, 2]
+    (d / "results.jsonl").write_text(lines.replace("\n", "\n[1, 2]\n", 1))
+    with pytest.raises(ResultsError, match=r"results.jsonl:2: not a run's result"):
+        read_results(d)
+    (d / "results.jsonl").write_text('{"run_id": 0, "la\n' + lines)
+    with pytest.raises(ResultsError, match=r"results.jsonl:1: not a JSON line"):
+        read_results(d)
+    assert analyze.main(["--montecarlo", str(d), "--out", str(tmp_path / "rep"),
+                         "--no-figures"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rov-analyze: error: ") and "results.jsonl:1: not a JSON line" in err
+    (d / "sweep.json").write_text("garbage{")
+    assert launcher.main(["run", "--from-sweep", str(d), "1", "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert "sweep.json: not the record a sweep writes" in err and "Traceback" not in err
+    assert not (tmp_path / "r").exists()

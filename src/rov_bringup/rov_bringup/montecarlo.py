@@ -302,11 +302,12 @@ def write_results_csv(results, path) -> None:
 def read_results(folder) -> list[dict]:
     """results.jsonl of a sweep folder, ordered by run id (analysis.montecarlo's
     reader; a folder without one is an ExperimentError, the command line's)."""
+    from .analysis.montecarlo import ResultsError
     from .analysis.montecarlo import read_results as read
 
     try:
         return read(folder)
-    except FileNotFoundError as exc:
+    except (FileNotFoundError, ResultsError) as exc:
         raise ExperimentError(str(exc)) from None
 
 
@@ -326,11 +327,18 @@ def sweep_run(folder, run_id: str):
     info_p = folder / "sweep.json"
     if not info_p.is_file():
         raise ExperimentError(f"{folder}: no sweep.json (not the output folder of a sweep)")
-    info = json.loads(info_p.read_text())
-    data = yaml.safe_load(info["text"]) or {}
-    data["base"] = info["base"]
+    try:
+        info = json.loads(info_p.read_text())
+        data = yaml.safe_load(info["text"]) or {}
+        data["base"] = info["base"]
+        name = str(info["name"])
+    except (OSError, UnicodeDecodeError, ValueError, yaml.YAMLError, KeyError, TypeError) as exc:
+        raise ExperimentError(f"{info_p}: not the record a sweep writes (its name, text and "
+                              f"base; {type(exc).__name__}: {exc})") from None
+    if not isinstance(data, dict):
+        raise ExperimentError(f"{info_p}: text: not the sweep file of a sweep")
     with tempfile.TemporaryDirectory(prefix="rov_rerun_") as tmp:
-        p = Path(tmp) / f"{info['name']}.yaml"
+        p = Path(tmp) / f"{Path(name).name or 'sweep'}.yaml"
         p.write_text(yaml.safe_dump(data, sort_keys=False))
         meta: dict = {}
         runs = expand_sweep(p, meta=meta)

@@ -82,10 +82,10 @@ def main(argv=None) -> int:
         print(f"rov-analyze: error: {bad}", file=sys.stderr)
         return 2
     if args.montecarlo:
-        from .montecarlo import report
+        from .montecarlo import ResultsError, report
         try:
             mc = report(args.paths, args.out, figures_too=not args.no_figures)
-        except FileNotFoundError as exc:
+        except (FileNotFoundError, ResultsError) as exc:
             print(f"rov-analyze: error: {exc}", file=sys.stderr)
             return 2
         try:

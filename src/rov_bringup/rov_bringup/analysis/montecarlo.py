@@ -172,12 +172,42 @@ def _point(r) -> str:
     return ",".join(parts)
 
 
+class ResultsError(ValueError):
+    """A results.jsonl line that is not a run's result; the message names the line."""
+
+
+#: what every result line has (engine.run_task writes them)
+RESULT_KEYS = ("run_id", "label", "controller", "ok")
+
+
 def read_results(folder) -> list[dict]:
-    """results.jsonl of a sweep folder, ordered by run id (FileNotFoundError if none)."""
+    """results.jsonl of a sweep folder, ordered by run id (FileNotFoundError if
+    none). A last line without its newline that does not parse is the line a
+    killed sweep was writing: left out. Any other line that is not a result
+    (JSON object with RESULT_KEYS, an integer run_id) is a ResultsError."""
     p = Path(folder) / "results.jsonl"
     if not p.is_file():
         raise FileNotFoundError(f"{folder}: no results.jsonl (not the output folder of a sweep)")
-    rows = [json.loads(x) for x in p.read_text().splitlines() if x.strip()]
+    try:
+        text = p.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ResultsError(f"{p}: cannot be read ({exc})") from None
+    lines = text.split("\n")
+    rows = []
+    for n, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            r = json.loads(line)
+        except ValueError as exc:
+            if n == len(lines):   # no newline after it: cut short when the sweep was killed
+                continue
+            raise ResultsError(f"{p}:{n}: not a JSON line ({exc})") from None
+        if not isinstance(r, dict) or any(k not in r for k in RESULT_KEYS) \
+                or isinstance(r["run_id"], bool) or not isinstance(r["run_id"], int):
+            raise ResultsError(f"{p}:{n}: not a run's result (a JSON object with "
+                               f"{', '.join(RESULT_KEYS)}; run_id an integer)")
+        rows.append(r)
     return sorted(rows, key=lambda r: r["run_id"])
 
 
