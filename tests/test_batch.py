@@ -86,16 +86,21 @@ def test_batch_bag_has_the_graph_topics_and_types(tmp_path):
         assert all(c.msgcount == 201 for c in rd.connections)
 
 
-@pytest.mark.parametrize("block", [7, 512])
-def test_block_written_bag_is_the_message_by_message_bag(tmp_path, block):
+@pytest.mark.parametrize("block, controller", [(7, "ptnftsmc"), (512, "ptnftsmc"),
+                                               (64, "robust_ptnftsmc")])
+def test_block_written_bag_is_the_message_by_message_bag(tmp_path, block, controller):
     """StepBlocks + BagWriter.write_block write, record for record, what
     writer.write() of each encoded message writes: same topics, order, times,
-    sequence and bytes; both bags read with the independent mcap reader too."""
+    sequence and bytes; both bags read with the independent mcap reader too.
+    robust_ptnftsmc's state row has its STATE_EXTRA columns (StepBlocks once
+    refused any row but the four paper laws' width: a batch run of it with a
+    bag and ideal actuators failed at its first step)."""
     from mcap.reader import make_reader
 
     from rov_bringup.bag.writer import BagWriter
 
-    exp = with_overrides(load_experiment("smoke"), {"duration": 0.25, "initial_state": X0})
+    exp = with_overrides(load_experiment("smoke"), {"duration": 0.25, "initial_state": X0,
+                                                    "controller": controller})
     bags = {}
     for name, steps in (("messages", 0), ("blocks", block)):
         w = BagWriter(tmp_path / name)

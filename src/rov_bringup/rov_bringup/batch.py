@@ -109,8 +109,9 @@ class StepBlocks:
             row += message_record(ch, data, 0, 0)
         self.row = np.frombuffer(row, dtype=np.uint8)
         self.width = col
-        if col != _ROW_WIDTH:  # the layout _put_row writes
-            raise ValueError(f"StepBlocks: {col} doubles per step, _put_row writes {_ROW_WIDTH}")
+        if col != _ROW_HEAD + n_state:  # the layout _put_row writes (a plugin's STATE_EXTRA too)
+            raise ValueError(f"StepBlocks: {col} doubles per step, _put_row writes "
+                             f"{_ROW_HEAD + n_state}")
         self._T = np.empty(self.steps, dtype=np.uint64)
         self._V = np.empty((self.steps, col))
         self._n = 0
