@@ -372,7 +372,14 @@ def planned_tc(run, name: str = "plan.tc"):
 def run_metrics(run, s: Settings) -> dict:
     """Every metric of one run (see DEFINITIONS). ``run`` needs the arrays of
     load.Run: t, e (N, 6), q (N, 4), eta_d (N, 6), t_tau, tau (M, 6),
-    t_state, state (name -> array), tc, duration."""
+    t_state, state (name -> array), tc, duration. A run that diverged to
+    absurd values gives inf or NaN metrics (reported as such), without
+    numpy's overflow warnings on stderr."""
+    with np.errstate(all="ignore"):
+        return _run_metrics(run, s)
+
+
+def _run_metrics(run, s: Settings) -> dict:
     t = run.t
     out: dict = {"duration_s": _f(t[-1] - t[0]) if t.size else None,
                  "samples": int(t.size),
