@@ -269,6 +269,12 @@ def test_unknown_type_is_refused_naming_topic_and_type(tmp_path):
     (["{bag}", "--duration", "0"], "--duration"),
     (["{bag}", "--topics", "/rov/odom", "/nope"], "/nope not in the bag"),
     (["{bag}", "--clock", "--topics", "/clock"], "/clock"),
+    # finite but absurd: were OverflowError tracebacks, or a player busy with /clock
+    (["{bag}", "--start", "1e308"], "--start = 1e+308: must be a finite number of seconds >= 0 "
+                                    "and <= 1e+09"),
+    (["{bag}", "--delay", "1e308"], "--delay = 1e+308"),
+    (["{bag}", "--duration", "1e308"], "--duration = 1e+308"),
+    (["{bag}", "--clock", "1e9"], "--clock = 1000000000.0: must be a frequency > 0 and <= 10000 Hz"),
 ])
 def test_bad_input_one_line_exit_2(tmp_path, run_bag, args, words):
     (tmp_path / "folder").mkdir()

@@ -97,13 +97,21 @@ class Selection:
         return (self.end_ns - self.begin_ns) * 1e-9
 
 
+#: the largest --start, --duration, --delay (s): ~32 years, beyond any bag (a larger
+#: finite number overflowed the nanosecond and time_t conversions: tracebacks)
+MAX_SECONDS = 1e9
+#: the fastest --clock (Hz): /clock every 0.1 ms of bag time (rosbag2's default is 40 Hz;
+#: 1e9 Hz left the player publishing clock ticks instead of the bag's messages)
+MAX_CLOCK_HZ = 1e4
+
+
 def _seconds(value, name: str, *, allow_zero: bool) -> float:
     if value is None:
         return None
     v = float(value)
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero) or v > MAX_SECONDS:
         raise PlayError(f"{name} = {value!r}: must be a finite number of seconds "
-                        f"{'>= 0' if allow_zero else '> 0'}")
+                        f"{'>= 0' if allow_zero else '> 0'} and <= {MAX_SECONDS:g}")
     return v
 
 
@@ -343,8 +351,10 @@ def run_play(args) -> int:
         rate = float(args.rate)
         if not math.isfinite(rate) or rate <= 0:
             raise PlayError(f"--rate = {args.rate!r}: must be a finite number > 0")
-        if args.clock is not None and not (math.isfinite(args.clock) and args.clock > 0):
-            raise PlayError(f"--clock = {args.clock!r}: must be a frequency > 0 Hz")
+        if args.clock is not None and not (math.isfinite(args.clock)
+                                           and 0 < args.clock <= MAX_CLOCK_HZ):
+            raise PlayError(f"--clock = {args.clock!r}: must be a frequency > 0 and "
+                            f"<= {MAX_CLOCK_HZ:g} Hz")
         delay = _seconds(args.delay, "--delay", allow_zero=True)
         reader = open_bag(args.bag)
     except PlayError as exc:
