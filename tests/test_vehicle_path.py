@@ -619,7 +619,9 @@ def test_readme_ros2_run_commands_track_a_mavros_like_driver(procs, tmp_path, dr
 
 @pytest.mark.parametrize("args, words", [
     (["--duration", "-1"], ["--duration", ">= 0"]),
+    (["--duration", "nan"], ["--duration = nan", "finite"]),   # ran without a limit
     (["--silence", "0"], ["--silence", "> 0"]),
+    (["--silence", "nan"], ["--silence = nan", "> 0"]),
     (["no_such_experiment"], ["no_such_experiment"]),
 ])
 def test_vehicle_command_refuses_bad_input_in_one_line(args, words, tmp_path):

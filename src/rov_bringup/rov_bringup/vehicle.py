@@ -23,6 +23,7 @@ next to it: each run folder holds ``vehicle.pid`` while it runs.
 """
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -283,8 +284,9 @@ def main_vehicle(args) -> int:
     """Run the parsed ``vehicle`` sub-command; ExperimentError for bad input."""
     from .experiment import ExperimentError, load_experiment, with_overrides
 
-    if args.duration < 0:
-        raise ExperimentError(f"--duration = {args.duration}: must be >= 0 s (0 = no limit)")
+    if not (math.isfinite(args.duration) and args.duration >= 0):   # nan ran without a limit
+        raise ExperimentError(f"--duration = {args.duration}: must be a finite number >= 0 s "
+                              "(0 = no limit)")
     if not args.silence > 0:
         raise ExperimentError(f"--silence = {args.silence}: must be > 0 s")
     exp = load_experiment(args.experiment)
