@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -13,6 +14,7 @@ import pytest
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
+from rov_bringup import launcher
 from rov_bringup.bag.reader import BagReader
 from rov_description.frames import euler_to_quat
 
@@ -224,6 +226,18 @@ def test_negative_jobs_refused(tmp_path):
     r = bringup("sweep", str(tmp_path / "none.yaml"), "--jobs", "-1", "--out", str(tmp_path / "y"))
     assert r.returncode == 2 and "--jobs" in r.stderr and ">= 0" in r.stderr
     assert not (tmp_path / "y").exists()
+
+
+def test_more_jobs_than_the_machine_can_hold_refused(tmp_path):
+    """--jobs 100000 started a process per run (each a worker of ~200-300 MB):
+    refused above 4 per core, the limit named."""
+    most = launcher.JOBS_PER_CORE * (os.cpu_count() or 1)
+    for cmd in (["suite", "C"], ["sweep", str(tmp_path / "none.yaml")]):
+        r = bringup(*cmd, "--jobs", "100000", "--out", str(tmp_path / "z"))
+        assert r.returncode == 2, r.stderr
+        assert f"'100000': must be an integer >= 0 (0 = one per core) and <= {most}" in r.stderr
+        assert not (tmp_path / "z").exists()
+    assert launcher._jobs(str(most)) == most
 
 
 @pytest.mark.slow

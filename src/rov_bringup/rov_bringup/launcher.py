@@ -182,14 +182,21 @@ def _sigterm(signum, frame):
     raise KeyboardInterrupt
 
 
+#: --jobs at most this many per core: each job is a process holding a run (a batch
+#: worker ~200-300 MB, a graph run four processes); --jobs 100000 started that many
+JOBS_PER_CORE = 4
+
+
 def _jobs(text: str) -> int:
-    """--jobs: an integer >= 0 (0 = one per core)."""
+    """--jobs: an integer >= 0 (0 = one per core), at most JOBS_PER_CORE per core."""
+    most = JOBS_PER_CORE * (os.cpu_count() or 1)
     try:
         n = int(text)
     except ValueError:
         n = -1
-    if n < 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be an integer >= 0 (0 = one per core)")
+    if not 0 <= n <= most:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be an integer >= 0 (0 = one per core) "
+                                         f"and <= {most} ({JOBS_PER_CORE} per core here)")
     return n
 
 
