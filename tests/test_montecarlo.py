@@ -164,8 +164,7 @@ def test_one_run_of_a_sweep_re_run_alone_is_bit_identical(tmp_path, capsys):
 
 def test_bags_failed_writes_the_bag_of_a_failed_run_only(tmp_path, monkeypatch):
     exp_ok = with_overrides(load_experiment("smoke"), {"duration": 0.2})
-    exp_bad = with_overrides(exp_ok, {"initial_velocity": [1e6, 0.0, 0.0, 0.0, 0.0, 0.0],
-                                      "duration": 0.2})
+    exp_bad = with_overrides(exp_ok, {"tc": 1e-300, "duration": 0.2})   # the plant diverges
     res = batch.run_batch([("s/ok", exp_ok), ("s/bad", exp_bad)], tmp_path / "o", jobs=1,
                           bags="failed")
     assert [r.ok for r in res] == [True, False], [r.message for r in res]

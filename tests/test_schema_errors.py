@@ -54,7 +54,7 @@ def write(tmp_path, name, text):
     ("dist_null", "disturbance: null\n", ["disturbance: must be a mapping of constant", "got null"]),
     ("dist_list", "disturbance: [1, 2]\n", ["disturbance: must be a mapping", "got [1, 2]"]),
     ("dist_neg", "disturbance:\n  amplitude: [1.0, -0.5, 0.0, 0.0, 0.0, 0.0]\n",
-     ["disturbance.amplitude[1]: must be a finite number >= 0, got -0.5"]),
+     ["disturbance.amplitude[1]: must be a finite number >= 0 and <= 10000, got -0.5"]),
     ("dur", "duration: 1.0e7\n",  # read as the float 1e7 (YAML 1.2), then the range applies
      ["duration: must be a finite number > 0 and <= 1e+06 (s), got 10000000.0"]),
     ("dup", "tc: 1.0\nduration: 2.0\ntc: 5.0\n",
@@ -62,6 +62,22 @@ def write(tmp_path, name, text):
     ("empty", "", ["the file is empty (or only comments)"]),
     ("comment", "# only a comment\n\n", ["the file is empty (or only comments)"]),
     ("yes", "saturate: yes\n", ["saturate: must be true or false, got 'yes'"]),
+    # finite but absurd: reached the plant (a NaN state at the first step) or the
+    # sensor model (a math domain error) before these bounds
+    ("att_std", "sensing:\n  enabled: true\n  attitude_std: [1.0e308, 0, 0]\n",
+     ["sensing.attitude_std[0]: must be a finite number >= 0 and <= 3.14159", "got 1e+308"]),
+    ("pos_std", "sensing:\n  enabled: true\n  position_std: [1.0e308, 0, 0]\n",
+     ["sensing.position_std[0]: must be a finite number >= 0 and <= 100"]),
+    ("dist_big", "disturbance:\n  amplitude: [1.0e308, 0, 0, 0, 0, 0]\n",
+     ["disturbance.amplitude[0]: must be a finite number >= 0 and <= 10000, got 1e+308"]),
+    ("freq_big", "disturbance:\n  frequency_hz: [1.0e308, 0, 0, 0, 0, 0]\n",
+     ["disturbance.frequency_hz[0]: must be a finite number >= 0 and <= 10"]),
+    ("current_big", "disturbance:\n  current_ned: [1.0e308, 0, 0]\n",
+     ["disturbance.current_ned[0]: must be a finite number >= -10 and <= 10"]),
+    ("eta_big", "initial_state: [1.0e308, 0, 0, 0, 0, 0]\n",
+     ["initial_state[0]: must be a finite number >= -10000 and <= 10000, got 1e+308"]),
+    ("nu_big", "initial_velocity: [0, 0, 0, 0, 0, 1.0e308]\n",
+     ["initial_velocity[5]: must be a finite number >= -100 and <= 100"]),
 ])
 def test_bad_experiment_file_one_line(capsys, tmp_path, name, body, words):
     f = write(tmp_path, f"{name}.yaml", body)
@@ -197,7 +213,8 @@ def test_plant_node_and_experiment_share_the_rules():
     # a negative amplitude: the same words from the plant and from an experiment file
     with pytest.raises(ValueError) as ei:
         Disturbance(amplitude=np.array([1.0, -0.5, 0, 0, 0, 0]))
-    assert str(ei.value) == "Disturbance.amplitude[1]: must be a finite number >= 0, got -0.5"
+    assert str(ei.value) == ("Disturbance.amplitude[1]: must be a finite number >= 0 and "
+                             "<= 10000, got -0.5")
     # the node's ranges are the schema's
     r = PARAMS["dt"][1].floating_point_range[0]
     assert (r.from_value, r.to_value) == schema.bounds(schema.SimFields, "dt")

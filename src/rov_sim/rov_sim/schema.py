@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import array
 import functools
+import math
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
 
@@ -122,13 +123,14 @@ def _as_list(v):
     return v
 
 
-def vector(n: int, *, ge=None, unit: str = ""):
-    """A list of n finite floats (each >= ge if given)."""
-    b = _bounds_text(ge=ge)
+def vector(n: int, *, ge=None, le=None, unit: str = ""):
+    """A list of n finite floats (each >= ge and <= le if given)."""
+    b = _bounds_text(ge=ge, le=le)
     item = "a finite number" + (f" {b}" if b else "")
     text = f"a list of {n} numbers, each finite" + (f" and {b}" if b else "") + \
         (f" ({unit})" if unit else "")
-    elem = Annotated[float, BeforeValidator(_plain), Field(strict=True, allow_inf_nan=False, ge=ge)]
+    elem = Annotated[float, BeforeValidator(_plain),
+                     Field(strict=True, allow_inf_nan=False, ge=ge, le=le)]
     return Annotated[list[elem], BeforeValidator(_as_list), Field(min_length=n, max_length=n),
                      Rule(text, item)]
 
@@ -205,11 +207,22 @@ class UncertaintySpec(Spec):
     dg: _REL = Field(0.0, description="true g = (1 + dg) g")
 
 
-_FORCE6 = vector(6, unit="N, N m")
-_AMPLITUDE6 = vector(6, ge=0.0, unit="N, N m; use phase for the sign")
-_FREQ6 = vector(6, ge=0.0, unit="Hz")
-_PHASE6 = vector(6, unit="rad")
-_CURRENT3 = vector(3, unit="m/s, NED")
+# Bounds on what an experiment or sim_node may ask for: far beyond any real run
+# (the BlueROV2 Heavy's thrusters give ~100 N, it swims at ~1.5 m/s) and small
+# enough that the plant's numbers stay finite. Without them a finite but absurd
+# value (1e308) reached the plant (a NaN state at the first step) or the
+# sensor model (a math domain error).
+#: |tau_d| per axis (N, N m)
+FORCE_MAX = 1e4
+#: disturbance frequency (Hz): 100 steps of the 1 ms plant per period at the most
+FREQ_MAX = 10.0
+#: |current| per axis (m/s)
+CURRENT_MAX = 10.0
+_FORCE6 = vector(6, ge=-FORCE_MAX, le=FORCE_MAX, unit="N, N m")
+_AMPLITUDE6 = vector(6, ge=0.0, le=FORCE_MAX, unit="N, N m; use phase for the sign")
+_FREQ6 = vector(6, ge=0.0, le=FREQ_MAX, unit="Hz")
+_PHASE6 = vector(6, ge=-1e4, le=1e4, unit="rad")
+_CURRENT3 = vector(3, ge=-CURRENT_MAX, le=CURRENT_MAX, unit="m/s, NED")
 
 
 class DisturbanceSpec(Spec):
@@ -230,8 +243,12 @@ class DisturbanceSpec(Spec):
                                "(enters C_A and D via nu_r)")
 
 
-_SD3 = vector(3, ge=0.0)
-_BIAS3 = vector(3)
+#: noise std and bias bounds per quantity: position m, attitude rad (a rotation of
+#: pi is the largest there is), linear velocity m/s, angular velocity rad/s
+_SD3_POS, _BIAS3_POS = vector(3, ge=0.0, le=100.0), vector(3, ge=-100.0, le=100.0)
+_SD3_ATT, _BIAS3_ATT = vector(3, ge=0.0, le=math.pi), vector(3, ge=-math.pi, le=math.pi)
+_SD3_LIN, _BIAS3_LIN = vector(3, ge=0.0, le=10.0), vector(3, ge=-10.0, le=10.0)
+_SD3_ANG, _BIAS3_ANG = vector(3, ge=0.0, le=10.0), vector(3, ge=-10.0, le=10.0)
 
 
 class ActuatorsSpec(Spec):
@@ -271,15 +288,16 @@ class SensingSpec(Spec):
     latency: real(ge=0.0, le=1.0, unit="s") = Field(
         0.02, description="age of the state an odometry message carries, s")
     seed: integer(ge=0, le=2**63 - 1) = Field(0, description="seed of the noise")
-    position_std: _SD3 = Field([0.1, 0.1, 0.002], description="m, NED x y z")
-    attitude_std: _SD3 = Field([0.0087, 0.0087, 0.0175],
-                               description="rad, small rotation about body x y z")
-    linear_velocity_std: _SD3 = Field([0.01, 0.01, 0.01], description="m/s, body u v w")
-    angular_velocity_std: _SD3 = Field([0.005, 0.005, 0.005], description="rad/s, body p q r")
-    position_bias: _BIAS3 = Field([0.0] * 3, description="m")
-    attitude_bias: _BIAS3 = Field([0.0] * 3, description="rad")
-    linear_velocity_bias: _BIAS3 = Field([0.0] * 3, description="m/s")
-    angular_velocity_bias: _BIAS3 = Field([0.0] * 3, description="rad/s")
+    position_std: _SD3_POS = Field([0.1, 0.1, 0.002], description="m, NED x y z")
+    attitude_std: _SD3_ATT = Field([0.0087, 0.0087, 0.0175],
+                                   description="rad, small rotation about body x y z")
+    linear_velocity_std: _SD3_LIN = Field([0.01, 0.01, 0.01], description="m/s, body u v w")
+    angular_velocity_std: _SD3_ANG = Field([0.005, 0.005, 0.005],
+                                           description="rad/s, body p q r")
+    position_bias: _BIAS3_POS = Field([0.0] * 3, description="m")
+    attitude_bias: _BIAS3_ATT = Field([0.0] * 3, description="rad")
+    linear_velocity_bias: _BIAS3_LIN = Field([0.0] * 3, description="m/s")
+    angular_velocity_bias: _BIAS3_ANG = Field([0.0] * 3, description="rad/s")
 
     def config(self):
         """The rov_sim.sensing.SensingConfig of these fields (None when disabled)."""
@@ -300,8 +318,9 @@ DT = real(ge=1e-6, le=0.1, unit="s")
 CONTROL_PERIOD = real(ge=1e-6, le=1.0, unit="s")
 DURATION = real(ge=0.0, le=DURATION_MAX, unit="s")
 #: initial pose [x y z phi theta psi] and body velocity [u v w p q r]
-ETA = vector(6, unit="m, rad: x y z phi theta psi")
-NU = vector(6, unit="m/s, rad/s: u v w p q r")
+#: (positions within 10 km of the origin, angles within 1e4 rad; speeds within 100)
+ETA = vector(6, ge=-1e4, le=1e4, unit="m, rad: x y z phi theta psi")
+NU = vector(6, ge=-100.0, le=100.0, unit="m/s, rad/s: u v w p q r")
 
 
 class SimFields(Spec):
