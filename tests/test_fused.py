@@ -142,7 +142,7 @@ def test_compiled_loop_equals_the_python_loop_for_every_option(variant, law):
 
 def test_a_diverging_plant_ends_both_loops_with_the_same_message():
     exp = with_overrides(load_experiment("smoke"), {
-        "duration": 0.2, "initial_velocity": [1e6, 0.0, 0.0, 0.0, 0.0, 0.0]})
+        "duration": 0.2, "tc": 1e-300})   # a law asking ~1e7 N at once: the plant diverges
     (msg, t_end), m_py, m_c = _assert_same(exp)
     assert msg.startswith("error: plant state diverged at t = "), msg
     assert m_c.n < _rows(exp)
