@@ -247,6 +247,11 @@ def test_plant_accepts_numpy_as_before():
     (["-p", "initial_eta:=[1.0, 2]"], ["parameter 'initial_eta': a list must hold values of one "
                                        "type", "1.0, not 1"]),
     (["-p", "dt:=1"], ["parameter 'dt': must be a finite number", "got 1", "1.0, not 1"]),
+    # an exponent without its sign is a float to rcl (YAML 1.2): the range applies, not
+    # "a list must hold values of one type" (PyYAML, YAML 1.1, read it as a string)
+    (["-p", "initial_eta:=[1.0e308, 0.0, 0.0, 0.0, 0.0, 0.0]"],
+     ["parameter 'initial_eta': initial_eta[0]: must be a finite number >= -10000 and <= 10000",
+      "got 1e+308"]),
 ])
 def test_sim_node_startup_errors_one_line(procs, args, words, tmp_path):
     p = procs.python("rov_sim.sim_node", "--ros-args", *args)
@@ -257,6 +262,17 @@ def test_sim_node_startup_errors_one_line(procs, args, words, tmp_path):
     assert len(lines) == 1 and lines[0].startswith("sim_node: error: "), out
     for w in words:
         assert w in lines[0], lines[0]
+
+
+def test_an_exponent_without_its_sign_starts_the_node(procs, tmp_path):
+    """[1.5e3, ...] is a double array to rcl; the start-up check refused it as a
+    list of mixed types."""
+    p = procs.python("rov_sim.sim_node", "--ros-args", "-p", "lockstep:=false",
+                     "-p", "initial_eta:=[1.5e3, 0.0, 0.0, 0.0, 0.0, 0.0]",
+                     log=tmp_path / "out.log")
+    assert procs.wait_output(p, "[sim_node]: "), procs.output(p)
+    rc, out = procs.stop(p)
+    assert rc == 0 and "error" not in out, out
 
 
 def test_shipped_sim_params_file_matches_the_schema():
