@@ -181,3 +181,56 @@ def test_a_scheduler_that_does_not_answer_is_one_line_and_makes_no_folder(tmp_pa
     assert launcher.main(["sweep", str(sweep), "--out", str(tmp_path / "o"),
                           "--scheduler", f"tcp://127.0.0.1:{port}"]) == 2
     assert not (tmp_path / "o").exists()
+
+
+def _children(pid: int) -> list[int]:
+    r = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True)
+    return [int(x) for x in r.stdout.split()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def test_a_kill_9_of_the_sweep_leaves_no_worker_running(tmp_path):
+    """kill -9 of rov-bringup sweep mid-run: its local workers get SIGTERM with
+    it (PR_SET_PDEATHSIG, as the nodes) and exit; they waited for work forever."""
+    import yaml
+    f = tmp_path / "k.yaml"
+    f.write_text(yaml.safe_dump({"base": "smoke", "runs": 6, "seed": 1, "bags": "none",
+                                 "sweep": {"duration": [20.0]},
+                                 "draws": {"uncertainty.dM": {"uniform": [-0.1, 0.1]}}}))
+    p = subprocess.Popen([sys.executable, "-m", "rov_bringup.launcher", "sweep", str(f),
+                          "--jobs", "2", "--out", str(tmp_path / "k")],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         start_new_session=True)
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline:
+            workers = [c for c in _children(p.pid) if "spawn_main" in
+                       open(f"/proc/{c}/cmdline").read().replace("\0", " ")]
+            if len(workers) == 2:
+                break
+            time.sleep(0.2)
+        assert len(workers) == 2, "the two workers did not start"
+        time.sleep(1.0)      # their initializer has run (the workers are computing)
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait(timeout=10)
+        deadline = time.monotonic() + 15.0
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.2)
+        left = [w for w in workers if _alive(w)]
+        assert not left, f"workers {left} outlived the sweep"
+    finally:   # the old code's orphans, so that a failure leaves none behind
+        if p.poll() is None:
+            p.kill()
+        for w in workers:
+            try:
+                os.kill(w, signal.SIGKILL)
+            except OSError:
+                pass

@@ -96,9 +96,16 @@ class Collector:
 _COUNTER = None
 
 
-def _init_worker(counter):
+def _init_worker(counter, parent_pid=None):
+    """A local worker's start: the steps counter, and SIGTERM when the process
+    that started it dies (rov_description.ros_params.watch_parent, as the
+    nodes): a kill -9 of rov-bringup left its workers waiting for work forever."""
     global _COUNTER
     _COUNTER = counter
+    if parent_pid is not None:
+        from rov_description.ros_params import PARENT_ENV, watch_parent
+        os.environ[PARENT_ENV] = str(parent_pid)
+        watch_parent()
 
 
 def _local_worker(task):
@@ -136,7 +143,8 @@ def run_local(tasks, jobs: int, on_result, on_tick=None, retries: int = 2) -> No
     for attempt in range(retries + 1):
         lost = []
         with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx,
-                                 initializer=_init_worker, initargs=(counter,)) as pool:
+                                 initializer=_init_worker,
+                                 initargs=(counter, os.getpid())) as pool:
             futs = {pool.submit(_local_worker, t): t for t in todo}
             pending = set(futs)
             while pending:
