@@ -343,3 +343,21 @@ def test_damaged_sweep_records_are_named_not_tracebacks(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "sweep.json: not the record a sweep writes" in err and "Traceback" not in err
     assert not (tmp_path / "r").exists()
+
+
+def test_metrics_of_absurd_numbers_are_quiet_and_recordable(tmp_path):
+    """A bag whose numbers are finite but absurd (a driver sending 1e300 m, a
+    diverged run): the metrics are inf or None, numpy's overflow warnings stay
+    off stderr, and the result still goes into results.jsonl (no NaN)."""
+    import warnings
+
+    exp = with_overrides(load_experiment("smoke"), {"duration": 0.3})
+    res = batch._run_one("m", exp, resolved_gains(exp), tmp_path / "r", "")
+    run = load_run(res.bag_dir)
+    run.e[:] = run.e * 1e300
+    run.tau[:] = run.tau * 1e300
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        m = run_metrics(run, Settings())
+    assert [w for w in caught if issubclass(w.category, RuntimeWarning)] == []
+    json.dumps(m, allow_nan=False)          # what engine.run_task's result line needs
