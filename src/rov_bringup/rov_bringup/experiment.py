@@ -32,6 +32,7 @@ import numpy as np
 import yaml
 from pydantic import Field, field_validator
 from rov_control.reference import TRAJECTORIES as _REFERENCES
+from rov_description.yaml12 import DuplicateKeyError, parse_yaml  # noqa: F401 (parse_yaml: re-exported)
 from rov_sim import schema
 from rov_sim.schema import (DURATION_MAX, ETA, NU, Rule, SchemaError, SimFields, choice, integer,
                             real, text)
@@ -122,62 +123,7 @@ def _resolve(name_or_path, prefix="") -> Path:
     return Path(str(cand))
 
 
-# ---- reading YAML: the 1.2 core schema, no duplicate keys ---------------------------
-class DuplicateKeyError(yaml.YAMLError):
-    def __init__(self, key, line, first):
-        super().__init__(f"duplicate key {key!r}")
-        self.key, self.line, self.first = key, line, first
-
-
-class Loader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` (no Python tags) with the YAML 1.2 core schema's
-    implicit types instead of YAML 1.1's, and duplicate keys refused."""
-
-    def construct_mapping(self, node, deep=False):
-        seen = {}
-        for key_node, _ in node.value:
-            if key_node.tag == "tag:yaml.org,2002:merge":
-                continue
-            key = self.construct_object(key_node, deep=True)
-            try:
-                first = seen.get(key)
-            except TypeError:  # an unhashable key: yaml's own error follows
-                continue
-            if first is not None:
-                raise DuplicateKeyError(key, key_node.start_mark.line + 1, first)
-            seen[key] = key_node.start_mark.line + 1
-        return super().construct_mapping(node, deep)
-
-
-def _construct_int(loader, node):
-    v = loader.construct_scalar(node)
-    if v.startswith("0o"):
-        return int(v[2:], 8)
-    if v.startswith("0x"):
-        return int(v[2:], 16)
-    return int(v)
-
-
-# YAML 1.2 core schema (yaml.org/spec/1.2.2, 10.3.2): null, bool, int, float only
-# (1.1's yes/no/on/off booleans, sexagesimal 1:30, 0-prefixed octal, 1_000 and
-# timestamps are plain strings); `<<` merge keys kept.
-Loader.yaml_implicit_resolvers = {
-    k: [(tag, rx) for tag, rx in v if tag == "tag:yaml.org,2002:merge"]
-    for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
-Loader.add_implicit_resolver("tag:yaml.org,2002:null", re.compile(r"^(?:~|null|Null|NULL|)$"),
-                             ["~", "n", "N", ""])
-Loader.add_implicit_resolver("tag:yaml.org,2002:bool",
-                             re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$"), list("tTfF"))
-Loader.add_implicit_resolver("tag:yaml.org,2002:int",
-                             re.compile(r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$"),
-                             list("-+0123456789"))
-Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
-               r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"), list("-+.0123456789"))
-Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
-
-
+# ---- reading YAML: rov_description.yaml12 (the 1.2 core schema, no duplicate keys)
 def yaml_problem(exc: yaml.YAMLError) -> str:
     """One line for a YAML error: where and what."""
     if isinstance(exc, DuplicateKeyError):
@@ -189,11 +135,6 @@ def yaml_problem(exc: yaml.YAMLError) -> str:
     if "could not determine a constructor for the tag" in problem:
         problem = f"tag {problem.rsplit(' ', 1)[-1]} is not allowed (plain YAML values only)"
     return f"{where}not valid YAML: {problem}"
-
-
-def parse_yaml(text: str):
-    """YAML text -> value (the 1.2 core schema; yaml.YAMLError if it is not YAML)."""
-    return yaml.load(text, Loader=Loader)  # noqa: S506 - a SafeLoader subclass
 
 
 def _read_yaml(path: Path):

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 import sys
 import time
 
@@ -473,18 +472,6 @@ def make_executor(kind: str = "events", context=None):
     return SingleThreadedExecutor(context=context)
 
 
-#: a number as rcl reads one (YAML 1.2): PyYAML (YAML 1.1) takes 1.5e3 and 1e3,
-#: exponents without a sign, for strings, and rcl for doubles
-_YAML12_FLOAT = re.compile(r"^[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?$")
-
-
-def _as_rcl_reads(v):
-    """A list's PyYAML values as rcl types them: 1.5e3 a float, not a string."""
-    if isinstance(v, str) and _YAML12_FLOAT.match(v) and any(c in v for c in ".eE"):
-        return float(v)
-    return v
-
-
 def _yaml_problem(exc) -> str:
     mark = getattr(exc, "problem_mark", None)
     where = f"line {mark.line + 1}: " if mark is not None else ""
@@ -495,8 +482,10 @@ def check_ros_args(argv) -> None:
     """StartupError for what rcl would refuse at ``rclpy.init`` with a traceback
     (and a log line of its own): an empty or unparsable ``-p NAME:=VALUE``, a
     list of mixed types, and a ``--params-file`` that cannot be read or is
-    not YAML. rcl reads values as YAML, as here."""
+    not YAML. rcl reads values as YAML 1.2, as here (rov_description.yaml12)."""
     import yaml
+
+    from rov_description.yaml12 import parse_yaml
 
     args = list(argv)
     if "--ros-args" not in args:
@@ -511,11 +500,11 @@ def check_ros_args(argv) -> None:
                 raise StartupError(f"parameter '{name}': empty value in '{a} {nxt}': must be "
                                    f"{rule}")
             try:
-                v = yaml.safe_load(value)
+                v = parse_yaml(value)   # as rcl reads it: 1.5e3 a float
             except yaml.YAMLError as exc:
                 raise StartupError(f"parameter '{name}': {value!r} is not a YAML value "
                                    f"({_yaml_problem(exc)}): must be {rule}") from None
-            if isinstance(v, list) and len({type(_as_rcl_reads(x)) for x in v}) > 1:
+            if isinstance(v, list) and len({type(x) for x in v}) > 1:
                 raise StartupError(f"parameter '{name}': a list must hold values of one type "
                                    f"(floats as floats: 1.0, not 1), got {value}: must be {rule}")
         if a == "--params-file" and nxt is not None:
