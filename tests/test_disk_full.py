@@ -117,3 +117,19 @@ def test_a_vehicle_run_whose_bag_cannot_be_written_disarms_and_says_so(procs, tm
     assert not any(cmds[-1]["tau"]), cmds[-1]        # disarmed: the last command is zero
     reader = BagReader(out / "bag")
     assert sum(1 for _ in reader.messages()) > 0
+
+
+def test_a_replay_whose_output_cannot_be_written_says_so_in_one_line(tmp_path, run_bag):
+    """rov-bringup replay's own bag capped at 20 kB: one line, exit 1 (was a
+    BagError traceback from the writer's close)."""
+    out = tmp_path / "rp"
+    r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "replay", str(run_bag),
+                        "--controller", "ptnftsmc", "--out", str(out)],
+                       preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE,
+                                                             (20_000, 20_000)),
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1, r.stdout + r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert lines[0].startswith(f"rov-bringup: error: cannot write '{out / 'bag' / 'bag_0.mcap'}'")
+    assert "File too large" in lines[0]

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import yaml
 
+from .bag.errors import BagError
 from .experiment import (MAX_RUNS, ExperimentError, check_run_folders, load_experiment,
                          load_suite, parse_yaml, run_dir_name, shipped_experiments,
                          shipped_suites, with_overrides, yaml_problem)
@@ -339,6 +340,10 @@ def main(argv=None) -> int:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"rov-bringup: error: {where}cannot write the output: {exc.strerror or exc}; "
               "stopped (the runs' own folders keep what they wrote)", file=sys.stderr)
+        return 1
+    except BagError as exc:  # a bag outside a run (replay's output) that cannot be written
+        print(f"rov-bringup: error: {exc}; stopped (what reached the disk is kept: BagReader "
+              "reads it, rov_bringup.bag.recover finalises it)", file=sys.stderr)
         return 1
     return 2
 
