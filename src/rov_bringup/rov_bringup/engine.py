@@ -103,9 +103,8 @@ def _init_worker(counter, parent_pid=None):
     global _COUNTER
     _COUNTER = counter
     if parent_pid is not None:
-        from rov_description.ros_params import PARENT_ENV, watch_parent
-        os.environ[PARENT_ENV] = str(parent_pid)
-        watch_parent()
+        from rov_description.ros_params import watch_parent
+        watch_parent(parent_pid)
 
 
 def _local_worker(task):

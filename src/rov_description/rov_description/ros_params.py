@@ -123,18 +123,19 @@ class ReasonThrottle:
 PARENT_ENV = "ROV_PARENT_PID"
 
 
-def watch_parent() -> None:
+def watch_parent(parent_pid: int | None = None) -> None:
     """If started by a launcher that set ROV_PARENT_PID: get SIGTERM when it dies
     (Linux ``prctl(PR_SET_PDEATHSIG)`` through ctypes), so a ``kill -9`` of
     rov-bringup does not leave nodes running; if the launcher is already gone
     (it died between fork and here), SIGTERM now. ROV_PARENT_PID is this
     process's direct parent (the launcher's ``Popen``, the zygote's fork: both
     set it so), as PR_SET_PDEATHSIG follows the direct parent. A no-op
-    elsewhere (not set, or not a pid)."""
+    elsewhere (not set, or not a pid). ``parent_pid``: the parent to follow
+    instead of ROV_PARENT_PID's (a batch worker's pool is given it)."""
     import os
     import signal
 
-    want = os.environ.get(PARENT_ENV)
+    want = str(parent_pid) if parent_pid is not None else os.environ.get(PARENT_ENV)
     if not want:
         return
     try:
