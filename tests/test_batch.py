@@ -303,13 +303,13 @@ def test_memory_check_follows_the_machine_and_the_run():
     from rov_bringup import batch
     e = load_experiment("smoke")
     gib = 2 ** 30
-    long = with_overrides(e, {"duration": 3600.0})   # 3.6 M steps, ~2.7 GB of rows
+    long = with_overrides(e, {"duration": 3600.0})   # 3.6 M steps, ~2.4 GB of rows
     batch._check_memory([("a", long)], physical=64 * gib)           # fits a large machine
     with pytest.raises(ExperimentError) as exc:
         batch._check_memory([("ok", e), ("a", long)], physical=4 * gib)
     msg = str(exc.value)
     assert msg.startswith("a: duration 3600 s at control_period 0.001 s") and "4.0 GiB" in msg
     most = float(msg.split("at most about ")[1].split(" s")[0].replace(",", ""))
-    assert 2500 < most < 3100    # half of 4 GiB at ~0.76 kB a step of 1 ms: ~2,800 s
+    assert 3000 < most < 3500    # half of 4 GiB at 658 B a step of 1 ms: ~3,260 s
     slow = with_overrides(long, {"control_period": 0.02})             # 20 x fewer rows
     batch._check_memory([("a", slow)], physical=4 * gib)

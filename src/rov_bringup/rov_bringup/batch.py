@@ -226,12 +226,15 @@ class MemoryRows:
 
     @staticmethod
     def planned_bytes(exp: dict) -> int:
-        """An estimate of what the rows of run ``exp`` take (its steps x the row,
-        the exact state of a sensing run and, with an actuator model, the
-        per-period wrench and thruster forces kept as Python objects, ~0.6 kB)."""
+        """What the rows of run ``exp`` take: per step the row's doubles, stamp and
+        flags (658 B), the exact state of a sensing run (104 B) and, with an
+        actuator model, the per-period wrench and thruster forces kept as Python
+        objects (~0.7 kB). Measured on 10 s runs: 658 B a step for paper_base,
+        1,450 B for realistic (this gives 658 and 1,462)."""
         rows = int(math.ceil(exp["duration"] / exp["control_period"] - 1e-9)) + 1
         actuated = (exp.get("actuators") or {}).get("kind", "ideal") != "ideal"
-        per_row = 8 * (_ROW_WIDTH + 13) + 10 + (600 if actuated else 0)
+        sensing = bool((exp.get("sensing") or {}).get("enabled"))
+        per_row = 8 * _ROW_WIDTH + 10 + (8 * 13 if sensing else 0) + (700 if actuated else 0)
         return rows * per_row
 
     def use_state_names(self, names) -> None:
