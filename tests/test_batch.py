@@ -286,7 +286,7 @@ def test_graph_and_batch_agree_with_thrusters_and_sensing(tmp_path):
 
 def test_a_run_too_long_for_memory_is_refused_before_anything_starts(tmp_path):
     """A valid but absurd duration (1e6 s at 1 kHz: a billion steps, whose rows
-    for the metrics would need ~700 GiB) ended in numpy's MemoryError
+    for the metrics would need ~610 GiB) ended in numpy's MemoryError
     traceback; now one line naming the fields, exit 2, no folder made."""
     r = subprocess.run([sys.executable, "-m", "rov_bringup.launcher", "run", "smoke",
                         "--engine", "batch", "--duration", "1e6", "--out", str(tmp_path / "r")],
