@@ -351,3 +351,21 @@ def test_sim_consumes_per_thruster_commands_from_the_allocator_node(procs, rclpy
     a = got["applied"][-1].wrench
     np.testing.assert_allclose(model.B @ f, [a.force.x, a.force.y, a.force.z, a.torque.x,
                                              a.torque.y, a.torque.z], atol=1e-9)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_at_once_after_the_start_stops_cleanly(procs, tmp_path, sig):
+    """SIGINT or SIGTERM the moment the start-up line is out, six times: exit 0,
+    no traceback, the stats written. With rclpy's own handler the context was
+    shut down first (an RCLError from the spin, "publisher's context is
+    invalid" in a timer) and the KeyboardInterrupt came a moment later, inside
+    write_stats: a traceback and exit 1 (seen in the suite; 12 rounds beside two
+    busy loops failed both signals on that code, pass on this)."""
+    for i in range(6):
+        stats = tmp_path / f"s{i}.json"
+        p = procs.python("rov_sim.sim_node", "--ros-args", "-p", "lockstep:=false",
+                         "-p", f"stats_file:={stats}", log=tmp_path / f"out{i}.log")
+        assert procs.wait_output(p, "[sim_node]: "), procs.output(p)
+        rc, out = procs.stop(p, sig=sig)
+        assert rc == 0 and "Traceback" not in out, out
+        assert json.loads(stats.read_text())["node"] == "sim_node"

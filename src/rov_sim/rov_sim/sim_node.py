@@ -523,10 +523,18 @@ def check_ros_args(argv) -> None:
 
 
 def main(argv=None):
+    import signal
+
+    from rclpy.signals import SignalHandlerOptions
+
     watch_parent()   # started by a launcher: follow it (a kill -9 of it leaves no node)
     try:
         check_ros_args(sys.argv if argv is None else argv)
-        rclpy.init(args=argv)
+        # SIGINT and SIGTERM only stop the loop below (stopped), never raise: rclpy's
+        # own handler shut the context down first and delivered the KeyboardInterrupt
+        # a moment later, so a Ctrl-C soon after the start gave an RCLError from the
+        # spin and then a KeyboardInterrupt inside write_stats (a traceback, exit 1)
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except StartupError as exc:
         print(f"sim_node: error: {exc}", file=sys.stderr)
         return 2
@@ -536,6 +544,9 @@ def main(argv=None):
         return 2
     node = None
     code = 0
+    stopped: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, frame: stopped.append(signum))
     try:
         try:
             node = SimNode()
@@ -546,7 +557,7 @@ def main(argv=None):
         executor.add_node(node)
         # Deviation from the obvious spin_until_future_complete(done): rclpy 7.1.6's
         # EventsExecutor never returns from it without a timeout (measured), so poll.
-        while not node.done.done() and rclpy.ok():
+        while not node.done.done() and rclpy.ok() and not stopped:
             executor.spin_until_future_complete(node.done, timeout_sec=0.25)
         if node.done.done():
             code = node.exit_code
