@@ -338,3 +338,115 @@ def test_rov_analyze_on_a_full_disk_is_one_line(run_bag, tmp_path):
                         "--out", str(tmp_path / "a")], capture_output=True, text=True,
                        timeout=120, preexec_fn=limited)
     _one_line(r, "cannot write the output", code=1)
+
+
+class _SilentServer:
+    """A TCP socket that accepts every connection and never sends a byte."""
+
+    def __init__(self):
+        import socket
+        import threading
+
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(16)
+        self.port = self.sock.getsockname()[1]
+        self.conns = []
+        self._th = threading.Thread(target=self._accept, daemon=True)
+        self._th.start()
+
+    def _accept(self):
+        while True:
+            try:
+                c, _ = self.sock.accept()
+            except OSError:
+                return
+            self.conns.append(c)
+
+    def close(self):
+        for c in self.conns:
+            c.close()
+        self.sock.close()
+
+
+@pytest.fixture
+def silent_scheduler():
+    s = _SilentServer()
+    yield f"tcp://127.0.0.1:{s.port}"
+    s.close()
+
+
+def _sweep_file(tmp_path):
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text("base: smoke\nruns: 2\ndraws: {tc: {uniform: [1, 2]}}\n")
+    return sweep
+
+
+def test_a_scheduler_that_accepts_and_never_answers_is_one_line_after_its_timeout(
+        silent_scheduler, tmp_path):
+    """distributed's Client bounds the TCP connect but not the handshake read that
+    follows: against a socket that accepts and never answers the sweep never
+    ended. Now: the documented one line (no answer within 10 s), exit 2, no folder."""
+    r = _bringup("sweep", _sweep_file(tmp_path), "--out", tmp_path / "o",
+                 "--scheduler", silent_scheduler, timeout=90)
+    _one_line(r, "--scheduler", silent_scheduler, "no Dask scheduler answered within 10 s")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("after", [1.0, 12.0])
+def test_sigint_stops_a_sweep_waiting_on_a_silent_scheduler_at_once(silent_scheduler, tmp_path,
+                                                                     after):
+    """SIGINT ``after`` s into the wait on the silent scheduler: the command ends
+    within 5 s of it in one line, exit 130 (or it had already ended on its 10 s
+    timeout, exit 2). Before: 12 s in, a TimeoutError traceback from the
+    half-made client's close, 20 s after the SIGINT."""
+    import signal
+
+    p = subprocess.Popen([sys.executable, "-m", "rov_bringup.commands.main", "sweep",
+                          str(_sweep_file(tmp_path)), "--out", str(tmp_path / "o"),
+                          "--scheduler", silent_scheduler],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        # the command imports (seconds on a loaded machine), then waits on the socket
+        assert wait_for(lambda: p.poll() is not None or len(_open_conns(p.pid)) > 0, 60.0)
+        assert p.poll() is None, p.communicate()
+        time.sleep(after)
+        t0 = time.monotonic()
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=60)
+        took = time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    r = subprocess.CompletedProcess(p.args, p.returncode, out, err)
+    if r.returncode == 2:
+        _one_line(r, "no Dask scheduler answered within 10 s")
+    else:
+        _one_line(r, "interrupted", code=130)
+    assert took < 5.0, took
+    assert not (tmp_path / "o").exists()
+
+
+def _open_conns(pid):
+    """The TCP connections process ``pid`` holds open (its /proc/<pid>/fd sockets
+    that /proc/net/tcp lists as established)."""
+    import glob
+
+    inodes = set()
+    for fd in glob.glob(f"/proc/{pid}/fd/*"):
+        try:
+            link = os.readlink(fd)
+        except OSError:
+            continue
+        if link.startswith("socket:["):
+            inodes.add(link[8:-1])
+    est = set()
+    try:
+        for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
+            f = line.split()
+            if f[3] == "01":            # ESTABLISHED
+                est.add(f[9])
+    except OSError:
+        return []
+    return sorted(inodes & est)

@@ -174,6 +174,7 @@ def check_scheduler(address: str, timeout_s: float = 10.0) -> dict:
     from distributed import Client
 
     try:
+        _probe(address, timeout_s)
         with Client(address, timeout=timeout_s, set_as_default=False) as c:
             info = c.scheduler_info()
     except (OSError, TimeoutError, ValueError) as exc:
@@ -183,6 +184,31 @@ def check_scheduler(address: str, timeout_s: float = 10.0) -> dict:
                               "with 'dask scheduler' and give its tcp://HOST:PORT") from None
     ws = info.get("workers", {})
     return {"workers": len(ws), "threads": sum(int(w.get("nthreads", 1)) for w in ws.values())}
+
+
+def _probe(address: str, timeout_s: float) -> None:
+    """Connect to ``address`` and wait for the scheduler's handshake, all of it within
+    ``timeout_s``; TimeoutError otherwise. distributed's ``Client`` (2026.8.0) bounds
+    the TCP connect by its ``timeout`` but then reads the peer's handshake with no
+    bound (``distributed.comm.core.connect``): a socket that accepts and never
+    answers held the sweep for ever. tests/test_hostile_round3.py
+    ``test_a_scheduler_that_accepts_and_never_answers_is_one_line_after_its_timeout``."""
+    import asyncio
+
+    from distributed.comm import connect
+
+    async def handshake():
+        comm = await connect(address, timeout=timeout_s)
+        await comm.close()
+
+    async def bounded():
+        task = asyncio.ensure_future(handshake())
+        try:
+            await asyncio.wait_for(task, timeout_s)
+        except asyncio.TimeoutError:
+            raise TimeoutError(f"no handshake from {address} within {timeout_s:g} s") from None
+
+    asyncio.run(bounded())
 
 
 def run_dask(work, tasks, address, on_result, timeout_s: float = 30.0) -> None:
