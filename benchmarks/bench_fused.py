@@ -35,7 +35,7 @@ from pathlib import Path
 _FIRST_CALL = r"""
 import os, sys, time
 t0 = time.perf_counter()
-from rov_bringup.step.rows import MemoryRows
+from rov_bringup.step.memory import MemoryRows
 from rov_bringup.step.loop import simulate
 from rov_bringup.experiment.spec import load_experiment, with_overrides
 exp = with_overrides(load_experiment("smoke"), {"duration": 0.01})
@@ -92,7 +92,7 @@ def graph_rate(duration: float) -> dict:
 
 
 def timed(exp, step, repeat=3):
-    from rov_bringup.step.rows import MemoryRows
+    from rov_bringup.step.memory import MemoryRows
     from rov_bringup.step.loop import simulate
     best, digest = float("inf"), None
     for _ in range(repeat):

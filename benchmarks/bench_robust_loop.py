@@ -173,7 +173,7 @@ def speed(jobs):
     from rov_bringup.experiment.record import resolved_gains
     from rov_bringup.experiment.spec import with_overrides
     from rov_bringup.step import loop
-    from rov_bringup.step.rows import MemoryRows
+    from rov_bringup.step.memory import MemoryRows
 
     base, _ = _base()
     out = {}

@@ -37,7 +37,7 @@ import json, sys, time
 import numpy as np
 try:    # the layout of this tree, or of a baseline before the sub-packages
     from rov_bringup.step.loop import make_cores, simulate
-    from rov_bringup.step.rows import MemoryRows
+    from rov_bringup.step.memory import MemoryRows
     from rov_bringup.experiment.spec import load_experiment, with_overrides
 except ImportError:
     from rov_bringup.batch import MemoryRows, make_cores, simulate

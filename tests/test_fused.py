@@ -11,7 +11,8 @@ from rov_bringup.step import loop as batch
 from rov_bringup.step import compiled as fused
 from rov_bringup.batch.driver import run_batch
 from rov_bringup.batch.run import _run_one
-from rov_bringup.step.rows import MemoryRows, Trace
+from rov_bringup.step.memory import MemoryRows
+from rov_bringup.step.rows import Trace
 from rov_bringup.step.loop import simulate
 from rov_bringup.experiment.spec import (ExperimentError, load_experiment, load_suite,
                                          shipped_experiments, with_overrides)
@@ -282,7 +283,7 @@ def test_without_compilation_the_python_loop_runs_and_says_why():
     import os
     import subprocess
     import sys
-    code = ("from rov_bringup.step.loop import simulate\nfrom rov_bringup.step.rows import MemoryRows\n"
+    code = ("from rov_bringup.step.loop import simulate\nfrom rov_bringup.step.memory import MemoryRows\n"
             "from rov_bringup.experiment.spec import load_experiment, with_overrides\n"
             "m = MemoryRows(11)\n"
             "r = simulate(with_overrides(load_experiment('smoke'), {'duration': 0.01}), memory=m)\n"

@@ -136,13 +136,11 @@ BRINGUP_RANKS = {
     "live": 4,         # the Foxglove bridge and view
     "offline": 5,      # play and replay of recorded bags
     "graph": 5,        # domains, fork server, node processes, recorder, run_graph, vehicle
-    "commands": 6,     # argparse and main
-    "cli": 7,          # the console script
+    "commands": 6,     # argparse, main and the console script
 }
 #: the longest chain of rov_bringup modules, each importing the next (imports
-#: inside functions included): at most this many (measured 9; the layout's
-#: target is 7)
-MAX_CHAIN = 9
+#: inside functions included): at most this many (the layout's target)
+MAX_CHAIN = 7
 
 
 def _modules(package_dir: str) -> dict:
@@ -233,8 +231,8 @@ def _sub_package(module: str) -> str | None:
 
 
 def test_bringup_sub_packages_rank():
-    """Each rov_bringup module is in a ranked sub-package (or is cli.py) and
-    imports only modules of a lower rank or of its own sub-package."""
+    """Each rov_bringup module is in a ranked sub-package and imports only
+    modules of a lower rank or of its own sub-package."""
     edges = _edges("rov_bringup/rov_bringup")
     bad = []
     for m, targets in sorted(edges.items()):

@@ -303,7 +303,7 @@ def test_batch_and_sweep_runs_record_the_plan_of_the_run_itself():
     from types import SimpleNamespace
     from rov_bringup.analysis.metrics import Settings, run_metrics
     from rov_bringup.analysis.metrics import planned_tc as recorded
-    from rov_bringup.step.rows import MemoryRows
+    from rov_bringup.step.memory import MemoryRows
     from rov_bringup.step.loop import simulate
     from rov_bringup.experiment.spec import load_experiment, with_overrides
     from rov_bringup.experiment.record import resolved_gains, run_record
@@ -478,7 +478,7 @@ def test_metrics_divide_t_conv_by_the_recorded_plan():
     against it, with tc_planned (value, tc_min, configured) beside; without it,
     against the configured Tc, and no tc_planned key (the paper's runs unchanged)."""
     from rov_bringup.analysis.metrics import Settings, run_metrics
-    from rov_bringup.step.rows import MemoryRows
+    from rov_bringup.step.memory import MemoryRows
     from rov_bringup.step.loop import simulate
     from rov_bringup.experiment.spec import load_experiment, with_overrides
     from rov_bringup.experiment.record import resolved_gains, run_record
@@ -534,7 +534,7 @@ def test_period_latency_and_lag_come_from_the_run_unless_the_experiment_sets_the
 def _run(exp):
     from rov_bringup.analysis.metrics import Settings, run_metrics
     from rov_bringup.step.loop import simulate
-    from rov_bringup.step.rows import MemoryRows
+    from rov_bringup.step.memory import MemoryRows
     from rov_bringup.experiment.record import resolved_gains, run_record
     g = resolved_gains(exp)
     mem = MemoryRows(int(math.ceil(exp["duration"] / exp["control_period"])) + 1)

@@ -25,7 +25,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "rov-bringup = rov_bringup.cli:script",
+            "rov-bringup = rov_bringup.commands.main:script",
             "rov-analyze = rov_bringup.analysis.cli:main",
         ],
     },

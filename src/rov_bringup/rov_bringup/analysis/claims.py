@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 
-from .figures import group_runs
+from .groups import group_runs
 from .metrics import DOFS, FORCE_AXES
 from .text import fmt
 

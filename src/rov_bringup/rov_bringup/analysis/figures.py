@@ -1,9 +1,9 @@
 """The paper's figures from recorded runs (matplotlib, Agg backend, PNG).
 
-Which figures are drawn depends on the runs present. Runs are grouped by the
-part of their label before '/' (``C/ptnftsmc`` -> ``C``), else by the
-``suite`` of their rov_run record; inside a group, what varies decides the
-kind of comparison:
+Which figures are drawn depends on the runs present. Runs are grouped
+(analysis/groups.py) by the part of their label before '/' (``C/ptnftsmc``
+-> ``C``), else by the ``suite`` of their rov_run record; inside a group,
+what varies decides the kind of comparison:
 - several controllers -> Fig. 6 (3-D paths), Fig. 7 (errors, plus |e| on a
   log scale), Fig. 8 (forces and moments);
 - one controller, several Tc -> Fig. 4 (errors) and Fig. 5 (3-D paths);
@@ -15,26 +15,18 @@ the identity line (argued in the paper's words, never drawn there).
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from .groups import group_runs
 from .metrics import AXES, AXIS_UNIT, DOF_UNIT, DOFS
 
 DOF_LABEL = {"x": "x", "y": "y", "z": "z", "roll": "φ (roll)", "pitch": "θ (pitch)",
              "yaw": "ψ (yaw)"}
 AXIS_LABEL = {"X": "X (surge force)", "Y": "Y (sway force)", "Z": "Z (heave force)",
               "K": "K (roll moment)", "M": "M (pitch moment)", "N": "N (yaw moment)"}
-PAPER_ORDER = ["ptnftsmc", "nftsmc", "ftsmc", "ptsmc"]
 MAX_POINTS = 3000   # per line; min/max envelope decimation keeps chattering visible
-
-
-@dataclass
-class Group:
-    key: str
-    kind: str        # controllers | tc | initial_states | single
-    runs: list
 
 
 def _plt():
@@ -68,41 +60,6 @@ def decimate(t, y, max_points: int = MAX_POINTS):
         tt = np.append(tt, t[m:][-1])
         yy = np.append(yy, y[m:][-1])
     return tt, yy
-
-
-def group_key(run) -> str:
-    if "/" in run.label:
-        return run.label.split("/", 1)[0]
-    return run.suite or "runs"
-
-
-def group_runs(runs) -> list[Group]:
-    by: dict[str, list] = {}
-    for r in runs:
-        by.setdefault(group_key(r), []).append(r)
-    groups = []
-    for key, rs in by.items():
-        ctrls = {r.controller for r in rs}
-        tcs = {r.tc for r in rs}
-        x0s = {tuple(r.initial_state) if r.initial_state else None for r in rs}
-        if len(rs) < 2:
-            kind = "single"
-        elif len(ctrls) >= 2:
-            kind = "controllers"
-        elif len(tcs) >= 2:
-            kind = "tc"
-        elif len(x0s) >= 2:
-            kind = "initial_states"
-        else:
-            kind = "single"
-        if kind == "tc":
-            rs = sorted(rs, key=lambda r: (r.tc is None, r.tc or 0.0))
-        elif kind == "controllers":   # the paper's order, then any other
-            rs = sorted(rs, key=lambda r: (PAPER_ORDER.index(r.controller)
-                                           if r.controller in PAPER_ORDER else len(PAPER_ORDER),
-                                           r.controller, r.label))
-        groups.append(Group(key, kind, rs))
-    return groups
 
 
 def legend_name(run, kind: str) -> str:

@@ -40,9 +40,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .groups import PAPER_ORDER
 
 TOOL = "rov-analyze --montecarlo"
-PAPER_ORDER = ["ptnftsmc", "nftsmc", "ftsmc", "ptsmc"]
 WORST_N = 5
 
 

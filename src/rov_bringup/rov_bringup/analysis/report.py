@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import claims as _claims
-from .figures import group_runs, make_figures
+from .figures import make_figures
+from .groups import group_runs
 from .load import load_many
 from .text import fmt, json_safe, md_table
 from .metrics import (ATT_DOFS, AXES, AXIS_UNIT, DEFINITIONS, DOF_UNIT, DOFS, FORCE_AXES,

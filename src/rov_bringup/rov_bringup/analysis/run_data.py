@@ -134,7 +134,7 @@ def run_from_series(path: str, label: str, rec: dict, t_od, pos, q, lin, ang, t_
                     counts=None, truncated=False) -> Run:
     """A Run from a run's time series in the world/body frames NED/FRD: what a
     bag's topics decode to (``load_run``) or what the batch engine kept in
-    memory (``rov_bringup.step.rows.MemoryRows``), so both give the same Run and
+    memory (``rov_bringup.step.memory.MemoryRows``), so both give the same Run and
     the same metrics. Stamps in ns (int64), sorted and unique; odometry ``pos``
     (N, 3), ``q`` (N, 4) [w x y z], ``lin``/``ang`` (N, 3); reference
     ``eta_d_all``, ``ref_dot``, ``ref_ddot`` (R, 6) at ``t_rf``; controller state

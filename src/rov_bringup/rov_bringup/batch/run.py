@@ -12,7 +12,7 @@ from pathlib import Path
 from rov_bringup.experiment.spec import ExperimentError
 from rov_bringup.experiment.outcome import RunResult, finish_bag, unfinished_bag_message
 from rov_bringup.experiment.record import run_record
-from rov_bringup.step.rows import MemoryRows
+from rov_bringup.step.memory import MemoryRows
 from rov_bringup.step.loop import simulate
 
 

@@ -28,14 +28,10 @@ import sys
 import time
 from pathlib import Path
 
-import yaml
-
-from rov_bringup.bag.errors import BagError
-from rov_bringup.experiment.spec import (MAX_RUNS, ExperimentError, check_out, check_run_folders,
-                                         load_experiment, load_suite, parse_yaml, run_dir_name,
-                                         shipped_experiments, shipped_suites, with_overrides,
-                                         yaml_problem)
-from rov_bringup.experiment.record import resolved_gains, resolved_trajectory_params
+# Nothing of the project at module level: ``script`` starts the fork server of
+# a graph run before the experiment, bag and model modules are imported (~1 s
+# of CPU here, ~1.2 s there), so the two overlap; every function imports what
+# it uses (tests/test_zygote.py runs the console script a user runs).
 
 
 class _Parser(argparse.ArgumentParser):
@@ -52,6 +48,10 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _param(text: str):
+    import yaml
+
+    from rov_bringup.experiment.spec import parse_yaml, yaml_problem
+
     if "=" not in text or not text.split("=", 1)[0]:
         raise argparse.ArgumentTypeError(f"{text!r}: must be NAME=VALUE (a gain and its value)")
     k, v = text.split("=", 1)
@@ -83,6 +83,9 @@ def check_runs(runs, src: str) -> None:
     """Every run's gains (the plugin's Param table) and trajectory parameters
     (rov_control.reference), before the first run starts; each distinct
     setting once (a sweep repeats them). ExperimentError: 'SRC: LABEL: FIELD: ...'."""
+    from rov_bringup.experiment.record import resolved_gains, resolved_trajectory_params
+    from rov_bringup.experiment.spec import ExperimentError
+
     done: set = set()
     for label, exp in runs:
         key = json.dumps([exp["controller"], exp["tc"], exp["gains"], exp["vehicle"],
@@ -124,6 +127,8 @@ def add_domain_argument(p, help_text: str = DOMAIN_HELP) -> None:
 def check_domain_free(domain) -> int | None:
     """--domain N checked before anything starts: 0..101 and not held by another
     graph of this project (ExperimentError otherwise); None stays None."""
+    from rov_bringup.experiment.spec import ExperimentError
+
     if domain is None:
         return None
     from rov_bringup.graph.domains import check_user_domain, claim_exact
@@ -141,6 +146,9 @@ def _execute(runs, out: Path, suite: str, engine: str, single: bool, jobs: int |
     graph, one per core for the batch engine; 0 = one per core. ``tap``: the
     live view of graph runs made one at a time (``run_graph``'s). ``domain``:
     --domain (graph runs one at a time on it)."""
+    from rov_bringup.experiment.spec import (ExperimentError, check_out, check_run_folders,
+                                             run_dir_name)
+
     if domain is not None:
         if engine == "batch":
             raise ExperimentError("--domain: the batch engine runs no ROS graph; use "
@@ -236,6 +244,12 @@ def _max_runs(text: str) -> int:
 
 
 def main(argv=None) -> int:
+    """``rov-bringup`` with ``argv`` (default sys.argv[1:]) -> exit status."""
+    from rov_bringup.bag.errors import BagError
+    from rov_bringup.experiment.spec import (MAX_RUNS, ExperimentError, check_out, load_experiment,
+                                             load_suite, shipped_experiments, shipped_suites,
+                                             with_overrides)
+
     signal.signal(signal.SIGTERM, _sigterm)
     ap = _Parser(prog="rov-bringup", description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -369,6 +383,52 @@ def main(argv=None) -> int:
               "reads it, rov_bringup.bag.recover finalises it)", file=sys.stderr)
         return 1
     return 2
+
+
+def _graph_run(args) -> bool:
+    """A ``run`` through the graph (not the batch engine, a re-run of a sweep or help)."""
+    if not args or args[0] != "run":
+        return False
+    skip = {"-h", "--help", "--from-sweep"}
+    if any(a in skip for a in args):
+        return False
+    for i, a in enumerate(args):
+        if a == "--engine" and i + 1 < len(args) and args[i + 1] != "graph":
+            return False
+        if a.startswith("--engine=") and a != "--engine=graph":
+            return False
+    return True
+
+
+def script() -> None:
+    """The ``rov-bringup`` console script. For a graph ``run``, the node fork
+    server (graph/forkserver.py) is started before anything else, so that its
+    imports and kernel loading (~1.2 s of CPU) overlap this process's own
+    imports, checks and recorder set-up (~1 s) instead of following them;
+    then ``main``. After a graph run it exits without the interpreter's
+    teardown of rclpy, numba and numpy (measured ~0.3 s of a 0.1 s run's wall
+    time): by then the bag is closed, the nodes and the fork server have
+    exited and the ROS context is shut down; the output streams are flushed
+    here. Any other command exits normally."""
+    args = sys.argv[1:]
+    graph = _graph_run(args)
+    try:
+        if graph:
+            from rov_bringup.graph import forkserver
+
+            forkserver.prestart()
+        code = main(args)
+    except SystemExit as exc:  # argparse and the launcher's own exits
+        code = exc.code
+    if not isinstance(code, int):
+        if code is not None:
+            print(code, file=sys.stderr)
+        code = 0 if code is None else 1
+    if not graph:
+        sys.exit(code)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 if __name__ == "__main__":

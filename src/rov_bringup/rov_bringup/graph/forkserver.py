@@ -114,7 +114,7 @@ def warm(exp: dict | None) -> float:
 
     from rov_bringup.experiment.spec import with_overrides
     from rov_bringup.step.loop import simulate
-    from rov_bringup.step.rows import MemoryRows
+    from rov_bringup.step.memory import MemoryRows
     from rov_control.controllers.base import Reference
     from rov_control.messages import odometry_from_cdr, reference_from_cdr, run_encoder
     from rov_description import contract
@@ -176,7 +176,7 @@ def serve(modules=NODE_MODULES, stdin=None, stdout=None) -> int:
     t_import = time.perf_counter() - t0
     t_warm = 0.0
     if not _line_waiting(stdin):
-        # prestarted (rov_bringup.cli): the launcher is still importing and
+        # prestarted (commands.main.script): the launcher is still importing and
         # checking; load the kernels of the shipped default experiment meanwhile
         # (the model, plant and measurement kernels every run shares), so the
         # run's own warm-up below finds most of them loaded

@@ -9,13 +9,14 @@ import numpy as np
 from rov_description import frames
 
 from rov_bringup.analysis.series import AXES
-from rov_bringup.offline.play import REORDER_NS
 
 
 class Comparison:
-    """Replayed vs recorded commands (and states), matched by stamp, streaming."""
+    """Replayed vs recorded commands (and states), matched by stamp, streaming;
+    an unmatched command is given up ``window_ns`` of log time after it (the
+    reading's re-ordering window, ``play.REORDER_NS``)."""
 
-    def __init__(self, window_ns: int = REORDER_NS):
+    def __init__(self, window_ns: int):
         self.window_ns = window_ns
         self.rec_cmd: dict = {}     # stamp -> (tau, frame, log)
         self.rep_cmd: dict = {}

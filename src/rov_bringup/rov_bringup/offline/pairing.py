@@ -1,13 +1,13 @@
 """How a replay pairs recorded odometry with references, as the controller
 node pairs them (offline/replay.py's docstring): ``Pairer`` (``stamp`` and
 ``latest``), ``probe_pairing`` (which one ``auto`` takes), ``Answer`` (one
-pair, answered or held)."""
+pair, answered or held). Pure message logic: the messages come in log-time
+order from the caller (offline/replay.py reads the bag through
+``play.ordered``), so nothing here opens a bag (tests/test_replay.py)."""
 from __future__ import annotations
 
 import numpy as np
 from rov_description import frames
-
-from rov_bringup.offline.play import REORDER_NS, Selection, ordered
 
 #: the node's default timeout (controller_node: parameter 'timeout'), s
 DEFAULT_TIMEOUT = 0.5
@@ -30,9 +30,11 @@ class Answer:
 class Pairer:
     """Odometry and reference, in log-time order, -> the controller's answers:
     ``feed_odom``/``feed_reference`` return the answers they complete, ``finish``
-    the rest. The pairing rules of the controller node (module docstring)."""
+    the rest. The pairing rules of the controller node (module docstring);
+    ``window_ns``: how long (log time) an odometry waits for its reference, the
+    reading's re-ordering window (``play.REORDER_NS``)."""
 
-    def __init__(self, core, pairing: str, timeout_ns: int, window_ns: int = REORDER_NS):
+    def __init__(self, core, pairing: str, timeout_ns: int, window_ns: int):
         from rov_control.controllers.base import Reference
         from rov_control.messages import (FrameError, MessageError, NonFiniteError,
                                           odometry_from_cdr, reference_from_cdr)
@@ -152,16 +154,19 @@ class Pairer:
         return self._drain(final=True)
 
 
-def probe_pairing(reader, odom_topic: str, ref_topic: str, rec: dict) -> tuple[str, str]:
-    """``auto``: -> (pairing, why)."""
+def probe_pairing(messages, odom_topic: str, ref_topic: str, rec: dict,
+                  window_ns: int) -> tuple[str, str]:
+    """``auto``: -> (pairing, why). ``messages``: (topic, log time, CDR bytes) of
+    the odometry and reference topics in log-time order, an iterator read only
+    as far as needed (not at all for a lockstep run of this project: ``rec``'s
+    engine); ``window_ns`` as ``Pairer``'s."""
     from rov_control.messages import MessageError, odometry_from_cdr, reference_from_cdr
 
     if rec.get("engine") in ("graph", "batch"):
         return "stamp", f"a lockstep run of this project (engine {rec['engine']})"
-    sel = Selection((odom_topic, ref_topic), reader.start_ns, reader.end_ns)
     odom, refs, last = [], set(), None
-    for topic, log, data in ordered(reader, sel):
-        if last is not None and log > last + REORDER_NS:
+    for topic, log, data in messages:
+        if last is not None and log > last + window_ns:
             break
         try:
             if topic == odom_topic:

@@ -78,7 +78,7 @@ from rov_description import contract
 
 from rov_bringup.offline.comparison import Comparison
 from rov_bringup.offline.pairing import DEFAULT_TIMEOUT, PAIRINGS, Pairer, probe_pairing
-from rov_bringup.offline.play import PlayError, Selection, open_bag, ordered
+from rov_bringup.offline.play import REORDER_NS, PlayError, Selection, open_bag, ordered
 from rov_bringup.offline.replay_report import brief, report_md
 
 REPLAY_CMD = "/rov/replay/cmd_wrench"
@@ -231,14 +231,15 @@ def replay(bag, out: Path, controller: str | None = None, params: dict | None = 
         setup = resolve_setup(reader, controller, dict(params or {}), vehicle)
         why = "given"
         if pairing == "auto":
-            pairing, why = probe_pairing(reader, odom_topic, ref_topic,
-                                         {"engine": setup.record.get("engine", "")})
+            sel = Selection((odom_topic, ref_topic), reader.start_ns, reader.end_ns)
+            pairing, why = probe_pairing(ordered(reader, sel), odom_topic, ref_topic,
+                                         {"engine": setup.record.get("engine", "")}, REORDER_NS)
         t_load = time.perf_counter()
         core = make_core(setup)
         warm_up(setup)
         t_load = time.perf_counter() - t_load
-        pairer = Pairer(core, pairing, round(timeout * 1e9))
-        cmp = Comparison()
+        pairer = Pairer(core, pairing, round(timeout * 1e9), REORDER_NS)
+        cmp = Comparison(REORDER_NS)
         cmd_topic = contract.CMD_WRENCH if contract.CMD_WRENCH in reader.topics else None
         state_topic = (contract.CONTROLLER_STATE if contract.CONTROLLER_STATE in reader.topics
                        else None)

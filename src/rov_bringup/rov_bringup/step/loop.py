@@ -29,7 +29,9 @@ from rov_bringup.experiment.spec import ExperimentError, load_experiment, with_o
 from rov_bringup.experiment.record import controller_class as _controller_class
 from rov_bringup.experiment.record import resolved_gains
 from rov_bringup.experiment.record import vehicle as _vehicle
-from rov_bringup.step.rows import MemoryRows, StepBlocks, Trace
+from rov_bringup.step.blocks import StepBlocks
+from rov_bringup.step.memory import MemoryRows
+from rov_bringup.step.rows import Trace
 
 _log = logging.getLogger(__name__)
 
