@@ -158,6 +158,7 @@ def main(argv=None) -> int:
     ap.add_argument("--flight-s", type=float, default=30.0)
     ap.add_argument("--kills", type=int, default=2)
     ap.add_argument("--random", type=int, default=300)
+    ap.add_argument("--keep", help="keep the runs' folders (bags, logs, truth) under this folder")
     a = ap.parse_args(argv)
 
     from rov_bringup.graph.domains import claim_domain, graph_env
@@ -174,7 +175,8 @@ def main(argv=None) -> int:
     show("random, inscribed box", errs)
     print(f"  pilot-axes inverse: {per * 1e3:.2f} ms per command")
     with claim_domain() as claim, tempfile.TemporaryDirectory() as tmpd:
-        tmp = Path(tmpd)
+        tmp = Path(a.keep or tmpd)
+        tmp.mkdir(parents=True, exist_ok=True)
         env = graph_env(claim.domain_id)
         out, truth = flight(env, tmp, a.flight_s)
         ages, taus = bag_commands_and_ages(out / "bag")

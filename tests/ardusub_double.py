@@ -44,7 +44,8 @@ source (ArduPilot/ardupilot) it was read in; written here, not copied:
   FS_GCS_TIMEOUT 5 s): only after a GCS was seen and while armed.
 
 The plant is rov_sim.plant.Plant (BlueROV2 Heavy, 1 ms RK4 steps, 10 ms ticks
-in real time), driven by the eight T200 (the vehicle file's curve at
+in real time, stepped to the boot clock's time at each tick, which every
+message's time_boot_ms then carries), driven by the eight T200 (the vehicle file's curve at
 ``voltage``) with the motors paired to the project's thrusters by geometry
 (rov_ardusub.mixer.motor_map). The truth (its exact state) is kept in
 ``truth`` (and written to ``--truth``: one JSON line per tick, monotonic and
@@ -211,7 +212,7 @@ class ArduSubDouble:
 
     def _streams(self, now_b):
         x = self.plant.state_array
-        bms = int(now_b * 1000.0) & 0xFFFFFFFF
+        bms = int(round(now_b * 1000.0)) & 0xFFFFFFFF
         for msg, iv in list(self.intervals.items()):
             if iv <= 0 or now_b < self.next_due.get(msg, 0.0):
                 continue
@@ -333,18 +334,26 @@ class ArduSubDouble:
         tick = 0.01
         next_t = time.monotonic()
         next_hb = 0.0
+        plant_b = None        # the boot time the plant's state is at (s, whole 1 ms steps)
         while not self._stop.is_set():
             with self.lock:
                 now_b = self.boot_s()
+                if plant_b is None or now_b < plant_b:     # start, or a reboot
+                    plant_b = now_b
                 self._failsafes(now_b)
                 pwm = self._motors()
                 self.servo[:8] = pwm
                 tau = self._wrench(pwm)
-                self.plant.step(tau, int(round(tick / 0.001)))
+                # the plant follows the boot clock (a late tick steps it further), so
+                # a message's time_boot_ms is the time of the state it carries
+                n = int((now_b - plant_b) / 0.001)
+                if n > 0:
+                    self.plant.step(tau, n)
+                    plant_b += n * 0.001
                 if now_b >= next_hb or now_b < next_hb - 2.0:
                     next_hb = now_b + 1.0
                     self._heartbeat()
-                self._streams(self.boot_s())
+                self._streams(plant_b)
                 x = self.plant.state_array
                 rec = (time.monotonic(), time.time(), x.copy(), list(pwm), self.armed)
                 self.truth.append(rec)

@@ -105,6 +105,28 @@ def test_streams_requested_and_odometry_stamped_on_the_local_clock(pair):
     assert wait_for(lambda: p.link.status()["time.source"] == "timesync", 2.5)
 
 
+def test_odometry_position_at_the_attitudes_time(pair):
+    """Each odometry sample's position is the vehicle's at the time of its attitude
+    (the stamp), not the last LOCAL_POSITION_NED's (sent after the attitude in the
+    same tick, or in another tick: each stream has its own schedule): with the vehicle
+    moving at > 0.25 m/s and turning, the published position is within 1 mm of the
+    truth of the tick whose attitude it carries (the position 10-20 ms old would be
+    2.5 mm or more off)."""
+    p = pair().armed().feed(np.array([40.0, 0.0, 0.0, 0.0, 0.0, 3.0]))   # surge and yaw
+    assert wait_for(lambda: len(p.odom) > 200, 10.0), p.link.status()
+    truth = list(p.double.truth)
+    qs = np.array([x[3:7] for _m, _w, x, _pwm, _armed in truth])
+    ps = np.array([x[0:3] for _m, _w, x, _pwm, _armed in truth])
+    checked = 0
+    for _recv, (_stamp, pos, q, _v, _w) in p.odom[-100:]:
+        k = int(np.argmin(np.linalg.norm(qs - q, axis=1)))
+        if np.linalg.norm(ps[k] - ps[k - 1]) < 2.5e-3:   # slower than 0.25 m/s: skipped
+            continue
+        checked += 1
+        assert np.linalg.norm(pos - ps[k]) < 1e-3, (pos, ps[k], ps[k - 1])
+    assert checked > 50, checked
+
+
 def test_arm_confirmed_by_heartbeat_and_wrench_moves_the_vehicle(pair):
     p = pair().armed()
     assert p.double.armed

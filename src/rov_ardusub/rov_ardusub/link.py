@@ -7,7 +7,8 @@ input from, over pymavlink, with the failure rules (rules.py), the boot clock
 then two threads:
 
 * receive: HEARTBEAT (mode, armed; the rules' link), ATTITUDE_QUATERNION and
-  LOCAL_POSITION_NED (an odometry sample per attitude, ``on_odometry``),
+  LOCAL_POSITION_NED (an odometry sample per attitude, the position carried to
+  the attitude's time: ``on_odometry``),
   SERVO_OUTPUT_RAW, STATUSTEXT, COMMAND_ACK, TIMESYNC;
 * send, at each new command and at least every 1 / ``rate`` s: the rules' timeouts, RC_CHANNELS_OVERRIDE (neutral
   unless armed; the newest wrench through the method's channels), a disarm while
@@ -33,6 +34,7 @@ import numpy as np  # noqa: E402
 from . import mixer  # noqa: E402
 from .clock import BootClock  # noqa: E402
 from .rules import MANUAL, Rules, mode_name  # noqa: E402
+from rov_description.frames import quat_to_R  # noqa: E402
 
 MSG_ATT_Q, MSG_LPOS, MSG_SERVO = 31, 32, 36
 METHODS = ("pilot", "passthrough")
@@ -75,7 +77,11 @@ class ArduSubLink:
         self._threads = []
         self.tau = np.zeros(6)
         self.tau_stamp = None
-        #: the age (s) of the odometry a driving override answers, when it is sent
+        #: the odometry's age (s: the ROS clock minus its stamp) where it goes: when this
+        #: link hands it to ROS, when the command answering it arrives, and when the
+        #: driving override with that command is sent (the last 500 of each)
+        self.publish_ages = collections.deque(maxlen=500)
+        self.arrival_ages = collections.deque(maxlen=500)
         self.ages = collections.deque(maxlen=500)
         self.last_channels = mixer.neutral_override(method == "passthrough")
         self.realised = np.zeros(6)
@@ -134,6 +140,8 @@ class ArduSubLink:
             self.tau = tau
             self.tau_stamp = stamp
             self.rules.command(time.monotonic())
+            if stamp is not None and self.rules.driving:
+                self.arrival_ages.append(self.clock() - stamp)
         self._new_command.set()        # sent now, not at the next tick
         return True
 
@@ -370,6 +378,13 @@ class ArduSubLink:
                              "disarm; streams asked again")
 
     def _odometry(self, att, now):
+        """One odometry sample per attitude, stamped with the attitude's boot time
+        on the ROS clock (its measurement time), with the newest position carried to
+        that time along its own NED velocity: ArduSub schedules each stream on its own,
+        so the position was measured up to a stream period before or after the
+        attitude (tests/test_ardusub_link.py
+        test_odometry_position_at_the_attitudes_time). The age at publication is
+        kept for the diagnostics."""
         if self.on_odometry is None:
             return
         lp = self.lpos
@@ -390,9 +405,11 @@ class ArduSubLink:
             self.counts["non_finite_sample"] += 1
             return
         q = q / n
-        from rov_description.frames import quat_to_R
+        dt = (int(att.time_boot_ms) - int(lp[0])) * 1e-3
+        pos = lp[1] + lp[2] * min(max(dt, -self.position_timeout), self.position_timeout)
         v_body = quat_to_R(q).T @ lp[2]
-        self.on_odometry(stamp, lp[1].copy(), q, v_body, w)
+        self.on_odometry(stamp, pos, q, v_body, w)
+        self.publish_ages.append(self.clock() - stamp)
 
     # -- diagnostics
     def status(self) -> dict:
@@ -418,7 +435,12 @@ class ArduSubLink:
                 "override": list(self.last_channels),
                 "realised_wrench": self.realised.tolist(),
                 "servo_output_raw": list(self.servo) if self.servo else [],
-                "command.odom_age_median_ms": (float(np.median(self.ages)) * 1e3
-                                               if self.ages else None),
+                "odometry.age_at_publish_median_ms": _median_ms(self.publish_ages),
+                "command.age_at_arrival_median_ms": _median_ms(self.arrival_ages),
+                "command.odom_age_median_ms": _median_ms(self.ages),
                 "counts": dict(self.counts),
             }
+
+
+def _median_ms(ages):
+    return float(np.median(ages)) * 1e3 if ages else None
