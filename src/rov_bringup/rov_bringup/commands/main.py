@@ -112,16 +112,9 @@ DOMAIN_HELP = ("put the ROS 2 graph on ROS_DOMAIN_ID N (0..101), to watch it wit
                "a second run on it would mix with this one")
 
 
-def _domain(text: str) -> int:
-    from rov_bringup.graph.domains import check_user_domain
-    try:
-        return check_user_domain(text, "")
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-
-
 def add_domain_argument(p, help_text: str = DOMAIN_HELP) -> None:
-    p.add_argument("--domain", type=_domain, default=None, metavar="N", help=help_text)
+    from rov_bringup.commands.args import domain_arg
+    p.add_argument("--domain", type=domain_arg, default=None, metavar="N", help=help_text)
 
 
 def check_domain_free(domain) -> int | None:
@@ -308,8 +301,8 @@ def main(argv=None) -> int:
     w.add_argument("--max-runs", type=_max_runs, default=MAX_RUNS, metavar="N",
                    help=f"refuse a sweep of more runs than this (default {MAX_RUNS:,})")
     sub.add_parser("list", help="list shipped experiments and suites")
-    from rov_bringup.graph.hardware import add_parser as _vehicle_parser, main_vehicle
-    _vehicle_parser(sub)
+    from rov_bringup.commands.vehicle import add_vehicle_parser, main_vehicle
+    add_vehicle_parser(sub)
     args = ap.parse_args(argv)
 
     try:

@@ -10,15 +10,7 @@ from rov_bringup.offline.play import (CLOCK_HZ, CLOCK_TOPIC, MAX_CLOCK_HZ, Playe
                                       check_seconds, check_types, open_bag, select)
 from rov_bringup.offline.play import __doc__ as PLAY_DOC
 
-
-def _domain_arg(text: str) -> int:
-    import argparse
-
-    from rov_bringup.graph.domains import check_user_domain
-    try:
-        return check_user_domain(text, "")
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+from rov_bringup.commands.args import domain_arg
 
 
 def _taps(taps):
@@ -78,7 +70,7 @@ def add_play_parser(sub):
                         "the bag's own /clock is then not replayed")
     p.add_argument("--delay", type=float, default=0.0,
                    help="wall s to wait after creating the publishers (default 0)")
-    p.add_argument("--domain", type=_domain_arg, default=None, metavar="N",
+    p.add_argument("--domain", type=domain_arg, default=None, metavar="N",
                    help="publish on ROS_DOMAIN_ID N (0..101) instead of this environment's "
                         "(printed at the start). Every node on that domain on this machine "
                         "receives what is played, a controller there included")
@@ -132,9 +124,8 @@ def run_play(args) -> int:
         from rclpy.context import Context
         from rclpy.signals import SignalHandlerOptions
 
-        from rov_bringup.graph.domains import domain_line
+        from rov_bringup.graph.domains import caller_domain, domain_line
         shared = getattr(args, "domain", None) is not None
-        from rov_bringup.graph.hardware import caller_domain
         domain = args.domain if shared else caller_domain(os.environ, PlayError)
         ctx = Context()
         rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)

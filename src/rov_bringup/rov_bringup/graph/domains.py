@@ -120,6 +120,28 @@ def check_user_domain(value, option: str = "--domain") -> int:
     return d
 
 
+#: the ROS_DOMAIN_ID values ROS 2 accepts on Linux (the DDS port arithmetic)
+DOMAIN_ID_RANGE = (0, 232)
+
+
+def caller_domain(env, error=ValueError) -> int:
+    """The caller's ROS_DOMAIN_ID (unset or empty: 0), or ``error`` naming the
+    variable and the allowed range (abc, -5: a ValueError or RuntimeError
+    traceback from rclpy otherwise)."""
+    text = (env.get("ROS_DOMAIN_ID") or "").strip()
+    if not text:
+        return 0
+    lo, hi = DOMAIN_ID_RANGE
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value is None or not lo <= value <= hi:
+        raise error(f"ROS_DOMAIN_ID = {env.get('ROS_DOMAIN_ID')!r}: must be an integer in "
+                    f"[{lo}, {hi}] (unset: 0)")
+    return value
+
+
 def claim_exact(domain_id: int, *, lock_dir: Path | None = None) -> DomainClaim:
     """Claim exactly ``domain_id`` (``--domain``: the caller's domain, shared with
     their tools); RuntimeError when another graph of this project holds it."""
