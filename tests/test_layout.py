@@ -280,23 +280,17 @@ def test_bringup_import_chain_is_short(capsys):
 
 
 MAX_LINES = 600
-#: files over MAX_LINES that are being rewritten as this layout lands, at
-#: their size then: each may only shrink (the step loop shrinks when its glue
-#: to the cores goes; the robust law is being extended)
-SHRINK_ONLY = {
-    "rov_bringup/rov_bringup/step/compiled.py": 661,
-    "rov_control/rov_control/controllers/robust_ptnftsmc.py": 621,
-}
 
 
 def test_no_source_file_over_600_lines():
+    """No source file of a package is over 600 lines: a file that long mixes
+    concerns; no file is exempt."""
     big = []
     for p in PACKAGES:
         for f in _files(p):
             n = len(f.read_text().splitlines())
-            rel = str(f.relative_to(SRC))
-            if n > SHRINK_ONLY.get(rel, MAX_LINES):
-                big.append(f"{rel}: {n} lines")
+            if n > MAX_LINES:
+                big.append(f"{f.relative_to(SRC)}: {n} lines")
     assert not big, "\n".join(big)
 
 
