@@ -1,4 +1,4 @@
-"""Thruster allocation: cost per call and agreement, compiled vs scipy (issue 15).
+"""Thruster allocation: cost per call and agreement, compiled vs scipy.
 
 Random wrenches: ``--n`` feasible ones (tau = B f, f uniform within the
 limits) and ``--n`` infeasible ones (tau = B f * 1.5-3 with the LP confirming

@@ -10,7 +10,7 @@ Prints: the time to write the bags (not part of the target), the decode rate
 of rclpy's deserialize_message against the analysis's vectorised CDR decoder
 on the same messages (the baseline, same process), and the time of the whole
 analysis (read, decode, metrics, claims, figures, report) with messages per
-second. Target (issue 7): under 20 s for the whole analysis, figures included.
+second. Target: under 20 s for the whole analysis, figures included.
 
     python benchmarks/bench_analysis.py [--keep DIR] [--duration 60] [--rate 1000]
 """

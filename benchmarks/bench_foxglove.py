@@ -10,7 +10,7 @@ connected, a protocol client (``live.Probe``) in this process subscribed to
 every channel of the run. Control steps/s over a run = steps /
 wall time from the simulator's "graph ready" to "duration reached" (its log
 lines), so start-up is not counted. Prints each run, the medians and the
-ratio with/without (issue 18 target: >= 0.90).
+ratio with/without (target: >= 0.90).
 """
 from __future__ import annotations
 

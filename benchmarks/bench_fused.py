@@ -1,4 +1,4 @@
-"""One compiled step (issue 17): the batch engine's step loop in Python against
+"""One compiled step: the batch engine's step loop in Python against
 the compiled loop (rov_bringup.step.compiled), and both against the lockstep graph.
 
     python benchmarks/bench_fused.py [--runs N] [--jobs J] [--no-graph] [--no-compile]

@@ -7,7 +7,7 @@ launcher's parameters), plus an in-process observer that subscribes to
 /rov/odom and /rov/cmd_wrench and notes the wall time each stamp arrives.
 Prints control steps per second over the run and the latency from an
 odometry sample to the command answering it (median, 99th percentile), as
-seen by the observer. Target (issue 5): >= 1000 steps/s.
+seen by the observer. Target: >= 1000 steps/s.
 """
 from __future__ import annotations
 

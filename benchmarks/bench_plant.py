@@ -1,4 +1,4 @@
-"""Cost of one RK4 step of the plant (issue 3 target: >= 20,000 steps/s).
+"""Cost of one RK4 step of the plant (target: >= 20,000 steps/s).
 
 One step is four evaluations of the model (eqs. 1-2). Prints the fast
 ``Plant`` next to ``ReferencePlant`` (textbook 6x6 matrices, numpy) in the

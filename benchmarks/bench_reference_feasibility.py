@@ -1,4 +1,4 @@
-"""Is the reference itself within the thrusters' reach? (issue 15, docs/sim.md)
+"""Is the reference itself within the thrusters' reach? (docs/sim.md)
 
 For a reference eta_d(t) the wrench that makes the nominal vehicle follow it
 exactly is tau_ref = M nu_dot_d + C(nu_d) nu_d + D(nu_d) nu_d + g(eta_d)

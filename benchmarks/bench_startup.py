@@ -1,4 +1,4 @@
-"""Where the wall time of a short graph run goes (issue 17: a 0.1 s
+"""Where the wall time of a short graph run goes (a 0.1 s
 ``rov-bringup run`` through the graph in <= 3 s of wall time on 2 cores).
 
     python benchmarks/bench_startup.py [--duration 0.1] [--repeat 3] [--no-fork]

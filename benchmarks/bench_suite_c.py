@@ -1,4 +1,4 @@
-"""Suite C end to end through the graph, with recording (issue 6).
+"""Suite C end to end through the graph, with recording.
 
     python benchmarks/bench_suite_c.py [--duration S] [--jobs N]
 

@@ -1,5 +1,5 @@
 # A 1,002-run Monte Carlo of the realistic experiment (thrusters at 16 V, 50 Hz noisy
-# delayed odometry, model error, current, waves) for issue 17: the paper's laws with
+# delayed odometry, model error, current, waves): the paper's laws with
 # suite R's tuning, 334 drawn conditions each (drawn as in mc_issue16.yaml, another seed), metrics
 # only, every run on the compiled step. Run on both engines, digests compared:
 #   python benchmarks/bench_montecarlo.py --sweep benchmarks/mc_realistic_1000.yaml --engines local,dask

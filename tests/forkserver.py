@@ -1,4 +1,4 @@
-"""A fork server for the test suite's node processes (issue 17: the suite's time).
+"""A fork server for the test suite's node processes, so that starting one costs a fork.
 
 Started once per test process by ``conftest.NodeForks`` (``python
 tests/forkserver.py``), it imports the four node modules and loads the

@@ -1,4 +1,4 @@
-"""rov_sim.actuators: ideal, box and thruster models (issue 15)."""
+"""rov_sim.actuators: ideal, box and thruster models."""
 from __future__ import annotations
 
 import math

@@ -1,5 +1,5 @@
 """allocator_node as a process in its own ROS domain: forces and PWM for known
-wrenches, FLU conversion, rejection of non-finite wrenches (issue 15)."""
+wrenches, FLU conversion, rejection of non-finite wrenches."""
 from __future__ import annotations
 
 import json

@@ -1,4 +1,4 @@
-"""rov-analyze on runs with thrusters (issue 15): the actuator figures from a
+"""rov-analyze on runs with thrusters: the actuator figures from a
 short batch-engine bag, checked against counts made here from the bag's own
 messages (rclpy's deserialisation, not the analysis' decoder) and the model."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The batch engine (issue 8): same code as the graph, no middleware."""
+"""The batch engine: same code as the graph, no middleware."""
 from __future__ import annotations
 
 import io

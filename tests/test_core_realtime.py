@@ -1,4 +1,4 @@
-"""The real-time policy of the cores, ROS-free (issue 14): StampCheck,
+"""The real-time policy of the cores, ROS-free: StampCheck,
 ReferenceTrack, the envelope bound, SimCore's real-time command stamps."""
 from __future__ import annotations
 

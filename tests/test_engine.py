@@ -1,4 +1,4 @@
-"""Sweeps on Dask (issue 17): a local cluster on the loopback address gives the
+"""Sweeps on Dask: a local cluster on the loopback address gives the
 local engine's results bit for bit; a worker killed mid-sweep loses no run and
 reports none twice."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""One compiled step (issue 17): rov_bringup.step.compiled runs a batch run's whole step
+"""One compiled step: rov_bringup.step.compiled runs a batch run's whole step
 loop compiled, and its numbers are those of the Python loop to the last bit."""
 from __future__ import annotations
 

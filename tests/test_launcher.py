@@ -1,4 +1,4 @@
-"""rov-bringup through the real graph, and the bags it leaves (issue 6)."""
+"""rov-bringup through the real graph, and the bags it leaves."""
 from __future__ import annotations
 
 import json

@@ -294,25 +294,37 @@ def test_no_source_file_over_600_lines():
     assert not big, "\n".join(big)
 
 
-#: a tracker reference ("issue 17", "issues 15 and 16", "#17" as an issue) or a
-#: path of one machine; another project's issue or pull request
-#: ("owner/repo issue #382", "lichtblick PR #819") is a citation, not history
+#: a tracker reference (the word issue or issues and a number, or a hash sign
+#: and a number) or a path of one machine (under /work, /root, /home, /tmp);
+#: another project's issue or pull request ("owner/repo issue" and its number,
+#: "PR" and its number) is a citation, not history
 _HISTORY = re.compile(r"\bissues? \d+|(?<![\w&/])#\d+\b|(?<![\w.~])/(?:work|root|home)/\w"
                       r"|(?<![\w.~])/tmp/\w")
 _CITATION = re.compile(r"[\w-]+/[\w-]+ issue #\d+|\bPR #\d+")
+#: the text a user or a reader gets: the README, docs, every package's sources
+#: and data (not src/interfaces: published definitions, copied as they are),
+#: the tests, benchmarks and scripts
+_TEXT_SUFFIXES = {".py", ".md", ".yaml", ".yml", ".xml", ".cfg", ".txt", ".sh", ".urdf",
+                  ".msg", ".srv", ".action", ".json", ".toml"}
+_SKIP_PARTS = {"__pycache__", "node_modules", ".pytest_cache"}
 
 
 def _text_files():
     root = SRC.parent
     yield root / "README.md"
     yield from sorted((root / "docs").rglob("*.md"))
-    for p in PACKAGES:
-        yield from _files(p)
+    for top in [SRC / p.split("/")[0] for p in PACKAGES] + [root / "tests", root / "benchmarks",
+                                                              root / "scripts"]:
+        for f in sorted(top.rglob("*")):
+            if (f.is_file() and not _SKIP_PARTS.intersection(f.parts)
+                    and not any(part.endswith(".egg-info") for part in f.parts)
+                    and (f.suffix in _TEXT_SUFFIXES or top.name == "scripts")):
+                yield f
 
 
 def test_docs_and_sources_cite_no_tracker_issue_or_machine_path():
-    """Docs and docstrings state intent: no tracker issue numbers, no paths of
-    one machine (history is git's)."""
+    """Docs, docstrings and comments state intent: no tracker issue numbers, no
+    paths of one machine (history is git's), in any text file of the project."""
     bad = [f"{f.relative_to(SRC.parent)}:{i}: {line.strip()[:100]}"
            for f in _text_files() for i, line in enumerate(f.read_text().splitlines(), 1)
            if _HISTORY.search(_CITATION.sub("", line))]

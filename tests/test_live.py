@@ -1,4 +1,4 @@
-"""Live view in Foxglove (issue 18): a client speaking the Foxglove WebSocket
+"""Live view in Foxglove: a client speaking the Foxglove WebSocket
 protocol connects to ``--foxglove PORT`` of ``play`` and ``run``, subscribes,
 and decodes live messages whose values equal the bag's at the same stamps."""
 from __future__ import annotations

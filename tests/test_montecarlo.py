@@ -1,4 +1,4 @@
-"""Monte Carlo sweeps (issue 17): metrics where the run is, bag policy, draws and seeds,
+"""Monte Carlo sweeps: metrics where the run is, bag policy, draws and seeds,
 one run of a sweep re-run alone."""
 from __future__ import annotations
 

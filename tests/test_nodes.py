@@ -1,4 +1,4 @@
-"""controller_node and trajectory_node through a real graph (issue 5).
+"""controller_node and trajectory_node through a real graph.
 
 Each test starts the node processes it needs in its own ROS domain and stops
 them; an in-process node plays the vehicle driver."""
@@ -242,7 +242,7 @@ def test_nan_unknown_frame_and_stale_odometry(procs, driver, tmp_path):
     def computed():
         return [wrench(m) for _, m in driver.commands() if wrench(m).any()]
 
-    _arm(driver, send)   # real time: nothing but zero before the arm service (issue 14)
+    _arm(driver, send)   # real time: nothing but zero before the arm service
     for _ in range(5):
         send()
         time.sleep(0.05)

@@ -1,4 +1,4 @@
-"""rov-bringup play (issue 18): a bag played back and recorded again by the
+"""rov-bringup play: a bag played back and recorded again by the
 project's recorder holds the same messages, byte for byte, with the same
 stamps and order per topic; selection, /clock, timing, QoS, errors, signals."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""rov-bringup replay (issue 18): a bag's recorded odometry and reference fed
+"""rov-bringup replay: a bag's recorded odometry and reference fed
 through the controller core the node runs; with the recorded controller and
 gains it gives the recorded commands and controller state bit for bit."""
 from __future__ import annotations

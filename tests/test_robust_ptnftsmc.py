@@ -1,4 +1,4 @@
-"""robust_ptnftsmc (issue 16): the envelope bound, the predefined time under the
+"""robust_ptnftsmc: the envelope bound, the predefined time under the
 stated bounds, no Euler singularity, sampled-data stability with noise and
 latency, the smallest feasible Tc, finite output."""
 import itertools
@@ -401,7 +401,7 @@ def test_predefined_time_under_the_stated_bounds_1ms():
 def test_tumbling_eq36_attitude_is_tracked_through_theta_pi_over_2():
     """Eq. (36)'s phi_d = theta_d = t crosses theta = +-pi/2 every pi s. Tracked at
     50 Hz from the reference's own start pose with ideal actuators (eq. 36 needs
-    up to 156 N, beyond the thrusters, issue 15): the geodesic attitude error stays small
+    up to 156 N, beyond the thrusters): the geodesic attitude error stays small
     through all the crossings; no Euler chart in the loop."""
     traj = make_trajectory("spiral36")
     ctrl = make_inst(latency=0.0, control_period=0.02, Tc=2.0, envelope="box",

@@ -1,4 +1,4 @@
-"""One schema, one line per bad input (issue #13 item 3, issue #14 item 9).
+"""One schema, one line per bad input.
 
 Each bad experiment/suite/sweep file or flag gives exactly one line
 ``rov-bringup: error: FILE: FIELD: what is allowed`` on stderr, exit status 2,
@@ -230,7 +230,7 @@ def test_plant_accepts_numpy_as_before():
     assert Uncertainty(np.float64(0.5), 1, 0.0, -0.5).dC == 1.0
 
 
-# ---- sim_node start-up (issue #14 item 9) ------------------------------------------------
+# ---- sim_node start-up ------------------------------------------------
 @pytest.mark.parametrize("args, words", [
     (["-p", "initial_eta:=[]"], ["parameter 'initial_eta': must be a list of 6 numbers",
                                  "got an empty value"]),

@@ -1,4 +1,4 @@
-"""rov_sim.sensing: odometry rate, latency, seeded noise and bias (issue 15)."""
+"""rov_sim.sensing: odometry rate, latency, seeded noise and bias."""
 from __future__ import annotations
 
 import math

@@ -1,4 +1,4 @@
-"""rov_description.thrusters: B, the T200 curve, allocation policy, envelope (issue 15)."""
+"""rov_description.thrusters: B, the T200 curve, allocation policy, envelope."""
 from __future__ import annotations
 
 import itertools

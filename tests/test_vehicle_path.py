@@ -1,4 +1,4 @@
-"""The real-vehicle path (issue 14): each defect of the issue has a test named
+"""The real-vehicle path: each way the path can fail has a test named
 after it, and a MAVROS-like driver (tests/mavros_driver.py) is tracked through
 ``rov-bringup vehicle`` with no relay, shim or parameter the README does not name."""
 from __future__ import annotations

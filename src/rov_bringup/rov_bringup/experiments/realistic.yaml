@@ -3,7 +3,7 @@
 # wave-like disturbance, tracking a helix at a speed the thrusters can give.
 # The figures and their sources: docs/sim.md (actuators and sensing).
 name: realistic
-controller: robust_ptnftsmc   # issue 16; the paper's four are compared in suite R
+controller: robust_ptnftsmc   # the paper's four are compared in suite R
 tc: 20.0
 gains: {}
 initial_state: [4.0, 1.5, 1.5, 0.0, 0.0, 1.9]     # about 2.5 m and 0.3 rad from the start of the helix

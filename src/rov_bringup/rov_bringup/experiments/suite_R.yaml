@@ -4,7 +4,7 @@
 # references a BlueROV2 Heavy can follow, from initial errors of about 1 m and 5 m.
 # Gains re-tuned for these conditions (docs/controllers.md, 'Suite R tuning'):
 # PTNFTSMC Tc = 2.5 s, PTSMC Tc = 1 s, FTSMC c = 4, NFTSMC as shipped;
-# robust_ptnftsmc (issue 16) with its shipped gains and Tc = 20 s (stretched to the
+# robust_ptnftsmc with its shipped gains and Tc = 20 s (stretched to the
 # smallest feasible Tc when that is longer, tc_policy 'stretch').
 suite: R
 base: realistic
