@@ -62,6 +62,13 @@ def show(label, errs):
               f"  max {v.max():6.3f} % of the axis reach")
 
 
+#: the driver's /diagnostics medians of the odometry's age (ROS clock minus its stamp):
+#: when it hands the sample to ROS, when the command answering it arrives, when the
+#: override carrying that command is sent (the target's figure)
+AGE_KEYS = ("odometry.age_at_publish_median_ms", "command.age_at_arrival_median_ms",
+            "command.odom_age_median_ms")
+
+
 def bag_commands_and_ages(bag):
     """The armed commands' wrenches, and the driver's odometry age at command time (the
     'command.odom_age_median_ms' of its /diagnostics while armed: each override's send
@@ -75,16 +82,17 @@ def bag_commands_and_ages(bag):
     from std_msgs.msg import Header
 
     from rov_bringup.bag.reader import BagReader
-    odom, cmds, armed, ages = [], [], None, []
+    odom, cmds, armed, ages = [], [], None, {k: [] for k in AGE_KEYS}
     with BagReader(bag) as r:
         for topic, _l, _p, data in r.messages(["/rov/odom", "/rov/cmd_wrench", "/rov/armed",
                                                "/diagnostics"]):
             if topic == "/diagnostics":
                 m = deserialize_message(data, DiagnosticArray)
                 kv = {k.key: k.value for k in m.status[0].values}
-                if kv.get("state") == "armed" and kv.get("command.odom_age_median_ms") \
-                        not in (None, "None"):
-                    ages.append(float(kv["command.odom_age_median_ms"]) * 1e-3)
+                if kv.get("state") == "armed":
+                    for k in AGE_KEYS:
+                        if kv.get(k) not in (None, "None"):
+                            ages[k].append(float(kv[k]) * 1e-3)
             elif topic == "/rov/odom":
                 m = deserialize_message(data, Odometry)
                 odom.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)
@@ -98,7 +106,7 @@ def bag_commands_and_ages(bag):
                 if m.frame_id == "armed" and armed is None:
                     armed = m.stamp.sec + m.stamp.nanosec * 1e-9
     taus = [tau for t, tau in cmds if armed is not None and t >= armed and any(tau)]
-    return np.array(ages), np.array(taus)
+    return {k: np.array(v) for k, v in ages.items()}, np.array(taus)
 
 
 def start(args, env, log):
@@ -183,15 +191,24 @@ def main(argv=None) -> int:
         errs, _ = wrench_errors(taus, tm)
         show("the flight's commands", errs)
         print(f"2. vehicle_helix, robust_ptnftsmc, {a.flight_s:g} s through the double at 50 Hz")
-        if len(ages) == 0:
+        if len(ages["command.odom_age_median_ms"]) == 0:
             log = sorted(tmp.glob("vehicle-*.log"))[-1].read_text().strip().splitlines()
             print("  odometry age at command time: no report from the driver while armed; "
                   "the run said:\n    " + "\n    ".join(log[-3:]))
         else:
+            a = ages["command.odom_age_median_ms"]
             print(f"  odometry age at command time (the driver's median over its last 500 "
-                  f"overrides, per 1 s diagnostics while armed): {np.median(ages) * 1e3:.1f} "
-                  f"ms (range {ages.min() * 1e3:.1f}-{ages.max() * 1e3:.1f} ms over "
-                  f"{len(ages)} reports)")
+                  f"overrides, per 1 s diagnostics while armed): {np.median(a) * 1e3:.1f} "
+                  f"ms (range {a.min() * 1e3:.1f}-{a.max() * 1e3:.1f} ms over "
+                  f"{len(a)} reports)")
+            pub, arr = (ages[k] for k in AGE_KEYS[:2])
+            if len(pub) and len(arr):
+                print(f"    where it accrues (medians): stamp -> published by the driver "
+                      f"{np.median(pub) * 1e3:.1f} ms; -> the controller's answer back at "
+                      f"the driver {np.median(arr) * 1e3:.1f} ms; -> override sent "
+                      f"{np.median(a) * 1e3:.1f} ms")
+        print(f"  load average at the end of the flight: "
+              f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}")
         rms, n, tc = truth_rms_after_tc(truth, out / "bag")
         e, _ = truth_errors(truth, out / "bag")
         if n:

@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -175,6 +176,47 @@ def test_kill9_of_every_project_process_all_motors_1500_within_bound(procs, tmp_
     print(f"kill -9 of every project process -> all motors 1500 after {dt:.2f} s")
     assert dt < 3.5
     procs.stop(dbl)
+
+
+@pytest.mark.slow
+def test_vehicle_armed_only_once_the_controller_answers(procs, ros_env, tmp_path, monkeypatch):
+    """A controller that takes 5 s more to start than the driver (a loaded machine:
+    its imports and compiled kernels) does not fail the flight: the vehicle is armed
+    once the controller answers the odometry and the references flow, not at the
+    driver's first odometry (then no command came within the driver's 3 s of arming,
+    and the driver failed safe: the run ended with exit 1)."""
+    import io
+
+    from rov_bringup.experiment.spec import load_experiment, with_overrides
+    from rov_bringup.graph import hardware, processes
+
+    for k, v in ros_env.items():
+        monkeypatch.setenv(k, v)
+
+    def slow_controller(name, module, params_file, env, log_dir):
+        p = processes.start_node(name, module, params_file, env, log_dir)
+        if name == "controller_node":
+            os.kill(p.pid, signal.SIGSTOP)          # started, then held for 5 s
+            threading.Timer(5.0, os.kill, (p.pid, signal.SIGCONT)).start()
+        return p
+    monkeypatch.setattr(hardware, "start_node", slow_controller)
+    port = free_udp_port()
+    truth = tmp_path / "truth.jsonl"
+    dbl = procs.start([sys.executable, str(HERE / "ardusub_double.py"), "--connect",
+                       f"udpout:127.0.0.1:{port}", "--truth", str(truth), "--initial-eta",
+                       "2.0", "0.0", "1.0", "0.0", "0.0", "1.5707963267948966"],
+                      log=tmp_path / "double.log", fork=False)
+    exp = with_overrides(load_experiment("vehicle_helix"), {"controller": "robust_ptnftsmc"})
+    out = io.StringIO()
+    code = hardware.run_vehicle(exp, tmp_path / "run", arm=True, duration=25.0, silence=5.0,
+                                stream=out, driver="ardusub", connect=f"udpin:127.0.0.1:{port}")
+    text = out.getvalue()
+    assert code == 0, text
+    assert "waiting for the controller to answer the odometry" in text, text
+    assert "vehicle armed: armed in MANUAL" in text and "armed: armed at" in text, text
+    procs.stop(dbl)
+    rows = [json.loads(line) for line in truth.read_text().splitlines()]
+    assert any(r["armed"] and any(p != 1500 for p in r["pwm"]) for r in rows)   # it flew
 
 
 @pytest.mark.parametrize("args, text", [

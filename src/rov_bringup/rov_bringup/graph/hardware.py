@@ -13,7 +13,9 @@ MAVROS that is already running (the controller then takes
 nodes (MAVLink to ArduSub at ``--connect``, docs/ardusub.md) and records its
 ``/diagnostics`` too; ``--arm`` then arms the vehicle through the driver's
 service (MANUAL, acknowledged; a refusal is printed with ArduSub's reason)
-before the controller, and the end of the run disarms both, the controller
+before the controller, once the controller answers the odometry and the
+references flow (``READY_WITHIN_S``: the driver fails safe when no command
+follows its arm within 3 s), and the end of the run disarms both, the controller
 first. A fail-safe of the driver (its diagnostics say ``failsafe`` or the link
 is down) after arming ends the run. Without ``--driver`` the nodes run
 against whatever driver publishes ``/rov/odom``.
@@ -61,6 +63,9 @@ PID_FILE = "vehicle.pid"
 DRIVERS = {"ardusub": ("ardusub_driver", "rov_ardusub.driver_node",
                        {"/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}),
            "mavros": ("mavros_bridge", "rov_ardusub.mavros_bridge", {})}
+#: s: the controller's commands and the references count as flowing (the vehicle may
+#: be armed) while the last of each came this recently
+READY_WITHIN_S = 0.5
 #: with --driver mavros the controller takes MAVROS's odometry as it is (it fits the
 #: contract: ENU map -> FLU base_link, best effort)
 MAVROS_ODOM = "/mavros/local_position/odom"
@@ -271,6 +276,13 @@ def run_vehicle(exp: dict, out: Path, *, arm: bool = False, duration: float = 0.
     t0 = time.monotonic()
     armed_at = None
     last_odom_count, last_odom_t = 0, None
+    # the controller is ready when it answers odometry (a zero wrench while disarmed)
+    # and the references flow: only then is the vehicle armed, since the driver fails
+    # safe when no command follows its arm within first_command_timeout (3 s), and a
+    # controller starting on a loaded machine (imports, compiled kernels) took longer
+    # than that after the driver's first odometry
+    flowing = {contract.CMD_WRENCH: [0, None], contract.REFERENCE: [0, None]}
+    waiting_said = False
     try:
         nodes = [("trajectory_node", "rov_control.trajectory_node"),
                  ("controller_node", "rov_control.controller_node")]
@@ -294,12 +306,24 @@ def run_vehicle(exp: dict, out: Path, *, arm: bool = False, duration: float = 0.
                 if last_odom_t is None:
                     say(f"odometry from the driver after {now - t0:.1f} s")
                 last_odom_count, last_odom_t = n, now
+            for topic, seen in flowing.items():
+                c = recorder.counts.get(topic, 0)
+                if c != seen[0]:
+                    seen[0], seen[1] = c, now
+            controller_ready = all(t is not None and now - t < READY_WITHIN_S
+                                   for _c, t in flowing.values())
             if watch is not None:
                 watch.poll()
                 if vehicle_armed and driver and armed_at is not None and (
                         watch.values.get("state") in ("failsafe", "no_link")):
                     raise RuntimeError(f"the driver failed safe: {watch.message}")
-            if arm and not vehicle_armed and last_odom_t is not None and now >= next_vehicle_try:
+            if arm and not vehicle_armed and last_odom_t is not None and not controller_ready \
+                    and not waiting_said:
+                waiting_said = True
+                say("waiting for the controller to answer the odometry before arming the "
+                    "vehicle")
+            if arm and not vehicle_armed and last_odom_t is not None and controller_ready \
+                    and now >= next_vehicle_try:
                 r = vehicle_armer.call(True, timeout=6.0)
                 next_vehicle_try = time.monotonic() + 2.0
                 if r is not None and r[0]:
