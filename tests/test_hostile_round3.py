@@ -450,3 +450,64 @@ def _open_conns(pid):
     except OSError:
         return []
     return sorted(inodes & est)
+
+
+def _flip_chunk(src_bag, dst_bag, where: str, n: int = 64):
+    """A copy of ``src_bag`` with ``n`` bytes flipped in its largest chunk (zstd, as
+    the writer's default): at the start of the compressed frame (``header``:
+    zstandard's ZstdError) or in its middle (``middle``: the data or its CRC);
+    -> the chunk's byte offset."""
+    import shutil
+
+    from mcap.reader import make_reader
+
+    shutil.copytree(src_bag, dst_bag)
+    f = Path(dst_bag) / "bag_0.mcap"
+    with open(f, "rb") as fh:
+        chunks = make_reader(fh).get_summary().chunk_indexes
+    c = max(chunks, key=lambda c: c.compressed_size)
+    assert c.compression == "zstd", c.compression
+    # Chunk record: opcode, length, start, end, uncompressed size, crc, compression, records
+    data = c.chunk_start_offset + 1 + 8 + 8 + 8 + 8 + 4 + 4 + len(c.compression) + 8
+    at = data + 4 if where == "header" else data + c.compressed_size // 2
+    b = bytearray(f.read_bytes())
+    for i in range(at, at + n):
+        b[i] ^= 0xFF
+    f.write_bytes(bytes(b))
+    return c.chunk_start_offset
+
+
+@pytest.mark.parametrize("where", ["header", "middle"])
+@pytest.mark.parametrize("cmd", ["play", "replay"])
+def test_play_and_replay_of_a_bag_with_64_flipped_bytes_in_a_chunk_is_one_line_exit_2(
+        cmd, where, run_bag, tmp_path):
+    """A project bag (zstd chunks) with 64 flipped bytes in a chunk: one line naming
+    the file and the chunk, exit 2 (before: the BagError line with exit 1 and the
+    advice for an output bag); replay's output bag, if begun, stays readable."""
+    from rov_bringup.bag.reader import BagReader
+
+    off = _flip_chunk(run_bag, tmp_path / "bad", where)
+    args = [cmd, tmp_path / "bad"] + (["--out", tmp_path / "o"] if cmd == "replay" else [])
+    r = _bringup(*args, timeout=120)
+    line = _one_line(r, "bag_0.mcap", f"the chunk at byte {off} is damaged", code=2)
+    if where == "header":
+        assert "zstd chunk is damaged" in line, line
+    if (tmp_path / "o" / "bag").exists():
+        with BagReader(tmp_path / "o" / "bag") as rd:
+            assert not rd.truncated, rd.notes
+
+
+def test_rov_analyze_of_a_bag_with_64_flipped_bytes_in_a_chunk_names_the_damage(
+        run_bag, tmp_path):
+    """rov-analyze skips it (exit 1: nothing analysed, docs/analysis.md), saying the
+    chunk is damaged, where it said the bag was truncated."""
+    off = _flip_chunk(run_bag, tmp_path / "bad", "header")
+    r = subprocess.run([sys.executable, "-m", "rov_bringup.analysis.cli", str(tmp_path / "bad"),
+                        "--out", str(tmp_path / "a")], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 1, (r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr, r.stderr
+    skipped = [ln for ln in r.stderr.splitlines() if ln.startswith("skipped ")]
+    assert len(skipped) == 1, r.stderr
+    assert f"the chunk at byte {off} is damaged" in skipped[0], skipped[0]
+    assert "truncated" not in skipped[0], skipped[0]

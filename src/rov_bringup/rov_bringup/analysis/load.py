@@ -202,9 +202,11 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
             lst = raw.get(topic)
             if lst is not None:
                 lst.append(data)
-    except BagError as exc:
-        truncated = True
-        warnings.append(f"reading stopped early: {exc}")
+    except BagError as exc:   # a damaged chunk (reader.BagDamaged) or a cut record
+        damaged = f"reading stopped early: {exc}"
+        warnings.append(damaged)
+    else:
+        damaged = ""
     if truncated:
         warnings.append(f"the bag is truncated ({_truncation_note(reader)}): analysed the "
                         "messages recorded up to the cut")
@@ -212,7 +214,8 @@ def _load(bag_dir: Path, reader, BagError) -> Run:
     for t in (TOPIC_ODOM, TOPIC_REFERENCE):
         if counts.get(t, 0) == 0:
             raise SkipBag(f"topic {t} is in the bag but holds no message"
-                          + (" (the bag is truncated)" if truncated else ""))
+                          + (f" before the damage ({damaged})" if damaged else
+                             " (the bag is truncated)" if truncated else ""))
 
     dec = {t: cdr.decode_many(CONTRACT[t][0] if t in CONTRACT else ACTUATOR_CONTRACT[t], raw[t])
            for t in wanted}

@@ -8,3 +8,8 @@ class BagError(Exception):
 
 class MessageDefinitionError(BagError):
     """A message definition (.msg) or type hash cannot be found or parsed."""
+
+
+class BagDamaged(BagError):
+    """Bytes of a bag being read are damaged (a chunk whose CRC, compressed frame or
+    records do not check out): bad input, one line and exit 2 in the commands."""

@@ -24,7 +24,7 @@ from typing import Iterator, NamedTuple
 import yaml
 
 from . import qos as _qos
-from .errors import BagError
+from .errors import BagDamaged, BagError
 from .resolve import import_message, regular_file
 from .schema import split_type
 
@@ -87,8 +87,7 @@ class _Stats(NamedTuple):
 # --------------------------------------------------------------- primitives
 def _str(buf, pos):
     (n,) = _I.unpack_from(buf, pos)
-    pos += 4
-    return bytes(buf[pos:pos + n]).decode("utf-8"), pos + n
+    return bytes(buf[pos + 4:pos + 4 + n]).decode("utf-8"), pos + 4 + n
 
 
 def _strmap(buf, pos):
@@ -106,11 +105,7 @@ def _strmap(buf, pos):
 def _u16u64map(buf, pos):
     (n,) = _I.unpack_from(buf, pos)
     pos += 4
-    out = {}
-    for i in range(n // 10):
-        k, v = _HQ.unpack_from(buf, pos + 10 * i)
-        out[k] = v
-    return out, pos + n
+    return dict(_HQ.unpack_from(buf, pos + 10 * i) for i in range(n // 10)), pos + n
 
 
 def _parse_schema(b) -> _Schema:
@@ -147,8 +142,7 @@ def _parse_attachment(b) -> tuple[Attachment, bool]:
 
 
 def _decompress(compression: str, data, size: int) -> bytes:
-    """A chunk's records; BagError for damaged bytes (zstd's ZstdError, lz4's
-    RuntimeError: a traceback through play and replay otherwise)."""
+    """A chunk's records; BagError for damaged bytes (zstd's ZstdError, lz4's RuntimeError)."""
     if compression == "":
         return bytes(data)
     try:
@@ -502,7 +496,11 @@ class BagReader:
                 if want is None or ch in want:
                     yield topic_of.get(ch, ""), log, pub, seq, rec[9 + 22:]
                 continue
-            records = _chunk_records(memoryview(rec)[9:])
+            try:
+                records = _chunk_records(memoryview(rec)[9:])
+            except BagError as exc:   # flipped bytes: CRC, zstd or lz4 frame, sizes
+                raise BagDamaged(f"{str(self.mcap_path)!r}: the chunk at byte {off} is damaged "
+                                 f"({exc}); nothing from it on was read") from None
             pos, n = 0, len(records)
             unpack_q, unpack_msg = _Q.unpack_from, _MSG.unpack_from
             while pos < n:

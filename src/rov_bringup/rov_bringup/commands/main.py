@@ -238,7 +238,7 @@ def _max_runs(text: str) -> int:
 
 def main(argv=None) -> int:
     """``rov-bringup`` with ``argv`` (default sys.argv[1:]) -> exit status."""
-    from rov_bringup.bag.errors import BagError
+    from rov_bringup.bag.errors import BagDamaged, BagError
     from rov_bringup.experiment.spec import (MAX_RUNS, ExperimentError, check_out, load_experiment,
                                              load_suite, shipped_experiments, shipped_suites,
                                              with_overrides)
@@ -371,6 +371,9 @@ def main(argv=None) -> int:
         print(f"rov-bringup: error: {where}cannot write the output: {exc.strerror or exc}; "
               "stopped (the runs' own folders keep what they wrote)", file=sys.stderr)
         return 1
+    except BagDamaged as exc:  # a bag being read (play, replay) whose bytes are damaged
+        print(f"rov-bringup: error: BAG: {exc}", file=sys.stderr)
+        return 2
     except BagError as exc:  # a bag outside a run (replay's output) that cannot be written
         print(f"rov-bringup: error: {exc}; stopped (what reached the disk is kept: BagReader "
               "reads it, rov_bringup.bag.recover finalises it)", file=sys.stderr)
