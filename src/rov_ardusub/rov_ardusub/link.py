@@ -10,8 +10,10 @@ then two threads:
   LOCAL_POSITION_NED (an odometry sample per attitude, the position carried to
   the attitude's time: ``on_odometry``),
   SERVO_OUTPUT_RAW, STATUSTEXT, COMMAND_ACK, TIMESYNC;
-* send, at each new command and at least every 1 / ``rate`` s: the rules' timeouts, RC_CHANNELS_OVERRIDE (neutral
-  unless armed; the newest wrench through the method's channels), a disarm while
+* send, every 1 / ``rate`` s: the rules' timeouts, RC_CHANNELS_OVERRIDE (neutral
+  unless armed; the newest wrench through the method's channels, unless
+  ``set_wrench`` sent it within the period: a new command goes out from the
+  thread that delivers it, at once), a disarm while
   one is pending; every 1 s a HEARTBEAT (MAV_TYPE_GCS) and a TIMESYNC request;
   every 2 s, the stream requests (MAV_CMD_SET_MESSAGE_INTERVAL) of the streams
   whose measured rate is below 80 % of the asked one.
@@ -73,7 +75,7 @@ class ArduSubLink:
         self.lock = threading.RLock()
         self.send_lock = threading.Lock()
         self._stop = threading.Event()
-        self._new_command = threading.Event()
+        self.last_driving_sent = -1e9     # monotonic time of set_wrench's last override
         self._threads = []
         self.tau = np.zeros(6)
         self.tau_stamp = None
@@ -140,9 +142,23 @@ class ArduSubLink:
             self.tau = tau
             self.tau_stamp = stamp
             self.rules.command(time.monotonic())
-            if stamp is not None and self.rules.driving:
+            driving = self.rules.driving
+            if stamp is not None and driving:
                 self.arrival_ages.append(self.clock() - stamp)
-        self._new_command.set()        # sent now, not at the next tick
+        if driving:
+            # sent from here, at once: handing it to the send thread cost a wake-up of
+            # that thread (a scheduler slice on a loaded machine) on every command
+            try:
+                ch, real = self.channels_for(tau)
+            except (ValueError, FloatingPointError):
+                return True               # the send thread's next tick says neutral
+            with self.lock:               # the rules may have left armed meanwhile
+                if self.rules.driving and self.tau is tau:
+                    self._send_override(ch)
+                    self.last_channels, self.realised = ch, real
+                    self.last_driving_sent = time.monotonic()
+                    if stamp is not None:
+                        self.ages.append(self.clock() - stamp)
         return True
 
     def position_ok(self) -> bool:
@@ -246,18 +262,24 @@ class ArduSubLink:
                 tau = self.tau.copy()
                 tau_stamp = self.tau_stamp
                 disarm = self.rules.disarm_due(now)
-            if driving:
+                # a command sent by set_wrench within the period is the keep-alive
+                fresh = driving and now - self.last_driving_sent < 0.9 * period
+            if fresh:
+                pass
+            elif driving:
                 try:
                     ch, real = self.channels_for(tau)
                 except (ValueError, FloatingPointError):
                     ch, real = mixer.neutral_override(self.method == "passthrough"), np.zeros(6)
             else:
                 ch, real = mixer.neutral_override(self.method == "passthrough"), np.zeros(6)
-            self._send_override(ch)
-            with self.lock:
-                self.last_channels, self.realised = ch, real
-                if driving and tau_stamp is not None:
-                    self.ages.append(self.clock() - tau_stamp)
+            if not fresh:
+                with self.lock:
+                    if self.rules.driving == driving:   # else: the next tick sends it
+                        self._send_override(ch)
+                        self.last_channels, self.realised = ch, real
+                        if driving and tau_stamp is not None:
+                            self.ages.append(self.clock() - tau_stamp)
             if disarm:
                 self._send_disarm()
             if now >= next_hb:
@@ -276,11 +298,9 @@ class ArduSubLink:
             delay = nxt - time.monotonic()
             if delay < -0.2:
                 nxt = time.monotonic()
-            # a new command goes out at once; without one, every period (the keep-alive
-            # ArduSub's pilot-input failsafe needs)
-            if self._new_command.wait(max(0.0, delay)):
-                self._new_command.clear()
-                nxt = time.monotonic()
+            # every period: the keep-alive ArduSub's pilot-input failsafe needs (a new
+            # command goes out at once from set_wrench)
+            self._stop.wait(max(0.0, delay))
 
     def stream_rates(self, now=None) -> dict:
         now = time.monotonic() if now is None else now

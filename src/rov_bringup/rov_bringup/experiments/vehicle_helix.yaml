@@ -19,3 +19,9 @@ trajectory_params:
   z0: 1.0
 initial_state: [2.0, 0.0, 1.0, 0.0, 0.0, 1.5707963267948966]
 duration: 60.0
+# The loop the vehicle gives, for the laws that take it from the run
+# (robust_ptnftsmc's gains_from_run: its period and the odometry's age at the
+# step): a driver's 50 Hz odometry, measured 25-65 ms old at the command through
+# the ArduSub double (docs/ardusub.md). Unused by the paper's four laws.
+control_period: 0.02
+sensing: {enabled: true, rate_hz: 50.0, latency: 0.04}
