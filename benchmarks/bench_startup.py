@@ -11,7 +11,7 @@ start: the launcher's phases (``<run>/logs/phases.json``: recorder ready, the
 nodes forked, every publisher matched, the first /clock, the simulator done,
 the final answers in, nodes stopped, bag closed), the nodes' own log lines
 (constructed, lockstep started, duration reached), the fork server's imports
-and kernel loading (``<run>/logs/zygote.log``), and the process's exit.
+and kernel loading (``<run>/logs/forkserver.log``), and the process's exit.
 Before that, each process's main module imported in a fresh interpreter.
 """
 from __future__ import annotations
@@ -83,12 +83,12 @@ def one_run(duration: float, fork: bool) -> dict:
             except OSError:
                 pass
         extra = {}
-        z = run / "logs" / "zygote.log"
+        z = run / "logs" / "forkserver.log"
         if z.is_file():
             m = re.search(r"imports ([\d.]+) s, kernels ([\d.]+) s", z.read_text())
             if m:
-                extra = {"zygote imports (s)": float(m.group(1)),
-                         "zygote kernels (s)": float(m.group(2))}
+                extra = {"fork server imports (s)": float(m.group(1)),
+                         "fork server kernels (s)": float(m.group(2))}
         ev["process exit"] = wall
         return {"events": ev, "extra": extra}
 

@@ -144,7 +144,7 @@ def rclpy_context(ros_domain):
 
 
 class ForkedProcess(ForkedNode):
-    """A node process forked by tests/forkserver.py: the zygote's ``ForkedNode``
+    """A node process forked by tests/forkserver.py: the fork server's ``ForkedNode``
     (``pid``, its own session: ``os.killpg(pid, sig)``; ``poll``,
     ``wait(timeout)``, ``returncode``, reported by the server, whose child it
     is) and ``communicate(timeout)`` -> (output, None), as ``Popen``."""

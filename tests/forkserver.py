@@ -23,7 +23,7 @@ Protocol, one line each: the test process writes a JSON request ``{"id",
 once (after its imports), ``pid ID PID`` per fork, and ``exit PID CODE`` (as
 ``Popen.returncode``: -N for a signal) when a child ends. EOF on stdin: exit
 (the children get SIGTERM from ``watch_parent``, as a run's nodes do when the
-zygote goes).
+fork server goes).
 """
 from __future__ import annotations
 
@@ -43,7 +43,7 @@ NODE_SCRIPTS = {
 
 
 def serve() -> int:
-    from rov_bringup.graph import forkserver as zygote
+    from rov_bringup.graph import forkserver as graph_forkserver
     from rov_description.ros_params import watch_parent
 
     watch_parent()  # ROV_PARENT_PID: the test process
@@ -51,7 +51,7 @@ def serve() -> int:
 
     for m in NODE_SCRIPTS.values():
         importlib.import_module(m)
-    zygote._try_warm(None)
+    graph_forkserver._try_warm(None)
     out = sys.stdout
     print("ready", file=out, flush=True)
     fd = sys.stdin.fileno()
@@ -77,7 +77,7 @@ def serve() -> int:
                 sys.stderr.flush()
                 pid = os.fork()
                 if pid == 0:
-                    zygote._child(spec)
+                    graph_forkserver._child(spec)
                 children[pid] = spec["id"]
                 print(f"pid {spec['id']} {pid}", file=out, flush=True)
         while children:

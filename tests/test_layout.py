@@ -340,3 +340,16 @@ def test_ardusub_logic_imports_no_ros():
             "print(bad[:5]); sys.exit(1 if bad else 0)\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_one_class_name_per_concept():
+    """No two modules of the project's packages define a class of the same name
+    (a name says one thing: one StartupError, one SchemaError)."""
+    where: dict = {}
+    for p in PACKAGES:
+        for f in _files(p):
+            for node in ast.parse(f.read_text(), str(f)).body:
+                if isinstance(node, ast.ClassDef):
+                    where.setdefault(node.name, []).append(f"{f.relative_to(SRC)}:{node.lineno}")
+    twice = {name: places for name, places in where.items() if len(places) > 1}
+    assert not twice, "\n".join(f"{n}: {', '.join(p)}" for n, p in sorted(twice.items()))

@@ -40,6 +40,7 @@ import time
 os.environ.setdefault("MAVLINK20", "1")
 
 from rov_description import contract, frames  # noqa: E402
+from rov_description.ros_params import StartupError  # noqa: E402
 
 DIAGNOSTICS = "/diagnostics"
 #: ArduSub's heartbeat is 1 Hz: 2.5 s is two and a half missed beats
@@ -48,10 +49,6 @@ DEFAULTS = {"connect": "udpin:0.0.0.0:14550", "method": "pilot", "sysid": 255, "
             "directions": [1, 1, 1, 1, 1, 1, 1, 1], "rate": 50.0, "stream_rate": 50.0,
             "cmd_timeout": 0.5, "link_timeout": 2.5, "odom_topic": contract.ODOM,
             "cmd_topic": contract.CMD_WRENCH, "stats_file": ""}
-
-
-class StartupError(RuntimeError):
-    pass
 
 
 def _check(name, value, ok, rule):

@@ -184,7 +184,7 @@ def watch_parent(parent_pid: int | None = None) -> None:
     (Linux ``prctl(PR_SET_PDEATHSIG)`` through ctypes), so a ``kill -9`` of
     rov-bringup does not leave nodes running; if the launcher is already gone
     (it died between fork and here), SIGTERM now. ROV_PARENT_PID is this
-    process's direct parent (the launcher's ``Popen``, the zygote's fork: both
+    process's direct parent (the launcher's ``Popen``, the fork server's fork: both
     set it so), as PR_SET_PDEATHSIG follows the direct parent. A no-op
     elsewhere (not set, or not a pid). ``parent_pid``: the parent to follow
     instead of ROV_PARENT_PID's (a batch worker's pool is given it)."""

@@ -31,7 +31,7 @@ from pathlib import Path
 # Nothing of the project at module level: ``script`` starts the fork server of
 # a graph run before the experiment, bag and model modules are imported (~1 s
 # of CPU here, ~1.2 s there), so the two overlap; every function imports what
-# it uses (tests/test_zygote.py runs the console script a user runs).
+# it uses (tests/test_graph_forkserver.py runs the console script a user runs).
 
 
 class _Parser(argparse.ArgumentParser):
@@ -301,7 +301,7 @@ def main(argv=None) -> int:
     w.add_argument("--max-runs", type=_max_runs, default=MAX_RUNS, metavar="N",
                    help=f"refuse a sweep of more runs than this (default {MAX_RUNS:,})")
     sub.add_parser("list", help="list shipped experiments and suites")
-    from rov_bringup.commands.vehicle import add_vehicle_parser, main_vehicle
+    from rov_bringup.commands.hardware import add_vehicle_parser, main_vehicle
     add_vehicle_parser(sub)
     args = ap.parse_args(argv)
 

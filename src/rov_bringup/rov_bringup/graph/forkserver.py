@@ -3,35 +3,35 @@
 A node process started as a fresh interpreter imports rclpy, numpy, numba
 and its own modules (1.1-1.8 s of CPU each, measured with
 ``python -X importtime``; on 2 cores the three at once plus the launcher take
-~3 s of wall time). The zygote is one fresh interpreter that imports the
+~3 s of wall time). The fork server is one fresh interpreter that imports the
 node modules once and then ``os.fork()``s the node processes: each child
 starts with every module already imported and runs the node's own ``main()``,
 which calls ``rclpy.init`` itself, so every child has its own rclpy context
 and DDS participant, exactly as a process started by ``python -m``. Nothing of
-ROS is initialised in the zygote before the fork (no context, no DDS thread),
+ROS is initialised in the fork server before the fork (no context, no DDS thread),
 and it is single-threaded when it forks (checked: ``threading.active_count()``).
 
 Why a process of its own and not a fork of the launcher: the launcher (and a
 test process calling ``run_graph``) may hold live rclpy contexts, whose DDS
 threads and locks do not survive a fork.
 
-Protocol (text lines; the launcher is ``Zygote``):
+Protocol (text lines; the launcher is ``ForkServer``):
 
-* launcher -> zygote (stdin): first ``{"warm": experiment or null, "run":
-  run folder}`` (``Zygote.begin``; the zygote loads that experiment's kernels,
-  ``warm``; a prestarted zygote loads the shipped default's while it waits
+* launcher -> fork server (stdin): first ``{"warm": experiment or null, "run":
+  run folder}`` (``ForkServer.begin``; the fork server loads that experiment's kernels,
+  ``warm``; a prestarted fork server loads the shipped default's while it waits
   for this line); then one JSON list of nodes
-  ``{"name", "module", "argv", "env", "log"}``; the zygote forks them all.
-* zygote -> launcher (stdout): ``ready`` after the imports and kernels, ``pid NAME PID``
+  ``{"name", "module", "argv", "env", "log"}``; the fork server forks them all.
+* fork server -> launcher (stdout): ``ready`` after the imports and kernels, ``pid NAME PID``
   per child, ``exit PID CODE`` as each child ends (CODE as ``Popen``: -N for
-  a signal), then the zygote exits when no child is left.
+  a signal), then the fork server exits when no child is left.
 
 Each child: a session of its own (as ``Popen(start_new_session=True)``, so
 ``os.killpg(pid, SIGINT)`` reaches it alone), stdout and stderr to its log,
 the given environment, ``sys.argv`` as ``python -m module argv...`` would
-set it, and ``ROV_PARENT_PID`` = the zygote, so the node's ``watch_parent``
-(``PR_SET_PDEATHSIG``) ties it to the zygote, and the zygote's to the
-launcher: a ``kill -9`` of the launcher ends the zygote (SIGTERM), which
+set it, and ``ROV_PARENT_PID`` = the fork server, so the node's ``watch_parent``
+(``PR_SET_PDEATHSIG``) ties it to the fork server, and the fork server's to the
+launcher: a ``kill -9`` of the launcher ends the fork server (SIGTERM), which
 ends the nodes (SIGTERM).
 """
 from __future__ import annotations
@@ -47,12 +47,12 @@ import time
 NODE_MODULES = ("rov_sim.sim_node", "rov_control.trajectory_node", "rov_control.controller_node")
 
 
-# ---- the zygote process ------------------------------------------------------------
+# ---- the fork server process ------------------------------------------------------------
 def _set_title(title: str) -> None:
     """The child's command line as ``ps`` and ``pgrep -f`` show it: what
     ``python -m <module> <argv>`` would show (a node is found by name and by
     its params file, as before). setproctitle (a well-kept library) rewrites
-    the process's argv area; without it the zygote's command line stays."""
+    the process's argv area; without it the fork server's command line stays."""
     try:
         import setproctitle
     except ImportError:  # pragma: no cover - a declared dependency
@@ -153,13 +153,13 @@ def _try_warm(exp) -> float:
         import traceback
 
         traceback.print_exc()
-        print(f"zygote: warm-up failed ({type(exc).__name__}: {exc}); the nodes load "
+        print(f"fork server: warm-up failed ({type(exc).__name__}: {exc}); the nodes load "
               f"their kernels themselves", file=sys.stderr)
         return 0.0
 
 
 def serve(modules=NODE_MODULES, stdin=None, stdout=None) -> int:
-    """The zygote's main: import ``modules``, load the kernels for the
+    """The fork server's main: import ``modules``, load the kernels for the
     experiment on the first line (JSON, or ``null``), say ``ready``, fork the
     nodes of the next line, report their pids and exits; -> 0 when all have
     exited."""
@@ -187,7 +187,7 @@ def serve(modules=NODE_MODULES, stdin=None, stdout=None) -> int:
                              *modules]))
     if run.get("warm"):
         t_warm += _try_warm(run["warm"])
-    print(f"zygote: imports {t_import:.2f} s, kernels {t_warm:.2f} s", file=sys.stderr,
+    print(f"fork server: imports {t_import:.2f} s, kernels {t_warm:.2f} s", file=sys.stderr,
           flush=True)
     print("ready", file=stdout, flush=True)
     line = stdin.readline()
@@ -195,7 +195,7 @@ def serve(modules=NODE_MODULES, stdin=None, stdout=None) -> int:
         return 0
     specs = json.loads(line)
     if threading.active_count() != 1:  # pragma: no cover - a module started a thread
-        print(f"error the zygote has {threading.active_count()} threads; fork is unsafe",
+        print(f"error the fork server has {threading.active_count()} threads; fork is unsafe",
               file=stdout, flush=True)
         return 1
     children = {}
@@ -222,12 +222,12 @@ def serve(modules=NODE_MODULES, stdin=None, stdout=None) -> int:
 
 # ---- the launcher's side -----------------------------------------------------------
 class ForkedNode:
-    """A node process forked by the zygote, with the part of ``Popen``'s API
+    """A node process forked by the fork server, with the part of ``Popen``'s API
     the launcher uses: ``pid``, ``poll()``, ``wait(timeout)``, ``returncode``
-    (the zygote reports the exit; the launcher is not the parent)."""
+    (the fork server reports the exit; the launcher is not the parent)."""
 
-    def __init__(self, name: str, pid: int, zygote: "Zygote"):
-        self.name, self.pid, self._zygote = name, pid, zygote
+    def __init__(self, name: str, pid: int, server: "ForkServer"):
+        self.name, self.pid, self._server = name, pid, server
         self.returncode = None
         self._done = threading.Event()
 
@@ -244,12 +244,12 @@ class ForkedNode:
         return self.returncode
 
 
-class Zygote:
-    """Start the zygote (``python -m rov_bringup.graph.forkserver``) at once, so that its
+class ForkServer:
+    """Start the fork server (``python -m rov_bringup.graph.forkserver``) at once, so that its
     imports overlap the launcher's own start; ``begin(...)`` names the run and
     the experiment whose kernels it loads, ``fork(nodes)`` -> {name: ForkedNode}.
 
-    ``env``: the zygote's own environment (default this process's); each node
+    ``env``: the fork server's own environment (default this process's); each node
     gets the environment of its fork request."""
 
     def __init__(self, env: dict | None = None, modules=NODE_MODULES):
@@ -266,8 +266,8 @@ class Zygote:
         self._nodes: dict[int, ForkedNode] = {}
 
     def begin(self, log_path, warm: dict | None = None, run: str = "") -> None:
-        """The run: its zygote log file, the experiment to load the kernels for
-        (plain data; None: none), and its folder (shown in the zygote's command
+        """The run: its fork server log file, the experiment to load the kernels for
+        (plain data; None: none), and its folder (shown in the fork server's command
         line, for ps and pgrep -f)."""
         self.log_path = log_path
         try:
@@ -288,8 +288,8 @@ class Zygote:
 
     def fork(self, nodes: list[dict]) -> dict:
         """nodes: [{"name", "module", "argv", "env", "log"}] -> {name: ForkedNode}.
-        Blocks until the zygote's imports are done (a start-up timeout is the
-        caller's: a zygote that hangs is killed by ``close``)."""
+        Blocks until the fork server's imports are done (a start-up timeout is the
+        caller's: a fork server that hangs is killed by ``close``)."""
         self._expect("ready")
         self.proc.stdin.write(json.dumps(nodes) + "\n")
         self.proc.stdin.flush()
@@ -297,7 +297,7 @@ class Zygote:
         for _ in nodes:
             _, name, pid = self._expect("pid ").split()
             out[name] = self._nodes[int(pid)] = ForkedNode(name, int(pid), self)
-        self._reader = threading.Thread(target=self._read_exits, name="zygote", daemon=True)
+        self._reader = threading.Thread(target=self._read_exits, name="forkserver", daemon=True)
         self._reader.start()
         return out
 
@@ -308,12 +308,12 @@ class Zygote:
                 node = self._nodes.get(int(parts[1]))
                 if node is not None:
                     node._exited(int(parts[2]))
-        for node in self._nodes.values():  # the zygote went away: its children with it
+        for node in self._nodes.values():  # the fork server went away: its children with it
             if node.returncode is None:
                 node._exited(-15)
 
     def close(self, timeout: float = 5.0):
-        """Let the zygote go (it exits once its children have) and copy its log."""
+        """Let the fork server go (it exits once its children have) and copy its log."""
         try:
             if self.proc.stdin and not self.proc.stdin.closed:
                 self.proc.stdin.close()
@@ -338,15 +338,15 @@ _prestarted: list = []
 
 
 def prestart() -> None:
-    """Start a zygote now, for the next ``take()`` (``rov-bringup run`` calls it
-    first, so the zygote's imports overlap the launcher's own imports and checks)."""
+    """Start a fork server now, for the next ``take()`` (``rov-bringup run`` calls it
+    first, so the fork server's imports overlap the launcher's own imports and checks)."""
     if not _prestarted and hasattr(os, "fork"):
-        _prestarted.append(Zygote())
+        _prestarted.append(ForkServer())
 
 
-def take(env: dict | None = None) -> Zygote:
-    """The prestarted zygote if there is one, else a new one with ``env``."""
-    return _prestarted.pop() if _prestarted else Zygote(env)
+def take(env: dict | None = None) -> ForkServer:
+    """The prestarted fork server if there is one, else a new one with ``env``."""
+    return _prestarted.pop() if _prestarted else ForkServer(env)
 
 
 def main(argv=None) -> int:

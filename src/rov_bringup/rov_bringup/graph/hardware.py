@@ -1,7 +1,7 @@
 """``rov-bringup vehicle``: the trajectory and controller nodes in real time
 against whatever driver publishes ``/rov/odom``, every topic recorded
 (``run_vehicle``; the command's arguments and their checks are
-commands/vehicle.py).
+commands/hardware.py).
 
     rov-bringup vehicle [EXPERIMENT] [--controller NAME] [--arm] [--duration S]
                         [--out DIR] [--silence S] [--foxglove [PORT]]

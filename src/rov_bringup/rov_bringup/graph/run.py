@@ -26,7 +26,7 @@ from rov_bringup.graph.domains import (claim_domain, claim_exact, domain_line, g
                                        use_graph_profiles)
 from rov_bringup.experiment.outcome import (ProgressLine, RunResult, finish_bag,
                                             unfinished_bag_message)
-from rov_bringup.graph.forkserver import take as take_zygote
+from rov_bringup.graph.forkserver import take as take_fork_server
 from rov_bringup.graph.processes import log_tail, read_node_stats, start_node, stop_nodes
 from rov_bringup.experiment.record import resolved_gains, resolved_trajectory_params, run_record
 TOPICS = contract.TOPICS  # the run's topics, recorded
@@ -100,7 +100,7 @@ class _Progress:
 
 
 def _fork_spec(name, params_file, env, log_dir) -> dict:
-    """What the zygote needs to fork node ``name`` as ``start_node`` would start it."""
+    """What the fork server needs to fork node ``name`` as ``start_node`` would start it."""
     return {"name": name, "module": NODES[name][0], "env": env,
             "argv": ["--ros-args", "--params-file", str(params_file)],
             "log": str(log_dir / f"{name}.log")}
@@ -168,10 +168,10 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
             raise
     # the node processes come from one fork server (rov_bringup/graph/forkserver.py), whose
     # imports and kernel loading run while this process sets up its recorder
-    zygote = None
+    fork_server = None
     if fork:
-        zygote = take_zygote(env)   # prestarted by rov-bringup run, or started now
-        zygote.begin(logs / "zygote.log", warm=exp, run=str(run_dir))
+        fork_server = take_fork_server(env)   # prestarted by rov-bringup run, or started now
+        fork_server.begin(logs / "forkserver.log", warm=exp, run=str(run_dir))
     use_graph_profiles()  # this process's participant too (domains.FASTDDS_PROFILES)
     try:
         ctx = Context()
@@ -188,8 +188,8 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
                                                           exp["sensing"]["enabled"]),
                             times="stamp", taps={contract.ODOM: scene.odometry})
     except BaseException:  # the fork server goes too (it forked nothing yet)
-        if zygote is not None:
-            zygote.close()
+        if fork_server is not None:
+            fork_server.close()
         if tap is not None:
             tap.stop()
         raise
@@ -212,9 +212,9 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
         # trajectory node answers no tick before its subscribers are matched
         # (min_subscribers). So no node publishes before all its readers listen.
         order = ("trajectory_node", "controller_node", "sim_node")
-        if zygote is not None:
+        if fork_server is not None:
             try:
-                procs.update(zygote.fork([_fork_spec(n, params_file, env, logs) for n in order]))
+                procs.update(fork_server.fork([_fork_spec(n, params_file, env, logs) for n in order]))
             except RuntimeError as exc:
                 raise RunFailed(f"the nodes could not be started: {exc}") from None
             mark("nodes_forked")
@@ -272,8 +272,8 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
         recorder.add_silent_topics()   # their QoS while the publishers are there
         stop_nodes([procs[n] for n in ("sim_node", "controller_node", "trajectory_node")
                    if n in procs])
-        if zygote is not None:
-            zygote.close()
+        if fork_server is not None:
+            fork_server.close()
         mark("nodes_stopped")
         node_stats = read_node_stats(stats)
         bag_error = None

@@ -1,6 +1,6 @@
 """How a replay pairs recorded odometry with references, as the controller
 node pairs them (offline/replay.py's docstring): ``Pairer`` (``stamp`` and
-``latest``), ``probe_pairing`` (which one ``auto`` takes), ``Answer`` (one
+``latest``), ``probe_pairing`` (which one ``auto`` takes), ``ReplayedCommand`` (one
 pair, answered or held). Pure message logic: the messages come in log-time
 order from the caller (offline/replay.py reads the bag through
 ``play.ordered``), so nothing here opens a bag (tests/test_replay.py)."""
@@ -16,7 +16,7 @@ PROBE_SAMPLES = 100
 PAIRINGS = ("auto", "stamp", "latest")
 
 
-class Answer:
+class ReplayedCommand:
     """One command of the replayed controller: odometry stamp, log time of the
     message that completed the pair, wrench as sent, its body frame id, the
     state row (None if held) and why it was held."""
@@ -104,11 +104,11 @@ class Pairer:
         if self.latest is None or log - self.latest[2] > self.timeout_ns:
             self.core.zero()
             self._miss("stale_reference" if self.latest is not None else "no_reference_yet")
-            return [Answer(stamp, log, self.zero_wrench, item[7], None,
+            return [ReplayedCommand(stamp, log, self.zero_wrench, item[7], None,
                            "stale_reference" if self.latest is not None else "no_reference_yet")]
         return [self._compute(item, self.latest[1], log)]
 
-    def _compute(self, item, ref, log) -> Answer:
+    def _compute(self, item, ref, log) -> ReplayedCommand:
         stamp, pos, quat, nu, world, body, _fid, child = item
         step = self.core.step(stamp, pos, quat, nu, world, body, ref)
         if step.reason is None and self.pairing == "stamp":
@@ -116,8 +116,8 @@ class Pairer:
         return self._answer(step, log, child)
 
     @staticmethod
-    def _answer(step, log, child) -> Answer:
-        return Answer(step.stamp_ns, log, step.tau_out, child, step.state, step.reason)
+    def _answer(step, log, child) -> ReplayedCommand:
+        return ReplayedCommand(step.stamp_ns, log, step.tau_out, child, step.state, step.reason)
 
     def _drain(self, final: bool = False) -> list:
         out = []

@@ -95,13 +95,13 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
         why = ("a bag is written" if writer is not None else "a Trace is kept"
                if trace is not None else None)
         if why is None:
-            from rov_bringup.step import compiled as fused
-            why = fused.unsupported(sim, core, traj)
+            from rov_bringup.step import compiled
+            why = compiled.unsupported(sim, core, traj)
         if why is None:
             if memory is None:   # the loop writes its rows somewhere
                 memory = MemoryRows(sim.k_end + 1)
             memory.step, memory.step_fallback = "compiled", None
-            return _flag_held(core, *fused.run(sim, core, traj, memory, progress))
+            return _flag_held(core, *compiled.run(sim, core, traj, memory, progress))
         if step == "compiled":
             raise ExperimentError(f"step: compiled is not supported for this run ({why})")
         _log.debug("batch run of %r: the Python step loop (%s)", exp.get("name"), why)

@@ -1,6 +1,6 @@
 """The node fork server (rov_bringup/graph/forkserver.py): a child is the node process
 (its argv, environment, session, command line, exit code), and a kill -9 of
-rov-bringup leaves no zygote and no node."""
+rov-bringup leaves no fork server and no node."""
 from __future__ import annotations
 
 import os
@@ -10,17 +10,17 @@ import sys
 from pathlib import Path
 
 from conftest import wait_for
-from rov_bringup.graph.forkserver import Zygote
+from rov_bringup.graph.forkserver import ForkServer
 
 HERE = Path(__file__).resolve().parent
 
 
 def test_a_forked_child_gets_its_argv_env_session_title_and_exit_code(tmp_path):
     env = {**os.environ, "PYTHONPATH": f"{HERE}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
-    z = Zygote(env, modules=("zygote_child",))
+    z = ForkServer(env, modules=("forkserver_child",))
     try:
-        z.begin(tmp_path / "zygote.log", warm=None, run=str(tmp_path))
-        specs = [{"name": f"child{i}", "module": "zygote_child", "argv": ["--x", str(code)],
+        z.begin(tmp_path / "forkserver.log", warm=None, run=str(tmp_path))
+        specs = [{"name": f"child{i}", "module": "forkserver_child", "argv": ["--x", str(code)],
                   "env": {**env, "ROV_TEST_VALUE": f"v{i}"}, "log": str(tmp_path / f"c{i}.log")}
                  for i, code in enumerate((0, 3))]
         nodes = z.fork(specs)
@@ -32,12 +32,12 @@ def test_a_forked_child_gets_its_argv_env_session_title_and_exit_code(tmp_path):
         text = (tmp_path / f"c{i}.log").read_text()
         assert f"argv=['--x', '{code}']" in text and f"env=v{i}" in text, text
         assert f"parent={z.proc.pid}" in text and "sid=True" in text, text
-        assert f"-m zygote_child --x {code}" in text, text   # ps / pgrep -f see the node
+        assert f"-m forkserver_child --x {code}" in text, text   # ps / pgrep -f see the node
     assert z.proc.returncode == 0
-    assert "imports" in (tmp_path / "zygote.log").read_text()
+    assert "imports" in (tmp_path / "forkserver.log").read_text()
 
 
-def test_kill_9_of_rov_bringup_run_leaves_no_zygote_and_no_node(tmp_path):
+def test_kill_9_of_rov_bringup_run_leaves_no_fork_server_and_no_node(tmp_path):
     out = tmp_path / "run"
     bringup = Path(sys.executable).with_name("rov-bringup")
     p = subprocess.Popen([str(bringup), "run", "smoke", "--duration", "60", "--out", str(out)],
@@ -48,7 +48,7 @@ def test_kill_9_of_rov_bringup_run_leaves_no_zygote_and_no_node(tmp_path):
         return [int(x) for x in r.stdout.split() if int(x) != p.pid]
 
     try:
-        # the zygote and the three nodes (each shown with the run's params file)
+        # the fork server and the three nodes (each shown with the run's params file)
         assert wait_for(lambda: len(ours()) >= 4, 60.0), ours()
         assert wait_for(lambda: (out / "stats").is_dir() and any(
             "sim_node" in Path(f"/proc/{q}/cmdline").read_text(errors="replace")

@@ -1,4 +1,4 @@
-"""A stand-in node for tests/test_zygote.py: reports what the fork server gave it."""
+"""A stand-in node for tests/test_graph_forkserver.py: reports what the fork server gave it."""
 import os
 import sys
 
