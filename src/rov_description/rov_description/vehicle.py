@@ -158,20 +158,12 @@ def shipped_vehicles() -> list[str]:
 
 
 def vehicle_path(name_or_path: str | Path) -> Path:
-    """Resolve a shipped vehicle name (``bluerov2_heavy``) or a file path."""
-    p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") or p.exists():
-        if p.is_dir():
-            raise VehicleError(f"vehicle file {p}: is a directory, not a file")
-        if not p.is_file():
-            raise VehicleError(f"vehicle file {p}: not found")
-        return p
-    cand = resources.files("rov_description") / "vehicles" / f"{name_or_path}.yaml"
-    if not cand.is_file():
-        raise VehicleError(
-            f"vehicle {name_or_path!r}: not a file and not a shipped vehicle "
-            f"(shipped: {', '.join(shipped_vehicles())})")
-    return Path(str(cand))
+    """Resolve a shipped vehicle name (``bluerov2_heavy``) or a file path
+    (``yaml12.resolve_file``; VehicleError)."""
+    from .yaml12 import resolve_file
+
+    return resolve_file(name_or_path, resources.files("rov_description") / "vehicles",
+                        "vehicle", shipped_vehicles(), VehicleError)
 
 
 def load_vehicle(name_or_path: str | Path = "bluerov2_heavy") -> Vehicle:

@@ -4,10 +4,12 @@ The difference that matters here: an exponent without its sign (``1.5e3``,
 ``1e3``, ``1.0e7``) is a float in YAML 1.2, a string to PyYAML; rcl reads
 ``-p a:=[1.5e3, 0.0]`` as a double array (checked with rclpy). Used by the
 experiment files (rov_bringup.experiment.spec) and sim_node's start-up check of
-``-p NAME:=VALUE`` (rov_sim.sim_node)."""
+``-p NAME:=VALUE`` (rov_sim.sim_node). ``resolve_file``: a YAML file named
+by a path or by a shipped name (vehicles, experiments, suites)."""
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import yaml
 
@@ -92,3 +94,25 @@ def parse_yaml(text: str):
                                    f"mappings")
             stack.extend((x, depth + 1) for x in (v.values() if isinstance(v, dict) else v))
     return value
+
+
+def resolve_file(name_or_path, shipped_dir, kind: str, shipped: list, error=ValueError,
+                 prefix: str = "") -> Path:
+    """A YAML file given as a path (``*.yaml``, ``*.yml`` or any existing path)
+    or as the name of a shipped ``kind`` (``shipped_dir/<prefix><name>.yaml``);
+    ``error`` with one line otherwise: the path is a folder, is not found, or
+    the name is not shipped (the shipped names listed). The one rule for
+    vehicle, experiment and suite files (tests/test_vehicle.py,
+    tests/test_experiment.py)."""
+    p = Path(str(name_or_path))
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        if p.is_dir():
+            raise error(f"{p}: is a folder, not a YAML file")
+        if not p.is_file():
+            raise error(f"{p}: file not found")
+        return p
+    cand = shipped_dir / f"{prefix}{name_or_path}.yaml"
+    if not cand.is_file():
+        raise error(f"{kind} {name_or_path!r}: not a file and not a shipped {kind} "
+                    f"(shipped: {', '.join(shipped)})")
+    return Path(str(cand))

@@ -1,7 +1,7 @@
 """The argument types more than one sub-command takes (argparse ``type=``
 functions): a bad value is one line naming the option and the allowed range,
-and argparse exits 2 (tests/test_launcher.py, tests/test_play.py,
-tests/test_vehicle_path.py give each sub-command a bad ``--domain``)."""
+and argparse exits 2 (tests/test_commands.py gives each sub-command a bad
+``--domain``)."""
 from __future__ import annotations
 
 import argparse

@@ -35,6 +35,7 @@ import yaml
 from pydantic import Field, field_validator
 from rov_control.reference import TRAJECTORIES as _REFERENCES
 from rov_description.yaml12 import DuplicateKeyError, parse_yaml  # noqa: F401 (parse_yaml: re-exported)
+from rov_description.yaml12 import resolve_file
 from rov_sim import schema
 from rov_sim.schema import (DURATION_MAX, ETA, NU, Rule, SchemaError, SimFields, choice, integer,
                             real, text)
@@ -119,20 +120,12 @@ def shipped_suites() -> list[str]:
 
 
 def _resolve(name_or_path, prefix="") -> Path:
-    p = Path(str(name_or_path))
-    if p.suffix in (".yaml", ".yml") or p.exists():
-        if p.is_dir():
-            raise ExperimentError(f"{p}: is a folder, not a YAML file")
-        if not p.is_file():
-            raise ExperimentError(f"{p}: file not found")
-        return p
-    cand = _shipped_dir() / f"{prefix}{name_or_path}.yaml"
-    if not cand.is_file():
-        avail = shipped_suites() if prefix else shipped_experiments()
-        kind = "suite" if prefix else "experiment"
-        raise ExperimentError(f"{kind} {name_or_path!r}: not a file and not a shipped {kind} "
-                              f"(shipped: {', '.join(avail)})")
-    return Path(str(cand))
+    """An experiment (or, with ``prefix`` "suite_", a suite) file by path or
+    shipped name (``yaml12.resolve_file``; ExperimentError)."""
+    kind = "suite" if prefix else "experiment"
+    return resolve_file(name_or_path, _shipped_dir(), kind,
+                        shipped_suites() if prefix else shipped_experiments(), ExperimentError,
+                        prefix)
 
 
 # ---- reading YAML: rov_description.yaml12 (the 1.2 core schema, no duplicate keys)

@@ -70,6 +70,21 @@ def _released_at(path: Path) -> float | None:
         return None
 
 
+def _try_claim(domain_id: int, lock_dir: Path) -> DomainClaim | None:
+    """Take id ``domain_id``'s lock file (an exclusive flock, held while the claim
+    is open; its mtime set to the claim time) or None when another process holds
+    it: the one way both ``claim_domain`` and ``claim_exact`` claim an id."""
+    path = lock_dir / f"{domain_id}.lock"
+    fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return None
+    os.utime(path)
+    return DomainClaim(domain_id, fd, path)
+
+
 def claim_domain(preferred: int | None = None, *, cooldown_s: float = COOLDOWN_S,
                  lock_dir: Path | None = None) -> DomainClaim:
     """Claim a free domain id: ``preferred`` first if given and it has rested,
@@ -90,15 +105,9 @@ def claim_domain(preferred: int | None = None, *, cooldown_s: float = COOLDOWN_S
     order = [d for d in ids if rested(d)] + sorted((d for d in ids if not rested(d)),
                                                    key=released.get)
     for d in order:
-        path = lock_dir / f"{d}.lock"
-        fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            continue
-        os.utime(path)
-        return DomainClaim(d, fd, path)
+        claim = _try_claim(d, lock_dir)
+        if claim is not None:
+            return claim
     raise RuntimeError(f"no free ROS_DOMAIN_ID in {DOMAIN_MIN}..{DOMAIN_MAX}")
 
 
@@ -147,16 +156,11 @@ def claim_exact(domain_id: int, *, lock_dir: Path | None = None) -> DomainClaim:
     their tools); RuntimeError when another graph of this project holds it."""
     lock_dir = _LOCK_DIR if lock_dir is None else Path(lock_dir)
     lock_dir.mkdir(parents=True, exist_ok=True)
-    path = lock_dir / f"{int(domain_id)}.lock"
-    fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o666)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        os.close(fd)
+    claim = _try_claim(int(domain_id), lock_dir)
+    if claim is None:
         raise RuntimeError(f"ROS_DOMAIN_ID {domain_id} is in use by another graph of this "
-                           f"project (a run, a test): choose another --domain") from None
-    os.utime(path)
-    return DomainClaim(int(domain_id), fd, path)
+                           f"project (a run, a test): choose another --domain")
+    return claim
 
 
 def venv_prefix() -> str:
