@@ -23,9 +23,12 @@ grid     odometry at 10, 20 and 50 Hz x 20, 80 and 150 ms of latency (the
          per sample)
 current  50 Hz / 20 ms and 10 Hz / 150 ms with currents up to 0.5 m/s (each
          horizontal component uniform in +-0.3536 m/s) and twice the waves
-speed    one robust run's CPU time by the Python step loop against the
-         compiled loop of a paper law, and the 1,000 x 60 s wall time at the
-         measured rate on --jobs processes (extrapolated, printed as such)
+speed    one robust run's CPU time by the compiled loop and by the Python
+         step loop (the same compiled law), beside a paper law's compiled run;
+         the compiled robust run against the lockstep graph running the same
+         experiment (control steps per second, one script); the 1,000 x 60 s
+         wall time at the measured rate on --jobs processes (extrapolated,
+         printed as such)
 
 Printed per condition and controller: success (||e_xyz|| <= 0.05 m and the
 geodesic attitude error <= 0.05 rad from T_conv to the end, for >= 10 s:
@@ -167,9 +170,40 @@ def report(results, metas, exps, f_max, verbose=False):
     sys.stdout.flush()
 
 
-def speed(jobs):
-    """CPU of one 60 s robust run (Python step loop) against one paper-law run
-    (compiled loop), and the 1,000 x 60 s wall time at the robust rate."""
+_GRAPH = r"""
+import json, sys, tempfile
+from pathlib import Path
+from rov_bringup.experiment.spec import load_experiment, with_overrides
+from rov_bringup.graph.run import run_graph
+exp = with_overrides(load_experiment("realistic"), {"duration": float(sys.argv[1]),
+                                                    "controller": "robust_ptnftsmc"})
+res = run_graph(exp, Path(tempfile.mkdtemp(prefix="bench_robust_graph_")) / "run", "bench")
+print(json.dumps({"ok": res.ok, "message": res.message, "phases": res.phases,
+                  "control_period": exp["control_period"]}))
+"""
+
+
+def graph_rate(duration):
+    """The lockstep graph running realistic with robust_ptnftsmc (rov_bringup.graph.run,
+    as ``rov-bringup run`` starts it, in its own process): control steps per second
+    of wall time between its first /clock and the simulator's end."""
+    import json
+    import subprocess
+    r = subprocess.run([sys.executable, "-c", _GRAPH, str(duration)], capture_output=True,
+                       text=True, timeout=600)
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    if not out["ok"]:
+        raise RuntimeError(f"graph run failed: {out['message']}")
+    ph = out["phases"]
+    steps = int(round(duration / out["control_period"]))
+    return steps / (ph["sim_done"] - ph["first_clock"])
+
+
+def speed(jobs, graph=True):
+    """One 60 s robust run of realistic: CPU by the compiled loop and by the Python
+    step loop (the same compiled law in both; digests compared), beside a paper
+    law's compiled run; the lockstep graph's control steps per second against the
+    compiled run's; the 1,000 x 60 s wall time at the compiled rate."""
     from rov_bringup.experiment.record import resolved_gains
     from rov_bringup.experiment.spec import with_overrides
     from rov_bringup.step import loop
@@ -177,19 +211,34 @@ def speed(jobs):
 
     base, _ = _base()
     out = {}
-    for ctrl in ("robust_ptnftsmc", "ptnftsmc"):
+    for ctrl, step in (("robust_ptnftsmc", "compiled"), ("robust_ptnftsmc", "python"),
+                       ("ptnftsmc", "compiled")):
         exp = with_overrides(base, {"controller": ctrl})
         g = resolved_gains(exp)
-        loop.simulate(with_overrides(exp, {"duration": 1.0}), g)   # warm (compiled kernels)
+        loop.simulate(with_overrides(exp, {"duration": 1.0}), g, step=step)   # warm
         mem = MemoryRows(int(exp["duration"] / exp["control_period"]) + 2)
-        t0 = time.process_time()
-        loop.simulate(exp, g, memory=mem)
-        out[ctrl] = (time.process_time() - t0, mem.step)
-    r, p = out["robust_ptnftsmc"], out["ptnftsmc"]
-    print(f"one 60 s run of realistic, CPU: robust_ptnftsmc {r[0]:.2f} s ({r[1]} step loop), "
-          f"ptnftsmc {p[0]:.3f} s ({p[1]} step loop): ratio {r[0] / p[0]:.0f}x")
+        t0, w0 = time.process_time(), time.perf_counter()
+        loop.simulate(exp, g, memory=mem, step=step)
+        out[ctrl, step] = (time.process_time() - t0, time.perf_counter() - w0, mem.digest(),
+                           int(round(exp["duration"] / exp["control_period"])))
+    rc, rp, pc = (out["robust_ptnftsmc", "compiled"], out["robust_ptnftsmc", "python"],
+                  out["ptnftsmc", "compiled"])
+    print(f"one 60 s run of realistic, CPU: robust_ptnftsmc {rc[0]:.3f} s (compiled loop), "
+          f"{rp[0]:.2f} s (Python step loop; digests "
+          f"{'identical' if rc[2] == rp[2] else 'DIFFERENT'}); ptnftsmc {pc[0]:.3f} s "
+          f"(compiled loop): robust / ptnftsmc {rc[0] / pc[0]:.1f}x")
+    if graph:
+        g_sps = graph_rate(5.0)
+        us_graph = 1e6 / g_sps
+        us_c = rc[1] / rc[3] * 1e6
+        print(f"lockstep graph (realistic, robust_ptnftsmc, 5 s, run_graph, control steps between "
+              f"the first /clock and the simulator done): {g_sps:.0f} steps/s = {us_graph:.0f} us "
+              f"per control step; the compiled robust run: {us_c:.1f} us per control step "
+              f"(wall), {us_graph / us_c:.0f}x the graph (target >= 100x)")
     print(f"1,000 x 60 s robust runs on {jobs} processes at that rate: "
-          f"~{1000 * r[0] / jobs / 60:.1f} min (extrapolated from one run; target < 5 min)")
+          f"~{1000 * rc[0] / jobs / 60:.1f} min of CPU-bound wall time, metrics not counted "
+          f"(extrapolated from one run; target < 5 min; the study's own wall time is printed "
+          f"above it)")
 
 
 def main(argv=None):
@@ -201,6 +250,7 @@ def main(argv=None):
     ap.add_argument("--rates", default="10,20,50")
     ap.add_argument("--latencies", default="0.02,0.08,0.15")
     ap.add_argument("--verbose", action="store_true", help="one line per run on stderr")
+    ap.add_argument("--no-graph", action="store_true", help="speed: skip the lockstep graph run")
     a = ap.parse_args(argv)
     if a.runs < 1 or a.jobs < 1:
         ap.error("--runs and --jobs must be >= 1")
@@ -228,7 +278,7 @@ def main(argv=None):
         print(f"wall {wall:.0f} s")
         report(res, metas, dict(runs), f_max, a.verbose)
     if "speed" in parts:
-        speed(a.jobs)
+        speed(a.jobs, graph=not a.no_graph)
 
 
 if __name__ == "__main__":

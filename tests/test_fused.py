@@ -19,6 +19,8 @@ from rov_bringup.experiment.spec import (ExperimentError, load_experiment, load_
 from rov_bringup.experiment.record import resolved_gains
 
 LAWS = ("ptnftsmc", "nftsmc", "ftsmc", "ptsmc")
+#: the paper's four and robust_ptnftsmc (its law and state in the compiled step too)
+ALL_LAWS = LAWS + ("robust_ptnftsmc",)
 
 
 def _rows(exp):
@@ -63,11 +65,12 @@ def _suite_runs():
 
 
 @pytest.mark.parametrize("name", sorted(shipped_experiments()))
-@pytest.mark.parametrize("law", LAWS)
+@pytest.mark.parametrize("law", ALL_LAWS)
 def test_compiled_loop_equals_the_python_loop_for_every_shipped_experiment(name, law):
-    """Every shipped experiment with each of the four paper laws: the same
-    recorded numbers (stamps, odometry, reference, wrench, state row, truth,
-    applied wrench and thruster forces), exit and progress calls."""
+    """Every shipped experiment with each of the four paper laws and
+    robust_ptnftsmc: the same recorded numbers (stamps, odometry, reference,
+    wrench, state row with robust's plan and observer columns, truth, applied
+    wrench and thruster forces), exit and progress calls."""
     exp = _short(with_overrides(load_experiment(name), {"controller": law}))
     r, m_py, m_c = _assert_same(exp)
     assert r[0] == "duration reached"
@@ -78,17 +81,24 @@ def test_compiled_loop_equals_the_python_loop_for_every_shipped_experiment(name,
 
 @pytest.mark.parametrize("label, exp", _suite_runs(), ids=[lab for lab, _ in _suite_runs()])
 def test_compiled_loop_equals_the_python_loop_for_every_suite_run(label, exp):
-    """The runs of suites A, B, C and R; robust_ptnftsmc (a numpy law) keeps the
-    Python loop and says why."""
+    """The runs of suites A, B, C and R (suite R's robust_ptnftsmc runs too)."""
     exp = with_overrides(exp, {"duration": 1.0 if exp["control_period"] >= 0.01 else 0.3})
-    if exp["controller"] == "robust_ptnftsmc":
-        m = MemoryRows(_rows(exp))
-        simulate(exp, memory=m)
-        assert m.step == "python" and "robust_ptnftsmc" in m.step_fallback
-        with pytest.raises(ExperimentError, match="step: compiled is not supported"):
-            simulate(exp, memory=MemoryRows(_rows(exp)), step="compiled")
-        return
     _assert_same(exp)
+
+
+@pytest.mark.parametrize("rate, latency", [(10.0, 0.15), (20.0, 0.08), (50.0, 0.02)])
+def test_robust_on_the_delayed_loop_is_the_same_in_both_loops(rate, latency):
+    """robust_ptnftsmc on realistic with slow, late odometry (its predictor over
+    the commands sent, the observer at the sample's time, the plan): both loops
+    record the same numbers for 3 s, and the compiled loop ran."""
+    base = load_experiment("realistic")
+    exp = with_overrides(base, {"controller": "robust_ptnftsmc", "duration": 3.0,
+                                "control_period": 1.0 / rate,
+                                "sensing": dict(base["sensing"], rate_hz=rate,
+                                                latency=latency)})
+    _r, m_py, m_c = _assert_same(exp)
+    assert m_py.step == "python" and m_c.step == "compiled"
+    assert "plan.tc" in m_c.state_names and m_c.has_state[:m_c.n].all()
 
 
 VARIANTS = {
@@ -132,12 +142,10 @@ VARIANTS = {
 
 
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
-@pytest.mark.parametrize("law", LAWS)
+@pytest.mark.parametrize("law", ALL_LAWS)
 def test_compiled_loop_equals_the_python_loop_for_every_option(variant, law):
     ov = dict(VARIANTS[variant])
-    gains = ov.pop("gains", {})
-    if law in ("ftsmc", "nftsmc") and "cv_mode" in gains:
-        gains.pop("cv_mode")
+    gains = dict(ov.pop("gains", {}))
     if law in ("ptnftsmc", "ptsmc") and variant == "tanh_tight_bounded":
         gains["cv_mode"] = "tight"
     exp = with_overrides(load_experiment("smoke"), {"controller": law, "duration": 0.4,
@@ -270,12 +278,14 @@ def test_a_run_without_a_bag_takes_the_compiled_loop_with_the_bags_metrics(tmp_p
     res = run_batch([("s/a", exp), ("s/b", with_overrides(exp, {"controller":
                                                                       "robust_ptnftsmc"}))],
                           tmp_path / "sweep", jobs=1, bags="none")
-    assert [r.info["step"] for r in res] == ["compiled", "python"]
-    assert "robust_ptnftsmc" in res[1].info["step_fallback"]
+    assert [r.info["step"] for r in res] == ["compiled", "compiled"]
     assert res[0].info["digest"] == with_bag.info["digest"]
-    res = run_batch([("s/a", exp)], tmp_path / "sweep2", jobs=1, bags="none",
-                          step="python")
-    assert res[0].info["step"] == "python" and res[0].info["digest"] == with_bag.info["digest"]
+    res2 = run_batch([("s/a", exp), ("s/b", with_overrides(exp, {"controller":
+                                                                       "robust_ptnftsmc"}))],
+                     tmp_path / "sweep2", jobs=1, bags="none", step="python")
+    assert [r.info["step"] for r in res2] == ["python", "python"]
+    assert res2[0].info["digest"] == with_bag.info["digest"]
+    assert res2[1].info["digest"] == res[1].info["digest"]
 
 
 def test_without_compilation_the_python_loop_runs_and_says_why():

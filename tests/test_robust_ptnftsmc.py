@@ -11,9 +11,11 @@ import pytest
 from rov_description import load_vehicle
 from rov_description import model as M
 from rov_description.frames import euler_to_quat, quat_angle_between, quat_mul
+from rov_description.kernels import P_DL
 from rov_description.model import VehicleModel
 from rov_control.controllers import (ControllerConfigError, Measurement, Reference,
                                      available_controllers, default_params, load_controller)
+from rov_control.controllers import robust_kernel as rk
 from rov_control.controllers import so3
 from rov_control.controllers.robust_ptnftsmc import InfeasibleTcError, RobustPTNFTSMC
 from rov_control.measurement import AttitudeUnwrapper, measurement_from_state
@@ -250,13 +252,14 @@ def test_filter_bandwidths_scale_with_a_longer_control_period_only():
     """With filter_reference_period 0.02 s: at or below it the bandwidths are the
     gains exactly; at 20 Hz they are x sqrt(0.02 / 0.05); 0 (the default: the
     model predictor's filter needs no scaling, docs) turns the scaling off."""
-    a = make(control_period=0.02, filter_reference_period=0.02)
-    assert (a._wfp, a._wfv) == (8.0, 6.0)
-    assert make(control_period=0.01, filter_reference_period=0.02)._wfp == 8.0
-    assert make(control_period=0.05)._wfp == 8.0
-    b = make(control_period=0.05, filter_reference_period=0.02)
-    assert b._wfp == pytest.approx(8.0 * math.sqrt(0.4)) and b._wfv == pytest.approx(6.0 * math.sqrt(0.4))
-    assert make(control_period=0.05, filter_reference_period=0.0)._wfp == 8.0
+    def bw(c):
+        return c._kv[rk.K_WFP], c._kv[rk.K_WFV]
+    assert bw(make(control_period=0.02, filter_reference_period=0.02)) == (8.0, 6.0)
+    assert bw(make(control_period=0.01, filter_reference_period=0.02))[0] == 8.0
+    assert bw(make(control_period=0.05))[0] == 8.0
+    wp, wv = bw(make(control_period=0.05, filter_reference_period=0.02))
+    assert wp == pytest.approx(8.0 * math.sqrt(0.4)) and wv == pytest.approx(6.0 * math.sqrt(0.4))
+    assert bw(make(control_period=0.05, filter_reference_period=0.0))[0] == 8.0
 
 
 # ---- the state row's extras (opt-in) ------------------------------------------------------
@@ -282,7 +285,7 @@ def test_state_extras_are_opt_in_and_carry_the_plan():
         assert row["plan.tc"] == extra.ctrl.tc and row["plan.tc_min"] == extra.ctrl.tc_min
         assert row["plan.tc"] >= row["plan.tc_min"] > 0.1
         assert row["plan.t"] == pytest.approx(0.02 * k)
-        assert [row[f"d_hat.{d}"] for d in contract.DOFS] == extra.ctrl._d_hat.tolist()
+        assert [row[f"d_hat.{d}"] for d in contract.DOFS] == extra.ctrl.d_hat.tolist()
     for name in ("ptnftsmc", "nftsmc", "ftsmc", "ptsmc"):
         cls = load_controller(name)
         c1 = ControllerCore(cls(MODEL, default_params(name)))
@@ -567,10 +570,10 @@ def test_model_predictor_makes_the_delayed_nominal_loop_exact_and_the_kinematic_
 
 def test_non_finite_internal_state_is_held_counted_and_fails_the_run(monkeypatch):
     """An internal value that goes non-finite (here the nominal model's damping,
-    forced to inf from the 20th step) raises LawNonFinite: the core answers with
-    the last safe command, counts it, the law restarts its observer and filter, and
-    the batch run ends as an error naming the held steps; NaN never reaches the
-    plant."""
+    forced to inf from the 20th step) is held: the core answers with the last safe
+    command, counts it, the law restarts its observer and filter; a batch run whose
+    law is non-finite (the damping inf from the start) ends as an error naming the
+    held steps, on both step loops; NaN never reaches the plant."""
     from rov_control.controllers.base import LawNonFinite
     from rov_control.core import ControllerCore
     ctrl = make()
@@ -578,9 +581,12 @@ def test_non_finite_internal_state_is_held_counted_and_fails_the_run(monkeypatch
     ref = Reference(np.zeros(6), np.zeros(6), np.zeros(6))
     q = np.array([1.0, 0.0, 0.0, 0.0])
     last = None
+    bad_P = ctrl.model.P.copy()
+    bad_P[P_DL:P_DL + 6] = np.inf
+    bad_P.setflags(write=False)
     for k in range(40):
         if k == 20:
-            monkeypatch.setattr(ctrl.model, "damping", lambda nu: np.full(6, np.inf))
+            monkeypatch.setattr(ctrl.model, "P", bad_P)
         st = core.step(k * 20_000_000, [1.0, 0.0, 0.0], q, np.zeros(6), "odom_ned",
                        "base_link_frd", ref)
         assert np.isfinite(st.tau).all()
@@ -589,7 +595,7 @@ def test_non_finite_internal_state_is_held_counted_and_fails_the_run(monkeypatch
         else:
             last = st.tau
     assert core.rejected == {"law_non_finite": 20} and ctrl.n_nonfinite == 20
-    assert ctrl._z is None and ctrl._pf is None      # restarted
+    assert ctrl.restarted                             # the observer and filter restart
     from rov_bringup.step import loop as batch
     monkeypatch.undo()
     exp = _realistic(50.0, 0.02, duration=1.0)
@@ -597,17 +603,12 @@ def test_non_finite_internal_state_is_held_counted_and_fails_the_run(monkeypatch
 
     def cores(exp, gains=None):
         sim, core, traj = real(exp, gains)
-        n = [0]
-        orig = core.ctrl._n
-
-        def bad(nu, R):
-            n[0] += 1
-            return orig(nu, R) * (np.inf if n[0] > 40 else 1.0)
-        core.ctrl._n = bad
+        core.ctrl.model.P = bad_P
         return sim, core, traj
     monkeypatch.setattr(batch, "make_cores", cores)
-    msg, _ = batch.simulate(exp)
-    assert msg.startswith("error: the controller's law was non-finite at "), msg
+    for step in ("python", "compiled"):
+        msg, _ = batch.simulate(exp, step=step)
+        assert msg.startswith("error: the controller's law was non-finite at "), (step, msg)
 
 
 def test_smallest_feasible_tc_on_the_thrust_envelope():
@@ -622,8 +623,9 @@ def test_smallest_feasible_tc_on_the_thrust_envelope():
     for d in (1.0, 3.0, 8.0):
         xi, xi_dot, parts = ctrl._errors(meas_of([d, 0.5 * d, 0.2 * d, 0.3, -0.2, 0.5],
                                                  np.zeros(6)), ref)
-        tmin = ctrl._tc_min(xi, xi_dot, parts)
-        share = ctrl._demand_thrusters(np.array([tmin, 0.9 * tmin]), xi, xi_dot, parts)
+        tmin = rk.tc_min(xi, xi_dot, parts, ctrl.model.P, ctrl._kv)
+        share = [rk.peak_share(T, xi, xi_dot, parts, ctrl.model.P, ctrl._kv, np.inf)
+                 for T in (tmin, 0.9 * tmin)]
         assert cap * 0.97 <= share[0] <= cap < share[1]
         assert tmin > prev
         prev = tmin

@@ -99,8 +99,6 @@ class ControllerCore:
         self._seed = _seed(euler_seed)
         self.ci, self.cf, self.last_tau = cstep.new_state()
         cstep.seed_state(self.ci, self.cf, self._seed)
-        #: the law's own persistent state (empty for the paper's four laws)
-        self.law_state = _EMPTY
         self._other: dict[str, int] = {}   # rejects counted outside the compiled step
         self._work = (np.empty(18), np.empty(4), np.empty(6), np.empty(6), np.empty((5, 6)),
                       np.empty(6))
@@ -117,11 +115,17 @@ class ControllerCore:
 
     # ---- the state, read -------------------------------------------------------------
     @property
+    def law_state(self) -> np.ndarray:
+        """The law's own persistent state: the plugin's ``law_state`` array (stepped
+        in place; reset by its reset), empty for the paper's four static laws."""
+        return getattr(self.ctrl, "law_state", _EMPTY)
+
+    @property
     def rejected(self) -> dict[str, int]:
         """Rejected inputs by reason (those of the compiled step, then the others)."""
         out = {}
-        for reason, slot in (("odometry", cstep.CI_REJ_ODOM), ("law_non_finite",
-                                                                cstep.CI_REJ_LAW)):
+        for reason, slot in (("odometry", cstep.CI_REJ_ODOM), ("law_non_finite", cstep.CI_REJ_LAW),
+                             ("infeasible_tc", cstep.CI_REJ_TC)):
             if self.ci[slot]:
                 out[reason] = int(self.ci[slot])
         for reason, n in self._other.items():
@@ -248,7 +252,13 @@ class ControllerCore:
 
     def _held(self, stamp_ns, body, code, inputs) -> Step:
         """The answer to an input the compiled step refused (already counted)."""
-        return self._answer_held(stamp_ns, body, cstep.REASONS[code], _detail(code, *inputs))
+        if code == cstep.INFEASIBLE_TC:
+            detail = self.ctrl.infeasible_message()
+        elif code == cstep.BAD_TIME:
+            detail = f"stamp {stamp_ns * 1e-9:.9f} s: the law's time must not decrease"
+        else:
+            detail = _detail(code, *inputs)
+        return self._answer_held(stamp_ns, body, cstep.REASONS[code], detail)
 
     def _answer_held(self, stamp_ns, body, reason, detail) -> Step:
         tau = self.last_tau.copy()

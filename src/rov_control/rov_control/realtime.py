@@ -18,6 +18,8 @@ NaN or future stamps does.
 """
 from __future__ import annotations
 
+import statistics
+from collections import deque
 from typing import NamedTuple
 
 import numpy as np
@@ -46,8 +48,48 @@ class Answer(NamedTuple):
 _ZERO = np.zeros(6)
 
 
+class LoopTiming:
+    """The loop a real vehicle gives, from the odometry's stamps against the node
+    clock: the period (median of the last ``n`` differences of accepted stamps)
+    and the latency (median of the last ``n`` ages, clock - stamp, at arrival).
+    A median, so one late burst, a dropped sample or a scheduling hiccup does not
+    move it (tests/test_robust_loop_timing.py). None until ``min_samples``."""
+
+    def __init__(self, n: int = 21, min_samples: int = 5):
+        self.ages: deque = deque(maxlen=n)
+        self.gaps: deque = deque(maxlen=n)
+        self.min_samples = min_samples
+        self.last_ns: int | None = None
+
+    def add(self, stamp_ns: int, now_ns: int) -> None:
+        self.ages.append(max(0, now_ns - stamp_ns))
+        if self.last_ns is not None and stamp_ns > self.last_ns:
+            self.gaps.append(stamp_ns - self.last_ns)
+        self.last_ns = stamp_ns
+
+    @property
+    def latency_s(self) -> float | None:
+        if len(self.ages) < self.min_samples:
+            return None
+        return statistics.median(self.ages) * 1e-9
+
+    @property
+    def period_s(self) -> float | None:
+        if len(self.gaps) < self.min_samples:
+            return None
+        return statistics.median(self.gaps) * 1e-9
+
+
 class RealtimeController:
-    """Real-time odometry/reference handling around a ``ControllerCore``."""
+    """Real-time odometry/reference handling around a ``ControllerCore``.
+
+    A plugin with ``set_loop(period, latency)`` (robust_ptnftsmc: a law that
+    predicts over the odometry's age) gets the loop measured from the stamps
+    (``LoopTiming``) before every step, once enough samples have arrived (its
+    configured ``control_period`` and ``latency`` until then); it is stepped at
+    the sample's stamp plus that latency (the time its command goes out, never
+    going back), with the reference for that time. The paper's laws are
+    stepped at the stamp, with the reference for it."""
 
     def __init__(self, core, timeout_s: float, future_tolerance_s: float):
         self.core = core
@@ -64,6 +106,10 @@ class RealtimeController:
         self.body_frame = BODY_FRAME
         self.seen = False          # a valid odometry arrived: a zero can be addressed
         self.zeroed = False        # the watchdog has commanded zero since the last good step
+        #: the period and latency of the odometry, measured (``LoopTiming``)
+        self.timing = LoopTiming()
+        self._loop = getattr(core.ctrl, "set_loop", None)
+        self._t_law_ns: int | None = None   # the last time the law was stepped at
 
     @property
     def timeout_ns(self) -> int:
@@ -119,6 +165,7 @@ class RealtimeController:
             if bad[0] == "stale":
                 self.core.zero()       # a command for an old state is no command
             return self._hold(now_ns, child, *bad)
+        self.timing.add(stamp, now_ns)
         if not self.armed:
             # disarmed: the zero wrench, but only for odometry the core would take,
             # so that arming needs valid data (not merely a fresh stamp)
@@ -127,7 +174,8 @@ class RealtimeController:
                 return self._hold(now_ns, child, "odometry", why)
             self._good(stamp, child)
             return Answer(stamp, _ZERO, child)
-        ref = self.track.at(stamp, self.timeout_ns)   # the reference for this stamp
+        t_law = self._law_time(stamp)
+        ref = self.track.at(t_law, self.timeout_ns)   # the reference for that time
         if ref is None:
             why = odometry_refusal(pos, quat, nu, world, body, self.core.unwrapper)
             if why is not None:
@@ -135,12 +183,27 @@ class RealtimeController:
             self._good(stamp, child)
             self.core.zero()
             return Answer(stamp, _ZERO, child)
-        step = self.core.step(stamp, pos, quat, nu, world, body, ref)
+        step = self.core.step(t_law, pos, quat, nu, world, body, ref)
         if step.reason is not None:   # rejected by the core: held, zero once stale
             return self._held(now_ns, child, step.reason, step.detail)
+        self._t_law_ns = t_law
         self._good(stamp, child)
         self.zeroed = False
         return Answer(stamp, step.tau_out, child, step.state)
+
+    def _law_time(self, stamp_ns: int) -> int:
+        """The time the law is stepped at: the stamp; for a plugin with set_loop,
+        the measured loop handed to it and the stamp plus the latency it uses
+        (after the last step's time, so its clock never goes back)."""
+        if self._loop is None:
+            return stamp_ns
+        period, latency = self.timing.period_s, self.timing.latency_s
+        if period is not None and latency is not None:
+            self._loop(period, latency)
+        t = stamp_ns + int(round(self.core.ctrl.loop[1] * 1e9))
+        if self._t_law_ns is not None and t <= self._t_law_ns:
+            t = self._t_law_ns + 1
+        return t
 
     def _good(self, stamp_ns: int, child: str) -> None:
         self.good_ns = stamp_ns
@@ -189,6 +252,7 @@ class RealtimeController:
             return False, (f"not armed: no reference on {reference_topic} within timeout = "
                            f"{self.timeout_s} s")
         self.armed, self.arm_ns = True, now_ns
+        self._t_law_ns = None
         self.track.clear()      # references from before arming are the trajectory's t = 0 hold
         self.core.zero()
         self.zeroed = False

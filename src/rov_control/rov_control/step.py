@@ -38,23 +38,28 @@ from .controllers import ftsmc as _ftsmc
 from .controllers import nftsmc as _nftsmc
 from .controllers import ptnftsmc as _ptnftsmc
 from .controllers import ptsmc as _ptsmc
+from .controllers import robust_loop as _robust
 from .controllers.base import _all_finite, _wrench
 from .measurement import COS_THETA_MIN_MEAS, _measurement
 from .messages import QUAT_NORM_TOLERANCE, _state_row
 
 # ---- slots of ci (int64) -----------------------------------------------------------------
-(CI_HAS_REF, CI_NREJ, CI_REJ_ODOM, CI_REJ_LAW, CI_NSTEPS, CI_NBOUNDED, CI_SIZE) = range(7)
+(CI_HAS_REF, CI_NREJ, CI_REJ_ODOM, CI_REJ_LAW, CI_NSTEPS, CI_NBOUNDED, CI_REJ_TC,
+ CI_SIZE) = range(8)
 # ---- slots of cf (float64): the Euler triple the next sample is unwrapped closest to ------
 (CF_REF0, CF_REF1, CF_REF2, CF_SIZE) = range(4)
 
 #: what a step answers: OK, or why the input was refused (the last safe command held)
 (OK, BAD_QUATERNION, BAD_ORIENTATION, BAD_POSITION, BAD_TWIST, BAD_INPUT,
- LAW_NON_FINITE) = range(7)
+ LAW_NON_FINITE, INFEASIBLE_TC, BAD_TIME) = range(9)
 #: the reject reason counted for each code (ControllerCore.rejected)
-REASONS = (None, "odometry", "odometry", "odometry", "odometry", "odometry", "law_non_finite")
+REASONS = (None, "odometry", "odometry", "odometry", "odometry", "odometry", "law_non_finite",
+           "infeasible_tc", "odometry")
 
-#: the compiled laws, by law id: ``law`` has one branch per entry (module names)
-LAWS = ("ptnftsmc", "nftsmc", "ftsmc", "ptsmc")
+#: the compiled laws, by law id: ``law`` has one branch per entry (module names);
+#: robust_ptnftsmc (``ROBUST``) forms its wrench itself (``robust_law``)
+LAWS = ("ptnftsmc", "nftsmc", "ftsmc", "ptsmc", "robust_ptnftsmc")
+ROBUST = 4
 #: the law id of a plugin with no compiled law here (its law runs in Python)
 NO_LAW = -1
 
@@ -66,6 +71,11 @@ def law_id(controller) -> int:
 
     from .controllers.base import Controller
 
+    from .controllers.robust_ptnftsmc import RobustPTNFTSMC
+
+    if type(controller).compute is RobustPTNFTSMC.compute and \
+            getattr(controller, "COMPILED_LAW", None) == LAWS[ROBUST]:
+        return ROBUST
     if type(controller).compute is not Controller.compute:
         return NO_LAW
     kernels = [py_func(m._law_kernel) for m in (_ptnftsmc, _nftsmc, _ftsmc, _ptsmc)]
@@ -95,6 +105,8 @@ def hold(ci, code):
     ci[CI_NREJ] += 1
     if code == LAW_NON_FINITE:
         ci[CI_REJ_LAW] += 1
+    elif code == INFEASIBLE_TC:
+        ci[CI_REJ_TC] += 1
     else:
         ci[CI_REJ_ODOM] += 1
 
@@ -177,6 +189,44 @@ def post_law(lout, xo, P, mo, e, e_dot, bound, sat_out, tau_max, ci, tau_raw, ta
 
 
 @njit
+def robust_law(t, mo, q_unit, eta_d, eta_d_dot, eta_d_ddot, P, kv, bound, sat_out, tau_max,
+               ci, ls, tau_raw, tau, row, last_tau):
+    """robust_ptnftsmc's step after pre_law (``robust_loop.robust_step`` on the
+    sample's position, unit quaternion and twist, its state ``ls``, its constants
+    ``kv``): the wrench it bounds itself, the state row (STATE_NAMES, then the
+    plugin's STATE_EXTRA when the row has room: plan.tc, plan.tc_min (-1 for inf),
+    plan.t, d_hat) and the last safe command. -> OK, LAW_NON_FINITE (held, its
+    state restarted), INFEASIBLE_TC (tc_policy 'error') or BAD_TIME (t went back)."""
+    o6 = np.empty((6, 6))
+    r = _robust.robust_step(t, True, mo[0:3], q_unit, mo[6:12], eta_d, eta_d_dot, eta_d_ddot,
+                            P, kv, ls, bound, sat_out, tau_max, tau_raw, tau, o6)
+    if r == _robust.R_BAD_TIME:
+        return BAD_TIME
+    if r == _robust.R_NON_FINITE:
+        return LAW_NON_FINITE
+    if r == _robust.R_INFEASIBLE:
+        return INFEASIBLE_TC
+    acted = ls[_robust.S_ACTED] != 0.0
+    ci[CI_NSTEPS] += 1
+    if acted:
+        ci[CI_NBOUNDED] += 1
+    _state_row(row, o6[0], o6[1], o6[2], o6[3], np.zeros(6), o6[4], tau_raw,
+               1.0 if acted else 0.0, float(ci[CI_NREJ]))
+    if row.shape[0] >= 53:
+        tcm = ls[_robust.S_TCMIN]
+        row[44] = ls[_robust.S_T]
+        row[45] = tcm if math.isfinite(tcm) else -1.0
+        row[46] = ls[_robust.S_TREL]
+        for j in range(6):
+            row[47 + j] = o6[5, j]
+    if not _all_finite(row):
+        return LAW_NON_FINITE   # a raw wrench that overflowed: every published value is finite
+    for j in range(6):
+        last_tau[j] = tau[j]
+    return OK
+
+
+@njit
 def control_step(lid, t, p, q, nu, eta_d, eta_d_dot, eta_d_ddot, normalised, ci, cf, P, kv,
                  bound, sat_out, tau_max, ls, mo, q_unit, e, e_dot, lout, xo, tau_raw, tau,
                  row, last_tau):
@@ -186,9 +236,13 @@ def control_step(lid, t, p, q, nu, eta_d, eta_d_dot, eta_d_ddot, normalised, ci,
     code = pre_law(p, q, nu, eta_d, eta_d_dot, eta_d_ddot, ci, cf, normalised, mo, q_unit, e,
                    e_dot)
     if code == OK:
-        law(lid, t, e, e_dot, eta_d_ddot, mo, last_tau, kv, ls, lout, xo)
-        code = post_law(lout, xo, P, mo, e, e_dot, bound, sat_out, tau_max, ci, tau_raw, tau,
-                        row, last_tau)
+        if lid == ROBUST:
+            code = robust_law(t, mo, q_unit, eta_d, eta_d_dot, eta_d_ddot, P, kv, bound,
+                              sat_out, tau_max, ci, ls, tau_raw, tau, row, last_tau)
+        else:
+            law(lid, t, e, e_dot, eta_d_ddot, mo, last_tau, kv, ls, lout, xo)
+            code = post_law(lout, xo, P, mo, e, e_dot, bound, sat_out, tau_max, ci, tau_raw,
+                            tau, row, last_tau)
     if code != OK:
         hold(ci, code)
     return code

@@ -39,7 +39,7 @@ What it does not do, and where ``simulate`` runs the Python loop instead
 run's result as ``step_fallback``): writing a bag (the engine writes bags
 with the Python loop: a run with a bag is a run to look at, not one of a
 thousand), a ``Trace``, a controller without a compiled law
-(``rov_control.step.LAWS``; robust_ptnftsmc's law is numpy today), a
+(``rov_control.step.LAWS``: the paper's four and robust_ptnftsmc), a
 trajectory other than the four shipped, a run without an end
 (``duration`` 0), and frames other than NED/FRD (the batch engine's).
 
@@ -60,7 +60,7 @@ import numpy as np
 
 from rov_control.controllers.base import _all_finite
 from rov_control.reference import reference_into
-from rov_control.step import NO_LAW, OK, control_step
+from rov_control.step import NO_LAW, OK, ROBUST, control_step
 from rov_description.kernels import clip_box, njit
 from rov_sim.actuators import thrusters_advance_steps, thrusters_command
 from rov_sim.plant import _rk4_steps
@@ -239,7 +239,7 @@ def unsupported(sim, core, traj) -> str | None:
         return "controller core: not the batch engine's ControllerCore"
     if core.law_id == NO_LAW:
         return f"controller {ctrl.name!r}: no compiled law (rov_control.step.LAWS)"
-    if core.state_names != STATE_NAMES:
+    if core.state_names != STATE_NAMES and core.law_id != ROBUST:
         return f"controller {ctrl.name!r}: state extras (the loop writes the 44 STATE_NAMES)"
     if type(sim) is not SimCore or type(sim.plant) is not Plant:
         return "simulator: not SimCore with the compiled Plant"

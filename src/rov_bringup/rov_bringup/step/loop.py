@@ -101,6 +101,7 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
             if memory is None:   # the loop writes its rows somewhere
                 memory = MemoryRows(sim.k_end + 1)
             memory.step, memory.step_fallback = "compiled", None
+            memory.use_state_names(core.state_names)
             return _flag_held(core, *compiled.run(sim, core, traj, memory, progress))
         if step == "compiled":
             raise ExperimentError(f"step: compiled is not supported for this run ({why})")

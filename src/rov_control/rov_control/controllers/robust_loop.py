@@ -1,0 +1,484 @@
+"""robust_ptnftsmc's step, compiled (``robust_step``): the filter and the
+disturbance observer at the sample's time, the commands already sent through
+the thrusters' lag, the state predictor, the plan, the sliding surface and the
+bounded wrench, over the constants ``kv`` and the state ``ls`` whose slots
+robust_kernel names (its docstring says who calls this and why it is one
+function). The equations and their sources: robust_ptnftsmc.py and
+docs/controllers.md."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rov_description.kernels import P_M, njit, nu_dot as _nu_dot
+from rov_description.thrusters import alloc_kernel
+
+from .robust_kernel import (H_W, K_AGE, K_BLEND, K_DBAR_F, K_DBAR_M, K_DLIM, K_ETAK, K_H, K_K,
+                            K_KPHI, K_L, K_LAM, K_LAT, K_LEAD, K_MAXIT, K_NMRR, K_NMRT, K_NMTR,
+                            K_NMTT, K_NTHR, K_PHI0, K_POLICY, K_PRED_MODEL, K_RHO, K_SW, K_TA,
+                            K_TC, K_TC_MARGIN, K_THR, K_TLIM, K_TOL, K_TV, K_WFP, K_WFV, PA_AD,
+                            PA_R, PA_SIZE, PA_V, PA_W, S_A, S_ACTED, S_APREV, S_DHAT, S_DHPREV,
+                            S_HAS_F, S_HAS_PREV, S_HAS_TLAST, S_HAS_TM, S_HAS_Z, S_HCAP, S_HIST,
+                            S_HN, S_MNUPREV, S_NBOUNDED, S_NNONFINITE, S_NPREV, S_NSTEPS,
+                            S_NULAST, S_PF, S_PHI, S_PLANNED, S_QLAST, S_REACH, S_SIGMA, S_T,
+                            S_T0, S_TAUA, S_TCMIN, S_TIME, S_TLAST, S_TM_LAST, S_TREL, S_TV_PLAN,
+                            S_V, S_VF, S_Z, SW_SAT, SW_TANH, _G_inv, _M6, _arr_slots, _m3, _mT3,
+                            _n_of, _quat_mul, _quat_R, _rotvec_quat, errors, nu_dot_cmd, profile,
+                            tc_min)
+
+#: s, the predictor's longest sub-step (semi-implicit Euler on the nominal model)
+PREDICT_STEP = 0.01
+
+# ---- what robust_step answers ------------------------------------------------------------
+R_OK, R_BAD_TIME, R_NON_FINITE, R_INFEASIBLE = 0, 1, 2, 3
+
+# ---- the commands already sent: the thrusters' lag, the observer's wrench, the predictor -----
+@njit
+def _command_at(ls, t, c):
+    """c = the wrench commanded at time t (the last step issued at or before t; zero
+    before the first) -> the time of the next command after t (inf if none)."""
+    for j in range(6):
+        c[j] = 0.0
+    nh = int(ls[S_HN])
+    for i in range(nh):
+        o = S_HIST + H_W * i
+        if ls[o] <= t + 1e-12:
+            for j in range(6):
+                c[j] = ls[o + 1 + j]
+        else:
+            return ls[o]
+    return math.inf
+
+
+@njit
+def _lag(a, c, dt, Ta, mean):
+    """The thrusters' first-order lag (T_a) from wrench a towards the command c over
+    dt: a becomes its value at the end (in place), mean its mean over dt."""
+    if Ta <= 0.0:
+        for j in range(6):
+            a[j] = c[j]
+            mean[j] = c[j]
+        return
+    if dt <= 0.0:
+        for j in range(6):
+            mean[j] = a[j]
+        return
+    r = math.exp(-dt / Ta)
+    k = (Ta / dt) * (1.0 - r)
+    for j in range(6):
+        d = a[j] - c[j]
+        mean[j] = c[j] + d * k
+        a[j] = c[j] + d * r
+
+
+@njit
+def _applied_mean(ls, a, t0, t1, Ta, mean):
+    """The wrench the thrusters gave over [t0, t1] as the lag model has it, from lag
+    state a at t0 (updated in place to t1) through the commands sent -> mean."""
+    if t1 <= t0:
+        for j in range(6):
+            mean[j] = a[j]
+        return
+    total = np.zeros(6)
+    c, m = np.empty(6), np.empty(6)
+    t = t0
+    while t < t1 - 1e-12:
+        nxt = _command_at(ls, t, c)
+        te = min(t1, nxt)
+        _lag(a, c, te - t, Ta, m)
+        for j in range(6):
+            total[j] += (te - t) * m[j]
+        t = te
+    for j in range(6):
+        mean[j] = total[j] / (t1 - t0)
+
+
+@njit
+def _predict(ls, P, p, q, nu, a0, t0, t1, d_hat, Ta, po, qo, vo, wo):
+    """The state predictor (docs): the nominal model of eq. (2) with the observer's
+    d_hat, driven by the commands already sent through the thrusters' lag, from
+    the sample's time t0 to t1 (semi-implicit Euler, sub-steps of at most
+    PREDICT_STEP s, split at each command change) -> (po, qo, vo NED, wo)."""
+    a = a0.copy()
+    qq = q.copy()
+    n = nu.copy()
+    for j in range(3):
+        po[j] = p[j]
+    R = np.empty((3, 3))
+    _quat_R(qq, R)
+    vw = np.empty(3)
+    _m3(R, n[0:3], vw)
+    c, m = np.empty(6), np.empty(6)
+    nn = np.empty(6)
+    dq, qn = np.empty(4), np.empty(4)
+    vn = np.empty(3)
+    t = t0
+    while t < t1 - 1e-12:
+        nxt = _command_at(ls, t, c)
+        te = min(t1, nxt, t + PREDICT_STEP)
+        dt = te - t
+        _lag(a, c, dt, Ta, m)
+        _quat_R(qq, R)
+        nd = _nu_dot(P, R[2, 0], R[2, 1], R[2, 2], n[0], n[1], n[2], n[3], n[4], n[5],
+                     m[0] + d_hat[0], m[1] + d_hat[1], m[2] + d_hat[2], m[3] + d_hat[3],
+                     m[4] + d_hat[4], m[5] + d_hat[5])
+        for j in range(6):
+            nn[j] = n[j] + dt * nd[j]
+        _rotvec_quat(dt * 0.5 * (n[3] + nn[3]), dt * 0.5 * (n[4] + nn[4]),
+                     dt * 0.5 * (n[5] + nn[5]), dq)
+        _quat_mul(qq, dq, qn)
+        _quat_R(qn, R)
+        _m3(R, nn[0:3], vn)
+        for j in range(3):
+            po[j] = po[j] + 0.5 * dt * (vw[j] + vn[j])
+            vw[j] = vn[j]
+        for j in range(4):
+            qq[j] = qn[j]
+        for j in range(6):
+            n[j] = nn[j]
+        t = te
+    for j in range(4):
+        qo[j] = qq[j]
+    for j in range(3):
+        vo[j] = vw[j]
+        wo[j] = n[3 + j]
+
+
+@njit
+def restart(ls):
+    """Forget the internal state after the non-finite guard acted (the plan stays):
+    the next step starts the observer and the filter again."""
+    ls[S_HAS_Z] = 0.0
+    ls[S_HAS_PREV] = 0.0
+    ls[S_HAS_F] = 0.0
+    ls[S_HAS_TM] = 0.0
+    ls[S_HN] = 0.0
+    for j in range(3):
+        ls[S_APREV + j] = 0.0
+    for j in range(6):
+        ls[S_TAUA + j] = 0.0
+
+
+@njit
+def reset(ls, cap):
+    """A fresh state (no plan, no history) with room for ``cap`` commands."""
+    ls[:] = 0.0
+    ls[S_HCAP] = cap
+    ls[S_TCMIN] = math.nan
+    ls[S_T] = math.nan
+
+
+@njit
+def _finite(a):
+    for j in range(a.shape[0]):
+        if not math.isfinite(a[j]):
+            return False
+    return True
+
+
+# ---- the step --------------------------------------------------------------------------------
+@njit
+def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv, ls, bound,
+                sat_out, tau_max, tau_raw, tau, o6):
+    """One step of robust_ptnftsmc at time t (s; ``use_t`` False: steps of
+    control_period are counted) from the sample (NED position, unit quaternion,
+    FRD twist), ``latency`` old, and the reference at t. Fills tau (the bounded
+    wrench), tau_raw, and o6 (6 x 6: e, e_dot, sigma, reaching, phase, d_hat);
+    ls[S_TREL], ls[S_T], ls[S_TCMIN] and ls[S_PHI:] hold the rest of the answer.
+    -> R_OK (ls[S_ACTED]: whether the bound changed the wrench), R_BAD_TIME (t went back; nothing changed), R_NON_FINITE
+    (held: the internal state restarted, counted), R_INFEASIBLE (tc_policy
+    'error' and Tc below the smallest feasible one: ls[S_TCMIN] has it)."""
+    h = kv[K_H]
+    # ---- the time (compute(meas, ref, t)) ----
+    dt = 0.0
+    if use_t:
+        if ls[S_HAS_TLAST] != 0.0:
+            dt = t - ls[S_TLAST]
+            if not dt >= 0.0:
+                return R_BAD_TIME
+        ls[S_TLAST] = t
+        ls[S_HAS_TLAST] = 1.0
+    elif ls[S_NSTEPS] > 0:
+        dt = h
+    ls[S_TIME] += dt
+    t_step = ls[S_TIME]
+    Ta = kv[K_TA]
+    R_m = np.empty((3, 3))
+    _quat_R(q_m, R_m)
+    t_m = t_step - kv[K_AGE]
+    dt_m = t_m - ls[S_TM_LAST] if ls[S_HAS_TM] != 0.0 else 0.0
+    pred_model = kv[K_PRED_MODEL] != 0.0
+    pf = ls[S_PF:S_PF + 3]
+    vf = ls[S_VF:S_VF + 3]
+    apv = ls[S_APREV:S_APREV + 3]
+    tau_a = ls[S_TAUA:S_TAUA + 6]
+    v_m = np.empty(3)
+    _m3(R_m, nu_m[0:3], v_m)
+    # ---- the filter on the sample: the last estimate carried to this sample's time
+    # (the model predictor, or the last commanded acceleration), then corrected ----
+    if ls[S_HAS_F] == 0.0 or not dt_m > 0.0:
+        for j in range(3):
+            pf[j] = pos_m[j]
+            vf[j] = v_m[j]
+        ls[S_HAS_F] = 1.0
+    else:
+        pp, vp = np.empty(3), np.empty(3)
+        if pred_model:
+            qx, wx = np.empty(4), np.empty(3)
+            _predict(ls, P, pf, ls[S_QLAST:S_QLAST + 4], ls[S_NULAST:S_NULAST + 6], tau_a,
+                     t_m - dt_m, t_m, ls[S_DHAT:S_DHAT + 6], Ta, pp, qx, vp, wx)
+        else:
+            for j in range(3):
+                pp[j] = pf[j] + dt_m * vf[j] + 0.5 * dt_m * dt_m * apv[j]
+                vp[j] = vf[j] + dt_m * apv[j]
+        gp = 1.0 - math.exp(-dt_m * kv[K_WFP])
+        gv = 1.0 - math.exp(-dt_m * kv[K_WFV])
+        ok = True
+        for j in range(3):
+            pf[j] = pp[j] + gp * (pos_m[j] - pp[j])
+            vf[j] = vp[j] + gv * (v_m[j] - vp[j])
+            ok = ok and math.isfinite(pf[j]) and math.isfinite(vf[j])
+        if not ok:   # absurd inputs: restart the filter
+            for j in range(3):
+                pf[j] = pos_m[j]
+                vf[j] = v_m[j]
+    nu = np.empty(6)
+    _mT3(R_m, vf, nu[0:3])
+    for j in range(3):
+        nu[3 + j] = nu_m[3 + j]
+    for j in range(4):
+        ls[S_QLAST + j] = q_m[j]
+    for j in range(6):
+        ls[S_NULAST + j] = nu[j]
+    n_nu = np.empty(6)
+    _n_of(P, nu, R_m, n_nu)
+    Mnu = np.empty(6)
+    _M6(P, P_M, nu, Mnu)
+    # ---- the disturbance observer at the sample's time: d_hat_dot = L (d - d_hat)
+    # with M nu_dot = tau - n(nu, q) + d (eq. 2), exact over the sample interval ----
+    z = ls[S_Z:S_Z + 6]
+    if ls[S_HAS_Z] == 0.0:
+        for j in range(6):
+            z[j] = 0.0                                          # d_hat(0) = 0
+        ls[S_HAS_Z] = 1.0
+    elif ls[S_HAS_PREV] != 0.0 and dt_m > 0.0:
+        mean = np.empty(6)
+        _applied_mean(ls, tau_a, t_m - dt_m, t_m, Ta, mean)
+        for j in range(6):
+            gain = 1.0 - math.exp(-kv[K_L + j] * dt_m)
+            d_meas = (Mnu[j] - ls[S_MNUPREV + j]) / dt_m + ls[S_NPREV + j] - mean[j]
+            dh = ls[S_DHPREV + j]
+            z[j] = dh + gain * (d_meas - dh)
+    d_hat = np.empty(6)
+    for j in range(6):
+        lim = kv[K_DLIM + j]
+        d_hat[j] = min(max(z[j], -lim), lim)
+    ls[S_TM_LAST] = t_m
+    ls[S_HAS_TM] = 1.0
+    # ---- the state at t_step + lead, and the errors there ----
+    lead = kv[K_LEAD]
+    ps, qs, vs, ws = np.empty(3), np.empty(4), np.empty(3), np.empty(3)
+    if pred_model:
+        _predict(ls, P, pf, q_m, nu, tau_a, t_m, t_step + lead, d_hat, Ta, ps, qs, vs, ws)
+    else:   # kinematic: the filtered sample carried by age + lead
+        lat = kv[K_LAT]
+        for j in range(3):
+            ps[j] = pf[j] + lat * vf[j] + 0.5 * lat * lat * apv[j]
+            vs[j] = vf[j] + lat * apv[j]
+            ws[j] = nu_m[3 + j]
+        dq = np.empty(4)
+        _rotvec_quat(lat * nu_m[3], lat * nu_m[4], lat * nu_m[5], dq)
+        _quat_mul(q_m, dq, qs)
+    xi, xi_dot, pa = np.empty(6), np.empty(6), np.empty(PA_SIZE)
+    errors(ps, qs, vs, ws, eta_d, eta_d_dot, eta_d_ddot, lead, xi, xi_dot, pa)
+    # ---- the plan: T = max(Tc, tc_margin x tc_min) (tc_policy) ----
+    if ls[S_PLANNED] == 0.0:
+        tc = kv[K_TC]
+        tcm = tc_min(xi, xi_dot, pa, P, kv)
+        ls[S_TCMIN] = tcm
+        want = kv[K_TC_MARGIN] * tcm
+        if tc < want:
+            if kv[K_POLICY] != 0.0 and tc < tcm:
+                return R_INFEASIBLE
+            T = want if math.isfinite(want) else tc
+        else:
+            T = tc
+        ls[S_PLANNED] = 1.0
+        ls[S_T0] = ls[S_TIME]
+        ls[S_T] = T
+        ls[S_TV_PLAN] = min(T, kv[K_TV])
+        for j in range(6):
+            ls[S_A + j] = xi[j]
+            ls[S_V + j] = xi_dot[j]
+    t_rel = ls[S_TIME] - ls[S_T0]
+    T, Tv, w = ls[S_T], ls[S_TV_PLAN], kv[K_BLEND]
+    delta, delta_dot, sigma, xs_dd = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
+    for j in range(6):
+        xs, xs_d, xs_dd[j] = profile(ls[S_A + j], ls[S_V + j], T, Tv, t_rel, w)
+        delta[j] = xi[j] - xs
+        delta_dot[j] = xi_dot[j] - xs_d
+        sigma[j] = delta_dot[j] + kv[K_LAM + j] * delta[j]
+    R_p = pa[PA_R:PA_R + 9].reshape((3, 3))
+    nu_p = np.empty(6)
+    for j in range(3):
+        nu_p[j] = pa[PA_V + j]
+        nu_p[3 + j] = pa[PA_W + j]
+    n_pred = np.empty(6)
+    _n_of(P, nu_p, R_p, n_pred)
+    # ---- the nominal acceleration command, then the wrench (eq. 2 solved for tau) ----
+    xi_dd0 = np.empty(6)
+    for j in range(6):
+        xi_dd0[j] = xs_dd[j] - kv[K_LAM + j] * delta_dot[j] - kv[K_K + j] * sigma[j]
+    Gi = np.empty((3, 3))
+    _G_inv(pa, Gi)
+    nd0 = np.empty(6)
+    nu_dot_cmd(xi_dd0, pa, Gi, False, nd0)
+    Mnd = np.empty(6)
+    _M6(P, P_M, nd0, Mnd)
+    tau_nom = np.empty(6)
+    for j in range(6):
+        tau_nom[j] = Mnd[j] + n_pred[j] - d_hat[j]
+    # the robust gain from the stated bounds, per group
+    rho = kv[K_RHO]
+    ut = rho * math.sqrt(tau_nom[0] ** 2 + tau_nom[1] ** 2 + tau_nom[2] ** 2) + kv[K_DBAR_F]
+    ur = rho * math.sqrt(tau_nom[3] ** 2 + tau_nom[4] ** 2 + tau_nom[5] ** 2) + kv[K_DBAR_M]
+    Kt = kv[K_NMTT] * ut + kv[K_NMTR] * ur + kv[K_ETAK]
+    Kr = 0.5 * (kv[K_NMRT] * ut + kv[K_NMRR] * ur) + kv[K_ETAK]   # |G| <= 1/2
+    # the boundary layer: the stated one, K / layer_gain, and the sampled-data band of
+    # the discrete reaching law (Gao, Wang & Homaifa 1995): phi >= K h / (1 - k h)
+    phi = ls[S_PHI:S_PHI + 6]
+    robust = np.empty(6)
+    reaching = ls[S_REACH:S_REACH + 6]
+    sw = kv[K_SW]
+    for j in range(6):
+        K = Kt if j < 3 else Kr
+        ph = max(kv[K_PHI0], K / kv[K_KPHI + j])
+        ph = max(ph, K * h / max(1.0 - kv[K_K + j] * h, 0.1))
+        phi[j] = ph
+        x = sigma[j] / ph
+        if sw == SW_SAT:
+            g = min(max(x, -1.0), 1.0)
+        elif sw == SW_TANH:
+            g = math.tanh(x)
+        else:
+            g = 1.0 if sigma[j] > 0.0 else (-1.0 if sigma[j] < 0.0 else 0.0)
+        robust[j] = -K * g
+        reaching[j] = -kv[K_K + j] * sigma[j] + robust[j]
+        ls[S_SIGMA + j] = sigma[j]
+    ndr = np.empty(6)
+    nu_dot_cmd(robust, pa, Gi, True, ndr)
+    _M6(P, P_M, ndr, Mnd)
+    for j in range(6):
+        tau_raw[j] = tau_nom[j] + Mnd[j]
+    a_cmd = np.empty(3)
+    for j in range(3):
+        a_cmd[j] = pa[PA_AD + j] + xi_dd0[j] + robust[j]
+    # ---- the non-finite guard: any internal value not finite -> held, restarted ----
+    if not (_finite(tau_raw) and _finite(d_hat) and _finite(z) and _finite(pf)
+            and _finite(vf) and _finite(xi) and _finite(xi_dot) and _finite(a_cmd)):
+        ls[S_NNONFINITE] += 1.0
+        restart(ls)
+        return R_NON_FINITE
+    # ---- the output bound: the thrust envelope (or the box), the |tau| bound ----
+    acted = False
+    for j in range(6):
+        b = min(bound, tau_max[j]) if sat_out else bound
+        tau[j] = min(max(tau_raw[j], -b), b)
+    if kv[K_THR] != 0.0:
+        n = int(kv[K_NTHR])
+        a_o, b_o, w_o, lo_o, hi_o, _bp = _arr_slots(n)
+        A = kv[a_o:a_o + (6 + n) * n].reshape((6 + n, n))
+        B = kv[b_o:b_o + 6 * n].reshape((6, n))
+        f = np.empty(n)
+        alloc_kernel(A, B, kv[w_o:w_o + 6], tau, kv[lo_o:lo_o + n], kv[hi_o:hi_o + n], f,
+                     np.empty(n, np.int64), np.empty(6 + n), kv[K_TOL], int(kv[K_MAXIT]))
+        dev = 0.0
+        te = np.empty(6)
+        for i in range(6):
+            s = 0.0
+            for j in range(n):
+                s += B[i, j] * f[j]
+            te[i] = s
+            dev = max(dev, abs(s - tau_raw[i]))
+        if dev <= 1e-9:   # inside the envelope: as the law gave it
+            for i in range(6):
+                tau[i] = tau_raw[i]
+        else:
+            acted = True
+            for i in range(6):
+                tau[i] = te[i]
+    else:
+        for j in range(6):
+            lim = kv[K_TLIM + j]
+            v = min(max(tau[j], -lim), lim)
+            if v != tau_raw[j]:
+                acted = True
+            tau[j] = v
+    if not pred_model:
+        for j in range(3):
+            apv[j] = a_cmd[j]
+    # ---- the command sent, kept for the observer and the predictor ----
+    nh = int(ls[S_HN])
+    cap = int(ls[S_HCAP])
+    if nh == cap:   # full (a loop much faster than control_period): drop the oldest
+        ls[S_HIST:S_HIST + H_W * (cap - 1)] = ls[S_HIST + H_W:S_HIST + H_W * cap].copy()
+        nh -= 1
+    o = S_HIST + H_W * nh
+    ls[o] = t_step
+    for j in range(6):
+        ls[o + 1 + j] = tau[j]
+    for j in range(3):
+        ls[o + 7 + j] = a_cmd[j]
+    nh += 1
+    keep = t_m - 2.0 * max(h, 0.0)   # the command active at the next sample on
+    drop = 0
+    while nh - drop > 1 and ls[S_HIST + H_W * (drop + 1)] <= keep:
+        drop += 1
+    if drop > 0:
+        ls[S_HIST:S_HIST + H_W * (nh - drop)] = ls[S_HIST + H_W * drop:S_HIST + H_W * nh].copy()
+        nh -= drop
+    ls[S_HN] = nh
+    for j in range(6):
+        ls[S_NPREV + j] = n_nu[j]
+        ls[S_DHPREV + j] = d_hat[j]
+        ls[S_MNUPREV + j] = Mnu[j]
+        ls[S_DHAT + j] = d_hat[j]
+    ls[S_HAS_PREV] = 1.0
+    ls[S_NSTEPS] += 1.0
+    if acted:
+        ls[S_NBOUNDED] += 1.0
+    ls[S_TREL] = t_rel
+    for j in range(6):
+        o6[0, j] = xi[j] if j < 3 else 2.0 * xi[j]
+        o6[1, j] = xi_dot[j] if j < 3 else 2.0 * xi_dot[j]
+        o6[2, j] = sigma[j]
+        o6[3, j] = reaching[j]
+        o6[4, j] = 1.0 if abs(sigma[j]) > phi[j] else 0.0
+        o6[5, j] = d_hat[j]
+    ls[S_ACTED] = 1.0 if acted else 0.0
+    return R_OK
+
+
+@njit
+def robust_errors(pos, q, nu, eta_d, eta_d_dot, eta_d_ddot, kv, ls, xi, xi_dot, pa):
+    """The errors of a sample without stepping the law (min_feasible_tc): the
+    measured pose carried forward kinematically by age + lead with the measured
+    velocity and the last commanded acceleration ('kinematic' predictor's carry)."""
+    R = np.empty((3, 3))
+    _quat_R(q, R)
+    v_w = np.empty(3)
+    _m3(R, nu[0:3], v_w)
+    lat = kv[K_LAT]
+    ps, vs, qs, dq = np.empty(3), np.empty(3), np.empty(4), np.empty(4)
+    for j in range(3):
+        a = ls[S_APREV + j]
+        ps[j] = pos[j] + lat * v_w[j] + 0.5 * lat * lat * a
+        vs[j] = v_w[j] + lat * a
+    if lat > 0.0:
+        _rotvec_quat(lat * nu[3], lat * nu[4], lat * nu[5], dq)
+        _quat_mul(q, dq, qs)
+    else:
+        for j in range(4):
+            qs[j] = q[j]
+    errors(ps, qs, vs, nu[3:6], eta_d, eta_d_dot, eta_d_ddot, kv[K_LEAD], xi, xi_dot, pa)
