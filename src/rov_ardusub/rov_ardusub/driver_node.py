@@ -67,20 +67,37 @@ def make_node(argv=None):
     from std_srvs.srv import SetBool
 
     from rov_description import load_vehicle
-    from rov_description.ros_params import armed_qos, realtime_odometry_qos, topic_qos
+    from rov_description.ros_params import (armed_qos, realtime_odometry_qos, topic_name_error,
+                                            topic_qos)
     from rov_description.thrusters import ThrusterModel
 
+    from . import rules
     from .link import METHODS, ArduSubLink
 
     class DriverNode(Node):
         def __init__(self):
             super().__init__("ardusub_driver")
-            p = {k: self.declare_parameter(k, v, ParameterDescriptor(read_only=True)).value
-                 for k, v in DEFAULTS.items()}
+            p = {}
+            for k, v in DEFAULTS.items():
+                try:
+                    p[k] = self.declare_parameter(k, v, ParameterDescriptor(read_only=True)).value
+                except Exception as exc:  # noqa: BLE001 - a wrong type ('sysid:=abc', 'rate:=50')
+                    kind = {int: "an integer", float: "a float (e.g. 50.0)", str: "a string",
+                            list: "a list of integers"}[type(v)]
+                    raise StartupError(f"parameter '{k}': {exc}; must be {kind}") from None
             _check("method", p["method"], p["method"] in METHODS, f"one of {METHODS}")
-            _check("connect", p["connect"], isinstance(p["connect"], str) and p["connect"],
-                   "a pymavlink connection string: udpin:HOST:PORT, udpout:HOST:PORT, "
-                   "tcp:HOST:PORT or a serial device")
+            bad = rules.connect_problem(p["connect"])
+            _check("connect", p["connect"], bad is None, f"{bad}: a pymavlink connection "
+                   "string, udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or a serial device")
+            for k in ("odom_topic", "cmd_topic"):
+                bad = topic_name_error(k, p[k])
+                if bad:
+                    raise StartupError(bad)
+            _check("cmd_topic", p["cmd_topic"], p["cmd_topic"] != p["odom_topic"],
+                   "must differ from odom_topic")
+            folder = os.path.dirname(os.path.abspath(p["stats_file"])) if p["stats_file"] else "."
+            _check("stats_file", p["stats_file"], os.path.isdir(folder),
+                   f"its folder {folder} does not exist")
             for k in ("sysid", "compid", "target_system"):
                 _check(k, p[k], 1 <= p[k] <= 255, "an integer in [1, 255]")
             for k, lo, hi in (("rate", 10.0, 200.0), ("stream_rate", 1.0, 200.0),
@@ -118,7 +135,7 @@ def make_node(argv=None):
                     rate=p["rate"], stream_rate=p["stream_rate"], cmd_timeout=p["cmd_timeout"],
                     link_timeout=p["link_timeout"], on_odometry=self._odometry,
                     clock=lambda: self.get_clock().now().nanoseconds * 1e-9, log=say)
-            except (OSError, ValueError) as exc:
+            except (OSError, ValueError, ImportError, OverflowError) as exc:
                 raise StartupError(f"parameter 'connect' = {p['connect']!r}: {exc}") from None
             self.create_subscription(WrenchStamped, p["cmd_topic"], self._command, topic_qos())
             self.create_subscription(Header, contract.ARMED, self._controller_armed, armed_qos())
@@ -146,7 +163,12 @@ def make_node(argv=None):
                 return
             tau = frames.wrench_to_frd(self.np.array(tau), body) if body == "flu" else tau
             stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-            if not self.link.set_wrench(tau, stamp if stamp > 0 else None):
+            # unstamped, stale (a bag played on the topic) or future: not a command, so a
+            # stream of them ends in the stale-command failsafe
+            if rules.command_problem(stamp, self.link.clock()):
+                self.rejected += 1
+                return
+            if not self.link.set_wrench(tau, stamp):
                 self.rejected += 1
 
         def _controller_armed(self, msg):
@@ -219,11 +241,15 @@ def make_node(argv=None):
 
         def write_stats(self, reason):
             if self.p["stats_file"]:
-                with open(self.p["stats_file"], "w") as fh:
-                    json.dump({"node": "ardusub_driver", "reason": reason,
-                               "odometry_published": self.odom_count,
-                               "rejected_commands": self.rejected,
-                               "link": self.link.status()}, fh, default=str)
+                try:
+                    with open(self.p["stats_file"], "w") as fh:
+                        json.dump({"node": "ardusub_driver", "reason": reason,
+                                   "odometry_published": self.odom_count,
+                                   "rejected_commands": self.rejected,
+                                   "link": self.link.status()}, fh, default=str)
+                except OSError as exc:   # after the neutral overrides and the disarm
+                    print(f"ardusub_driver: error: stats_file {self.p['stats_file']}: "
+                          f"{exc.strerror or exc}", file=sys.stderr)
 
     return DriverNode()
 

@@ -35,7 +35,7 @@ import numpy as np  # noqa: E402
 
 from . import mixer  # noqa: E402
 from .clock import BootClock  # noqa: E402
-from .rules import MANUAL, Rules, mode_name  # noqa: E402
+from .rules import MANUAL, Rules, mode_name, sample_problem  # noqa: E402
 from rov_description.frames import quat_to_R  # noqa: E402
 
 MSG_ATT_Q, MSG_LPOS, MSG_SERVO = 31, 32, 36
@@ -343,7 +343,9 @@ class ArduSubLink:
 
     def _handle(self, msg):
         t = msg.get_type()
-        if msg.get_srcSystem() != self.target[0]:
+        # the autopilot only: another component of system 1 (a camera's or the companion's
+        # heartbeat, a gimbal's attitude) is not the vehicle's state
+        if (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
             return
         now = time.monotonic()
         if t == "HEARTBEAT":
@@ -416,15 +418,11 @@ class ArduSubLink:
             return
         q = np.array([att.q1, att.q2, att.q3, att.q4], dtype=float)
         w = np.array([att.rollspeed, att.pitchspeed, att.yawspeed], dtype=float)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(w))
-                and np.all(np.isfinite(lp[1])) and np.all(np.isfinite(lp[2]))):
-            self.counts["non_finite_sample"] += 1
+        bad = sample_problem(lp[1], lp[2], q, w)   # NaN, |q| off 1, 1e30 m: not odometry
+        if bad is not None:
+            self.counts["rejected_sample"] += 1
             return
-        n = float(np.linalg.norm(q))
-        if not 0.9 < n < 1.1:
-            self.counts["non_finite_sample"] += 1
-            return
-        q = q / n
+        q = q / float(np.linalg.norm(q))
         dt = (int(att.time_boot_ms) - int(lp[0])) * 1e-3
         pos = lp[1] + lp[2] * min(max(dt, -self.position_timeout), self.position_timeout)
         v_body = quat_to_R(q).T @ lp[2]

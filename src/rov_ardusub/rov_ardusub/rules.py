@@ -24,15 +24,95 @@ each fault below leaves ``armed`` with a disarm to send and its reason:
 
 ``disarm_pending`` stays true until a heartbeat says disarmed: the driver
 repeats the disarm command until then (``disarm_due``).
+
+The inputs themselves are judged here too, ROS-free (tests/test_ardusub_hostile.py):
+``sample_problem`` (an attitude and position sample that is not finite, not a
+unit quaternion within 10 %, or beyond what a BlueROV2 can be or do: never
+published as odometry), ``command_problem`` (a wrench whose stamp, the
+odometry's it answers, is unset, older than ``COMMAND_STALE`` or ahead of the
+clock: not taken as a command, so a stream of them ends in the stale-command
+failsafe) and ``connect_problem`` (a connection string pymavlink would fail on
+with a traceback, or that points at nothing).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 #: ArduSub's mode numbers (ArduSub/mode.h)
 MODES = {0: "STABILIZE", 1: "ACRO", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 7: "CIRCLE",
          9: "SURFACE", 16: "POSHOLD", 19: "MANUAL", 20: "MOTOR_DETECT", 21: "SURFTRAK"}
 MANUAL = 19
+
+
+#: plausibility bounds of a sample (rules.sample_problem): the position of the EKF's
+#: estimate from its origin (10 km: far beyond any tether), the speed (a BlueROV2
+#: Heavy makes about 1.5 m/s) and the body rates (ArduPilot's gyros read at most
+#: 2000 deg/s = 34.9 rad/s); beyond them the estimate has diverged or the message is bogus
+POSITION_MAX, SPEED_MAX, RATE_MAX = 1e4, 20.0, 35.0
+#: how far ahead of the clock a command's stamp may be (s; the controller's
+#: ``future_tolerance`` is 0.05 s), and how old (s): the odometry a live controller
+#: answers is younger than its ``timeout`` (0.5 s by default) when it answers; 2 s
+#: leaves room for a loaded machine and refuses a bag's old commands played on the topic
+COMMAND_FUTURE, COMMAND_STALE = 0.1, 2.0
+
+
+def sample_problem(pos, vel, q, w) -> str | None:
+    """Why an attitude + position sample (NED m, m/s; quaternion w, x, y, z; body
+    rad/s) must not become odometry, or None."""
+    vals = [*pos, *vel, *q, *w]
+    if not all(math.isfinite(float(x)) for x in vals):
+        return "non-finite value"
+    nq = math.sqrt(sum(float(x) ** 2 for x in q))
+    if not 0.9 < nq < 1.1:
+        return f"quaternion norm {nq:.6g} (not 1 within 10 %)"
+    for name, v, hi in (("position", pos, POSITION_MAX), ("velocity", vel, SPEED_MAX),
+                        ("body rate", w, RATE_MAX)):
+        if max(abs(float(x)) for x in v) > hi:
+            return f"{name} {[float(x) for x in v]} beyond {hi:g}"
+    return None
+
+
+def command_problem(stamp: float, now: float) -> str | None:
+    """Why a wrench stamped ``stamp`` (s, the odometry's it answers) arriving at
+    ``now`` (s, the same clock) must not drive the thrusters, or None."""
+    if not math.isfinite(stamp) or stamp <= 0:
+        return "not stamped"
+    if now - stamp > COMMAND_STALE:
+        return f"stamped {now - stamp:.3f} s ago (more than {COMMAND_STALE:g} s)"
+    if stamp - now > COMMAND_FUTURE:
+        return f"stamped {stamp - now:.3f} s ahead of the clock"
+    return None
+
+
+def connect_problem(url) -> str | None:
+    """Why a pymavlink connection string cannot work, or None: udpin/udpout/udp/
+    udpbcast/tcp/tcpin:HOST:PORT (a port in [1, 65535], a HOST that resolves), or
+    an existing serial device (optionally ``,BAUD``)."""
+    import os
+    import socket
+
+    if not isinstance(url, str) or not url.strip():
+        return "empty"
+    kind, _, rest = url.partition(":")
+    if kind in ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin"):
+        host, _, port = rest.rpartition(":")
+        if not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+            return f"must be {kind}:HOST:PORT with a port in [1, 65535]"
+        try:
+            socket.getaddrinfo(host, int(port))
+        except (OSError, UnicodeError) as exc:
+            return f"host {host!r} does not resolve ({exc})"
+        return None
+    dev = url.split(",")[0]
+    if not os.path.exists(dev):
+        return ("neither udpin:/udpout:/udp:/tcp:/tcpin:HOST:PORT nor an existing serial "
+                "device")
+    try:
+        import serial  # noqa: F401  (pymavlink opens a serial device with pyserial)
+    except ImportError:
+        return "a serial device needs pyserial, which is not installed"
+    return None
 
 
 def mode_name(mode) -> str:
