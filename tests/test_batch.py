@@ -98,9 +98,11 @@ def test_batch_bag_has_the_graph_topics_and_types(tmp_path):
             "/rov/cmd_wrench": "geometry_msgs/msg/WrenchStamped",
             "/rov/controller/state": "sensor_msgs/msg/JointState", **SCENE_TOPICS}
         assert all(c.msgcount == 201 for c in rd.connections if c.topic not in SCENE_TOPICS)
-        # /tf at 50 Hz of stamps (0, 20, ..., 200 ms), the latched two once
+        # /tf at 50 Hz of stamps (0, 20, ..., 200 ms), the latched two once, each path
+        # at 1 Hz of stamps (0) and once more at the end (200 ms)
         assert {c.topic: c.msgcount for c in rd.connections if c.topic in SCENE_TOPICS} == {
-            "/tf": 11, "/tf_static": 1, "/robot_description": 1}
+            "/tf": 11, "/tf_static": 1, "/robot_description": 1, "/rov/path": 2,
+            "/rov/reference_path": 2}
         # the QoS the graph's nodes offer, not []
         assert all(c.ext.offered_qos_profiles for c in rd.connections)
 

@@ -103,7 +103,7 @@ def test_play_foxglove_serves_the_bags_messages(run_bag, ros_env):
         chans = probe.subscribe([*RAW, "/tf", "/rov/path", "/rov/reference_path",
                                  "/robot_description"], timeout=30)
         _pump_until(probe, RAW + ("/tf",), 25, timeout=60)
-        _pump_until(probe, ("/rov/path", "/robot_description"), 1, timeout=10)  # 5 Hz, 0.5 Hz
+        _pump_until(probe, ("/rov/path", "/robot_description"), 1, timeout=10)  # resent every 2 s
         probe.close()
         os.killpg(p.pid, signal.SIGINT)
         out, err = p.communicate(timeout=30)
@@ -120,7 +120,7 @@ def test_play_foxglove_serves_the_bags_messages(run_bag, ros_env):
     assert chans["/rov/odom"]["schema"].startswith("# This represents an estimate of a position")
     # the vehicle as the bag has it: its /tf and URDF, as ROS messages
     assert chans["/tf"]["schemaName"] == "tf2_msgs/msg/TFMessage"
-    assert chans["/rov/path"]["schemaName"] == "foxglove.PosesInFrame"
+    assert chans["/rov/path"]["schemaName"] == "nav_msgs/msg/Path"   # as recorded
     _check_against_bag(probe, run_bag, min_count=25)
     assert len(probe.messages["/tf"]) >= 5 and probe.messages["/rov/path"]
     _check_tf_against_odometry(probe, run_bag)

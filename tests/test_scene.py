@@ -1,7 +1,8 @@
-"""/tf, /tf_static and /robot_description (rov_bringup.scene): the TF tree has
-one parent per frame, a tf2-style lookup (the transforms composed here, by
-hand) gives the odometry's pose in both conventions, and a graph run
-publishes and records them."""
+"""/tf, /tf_static, /robot_description and the paths (rov_bringup.experiment.scene):
+the TF tree has one parent per frame, a tf2-style lookup (the transforms composed
+here, by hand) gives the odometry's pose in both conventions, the paths are rings
+of poses sampled by stamp whose bytes an independent encoder (rosbags) gives
+again, and a graph run publishes and records them."""
 from __future__ import annotations
 
 import math
@@ -10,8 +11,10 @@ import sys
 
 import numpy as np
 from rov_bringup.bag import BagReader, deserialize
-from rov_bringup.experiment.scene import (ROBOT_DESCRIPTION, TF, TF_PERIOD_NS, TF_STATIC, Scene,
-                               urdf_fixed_joints)
+from rov_bringup.experiment.scene import (PATH, PATH_PERIOD_NS, PATH_POSES, PATH_SAMPLE_NS,
+                                         REFERENCE_PATH, ROBOT_DESCRIPTION, TF, TF_PERIOD_NS,
+                                         TF_STATIC, PathRing, Scene, SceneRecorder,
+                                         urdf_fixed_joints)
 from rov_description.frames import euler_to_quat, quat_to_R
 
 
@@ -117,6 +120,71 @@ def test_tf_is_decimated_by_stamp_and_skips_bad_samples():
     assert scene.tf_from_odometry(nan) is None
 
 
+def _rosbags_again(data: bytes, typ: str = "nav_msgs/msg/Path") -> bytes:
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    return bytes(ts.serialize_cdr(ts.deserialize_cdr(data, typ), typ))
+
+
+def test_a_path_keeps_the_newest_poses_one_per_sample_span():
+    ring = PathRing("odom_ned", size=5)
+    for k in range(0, 1000):   # 1 kHz of stamps for 1 s: 10 samples, the last 5 kept
+        ring.add(k * 1_000_000, [k, -k, 0.5], euler_to_quat(0.1, 0.2, k * 1e-3))
+    assert [t for t, _ in ring.poses] == [k * PATH_SAMPLE_NS for k in range(5, 10)]
+    assert not ring.add(10 * PATH_SAMPLE_NS, [math.nan, 0, 0], [1, 0, 0, 0])  # never a NaN
+    data = ring.cdr(123_456_789)
+    msg = deserialize("nav_msgs/msg/Path", data)
+    assert msg.header.frame_id == "odom_ned" and len(msg.poses) == 5
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (0, 123_456_789)
+    p = msg.poses[-1]
+    assert p.header.frame_id == "odom_ned" and p.header.stamp.nanosec == 900_000_000
+    assert (p.pose.position.x, p.pose.position.y) == (900.0, -900.0)
+    q = euler_to_quat(0.1, 0.2, 0.9)
+    o = p.pose.orientation
+    np.testing.assert_allclose([o.w, o.x, o.y, o.z], q, atol=1e-15)
+    assert _rosbags_again(data) == data   # exact CDR, zeroed padding, any frame length
+    for frame in ("x", "odom_ned_", "a_longer_frame_id"):
+        r = PathRing(frame, size=3)
+        for k in range(4):
+            r.add(k * PATH_SAMPLE_NS, [k, 0, 0], [1, 0, 0, 0])
+        assert _rosbags_again(r.cdr(1)) == r.cdr(1), frame
+    assert _rosbags_again(PathRing("odom_ned").cdr(0)) == PathRing("odom_ned").cdr(0)
+    assert PATH_POSES == PathRing("odom_ned").poses.maxlen
+
+
+def test_the_recorder_sends_each_path_once_per_period_and_at_finish():
+    from rov_description.cdr import Encoder
+    from rov_control.controllers.base import Reference
+    enc = Encoder("odom_ned", "base_link_frd", ["x", "y", "z", "roll", "pitch", "yaw"], ["e.x"])
+    sent = []
+    rec = SceneRecorder(tap=lambda topic, typ, data: sent.append((topic, data)))
+    rec.start(0)
+    n = 2500   # 2.5 s at 1 kHz
+    for k in range(n):
+        t = k * 1_000_000
+        rec.odometry(enc.odometry(t, [k * 1e-3, 0, 1], [1, 0, 0, 0], [0] * 6))
+        rec.reference(enc.reference(t, Reference([0, k * 1e-3, 2, 0, 0, 0.5], [0] * 6, [0] * 6)))
+    rec.finish()
+    for topic in (PATH, REFERENCE_PATH):
+        msgs = [deserialize("nav_msgs/msg/Path", d) for t, d in sent if t == topic]
+        stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs]
+        # one per PATH_PERIOD_NS of stamps, and the last with the newest pose
+        assert stamps == [0, PATH_PERIOD_NS, 2 * PATH_PERIOD_NS, 24 * PATH_SAMPLE_NS], stamps
+        last = msgs[-1]
+        assert len(last.poses) == 25 and last.header.frame_id == "odom_ned"
+        got = [(p.pose.position.x, p.pose.position.y, p.pose.position.z) for p in last.poses]
+        if topic == PATH:
+            assert got == [(k * 100 * 1e-3, 0.0, 1.0) for k in range(25)]
+        else:
+            assert got == [(0.0, k * 100 * 1e-3, 2.0) for k in range(25)]
+            o = last.poses[0].pose.orientation
+            np.testing.assert_allclose([o.w, o.x, o.y, o.z], euler_to_quat(0, 0, 0.5),
+                                       atol=1e-15)
+    assert rec.counts[PATH] == rec.counts[REFERENCE_PATH] == 4
+    rec.finish()   # nothing new: nothing sent again
+    assert rec.counts[PATH] == 4
+
+
 def test_graph_run_records_tf_static_and_description(tmp_path):
     out = tmp_path / "run"
     r = subprocess.run([sys.executable, "-m", "rov_bringup.commands.main", "run", "smoke", "--duration",
@@ -143,6 +211,7 @@ def test_graph_run_records_tf_static_and_description(tmp_path):
                 tfs.append((log, deserialize("tf2_msgs/msg/TFMessage", data)))
     assert topics[TF_STATIC].count == topics[ROBOT_DESCRIPTION].count == 1
     assert len(tfs) == math.floor(0.3e9 / TF_PERIOD_NS) + 1, len(tfs)
+    _check_paths_against_the_bag(out / "bag")
     for log, msg in tfs:
         tree.add(msg)
         o = odom[log].pose.pose
@@ -150,6 +219,35 @@ def test_graph_run_records_tf_static_and_description(tmp_path):
         np.testing.assert_allclose(p, [o.position.x, o.position.y, o.position.z], atol=1e-12)
         q = [o.orientation.w, o.orientation.x, o.orientation.y, o.orientation.z]
         np.testing.assert_allclose(R, quat_to_R(q), atol=1e-12)
+
+
+def _check_paths_against_the_bag(bag):
+    """The bag's last /rov/path holds the odometry's pose at every sample stamp,
+    its last /rov/reference_path the reference's eta_d there; both latched."""
+    from rov_control.messages import odometry_from_cdr, reference_from_cdr
+    with BagReader(bag) as b:
+        for topic in (PATH, REFERENCE_PATH):
+            assert b.topics[topic].type == "nav_msgs/msg/Path"
+            assert b.topics[topic].qos[0]["durability"] == "transient_local"
+        src = {"/rov/odom": {}, "/rov/reference": {}}
+        last = {}
+        for topic, log, _, data in b.messages(["/rov/odom", "/rov/reference", PATH,
+                                               REFERENCE_PATH]):
+            if topic in src:
+                src[topic][log] = data
+            else:
+                last[topic] = deserialize("nav_msgs/msg/Path", data)
+    for topic, source in ((PATH, "/rov/odom"), (REFERENCE_PATH, "/rov/reference")):
+        poses = last[topic].poses
+        stamps = [p.header.stamp.sec * 10**9 + p.header.stamp.nanosec for p in poses]
+        assert stamps == list(range(0, max(src[source]) + 1, PATH_SAMPLE_NS)), (topic, stamps)
+        for st, p in zip(stamps, poses):
+            if topic == PATH:
+                want = odometry_from_cdr(src[source][st])[1]
+            else:
+                want = reference_from_cdr(src[source][st])[1][:3]
+            np.testing.assert_allclose([p.pose.position.x, p.pose.position.y,
+                                        p.pose.position.z], want, atol=1e-12)
 
 
 def test_a_users_node_on_domain_sees_tf_and_description(tmp_path):
@@ -162,6 +260,7 @@ def test_a_users_node_on_domain_sees_tf_and_description(tmp_path):
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from nav_msgs.msg import Path as PathMsg
     from std_msgs.msg import String
     from tf2_msgs.msg import TFMessage
 
@@ -174,8 +273,10 @@ def test_a_users_node_on_domain_sees_tf_and_description(tmp_path):
     node = rclpy.create_node("a_users_node", context=ctx)
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    got = {"tf": [], "static": [], "urdf": []}
+    got = {"tf": [], "static": [], "urdf": [], PATH: [], REFERENCE_PATH: []}
     node.create_subscription(TFMessage, TF, got["tf"].append, 100)
+    for topic in (PATH, REFERENCE_PATH):
+        node.create_subscription(PathMsg, topic, got[topic].append, latched)
     node.create_subscription(TFMessage, TF_STATIC, got["static"].append, latched)
     node.create_subscription(String, ROBOT_DESCRIPTION, got["urdf"].append, latched)
     ex = SingleThreadedExecutor(context=ctx)
@@ -206,6 +307,12 @@ def test_a_users_node_on_domain_sees_tf_and_description(tmp_path):
     assert len(got["tf"]) >= 10, len(got["tf"])
     pairs = [(t.header.frame_id, t.child_frame_id) for t in got["tf"][-1].transforms]
     assert pairs == [("odom_ned", "base_link_frd"), ("odom", "base_link")]
+    # the paths: one per second of stamps and the last at the end, in a frame /tf_static has
+    for topic in (PATH, REFERENCE_PATH):
+        assert len(got[topic]) >= 3, (topic, len(got[topic]))
+        last = got[topic][-1]
+        assert last.header.frame_id == "odom_ned" and ("odom", "odom_ned") in frames
+        assert len(last.poses) == 30 + 1, len(last.poses)   # 3 s at 10 Hz, both ends
 
 
 def test_domain_refused_outside_range_and_with_the_batch_engine(tmp_path):

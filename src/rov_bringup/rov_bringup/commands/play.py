@@ -26,30 +26,41 @@ def _taps(taps):
 
 
 class _PlayedScene:
-    """/tf, /tf_static and /robot_description for a bag recorded without them:
-    /tf from its odometry as played, the other two published once at the start
-    (latched)."""
+    """What the viewers expect (experiment/scene.py) and a bag was recorded
+    without: /tf and /rov/path from its odometry as played, /rov/reference_path
+    from its reference, /tf_static and /robot_description published once at the
+    start (latched)."""
 
-    def __init__(self, node, odom_topic: str, offer=None):
+    def __init__(self, node, topics, offer=None):
         from rov_bringup.experiment.scene import SceneRecorder
-        self.rec = SceneRecorder(node, tap=offer)
+        from rov_description import contract
+        self.rec = SceneRecorder(node, tap=offer, topics=topics)
         self.rec.start(0)
-        self.odom_topic = odom_topic
+        self.feeds = {contract.ODOM: self.rec.odometry, contract.REFERENCE: self.rec.reference}
 
     def tap(self, topic, type_str, data):
-        if topic == self.odom_topic:
-            self.rec.odometry(data)
+        feed = self.feeds.get(topic)
+        if feed is not None:
+            feed(data)
+
+    def finish(self):
+        self.rec.finish()
 
 
 def scene_for(reader, sel, node, offer=None):
-    """A _PlayedScene when the selection plays odometry and the bag has no /tf
-    (``offer``: the live view's Bridge.offer, which gets its messages too)."""
+    """A _PlayedScene making the viewer topics the bag lacks, when the selection
+    plays what they are made from (odometry: /tf, /tf_static, /robot_description,
+    /rov/path; the reference: /rov/reference_path); None when nothing is
+    missing (``offer``: the live view's Bridge.offer, which gets its messages too)."""
     from rov_description import contract
 
-    from rov_bringup.experiment.scene import TF
-    if TF in reader.topics or contract.ODOM not in sel.topics:
+    from rov_bringup.experiment.scene import REFERENCE_PATH, TOPICS
+    from_odom = contract.ODOM in sel.topics
+    made = [t for t in TOPICS if t not in reader.topics
+            and (from_odom if t != REFERENCE_PATH else contract.REFERENCE in sel.topics)]
+    if not made:
         return None
-    return _PlayedScene(node, contract.ODOM, offer)
+    return _PlayedScene(node, made, offer)
 
 
 def add_play_parser(sub):
@@ -152,6 +163,8 @@ def run_play(args) -> int:
             loops += 1
             if not args.loop:
                 break
+        if scene is not None:
+            scene.finish()   # the derived paths' newest poses
         player.wait_acked()
         print(f"played {player.published} messages on {len(sel.topics)} topics"
               f"{f' and {player.clocks} /clock' if player.clocks else ''} in "

@@ -27,6 +27,16 @@ parent; a lookup ``base_link`` -> ``base_link_frd`` composes the two /tf edges
 and the world rotation, which gives the fixed rotation by pi about x at every
 stamp (tests/test_scene.py holds it).
 
+* ``/rov/path`` and ``/rov/reference_path`` (nav_msgs/Path, reliable, transient
+  local, depth 1: each message is the whole trail, so the latest one is all a
+  viewer that joins later needs): the vehicle's poses (from the odometry) and
+  the reference poses (eta_d, ZYX Euler angles), in ``odom_ned`` (NED
+  positions, FRD -> NED orientations; ``/tf`` resolves it), a ring of the last
+  ``PATH_POSES`` poses, one pose per ``PATH_SAMPLE_NS`` of stamps, one message
+  per ``PATH_PERIOD_NS`` of stamps and a last one at the end of the run
+  (``SceneRecorder.finish``). tests/test_scene.py holds the ring, the sampling
+  and the bytes against an independent encoder (rosbags).
+
 Deviation: ``/tf`` carries at most one message per ``TF_PERIOD_NS`` of stamps
 (20 ms, 50 Hz) rather than one per odometry sample (1 kHz in the paper's
 runs): the viewers interpolate between transforms, and 1 kHz would add a
@@ -35,6 +45,7 @@ The odometry itself stays in the bag at its full rate.
 """
 from __future__ import annotations
 
+import itertools
 import struct
 import xml.etree.ElementTree as ET
 
@@ -55,15 +66,28 @@ FLU_BODY_FRAME = "base_link"
 #: at most one /tf message per this span of stamps (ns): 50 Hz
 TF_PERIOD_NS = 20_000_000
 
+PATH = "/rov/path"
+REFERENCE_PATH = "/rov/reference_path"
+PATH_TYPE = "nav_msgs/msg/Path"
+#: one pose enters a path's ring per this span of stamps (ns): 10 Hz
+PATH_SAMPLE_NS = 100_000_000
+#: a path holds at most this many poses (the newest): 100 s of trail at 10 Hz,
+#: at most 80 kB of CDR per message
+PATH_POSES = 1000
+#: at most one path message per this span of stamps (ns): 1 Hz
+PATH_PERIOD_NS = 1_000_000_000
+
 #: the topics this module adds to a run, with their types
-TOPICS = {TF: TF_TYPE, TF_STATIC: TF_TYPE, ROBOT_DESCRIPTION: DESCRIPTION_TYPE}
+TOPICS = {TF: TF_TYPE, TF_STATIC: TF_TYPE, ROBOT_DESCRIPTION: DESCRIPTION_TYPE,
+          PATH: PATH_TYPE, REFERENCE_PATH: PATH_TYPE}
 
 _VOLATILE = {"history": "keep_last", "depth": 100, "reliability": "reliable",
              "durability": "volatile"}
 _LATCHED = {"history": "keep_last", "depth": 1, "reliability": "reliable",
             "durability": "transient_local"}
 #: the QoS of each topic (tf2_ros's dynamic and static broadcasters, robot_state_publisher)
-QOS = {TF: _VOLATILE, TF_STATIC: _LATCHED, ROBOT_DESCRIPTION: _LATCHED}
+QOS = {TF: _VOLATILE, TF_STATIC: _LATCHED, ROBOT_DESCRIPTION: _LATCHED,
+       PATH: _LATCHED, REFERENCE_PATH: _LATCHED}
 
 
 def rclpy_qos(policies: dict):
@@ -141,6 +165,72 @@ def tf_message_cdr(transforms) -> bytes:
     return bytes(buf)
 
 
+def _pose_stamped(buf: bytearray, stamp_ns: int, frame: str, v) -> None:
+    """One geometry_msgs/PoseStamped appended to ``buf`` (aligned as CDR needs
+    from where ``buf`` ends): stamp, frame id, 7 doubles (position x y z,
+    orientation x y z w)."""
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    _align(buf, 4)
+    buf += struct.pack("<iI", sec, nsec)
+    _cdr_string(buf, frame)
+    _align(buf, 8)
+    buf += struct.pack("<7d", *v)
+
+
+class PathRing:
+    """The poses of one nav_msgs/Path: a ring of the newest ``size`` poses,
+    one per ``sample_ns`` of stamps (``add``), and ``cdr(stamp)``, the whole
+    ring as one message in ``frame``. Each pose is encoded once when it enters
+    the ring: a PoseStamped ends right after its 8-aligned doubles, so every
+    pose after the first starts 8-aligned and its bytes do not depend on where
+    it sits; only the first one is encoded again for its place."""
+
+    def __init__(self, frame: str, size: int = PATH_POSES, sample_ns: int = PATH_SAMPLE_NS):
+        from collections import deque
+        if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+            raise ValueError(f"path size = {size!r}: must be an integer >= 1")
+        self.frame, self.sample_ns = frame, int(sample_ns)
+        self.poses = deque(maxlen=size)       # (stamp_ns, 7 doubles)
+        self._aligned = deque(maxlen=size)    # their bytes, 8-aligned
+        self._last_ns = None
+
+    def due(self, stamp_ns: int) -> bool:
+        """Whether a pose stamped ``stamp_ns`` enters the ring (as Scene.due)."""
+        last = self._last_ns
+        return last is None or not last <= stamp_ns < last + self.sample_ns
+
+    def add(self, stamp_ns: int, pos, q_wxyz) -> bool:
+        """Add the pose (NED position, FRD -> NED quaternion w x y z) if due and
+        finite; -> whether it was added."""
+        if not self.due(stamp_ns):
+            return False
+        w, x, y, z = (float(c) for c in q_wxyz)
+        v = (*(float(c) for c in pos), x, y, z, w)
+        if not all(np.isfinite(v)):
+            return False
+        self._last_ns = int(stamp_ns)
+        buf = bytearray(4)   # offsets count from after the encapsulation header
+        _pose_stamped(buf, stamp_ns, self.frame, v)
+        self.poses.append((int(stamp_ns), v))
+        self._aligned.append(bytes(buf[4:]))
+        return True
+
+    def cdr(self, stamp_ns: int) -> bytes:
+        """nav_msgs/Path of the ring, header stamp ``stamp_ns``, as little-endian
+        plain CDR with zeroed padding."""
+        buf = bytearray(b"\x00\x01\x00\x00")
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        buf += struct.pack("<iI", sec, nsec)
+        _cdr_string(buf, self.frame)
+        _align(buf, 4)
+        buf += struct.pack("<I", len(self.poses))
+        if not self.poses:
+            return bytes(buf)
+        first_ns, first = self.poses[0]
+        _pose_stamped(buf, first_ns, self.frame, first)   # ends 8-aligned: the rest follow
+        return b"".join((buf, *itertools.islice(self._aligned, 1, None)))
+
+
 def string_cdr(text: str) -> bytes:
     """std_msgs/String as little-endian plain CDR."""
     buf = bytearray(b"\x00\x01\x00\x00")
@@ -216,28 +306,50 @@ class Scene:
         return stamp, self.tf_cdr(stamp, pos, quat)
 
 
+def _peek_stamp(data) -> int | None:
+    """The leading header stamp of a CDR message (ns), None if too short."""
+    if len(data) < 12:
+        return None
+    sec, nsec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
 class SceneRecorder:
-    """The three topics of a run: publishes them on ``node`` (optional) and
-    writes the same bytes to ``writer`` (a BagWriter, optional).
+    """The topics of ``TOPICS`` for a run: publishes them on ``node``
+    (optional) and writes the same bytes to ``writer`` (a BagWriter, optional).
 
     ``start(stamp_ns)`` adds the topics, writes and publishes /tf_static and
     /robot_description (latched: a viewer that joins later still gets them);
     ``odometry(data)`` turns one odometry sample into /tf (at most one per
-    ``TF_PERIOD_NS``). Call both from the thread that writes the bag."""
+    ``TF_PERIOD_NS``) and a pose of /rov/path, ``reference(data)`` one
+    reference sample into a pose of /rov/reference_path (``pose`` and
+    ``reference_pose`` the same for values not yet CDR); ``finish()`` sends
+    each path once more with its newest poses. Call them from the thread that
+    writes the bag. ``topics``: the subset of ``TOPICS`` to make (default all;
+    a played bag gets only those it lacks)."""
 
-    def __init__(self, node=None, writer=None, scene: Scene | None = None, tap=None):
+    def __init__(self, node=None, writer=None, scene: Scene | None = None, tap=None,
+                 topics=None):
         """``tap(topic, type, data)``: also called with each message (the live
         view's ``Bridge.offer``, where nothing records)."""
         self.scene = scene or Scene()
         self.node, self.writer, self.tap = node, writer, tap
+        self.topics = {t: TOPICS[t] for t in (TOPICS if topics is None else topics)}
         self.pubs: dict = {}
-        self.counts = {t: 0 for t in TOPICS}
+        self.counts = {t: 0 for t in self.topics}
+        #: topic -> its ring of poses (the paths this recorder makes)
+        self.paths = {t: PathRing(contract.WORLD_FRAME) for t in (PATH, REFERENCE_PATH)
+                      if t in self.topics}
+        self._path_sent: dict = {}   # topic -> stamp of its last message
+        self._path_dirty: set = set()
         if node is not None:
+            from nav_msgs.msg import Path as PathMsg
             from std_msgs.msg import String
             from tf2_msgs.msg import TFMessage
-            for topic, typ in TOPICS.items():
-                cls = TFMessage if typ == TF_TYPE else String
-                self.pubs[topic] = node.create_publisher(cls, topic, rclpy_qos(QOS[topic]))
+            classes = {TF_TYPE: TFMessage, DESCRIPTION_TYPE: String, PATH_TYPE: PathMsg}
+            for topic, typ in self.topics.items():
+                self.pubs[topic] = node.create_publisher(classes[typ], topic,
+                                                         rclpy_qos(QOS[topic]))
         self._started = False
 
     def _emit(self, topic: str, data: bytes, stamp_ns: int) -> None:
@@ -256,24 +368,91 @@ class SceneRecorder:
         self._started = True
         if self.writer is not None:
             from rov_bringup.bag import qos as bag_qos
-            for topic, typ in TOPICS.items():
+            for topic, typ in self.topics.items():
                 pub = self.pubs.get(topic)
                 offered = (bag_qos.from_rclpy(pub.qos_profile) if pub is not None
                            else bag_qos.qos_profile(**QOS[topic]))
                 self.writer.add_topic(topic, typ, [offered])
-        self._emit(TF_STATIC, self.scene.static_cdr(stamp_ns), stamp_ns)
-        self._emit(ROBOT_DESCRIPTION, self.scene.description_cdr(), stamp_ns)
+        if TF_STATIC in self.topics:
+            self._emit(TF_STATIC, self.scene.static_cdr(stamp_ns), stamp_ns)
+        if ROBOT_DESCRIPTION in self.topics:
+            self._emit(ROBOT_DESCRIPTION, self.scene.description_cdr(), stamp_ns)
+
+    def _path_pose(self, topic: str, stamp_ns: int, pos, q_wxyz) -> None:
+        ring = self.paths[topic]
+        if not ring.add(stamp_ns, pos, q_wxyz):
+            return
+        self._path_dirty.add(topic)
+        last = self._path_sent.get(topic)
+        if last is None or not last <= stamp_ns < last + PATH_PERIOD_NS:
+            self._send_path(topic, stamp_ns)
+
+    def _send_path(self, topic: str, stamp_ns: int) -> None:
+        self._path_sent[topic] = stamp_ns
+        self._path_dirty.discard(topic)
+        self._emit(topic, self.paths[topic].cdr(stamp_ns), stamp_ns)
 
     def odometry(self, data) -> None:
         """One odometry sample (CDR bytes, as recorded)."""
-        got = self.scene.tf_from_odometry(data)
-        if got is not None:
-            self._emit(TF, got[1], got[0])
+        if TF in self.topics:
+            got = self.scene.tf_from_odometry(data)
+            if got is not None:
+                self._emit(TF, got[1], got[0])
+        ring = self.paths.get(PATH)
+        if ring is None:
+            return
+        stamp = _peek_stamp(data)
+        if stamp is None or not ring.due(stamp):   # decoded only when due
+            return
+        from rov_control.messages import odometry_from_cdr
+        try:
+            stamp, pos, quat = odometry_from_cdr(bytes(data))[:3]
+        except ValueError:  # not a usable odometry sample: no pose for it
+            return
+        self._path_pose(PATH, stamp, pos, quat)
+
+    def reference(self, data) -> None:
+        """One reference sample (trajectory_msgs/JointTrajectory CDR, as recorded)."""
+        ring = self.paths.get(REFERENCE_PATH)
+        if ring is None:
+            return
+        stamp = _peek_stamp(data)
+        if stamp is None or not ring.due(stamp):
+            return
+        from rov_control.messages import reference_from_cdr
+        try:
+            stamp, eta_d = reference_from_cdr(bytes(data))[:2]
+        except ValueError:  # not a usable reference (frame, shape): no pose for it
+            return
+        self.reference_pose(stamp, eta_d)
+
+    def reference_pose(self, stamp_ns: int, eta_d) -> None:
+        """One reference pose: eta_d = (x, y, z, phi, theta, psi), NED and ZYX Euler
+        angles (Eq. 1's eta)."""
+        if REFERENCE_PATH not in self.paths or not self.paths[REFERENCE_PATH].due(stamp_ns):
+            return
+        eta = [float(v) for v in eta_d]
+        self._path_pose(REFERENCE_PATH, stamp_ns, eta[:3], euler_to_quat(*eta[3:6]))
 
     def pose(self, stamp_ns: int, pos, quat, world: str, body: str) -> None:
         """One pose (the batch engine's odometry, before it is CDR), in the
         ``world``/``body`` conventions ('ned'/'enu', 'frd'/'flu')."""
-        if self.scene.due(stamp_ns):
+        ring = self.paths.get(PATH)
+        tf_due = TF in self.topics and self.scene.due(stamp_ns)
+        if not (tf_due or (ring is not None and ring.due(stamp_ns))):
+            return
+        if tf_due:
             got = self.scene.tf_from_pose(stamp_ns, pos, quat, world, body)
             if got is not None:
                 self._emit(TF, got[1], got[0])
+        if ring is not None and ring.due(stamp_ns):
+            from rov_description.frames import pose_to_ned_frd
+            p, q = pose_to_ned_frd(pos, quat, world, body)
+            self._path_pose(PATH, stamp_ns, p, q)
+
+    def finish(self) -> None:
+        """Send each path that got poses since its last message once more, stamped
+        with its newest pose, so the bag's last path holds the whole trail."""
+        for topic in sorted(self._path_dirty):
+            ring = self.paths[topic]
+            self._send_path(topic, ring.poses[-1][0])

@@ -249,11 +249,13 @@ def run_vehicle(exp: dict, out: Path, *, arm: bool = False, duration: float = 0.
                                     reliability=ReliabilityPolicy.BEST_EFFORT)
     # log time = the stamp (wall clock in real time; the recorder drains without a
     # time source, recorder.py)
-    # /tf, /tf_static, /robot_description from the driver's odometry (experiment/scene.py)
+    # /tf, /tf_static, /robot_description and the paths from the driver's odometry and
+    # the trajectory node's reference (experiment/scene.py)
     scene = SceneRecorder(node, writer)
     scene.start(time.time_ns())
     recorder = Recorder(node, writer, topics, qos, times="stamp",
-                        taps={contract.ODOM: scene.odometry})
+                        taps={contract.ODOM: scene.odometry,
+                              contract.REFERENCE: scene.reference})
     drain = DrainThread(recorder)
     armer = _Arm(ctx)
     # /rov/armed as the controller says it: a "disarmed" after its first one (at
@@ -385,6 +387,7 @@ def run_vehicle(exp: dict, out: Path, *, arm: bool = False, duration: float = 0.
             time.sleep(0.2)
             drain.stop()
             recorder.stop()
+            scene.finish()   # the paths' newest poses
         finally:
             by = driver or "external"   # --driver, or a driver started on its own
             plant = {"actuators": {"kind": "driver", "driver": by},

@@ -179,14 +179,15 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
         # no executor spins this node (parameter services would go unanswered)
         node = rclpy.create_node("rov_recorder", context=ctx, start_parameter_services=False)
         writer = BagWriter(bag_dir) if tap is None else tap.writer(bag_dir)
-        # /tf, /tf_static, /robot_description: published and recorded by this
-        # process, /tf from the recorded odometry (rov_bringup.experiment.scene)
+        # /tf, /tf_static, /robot_description and the paths: published and recorded by
+        # this process, from the recorded odometry and reference (rov_bringup.experiment.scene)
         scene = SceneRecorder(node, writer)
         scene.start(0)
         # log/publish time = the message's stamp (sim time in lockstep), see recorder.py
         recorder = Recorder(node, writer, contract.run_topics(exp["actuators"]["kind"],
                                                           exp["sensing"]["enabled"]),
-                            times="stamp", taps={contract.ODOM: scene.odometry})
+                            times="stamp", taps={contract.ODOM: scene.odometry,
+                                                 contract.REFERENCE: scene.reference})
     except BaseException:  # the fork server goes too (it forked nothing yet)
         if fork_server is not None:
             fork_server.close()
@@ -280,6 +281,7 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
         try:
             drain.stop()
             recorder.stop()  # adds the topics that never got a message
+            scene.finish()   # the paths' newest poses (the drain thread, which fed them, is done)
         finally:
             bag_error = finish_bag(writer, "rov_run",
                                    run_record(exp, label, suite, "graph", gains, node_stats))

@@ -32,9 +32,7 @@ Channels served:
 | channel | encoding, schema | from |
 |---|---|---|
 | `/rov/odom`, `/rov/reference`, `/rov/cmd_wrench`, `/rov/controller/state`, `/rov/thrusters` (once it appears, any importable type) | `cdr`, `ros2msg` (the recorded bytes and the bag's schema text) | the topic as published |
-| `/tf`, `/tf_static`, `/robot_description` | `cdr`, `ros2msg` | the run's own (experiment/scene.py: the vehicle's transforms, the fixed ones, the URDF), as recorded; the latched two sent again every `DESCRIPTION_PERIOD` s for viewers that connect later |
-| `/rov/path` | `foxglove.PosesInFrame` in `odom_ned` | the last `PATH_POSES` odometry poses (live only, not in the bag) |
-| `/rov/reference_path` | `foxglove.PosesInFrame` in `odom_ned` | the last `PATH_POSES` reference poses (η_d, ZYX Euler angles; live only) |
+| `/tf`, `/tf_static`, `/robot_description`, `/rov/path`, `/rov/reference_path` | `cdr`, `ros2msg` | the run's own (experiment/scene.py: the vehicle's transforms, the fixed ones, the URDF, the vehicle's and the reference's paths as nav_msgs/Path), as recorded; the latched two and the paths sent again every `DESCRIPTION_PERIOD` s for viewers that connect later |
 
 The server advertises ``time`` and broadcasts the run's clock (the newest
 forwarded stamp, ``LiveView._clock``), so the viewer's plots by header stamp
@@ -64,8 +62,6 @@ from rov_bringup.bag.writer import BagWriter
 
 DEFAULT_PORT = 8765
 RATE_HZ = 50.0
-PATH_POSES = 2000
-PATH_PERIOD = 0.2  # s between path messages
 DESCRIPTION_PERIOD = 2.0  # s between robot description messages
 #: topic -> type of the live view (None: whatever type the graph shows)
 LIVE_TOPICS = {
@@ -77,6 +73,8 @@ LIVE_TOPICS = {
     "/tf": "tf2_msgs/msg/TFMessage",
     "/tf_static": "tf2_msgs/msg/TFMessage",
     "/robot_description": "std_msgs/msg/String",
+    "/rov/path": "nav_msgs/msg/Path",
+    "/rov/reference_path": "nav_msgs/msg/Path",
 }
 READY_LINE = "foxglove bridge listening on"
 

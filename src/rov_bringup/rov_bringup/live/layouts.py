@@ -10,8 +10,8 @@ of panels (``PLOTS``, ``SCENE_TITLE``):
   ``foxglovePanelTitle``, which the file carries too).
 
 Both: a 3-D panel (fixed frame ``odom``, ENU, z up: the vehicle from ``/tf``
-and the URDF on ``/robot_description``, the live view's vehicle path and
-reference path) and the paper's Fig. 7 (tracking error e per DOF, controller
+and the URDF on ``/robot_description``, the vehicle's path and the
+reference path, nav_msgs/Path on ``/rov/path`` and ``/rov/reference_path``) and the paper's Fig. 7 (tracking error e per DOF, controller
 state ``position[0..5]``) and Fig. 8 (the wrench) on header stamps.
 
 Regenerate both with ``python -m rov_bringup.live.layouts``;

@@ -1,6 +1,6 @@
 """The bridge process: a Foxglove WebSocket server (``foxglove-sdk``) that
 shows the ROV graph (``LiveView``: the raw topics with the run's /tf,
-/tf_static and /robot_description, the live paths, the run's clock), fed from the graph in its domain (``serve``, source ``dds``) or
+/tf_static, /robot_description and paths, the run's clock), fed from the graph in its domain (``serve``, source ``dds``) or
 from frames on its stdin (``serve_pipe``, source ``pipe``). Started by
 ``live.bridge.start_bridge`` as ``python -m rov_bringup.live.server``; the
 channels it serves are listed in live/bridge.py's docstring."""
@@ -14,26 +14,17 @@ import sys
 import threading
 import time
 
-from rov_bringup.live.bridge import (DEFAULT_PORT, DESCRIPTION_PERIOD, LIVE_TOPICS, PATH_PERIOD,
-                                     PATH_POSES, PIPE_FRAME, RATE_HZ, READY_LINE, port_number)
-
-
-def _quat_xyzw(q_wxyz):
-    from foxglove.messages import Quaternion
-    w, x, y, z = (float(v) for v in q_wxyz)
-    return Quaternion(x=x, y=y, z=z, w=w)
-
-
-def _stamp(ns: int):
-    from foxglove.messages import Timestamp
-    sec, nsec = divmod(int(ns), 1_000_000_000)
-    return Timestamp(sec, nsec)
+from rov_bringup.live.bridge import (DEFAULT_PORT, DESCRIPTION_PERIOD, LIVE_TOPICS, PIPE_FRAME,
+                                     RATE_HZ, READY_LINE, port_number)
 
 
 #: the run's latched topics (experiment/scene.py): kept and sent again every
 #: DESCRIPTION_PERIOD s, since a Foxglove server has no history for a viewer
 #: that connects later
 LATCHED = ("/tf_static", "/robot_description")
+#: sent again like the latched ones, with their own stamps: each path message is
+#: the whole trail (experiment/scene.py), and the last one stays on screen
+RESENT = (*LATCHED, "/rov/path", "/rov/reference_path")
 #: at most one time message per this many wall seconds
 TIME_PERIOD = 0.05
 
@@ -48,18 +39,13 @@ class LiveView:
 
     def __init__(self, port: int, host: str = "127.0.0.1"):
         import foxglove
-        from foxglove.channels import PosesInFrameChannel
         from foxglove.websocket import Capability
         self._foxglove = foxglove
         self.server = foxglove.start_server(name="rov_ptsmc", host=host, port=port,
                                             capabilities=[Capability.Time])
         self.port = self.server.port
         self.raw: dict = {}
-        self.path_ch = PosesInFrameChannel("/rov/path")
-        self.ref_path_ch = PosesInFrameChannel("/rov/reference_path")
-        self.path, self.ref_path = [], []
-        self.frame = "odom_ned"
-        self._last_path = self._last_desc = -math.inf
+        self._last_desc = -math.inf
         self._latched: dict = {}   # topic -> (bytes, stamp)
         self.time_ns = None
         self._last_time_sent = -math.inf
@@ -95,51 +81,11 @@ class LiveView:
         stamp = _stamp_of(data, 8 if topic in ("/tf", "/tf_static") else 4)
         if topic in LATCHED:   # no stamp of its own (String) or the start's
             stamp = self.time_ns if self.time_ns is not None else stamp
-            self._latched[topic] = (bytes(data), stamp)
         else:
             self._clock(stamp, now)
+        if topic in RESENT:
+            self._latched[topic] = (bytes(data), stamp)
         ch.log(bytes(data), log_time=stamp)
-        if topic == "/rov/odom":
-            self._odometry(data, stamp, now)
-        elif topic == "/rov/reference":
-            self._reference(data, stamp, now)
-
-    def _odometry(self, data, stamp, now):
-        from foxglove.messages import Pose, Vector3
-
-        from rov_control.messages import odometry_from_cdr
-        _, pos, quat, _nu, _w, _b, fid, _cid = odometry_from_cdr(bytes(data))
-        # pos, quat: NED position, FRD body -> NED (odometry_from_cdr converts any
-        # convention); the vehicle itself comes from the graph's /tf and the URDF
-        self.frame = "odom_ned"
-        self.path.append(Pose(position=Vector3(x=float(pos[0]), y=float(pos[1]), z=float(pos[2])),
-                              orientation=_quat_xyzw(quat)))
-        self._paths(stamp, now)
-
-    def _reference(self, data, stamp, now):
-        from foxglove.messages import Pose, Vector3
-
-        from rov_control.messages import reference_from_cdr
-        from rov_description.frames import euler_to_quat
-        _, eta_d, _, _ = reference_from_cdr(bytes(data))
-        self.ref_path.append(Pose(
-            position=Vector3(x=float(eta_d[0]), y=float(eta_d[1]), z=float(eta_d[2])),
-            orientation=_quat_xyzw(euler_to_quat(*(float(v) for v in eta_d[3:6])))))
-        self._paths(stamp, now)
-
-    def _paths(self, stamp, now):
-        from foxglove.messages import PosesInFrame
-        for lst in (self.path, self.ref_path):
-            if len(lst) > PATH_POSES:
-                del lst[:len(lst) - PATH_POSES]
-        if now - self._last_path < PATH_PERIOD:
-            return
-        self._last_path = now
-        ts = _stamp(stamp)
-        self.path_ch.log(PosesInFrame(timestamp=ts, frame_id=self.frame, poses=list(self.path)),
-                         log_time=stamp)
-        self.ref_path_ch.log(PosesInFrame(timestamp=ts, frame_id=self.frame,
-                                          poses=list(self.ref_path)), log_time=stamp)
 
     def stop(self):
         self.server.stop()
@@ -173,7 +119,8 @@ def serve(port: int, rate: float = RATE_HZ, stop: threading.Event | None = None)
     node = rclpy.create_node("rov_foxglove_bridge", context=ctx, start_parameter_services=False)
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
-    # the latched topics as published (experiment/scene.py), so a late bridge gets them
+    # the latched topics and the paths as published (experiment/scene.py), so a late
+    # bridge gets them
     latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -189,7 +136,7 @@ def serve(port: int, rate: float = RATE_HZ, stop: threading.Event | None = None)
             subs[topic] = None
             return
         view.add_topic(topic, type_str)
-        q = latched if topic in LATCHED else qos
+        q = latched if topic in RESENT else qos
         subs[topic] = node.create_subscription(cls, topic, lambda _m: None, q, raw=True)
 
     for topic, type_str in LIVE_TOPICS.items():

@@ -123,7 +123,7 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
         offered = [qos_profile(**contract.QOS)]   # what the graph's nodes offer
         for topic, typ in topics.items():
             writer.add_topic(topic, typ, offered)
-        # /tf, /tf_static, /robot_description, as a graph run records them
+        # /tf, /tf_static, /robot_description and the paths, as a graph run records them
         scene = SceneRecorder(writer=writer)
         scene.start(sim.stamp_ns)
         if act is not None and act.kind == "thrusters":
@@ -146,6 +146,7 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
             r = traj.sample(t_ns * 1e-9)
             if scene is not None:
                 scene.pose(t_ns, odom[0], odom[1], world, body)
+                scene.reference_pose(t_ns, r.eta_d)
             if blocks is not None:
                 head = (t_ns, odom, r)
             elif rec is not None:
@@ -219,6 +220,8 @@ def simulate(exp: dict, gains: dict | None = None, *, writer=None, trace: Trace 
                 writer.write(contract.CLOCK, rec.clock(t_ns), t_ns, t_ns)
                 writer.write(contract.ODOM, rec.odometry(t_ns, *odom), t_ns, t_ns)
                 writer.write(contract.REFERENCE, rec.reference(t_ns, r), t_ns, t_ns)
+        if scene is not None:
+            scene.finish()   # the paths' newest poses
     return _flag_held(core, message, t_end)
 
 
