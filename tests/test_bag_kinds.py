@@ -21,6 +21,8 @@ from rov_bringup.bag import BagReader, BagWriter
 from rov_bringup.experiment.scene import QOS as SCENE_QOS, TOPICS as SCENE_TOPICS, rclpy_qos
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import js_check  # noqa: E402  (tests/js_check.py)
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 MAIN = [sys.executable, "-m", "rov_bringup.commands.main"]
 X0 = "[11.0, 6.0, 1.0, 0.2, 0.1, -0.1]"
@@ -132,14 +134,10 @@ def test_the_bag_holds_the_vehicle_and_its_qos(bags, kind):
         # every topic this project's writers add (run, sweep, replay), and on the
         # DDS-recorded kinds (vehicle, play) every topic that got a message: a
         # topic whose publisher never came (a vehicle's controller that never
-        # started on a loaded machine) has no QoS to record
-        # Not checked on play re-recorded: there the QoS is what the graph showed at
-        # a topic's first sample, and on a machine at load 12 the player's endpoints
-        # were not yet in the recorder's graph cache 1 s after their first samples.
-        if kind == "play":
-            need = []
-        else:
-            need = [c for c in r.connections if kind != "vehicle" or c.msgcount]
+        # started on a loaded machine) has no QoS to record. On play re-recorded a
+        # sample can come before the player's endpoint is in the recorder's graph
+        # cache; the recorder holds it until the QoS shows (graph/recorder.py)
+        need = [c for c in r.connections if kind not in ("vehicle", "play") or c.msgcount]
         assert all(c.ext.offered_qos_profiles for c in need), \
             [c.topic for c in need if not c.ext.offered_qos_profiles]
     assert counts.get("/rov/odom", 0) > 0, ("no odometry recorded", counts)
@@ -164,3 +162,55 @@ def test_the_run_record_holds_the_whole_vehicle_file(bags, kind):
         assert exp["actuators"]["kind"] == "driver" and exp["sensing"]["kind"] == "driver"
     else:
         assert exp["actuators"]["kind"] == "ideal"
+
+
+def _last_by_rosbags(bag, topics):
+    """topic -> the decoded message with the latest log time (rosbags)."""
+    out = {}
+    with Reader(bag) as r:
+        conns = [c for c in r.connections if c.topic in topics]
+        for c, _t, raw in r.messages(conns):
+            out[c.topic] = TYPESTORE.deserialize_cdr(raw, c.msgtype)
+    return out
+
+
+@pytest.mark.slow
+def test_foxglove_js_readers_open_every_kind(bags):
+    """@mcap/core's indexed reader opens a bag of each kind and the ROS 2 decoder
+    of @foxglove/rosmsg2-serialization decodes every message from the bag's own
+    schema text; the vehicle (/tf, /tf_static, the URDF), the odometry and the
+    paths it reads equal what rosbags reads."""
+    got = js_check.run_check(["bags", *(bags[k] for k in KINDS)], timeout=180)
+    v = got["versions"]
+    assert (v["@foxglove/ws-protocol"], v["@mcap/core"]) == ("0.8.0", "2.2.2"), v
+    for kind in KINDS:
+        js = got["bags"][str(bags[kind])]
+        with Reader(bags[kind]) as r:
+            want = {c.topic: (c.msgtype, c.msgcount) for c in r.connections}
+            qos = {c.topic: bool(c.ext.offered_qos_profiles) for c in r.connections}
+        assert {t: (i["type"], i["count"]) for t, i in js["topics"].items()} == want, kind
+        assert js["decoded"] == sum(n for _, n in want.values()), kind
+        assert js["header"]["profile"] == "ros2"
+        assert {t: i["offered_qos_profiles"] not in (None, "", "[]")
+                for t, i in js["topics"].items()} == qos, kind
+        last = _last_by_rosbags(bags[kind], ["/tf", "/rov/odom", "/robot_description",
+                                             "/rov/path", "/rov/reference_path"])
+        tf = [(t.header.frame_id, t.child_frame_id,
+               [t.transform.translation.x, t.transform.translation.y,
+                t.transform.translation.z]) for t in last["/tf"].transforms]
+        assert [(t["parent"], t["child"], t["translation"]) for t in js["tf_last"]] == tf, kind
+        assert ("odom", "odom_ned") in {(t["parent"], t["child"]) for t in js["tf_static"]}
+        assert js["robot_description"] == {"length": len(last["/robot_description"].data),
+                                           "root_link": "base_link_frd"}, kind
+        p = last["/rov/odom"].pose.pose.position
+        assert js["odom_last"]["position"] == [p.x, p.y, p.z], kind
+        for topic in ("/rov/path", "/rov/reference_path"):
+            m = last[topic]
+            pos = [[q.pose.position.x, q.pose.position.y, q.pose.position.z] for q in m.poses]
+            assert js["paths"][topic] == {
+                "frame": "odom_ned", "poses": len(m.poses), "first": pos[0], "last": pos[-1],
+                "stamp_ns": str(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec),
+                "last_stamp_ns": str(m.poses[-1].header.stamp.sec * 10**9
+                                     + m.poses[-1].header.stamp.nanosec)}, (kind, topic)
+        if kind != "play":   # a re-recording has no run record of its own
+            assert "rov_run" in js["metadata"], (kind, js["metadata"])

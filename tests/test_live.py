@@ -10,6 +10,7 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -198,6 +199,56 @@ def test_run_foxglove_streams_the_live_graph(tmp_path):
     assert probe.messages.get("/tf"), "no /tf live"
     _check_tf_against_odometry(probe, out / "bag")
     _check_time(probe, out / "bag")
+
+
+def test_a_ws_protocol_client_sees_time_and_the_vehicle_live(tmp_path):
+    """@foxglove/ws-protocol 0.8.0's client (tests/js/check.mjs, over the ``ws``
+    socket) connects to ``run --foxglove`` while the run goes: the server
+    advertises ``time`` and sends the run's clock, and the client decodes the
+    vehicle's /tf (equal to the bag's odometry at its stamp) and /rov/path."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import js_check
+    js_check.js_dir()   # skips before anything starts when node or npm is absent
+    port = _free_port()
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "rov_bringup.commands.main", "run", "smoke",
+                          "--duration", "30", "--out", str(out), "--foxglove", str(port)],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
+    try:
+        end = time.monotonic() + 120
+        while p.poll() is None and time.monotonic() < end:
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            time.sleep(0.2)
+        got = js_check.run_check(["live", f"ws://127.0.0.1:{port}", 60], timeout=90)
+        assert p.poll() is None, "the run ended before the client had seen enough"
+        os.killpg(p.pid, signal.SIGINT)
+        log, _ = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.communicate()
+    assert p.returncode == 130, log
+    assert got["versions"]["@foxglove/ws-protocol"] == "0.8.0"
+    assert got["subprotocol"] == "foxglove.sdk.v1"
+    assert "time" in got["server_info"]["capabilities"], got["server_info"]
+    times = [int(t) for t in got["times"]]
+    ref = _by_stamp(out / "bag", "/rov/odom")
+    assert len(times) >= 5 and times == sorted(times), times
+    assert all(min(ref) <= t <= max(ref) for t in times), (times[:5], min(ref), max(ref))
+    tfs = got["messages"]["/tf"]
+    assert len(tfs) >= 5, len(tfs)
+    for m in tfs:
+        ned, enu = m["transforms"]
+        assert (ned["parent"], ned["child"]) == ("odom_ned", "base_link_frd")
+        assert (enu["parent"], enu["child"]) == ("odom", "base_link")
+        q = ref[int(ned["stamp_ns"])][1].pose.pose.position
+        assert ned["translation"] == [q.x, q.y, q.z]
+        assert enu["translation"] == [q.y, q.x, -q.z]
+    assert got["channels"]["/rov/path"]["schemaName"] == "nav_msgs/msg/Path"
+    assert got["messages"]["/rov/path"][0]["frame"] == "odom_ned"
 
 
 def test_run_foxglove_ends_with_the_run(tmp_path):

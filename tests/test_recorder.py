@@ -3,6 +3,7 @@ three topics; the Recorder, in this process's own context and node, records
 every one of them into a bag that the independent reader opens."""
 from __future__ import annotations
 
+import threading
 import time
 
 import pytest
@@ -167,3 +168,108 @@ def test_recorder_adds_silent_topics_at_stop_and_refuses_bad_topics(tmp_path, re
     writer.close()
     r = BagReader(tmp_path / "silent")
     assert r.topics["/rov/odom"].count == 0 and r.topics["/rov/odom"].type == "nav_msgs/msg/Odometry"
+
+
+def _late_graph(rec, after_s: float | None):
+    """Make ``rec`` see no publisher of any topic until ``after_s`` wall s after
+    its first question (None: never), as a loaded machine's graph cache does."""
+    real, first = rec.offered_qos, []
+
+    def offered(topic):
+        now = time.monotonic()
+        first.append(now)
+        if after_s is None or now - first[0] < after_s:
+            return []
+        return real(topic)
+    rec.offered_qos = offered
+
+
+def _publish_odometry(node, n, period):
+    from nav_msgs.msg import Odometry
+    pub = node.create_publisher(Odometry, "/rov/odom", recorder_qos(100))
+    assert wait_for(lambda: pub.get_subscription_count() > 0, timeout=20.0)
+    for i in range(n):
+        o = Odometry()
+        o.header.stamp.sec, o.header.stamp.nanosec = 1, i * 1000
+        o.header.frame_id, o.child_frame_id = "odom_ned", "base_link_frd"
+        o.pose.pose.position.x = float(i)
+        pub.publish(o)
+        time.sleep(period)
+    return pub
+
+
+@pytest.mark.parametrize("drain", [True, False], ids=["drain_loop", "executor"])
+def test_a_topic_whose_publisher_shows_late_gets_its_qos_and_every_sample(
+        tmp_path, rclpy_context, drain):
+    """Samples that arrive before their publisher is in the graph cache are held,
+    not recorded without QoS: once the publisher shows (here 1.5 s after the
+    first sample, longer than the 1 s the recorder used to wait) the topic is
+    added with its offered QoS and every held sample is written, in order."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    from rov_bringup.graph.recorder import DrainThread
+    node = Node("late_qos", context=rclpy_context)
+    writer = BagWriter(tmp_path / "late")
+    rec = Recorder(node, writer, {"/rov/odom": "nav_msgs/msg/Odometry"}, times="stamp")
+    _late_graph(rec, 1.5)
+    stop = threading.Event()
+    if drain:   # the launcher's loop: it asks again at each wake-up
+        loop = DrainThread(rec)
+    else:       # any executor: it asks again at each sample
+        ex = SingleThreadedExecutor(context=rclpy_context)
+        ex.add_node(node)
+
+        def spin():
+            while not stop.is_set():
+                ex.spin_once(timeout_sec=0.05)
+        spin = threading.Thread(target=spin, daemon=True)
+        spin.start()
+    try:
+        _publish_odometry(node, 40, 0.05)   # 2 s of samples
+        assert wait_for(lambda: rec.counts["/rov/odom"] == 40, timeout=20.0), \
+            (rec.counts, {t: len(v) for t, v in rec.pending.items()})
+    finally:
+        if drain:
+            loop.stop()
+        else:
+            stop.set()
+            spin.join(timeout=10)
+            ex.shutdown()
+        rec.stop()
+        writer.close()
+        node.destroy_node()
+    with BagReader(tmp_path / "late") as b:
+        assert len(b.topics["/rov/odom"].qos) == 1, b.topics["/rov/odom"].qos
+        (q,) = b.topics["/rov/odom"].qos
+        assert (q["reliability"], q["durability"]) == ("reliable", "volatile")
+        xs = [deserialize("nav_msgs/msg/Odometry", d).pose.pose.position.x
+              for _, _, _, d in b.messages(["/rov/odom"])]
+    assert xs == [float(i) for i in range(40)]
+    assert rec.qos_wait["/rov/odom"] >= 1.5 and not rec.pending
+
+
+def test_a_topic_whose_publisher_never_shows_is_kept_without_qos(tmp_path, rclpy_context,
+                                                                monkeypatch):
+    """Held at most QOS_WAIT s: then (and at stop) the samples are written
+    without QoS rather than lost."""
+    from rclpy.node import Node
+
+    from rov_bringup.graph import recorder as recorder_mod
+    monkeypatch.setattr(recorder_mod, "QOS_WAIT", 0.5)
+    node = Node("never_qos", context=rclpy_context)
+    writer = BagWriter(tmp_path / "never")
+    rec = Recorder(node, writer, {"/rov/odom": "nav_msgs/msg/Odometry"}, times="stamp")
+    _late_graph(rec, None)
+    loop = recorder_mod.DrainThread(rec)
+    try:
+        _publish_odometry(node, 20, 0.05)
+        assert wait_for(lambda: rec.counts["/rov/odom"] == 20, timeout=20.0), rec.counts
+    finally:
+        loop.stop()
+        rec.stop()
+        writer.close()
+        node.destroy_node()
+    assert rec.qos_wait["/rov/odom"] >= 0.5
+    with BagReader(tmp_path / "never") as b:
+        assert b.topics["/rov/odom"].qos == [] and b.topics["/rov/odom"].count == 20

@@ -26,10 +26,22 @@ says why, ``/clock`` included), so no sample a reliable publisher delivers
 is overwritten before it is taken (10000 is ~7 s of a 1 kHz lockstep run).
 The launcher also checks every run's recorded counts against what the nodes
 published (graph.missing_messages) and fails a run whose bag misses any.
-A topic is added to the bag at its first message, with the offered QoS of
-its publishers at that time
-(``node.get_publishers_info_by_topic``); ``stop()`` adds the topics that got
-no message, so every requested topic is in the bag.
+A topic is added to the bag with the offered QoS of its publishers
+(``node.get_publishers_info_by_topic``) once they are known; ``stop()`` adds
+the topics that got no message, so every requested topic is in the bag.
+A sample can arrive before its publisher is in this process's graph cache
+(rmw_fastrtps fills the cache from DDS discovery on a thread of its own,
+apart from the matching that lets data through; on a machine at load 12 a
+played bag's publishers were still missing 1 s after their first samples).
+rosbag2 does not meet this, since it subscribes only to topics it has
+discovered; this recorder subscribes to the topics it is given at once. So a
+topic whose publishers are not known yet holds its samples (``pending``, in
+order) and asks the graph again at every wake-up of the drain loop and every
+sample (at most every ``QOS_RETRY`` s), without blocking; once the QoS shows,
+the topic is added with it and the held samples are written. Only a topic
+whose publishers stay unknown for ``QOS_WAIT`` s, or that holds
+``PENDING_MAX`` samples, is added without QoS (a warning says so);
+tests/test_recorder.py holds both.
 
 Stamp mode (``times="stamp"``, what the lockstep launcher uses): both
 times are the message's own stamp (``header.stamp``, or ``clock`` of a
@@ -75,6 +87,12 @@ from rov_bringup.bag.schema import full_type
 
 #: The run's topics (rov_description.contract).
 GRAPH_TOPICS = contract.TOPICS
+#: wall s a topic's samples are held waiting for its publishers' QoS
+QOS_WAIT = 10.0
+#: at most this many samples are held per topic (10 s at 1 kHz)
+PENDING_MAX = 10000
+#: wall s between two graph queries for a topic whose QoS is not known yet
+QOS_RETRY = 0.01
 
 
 def recorder_qos(depth: int = 10000) -> QoSProfile:
@@ -205,6 +223,12 @@ class Recorder:
         self.last_ns: dict[str, int] = {t: -1 for t in self._types}
         self.dropped: dict[str, int] = {t: 0 for t in self._types}
         self._added: set[str] = set()
+        #: topic -> [(data, log, pub, seq)] held until its publishers' QoS is known
+        self.pending: dict[str, list] = {}
+        self._pending_since: dict[str, float] = {}
+        self._next_query: dict[str, float] = {}
+        #: topic -> wall s its first sample waited for the QoS (0.0: known at once)
+        self.qos_wait: dict[str, float] = {}
         self._clock_topics = {t for t, ty in self._types.items() if ty == "rosgraph_msgs/msg/Clock"}
         self._last_clock_ns = 0
         self._stopped = False
@@ -263,9 +287,75 @@ class Recorder:
             log = self._log_time(info)
             pub = info.get("source_timestamp") or 0
             seq = info.get("publication_sequence_number") or 0
+        if self.pending:
+            self.retry_pending()
+        if topic not in self._added:
+            held = self.pending.get(topic)
+            if held is not None:
+                held.append((data, log, pub, seq))
+                return
+            try:
+                offered = self.offered_qos(topic)
+            except Exception:  # noqa: BLE001 - graph query failed: held and asked again
+                offered = []
+            if not offered:
+                now = time.monotonic()
+                self.pending[topic] = [(data, log, pub, seq)]
+                self._pending_since[topic] = self._next_query[topic] = now
+                return
+            self.qos_wait[topic] = 0.0
+            why = self._add(topic, offered)
+            if why is not None:
+                self._drop(topic, why)
+                return
+        self._write(topic, data, log, pub, seq, info is None)
+
+    def _add(self, topic: str, offered: list):
+        """Add ``topic`` to the bag with ``offered``; -> None, or the BagError
+        with which the bag refused it."""
         try:
-            if topic not in self._added:
-                self._add_topic(topic)
+            with self._lock:
+                if topic not in self._added:
+                    self.writer.add_topic(topic, self._types[topic], offered)
+                    self._added.add(topic)
+        except BagError as exc:
+            return exc
+        return None
+
+    def retry_pending(self, force: bool = False) -> None:
+        """Ask the graph again for the QoS of each topic holding samples; add
+        the topics whose QoS shows (or that waited ``QOS_WAIT`` s, held
+        ``PENDING_MAX`` samples, or ``force``: without QoS) and write what they
+        held, in order."""
+        now = time.monotonic()
+        for topic in list(self.pending):
+            if not force and now < self._next_query.get(topic, 0.0):
+                continue
+            self._next_query[topic] = now + QOS_RETRY
+            try:
+                offered = self.offered_qos(topic)
+            except Exception:  # noqa: BLE001 - a shut-down context: added without QoS
+                offered = []
+            held = self.pending[topic]
+            waited = now - self._pending_since[topic]
+            if not offered and not force and waited < QOS_WAIT and len(held) < PENDING_MAX:
+                continue
+            if not offered:
+                self.node.get_logger().warning(
+                    f"recorder: {topic} added without offered QoS: its publishers did not "
+                    f"show in the graph within {waited:.1f} s of its first sample")
+            del self.pending[topic]
+            self.qos_wait[topic] = waited
+            why = self._add(topic, offered)
+            if why is not None:
+                for _ in held:
+                    self._drop(topic, why)
+                continue
+            for data, log, pub, seq in held:
+                self._write(topic, data, log, pub, seq, self._stamp_times)
+
+    def _write(self, topic, data, log, pub, seq, stamped) -> None:
+        try:
             self.writer.write(topic, data, log, pub if pub > 0 else 0, seq)
         except BagError as exc:
             self._drop(topic, exc)
@@ -277,7 +367,7 @@ class Recorder:
             tap(data)
         if topic in self._clock_topics:
             # rosgraph_msgs/Clock is one builtin_interfaces/Time, read like a header stamp
-            self._last_clock_ns = log if info is None else self._stamp_of(data)
+            self._last_clock_ns = log if stamped else self._stamp_of(data)
         if self._flush_period is not None:
             now = time.monotonic()
             if now - self._last_flush >= self._flush_period:
@@ -313,6 +403,8 @@ class Recorder:
                 for _, sub in subs:
                     wait_set.add_subscription(sub.handle)
                 wait_set.wait(timeout_ns)
+                if self.pending:   # topics whose publishers' QoS is not known yet
+                    self.retry_pending()
                 ready = wait_set.get_ready_entities("subscription")
                 if not ready:
                     continue
@@ -348,19 +440,6 @@ class Recorder:
                 out.append(_qos.from_rclpy(e.qos_profile))
         return out
 
-    def _add_topic(self, topic: str):
-        offered = self.offered_qos(topic)
-        for _ in range(50):   # a sample can come before its publisher is in the graph cache
-            # (seen on a loaded machine: 0.2 s was not always enough; at most 1 s, once)
-            if offered:
-                break
-            time.sleep(0.02)
-            offered = self.offered_qos(topic)
-        with self._lock:
-            if topic not in self._added:
-                self.writer.add_topic(topic, self._types[topic], offered)
-                self._added.add(topic)
-
     # ------------------------------------------------------------------
     def matched_publishers(self, topic: str) -> int:
         """Publishers matched to this recorder's subscription of ``topic`` (0 if
@@ -387,7 +466,7 @@ class Recorder:
         offer now: called while the nodes still run (``stop`` adds them too, but
         after the nodes are gone no publisher is left to say its QoS)."""
         for topic in self._types:
-            if topic in self._added:
+            if topic in self._added or topic in self.pending:   # the recording thread adds those
                 continue
             try:
                 offered = self.offered_qos(topic)
@@ -411,6 +490,7 @@ class Recorder:
             except Exception:  # node or context already gone
                 pass
         self._subs = []
+        self.retry_pending(force=True)   # held samples: with the QoS if it shows now
         for topic in self._types:
             if topic in self._added:
                 continue
