@@ -74,6 +74,7 @@ def _play_rerecorded(src: Path, out: Path) -> Path:
             th.join(timeout=5)
             rec.stop()
             writer.close()
+            QOS_WAITS.update(rec.qos_wait)   # how long samples waited for their QoS
             node.destroy_node()
             rclpy.shutdown(context=ctx)
     return out
@@ -108,6 +109,8 @@ def bags(tmp_path_factory):
 
 
 KINDS = ("run", "sweep", "vehicle", "replay", "play")
+#: play re-recorded: topic -> wall s its first sample waited for the publisher's QoS
+QOS_WAITS: dict = {}
 
 
 @pytest.mark.slow
@@ -139,7 +142,7 @@ def test_the_bag_holds_the_vehicle_and_its_qos(bags, kind):
         # cache; the recorder holds it until the QoS shows (graph/recorder.py)
         need = [c for c in r.connections if kind not in ("vehicle", "play") or c.msgcount]
         assert all(c.ext.offered_qos_profiles for c in need), \
-            [c.topic for c in need if not c.ext.offered_qos_profiles]
+            ([c.topic for c in need if not c.ext.offered_qos_profiles], QOS_WAITS)
     assert counts.get("/rov/odom", 0) > 0, ("no odometry recorded", counts)
     for topic, typ in SCENE_TOPICS.items():
         assert types.get(topic) == typ and counts[topic] >= 1, (topic, counts)

@@ -201,6 +201,7 @@ def test_run_foxglove_streams_the_live_graph(tmp_path):
     _check_time(probe, out / "bag")
 
 
+@pytest.mark.slow
 def test_a_ws_protocol_client_sees_time_and_the_vehicle_live(tmp_path):
     """@foxglove/ws-protocol 0.8.0's client (tests/js/check.mjs, over the ``ws``
     socket) connects to ``run --foxglove`` while the run goes: the server

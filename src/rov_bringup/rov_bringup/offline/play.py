@@ -260,12 +260,13 @@ class Player:
         self.clocks = 0
 
     def wait_for_subscribers(self, stop=None, period: float = 0.05):
-        """Until every played topic but the latched viewer topics (/tf_static,
-        /robot_description: they reach a subscriber that comes later, and a
-        viewer may never come) has a subscriber."""
-        from rov_bringup.experiment.scene import QOS as VIEWER_QOS
-        latched = {t for t, q in VIEWER_QOS.items() if q["durability"] == "transient_local"}
-        pubs = [p for t, p in self.publishers.items() if t not in latched]
+        """Until every played topic but /tf_static and /robot_description has a
+        subscriber: those two hold one message each, which reaches a subscriber
+        that comes later (latched), and a viewer may never come. The paths are
+        latched too but hold a message per second of the run, of which a later
+        subscriber would get only the newest, so they are waited for."""
+        from rov_bringup.experiment.scene import ROBOT_DESCRIPTION, TF_STATIC
+        pubs = [p for t, p in self.publishers.items() if t not in (TF_STATIC, ROBOT_DESCRIPTION)]
         while any(p.get_subscription_count() == 0 for p in pubs):
             if stop is not None and stop():
                 return
