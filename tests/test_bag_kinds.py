@@ -56,7 +56,7 @@ def _play_rerecorded(src: Path, out: Path) -> Path:
         rclpy.init(context=ctx, domain_id=claim.domain_id)
         node = rclpy.create_node("rerecorder", context=ctx, start_parameter_services=False)
         writer = BagWriter(out)
-        qos = {t: rclpy_qos(SCENE_QOS[t]) if t in SCENE_QOS and
+        qos = {t: rclpy_qos({**SCENE_QOS[t], "depth": 100}) if t in SCENE_QOS and
                SCENE_QOS[t]["durability"] == "transient_local" else recorder_qos()
                for t in topics}
         rec = Recorder(node, writer, topics, qos, times="stamp")

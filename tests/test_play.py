@@ -59,10 +59,13 @@ class _Recording:
         self.node = rclpy.create_node("test_rerecorder", context=ctx, start_parameter_services=False)
         self.writer = BagWriter(bag_dir)
         from rov_bringup.graph.recorder import recorder_qos
-        # the latched topics (/tf_static, /robot_description) with their own QoS: a
-        # volatile reader that matches after the player published them gets nothing
-        qos = {t: rclpy_qos(SCENE_QOS[t]) if SCENE_QOS.get(t, {}).get("durability") ==
-               "transient_local" else recorder_qos() for t in topics}
+        # the latched topics (/tf_static, /robot_description, the paths) transient
+        # local: a volatile reader that matches after the player published them gets
+        # nothing; 100 deep, since a path has a message per second of the run and a
+        # reader of depth 1 keeps only the newest of those it has not taken yet
+        qos = {t: rclpy_qos({**SCENE_QOS[t], "depth": 100})
+               if SCENE_QOS.get(t, {}).get("durability") == "transient_local" else recorder_qos()
+               for t in topics}
         self.rec = Recorder(self.node, self.writer, topics, qos, times=times)
         self.stop_ev = threading.Event()
         self.thread = threading.Thread(target=self.rec.spin_drain, args=(self.stop_ev,), daemon=True)

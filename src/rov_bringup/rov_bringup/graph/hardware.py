@@ -203,6 +203,7 @@ def run_vehicle(exp: dict, out: Path, *, arm: bool = False, duration: float = 0.
     from rclpy.context import Context
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+    from rov_bringup.bag.errors import BagError
     from rov_bringup.bag.writer import BagWriter
     from rov_bringup.graph.domains import domain_line
     from rov_bringup.graph.recorder import DrainThread, Recorder, recorder_qos
@@ -387,7 +388,10 @@ def run_vehicle(exp: dict, out: Path, *, arm: bool = False, duration: float = 0.
             time.sleep(0.2)
             drain.stop()
             recorder.stop()
-            scene.finish()   # the paths' newest poses
+            try:   # the paths' newest poses (the drain thread, which fed them, is done)
+                scene.finish()
+            except BagError:   # a full disk: finish_bag reports the bag as unfinished
+                pass
         finally:
             by = driver or "external"   # --driver, or a driver started on its own
             plant = {"actuators": {"kind": "driver", "driver": by},

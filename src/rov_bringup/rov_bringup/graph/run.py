@@ -132,6 +132,7 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
     import rclpy
     from rclpy.context import Context
 
+    from rov_bringup.bag.errors import BagError
     from rov_bringup.bag.writer import BagWriter
     from rov_bringup.graph.recorder import DrainThread, Recorder
     from rov_bringup.experiment.scene import SceneRecorder
@@ -281,7 +282,10 @@ def run_graph(exp: dict, run_dir: Path, label: str, suite: str = "", *,
         try:
             drain.stop()
             recorder.stop()  # adds the topics that never got a message
-            scene.finish()   # the paths' newest poses (the drain thread, which fed them, is done)
+            try:   # the paths' newest poses (the drain thread, which fed them, is done)
+                scene.finish()
+            except BagError:   # a full disk: finish_bag reports the bag as unfinished
+                pass
         finally:
             bag_error = finish_bag(writer, "rov_run",
                                    run_record(exp, label, suite, "graph", gains, node_stats))
