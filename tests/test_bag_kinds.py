@@ -142,7 +142,7 @@ def test_the_bag_holds_the_vehicle_and_its_qos(bags, kind):
         # cache; the recorder holds it until the QoS shows (graph/recorder.py)
         need = [c for c in r.connections if kind not in ("vehicle", "play") or c.msgcount]
         assert all(c.ext.offered_qos_profiles for c in need), \
-            ([c.topic for c in need if not c.ext.offered_qos_profiles], QOS_WAITS)
+            [(c.topic, QOS_WAITS.get(c.topic)) for c in need if not c.ext.offered_qos_profiles]
     assert counts.get("/rov/odom", 0) > 0, ("no odometry recorded", counts)
     for topic, typ in SCENE_TOPICS.items():
         assert types.get(topic) == typ and counts[topic] >= 1, (topic, counts)
