@@ -13,6 +13,7 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 
 from rov_control import executors
+from rov_description import node_main
 
 
 def test_a_sigint_lost_in_a_ctypes_callback_still_stops_the_spin(rclpy_context, monkeypatch):
@@ -21,7 +22,7 @@ def test_a_sigint_lost_in_a_ctypes_callback_still_stops_the_spin(rclpy_context, 
     at a node's first step: a Ctrl-C then left the node running until SIGKILL).
     spin() raises it again. Without that, the spin here would only end when the
     guard below shuts the context down, 3 s later, and without KeyboardInterrupt."""
-    monkeypatch.setattr(executors, "_interrupted", False, raising=False)
+    monkeypatch.setattr(node_main, "_interrupted", False)   # the one main loop's flag
     lost = []
     monkeypatch.setattr(sys, "unraisablehook", lost.append)  # where Python drops it
     previous = signal.signal(signal.SIGINT, executors._interrupt)

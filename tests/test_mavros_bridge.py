@@ -63,6 +63,36 @@ def test_mavros_bridge_arms_and_drives_through_rc_override(rig, procs):
     assert wait_for(lambda: mav.overrides > 50, 3.0)       # /mavros/rc/override at ~50 Hz
 
 
+def test_mavros_bridge_publishes_diagnostics(rig, procs):
+    """/diagnostics as the driver's: link, state, mode, armed, the override channels
+    sent; and the last refusal (ArduSub's STATUSTEXT through MAVROS)."""
+    import json
+
+    d, mav, p, ros = rig()
+    ros.feed(20.0)
+    assert arm(ros, procs, p).success
+    assert wait_for(lambda: d.servo[:4] != [1500] * 4, 2.0)
+
+    def bridge_diag():
+        for m in reversed(ros.diag):
+            st = m.status[0]
+            if st.name == "mavros_bridge: vehicle":
+                return st, {kv.key: kv.value for kv in st.values}
+        return None, {}
+    assert wait_for(lambda: bridge_diag()[1].get("state") == "armed"
+                    and json.loads(bridge_diag()[1]["override"])[:6] != [1500] * 6, 3.0), \
+        bridge_diag()
+    st, kv = bridge_diag()
+    assert kv["link"] == "up" and kv["mode"] == "MANUAL" and kv["armed"] == "True", kv
+    assert kv["mavros.connected"] == "True" and kv["position"] == "True", kv
+    assert ros.arm(False).success
+    d.prearm_failure = "Hardware safety switch"
+    r = arm(ros, procs, p)
+    assert not r.success
+    assert wait_for(lambda: "PreArm: Hardware safety switch" in bridge_diag()[1].get(
+        "last_refusal", ""), 3.0), bridge_diag()
+
+
 def test_mavros_bridge_stale_command(rig, procs):
     d, mav, p, ros = rig()
     ros.feed(20.0)

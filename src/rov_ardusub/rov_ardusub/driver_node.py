@@ -33,16 +33,16 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
 import sys
-import time
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from rov_description import contract, frames  # noqa: E402
-from rov_description.ros_params import StartupError  # noqa: E402
+from rov_description import contract  # noqa: E402
+from rov_description.node_main import run_node  # noqa: E402
 
-DIAGNOSTICS = "/diagnostics"
+from .diagnostics import DIAGNOSTICS, diagnostic_array  # noqa: E402
+from .params import StartupError, check, check_shared  # noqa: E402
+from .rules import command_wrench  # noqa: E402
 #: ArduSub's heartbeat is 1 Hz: 2.5 s is two and a half missed beats
 DEFAULTS = {"connect": "udpin:0.0.0.0:14550", "method": "pilot", "sysid": 255, "compid": 190,
             "target_system": 1, "vehicle": "bluerov2_heavy", "voltage": 16.0,
@@ -51,14 +51,9 @@ DEFAULTS = {"connect": "udpin:0.0.0.0:14550", "method": "pilot", "sysid": 255, "
             "cmd_topic": contract.CMD_WRENCH, "stats_file": ""}
 
 
-def _check(name, value, ok, rule):
-    if not ok:
-        raise StartupError(f"parameter '{name}' = {value!r}: {rule}")
-
-
 def make_node(argv=None):
     import numpy as np
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import WrenchStamped
     from nav_msgs.msg import Odometry
     from rcl_interfaces.msg import ParameterDescriptor
@@ -66,13 +61,11 @@ def make_node(argv=None):
     from std_msgs.msg import Header
     from std_srvs.srv import SetBool
 
-    from rov_description import load_vehicle
     from rov_description.ros_params import (armed_qos, realtime_odometry_qos, topic_name_error,
                                             topic_qos)
-    from rov_description.thrusters import ThrusterModel
 
     from . import rules
-    from .link import METHODS, ArduSubLink
+    from .link import ArduSubLink
 
     class DriverNode(Node):
         def __init__(self):
@@ -85,38 +78,27 @@ def make_node(argv=None):
                     kind = {int: "an integer", float: "a float (e.g. 50.0)", str: "a string",
                             list: "a list of integers"}[type(v)]
                     raise StartupError(f"parameter '{k}': {exc}; must be {kind}") from None
-            _check("method", p["method"], p["method"] in METHODS, f"one of {METHODS}")
+            tm = check_shared(p)
             bad = rules.connect_problem(p["connect"])
-            _check("connect", p["connect"], bad is None, f"{bad}: a pymavlink connection "
+            check("connect", p["connect"], bad is None, f"{bad}: a pymavlink connection "
                    "string, udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or a serial device")
             for k in ("odom_topic", "cmd_topic"):
                 bad = topic_name_error(k, p[k])
                 if bad:
                     raise StartupError(bad)
-            _check("cmd_topic", p["cmd_topic"], p["cmd_topic"] != p["odom_topic"],
+            check("cmd_topic", p["cmd_topic"], p["cmd_topic"] != p["odom_topic"],
                    "must differ from odom_topic")
             folder = os.path.dirname(os.path.abspath(p["stats_file"])) if p["stats_file"] else "."
-            _check("stats_file", p["stats_file"], os.path.isdir(folder),
+            check("stats_file", p["stats_file"], os.path.isdir(folder),
                    f"its folder {folder} does not exist")
             for k in ("sysid", "compid", "target_system"):
-                _check(k, p[k], 1 <= p[k] <= 255, "an integer in [1, 255]")
-            for k, lo, hi in (("rate", 10.0, 200.0), ("stream_rate", 1.0, 200.0),
-                              ("cmd_timeout", 0.05, 3.0), ("link_timeout", 1.2, 30.0)):
-                _check(k, p[k], isinstance(p[k], float) and lo <= p[k] <= hi,
-                       f"a float in [{lo}, {hi}]")
+                check(k, p[k], 1 <= p[k] <= 255, "an integer in [1, 255]")
             d = list(p["directions"])
-            _check("directions", d, len(d) == 8 and all(x in (1, -1) for x in d),
-                   "8 integers, each 1 or -1 (ArduSub's MOT_n_DIRECTION)")
-            try:
-                tm = ThrusterModel(load_vehicle(p["vehicle"]), voltage=p["voltage"])
-            except (ValueError, OSError) as exc:
-                raise StartupError(f"parameter 'vehicle'/'voltage': {exc}") from None
             self.p = p
             self.odom_pub = self.create_publisher(Odometry, p["odom_topic"],
                                                   realtime_odometry_qos())
             self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
-            self.Odometry, self.DiagnosticArray = Odometry, DiagnosticArray
-            self.DiagnosticStatus, self.KeyValue = DiagnosticStatus, KeyValue
+            self.Odometry = Odometry
             self.np = np
             self.odom_count = 0
             self.rejected = 0
@@ -151,21 +133,11 @@ def make_node(argv=None):
 
         # -- ROS in
         def _command(self, msg):
-            f, m = msg.wrench.force, msg.wrench.torque
-            tau = [f.x, f.y, f.z, m.x, m.y, m.z]
-            try:
-                body = frames.body_convention(msg.header.frame_id)
-            except ValueError:
-                self.rejected += 1
-                return
-            if not all(math.isfinite(x) for x in tau):
-                self.rejected += 1
-                return
-            tau = frames.wrench_to_frd(self.np.array(tau), body) if body == "flu" else tau
+            tau = command_wrench(msg)
             stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
             # unstamped, stale (a bag played on the topic) or future: not a command, so a
             # stream of them ends in the stale-command failsafe
-            if rules.command_problem(stamp, self.link.clock()):
+            if tau is None or rules.command_problem(stamp, self.link.clock()):
                 self.rejected += 1
                 return
             if not self.link.set_wrench(tau, stamp):
@@ -215,26 +187,11 @@ def make_node(argv=None):
                                         throttle_duration_sec=5.0)
 
         def _publish_diagnostics(self):
-            st = self.link.status()
-            arr = self.DiagnosticArray()
-            arr.header.stamp = self.get_clock().now().to_msg()
-            d = self.DiagnosticStatus()
-            d.name, d.hardware_id = "ardusub_driver: vehicle", self.p["connect"]
-            ok = st["link"] == "up" and st["state"] != "failsafe"
-            if st["link"] != "up" or st["state"] == "failsafe":
-                d.level = self.DiagnosticStatus.ERROR
-            elif not st["position"]:
-                d.level = self.DiagnosticStatus.WARN
-            else:
-                d.level = self.DiagnosticStatus.OK
-            d.message = (f"{st['state']}: {st['reason']}" if st["reason"] else st["state"])
-            if ok and not st["position"]:
-                d.message += ("; no position source (no LOCAL_POSITION_NED): no odometry, "
-                              "arming refused")
-            vals = dict(st, odometry_published=self.odom_count, rejected_commands=self.rejected)
-            d.values = [self.KeyValue(key=k, value=_fmt(v)) for k, v in vals.items()]
-            arr.status = [d]
-            self.diag_pub.publish(arr)
+            st = dict(self.link.status(), odometry_published=self.odom_count,
+                      rejected_commands=self.rejected)
+            self.diag_pub.publish(diagnostic_array(
+                self, "ardusub_driver: vehicle", self.p["connect"], st,
+                "no position source (no LOCAL_POSITION_NED): no odometry, arming refused"))
 
         def on_shutdown(self):
             self.link.close()
@@ -254,60 +211,8 @@ def make_node(argv=None):
     return DriverNode()
 
 
-def _fmt(v):
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    if isinstance(v, (list, dict)):
-        return json.dumps(v)
-    return str(v)
-
-
-def run(factory, name: str, argv=None, multi_threaded: bool = False) -> int:
-    """``main`` of a driver node: SIGINT and SIGTERM (and the launcher's death,
-    ``watch_parent``) end the spin; the node's ``on_shutdown`` sends its neutral
-    overrides and disarm before the context goes; a bad parameter -> one line, exit 2."""
-    import rclpy
-    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    from rov_description.ros_params import watch_parent
-
-    watch_parent()
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = {"sig": None}
-
-    def _sig(signum, _frame):
-        stop["sig"] = signum
-
-    signal.signal(signal.SIGINT, _sig)
-    signal.signal(signal.SIGTERM, _sig)
-    node = None
-    reason = "shutdown"
-    try:
-        try:
-            node = factory()
-        except StartupError as exc:
-            print(f"{name}: error: {exc}", file=sys.stderr)
-            return 2
-        # multi-threaded: a service that waits on other services (the bridge's arm)
-        ex = MultiThreadedExecutor(num_threads=4) if multi_threaded else SingleThreadedExecutor()
-        ex.add_node(node)
-        while rclpy.ok() and stop["sig"] is None:
-            ex.spin_once(timeout_sec=0.05)
-        if stop["sig"] is not None:
-            reason = signal.Signals(stop["sig"]).name
-    finally:
-        if node is not None:
-            node.on_shutdown()
-            node.write_stats(reason)
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
-
-
 def main(argv=None):
-    return run(make_node, "ardusub_driver", argv)
+    return run_node(make_node, StartupError, "ardusub_driver", argv)
 
 
 if __name__ == "__main__":

@@ -436,10 +436,7 @@ class ArduSubLink:
         rates = self.stream_rates(now)
         with self.lock:
             return {
-                "link": "up" if r.state != "no_link" else "down",
-                "state": r.state, "reason": r.reason,
-                "mode": mode_name(r.mode) if r.mode is not None else "unknown",
-                "armed": r.vehicle_armed,
+                **r.status(),
                 "rate.ATTITUDE_QUATERNION": rates[MSG_ATT_Q],
                 "rate.LOCAL_POSITION_NED": rates[MSG_LPOS],
                 "rate.SERVO_OUTPUT_RAW": rates[MSG_SERVO],

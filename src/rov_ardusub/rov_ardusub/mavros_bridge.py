@@ -22,7 +22,11 @@ the mixer inverse (rov_ardusub.mixer) and the failure rules (rov_ardusub.rules) 
 * watches ``/mavros/state`` (reliable, transient local; one per vehicle heartbeat):
   not connected or silent for ``link_timeout`` -> lost link; a mode that is not MANUAL
   or a disarm by someone else -> fail safe; ``/rov/armed`` going to disarmed disarms;
-* every fault: neutral overrides and ``/mavros/cmd/arming`` false, as the driver.
+* every fault: neutral overrides and ``/mavros/cmd/arming`` false, as the driver;
+* ``/diagnostics`` at 1 Hz and at every change of state, as the driver's
+  (rov_ardusub.diagnostics): link, state and reason, mode, armed, whether MAVROS
+  is connected, position, the last STATUSTEXT, the last refusal, the method, the
+  override channels sent, counts.
 
 MAVROS's own ``system_id`` must be SYSID_MYGCS (255): ArduSub drops overrides from any
 other sysid without a word (docs/ardusub.md). tests/test_mavros_bridge.py runs it
@@ -30,16 +34,17 @@ against a MAVROS-like double (tests/mavros_double.py) in front of the ArduSub do
 """
 from __future__ import annotations
 
-import math
 import sys
 import threading
 import time
 
 from rov_description import contract, frames
+from rov_description.node_main import run_node
 
 from . import mixer
-from .driver_node import StartupError, _check, run
-from .rules import MANUAL, Rules, mode_name
+from .diagnostics import DIAGNOSTICS, diagnostic_array
+from .params import StartupError, check_shared
+from .rules import MANUAL, Rules, command_wrench, mode_name
 
 DEFAULTS = {"method": "pilot", "vehicle": "bluerov2_heavy", "voltage": 16.0,
             "directions": [1, 1, 1, 1, 1, 1, 1, 1], "rate": 50.0, "cmd_timeout": 0.5,
@@ -49,6 +54,7 @@ DEFAULTS = {"method": "pilot", "vehicle": "bluerov2_heavy", "voltage": 16.0,
 
 def make_node(argv=None):
     import numpy as np
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import WrenchStamped
     from mavros_msgs.msg import OverrideRCIn, State, StatusText
     from mavros_msgs.srv import CommandBool, SetMode
@@ -61,9 +67,7 @@ def make_node(argv=None):
     from std_msgs.msg import Header
     from std_srvs.srv import SetBool
 
-    from rov_description import load_vehicle
     from rov_description.ros_params import armed_qos, topic_qos
-    from rov_description.thrusters import ThrusterModel
 
     class Bridge(Node):
         lockstep = False
@@ -72,19 +76,8 @@ def make_node(argv=None):
             super().__init__("mavros_bridge")
             p = {k: self.declare_parameter(k, v, ParameterDescriptor(read_only=True)).value
                  for k, v in DEFAULTS.items()}
-            _check("method", p["method"], p["method"] in ("pilot", "passthrough"),
-                   "one of ('pilot', 'passthrough')")
-            for k, lo, hi in (("rate", 10.0, 200.0), ("cmd_timeout", 0.05, 3.0),
-                              ("link_timeout", 1.2, 30.0)):
-                _check(k, p[k], isinstance(p[k], float) and lo <= p[k] <= hi,
-                       f"a float in [{lo}, {hi}]")
+            self.tm = check_shared(p)
             d = list(p["directions"])
-            _check("directions", d, len(d) == 8 and all(x in (1, -1) for x in d),
-                   "8 integers, each 1 or -1 (ArduSub's MOT_n_DIRECTION)")
-            try:
-                self.tm = ThrusterModel(load_vehicle(p["vehicle"]), voltage=p["voltage"])
-            except (ValueError, OSError) as exc:
-                raise StartupError(f"parameter 'vehicle'/'voltage': {exc}") from None
             self.p, self.np = p, np
             self.inverse = mixer.PilotInverse(self.tm, d)
             self.passthrough = p["method"] == "passthrough"
@@ -120,6 +113,12 @@ def make_node(argv=None):
             self.create_timer(1.0 / p["rate"], self._tick, callback_group=cb)
             self.controller_armed = None
             self.last_channels = mixer.neutral_override(self.passthrough)
+            self.last_refusal = ""
+            self.mavros_connected = None
+            self.counts = {"override": 0, "command": 0, "rejected_command": 0}
+            self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
+            self._diag_state = None
+            self.create_timer(1.0, self._diagnostics, callback_group=cb)
             self.get_logger().info(f"MAVROS at {ns}, method {p['method']}")
 
         # -- the wrench
@@ -133,16 +132,12 @@ def make_node(argv=None):
             return out
 
         def _command(self, msg):
-            f, m = msg.wrench.force, msg.wrench.torque
-            tau = [f.x, f.y, f.z, m.x, m.y, m.z]
-            try:
-                body = frames.body_convention(msg.header.frame_id)
-            except ValueError:
+            tau = command_wrench(msg)
+            if tau is None:
+                self.counts["rejected_command"] += 1
                 return
-            if not all(math.isfinite(x) for x in tau):
-                return
-            tau = self.np.asarray(frames.wrench_to_frd(self.np.array(tau), body)
-                                  if body == "flu" else tau, dtype=float)
+            self.counts["command"] += 1
+            tau = self.np.asarray(tau, dtype=float)
             with self.lock:
                 self.tau = tau
                 self.rules.command(time.monotonic())
@@ -150,6 +145,33 @@ def make_node(argv=None):
         def _publish(self, ch):
             self.override_pub.publish(self.OverrideRCIn(channels=[int(c) for c in ch]))
             self.last_channels = ch
+            self.counts["override"] += 1
+
+        # -- diagnostics (rov_ardusub.diagnostics, as the driver's)
+        def status(self) -> dict:
+            r = self.rules
+            now = time.monotonic()
+            with self.lock:
+                return {
+                    **r.status(),
+                    "mavros.connected": self.mavros_connected,
+                    "position": self.last_odom is not None and now - self.last_odom < 1.0,
+                    "statustext": self.statustexts[-1] if self.statustexts else "",
+                    "last_refusal": self.last_refusal,
+                    "method": self.p["method"],
+                    "override": [int(c) for c in self.last_channels],
+                    "counts": dict(self.counts),
+                }
+
+        def _diagnostics(self):
+            try:
+                self.diag_pub.publish(diagnostic_array(
+                    self, "mavros_bridge: vehicle", self.p["mavros"], self.status(),
+                    f"no position source (no odometry on {self.p['odom_topic']}): arming "
+                    "refused"))
+            except Exception as exc:  # noqa: BLE001 - diagnostics never stop the bridge
+                self.get_logger().error(f"diagnostics not published: {exc}",
+                                        throttle_duration_sec=5.0)
 
         def _tick(self):
             now = time.monotonic()
@@ -170,9 +192,14 @@ def make_node(argv=None):
             self._publish(ch)
             if disarm and self.arming.service_is_ready():
                 self.arming.call_async(self.CommandBool.Request(value=False))
+            state = (self.rules.state, self.rules.reason)
+            if state != self._diag_state:     # at every change of state, too
+                self._diag_state = state
+                self._diagnostics()
 
         # -- MAVROS in
         def _state(self, msg):
+            self.mavros_connected = bool(msg.connected)
             if not msg.connected:
                 return                    # no heartbeat: the link timeout runs on
             with self.lock:
@@ -224,7 +251,10 @@ def make_node(argv=None):
             if not ok and not refusal:
                 with self.lock:
                     self.rules.arm_failed(time.monotonic(), text)
+            if not ok:
+                self.last_refusal = text
             resp.success, resp.message = ok, text
+            self._diagnostics()
             return resp
 
         def _arm_vehicle(self, n_text):
@@ -275,7 +305,11 @@ def make_node(argv=None):
 
 
 def main(argv=None):
-    return run(make_node, "mavros_bridge", argv, multi_threaded=True)
+    from rclpy.executors import MultiThreadedExecutor
+
+    # multi-threaded: its arm service waits on MAVROS's services
+    return run_node(make_node, StartupError, "mavros_bridge", argv,
+                    executor=lambda _node: MultiThreadedExecutor(num_threads=4))
 
 
 if __name__ == "__main__":

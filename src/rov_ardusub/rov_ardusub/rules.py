@@ -115,6 +115,27 @@ def connect_problem(url) -> str | None:
     return None
 
 
+def command_wrench(msg):
+    """A commanded geometry_msgs/WrenchStamped -> its wrench in FRD (6 floats), or
+    None to refuse it (counted by the caller): a frame id that is not a body frame
+    (rov_description.frames.body_convention), or a value that is not finite. A
+    refused command is no command: the stale-command rule runs on."""
+    from rov_description import frames
+
+    f, m = msg.wrench.force, msg.wrench.torque
+    tau = [f.x, f.y, f.z, m.x, m.y, m.z]
+    try:
+        body = frames.body_convention(msg.header.frame_id)
+    except ValueError:
+        return None
+    if not all(math.isfinite(x) for x in tau):
+        return None
+    if body == "flu":
+        import numpy as np
+        return [float(x) for x in frames.wrench_to_frd(np.array(tau), body)]
+    return tau
+
+
 def mode_name(mode) -> str:
     if isinstance(mode, str):
         return mode
@@ -237,6 +258,13 @@ class Rules:
     def _go(self, state: str, reason: str) -> None:
         self.state, self.reason = state, reason
         self._note(reason)
+
+    def status(self) -> dict:
+        """The rules' part of a driver's diagnostics: link, state, reason, mode, armed."""
+        return {"link": "up" if self.state != "no_link" else "down",
+                "state": self.state, "reason": self.reason,
+                "mode": mode_name(self.mode) if self.mode is not None else "unknown",
+                "armed": self.vehicle_armed}
 
     def _note(self, reason: str) -> None:
         self.events.append((self.state, reason))

@@ -62,7 +62,8 @@ PID_FILE = "vehicle.pid"
 #: the drivers ``--driver`` starts: node name, module, the topics they add to the bag
 DRIVERS = {"ardusub": ("ardusub_driver", "rov_ardusub.driver_node",
                        {"/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}),
-           "mavros": ("mavros_bridge", "rov_ardusub.mavros_bridge", {})}
+           "mavros": ("mavros_bridge", "rov_ardusub.mavros_bridge",
+                      {"/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"})}
 #: s: the controller's commands and the references count as flowing (the vehicle may
 #: be armed) while the last of each came this recently
 READY_WITHIN_S = 0.5
@@ -170,17 +171,18 @@ class _DriverWatch:
     """The driver's ``/diagnostics``: its state, reason and link, read in the
     run's loop (``poll`` spins the arm node's executor without blocking)."""
 
-    def __init__(self, armer):
+    def __init__(self, armer, name: str = "ardusub_driver"):
         from diagnostic_msgs.msg import DiagnosticArray
 
         self.armer = armer
+        self.name = name
         self.values: dict = {}
         self.message = ""
         armer.node.create_subscription(DiagnosticArray, "/diagnostics", self._on, 10)
 
     def _on(self, msg):
         for st in msg.status:
-            if st.name.startswith("ardusub_driver"):
+            if st.name.startswith(self.name):
                 self.values = {kv.key: kv.value for kv in st.values}
                 self.message = st.message
 
@@ -270,7 +272,7 @@ def run_vehicle(exp: dict, out: Path, *, arm: bool = False, duration: float = 0.
     vehicle_armer = watch = None
     if driver:
         vehicle_armer = _Arm(ctx, f"/{DRIVERS[driver][0]}/arm", armer.node, armer.ex)
-        watch = _DriverWatch(armer)
+        watch = _DriverWatch(armer, DRIVERS[driver][0])
     vehicle_armed = driver is None       # with no driver of ours, only the controller arms
     refusal_said = None
     next_vehicle_try = 0.0
