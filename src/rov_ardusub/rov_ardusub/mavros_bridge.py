@@ -38,7 +38,7 @@ import sys
 import threading
 import time
 
-from rov_description import contract, frames
+from rov_description import contract
 from rov_description.node_main import run_node
 
 from . import mixer
