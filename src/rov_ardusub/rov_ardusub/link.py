@@ -416,6 +416,10 @@ class ArduSubLink:
         stamp = self.bootclock.to_local(att.time_boot_ms)
         if stamp is None or not math.isfinite(stamp):
             return
+        # never after its arrival: a sample is measured before it is received, and the
+        # offset's error (up to half a TIMESYNC round trip, more on a loaded machine)
+        # must not stamp it in the future
+        stamp = min(stamp, now + (self.clock() - time.monotonic()))
         q = np.array([att.q1, att.q2, att.q3, att.q4], dtype=float)
         w = np.array([att.rollspeed, att.pitchspeed, att.yawspeed], dtype=float)
         bad = sample_problem(lp[1], lp[2], q, w)   # NaN, |q| off 1, 1e30 m: not odometry
