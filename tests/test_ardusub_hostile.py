@@ -216,3 +216,21 @@ def test_driver_refuses_an_absurd_parameter_in_one_line(param, words):
     assert len(lines) == 1, r.stderr
     for w in words:
         assert w in lines[0], lines[0]
+
+
+@pytest.mark.parametrize("param, words", [
+    ("rate:=50", ["rate", "a float"]),
+    ("cmd_topic:=bad topic", ["cmd_topic", "not a valid ROS topic name"]),
+    ("odom_topic:=/rov/cmd_wrench", ["odom_topic", "cmd_topic"]),
+])
+def test_mavros_bridge_refuses_an_absurd_parameter_in_one_line(param, words):
+    """The bridge's parameters as the driver's: tracebacks before (rclpy's
+    InvalidParameterTypeException, InvalidTopicNameException)."""
+    r = subprocess.run([sys.executable, "-m", "rov_ardusub.mavros_bridge", "--ros-args",
+                        "-p", param], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert "Traceback" not in r.stderr, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("mavros_bridge: error:")]
+    assert len(lines) == 1, r.stderr
+    for w in words:
+        assert w in lines[0], lines[0]

@@ -41,7 +41,7 @@ from rov_description import contract  # noqa: E402
 from rov_description.node_main import run_node  # noqa: E402
 
 from .diagnostics import DIAGNOSTICS, diagnostic_array  # noqa: E402
-from .params import StartupError, check, check_shared  # noqa: E402
+from .params import StartupError, check, check_shared, check_topics, declare_all  # noqa: E402
 from .rules import command_wrench  # noqa: E402
 #: ArduSub's heartbeat is 1 Hz: 2.5 s is two and a half missed beats
 DEFAULTS = {"connect": "udpin:0.0.0.0:14550", "method": "pilot", "sysid": 255, "compid": 190,
@@ -56,13 +56,11 @@ def make_node(argv=None):
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import WrenchStamped
     from nav_msgs.msg import Odometry
-    from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.node import Node
     from std_msgs.msg import Header
     from std_srvs.srv import SetBool
 
-    from rov_description.ros_params import (armed_qos, realtime_odometry_qos, topic_name_error,
-                                            topic_qos)
+    from rov_description.ros_params import armed_qos, realtime_odometry_qos, topic_qos
 
     from . import rules
     from .link import ArduSubLink
@@ -70,24 +68,12 @@ def make_node(argv=None):
     class DriverNode(Node):
         def __init__(self):
             super().__init__("ardusub_driver")
-            p = {}
-            for k, v in DEFAULTS.items():
-                try:
-                    p[k] = self.declare_parameter(k, v, ParameterDescriptor(read_only=True)).value
-                except Exception as exc:  # noqa: BLE001 - a wrong type ('sysid:=abc', 'rate:=50')
-                    kind = {int: "an integer", float: "a float (e.g. 50.0)", str: "a string",
-                            list: "a list of integers"}[type(v)]
-                    raise StartupError(f"parameter '{k}': {exc}; must be {kind}") from None
+            p = declare_all(self, DEFAULTS)
             tm = check_shared(p)
             bad = rules.connect_problem(p["connect"])
             check("connect", p["connect"], bad is None, f"{bad}: a pymavlink connection "
                    "string, udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or a serial device")
-            for k in ("odom_topic", "cmd_topic"):
-                bad = topic_name_error(k, p[k])
-                if bad:
-                    raise StartupError(bad)
-            check("cmd_topic", p["cmd_topic"], p["cmd_topic"] != p["odom_topic"],
-                   "must differ from odom_topic")
+            check_topics(p, ("odom_topic", "cmd_topic"))
             folder = os.path.dirname(os.path.abspath(p["stats_file"])) if p["stats_file"] else "."
             check("stats_file", p["stats_file"], os.path.isdir(folder),
                    f"its folder {folder} does not exist")

@@ -43,7 +43,7 @@ from rov_description.node_main import run_node
 
 from . import mixer
 from .diagnostics import DIAGNOSTICS, diagnostic_array
-from .params import StartupError, check_shared
+from .params import StartupError, check_shared, check_topics, declare_all
 from .rules import MANUAL, Rules, command_wrench, mode_name
 
 DEFAULTS = {"method": "pilot", "vehicle": "bluerov2_heavy", "voltage": 16.0,
@@ -59,7 +59,6 @@ def make_node(argv=None):
     from mavros_msgs.msg import OverrideRCIn, State, StatusText
     from mavros_msgs.srv import CommandBool, SetMode
     from nav_msgs.msg import Odometry
-    from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.callback_groups import ReentrantCallbackGroup
     from rclpy.node import Node
     from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
@@ -74,8 +73,8 @@ def make_node(argv=None):
 
         def __init__(self):
             super().__init__("mavros_bridge")
-            p = {k: self.declare_parameter(k, v, ParameterDescriptor(read_only=True)).value
-                 for k, v in DEFAULTS.items()}
+            p = declare_all(self, DEFAULTS)
+            check_topics(p, ("mavros", "odom_topic", "cmd_topic"))
             self.tm = check_shared(p)
             d = list(p["directions"])
             self.p, self.np = p, np

@@ -39,3 +39,33 @@ def check_shared(p: dict):
         return ThrusterModel(load_vehicle(p["vehicle"]), voltage=p["voltage"])
     except (ValueError, OSError) as exc:
         raise StartupError(f"parameter 'vehicle'/'voltage': {exc}") from None
+
+
+def declare_all(node, defaults: dict) -> dict:
+    """Declare ``defaults`` read-only on ``node`` -> their values; a value of the wrong
+    type ('sysid:=abc', 'rate:=50') -> StartupError naming it (rclpy raised a traceback).
+    tests/test_ardusub_hostile.py."""
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    p = {}
+    for k, v in defaults.items():
+        try:
+            p[k] = node.declare_parameter(k, v, ParameterDescriptor(read_only=True)).value
+        except Exception as exc:  # noqa: BLE001 - rclpy's InvalidParameterTypeException and kin
+            kind = {int: "an integer", float: "a float (e.g. 50.0)", str: "a string",
+                    list: "a list of integers"}[type(v)]
+            raise StartupError(f"parameter '{k}': {exc}; must be {kind}") from None
+    return p
+
+
+def check_topics(p: dict, names) -> None:
+    """Each of the topic parameters ``names`` a valid ROS name, no two the same."""
+    from rov_description.ros_params import topic_name_error
+
+    for k in names:
+        bad = topic_name_error(k, p[k])
+        if bad:
+            raise StartupError(bad)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            check(b, p[b], p[a] != p[b], f"must differ from {a}")
