@@ -196,17 +196,17 @@ def main(argv=None) -> int:
             print("  odometry age at command time: no report from the driver while armed; "
                   "the run said:\n    " + "\n    ".join(log[-3:]))
         else:
-            a = ages["command.odom_age_median_ms"]
+            age = ages["command.odom_age_median_ms"]
             print(f"  odometry age at command time (the driver's median over its last 500 "
-                  f"overrides, per 1 s diagnostics while armed): {np.median(a) * 1e3:.1f} "
-                  f"ms (range {a.min() * 1e3:.1f}-{a.max() * 1e3:.1f} ms over "
-                  f"{len(a)} reports)")
+                  f"overrides, per 1 s diagnostics while armed): {np.median(age) * 1e3:.1f} "
+                  f"ms (range {age.min() * 1e3:.1f}-{age.max() * 1e3:.1f} ms over "
+                  f"{len(age)} reports)")
             pub, arr = (ages[k] for k in AGE_KEYS[:2])
             if len(pub) and len(arr):
                 print(f"    where it accrues (medians): stamp -> published by the driver "
                       f"{np.median(pub) * 1e3:.1f} ms; -> the controller's answer back at "
                       f"the driver {np.median(arr) * 1e3:.1f} ms; -> override sent "
-                      f"{np.median(a) * 1e3:.1f} ms")
+                      f"{np.median(age) * 1e3:.1f} ms")
         print(f"  load average at the end of the flight: "
               f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}")
         rms, n, tc = truth_rms_after_tc(truth, out / "bag")

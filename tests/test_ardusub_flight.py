@@ -126,8 +126,8 @@ def test_vehicle_helix_flown_through_the_ardusub_double_with_robust_ptnftsmc(pro
     print(f"vehicle_helix through the double, robust_ptnftsmc: RMS {rms * 100:.1f} cm on the "
           f"truth after Tc = {tc:.1f} s ({n} samples)")
     # tracked, not diverged: the last 8 s commanded within 25 cm RMS. The figure itself
-    # (benchmarks/bench_ardusub.py, docs/ardusub.md) ranged 0.1-17 cm RMS after Tc on this
-    # shared 2-core machine: a loaded start-up starves the trajectory node (zero wrench)
+    # (benchmarks/bench_ardusub.py, docs/ardusub.md) ranged 0.02-30 cm RMS over the last
+    # 8 s in five runs at load 10-17 on this shared 2-core machine: no tighter bound holds
     errs, _ = truth_errors(truth, out / "bag")
     last = errs[errs[:, 0] > errs[-1, 0] - 8.0, 1]
     print(f"  last 8 s commanded: RMS {np.sqrt(np.mean(last ** 2)) * 100:.1f} cm")
