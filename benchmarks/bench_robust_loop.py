@@ -23,6 +23,9 @@ grid     odometry at 10, 20 and 50 Hz x 20, 80 and 150 ms of latency (the
          per sample)
 current  50 Hz / 20 ms and 10 Hz / 150 ms with currents up to 0.5 m/s (each
          horizontal component uniform in +-0.3536 m/s) and twice the waves
+tcmin    50 Hz / 20 ms and 10 Hz / 150 ms with Tc = 0.1 s, below every
+         smallest feasible Tc, so the law plans at tc_min (150 s runs): the
+         peak thruster force there as a share of the limit (target 0.8-1.0)
 speed    one robust run's CPU time by the compiled loop and by the Python
          step loop (the same compiled law), beside a paper law's compiled run;
          the compiled robust run against the lockstep graph running the same
@@ -83,17 +86,19 @@ def draws_spec(start, current=0.1414, waves=1.0, amplitude=None):
 
 def runs_of(n, controllers, conditions):
     """[(label, experiment)] and their meta for ``conditions`` [(name, overrides,
-    draws kwargs)] x controllers x n draws, through the sweep's own draws."""
+    draws kwargs)] x controllers x n draws, through the sweep's own draws; in
+    draw-major order (draw 0 of every condition first), so a study cut short
+    has every condition at the same number of draws (``--report-partial``)."""
     from rov_bringup.experiment import draws as montecarlo
     from rov_bringup.experiment.spec import with_overrides
     from rov_bringup.experiment.sweep import couple_rate
 
     base, start = _base()
+    specs = [montecarlo.parse_draws(draws_spec(start, **dkw), "<bench>") for _c, _o, dkw in conditions]
     runs, metas = [], []
-    for cname, ov, dkw in conditions:
-        spec = montecarlo.parse_draws(draws_spec(start, **dkw), "<bench>")
-        for i in range(n):
-            seed = montecarlo.run_seed(MASTER_SEED, i)
+    for i in range(n):
+        seed = montecarlo.run_seed(MASTER_SEED, i)
+        for (cname, ov, _dkw), spec in zip(conditions, specs):
             values = montecarlo.draw_values(spec, seed, base, "<bench>")
             for ctrl in controllers:
                 run_ov = montecarlo.overrides_of(values, base, "<bench>", dict(ov))
@@ -121,6 +126,11 @@ def conditions_for(parts, rates, latencies, base):
             dist = dict(base["disturbance"], amplitude=amp2)
             out.append((f"current0.5_waves2x_{r:g}Hz_{lat * 1e3:g}ms",
                         {"sensing": sens, "disturbance": dist}, {"current": 0.3536}))
+    if "tcmin" in parts:   # planned at the smallest feasible Tc (Tc 0.1 s is below every tc_min)
+        for r, lat in ((50.0, 0.02), (10.0, 0.15)):
+            sens = dict(base["sensing"], rate_hz=r, latency=lat)
+            out.append((f"tc_min_{r:g}Hz_{lat * 1e3:g}ms",
+                        {"sensing": sens, "tc": 0.1, "duration": 150.0}, {}))
     return out
 
 
@@ -192,9 +202,11 @@ def graph_rate(duration):
     r = subprocess.run([sys.executable, "-c", _GRAPH, str(duration)], capture_output=True,
                        text=True, timeout=600)
     out = json.loads(r.stdout.strip().splitlines()[-1])
-    if not out["ok"]:
+    ph = out["phases"] or {}
+    if "sim_done" not in ph or "first_clock" not in ph:
         raise RuntimeError(f"graph run failed: {out['message']}")
-    ph = out["phases"]
+    if not out["ok"]:   # e.g. the recorder lost messages on a loaded machine: the nodes ran
+        print(f"note: the graph run reported: {out['message'][:160]}")
     steps = int(round(duration / out["control_period"]))
     return steps / (ph["sim_done"] - ph["first_clock"])
 
@@ -251,6 +263,10 @@ def main(argv=None):
     ap.add_argument("--latencies", default="0.02,0.08,0.15")
     ap.add_argument("--verbose", action="store_true", help="one line per run on stderr")
     ap.add_argument("--no-graph", action="store_true", help="speed: skip the lockstep graph run")
+    ap.add_argument("--out", help="keep the runs' results here (default: a temporary folder)")
+    ap.add_argument("--report-partial", metavar="DIR",
+                    help="report the runs already in DIR/results.jsonl (a study cut short) "
+                         "with the same arguments, and run nothing")
     a = ap.parse_args(argv)
     if a.runs < 1 or a.jobs < 1:
         ap.error("--runs and --jobs must be >= 1")
@@ -266,16 +282,30 @@ def main(argv=None):
                            [float(x) for x in a.latencies.split(",")], base)
     if conds:
         runs, metas = runs_of(a.runs, a.controllers.split(","), conds)
+        if a.report_partial:
+            from types import SimpleNamespace
+
+            from rov_bringup.batch.results import read_results
+            res = [SimpleNamespace(**d) for d in read_results(Path(a.report_partial))]
+            keep = {r.label for r in res}
+            pairs = [(r, m) for r, m in zip(runs, metas) if r[0] in keep]
+            by = {r.label: r for r in res}
+            res = [by[r[0]] for r, _m in pairs]
+            print(f"partial report: {len(res)} of {len(runs)} runs in {a.report_partial}")
+            report(res, [m for _r, m in pairs], dict(runs), f_max, a.verbose)
+            return
         print(f"{len(runs)} runs ({len(conds)} conditions x {a.controllers} x {a.runs} draws), "
               f"{a.jobs} processes; the machine is shared", flush=True)
         with tempfile.TemporaryDirectory() as tmp:
+            out = Path(a.out) if a.out else Path(tmp) / "out"
             t0 = time.monotonic()
-            res = run_batch(runs, Path(tmp) / "out", jobs=a.jobs, bags="none",
-                                  stream=open("/dev/null", "w"))
+            res = run_batch(runs, out, jobs=a.jobs, bags="none",
+                            stream=open("/dev/null", "w"))
             wall = time.monotonic() - t0
         order = {lab: i for i, (lab, _e) in enumerate(runs)}
         res = sorted(res, key=lambda r: order[r.label])
-        print(f"wall {wall:.0f} s")
+        print(f"wall {wall:.0f} s ({wall / len(runs) * 1000 / 60:.1f} min per 1,000 runs, "
+              f"metrics included)")
         report(res, metas, dict(runs), f_max, a.verbose)
     if "speed" in parts:
         speed(a.jobs, graph=not a.no_graph)
