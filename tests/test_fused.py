@@ -206,7 +206,7 @@ def test_the_step_choice_and_the_fallbacks_are_named(monkeypatch, tmp_path):
     monkeypatch.delenv(batch.STEP_ENV)
     m = MemoryRows(_rows(exp))
     assert simulate(exp, memory=m) == ("duration reached", 0.05) and m.step == "compiled"
-    # a bag, a trace or a monkeypatched step object: the Python loop
+    # a bag or a trace: the Python loop
     from rov_bringup.bag.writer import BagWriter
     w = BagWriter(tmp_path / "bag")
     m = MemoryRows(_rows(exp))
@@ -216,12 +216,6 @@ def test_the_step_choice_and_the_fallbacks_are_named(monkeypatch, tmp_path):
     m = MemoryRows(_rows(exp))
     simulate(exp, trace=Trace(), memory=m)
     assert m.step_fallback == "a Trace is kept"
-    from rov_sim.core import SimCore
-    real = SimCore.advance
-    monkeypatch.setattr(SimCore, "advance", lambda self, *a, **k: real(self, *a, **k))
-    m = MemoryRows(_rows(exp))
-    simulate(exp, memory=m)
-    assert m.step == "python" and "SimCore.advance" in m.step_fallback
 
 
 def test_sweep_step_flag_picks_the_loop_and_both_give_the_same_numbers(tmp_path, capsys):

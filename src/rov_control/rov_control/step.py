@@ -99,7 +99,7 @@ def seed_state(ci, cf, seed) -> None:
         ci[CI_HAS_REF] = 1
 
 
-@njit
+@njit(inline="always")
 def hold(ci, code):
     """Count a refused input (``code``, not OK); the last safe command stays."""
     ci[CI_NREJ] += 1
@@ -111,7 +111,7 @@ def hold(ci, code):
         ci[CI_REJ_ODOM] += 1
 
 
-@njit
+@njit(inline="always")
 def pre_law(p, q, nu, eta_d, eta_d_dot, eta_d_ddot, ci, cf, normalised, mo, q_unit, e, e_dot):
     """Odometry (NED position p, quaternion q = [w x y z], FRD twist nu) and the
     reference -> the measurement ``mo`` (eta, nu, eta_dot = J(eta) nu: eq. 1),
@@ -119,19 +119,20 @@ def pre_law(p, q, nu, eta_d, eta_d_dot, eta_d_ddot, ci, cf, normalised, mo, q_un
     moves to this sample's angles. ``normalised``: q was checked and normalised
     by the caller (a frame conversion, messages.odometry_to_ned_frd). -> OK or
     the code of what is wrong (nothing counted here)."""
-    qq = np.empty(4)
+    # q_unit holds the checked quaternion until _measurement normalises it in place
+    # (it reads its q before writing q_unit): no array is allocated per step
     if normalised:
         for j in range(4):
-            qq[j] = q[j]
+            q_unit[j] = q[j]
     else:
         qn = quat_norm2(q, 0)
         if not abs(math.sqrt(qn) - 1.0) <= QUAT_NORM_TOLERANCE:
             return BAD_QUATERNION
         sq = math.sqrt(qn)
         for j in range(4):
-            qq[j] = q[j] / sq
-    code = _measurement(p, qq, nu, cf[CF_REF0], cf[CF_REF1], cf[CF_REF2], ci[CI_HAS_REF] != 0,
-                        COS_THETA_MIN_MEAS, mo, q_unit)
+            q_unit[j] = q[j] / sq
+    code = _measurement(p, q_unit, nu, cf[CF_REF0], cf[CF_REF1], cf[CF_REF2],
+                        ci[CI_HAS_REF] != 0, COS_THETA_MIN_MEAS, mo, q_unit)
     if code != 0:
         return BAD_ORIENTATION + code - 1
     cf[CF_REF0], cf[CF_REF1], cf[CF_REF2] = mo[3], mo[4], mo[5]
@@ -145,7 +146,7 @@ def pre_law(p, q, nu, eta_d, eta_d_dot, eta_d_ddot, ci, cf, normalised, mo, q_un
     return OK
 
 
-@njit
+@njit(inline="always")
 def law(lid, t, e, e_dot, eta_d_ddot, mo, last_tau, kv, ls, out, xo):
     """The compiled law ``LAWS[lid]`` at time t (s): fills ``out`` (5 x 6:
     eta_ddot_cmd, s, reaching, cv, phase) and, for a law with STATE_EXTRA, ``xo``
@@ -162,7 +163,7 @@ def law(lid, t, e, e_dot, eta_d_ddot, mo, last_tau, kv, ls, out, xo):
         _ptsmc._law_kernel(e, e_dot, eta_d_ddot, kv, out)
 
 
-@njit
+@njit(inline="always")
 def post_law(lout, xo, P, mo, e, e_dot, bound, sat_out, tau_max, ci, tau_raw, tau, row,
              last_tau):
     """The law's rows ``lout`` -> eq. (4) with the bound, guard and saturation
@@ -226,7 +227,7 @@ def robust_law(t, mo, q_unit, eta_d, eta_d_dot, eta_d_ddot, P, kv, bound, sat_ou
     return OK
 
 
-@njit
+@njit(inline="always")
 def control_step(lid, t, p, q, nu, eta_d, eta_d_dot, eta_d_ddot, normalised, ci, cf, P, kv,
                  bound, sat_out, tau_max, ls, mo, q_unit, e, e_dot, lout, xo, tau_raw, tau,
                  row, last_tau):

@@ -147,9 +147,10 @@ class CompiledFunction:
     another process. Compare functions by ``py_func`` (a dispatcher has the
     same), not by ``is``: a module global is replaced by its dispatcher."""
 
-    def __init__(self, fn):
+    def __init__(self, fn, opts=None):
         functools.update_wrapper(self, fn)
         self.py_func = fn
+        self._opts = opts
         self._dispatcher = None
 
     def dispatcher(self):
@@ -164,7 +165,7 @@ class CompiledFunction:
 
     def __getattr__(self, name):
         # only for what this object lacks: numba's _numba_type_, overloads, _cache, ...
-        if name.startswith("__") or name in ("py_func", "_dispatcher"):
+        if name.startswith("__") or name in ("py_func", "_dispatcher", "_opts"):
             raise AttributeError(name)
         return getattr(self.dispatcher(), name)
 
@@ -190,8 +191,8 @@ _made = {"numba": None}      # numba's njit once _make_all ran
 _lock = threading.RLock()
 
 
-def _numba_njit(fn):
-    return _made["numba"](cache=True, nogil=True)(fn)
+def _numba_njit(fn, opts=None):
+    return _made["numba"](cache=True, nogil=True, **(opts or {}))(fn)
 
 
 def _make_all() -> None:
@@ -206,7 +207,7 @@ def _make_all() -> None:
         pending, _pending[:] = list(_pending), []
         for f in pending:
             if f._dispatcher is None:
-                f._dispatcher = _numba_njit(f.py_func)
+                f._dispatcher = _numba_njit(f.py_func, f._opts)
         if not pending:
             return
         made = {id(f): f for f in pending}
@@ -228,13 +229,17 @@ def py_func(f):
     return getattr(f, "py_func", f)
 
 
-def njit(fn):
+def njit(fn=None, *, inline: str | None = None):
     """numba.njit with the on-disk cache (``setup_cache``), no fast-math, the GIL
     released; made when first used (``CompiledFunction``), a dispatcher at once
-    once numba is in."""
+    once numba is in. ``inline="always"``: numba inlines the function's body
+    into every compiled caller (its own call stays a dispatcher)."""
+    if fn is None:
+        return functools.partial(njit, inline=inline)
+    opts = {"inline": inline} if inline is not None else None
     with _lock:
         if _made["numba"] is not None:
-            return _numba_njit(fn)
-        f = CompiledFunction(fn)
+            return _numba_njit(fn, opts)
+        f = CompiledFunction(fn, opts)
         _pending.append(f)
         return f

@@ -133,6 +133,21 @@ def thrusters_command(A, B, wts, tau, lo, hi, db_fwd, db_rev, fcmd, state, b, to
 
 
 @njit
+def forces_command(u, lo, hi, db_fwd, db_rev, fcmd, state):
+    """Per-thruster force commands ``u`` (the allocation skipped) into ``fcmd``:
+    clipped to [lo, hi] (max then min, as np.clip), then the dead band; ``state``
+    says which are at a limit (-1 lower, 1 upper, 0 inside)."""
+    for j in range(fcmd.shape[0]):
+        v = u[j]
+        v = v if v > lo[j] else lo[j]
+        v = v if v < hi[j] else hi[j]
+        if -db_rev < v < db_fwd:
+            v = 0.0
+        fcmd[j] = v
+        state[j] = -1 if v <= lo[j] else (1 if v >= hi[j] else 0)
+
+
+@njit
 def thrusters_advance(B, fcmd, f, decay, gain, lo, hi, fbar, tau):
     """Steps 3-5: f <- fcmd + (f - fcmd) decay (exact first order), fbar = the
     mean over the interval (fcmd + (f - fcmd) gain), both clipped; tau = B fbar."""
@@ -260,9 +275,7 @@ class Actuators:
         f = np.asarray(f_cmd, dtype=float).reshape(-1)
         if f.shape != (self.n,) or not np.all(np.isfinite(f)):
             raise ValueError(f"thruster forces: must be {self.n} finite numbers, got {f_cmd!r}")
-        np.clip(f, self._lo, self._hi, out=self.f_cmd)
-        self.f_cmd[(-self.db_rev < self.f_cmd) & (self.f_cmd < self.db_fwd)] = 0.0
-        self._state[:] = np.where(self.f_cmd <= self._lo, -1, np.where(self.f_cmd >= self._hi, 1, 0))
+        forces_command(f, self._lo, self._hi, self.db_fwd, self.db_rev, self.f_cmd, self._state)
         self._tau_cmd[:] = self._B @ self.f_cmd
 
     def advance(self, dt: float):

@@ -8,7 +8,7 @@ sub-steps of dt. Per control step:
     odometry()                the sample published for t_k, in the sim's frames
     check_command(...)        the command policy: frame id, finiteness, stamps
     accept(stamp, tau)        the command to apply from now on
-    advance(tau)              integrate one control period; k += 1
+    advance(tau)              integrate one control period (``sim_step``); k += 1
 
 The two hooks where the simulator meets the world are ``odometry`` (what the
 vehicle's sensing reports) and ``advance`` (what its actuators do with the
@@ -33,9 +33,14 @@ command):
   realised wrench (B f for the thrusters' mean forces f) and the forces are
   kept for recording (``applied``, ``thrust``).
 
-sim_node is decode -> this -> encode (sim_node.py); the batch engine calls
-the same object once per step (rov_bringup/batch.py), so the two agree to the
-last bit by construction.
+The period itself is one compiled function, ``rov_sim.step.sim_step``
+(command check -> actuators -> RK4 sub-steps -> sensing), over the state
+arrays this class owns (``arrays``: its own, the plant's, the actuators' and
+the sensor's); ``advance`` calls it once. sim_node is decode -> this ->
+encode (sim_node.py); the batch engine's Python loop calls the same object
+once per step and its compiled loop calls ``sim_step`` on the same arrays
+(rov_bringup/step/compiled.py), so the three agree to the last bit by
+construction (tests/test_fused.py, tests/test_batch.py).
 """
 from __future__ import annotations
 
@@ -47,8 +52,13 @@ from rov_description import frames
 from rov_description.stamps import clock_check
 
 from .plant import Plant
+from .sensing import S_COUNT, S_NEXT, S_ZI
+from .step import (A_DV, A_FCMD, A_QAVAIL, A_QMEAS, A_QSTAMP, A_SI, A_TAUS, A_X, A_Z, DIVERGED, DV_APPLIED,
+                   DV_COMMAND, DV_SIZE, DV_STATE, FORCES, REJECTED, SENSING_OVERFLOW, SI_FORCES, SI_PK, SI_T0NS,
+                   WRENCH, sim_arrays, sim_step)
 
 NS = 1_000_000_000
+_F64 = np.dtype(np.float64)
 
 
 class SimCore:
@@ -90,6 +100,10 @@ class SimCore:
             self._meas = sensor.measure(x0)   # ... and what is published before it arrives
         if actuators is not None:
             actuators.reset()
+        #: the arguments of the compiled step (rov_sim.step.sim_arrays): this core's
+        #: state arrays, the plant's, the actuators' and the sensor's own
+        self._args = list(sim_arrays(plant, actuators, sensor, self.n_sub, self.cp_ns,
+                                     self._meas if self._meas is not None else np.zeros(13)))
 
     @classmethod
     def build(cls, spec, vehicle, eta0, nu0, world_frame: str = "odom_ned",
@@ -212,39 +226,71 @@ class SimCore:
     # ---- the actuator hook ------------------------------------------------------------
     def advance(self, tau_frd, forces=None) -> None:
         """Integrate one control period with ``tau_frd`` held (or, with
-        ``forces``, the per-thruster force commands of ``check_thrust_command``);
-        raises rov_sim.plant.PlantDiverged (k is not advanced then)."""
-        act, sensor = self.actuators, self.sensor
-        if act is None and sensor is None:   # the paper's runs: one compiled call
-            self.plant.step(tau_frd, self.n_sub)
-            self.k += 1
-            return
-        plant, n = self.plant, self.n_sub
-        if act is not None:
-            if forces is not None:
-                act.command_forces(forces)
-            else:
-                act.command(tau_frd)
-            taus, f_mean = act.advance_steps(plant.dt, n)
-            if f_mean is not None:
-                self.thrust = f_mean.copy()
-                self.applied = act.model.B @ self.thrust
-            else:
-                self.applied = taus[0].copy()
-        else:
-            taus, self.applied = None, np.asarray(tau_frd, dtype=float)
-        if sensor is None and (taus is None or act.kind != "thrusters"
-                               or act.config.time_constant == 0.0):
-            plant.step(taus[0] if taus is not None else tau_frd, n)  # one wrench all period
-            self.k += 1
-            return
+        ``forces``, the per-thruster force commands of ``check_thrust_command``):
+        one call of the compiled step, ``rov_sim.step.sim_step``, on the arrays
+        this core owns. Raises ValueError for a command that is not finite
+        (nothing changes) and rov_sim.plant.PlantDiverged (k is not advanced)."""
+        a, plant, sensor = self._args, self.plant, self.sensor
+        if a[A_X] is not plant._xa:   # the plant was reset: its new state array
+            a[A_X] = plant._xa
+        si = a[A_SI]
         t0_ns = self.k * self.cp_ns
-        step_ns = sensor.step_ns if sensor is not None else self.cp_ns // n
-        for j in range(n):
-            plant.step(taus[j] if taus is not None else tau_frd, 1)
-            if sensor is not None:
-                got = sensor.sample(t0_ns + (j + 1) * step_ns, plant.state_array)
-                if got is not None:
-                    self._meas = got[1]
+        si[SI_PK], si[SI_T0NS] = plant._k, t0_ns
+        if sensor is not None:
+            self._room_for_sensing(t0_ns)
+        if forces is None:
+            u, mode, n = tau_frd, WRENCH, 6
+        else:
+            u, mode, n = forces, FORCES, len(a[A_FCMD])
+        if not (type(u) is np.ndarray and u.dtype is _F64 and u.shape == (n,)):
+            u = np.array(u, dtype=float).reshape(-1)
+            if u.shape != (n,):   # the compiled step reads n entries
+                raise ValueError(f"{'forces' if mode == FORCES else 'tau'}: must be {n} "
+                                 f"numbers, got {u.size}")
+        if si[SI_FORCES] != mode:
+            si[SI_FORCES] = mode
+        code = sim_step(u, *a)
+        plant._k = int(si[SI_PK])
+        if code == REJECTED:
+            raise ValueError(f"tau: every entry must be finite, got {np.asarray(u).tolist()}")
+        act = self.actuators
+        if act is not None:
+            if act.kind == "thrusters":
+                self.thrust = act.f_mean.copy()
+                self.applied = act.model.B @ self.thrust   # numpy's B f, what is recorded
+            else:
+                self.applied = a[A_TAUS][0].copy()
+        elif sensor is not None:
+            self.applied = np.asarray(tau_frd, dtype=float)
+        if code == DIVERGED:
+            dv = a[A_DV]
+            plant._diverged(dv[DV_STATE:DV_COMMAND].copy(), dv[DV_COMMAND:DV_APPLIED].copy(),
+                            dv[DV_APPLIED:DV_SIZE].copy())
+        if code == SENSING_OVERFLOW:   # cannot happen: _room_for_sensing made room
+            raise RuntimeError("sensing: the delay line overflowed or ran out of normals")
         self.k += 1
 
+    def _room_for_sensing(self, t0_ns: int) -> None:
+        """Before a control period from t0_ns: the normals of the measurements it
+        takes, drawn from the sensor's generator in its order (12 each), and room in
+        the delay line for them."""
+        sensor, a = self.sensor, self._args
+        ss = sensor.ss
+        t_max = t0_ns + self.n_sub * sensor.step_ns
+        nxt = int(ss[S_NEXT])
+        m = (t_max - nxt) // sensor.period_ns + 1 if t_max >= nxt else 0
+        if ss[S_COUNT] + m > sensor.qavail.shape[0]:
+            while ss[S_COUNT] + m > sensor.qavail.shape[0]:
+                sensor._grow()
+            a[A_QAVAIL], a[A_QSTAMP], a[A_QMEAS] = sensor.qavail, sensor.qstamp, sensor.qmeas
+        ss[S_ZI] = 0
+        if sensor._noisy and m:
+            a[A_Z] = sensor.rng.standard_normal((m, 12))
+
+    def arrays(self) -> list:
+        """The arguments of ``sim_step`` after its ``t0_ns`` (``rov_sim.step.sim_arrays``):
+        this core's state, for a compiled loop that steps it (rov_bringup.step.compiled)."""
+        a = self._args
+        a[A_X] = self.plant._xa
+        a[A_SI][SI_PK] = self.plant._k
+        return a

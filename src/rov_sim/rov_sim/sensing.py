@@ -174,10 +174,12 @@ class OdometrySensor:
         self.period_ns = k * self.step_ns
         self.latency_steps = _whole_steps("latency", c.latency, self.step_ns, "the latency")
         self.latency_ns = self.latency_steps * self.step_ns
-        self._std = np.array(c.position_std + c.attitude_std + c.linear_velocity_std
-                             + c.angular_velocity_std)
-        self._bias = np.array(c.position_bias + c.attitude_bias + c.linear_velocity_bias
-                              + c.angular_velocity_bias)
+        #: the standard deviations (row 0) and biases (row 1) of the 12 error terms
+        self._sb = np.array([c.position_std + c.attitude_std + c.linear_velocity_std
+                             + c.angular_velocity_std,
+                             c.position_bias + c.attitude_bias + c.linear_velocity_bias
+                             + c.angular_velocity_bias], dtype=float)
+        self._std, self._bias = self._sb[0], self._sb[1]
         self._noisy = bool(np.any(self._std)) or bool(np.any(self._bias))
         self.reset(0)
 
