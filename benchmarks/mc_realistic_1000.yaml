@@ -1,11 +1,11 @@
 # A 1,002-run Monte Carlo of the realistic experiment (thrusters at 16 V, 50 Hz noisy
 # delayed odometry, model error, current, waves): the paper's laws with
-# suite R's tuning, 334 drawn conditions each (drawn as in mc_issue16.yaml, another seed), metrics
+# suite R's tuning, 334 drawn conditions each (drawn as in mc_realistic_200.yaml, another seed), metrics
 # only, every run on the compiled step. Run on both engines, digests compared:
 #   python benchmarks/bench_montecarlo.py --sweep benchmarks/mc_realistic_1000.yaml --engines local,dask
 # robust_ptnftsmc is not in it: its law is numpy (the Python step, 0.9-1.4 s a 60 s run
 # on 16 Dec against 0.11 s compiled), and this benchmark measures the compiled step;
-# mc_issue16_robust.yaml is its Monte Carlo.
+# mc_realistic_200_robust.yaml is its Monte Carlo.
 name: mc_realistic_1000
 base: realistic
 mode: zip

@@ -294,11 +294,11 @@ def test_no_source_file_over_600_lines():
     assert not big, "\n".join(big)
 
 
-#: a tracker reference (the word issue or issues and a number, or a hash sign
+#: a tracker reference (the word issue or issues, either case, and a number, or a hash sign
 #: and a number) or a path of one machine (under /work, /root, /home, /tmp);
 #: another project's issue or pull request ("owner/repo issue" and its number,
 #: "PR" and its number) is a citation, not history
-_HISTORY = re.compile(r"\bissues? \d+|(?<![\w&/])#\d+\b|(?<![\w.~])/(?:work|root|home)/\w"
+_HISTORY = re.compile(r"\b[Ii]ssues? \d+|\b[Ii]ssue\d+|(?<![\w&/])#\d+\b|(?<![\w.~])/(?:work|root|home)/\w"
                       r"|(?<![\w.~])/tmp/\w")
 _CITATION = re.compile(r"[\w-]+/[\w-]+ issue #\d+|\bPR #\d+")
 #: the text a user or a reader gets: the README, docs, every package's sources

@@ -134,7 +134,7 @@ def _paired_medians(rs, prs, key):
 
 
 def targets(rows) -> list[dict]:
-    """Issue 16's targets, per robust_ptnftsmc group of the sweep, measured:
+    """The robust law's targets, per robust_ptnftsmc group of the sweep, measured:
     R1 success, R2 T_conv/Tc (against the planned Tc), R3 steady RMS, R4 TV
     against PTNFTSMC with 'sign' on the same draws, R5 better than each paper law
     on each figure (where not, the row says so). Each a dict: id, group, target,

@@ -128,7 +128,7 @@ def report(folders, out, figures_too: bool = True) -> dict:
                        _planned(s)] for c, s in summ.items()])
     L.append("")
     if tg:
-        L += ["## Issue 16's targets (robust_ptnftsmc)", "",
+        L += ["## The robust law's targets (robust_ptnftsmc)", "",
               "Each target of the issue, measured on these runs; R5 compares medians (success "
               "rate: higher is better; the rest: lower is better) and lists every figure on "
               "which robust_ptnftsmc is not better (docs/controllers.md says why). The steady "

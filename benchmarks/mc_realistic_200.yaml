@@ -1,16 +1,16 @@
-# Issue 16's Monte Carlo: the paper's laws (with suite R's tuning) on 200 drawn
+# The realistic Monte Carlo: the paper's laws (with suite R's tuning) on 200 drawn
 # realistic conditions each, against which robust_ptnftsmc is run at the
-# smallest feasible Tc and at twice it (mc_issue16_robust.yaml, same draws): model errors within +-20 % on
+# smallest feasible Tc and at twice it (mc_realistic_200_robust.yaml, same draws): model errors within +-20 % on
 # every term, random current and disturbance phases, initial errors of up to
 # ~5 m (each of x, y, z uniform within +-2.9 m of the helix's start) and up to
 # ~0.5 rad (each angle within +-0.29 rad), noisy delayed 50 Hz odometry.
-#   rov-bringup sweep benchmarks/mc_issue16.yaml --out results/mc16
-#   rov-bringup sweep benchmarks/mc_issue16_ftsmc.yaml --out results/mc16f
-#   rov-bringup sweep benchmarks/mc_issue16_robust.yaml --out results/mc16r
-#   rov-analyze --montecarlo results/mc16 results/mc16f results/mc16r --out results/mc16/report
-# FTSMC (suite R: c = 4) is in mc_issue16_ftsmc.yaml (its gain is not a
+#   rov-bringup sweep benchmarks/mc_realistic_200.yaml --out results/mc200
+#   rov-bringup sweep benchmarks/mc_realistic_200_ftsmc.yaml --out results/mc200f
+#   rov-bringup sweep benchmarks/mc_realistic_200_robust.yaml --out results/mc200r
+#   rov-analyze --montecarlo results/mc200 results/mc200f results/mc200r --out results/mc200/report
+# FTSMC (suite R: c = 4) is in mc_realistic_200_ftsmc.yaml (its gain is not a
 # field the others have).
-name: mc_issue16
+name: mc_realistic_200
 base: realistic
 mode: zip
 sweep:

@@ -1,6 +1,6 @@
-# FTSMC with suite R's c = 4 on the same 200 drawn conditions as mc_issue16.yaml
+# FTSMC with suite R's c = 4 on the same 200 drawn conditions as mc_realistic_200.yaml
 # (same seed and draws: run i gets the same conditions in both files).
-name: mc_issue16_ftsmc
+name: mc_realistic_200_ftsmc
 base: realistic
 sweep:
   controller: [ftsmc]

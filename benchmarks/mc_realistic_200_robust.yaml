@@ -1,14 +1,14 @@
-# Issue 16's Monte Carlo, robust_ptnftsmc at the smallest feasible Tc and at twice
-# it, on the same 200 drawn conditions as mc_issue16.yaml (same seed and draws:
+# The realistic Monte Carlo, robust_ptnftsmc at the smallest feasible Tc and at twice
+# it, on the same 200 drawn conditions as mc_realistic_200.yaml (same seed and draws:
 # run i gets the same conditions in every file). Tc = 0.1 s is below every
 # run's smallest feasible Tc, so the plugin plans T = tc_margin x tc_min
 # (tc_policy stretch); the planned T is recorded per run (results.jsonl
 # 'tc_planned', 'tc_min') and T_conv/Tc is taken against it. The durations are
 # sized from the planned T: tc_min of these 200 draws is 3.5-60.7 s (median
 # 19 s), so 90 s leaves >= 29 s after the longest 1 x T and 150 s after 2 x T.
-#   rov-bringup sweep benchmarks/mc_issue16_robust.yaml --out results/mc16r
-#   rov-analyze --montecarlo results/mc16 results/mc16f results/mc16r --out results/mc16/report
-name: mc_issue16_robust
+#   rov-bringup sweep benchmarks/mc_realistic_200_robust.yaml --out results/mc200r
+#   rov-analyze --montecarlo results/mc200 results/mc200f results/mc200r --out results/mc200/report
+name: mc_realistic_200_robust
 base: realistic
 mode: zip
 sweep:
