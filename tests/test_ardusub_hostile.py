@@ -195,6 +195,10 @@ def test_a_wrench_with_a_stale_future_or_no_stamp_never_drives_and_fails_safe(
 
 @pytest.mark.parametrize("param, words", [
     ("connect:=bogus", ["connect", "serial device"]),
+    ("connect:=/dev/ttyACM_no_such_device", ["connect", "/dev/ttyACM_no_such_device",
+                                             "does not exist"]),
+    # opened by pyserial (requirements.txt), which refuses a device that is no tty
+    ("connect:=/dev/null", ["connect", "/dev/null", "Could not configure port"]),
     ("connect:=udpin:0.0.0.0:99999", ["connect", "[1, 65535]"]),
     ("connect:=udpout:no.such.host.invalid:14550", ["connect", "does not resolve"]),
     ("sysid:=abc", ["sysid", "an integer"]),

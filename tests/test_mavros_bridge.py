@@ -103,6 +103,46 @@ def test_mavros_bridge_stale_command(rig, procs):
     assert "stale command" in procs.output(p)
 
 
+@pytest.mark.parametrize("age", [3600.0, -86400.0, None])
+def test_mavros_bridge_a_wrench_with_a_stale_future_or_no_stamp_ends_in_the_stale_command_failsafe(
+        rig, procs, age):
+    """Armed and driven, then only wrenches stamped an hour ago (a bag played on the
+    topic), a day ahead, or unstamped (rules.command_problem, the driver's rule): none
+    is a command, so the stale-command failsafe disarms and the motors go to 1500."""
+    import threading
+
+    from geometry_msgs.msg import WrenchStamped
+
+    d, mav, p, ros = rig()
+    ros.feed(20.0)
+    assert arm(ros, procs, p).success
+    assert wait_for(lambda: d.servo[:4] != [1500] * 4, 2.0), procs.output(p)
+    ros.stop_feed()
+    stop = threading.Event()
+
+    def feed():
+        while not stop.is_set():
+            m = WrenchStamped()
+            if age is not None:
+                t = ros.node.get_clock().now().nanoseconds * 1e-9 - age
+                m.header.stamp.sec = int(t)
+                m.header.stamp.nanosec = int((t - int(t)) * 1e9)
+            m.header.frame_id = "base_link_frd"
+            m.wrench.force.x = 40.0
+            ros.cmd.publish(m)
+            time.sleep(0.02)
+    th = threading.Thread(target=feed, daemon=True)
+    th.start()
+    try:
+        assert wait_for(lambda: not d.armed and d.all_motors_neutral(), 3.0), procs.output(p)
+        assert "stale command" in procs.output(p)
+        time.sleep(0.5)                          # the stream goes on: still neutral
+        assert d.all_motors_neutral() and not d.armed, d.servo[:8]
+    finally:
+        stop.set()
+        th.join(1.0)
+
+
 def test_mavros_bridge_mode_changed_by_pilot(rig, procs):
     d, mav, p, ros = rig()
     ros.feed(10.0)

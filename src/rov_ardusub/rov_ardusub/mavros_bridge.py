@@ -12,7 +12,9 @@ the mixer inverse (rov_ardusub.mixer) and the failure rules (rov_ardusub.rules) 
   newest wrench by ``method`` (``pilot``: channels 1-6 through the inverse of
   ArduSub's mixer, the default; ``passthrough``: channels 9-16). MAVROS sends each
   message once and never repeats it: ArduSub's pilot-input failsafe (3 s) is the
-  second line when this node dies;
+  second line when this node dies. A wrench unstamped, stamped more than 2 s ago or
+  ahead of the clock (``rules.command_problem``, the driver's rule) is no command: a
+  stream of them ends in the stale-command failsafe;
 * ``~/arm`` (std_srvs/SetBool): MANUAL through ``/mavros/set_mode`` (which answers
   before the vehicle switches: confirmed on ``/mavros/state``), then
   ``/mavros/cmd/arming`` (waits for ArduSub's ACK), confirmed by ``/mavros/state``;
@@ -44,7 +46,7 @@ from rov_description.node_main import run_node
 from . import mixer
 from .diagnostics import DIAGNOSTICS, diagnostic_array
 from .params import StartupError, check_shared, check_topics, declare_all
-from .rules import MANUAL, Rules, command_wrench, mode_name
+from .rules import MANUAL, Rules, command_problem, command_wrench, mode_name
 
 DEFAULTS = {"method": "pilot", "vehicle": "bluerov2_heavy", "voltage": 16.0,
             "directions": [1, 1, 1, 1, 1, 1, 1, 1], "rate": 50.0, "cmd_timeout": 0.5,
@@ -132,7 +134,11 @@ def make_node(argv=None):
 
         def _command(self, msg):
             tau = command_wrench(msg)
-            if tau is None:
+            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            # unstamped, stale (a bag played on the topic) or future: not a command, so a
+            # stream of them ends in the stale-command failsafe (the driver's rule)
+            now = self.get_clock().now().nanoseconds * 1e-9
+            if tau is None or command_problem(stamp, now):
                 self.counts["rejected_command"] += 1
                 return
             self.counts["command"] += 1

@@ -105,6 +105,8 @@ def connect_problem(url) -> str | None:
             return f"host {host!r} does not resolve ({exc})"
         return None
     dev = url.split(",")[0]
+    if dev.startswith("/") and not os.path.exists(dev):
+        return f"serial device {dev} does not exist"
     if not os.path.exists(dev):
         return ("neither udpin:/udpout:/udp:/tcp:/tcpin:HOST:PORT nor an existing serial "
                 "device")
