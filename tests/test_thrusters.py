@@ -228,6 +228,23 @@ def test_axis_limits_and_box_overstatement(tm):
     assert lim[0, 1] == pytest.approx(2 * math.sqrt(0.5) * (50 + 40), rel=1e-9)
 
 
+def test_feasible_rows_equals_feasible_row_by_row(tm):
+    # inside, beyond and on the boundary of the envelope (scaled to max_scale and a hair
+    # either side), where the compiled rows' loop must agree with the one-call form
+    taus = np.vstack([random_wrenches(tm, 200, 5, 0.9), random_wrenches(tm, 200, 6, 1.6)])
+    edge = []
+    for d in random_wrenches(tm, 20, 7, 1.0):
+        s = tm.max_scale(d)
+        edge += [d * s * (1 - 1e-3), d * s * (1 + 1e-3)]
+    taus = np.vstack([taus, edge])
+    want = np.array([tm.feasible(x) for x in taus])
+    assert 0 < want.sum() < want.size
+    assert np.array_equal(tm.feasible_rows(taus), want)
+    assert tm.feasible_rows(np.zeros((0, 6))).shape == (0,)
+    with pytest.raises(ValueError, match="taus"):
+        tm.feasible_rows(np.full((2, 6), np.nan))
+
+
 def test_inscribed_box_vertices_feasible_tau_max_box_not(tm):
     box = tm.inscribed_box()
     assert np.all(box > 0)

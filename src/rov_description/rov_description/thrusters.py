@@ -283,6 +283,15 @@ def alloc_kernel(A, B, wts, tau, lo, hi, x, state, b, tol, maxit):
     return it
 
 
+@njit
+def alloc_rows_kernel(A, B, wts, taus, lo, hi, F, state, b, tol, maxit):
+    """``alloc_kernel`` for every row of ``taus`` (R, 6) into ``F`` (R, n): the
+    same allocation, row by row (each call starts from every thruster free), in
+    one compiled loop instead of R Python calls."""
+    for r in range(taus.shape[0]):
+        alloc_kernel(A, B, wts, taus[r], lo, hi, F[r], state, b, tol, maxit)
+
+
 class Allocator:
     """f = alloc(tau) onto n thrusters, B (6 x n), limits lower <= f <= upper
     (N, lower < 0 < upper), the policy of the module docstring."""
@@ -482,3 +491,20 @@ class ThrusterModel:
             return not np.any(tau) or self.max_scale(tau) >= 1.0 - 1e-12
         f = self.alloc(tau)
         return bool(np.max(np.abs(self.B @ f - tau)) <= atol)
+
+    def feasible_rows(self, taus, atol=1e-6) -> np.ndarray:
+        """``feasible`` of every row of ``taus`` (R, 6) -> (R,) bool: the same
+        allocation per row in one compiled loop (``alloc_rows_kernel``), the
+        residual max |B f - tau| of all rows from one matrix product (it may
+        differ from ``feasible``'s in the last bits, far below ``atol``).
+        tests/test_thrusters.py holds it equal to ``feasible`` row by row; the
+        run metrics' reference check (analysis/actuators.py) calls it on a
+        run's 3,000-60,000 reference samples."""
+        taus = np.ascontiguousarray(taus, dtype=float)
+        if taus.ndim != 2 or taus.shape[1] != 6 or not np.all(np.isfinite(taus)):
+            raise ValueError(f"taus: must be finite rows of 6 numbers, got shape {taus.shape}")
+        al = self.allocator
+        F = np.empty((taus.shape[0], self.n))
+        alloc_rows_kernel(al.A, al.B, al.weights, taus, al.lower, al.upper, F,
+                          np.empty(self.n, np.int64), np.empty(6 + self.n), al.tol, al.maxit)
+        return np.max(np.abs(F @ self.B.T - taus), axis=1, initial=0.0) <= atol

@@ -62,26 +62,69 @@ def thruster_context(act) -> tuple[ThrusterContext | None, str | None]:
     """(context, None), or (None, why the model cannot be built) for the run's
     vehicle file and voltage (the record's ``actuators.voltage``; 0 or None =
     the vehicle file's ``thrusters.voltage``)."""
-    from rov_description.thrusters import ThrusterModel
-    from rov_description.vehicle import load_vehicle
+    from rov_description.vehicle import load_vehicle_cached
 
     if not act.vehicle:
         return None, "the run record names no vehicle (experiment_yaml 'vehicle')"
-    try:
-        veh = load_vehicle(act.vehicle)
+    try:   # read once per file version: a Monte Carlo's runs share the vehicle file
+        veh = load_vehicle_cached(act.vehicle)
     except (OSError, ValueError) as exc:
         return None, f"vehicle {act.vehicle!r} cannot be loaded: {exc}"
     # the record's actuators.voltage; 0 (the schema's default) or absent = the
     # vehicle file's thrusters.voltage, as the simulator reads it
     v = act.config.get("voltage")
     try:
-        tm = ThrusterModel(veh, voltage=v if v else None)
+        tm = _thruster_model(veh, v if v else None)
     except ValueError as exc:
         return None, f"thruster model of {veh.name}: {exc}"
     if tm.n != len(act.names):
         return None, (f"the bag has {len(act.names)} thrusters {list(act.names)}, the vehicle "
                       f"file {veh.name} {tm.n} {list(tm.names)}")
     return ThrusterContext(veh, tm, tm.voltage), None
+
+
+def _thruster_model(veh, voltage):
+    """ThrusterModel(veh, voltage), one per (vehicle object, voltage) in this
+    process: ``load_vehicle_cached`` gives the same object for a file version,
+    and the model's figures and allocation depend on nothing else (the
+    allocation starts every call from every thruster free)."""
+    from rov_description.thrusters import ThrusterModel
+
+    key = (id(veh), voltage)
+    hit = _MODELS.get(key)
+    if hit is None or hit[0] is not veh:
+        if len(_MODELS) > 16:
+            _MODELS.clear()
+        hit = _MODELS[key] = (veh, ThrusterModel(veh, voltage=voltage))
+    return hit[1]
+
+
+_MODELS: dict = {}
+
+
+def _beyond_envelope(tm, tau_ref) -> np.ndarray:
+    """~tm.feasible_rows(tau_ref), kept for the last few (allocation, tau_ref)
+    of this process (keyed by their bytes): every run of a Monte Carlo has the same reference, so its
+    feasibility (one allocation per reference sample, ~15 us each) is computed
+    once per worker, not once per run."""
+    import hashlib
+
+    tau_ref = np.ascontiguousarray(tau_ref, dtype=float)
+    al = tm.allocator
+    h = hashlib.blake2b(digest_size=16)
+    for a in (al.B, al.lower, al.upper, al.weights, np.array([al.regularisation]), tau_ref):
+        h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+    key = (tau_ref.shape, h.digest())   # what the answer depends on: the allocation, the rows
+    hit = _BEYOND.get(key)
+    if hit is None:
+        if len(_BEYOND) > 8:
+            _BEYOND.clear()
+        hit = _BEYOND[key] = ~tm.feasible_rows(tau_ref)
+        hit.setflags(write=False)
+    return hit
+
+
+_BEYOND: dict = {}
 
 
 def vehicle_mismatch(vehicle, record: dict) -> list[str]:
@@ -237,7 +280,7 @@ def actuator_metrics(run) -> dict:
         out["reference"] = None
         out["notes"].append(f"reference feasibility not computed: {why_ref}")
         return out
-    beyond = np.array([not tm.feasible(x) for x in tau_ref])
+    beyond = _beyond_envelope(tm, tau_ref)
     rdt = hold_dt(run.t_ref)
     rspan = float(rdt.sum())
     out["reference"] = {

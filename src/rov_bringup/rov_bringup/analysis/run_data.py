@@ -270,7 +270,9 @@ def _experiment(rec: dict, warnings: list) -> dict:
     import yaml
 
     try:
-        exp = yaml.safe_load(text)
+        # libyaml's parser where PyYAML has it (the same safe constructor, so the same
+        # values; ~10x faster on a run's record, which a Monte Carlo reads per run)
+        exp = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except yaml.YAMLError as exc:
         warnings.append(f"rov_run experiment_yaml cannot be read ({type(exc).__name__}): "
                         "actuator configuration unknown")
