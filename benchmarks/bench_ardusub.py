@@ -5,7 +5,8 @@ Prints:
      inverse with ArduSub's mixer, pulse truncation and the T200 curve; pass-through),
      as a share of each axis' reach (the envelope, rov_description.thrusters
      axis_limits): over the commands a flight sent and over random wrenches inside
-     the inscribed box; and the inverse's time per command;
+     the envelope's inscribed box and inside the mixer's reachable box (the output
+     bound the vehicle command gives the controller); the inverse's time per command;
   2. a flight of vehicle_helix with robust_ptnftsmc through
      ``rov-bringup vehicle --driver ardusub --connect ... --arm``: the odometry age at
      command time (the driver's: an override's send time minus the stamp of the odometry
@@ -38,11 +39,11 @@ BIN = Path(sys.executable).parent
 def wrench_errors(taus, tm):
     from rov_ardusub import mixer
 
-    lim = tm.axis_limits()
-    reach = np.minimum(-lim[:, 0], lim[:, 1])
     inv = mixer.PilotInverse(tm)
+    reach = inv.axis_reach()
     pairs = inv.pairs
     out = {"pilot": [], "passthrough": []}
+    inv.solve(np.ones(6))   # the compiled kernels loaded before the timing
     t0 = time.perf_counter()
     for tau in taus:
         _, _, real = inv.solve(tau)
@@ -57,6 +58,9 @@ def wrench_errors(taus, tm):
 
 def show(label, errs):
     for k, v in errs.items():
+        if not len(v):
+            print(f"  {label:<28} {k:<12} (no commands)")
+            continue
         v = np.asarray(v) * 100
         print(f"  {label:<28} {k:<12} median {np.median(v):6.3f} %  p95 {np.percentile(v, 95):6.3f} %"
               f"  max {v.max():6.3f} % of the axis reach")
@@ -174,14 +178,22 @@ def main(argv=None) -> int:
     from rov_description.vehicle import load_vehicle
     from test_ardusub_flight import truth_errors, truth_rms_after_tc
 
-    tm = ThrusterModel(load_vehicle("bluerov2_heavy"))
+    from rov_ardusub.mixer import DRIVER_VOLTAGE, output_bound
+
+    tm = ThrusterModel(load_vehicle("bluerov2_heavy"), voltage=DRIVER_VOLTAGE)
     rng = np.random.default_rng(0)
     box = tm.inscribed_box()
     random_taus = rng.uniform(-1.0, 1.0, (a.random, 6)) * box
     print("1. realised vs commanded wrench (model of the vehicle, in process)")
     errs, per = wrench_errors(random_taus, tm)
-    show("random, inscribed box", errs)
+    show("random, envelope's box", errs)
     print(f"  pilot-axes inverse: {per * 1e3:.2f} ms per command")
+    mbox = output_bound("bluerov2_heavy")
+    print(f"  the mixer's reachable box (the controller's output bound): "
+          f"{' '.join(f'{x:.2f}' for x in mbox)} N, N m ({mbox[0] / box[0]:.3f} x the "
+          f"envelope's inscribed box)")
+    errs, _ = wrench_errors(rng.uniform(-1.0, 1.0, (a.random, 6)) * mbox, tm)
+    show("random, mixer's box", errs)
     with claim_domain() as claim, tempfile.TemporaryDirectory() as tmpd:
         tmp = Path(a.keep or tmpd)
         tmp.mkdir(parents=True, exist_ok=True)

@@ -136,6 +136,89 @@ def test_vehicle_helix_flown_through_the_ardusub_double_with_robust_ptnftsmc(pro
     assert end["pwm"] == [1500] * 8 and not end["armed"]        # stopped and disarmed at the end
 
 
+def armed_commands(bag) -> np.ndarray:
+    """The non-zero /rov/cmd_wrench wrenches stamped at or after the controller's arm."""
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.serialization import deserialize_message
+
+    from rov_bringup.bag.reader import BagReader
+    t_arm = armed_stamp(bag)
+    out = []
+    with BagReader(bag) as r:
+        for _t, _l, _p, data in r.messages(["/rov/cmd_wrench"]):
+            m = deserialize_message(data, WrenchStamped)
+            f, q = m.wrench.force, m.wrench.torque
+            tau = [f.x, f.y, f.z, q.x, q.y, q.z]
+            if m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 >= t_arm and any(tau):
+                out.append(tau)
+    return np.array(out)
+
+
+@pytest.mark.slow
+@pytest.mark.flaky(reruns=2)  # real time under load: tests/conftest.py, LOAD_SENSITIVE
+def test_vehicle_command_bounds_the_controller_by_the_mixers_range(procs, tmp_path):
+    """A large error at the start (2 m and 90 deg off the helix's start): the vehicle
+    command gives robust_ptnftsmc the pilot method's reachable box as its output bound
+    (rov_bringup.graph.hardware.driver_output_bound), so every wrench it commands stays
+    inside that box and ArduSub's mixer realises it within 5 % of each axis' reach
+    (PilotInverse.realised, the mixer the double runs: test_ardusub_mixer.py). Bounded
+    by the thrust envelope instead, the start-up wrenches of such an error came back
+    38-47 % off."""
+    import yaml
+
+    from rov_ardusub import mixer
+    from rov_description.thrusters import ThrusterModel
+    from rov_description.vehicle import load_vehicle
+
+    port = free_udp_port()
+    truth = tmp_path / "truth.jsonl"
+    dbl = procs.start([sys.executable, str(HERE / "ardusub_double.py"), "--connect",
+                       f"udpout:127.0.0.1:{port}", "--truth", str(truth), "--initial-eta",
+                       "0.0", "0.0", "1.0", "0.0", "0.0", "0.0"],
+                      log=tmp_path / "double.log", fork=False)
+    out = tmp_path / "run"
+    veh = procs.start([str(BIN / "rov-bringup"), "vehicle", "--driver", "ardusub", "--connect",
+                       f"udpin:127.0.0.1:{port}", "--controller", "robust_ptnftsmc", "--arm",
+                       "--duration", "20", "--silence", "5", "--out", str(out)],
+                      log=tmp_path / "vehicle.log", fork=False)
+    assert wait_for(lambda: veh.poll() is not None, 100.0)
+    text = procs.output(veh)
+    assert veh.returncode == 0 and "armed: armed at" in text, text
+    procs.stop(dbl)
+    gains = yaml.safe_load((out / "params.yaml").read_text())[
+        "controller_node"]["ros__parameters"]["robust_ptnftsmc"]
+    box = mixer.output_bound("bluerov2_heavy")
+    assert gains["envelope"] == "box" and np.allclose(gains["tau_limit"], box), gains
+    taus = armed_commands(out / "bag")
+    assert len(taus) > 200, len(taus)
+    assert np.all(np.abs(taus) <= box + 1e-6), np.abs(taus).max(axis=0)
+    assert np.any(np.abs(taus) >= 0.99 * box), "the start-up never reached the bound"
+    inv = mixer.PilotInverse(ThrusterModel(load_vehicle("bluerov2_heavy"),
+                                           voltage=mixer.DRIVER_VOLTAGE))
+    errs = np.array([inv.realised_error(t) for t in taus])
+    print(f"large start-up error through the double: {len(taus)} commands, realised vs "
+          f"commanded median {np.median(errs) * 100:.2f} %, max {errs.max() * 100:.2f} % "
+          f"of the axis reach")
+    assert errs.max() <= 0.05, errs.max()
+
+
+def test_vehicle_output_bound_left_to_the_experiment_and_the_paper_laws():
+    """driver_output_bound: an experiment that sets envelope/tau_limit keeps its own, a
+    paper law (no box bound) and a run without our driver are left as they are."""
+    from rov_bringup.experiment.record import resolved_gains
+    from rov_bringup.experiment.spec import load_experiment, with_overrides
+    from rov_bringup.graph.hardware import driver_output_bound
+
+    exp = with_overrides(load_experiment("vehicle_helix"), {"controller": "robust_ptnftsmc"})
+    g = resolved_gains(exp)
+    assert driver_output_bound(exp, g, "mavros")["envelope"] == "box"
+    assert driver_output_bound(exp, g, None) == g
+    own = {**exp, "gains": {**exp["gains"], "envelope": "thrusters"}}
+    assert driver_output_bound(own, resolved_gains(own), "ardusub")["envelope"] == "thrusters"
+    paper = load_experiment("vehicle_helix")
+    assert driver_output_bound(paper, resolved_gains(paper), "ardusub") == resolved_gains(paper)
+
+
 @pytest.mark.slow
 @pytest.mark.flaky(reruns=2)  # real time under load: tests/conftest.py, LOAD_SENSITIVE
 def test_kill9_of_every_project_process_all_motors_1500_within_bound(procs, tmp_path):

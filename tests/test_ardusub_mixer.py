@@ -104,3 +104,31 @@ def test_neutral_override_values():
 def test_directions_must_be_plus_or_minus_one(tm):
     with pytest.raises(ValueError, match="MOT_n_DIRECTION"):
         mixer.PilotInverse(tm, [1, 0, 1, 1, 1, 1, 1, 1])
+
+
+def test_reachable_box_is_what_the_mixer_realises_and_narrower_than_the_envelope(tmp_path,
+                                                                                 monkeypatch):
+    """The controller's output bound under the pilot method (reachable_box): random
+    wrenches inside it and its 64 corners are realised within BOX_TOL (1 %) of each
+    axis' reach; the corners of the allocation's inscribed box (the thrust envelope
+    the controller otherwise bounds by) are not, by far; the cached answer is the
+    computed one."""
+    import itertools
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))   # an empty cache for the box
+    inv = mixer.PilotInverse(ThrusterModel(load_vehicle("bluerov2_heavy"),
+                                           voltage=mixer.DRIVER_VOLTAGE))
+    box = inv.reachable_box()
+    assert list(tmp_path.rglob("ardusub_box-*.json"))                 # kept
+    assert np.array_equal(inv.reachable_box(), box)                   # and read back
+    assert np.array_equal(inv.reachable_box(cache=False), box)        # the same answer
+    rng = np.random.default_rng(7)
+    pts = [rng.uniform(-1.0, 1.0, 6) * box for _ in range(200)]
+    pts += [np.array(c) * box for c in itertools.product((-1.0, 1.0), repeat=6)]
+    errs = [inv.realised_error(t) for t in pts]
+    assert max(errs) <= mixer.BOX_TOL, max(errs)
+    envelope = inv.tm.inscribed_box()
+    assert np.all(box < envelope)
+    worst = max(inv.realised_error(np.array(c) * envelope)
+                for c in itertools.product((-1.0, 1.0), repeat=6))
+    assert worst > 0.05, worst   # why the controller must not be bounded by the envelope

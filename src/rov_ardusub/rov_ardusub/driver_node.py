@@ -40,13 +40,15 @@ os.environ.setdefault("MAVLINK20", "1")
 from rov_description import contract  # noqa: E402
 from rov_description.node_main import run_node  # noqa: E402
 
+from . import mixer  # noqa: E402
 from .diagnostics import DIAGNOSTICS, diagnostic_array  # noqa: E402
 from .params import StartupError, check, check_shared, check_topics, declare_all  # noqa: E402
 from .rules import command_wrench  # noqa: E402
 #: ArduSub's heartbeat is 1 Hz: 2.5 s is two and a half missed beats
 DEFAULTS = {"connect": "udpin:0.0.0.0:14550", "method": "pilot", "sysid": 255, "compid": 190,
-            "target_system": 1, "vehicle": "bluerov2_heavy", "voltage": 16.0,
-            "directions": [1, 1, 1, 1, 1, 1, 1, 1], "rate": 50.0, "stream_rate": 50.0,
+            "target_system": 1, "vehicle": "bluerov2_heavy",
+            "voltage": mixer.DRIVER_VOLTAGE, "directions": [1, 1, 1, 1, 1, 1, 1, 1],
+            "rate": 50.0, "stream_rate": 50.0,
             "cmd_timeout": 0.5, "link_timeout": 2.5, "odom_topic": contract.ODOM,
             "cmd_topic": contract.CMD_WRENCH, "stats_file": ""}
 

@@ -48,8 +48,9 @@ from .diagnostics import DIAGNOSTICS, diagnostic_array
 from .params import StartupError, check_shared, check_topics, declare_all
 from .rules import MANUAL, Rules, command_problem, command_wrench, mode_name
 
-DEFAULTS = {"method": "pilot", "vehicle": "bluerov2_heavy", "voltage": 16.0,
-            "directions": [1, 1, 1, 1, 1, 1, 1, 1], "rate": 50.0, "cmd_timeout": 0.5,
+DEFAULTS = {"method": "pilot", "vehicle": "bluerov2_heavy",
+            "voltage": mixer.DRIVER_VOLTAGE, "directions": [1, 1, 1, 1, 1, 1, 1, 1],
+            "rate": 50.0, "cmd_timeout": 0.5,
             "link_timeout": 2.5, "mavros": "/mavros", "cmd_topic": contract.CMD_WRENCH,
             "odom_topic": "/mavros/local_position/odom", "stats_file": ""}
 

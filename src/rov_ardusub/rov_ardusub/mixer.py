@@ -47,6 +47,11 @@ follows RC channel 8 + n, armed or not (libraries/SRV_Channel/SRV_Channel_aux.cp
 """
 from __future__ import annotations
 
+import hashlib
+import itertools
+import json
+import os
+
 import numpy as np
 
 from rov_description.jit import njit
@@ -85,6 +90,14 @@ RELEASE_LOW = 0
 RELEASE_HIGH = 65534
 #: pass-through: ArduSub motor n (1..8) follows RC channel PASSTHROUGH_FIRST + n - 1
 PASSTHROUGH_FIRST = 9
+#: ``PilotInverse.reachable_box``: the realised-vs-commanded error (share of each
+#: axis' reach) every checked point of the box must keep, and the scale kept free
+#: below the largest box that does (the channel quantisation alone is 0.1-0.4 %)
+BOX_TOL = 0.01
+BOX_MARGIN = 0.02
+#: the supply voltage both drivers model the T200s at by default (their ``voltage``
+#: parameter): a 4S battery's nominal 14.8-16.8 V
+DRIVER_VOLTAGE = 16.0
 
 
 def mix(pilot, directions=None) -> np.ndarray:
@@ -109,26 +122,28 @@ def motor_pwm(u) -> np.ndarray:
     return np.clip(raw, PWM_MIN, PWM_MAX).astype(int)
 
 
+#: the pilot axis index (PILOT_AXES) of RC channels 1..6
+_CHANNEL_INDEX = tuple(PILOT_AXES.index(CHANNEL_AXIS[ch]) for ch in range(1, 7))
+
+
 def pilot_to_channels(pilot) -> list[int]:
     """RC channels 1..6 (us) for pilot inputs (PILOT_AXES order): trim + 400 p,
     rounded, clipped to 1100..1900."""
     p = np.asarray(pilot, dtype=float)
     if p.shape != (6,) or not np.all(np.isfinite(p)):
         raise ValueError(f"pilot: must be 6 finite numbers, got {pilot!r}")
-    out = []
-    for ch in range(1, 7):
-        v = p[PILOT_AXES.index(CHANNEL_AXIS[ch])]
-        out.append(int(np.clip(round(PWM_TRIM + 400.0 * v), PWM_MIN, PWM_MAX)))
-    return out
+    # plain floats: this runs once per override (np.clip on a scalar costs ~10 us)
+    v = p.tolist()
+    return [min(PWM_MAX, max(PWM_MIN, int(round(PWM_TRIM + 400.0 * v[k]))))
+            for k in _CHANNEL_INDEX]
 
 
 def channels_to_pilot(channels) -> np.ndarray:
     """The normalised pilot inputs (PILOT_AXES order) of RC channels 1..6
     (RC_Channel::norm_input with min 1100, trim 1500, max 1900)."""
-    c = [float(x) for x in channels[:6]]
     p = np.zeros(6)
-    for ch in range(1, 7):
-        p[PILOT_AXES.index(CHANNEL_AXIS[ch])] = np.clip((c[ch - 1] - PWM_TRIM) / 400.0, -1, 1)
+    for ch, k in enumerate(_CHANNEL_INDEX):
+        p[k] = min(1.0, max(-1.0, (float(channels[ch]) - PWM_TRIM) / 400.0))
     return p
 
 
@@ -339,6 +354,108 @@ class PilotInverse:
         ch = pilot_to_channels(p)
         return ch, p, self.realised(ch)
 
+    # -- the reachable range, as a box the controller can bound its output by
+    def axis_reach(self) -> np.ndarray:
+        """Each axis' symmetric reach with the thrusters alone (N, N m; the
+        allocation's envelope, rov_description.thrusters ``axis_limits``): the
+        scale the realised-vs-commanded error is stated in."""
+        lim = self.tm.axis_limits()
+        return np.minimum(-lim[:, 0], lim[:, 1])
+
+    def realised_error(self, tau, reach=None) -> float:
+        """max_k |realised_k - tau_k| / reach_k of ``solve(tau)``: the share of
+        each axis' reach the vehicle misses a commanded wrench by."""
+        reach = self.axis_reach() if reach is None else reach
+        tau = np.asarray(tau, dtype=float)
+        return float(np.max(np.abs(self.solve(tau)[2] - tau) / reach))
+
+    def reachable_box(self, shape=None, tol: float = BOX_TOL, margin: float = BOX_MARGIN,
+                      cache: bool = True):
+        """Half-widths b (6,) of a box |tau_k| <= b_k [X Y Z K M N] inside what
+        this mixer realises: every point of the box's surface grid {-1, 0, 1}^6
+        (its 64 corners, the edges' and faces' midpoints) is realised within
+        ``tol`` of each axis' reach (``realised_error``), at (1 - margin) of the
+        largest such scale. About 1,300 solves, 4.6 s at a load of 4
+        (the points on the range's edge take the inverse's full iterations).
+
+        The box is ``shape`` (default: the allocation's inscribed box,
+        ThrusterModel.inscribed_box, so the same proportions) scaled down:
+        ArduSub's two normalisations (each group's mix divided by its largest
+        motor command) and the horizontal thrusters' share of K and M leave a
+        narrower 6-D range than the eight thrusters' envelope, and a controller
+        bounded by that envelope commands wrenches the mixer cannot give
+        (38-47 % error at a large start-up error, docs/ardusub.md). The range is
+        the image of a convex set under the T200 curve, not convex itself: the
+        scale bisected along the corners is checked on the whole grid and
+        lowered by 2 % steps until every point passes. The vehicle command gives the result to the
+        controller as its output bound (rov_bringup/graph/hardware.py);
+        tests/test_ardusub_mixer.py holds random points inside it to ``tol``.
+
+        ``cache``: the result is kept in the compiled code's cache directory
+        (rov_description.jit.cache_dir, named by the sources' digest), under a
+        name hashed from everything it depends on (B, the allocation's limits
+        and weights, the curve and voltage, the directions, the inverse's
+        weights and iterations, shape, tol, margin); warm_up fills it for the
+        shipped vehicle."""
+        path = self._box_cache_path(shape, tol, margin) if cache else None
+        if path is not None and os.path.isfile(path):
+            try:
+                with open(path) as fh:
+                    box = np.array(json.load(fh), dtype=float)
+                if box.shape == (6,) and np.all(np.isfinite(box)) and np.all(box >= 0):
+                    return box
+            except (OSError, ValueError):
+                pass
+        box = self._reachable_box(shape, tol, margin)
+        if path is not None:
+            try:
+                tmp = f"{path}.{os.getpid()}"
+                with open(tmp, "w") as fh:
+                    json.dump(box.tolist(), fh)
+                os.replace(tmp, path)
+            except OSError:
+                pass
+        return box
+
+    def _box_cache_path(self, shape, tol, margin):
+        from rov_description.jit import cache_dir
+
+        base = cache_dir()
+        if base is None:
+            return None
+        al = self.tm.allocator
+        h = hashlib.sha256()
+        for a in (self.tm.B, al.lower, al.upper, al.weights, self.directions, self.W,
+                  [self.F, self.R, self.e, self.db, self.iterations, tol, margin],
+                  [] if shape is None else shape):
+            h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+            h.update(b"|")
+        return os.path.join(base, f"ardusub_box-{h.hexdigest()[:24]}.json")
+
+    def _reachable_box(self, shape, tol, margin):
+        shape = self.tm.inscribed_box() if shape is None else np.asarray(shape, dtype=float)
+        reach = self.axis_reach()
+
+        def ok(tau):
+            return self.realised_error(tau, reach) <= tol
+
+        # the largest scale along each corner (where the range is narrowest), by
+        # bisection below the scale found so far (to 0.4 %, inside the margin)
+        s = 1.0
+        for c in itertools.product((-1.0, 1.0), repeat=6):
+            c = np.array(c)
+            if ok(s * c * shape):
+                continue
+            lo, hi = 0.0, s
+            for _ in range(8):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if ok(mid * c * shape) else (lo, mid)
+            s = lo
+        grid = [np.array(g) for g in itertools.product((-1.0, 0.0, 1.0), repeat=6) if any(g)]
+        while s > 0.0 and not all(ok(s * g * shape) for g in grid):   # not star-shaped
+            s *= 0.98
+        return (1.0 - margin) * s * shape
+
 
 def passthrough_pwm(thrusters, tau, pairs, directions=None) -> list[int]:
     """Pass-through: the ESC pulse (us) of each ArduSub motor 1..8 for the body
@@ -376,6 +493,20 @@ def warm_up() -> float:
     from rov_description.vehicle import load_vehicle
 
     t0 = time.perf_counter()
-    PilotInverse(ThrusterModel(load_vehicle("bluerov2_heavy"))).solve(
-        np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    inv = PilotInverse(ThrusterModel(load_vehicle("bluerov2_heavy"), voltage=DRIVER_VOLTAGE))
+    inv.solve(np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    inv.reachable_box()   # the vehicle command's output bound, cached (reachable_box)
     return time.perf_counter() - t0
+
+
+def output_bound(vehicle: str, voltage: float = None, directions=None) -> np.ndarray:
+    """The box ``reachable_box`` of the pilot method for a vehicle file, at the
+    drivers' voltage (default DRIVER_VOLTAGE) and MOT_n_DIRECTION (default all 1):
+    what ``rov-bringup vehicle --driver ardusub|mavros`` gives the controller as
+    its output bound (rov_bringup/graph/hardware.py)."""
+    from rov_description.thrusters import ThrusterModel
+    from rov_description.vehicle import load_vehicle
+
+    tm = ThrusterModel(load_vehicle(vehicle),
+                       voltage=DRIVER_VOLTAGE if voltage is None else voltage)
+    return PilotInverse(tm, directions).reachable_box()

@@ -72,6 +72,33 @@ READY_WITHIN_S = 0.5
 MAVROS_ODOM = "/mavros/local_position/odom"
 
 
+#: the gains that bound a controller's output to a box (robust_ptnftsmc's)
+BOX_GAINS = ("envelope", "tau_limit")
+
+
+def driver_output_bound(exp: dict, gains: dict, driver: str | None) -> dict:
+    """The controller's gains with its output bounded to what the driver's
+    default method can realise: for a controller with a box bound (``envelope``
+    and ``tau_limit``, robust_ptnftsmc) and ``--driver ardusub`` or ``mavros``
+    (both send the pilot axes through ArduSub's mixer), ``envelope: box`` and
+    ``tau_limit`` = the mixer's reachable box (rov_ardusub.mixer.output_bound,
+    at the drivers' default voltage and directions). The thrust envelope the
+    controller bounds by otherwise is wider than the mixer's range: the
+    start-up wrenches of a large error came back 38-47 % off (docs/ardusub.md).
+    Left as they are: an experiment that sets ``envelope`` or ``tau_limit``
+    itself, no driver of ours, and a controller without a box bound (the
+    paper's four laws: the mixer inverse then gives its weighted least-squares
+    answer). tests/test_ardusub_flight.py
+    ``test_vehicle_command_bounds_the_controller_by_the_mixers_range``."""
+    if driver not in DRIVERS or set(BOX_GAINS) & set(exp.get("gains") or {}) \
+            or not set(BOX_GAINS) <= set(gains):
+        return gains
+    from rov_ardusub.mixer import output_bound
+
+    box = output_bound(exp["vehicle"])
+    return {**gains, "envelope": "box", "tau_limit": [float(x) for x in box]}
+
+
 def vehicle_parameters(exp: dict, gains: dict, stats_dir: Path, timeout: float,
                        driver: str | None = None, connect: str | None = None) -> dict:
     """The params file of the two real-time nodes (and of the driver, if one)."""
@@ -214,7 +241,7 @@ def run_vehicle(exp: dict, out: Path, *, arm: bool = False, duration: float = 0.
     def say(text):
         print(f"[vehicle] {text}", file=stream, flush=True)
 
-    gains = resolved_gains(exp)
+    gains = driver_output_bound(exp, resolved_gains(exp), driver)
     resolved_trajectory_params(exp)
     out = Path(out)
     repair_orphans(out.parent, stream)
