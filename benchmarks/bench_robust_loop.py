@@ -26,6 +26,11 @@ current  50 Hz / 20 ms and 10 Hz / 150 ms with currents up to 0.5 m/s (each
 tcmin    50 Hz / 20 ms and 10 Hz / 150 ms with Tc = 0.1 s, below every
          smallest feasible Tc, so the law plans at tc_min (150 s runs): the
          peak thruster force there as a share of the limit (target 0.8-1.0)
+thousand realistic as shipped (50 Hz / 20 ms), robust_ptnftsmc only, --runs
+         draws (1000 for the target): the batch's wall time on --jobs local
+         worker processes, their start, the runs and their metrics included,
+         with the load average before and after (the per-run wall of the run
+         and of its metrics, medians, beside)
 speed    one robust run's CPU time by the compiled loop and by the Python
          step loop (the same compiled law), beside a paper law's compiled run;
          the compiled robust run against the lockstep graph running the same
@@ -47,7 +52,9 @@ success >= 99 %, T_conv/Tc share >= 95 %, steady RMS <= 2 cm / 0.015 rad at
 from __future__ import annotations
 
 import argparse
+import collections
 import math
+import os
 import statistics
 import sys
 import tempfile
@@ -126,6 +133,8 @@ def conditions_for(parts, rates, latencies, base):
             dist = dict(base["disturbance"], amplitude=amp2)
             out.append((f"current0.5_waves2x_{r:g}Hz_{lat * 1e3:g}ms",
                         {"sensing": sens, "disturbance": dist}, {"current": 0.3536}))
+    if "thousand" in parts:   # the 1,000-run timing: realistic as shipped (50 Hz, 20 ms)
+        out.append(("realistic_50Hz_20ms", {}, {}))
     if "tcmin" in parts:   # planned at the smallest feasible Tc (Tc 0.1 s is below every tc_min)
         for r, lat in ((50.0, 0.02), (10.0, 0.15)):
             sens = dict(base["sensing"], rate_hz=r, latency=lat)
@@ -195,12 +204,17 @@ print(json.dumps({"ok": res.ok, "message": res.message, "phases": res.phases,
 
 def graph_rate(duration):
     """The lockstep graph running realistic with robust_ptnftsmc (rov_bringup.graph.run,
-    as ``rov-bringup run`` starts it, in its own process): control steps per second
-    of wall time between its first /clock and the simulator's end."""
+    as ``rov-bringup run`` starts it, in its own process) -> (control steps per second
+    of wall time between its first /clock and the simulator's end, CPU seconds of
+    that process and every node it waited for, start and end included, per control
+    step: an upper bound of the graph's CPU per step)."""
     import json
+    import resource
     import subprocess
+    c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     r = subprocess.run([sys.executable, "-c", _GRAPH, str(duration)], capture_output=True,
                        text=True, timeout=600)
+    c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     out = json.loads(r.stdout.strip().splitlines()[-1])
     ph = out["phases"] or {}
     if "sim_done" not in ph or "first_clock" not in ph:
@@ -208,14 +222,21 @@ def graph_rate(duration):
     if not out["ok"]:   # e.g. the recorder lost messages on a loaded machine: the nodes ran
         print(f"note: the graph run reported: {out['message'][:160]}")
     steps = int(round(duration / out["control_period"]))
-    return steps / (ph["sim_done"] - ph["first_clock"])
+    cpu = (c1.ru_utime + c1.ru_stime) - (c0.ru_utime + c0.ru_stime)
+    return steps / (ph["sim_done"] - ph["first_clock"]), cpu / steps
 
 
-def speed(jobs, graph=True):
+def speed(jobs, graph=True, repeat=3, graph_s=10.0):
     """One 60 s robust run of realistic: CPU by the compiled loop and by the Python
     step loop (the same compiled law in both; digests compared), beside a paper
     law's compiled run; the lockstep graph's control steps per second against the
-    compiled run's; the 1,000 x 60 s wall time at the compiled rate."""
+    compiled run's, on wall clock and on CPU, with the load average.
+
+    Every compiled figure is after a warm-up run in this process (numba's on-disk
+    cache loaded, the kernels dispatched once), which is excluded and said so: it
+    is paid once per process (a batch worker pays it once for all its runs), and
+    the graph's own start-up is excluded the same way (its rate is counted from
+    its first /clock). The compiled run is timed ``repeat`` times (median)."""
     from rov_bringup.experiment.record import resolved_gains
     from rov_bringup.experiment.spec import with_overrides
     from rov_bringup.step import loop
@@ -223,34 +244,46 @@ def speed(jobs, graph=True):
 
     base, _ = _base()
     out = {}
-    for ctrl, step in (("robust_ptnftsmc", "compiled"), ("robust_ptnftsmc", "python"),
-                       ("ptnftsmc", "compiled")):
+    for ctrl, step, n in (("robust_ptnftsmc", "compiled", repeat), ("robust_ptnftsmc", "python", 1),
+                          ("ptnftsmc", "compiled", repeat)):
         exp = with_overrides(base, {"controller": ctrl})
         g = resolved_gains(exp)
+        w0 = time.perf_counter()
         loop.simulate(with_overrides(exp, {"duration": 1.0}), g, step=step)   # warm
-        mem = MemoryRows(int(exp["duration"] / exp["control_period"]) + 2)
-        t0, w0 = time.process_time(), time.perf_counter()
-        loop.simulate(exp, g, memory=mem, step=step)
-        out[ctrl, step] = (time.process_time() - t0, time.perf_counter() - w0, mem.digest(),
-                           int(round(exp["duration"] / exp["control_period"])))
+        warm = time.perf_counter() - w0
+        cpu, wall = [], []
+        for _ in range(n):
+            mem = MemoryRows(int(exp["duration"] / exp["control_period"]) + 2)
+            t0, w0 = time.process_time(), time.perf_counter()
+            loop.simulate(exp, g, memory=mem, step=step)
+            cpu.append(time.process_time() - t0)
+            wall.append(time.perf_counter() - w0)
+        out[ctrl, step] = (statistics.median(cpu), statistics.median(wall), mem.digest(),
+                           int(round(exp["duration"] / exp["control_period"])), warm)
     rc, rp, pc = (out["robust_ptnftsmc", "compiled"], out["robust_ptnftsmc", "python"],
                   out["ptnftsmc", "compiled"])
-    print(f"one 60 s run of realistic, CPU: robust_ptnftsmc {rc[0]:.3f} s (compiled loop), "
-          f"{rp[0]:.2f} s (Python step loop; digests "
+    print(f"one 60 s run of realistic, CPU: robust_ptnftsmc {rc[0]:.3f} s (compiled loop, "
+          f"median of {repeat}; {rc[1]:.3f} s wall), {rp[0]:.2f} s (Python step loop; digests "
           f"{'identical' if rc[2] == rp[2] else 'DIFFERENT'}); ptnftsmc {pc[0]:.3f} s "
-          f"(compiled loop): robust / ptnftsmc {rc[0] / pc[0]:.1f}x")
+          f"(compiled loop): robust / ptnftsmc {rc[0] / pc[0]:.1f}x; warm-up excluded "
+          f"(the first 1 s run in this process: {rc[4]:.2f} s wall, the JIT cache load)")
     if graph:
-        g_sps = graph_rate(5.0)
+        load0 = os.getloadavg()[0]
+        g_sps, g_cpu = graph_rate(graph_s)
+        load1 = os.getloadavg()[0]
         us_graph = 1e6 / g_sps
-        us_c = rc[1] / rc[3] * 1e6
-        print(f"lockstep graph (realistic, robust_ptnftsmc, 5 s, run_graph, control steps between "
-              f"the first /clock and the simulator done): {g_sps:.0f} steps/s = {us_graph:.0f} us "
-              f"per control step; the compiled robust run: {us_c:.1f} us per control step "
-              f"(wall), {us_graph / us_c:.0f}x the graph (target >= 100x)")
-    print(f"1,000 x 60 s robust runs on {jobs} processes at that rate: "
-          f"~{1000 * rc[0] / jobs / 60:.1f} min of CPU-bound wall time, metrics not counted "
-          f"(extrapolated from one run; target < 5 min; the study's own wall time is printed "
-          f"above it)")
+        us_c, us_cc = rc[1] / rc[3] * 1e6, rc[0] / rc[3] * 1e6
+        print(f"lockstep graph (realistic, robust_ptnftsmc, {graph_s:g} s, run_graph, control "
+              f"steps between the first /clock and the simulator done): {g_sps:.0f} steps/s = "
+              f"{us_graph:.0f} us per control step of wall time, {g_cpu * 1e6:.0f} us of CPU "
+              f"(all its processes, start-up included: an upper bound); the compiled robust "
+              f"run: {us_c:.1f} us per step of wall time, {us_cc:.1f} us of CPU")
+        print(f"compiled robust run / lockstep graph: {us_graph / us_c:.0f}x on wall clock, "
+              f"{g_cpu * 1e6 / us_cc:.0f}x per CPU second (target >= 100x); load average "
+              f"{load0:.1f} before the graph run, {load1:.1f} after (1 min, 2 cores; the graph "
+              f"is several processes, so on a loaded machine it gets more of the cores than "
+              f"the one compiled process: the wall ratio is the quiet-machine one only at "
+              f"load < 2)")
 
 
 def main(argv=None):
@@ -298,14 +331,25 @@ def main(argv=None):
               f"{a.jobs} processes; the machine is shared", flush=True)
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(a.out) if a.out else Path(tmp) / "out"
+            import resource
+            load0 = os.getloadavg()
+            c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             t0 = time.monotonic()
             res = run_batch(runs, out, jobs=a.jobs, bags="none",
                             stream=open("/dev/null", "w"))
             wall = time.monotonic() - t0
+            c1 = resource.getrusage(resource.RUSAGE_CHILDREN)   # the workers, joined
+            cpu = (c1.ru_utime + c1.ru_stime) - (c0.ru_utime + c0.ru_stime)
         order = {lab: i for i, (lab, _e) in enumerate(runs)}
         res = sorted(res, key=lambda r: order[r.label])
         print(f"wall {wall:.0f} s ({wall / len(runs) * 1000 / 60:.1f} min per 1,000 runs, "
-              f"metrics included)")
+              f"metrics included); the workers' CPU {cpu:.0f} s = {cpu / a.jobs / 60:.1f} min "
+              f"on {a.jobs} free cores; load average before {load0[0]:.1f}, after "
+              f"{os.getloadavg()[0]:.1f} (1 min); per run (median, wall): the run "
+              f"{_q([r.info.get('run_wall_s') for r in res]):.3f} s, its metrics "
+              f"{_q([r.info.get('metrics_wall_s') for r in res]):.3f} s; loops: "
+              + ", ".join(f"{k} {v}" for k, v in sorted(
+                  collections.Counter(r.info.get('step') for r in res).items())))
         report(res, metas, dict(runs), f_max, a.verbose)
     if "speed" in parts:
         speed(a.jobs, graph=not a.no_graph)
