@@ -123,9 +123,13 @@ def flight(env, tmp, seconds, kill=False):
 
     port = free_udp_port()
     truth = tmp / f"truth-{port}.jsonl"
+    # the kill starts 2 m and 90 deg off the helix's start, so the thrusters run when
+    # it comes (at the start itself the wrench can sit in the T200's dead band: all 1500)
+    eta = ["0.0", "0.0", "1.0", "0.0", "0.0", "0.0"] if kill else \
+        ["2.0", "0.0", "1.0", "0.0", "0.0", "1.5707963267948966"]
     dbl = start([sys.executable, str(ROOT / "tests" / "ardusub_double.py"), "--connect",
-                 f"udpout:127.0.0.1:{port}", "--truth", str(truth), "--initial-eta",
-                 "2.0", "0.0", "1.0", "0.0", "0.0", "1.5707963267948966"], env, tmp / "d.log")
+                 f"udpout:127.0.0.1:{port}", "--truth", str(truth), "--initial-eta", *eta],
+                env, tmp / "d.log")
     out = tmp / f"run-{port}"
     args = [str(BIN / "rov-bringup"), "vehicle", "--driver", "ardusub", "--connect",
             f"udpin:127.0.0.1:{port}", "--controller", "robust_ptnftsmc", "--arm", "--out",
@@ -141,7 +145,16 @@ def flight(env, tmp, seconds, kill=False):
         end = time.time() + 60
         while "armed: armed at" not in log.read_text() and time.time() < end:
             time.sleep(0.1)
-        time.sleep(3.0)
+        time.sleep(1.0)
+
+        def running():   # some motor off 1500 in the double's newest row
+            rows = truth.read_text().splitlines()
+            return rows and any(p != 1500 for p in json.loads(rows[-1])["pwm"])
+        end = time.time() + 10.0
+        while not running() and time.time() < end:
+            time.sleep(0.05)
+        if not running():
+            return None, 0
         kids = subprocess.run(["pgrep", "-P", str(veh.pid)], capture_output=True,
                               text=True).stdout.split()
         t_kill = time.time()
@@ -234,8 +247,11 @@ def main(argv=None) -> int:
         print("3. kill -9 of every project process -> all motors 1500 (pilot method)")
         for k in range(a.kills):
             dt, n = flight(env, tmp, 0, kill=True)
-            print(f"  run {k + 1}: {n} processes killed, all motors 1500 after "
-                  + (f"{dt:.2f} s" if dt is not None else "NEVER (8 s)"))
+            if n == 0:
+                print(f"  run {k + 1}: the thrusters never ran within 10 s of arming: no kill")
+                continue
+            print(f"  run {k + 1}: {n} processes killed while the thrusters ran, all motors "
+                  f"1500 after " + (f"{dt:.2f} s" if dt is not None else "NEVER (8 s)"))
     return 0
 
 

@@ -125,13 +125,14 @@ def test_vehicle_helix_flown_through_the_ardusub_double_with_robust_ptnftsmc(pro
     rms, n, tc = truth_rms_after_tc(truth, out / "bag")
     print(f"vehicle_helix through the double, robust_ptnftsmc: RMS {rms * 100:.1f} cm on the "
           f"truth after Tc = {tc:.1f} s ({n} samples)")
-    # tracked, not diverged: the last 8 s commanded within 25 cm RMS. The figure itself
-    # (benchmarks/bench_ardusub.py, docs/ardusub.md) ranged 0.02-30 cm RMS over the last
-    # 8 s in five runs at load 10-17 on this shared 2-core machine: no tighter bound holds
+    # the target: <= 3 cm RMS on the truth after Tc. Measured (benchmarks/bench_ardusub.py,
+    # docs/ardusub.md) 0.04-0.09 cm in most runs at load 8-13 on this shared 2-core
+    # machine, and 11 cm in one, an attitude oscillation after the controller was starved
+    # of CPU (docs/ardusub.md): the reruns cover that
     errs, _ = truth_errors(truth, out / "bag")
     last = errs[errs[:, 0] > errs[-1, 0] - 8.0, 1]
     print(f"  last 8 s commanded: RMS {np.sqrt(np.mean(last ** 2)) * 100:.1f} cm")
-    assert n > 500 and len(last) > 400 and np.sqrt(np.mean(last ** 2)) < 0.25, rms
+    assert n > 500 and len(last) > 400 and rms <= 0.03, rms
     end = json.loads(truth.read_text().splitlines()[-1])
     assert end["pwm"] == [1500] * 8 and not end["armed"]        # stopped and disarmed at the end
 

@@ -132,3 +132,24 @@ def test_reachable_box_is_what_the_mixer_realises_and_narrower_than_the_envelope
     worst = max(inv.realised_error(np.array(c) * envelope)
                 for c in itertools.product((-1.0, 1.0), repeat=6))
     assert worst > 0.05, worst   # why the controller must not be bounded by the envelope
+
+
+def test_compiled_solve_and_realised_equal_the_step_by_step_reference(tm):
+    """PilotInverse.solve and .realised are one compiled call each (the driver's cost
+    per command); they give the channels of the Python reference (start, _lm,
+    pilot_to_channels) exactly and its realised wrench to rounding, for both
+    directions, on wrenches inside and beyond the reachable range."""
+    rng = np.random.default_rng(11)
+    box = tm.inscribed_box()
+    for directions in ([1] * 8, [1, -1, 1, -1, -1, 1, 1, -1]):
+        inv = mixer.PilotInverse(tm, directions)
+        for scale in (0.3, 1.0, 2.5):
+            for _ in range(40):
+                tau = rng.uniform(-scale, scale, 6) * box
+                ch, p, real = inv.solve(tau)
+                ch_ref, _, real_ref = inv.solve_reference(tau)
+                assert ch == ch_ref, tau
+                assert np.allclose(real, real_ref, rtol=1e-12, atol=1e-9), tau
+                assert np.allclose(inv.realised(ch), inv.realised_reference(ch),
+                                   rtol=1e-12, atol=1e-9)
+                assert np.allclose(p, mixer.channels_to_pilot(ch))

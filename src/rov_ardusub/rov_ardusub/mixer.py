@@ -124,6 +124,8 @@ def motor_pwm(u) -> np.ndarray:
 
 #: the pilot axis index (PILOT_AXES) of RC channels 1..6
 _CHANNEL_INDEX = tuple(PILOT_AXES.index(CHANNEL_AXIS[ch]) for ch in range(1, 7))
+_CH_INDEX = np.array(_CHANNEL_INDEX)      # the same, for the compiled kernels
+_FACTORS = np.ascontiguousarray(VECTORED_6DOF_FACTORS)
 
 
 def pilot_to_channels(pilot) -> list[int]:
@@ -276,6 +278,95 @@ def _lm(A, WBm, d, Wtau, p, F, R, e, db, iterations):
     return cost
 
 
+@njit
+def _curve_thrust(pwm, cv, out):
+    """ThrustCurve.thrust (rov_description.thrust_curve) for pulses ``pwm``, the
+    curve's constants in ``cv`` (``_curve_constants``), into ``out``."""
+    F, R, e, stop, span_f, span_r, lo, hi, db = cv[0], cv[1], cv[2], cv[3], cv[4], cv[5], \
+        cv[6], cv[7], cv[8]
+    for i in range(pwm.shape[0]):
+        off = min(max(pwm[i], lo), hi) - stop
+        if off >= db:
+            out[i] = F * (off / span_f) ** e
+        elif off <= -db:
+            out[i] = -R * (-off / span_r) ** e
+        else:
+            out[i] = 0.0
+
+
+@njit
+def _curve_pwm(f, cv, out):
+    """ThrustCurve.pwm: the pulse of each force ``f`` (N), into ``out``."""
+    F, R, ie, stop, span_f, span_r = cv[0], cv[1], 1.0 / cv[2], cv[3], cv[4], cv[5]
+    for i in range(f.shape[0]):
+        if f[i] > 0.0:
+            out[i] = stop + span_f * min(f[i] / F, 1.0) ** ie
+        elif f[i] < 0.0:
+            out[i] = stop - span_r * min(-f[i] / R, 1.0) ** ie
+        else:
+            out[i] = stop
+
+
+@njit
+def _realised_kernel(ch, d, Bm, cv, w):
+    """``realised``: the wrench ``w`` (6,) RC channels 1..6 give, as ``mix``,
+    ``motor_pwm``, the curve and B_m compute it (the pilot inputs from the
+    channels by _CHANNEL_INDEX)."""
+    p = np.empty(6)
+    for c in range(6):
+        p[_CH_INDEX[c]] = min(1.0, max(-1.0, (ch[c] - PWM_TRIM) / 400.0))
+    A = _FACTORS
+    rpt = np.zeros(8)
+    yfl = np.zeros(8)
+    for i in range(8):
+        for k in (0, 1, 3):
+            rpt[i] += A[i, k] * p[k]
+        for k in (2, 4, 5):
+            yfl[i] += A[i, k] * p[k]
+    rm = 1.0
+    ym = 1.0
+    for i in range(8):
+        rm = max(rm, abs(rpt[i]))
+        ym = max(ym, abs(yfl[i]))
+    pwm = np.empty(8)
+    for i in range(8):
+        u = min(1.0, max(-1.0, d[i] * (rpt[i] / rm + yfl[i] / ym)))
+        pwm[i] = min(float(PWM_MAX), max(float(PWM_MIN), np.floor(PWM_TRIM + 400.0 * u + 1e-6)))
+    T = np.empty(8)
+    _curve_thrust(pwm, cv, T)
+    for r in range(6):
+        s = 0.0
+        for i in range(8):
+            s += Bm[r, i] * d[i] * T[i]
+        w[r] = s
+
+
+@njit
+def _solve_kernel(f, idx, sign, A, A_pinv, WBm, d, Wtau, Bm, cv, lm, iterations, ch, w):
+    """``solve`` past the allocation ``f``: its start (the forces along the
+    factor directions, their pulses, the mixer's output, projected on its range),
+    the damped Gauss-Newton, the rounding to channels ``ch`` (6,) and their
+    realised wrench ``w``; one compiled call per command."""
+    g = np.empty(8)
+    for i in range(8):
+        g[i] = d[i] * sign[i] * f[idx[i]]
+    pwm = np.empty(8)
+    _curve_pwm(g, cv, pwm)
+    u = (pwm - PWM_TRIM) / 400.0
+    p = A_pinv @ u
+    _feasible(A, p)
+    _lm(A, WBm, d, Wtau, p, lm[0], lm[1], lm[2], lm[3], iterations)
+    for c in range(6):
+        ch[c] = min(float(PWM_MAX), max(float(PWM_MIN), np.rint(PWM_TRIM + 400.0 * p[_CH_INDEX[c]])))
+    _realised_kernel(ch, d, Bm, cv, w)
+
+
+def _curve_constants(curve, V) -> np.ndarray:
+    s = curve.spec
+    return np.array([curve.max_forward(V), curve.max_reverse(V), s.exponent, s.pwm_stop,
+                     curve.span_fwd, curve.span_rev, s.pwm_min, s.pwm_max, s.dead_band])
+
+
 class PilotInverse:
     """The inverse of the mixer for one vehicle (``rov_description`` ThrusterModel
     with a thrust curve) and one set of MOT_n_DIRECTION.
@@ -288,9 +379,12 @@ class PilotInverse:
     The iterations keep each group's mix inside [-1, 1] (a step that leaves it is
     scaled back, which is what ArduSub's normalisation does to it), so the model
     they use is the mixer without its normalisation: u = A p, linear, and the
-    Jacobian of the realised wrench is analytic, B_m diag(d T'(u)) A. About
-    (compiled, rov_description.jit) a fraction of a millisecond per command
-    (benchmarks/bench_ardusub.py prints it)."""
+    Jacobian of the realised wrench is analytic, B_m diag(d T'(u)) A. Past the
+    allocation, ``solve`` is one compiled call (``_solve_kernel``,
+    rov_description.jit) and so is ``realised``: 0.27 ms a command at a load of
+    8, against 0.9-1.7 ms with the numpy steps (``solve_reference``, which
+    tests/test_ardusub_mixer.py holds it equal to; benchmarks/bench_ardusub.py
+    prints the time). The driver pays it once per command."""
 
     def __init__(self, thrusters, directions=None, iterations: int = 10):
         from rov_description.thrusters import DEFAULT_WEIGHTS
@@ -317,6 +411,10 @@ class PilotInverse:
         self.e = float(c.spec.exponent)
         self.db = c.spec.dead_band / 400.0
         self.WBm = self.W[:, None] * self.Bm
+        self._cv = _curve_constants(c, V)
+        self._lm = np.array([self.F, self.R, self.e, self.db])
+        self._idx = np.ascontiguousarray(self.idx, dtype=np.int64)
+        self._sign = np.ascontiguousarray(self.sign, dtype=float)
 
     # -- forward model
     def motor_forces(self, pwm) -> np.ndarray:
@@ -324,7 +422,18 @@ class PilotInverse:
         return self.directions * self.tm.thrust(np.asarray(pwm, dtype=float))
 
     def realised(self, channels) -> np.ndarray:
-        """The body wrench (FRD) that RC channels 1..6 give in MANUAL, armed."""
+        """The body wrench (FRD) that RC channels 1..6 give in MANUAL, armed: ``mix``,
+        ``motor_pwm``, the T200 curve, B_m (compiled, ``_realised_kernel``;
+        tests/test_ardusub_mixer.py holds it equal to those functions and the
+        double's own mixer)."""
+        w = np.empty(6)
+        _realised_kernel(np.array([float(x) for x in channels[:6]]), self.directions,
+                         self.Bm, self._cv, w)
+        return w
+
+    def realised_reference(self, channels) -> np.ndarray:
+        """``realised`` by the module's numpy functions (mix, motor_pwm, the
+        ThrusterModel's curve): what the compiled one is held to."""
         u = mix(channels_to_pilot(channels), self.directions)
         return self.Bm @ self.motor_forces(motor_pwm(u))
 
@@ -342,17 +451,34 @@ class PilotInverse:
         u = (pwm - PWM_TRIM) / 400.0                       # the mixer's output u = A p
         return self._feasible(self.A_pinv @ u)
 
-    def solve(self, tau):
+    def solve_reference(self, tau):
+        """``solve`` step by step in Python (``start``, ``_lm``, ``pilot_to_channels``,
+        ``realised_reference``): what the compiled solve is held to."""
         tau = np.asarray(tau, dtype=float)
-        if tau.shape != (6,) or not np.all(np.isfinite(tau)):
-            raise ValueError(f"tau: must be 6 finite numbers, got {tau!r}")
         if not np.any(tau):
             return [PWM_TRIM] * 6, np.zeros(6), np.zeros(6)
         p = self.start(tau)
         _lm(self.A, self.WBm, self.directions, self.W * tau, p, self.F, self.R, self.e,
             self.db, self.iterations)
         ch = pilot_to_channels(p)
-        return ch, p, self.realised(ch)
+        return ch, channels_to_pilot(ch), self.realised_reference(ch)
+
+    def solve(self, tau):
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != (6,) or not np.all(np.isfinite(tau)):
+            raise ValueError(f"tau: must be 6 finite numbers, got {tau!r}")
+        if not np.any(tau):
+            return [PWM_TRIM] * 6, np.zeros(6), np.zeros(6)
+        # one compiled call past the allocation (each numpy step of the start, the
+        # channel rounding and the realised wrench cost 10-300 us in Python: the
+        # driver pays this per command, benchmarks/bench_ardusub.py)
+        f = self.tm.alloc(tau)
+        ch = np.empty(6)
+        w = np.empty(6)
+        _solve_kernel(f, self._idx, self._sign, self.A, self.A_pinv, self.WBm, self.directions,
+                      self.W * tau, self.Bm, self._cv, self._lm, self.iterations, ch, w)
+        chans = [int(x) for x in ch]
+        return chans, channels_to_pilot(chans), w
 
     # -- the reachable range, as a box the controller can bound its output by
     def axis_reach(self) -> np.ndarray:
