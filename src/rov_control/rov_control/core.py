@@ -102,6 +102,9 @@ class ControllerCore:
         self._other: dict[str, int] = {}   # rejects counted outside the compiled step
         self._work = (np.empty(18), np.empty(4), np.empty(6), np.empty(6), np.empty((5, 6)),
                       np.empty(6))
+        #: room for the compiled law's row extras (those the row records: none
+        #: without ``extra_state``)
+        self._xo = np.empty(len(self.state_names) - len(STATE_NAMES))
 
     def reset(self, euler_seed=None) -> None:
         if euler_seed is not None:
@@ -189,7 +192,7 @@ class ControllerCore:
             code = cstep.control_step(
                 self.law_id, t, p, q, nu, eta_d, eta_d_dot, eta_d_ddot, normalised, ci, self.cf,
                 ctrl.model.P, ctrl._kv, ctrl._bound, ctrl._sat_out, ctrl.tau_max,
-                self.law_state, mo, q_unit, e, e_dot, lout, _EMPTY, tau_raw, tau, row,
+                self.law_state, mo, q_unit, e, e_dot, lout, self._xo, tau_raw, tau, row,
                 self.last_tau)
             if code != cstep.OK:
                 return self._held(stamp_ns, body, code, (p, q, nu, eta_d, eta_d_dot, eta_d_ddot))
@@ -226,7 +229,7 @@ class ControllerCore:
             lout = ctrl._law_rows(e.copy(), e_dot.copy(), eta_d_ddot)
             row = np.empty(len(self.state_names))
             tau_raw = np.empty(6)
-            if cstep.post_law(lout, _EMPTY, ctrl.model.P, mo, e, e_dot, ctrl._bound,
+            if cstep.post_law(cstep.OK, lout, _EMPTY, ctrl.model.P, mo, e, e_dot, ctrl._bound,
                               ctrl._sat_out, ctrl.tau_max, self.ci, tau_raw, tau, row,
                               self.last_tau) != cstep.OK:   # the row overflowed
                 err = ValueError("the controller state overflowed (inf/NaN)")

@@ -5,17 +5,19 @@
                eta_dot = J(eta) nu (eq. 1, ``measurement._measurement``) ->
                e = eta - eta_d (eq. 17), e_dot = eta_dot - eta_d_dot (eq. 18)
     law        the plugin's law: ``law`` below picks a compiled one by its id
-               (``LAWS``); a plugin with a numpy law runs it in Python between
-               the two halves (rov_control.core.ControllerCore)
+               (``LAWS``, the law table); a plugin with a numpy law runs it in
+               Python between the two halves (rov_control.core.ControllerCore)
     post_law   eq. (4) with the |tau| bound, the NaN guard and the output
-               saturation (``base._wrench``) -> the state row
-               (``messages._state_row``) and the last safe command
+               saturation (``base._wrench``), unless the law formed its wrench
+               itself -> the state row (``messages._state_row``, then the law's
+               extras) and the last safe command
 
-with the reject policy: an input refused by pre_law or a law that is not
-finite leaves the last safe command as it is and is counted (``hold``).
+with the reject policy: an input refused by pre_law, by the law, or a law that
+is not finite leaves the last safe command as it is and is counted (``hold``).
 
-``control_step`` is the three in one compiled call. The controller node calls
-it once per odometry message (through ControllerCore.step); the batch engine's
+``control_step`` is the three in one compiled call, the same for every law: it
+knows no law but through ``law``'s table. The controller node calls it once
+per odometry message (through ControllerCore.step); the batch engine's
 compiled loop calls the same function once per control step, so the two agree
 to the last bit by construction (tests/test_fused.py, tests/test_batch.py).
 
@@ -32,6 +34,7 @@ import math
 
 import numpy as np
 
+from rov_description.contract import STATE_NAMES
 from rov_description.kernels import njit, quat_norm2
 
 from .controllers import ftsmc as _ftsmc
@@ -42,6 +45,9 @@ from .controllers import robust_loop as _robust
 from .controllers.base import _all_finite, _wrench
 from .measurement import COS_THETA_MIN_MEAS, _measurement
 from .messages import QUAT_NORM_TOLERANCE, _state_row
+
+#: the state row's STATE_NAMES (44); a law's extras follow them
+N_STATE = len(STATE_NAMES)
 
 # ---- slots of ci (int64) -----------------------------------------------------------------
 (CI_HAS_REF, CI_NREJ, CI_REJ_ODOM, CI_REJ_LAW, CI_NSTEPS, CI_NBOUNDED, CI_REJ_TC,
@@ -55,28 +61,37 @@ from .messages import QUAT_NORM_TOLERANCE, _state_row
 #: the reject reason counted for each code (ControllerCore.rejected)
 REASONS = (None, "odometry", "odometry", "odometry", "odometry", "odometry", "law_non_finite",
            "infeasible_tc", "odometry")
+#: what a law may answer besides OK (post_law forms eq. 4 from its eta_ddot_cmd) and
+#: a refusal (LAW_NON_FINITE, INFEASIBLE_TC, BAD_TIME): it formed the wrench itself
+#: (tau_raw, tau), with its own bound not acting / acting; never a step's answer
+FORMED, FORMED_BOUNDED = 9, 10
 
-#: the compiled laws, by law id: ``law`` has one branch per entry (module names);
-#: robust_ptnftsmc (``ROBUST``) forms its wrench itself (``robust_law``)
+#: the compiled laws, by law id: ``law`` has one branch per entry (module names)
 LAWS = ("ptnftsmc", "nftsmc", "ftsmc", "ptsmc", "robust_ptnftsmc")
-ROBUST = 4
 #: the law id of a plugin with no compiled law here (its law runs in Python)
 NO_LAW = -1
+#: robust_loop.law_rows' answers (its R_* codes, in order) as the law's answer here
+_ROBUST_ANSWER = (FORMED, BAD_TIME, LAW_NON_FINITE, INFEASIBLE_TC, FORMED_BOUNDED)
+assert (_robust.R_OK, _robust.R_BAD_TIME, _robust.R_NON_FINITE, _robust.R_INFEASIBLE,
+        _robust.R_BOUNDED) == (0, 1, 2, 3, 4), "_ROBUST_ANSWER is indexed by these"
 
 
 def law_id(controller) -> int:
-    """The id of ``controller``'s compiled law in ``LAWS``, or NO_LAW: a plugin
-    whose ``_kernel`` is not one of them, or that overrides ``compute``."""
+    """The id of ``controller``'s compiled law in ``LAWS``, or NO_LAW. A plugin
+    names its compiled law in ``COMPILED_LAW`` (a law that forms its wrench
+    itself, through its own ``compute``: the id holds while ``compute`` is the
+    one of the class that names it), or sets one of the paper's kernels as its
+    ``_kernel`` and keeps Controller.compute."""
     from rov_description.jit import py_func
 
     from .controllers.base import Controller
 
-    from .controllers.robust_ptnftsmc import RobustPTNFTSMC
-
-    if type(controller).compute is RobustPTNFTSMC.compute and \
-            getattr(controller, "COMPILED_LAW", None) == LAWS[ROBUST]:
-        return ROBUST
-    if type(controller).compute is not Controller.compute:
+    cls = type(controller)
+    name = getattr(controller, "COMPILED_LAW", None)
+    if name is not None:
+        owner = next(c for c in cls.__mro__ if "COMPILED_LAW" in vars(c))
+        return LAWS.index(name) if name in LAWS and cls.compute is owner.compute else NO_LAW
+    if cls.compute is not Controller.compute:
         return NO_LAW
     kernels = [py_func(m._law_kernel) for m in (_ptnftsmc, _nftsmc, _ftsmc, _ptsmc)]
     k = py_func(getattr(controller, "_kernel", None))
@@ -147,81 +162,58 @@ def pre_law(p, q, nu, eta_d, eta_d_dot, eta_d_ddot, ci, cf, normalised, mo, q_un
 
 
 @njit(inline="always")
-def law(lid, t, e, e_dot, eta_d_ddot, mo, last_tau, kv, ls, out, xo):
-    """The compiled law ``LAWS[lid]`` at time t (s): fills ``out`` (5 x 6:
-    eta_ddot_cmd, s, reaching, cv, phase) and, for a law with STATE_EXTRA, ``xo``
-    (its extra state-row values); may read the measurement ``mo`` and the last
-    command ``last_tau`` and update its own state ``ls``. The paper's four are
-    static: they read e, e_dot, eta_d_ddot and their constants ``kv`` only."""
+def law(lid, t, e, e_dot, eta_d, eta_d_dot, eta_d_ddot, mo, q_unit, P, kv, bound, sat_out,
+        tau_max, ls, out, xo, tau_raw, tau):
+    """The compiled law ``LAWS[lid]`` at time t (s), after pre_law: fills ``out``
+    (5 x 6: eta_ddot_cmd, s, reaching, cv, phase) and, for a law with
+    STATE_EXTRA, ``xo`` (its extra state-row values, as many as xo holds). The
+    paper's four are static: they read e, e_dot, eta_d_ddot and their constants
+    ``kv`` and answer OK (post_law forms eq. 4). A law with memory steps its
+    state ``ls``; one that forms its wrench itself (robust_ptnftsmc: its own
+    errors at the predicted state, its observer, its bound on the thrust
+    envelope) writes tau_raw, tau and the errors the row reports (e, e_dot)
+    and answers FORMED or FORMED_BOUNDED; a law may refuse the step
+    (LAW_NON_FINITE, INFEASIBLE_TC, BAD_TIME)."""
     if lid == 0:
         _ptnftsmc._law_kernel(e, e_dot, eta_d_ddot, kv, out)
     elif lid == 1:
         _nftsmc._law_kernel(e, e_dot, eta_d_ddot, kv, out)
     elif lid == 2:
         _ftsmc._law_kernel(e, e_dot, eta_d_ddot, kv, out)
-    else:
+    elif lid == 3:
         _ptsmc._law_kernel(e, e_dot, eta_d_ddot, kv, out)
+    else:
+        return _ROBUST_ANSWER[_robust.law_rows(t, mo, q_unit, eta_d, eta_d_dot, eta_d_ddot, P,
+                                               kv, ls, bound, sat_out, tau_max, e, e_dot, out,
+                                               xo, tau_raw, tau)]
+    return OK
 
 
 @njit(inline="always")
-def post_law(lout, xo, P, mo, e, e_dot, bound, sat_out, tau_max, ci, tau_raw, tau, row,
+def post_law(code, lout, xo, P, mo, e, e_dot, bound, sat_out, tau_max, ci, tau_raw, tau, row,
              last_tau):
-    """The law's rows ``lout`` -> eq. (4) with the bound, guard and saturation
-    (``tau``), the state row (STATE_NAMES, then ``xo``) and the last safe
-    command. -> OK, or LAW_NON_FINITE (an entry of lout or of the row is not
-    finite; nothing is commanded)."""
+    """The law's answer ``code`` (OK, FORMED, FORMED_BOUNDED) and rows ``lout``
+    -> eq. (4) with the bound, guard and saturation (``tau``; OK only: a law
+    that formed its wrench gave tau itself), the state row (STATE_NAMES, then
+    ``xo``) and the last safe command. -> OK, or LAW_NON_FINITE (an entry of
+    lout, xo or the row is not finite; nothing is commanded)."""
     if not (_all_finite(lout.reshape(-1)) and _all_finite(xo)):
         return LAW_NON_FINITE
-    acted = _wrench(P, mo[0:6], mo[12:18], lout[0], bound, sat_out, tau_max, tau_raw, tau)
+    if code == OK:
+        acted = _wrench(P, mo[0:6], mo[12:18], lout[0], bound, sat_out, tau_max, tau_raw, tau)
+    else:
+        acted = code == FORMED_BOUNDED
     ci[CI_NSTEPS] += 1
     if acted:
         ci[CI_NBOUNDED] += 1
     _state_row(row, e, e_dot, lout[1], lout[2], lout[3], lout[4], tau_raw,
                1.0 if acted else 0.0, float(ci[CI_NREJ]))
-    for j in range(xo.shape[0]):
-        row[44 + j] = xo[j]
+    for j in range(min(xo.shape[0], row.shape[0] - N_STATE)):
+        row[N_STATE + j] = xo[j]
     if not _all_finite(row):
         # the raw wrench overflowed though the bound kept tau finite (a twist of
         # 1e154): every published value is finite, so the step is held
         return LAW_NON_FINITE
-    for j in range(6):
-        last_tau[j] = tau[j]
-    return OK
-
-
-@njit
-def robust_law(t, mo, q_unit, eta_d, eta_d_dot, eta_d_ddot, P, kv, bound, sat_out, tau_max,
-               ci, ls, tau_raw, tau, row, last_tau):
-    """robust_ptnftsmc's step after pre_law (``robust_loop.robust_step`` on the
-    sample's position, unit quaternion and twist, its state ``ls``, its constants
-    ``kv``): the wrench it bounds itself, the state row (STATE_NAMES, then the
-    plugin's STATE_EXTRA when the row has room: plan.tc, plan.tc_min (-1 for inf),
-    plan.t, d_hat) and the last safe command. -> OK, LAW_NON_FINITE (held, its
-    state restarted), INFEASIBLE_TC (tc_policy 'error') or BAD_TIME (t went back)."""
-    o6 = np.empty((6, 6))
-    r = _robust.robust_step(t, True, mo[0:3], q_unit, mo[6:12], eta_d, eta_d_dot, eta_d_ddot,
-                            P, kv, ls, bound, sat_out, tau_max, tau_raw, tau, o6)
-    if r == _robust.R_BAD_TIME:
-        return BAD_TIME
-    if r == _robust.R_NON_FINITE:
-        return LAW_NON_FINITE
-    if r == _robust.R_INFEASIBLE:
-        return INFEASIBLE_TC
-    acted = ls[_robust.S_ACTED] != 0.0
-    ci[CI_NSTEPS] += 1
-    if acted:
-        ci[CI_NBOUNDED] += 1
-    _state_row(row, o6[0], o6[1], o6[2], o6[3], np.zeros(6), o6[4], tau_raw,
-               1.0 if acted else 0.0, float(ci[CI_NREJ]))
-    if row.shape[0] >= 53:
-        tcm = ls[_robust.S_TCMIN]
-        row[44] = ls[_robust.S_T]
-        row[45] = tcm if math.isfinite(tcm) else -1.0
-        row[46] = ls[_robust.S_TREL]
-        for j in range(6):
-            row[47 + j] = o6[5, j]
-    if not _all_finite(row):
-        return LAW_NON_FINITE   # a raw wrench that overflowed: every published value is finite
     for j in range(6):
         last_tau[j] = tau[j]
     return OK
@@ -233,17 +225,16 @@ def control_step(lid, t, p, q, nu, eta_d, eta_d_dot, eta_d_ddot, normalised, ci,
                  row, last_tau):
     """One step of a controller with a compiled law (pre_law -> law -> post_law,
     the reject counted): -> OK (``tau``, ``row`` and ``last_tau`` hold the answer)
-    or the code of the refused input (``last_tau`` is the command held)."""
+    or the code of the refused input (``last_tau`` is the command held). ``xo``
+    has room for the law's row extras that ``row`` records (none: empty)."""
     code = pre_law(p, q, nu, eta_d, eta_d_dot, eta_d_ddot, ci, cf, normalised, mo, q_unit, e,
                    e_dot)
     if code == OK:
-        if lid == ROBUST:
-            code = robust_law(t, mo, q_unit, eta_d, eta_d_dot, eta_d_ddot, P, kv, bound,
-                              sat_out, tau_max, ci, ls, tau_raw, tau, row, last_tau)
-        else:
-            law(lid, t, e, e_dot, eta_d_ddot, mo, last_tau, kv, ls, lout, xo)
-            code = post_law(lout, xo, P, mo, e, e_dot, bound, sat_out, tau_max, ci, tau_raw,
-                            tau, row, last_tau)
+        code = law(lid, t, e, e_dot, eta_d, eta_d_dot, eta_d_ddot, mo, q_unit, P, kv, bound,
+                   sat_out, tau_max, ls, lout, xo, tau_raw, tau)
+        if code == OK or code >= FORMED:
+            code = post_law(code, lout, xo, P, mo, e, e_dot, bound, sat_out, tau_max, ci,
+                            tau_raw, tau, row, last_tau)
     if code != OK:
         hold(ci, code)
     return code

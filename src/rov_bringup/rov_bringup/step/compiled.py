@@ -55,7 +55,7 @@ import logging
 import numpy as np
 
 from rov_control.reference import reference_into
-from rov_control.step import NO_LAW, OK, ROBUST, control_step
+from rov_control.step import N_STATE, NO_LAW, OK, control_step
 from rov_description.kernels import njit
 from rov_sim.sensing import S_COUNT, S_ZI
 from rov_sim.step import (A_DV, A_QAVAIL, A_QMEAS, A_QSTAMP, A_SI, A_Z, ACT_NONE, ACT_THRUSTERS,
@@ -103,8 +103,8 @@ def _run_steps(k_stop, I, F, Pc, kv, tmax_c, traj_p, ci, cf, ls, last_tau, T, V,
     lout = np.empty((5, 6))
     tau_raw = np.empty(6)
     tau = np.empty(6)
-    xo = np.empty(0)
     st = np.empty(V.shape[1] - 37)
+    xo = np.empty(st.shape[0] - N_STATE)   # the law's row extras the rows record
     nan_st = np.full(V.shape[1] - 37, np.nan)
     sensor = I[SENSOR] != 0
     act = I[ACT]
@@ -161,7 +161,6 @@ def _run_steps(k_stop, I, F, Pc, kv, tmax_c, traj_p, ci, cf, ls, last_tau, T, V,
 # ---- the Python side -----------------------------------------------------------------------
 def unsupported(sim, core, traj) -> str | None:
     """Why this run cannot take the compiled loop (None: it can)."""
-    from rov_description.contract import STATE_NAMES
     from rov_control.core import ControllerCore
     from rov_control.reference import Trajectory
     from rov_sim.actuators import Actuators
@@ -178,8 +177,6 @@ def unsupported(sim, core, traj) -> str | None:
         return "controller core: not the batch engine's ControllerCore"
     if core.law_id == NO_LAW:
         return f"controller {ctrl.name!r}: no compiled law (rov_control.step.LAWS)"
-    if core.state_names != STATE_NAMES and core.law_id != ROBUST:
-        return f"controller {ctrl.name!r}: state extras (the loop writes the 44 STATE_NAMES)"
     if type(sim) is not SimCore or type(sim.plant) is not Plant:
         return "simulator: not SimCore with the compiled Plant"
     if not sim.ned_frd or sim.k_end <= 0:

@@ -30,8 +30,11 @@ from .robust_kernel import (H_W, K_AGE, K_BLEND, K_DBAR_F, K_DBAR_M, K_DLIM, K_E
 #: s, the predictor's longest sub-step (semi-implicit Euler on the nominal model)
 PREDICT_STEP = 0.01
 
-# ---- what robust_step answers ------------------------------------------------------------
-R_OK, R_BAD_TIME, R_NON_FINITE, R_INFEASIBLE = 0, 1, 2, 3
+# ---- what robust_step answers (and law_rows: R_BOUNDED is R_OK with the bound acting) -------
+R_OK, R_BAD_TIME, R_NON_FINITE, R_INFEASIBLE, R_BOUNDED = 0, 1, 2, 3, 4
+#: the state-row extras law_rows writes when xo has room (STATE_EXTRA: plan.tc,
+#: plan.tc_min, plan.t, d_hat.<dof>)
+N_EXTRA = 9
 
 # ---- the commands already sent: the thrusters' lag, the observer's wrench, the predictor -----
 @njit
@@ -458,6 +461,42 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         o6[5, j] = d_hat[j]
     ls[S_ACTED] = 1.0 if acted else 0.0
     return R_OK
+
+
+@njit
+def law_rows(t, mo, q_unit, eta_d, eta_d_dot, eta_d_ddot, P, kv, ls, bound, sat_out, tau_max,
+             e, e_dot, out, xo, tau_raw, tau):
+    """``robust_step`` as a law of rov_control.step (its ``law``, after pre_law):
+    the sample's position, unit quaternion and twist from pre_law's measurement
+    ``mo`` and ``q_unit``, the time t of the odometry's stamp. It forms its
+    wrench itself (tau_raw, tau) and writes what the state row reports: the
+    errors at the predicted state (e, e_dot), ``out`` (5 x 6: no acceleration
+    command (0), sigma, reaching, cv (0), phase) and, when ``xo`` has room for
+    them, its STATE_EXTRA (plan.tc, plan.tc_min (-1 for inf), plan.t, d_hat).
+    -> R_OK or R_BOUNDED (the bound changed the wrench), R_BAD_TIME (t went
+    back), R_NON_FINITE (held, its state restarted) or R_INFEASIBLE
+    (tc_policy 'error')."""
+    o6 = np.empty((6, 6))
+    r = robust_step(t, True, mo[0:3], q_unit, mo[6:12], eta_d, eta_d_dot, eta_d_ddot, P, kv, ls,
+                    bound, sat_out, tau_max, tau_raw, tau, o6)
+    if r != R_OK:
+        return r
+    for j in range(6):
+        e[j] = o6[0, j]
+        e_dot[j] = o6[1, j]
+        out[0, j] = 0.0
+        out[1, j] = o6[2, j]
+        out[2, j] = o6[3, j]
+        out[3, j] = 0.0
+        out[4, j] = o6[4, j]
+    if xo.shape[0] >= N_EXTRA:
+        tcm = ls[S_TCMIN]
+        xo[0] = ls[S_T]
+        xo[1] = tcm if math.isfinite(tcm) else -1.0
+        xo[2] = ls[S_TREL]
+        for j in range(6):
+            xo[3 + j] = o6[5, j]
+    return R_BOUNDED if ls[S_ACTED] != 0.0 else R_OK
 
 
 @njit
