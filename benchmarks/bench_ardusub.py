@@ -157,8 +157,14 @@ def flight(env, tmp, seconds, kill=False):
             return None, 0
         kids = subprocess.run(["pgrep", "-P", str(veh.pid)], capture_output=True,
                               text=True).stdout.split()
+        # every process frozen first, then killed: killing rov-bringup first lets its
+        # children's parent-death signal (SIGTERM) reach a driver still alive, which
+        # then stops the thrusters itself (one run measured 0.01 s that way)
         t_kill = time.time()
-        for pid in [veh.pid] + [int(k) for k in kids]:
+        pids = [int(k) for k in kids] + [veh.pid]
+        for pid in pids:
+            os.kill(pid, signal.SIGSTOP)
+        for pid in pids:
             os.kill(pid, signal.SIGKILL)
         end = t_kill + 8.0
         while time.time() < end:

@@ -243,9 +243,13 @@ def test_kill9_of_every_project_process_all_motors_1500_within_bound(procs, tmp_
         return rows and any(p != 1500 for p in json.loads(rows[-1])["pwm"])
     assert wait_for(running, 10.0)
     kids = subprocess.run(["pgrep", "-P", str(veh.pid)], capture_output=True, text=True).stdout
-    pids = [veh.pid] + [int(x) for x in kids.split()]
+    pids = [int(x) for x in kids.split()] + [veh.pid]
     assert len(pids) >= 4, pids                  # rov-bringup, trajectory, controller, driver
+    # frozen first, then killed: no handler of any of them runs (killed in turn, the
+    # driver could get its parent-death SIGTERM first and stop the thrusters itself)
     t_kill = time.time()
+    for pid in pids:
+        os.kill(pid, signal.SIGSTOP)
     for pid in pids:
         os.kill(pid, signal.SIGKILL)
 
