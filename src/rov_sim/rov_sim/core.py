@@ -55,7 +55,7 @@ from .plant import Plant
 from .sensing import S_COUNT, S_NEXT, S_ZI
 from .step import (A_DV, A_FCMD, A_QAVAIL, A_QMEAS, A_QSTAMP, A_SI, A_TAUS, A_X, A_Z, DIVERGED, DV_APPLIED,
                    DV_COMMAND, DV_SIZE, DV_STATE, FORCES, REJECTED, SENSING_OVERFLOW, SI_FORCES, SI_PK, SI_T0NS,
-                   WRENCH, sim_arrays, sim_step)
+                   WRENCH, sim_arrays, sim_step, sim_step_plant)
 
 NS = 1_000_000_000
 _F64 = np.dtype(np.float64)
@@ -102,6 +102,7 @@ class SimCore:
             actuators.reset()
         #: the arguments of the compiled step (rov_sim.step.sim_arrays): this core's
         #: state arrays, the plant's, the actuators' and the sensor's own
+        self._bare = actuators is None and sensor is None
         self._args = list(sim_arrays(plant, actuators, sensor, self.n_sub, self.cp_ns,
                                      self._meas if self._meas is not None else np.zeros(13)))
 
@@ -147,8 +148,9 @@ class SimCore:
         """The odometry sample of the current state, in the sim's frame
         conventions: (position, quaternion [w x y z], twist [v, omega]), copies."""
         x = self.plant.state_array if self._meas is None else self._meas
-        if self.ned_frd:
-            return x[0:3].copy(), x[3:7].copy(), x[7:13].copy()
+        if self.ned_frd:   # views of one copy (one allocation instead of three)
+            c = x.copy()
+            return c[0:3], c[3:7], c[7:13]
         p, q = frames.pose_from_ned_frd(x[0:3], x[3:7], self.world, self.body)
         return p, q, frames.twist_from_frd(x[7:13], self.body)
 
@@ -172,14 +174,15 @@ class SimCore:
         clock rule every node shares, ``rov_description.stamps.clock_check``."""
         if frame_id != self.body_frame:
             return None, "wrong_frame", f"frame_id {frame_id!r}, expected {self.body_frame!r}"
-        if not all(map(math.isfinite, tau)):
+        vals = tau.tolist() if type(tau) is np.ndarray else tau   # Python floats: faster to check
+        if not all(map(math.isfinite, vals)):
             return None, "non_finite", f"wrench {list(tau)} holds NaN/Inf"
         bad = self._check_stamp(stamp_ns, now_ns, future_tolerance_ns, timeout_ns)
         if bad is not None:
             return bad
         if self.body == "flu":
             return frames.wrench_to_frd(tau, "flu"), None, ""
-        return np.array(tau, dtype=float), None, ""
+        return np.array(vals, dtype=float), None, ""
 
     def _check_stamp(self, stamp_ns, now_ns, future_tolerance_ns, timeout_ns):
         """The stamp rules every command follows: None, or (None, reason, text) for
@@ -228,8 +231,10 @@ class SimCore:
         """Integrate one control period with ``tau_frd`` held (or, with
         ``forces``, the per-thruster force commands of ``check_thrust_command``):
         one call of the compiled step, ``rov_sim.step.sim_step``, on the arrays
-        this core owns. Raises ValueError for a command that is not finite
-        (nothing changes) and rov_sim.plant.PlantDiverged (k is not advanced)."""
+        this core owns (``sim_step_plant`` without actuators and sensor: the
+        same step, passed only the plant's arrays). Raises ValueError for a
+        command that is not finite (nothing changes) and
+        rov_sim.plant.PlantDiverged (k is not advanced)."""
         a, plant, sensor = self._args, self.plant, self.sensor
         if a[A_X] is not plant._xa:   # the plant was reset: its new state array
             a[A_X] = plant._xa
@@ -249,7 +254,12 @@ class SimCore:
                                  f"numbers, got {u.size}")
         if si[SI_FORCES] != mode:
             si[SI_FORCES] = mode
-        code = sim_step(u, *a)
+        if self._bare:   # neither actuators nor a sensor: only the plant's arrays
+            # (sim_arrays' first eight: si, sf, P, x, tmax, dist, cur, wk)
+            code = sim_step_plant(u, si, a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[A_TAUS],
+                                  a[A_DV])
+        else:
+            code = sim_step(u, *a)
         plant._k = int(si[SI_PK])
         if code == REJECTED:
             raise ValueError(f"tau: every entry must be finite, got {np.asarray(u).tolist()}")

@@ -20,8 +20,10 @@ owns (``sim_arrays``):
                     sampling instants, noise, the latency's delay line)
 
 ``sim_step`` is the four in one compiled call. The simulator node calls it once
-per command message (through ``SimCore.advance``); the batch engine's
-compiled loop (rov_bringup.step.compiled) calls the same function once per
+per command message (through ``SimCore.advance``; ``sim_step_plant`` is the
+same call for a simulator with neither actuators nor a sensor, given only the
+arrays it reads, since numba's dispatch costs per array argument); the batch
+engine's compiled loop (rov_bringup.step.compiled) calls the same function once per
 control step, so the two agree to the last bit by construction
 (tests/test_fused.py compares the recorded rows of both for every shipped
 experiment, and tests/test_batch.py and tests/test_replay.py a graph run's).
@@ -130,6 +132,21 @@ def sim_step(u, si, sf, P, x, tmax, dist, cur, wk, A, B, wts, lo, hi, fcmd, f, f
             if ss[S_OVER] != 0:
                 return SENSING_OVERFLOW
     return OK
+
+
+@njit
+def sim_step_plant(u, si, sf, P, x, tmax, dist, cur, wk, taus, dv):
+    """``sim_step`` for a simulator with neither actuators nor a sensor (the
+    paper's runs): the same compiled step, called with only the arrays that
+    configuration uses (the actuators' and the sensor's are empty here and
+    never read: si[SI_ACT] is ACT_NONE, si[SI_SENSOR] 0). One call from Python
+    pays numba's dispatch per array argument, about 0.15 us each (measured):
+    this is SimCore.advance's call for that configuration."""
+    e1 = np.empty(0)
+    e2 = np.empty((0, 0))
+    ei = np.empty(0, np.int64)
+    return sim_step(u, si, sf, P, x, tmax, dist, cur, wk, e2, e2, e1, e1, e1, e1, e1, e1, e1, ei,
+                    e1, taus, e2, e2, ei, ei, ei, e2, e1, dv)
 
 
 _NONE0 = np.zeros(0)
