@@ -21,7 +21,7 @@ after post_law, in Python: the node's, the batch engine has none.
 
 The controller node is decode -> this -> encode (controller_node.py); the
 batch engine's compiled loop calls ``step.control_step`` on the same state
-arrays (rov_bringup fused loop), so the two agree to the last bit by
+arrays (rov_bringup.step.compiled), so the two agree to the last bit by
 construction.
 """
 from __future__ import annotations

@@ -19,7 +19,7 @@ is not finite leaves the last safe command as it is and is counted (``hold``).
 knows no law but through ``law``'s table. The controller node calls it once
 per odometry message (through ControllerCore.step); the batch engine's
 compiled loop calls the same function once per control step, so the two agree
-to the last bit by construction (tests/test_fused.py, tests/test_batch.py).
+to the last bit by construction (tests/test_compiled_loop.py, tests/test_batch.py).
 
 The core's state lives in two arrays, so that a compiled loop carries it
 without copies: ``ci`` (int64, the ``CI_*`` slots: counters, the unwrapping

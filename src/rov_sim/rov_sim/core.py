@@ -40,7 +40,7 @@ the sensor's); ``advance`` calls it once. sim_node is decode -> this ->
 encode (sim_node.py); the batch engine's Python loop calls the same object
 once per step and its compiled loop calls ``sim_step`` on the same arrays
 (rov_bringup/step/compiled.py), so the three agree to the last bit by
-construction (tests/test_fused.py, tests/test_batch.py).
+construction (tests/test_compiled_loop.py, tests/test_batch.py).
 """
 from __future__ import annotations
 

@@ -25,7 +25,7 @@ same call for a simulator with neither actuators nor a sensor, given only the
 arrays it reads, since numba's dispatch costs per array argument); the batch
 engine's compiled loop (rov_bringup.step.compiled) calls the same function once per
 control step, so the two agree to the last bit by construction
-(tests/test_fused.py compares the recorded rows of both for every shipped
+(tests/test_compiled_loop.py compares the recorded rows of both for every shipped
 experiment, and tests/test_batch.py and tests/test_replay.py a graph run's).
 
 The state is in arrays so that a compiled loop carries it without copies:

@@ -17,7 +17,7 @@ is three calls and the recording, each the one form of its part:
                                 the actuation rows)
 
 so the numbers are the same as the Python loop's to the last bit by
-construction (tests/test_fused.py compares ``MemoryRows.digest`` of both
+construction (tests/test_compiled_loop.py compares ``MemoryRows.digest`` of both
 paths for every shipped experiment, every suite run, every option and the
 four laws). The loop itself writes no part of a step; what it adds is what
 a run records and two things the Python loop gets elsewhere:
@@ -46,7 +46,7 @@ argument per dispatcher, but does not cache such a specialisation on disk
 (measured: a cache miss in every new process), so every worker process would
 pay the loop's compilation. With the law id, the loop is compiled once per
 machine (numba's cache via rov_description.jit) and loaded in a fraction of a
-second afterwards (benchmarks/bench_fused.py prints both).
+second afterwards (benchmarks/bench_compiled_loop.py prints both).
 """
 from __future__ import annotations
 

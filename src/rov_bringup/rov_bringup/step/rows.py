@@ -3,7 +3,7 @@
 (odometry, reference, wrench, controller state) as a bag's row holds them.
 The bag's blocks (step/blocks.py), the rows in memory (step/memory.py) and the
 compiled loop (step/compiled.py) all write rows through ``_put_row``, so their
-numbers cannot differ (tests/test_batch.py, tests/test_fused.py)."""
+numbers cannot differ (tests/test_batch.py, tests/test_compiled_loop.py)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field

@@ -20,7 +20,7 @@ is in ``kv`` (the ``K_*`` slots, then the thrusters' matrices). The plugin
 compiled loop hand them to ``rov_control.step.control_step``, which calls
 ``robust_step`` for this law, so the node (one call per odometry message), the
 Python step loop and the compiled loop run the same compiled code
-(tests/test_fused.py holds the two loops equal to the bit).
+(tests/test_compiled_loop.py holds the two loops equal to the bit).
 
 Compiled without fast-math (rov_description.jit); every division is guarded
 (numba's float division by zero raises). A non-finite value inside the law

@@ -1,7 +1,7 @@
 """One compiled step: the batch engine's step loop in Python against
 the compiled loop (rov_bringup.step.compiled), and both against the lockstep graph.
 
-    python benchmarks/bench_fused.py [--runs N] [--jobs J] [--no-graph] [--no-compile]
+    python benchmarks/bench_compiled_loop.py [--runs N] [--jobs J] [--no-graph] [--no-compile]
 
 Prints, in one script:
   1. the compiled loop's first-call cost: in a fresh process with an empty
@@ -52,7 +52,7 @@ def first_call(fresh: bool) -> tuple[float, float]:
     env = dict(os.environ)
     tmp = None
     if fresh:
-        tmp = tempfile.mkdtemp(prefix="bench_fused_numba_")
+        tmp = tempfile.mkdtemp(prefix="bench_compiled_loop_numba_")
         env["NUMBA_CACHE_DIR"] = tmp
     r = subprocess.run([sys.executable, "-c", _FIRST_CALL, "1" if fresh else "0"], env=env,
                        capture_output=True, text=True, timeout=300)
@@ -71,7 +71,7 @@ from pathlib import Path
 from rov_bringup.experiment.spec import load_experiment, with_overrides
 from rov_bringup.graph.run import run_graph
 exp = with_overrides(load_experiment("paper_base"), {"duration": float(sys.argv[1])})
-res = run_graph(exp, Path(tempfile.mkdtemp(prefix="bench_fused_graph_")) / "run", "bench")
+res = run_graph(exp, Path(tempfile.mkdtemp(prefix="bench_compiled_loop_graph_")) / "run", "bench")
 print(json.dumps({"ok": res.ok, "message": res.message, "phases": res.phases}))
 """
 

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from rov_bringup.step import loop as batch
-from rov_bringup.step import compiled as fused
 from rov_bringup.batch.driver import run_batch
 from rov_bringup.batch.run import _run_one
 from rov_bringup.step.memory import MemoryRows
