@@ -64,7 +64,8 @@ def test_registered_with_defaults_equal_to_the_class():
     ("model_uncertainty", 1.0, "value < 1"),
     ("tc_policy", "maybe", "one of: stretch, error"),
     ("tc_margin", 0.5, "1 <= value"),
-    ("filter_reference_period", -0.01, "0 <= value"),
+    ("position_noise", [0.01, -0.01, 0.0], "each a finite float, 0 <= value"),
+    ("position_noise", [0.01, 0.01], "a list of 3 floats"),
 ])
 def test_bad_gain_is_an_error_naming_it(gain, value, rule):
     with pytest.raises(ControllerConfigError, match=f"'{gain}'.*{rule}"):
@@ -128,7 +129,7 @@ def test_tau_is_inside_the_envelope_for_random_and_absurd_states(envelope):
             nu = rng.normal(size=6) * scale
             ref = Reference(rng.normal(size=6) * scale, rng.normal(size=6) * scale,
                             rng.normal(size=6) * scale)
-            for k in range(3):   # the first step plans, later ones run the observer
+            for k in range(3):   # the first step plans, later ones run the Kalman filter
                 try:
                     out = ctrl.compute(Measurement(eta, nu, nu), ref)
                 except LawNonFinite:
@@ -246,20 +247,6 @@ def test_profile_blend_starts_at_the_state_ends_at_zero_and_enters_a_band_later(
         x = _profile_eval(one, 0 * one, T, Tv, t[:, None], w)[0][:, 0]
         return t[np.argmax(np.abs(x) <= 0.05)] / T
     assert 0.80 < entry(0.0) < 0.82 and 0.85 < entry(0.4) < 0.87 < 1.0
-
-
-def test_filter_bandwidths_scale_with_a_longer_control_period_only():
-    """With filter_reference_period 0.02 s: at or below it the bandwidths are the
-    gains exactly; at 20 Hz they are x sqrt(0.02 / 0.05); 0 (the default: the
-    model predictor's filter needs no scaling, docs) turns the scaling off."""
-    def bw(c):
-        return c._kv[rk.K_WFP], c._kv[rk.K_WFV]
-    assert bw(make(control_period=0.02, filter_reference_period=0.02)) == (8.0, 6.0)
-    assert bw(make(control_period=0.01, filter_reference_period=0.02))[0] == 8.0
-    assert bw(make(control_period=0.05))[0] == 8.0
-    wp, wv = bw(make(control_period=0.05, filter_reference_period=0.02))
-    assert wp == pytest.approx(8.0 * math.sqrt(0.4)) and wv == pytest.approx(6.0 * math.sqrt(0.4))
-    assert bw(make(control_period=0.05, filter_reference_period=0.0))[0] == 8.0
 
 
 # ---- the state row's extras (opt-in) ------------------------------------------------------
@@ -571,7 +558,7 @@ def test_model_predictor_makes_the_delayed_nominal_loop_exact_and_the_kinematic_
 def test_non_finite_internal_state_is_held_counted_and_fails_the_run(monkeypatch):
     """An internal value that goes non-finite (here the nominal model's damping,
     forced to inf from the 20th step) is held: the core answers with the last safe
-    command, counts it, the law restarts its observer and filter; a batch run whose
+    command, counts it, the law restarts its Kalman filter; a batch run whose
     law is non-finite (the damping inf from the start) ends as an error naming the
     held steps, on both step loops; NaN never reaches the plant."""
     from rov_control.controllers.base import LawNonFinite
@@ -595,7 +582,7 @@ def test_non_finite_internal_state_is_held_counted_and_fails_the_run(monkeypatch
         else:
             last = st.tau
     assert core.rejected == {"law_non_finite": 20} and ctrl.n_nonfinite == 20
-    assert ctrl.restarted                             # the observer and filter restart
+    assert ctrl.restarted                             # the Kalman filter restarts
     from rov_bringup.step import loop as batch
     monkeypatch.undo()
     exp = _realistic(50.0, 0.02, duration=1.0)

@@ -94,7 +94,7 @@ ptsmc:
 # robust_ptnftsmc (not a law of the paper; docs/controllers.md, section
 # "robust_ptnftsmc"): gains for 10-50 Hz odometry with 20-150 ms latency and the
 # thrusters' lag (the loop's period, latency, lag and voltage are filled from
-# the run: RobustPTNFTSMC.gains_from_run). The output bound is the vehicle's thrust
+# the run, and the odometry's noise for its Kalman filter: RobustPTNFTSMC.gains_from_run). The output bound is the vehicle's thrust
 # envelope (envelope: thrusters); tau_limit is the box used with envelope: box.
 robust_ptnftsmc:
   ros__parameters:
@@ -111,14 +111,15 @@ robust_ptnftsmc:
     force_bound: 20.0
     moment_bound: 1.0
     robust_margin: 0.02
-    observer_bandwidth_p: 9.0
-    observer_bandwidth_q: 10.0
+    disturbance_rate_p: 10.0
+    disturbance_rate_q: 1.0
+    position_noise: [0.02, 0.02, 0.002]
+    attitude_noise: [0.0087, 0.0087, 0.0175]
+    velocity_noise: [0.01, 0.01, 0.01]
+    rate_noise: [0.005, 0.005, 0.005]
     control_period: 0.02
     latency: 0.02
     actuator_time_constant: 0.1
-    filter_bandwidth_p: 8.0
-    filter_bandwidth_v: 6.0
-    filter_reference_period: 0.0
     tau_limit: [62.0, 62.0, 87.0, 8.9, 5.7, 6.0]
     tau_limit_fraction: 0.3
     profile_end_blend: 0.4

@@ -5,8 +5,8 @@ itself, over these, is robust_loop.robust_step).
 The equations, their sources and the symbols are in robust_ptnftsmc.py's
 module docstring and docs/controllers.md ("robust_ptnftsmc", "The loop a real
 vehicle gives"); robust_loop.robust_step writes them out on floats, so that one
-compiled call does the whole law: the filter and the disturbance observer at
-the sample's time, the state predictor over the commands already sent through
+compiled call does the whole law: the Kalman filter over position, velocity and
+disturbance at the sample's time (robust_kalman), the state predictor over the commands already sent through
 the thrusters' lag, the errors on SO(3) (``errors``), the plan of the error
 profile with the smallest feasible Tc on the thrust envelope (``tc_min``), the
 sliding surface with its boundary layer, the body wrench of eq. (2)
@@ -24,8 +24,8 @@ Python step loop and the compiled loop run the same compiled code
 
 Compiled without fast-math (rov_description.jit); every division is guarded
 (numba's float division by zero raises). A non-finite value inside the law
-ends in LAW_NON_FINITE: the caller holds the last safe command, the observer
-and the filter restart, the count is kept (``S_NNONFINITE``).
+ends in LAW_NON_FINITE: the caller holds the last safe command, the Kalman
+filter restarts, the count is kept (``S_NNONFINITE``).
 """
 from __future__ import annotations
 
@@ -44,16 +44,21 @@ ETA_MIN = 0.2
 
 # ---- slots of kv (float64): the gains and constants -------------------------------------
 _names = ("TC", "TC_MARGIN", "POLICY", "RHO", "DBAR_F", "DBAR_M", "ETAK", "H", "TA", "LEAD",
-          "AGE", "LAT", "PRED_MODEL", "WFP", "WFV", "BLEND", "TV", "CUR", "RESERVE", "SW",
+          "AGE", "LAT", "PRED_MODEL", "BLEND", "TV", "CUR", "RESERVE", "SW",
           "PHI0", "THR", "NTHR", "TOL", "MAXIT", "NMTT", "NMTR", "NMRT", "NMRR")
 (K_TC, K_TC_MARGIN, K_POLICY, K_RHO, K_DBAR_F, K_DBAR_M, K_ETAK, K_H, K_TA, K_LEAD, K_AGE,
- K_LAT, K_PRED_MODEL, K_WFP, K_WFV, K_BLEND, K_TV, K_CUR, K_RESERVE, K_SW, K_PHI0, K_THR,
+ K_LAT, K_PRED_MODEL, K_BLEND, K_TV, K_CUR, K_RESERVE, K_SW, K_PHI0, K_THR,
  K_NTHR, K_TOL, K_MAXIT, K_NMTT, K_NMTR, K_NMRT, K_NMRR) = range(len(_names))
 _o = len(_names)
-K_LAM, K_K, K_KPHI, K_L, K_GMAX, K_DLIM, K_TLIM, K_MD = (_o + 6 * i for i in range(8))
+#: per DOF (6 each), after the surface, reaching and layer gains: K_QB the Kalman
+#: filter's disturbance random-walk intensity, K_SX / K_SV the odometry's noise std
+#: of the pose / the twist (body for the velocity), K_SB0 the disturbance's initial
+#: std (robust_kalman)
+(K_LAM, K_K, K_KPHI, K_QB, K_GMAX, K_DLIM, K_TLIM, K_MD, K_SX, K_SV,
+ K_SB0) = (_o + 6 * i for i in range(11))
 #: the first slot of the thrusters' arrays: A ((6 + n) x n), B (6 x n), weights (6),
 #: lo (n), hi (n), B^+ (n x 6), row-major (``kv_size``)
-K_ARR = _o + 48
+K_ARR = _o + 66
 #: switching functions (params 'switching')
 SW_SIGN, SW_SAT, SW_TANH = 0, 1, 2
 
@@ -76,19 +81,21 @@ def _arr_slots(n):
 
 # ---- slots of ls (float64): the law's state -----------------------------------------------
 _snames = ("PLANNED", "T0", "T", "TV_PLAN", "TCMIN", "TIME", "HAS_TLAST", "TLAST", "NSTEPS",
-           "NBOUNDED", "NNONFINITE", "HAS_Z", "HAS_PREV", "HAS_F", "HAS_TM", "TM_LAST", "TREL",
-           "HN", "HCAP", "ACTED")
+           "NBOUNDED", "NNONFINITE", "HAS_F", "HAS_TM", "TM_LAST", "TREL", "HN", "HCAP", "ACTED")
 (S_PLANNED, S_T0, S_T, S_TV_PLAN, S_TCMIN, S_TIME, S_HAS_TLAST, S_TLAST, S_NSTEPS, S_NBOUNDED,
- S_NNONFINITE, S_HAS_Z, S_HAS_PREV, S_HAS_F, S_HAS_TM, S_TM_LAST, S_TREL, S_HN,
- S_HCAP, S_ACTED) = range(len(_snames))
+ S_NNONFINITE, S_HAS_F, S_HAS_TM, S_TM_LAST, S_TREL, S_HN, S_HCAP, S_ACTED) = range(len(_snames))
 _o = len(_snames)
-(S_A, S_V, S_Z, S_DHAT, S_NPREV, S_DHPREV, S_MNUPREV, S_TAUA, S_NULAST, S_PHI, S_SIGMA,
- S_REACH) = (_o + 6 * i for i in range(12))
-_o += 72
+#: S_BD the Kalman filter's disturbance b = [NED (m/s^2); body (rad/s^2)], S_DHAT
+#: the wrench it gives (M [R^T b_NED; beta], bounded), S_TAUA the thrusters' lag state
+(S_A, S_V, S_BD, S_DHAT, S_TAUA, S_PHI, S_SIGMA, S_REACH) = (_o + 6 * i for i in range(8))
+_o += 48
+#: the Kalman filter's estimate at the last sample's time: position, velocity (NED),
+#: the last commanded acceleration (kinematic predictor), attitude, body rate, and the
+#: six 3 x 3 covariances (robust_kalman)
 S_PF, S_VF, S_APREV = _o, _o + 3, _o + 6
-S_QLAST = _o + 9
+S_QF, S_WF, S_KP = _o + 9, _o + 13, _o + 16
 #: the commands sent, oldest first: HCAP entries of (t issued, tau (6), NED acceleration (3))
-S_HIST = _o + 13
+S_HIST = _o + 70
 H_W = 10
 
 
@@ -97,7 +104,7 @@ def ls_size(cap: int) -> int:
 
 
 def hist_cap(age: float, h: float) -> int:
-    """Room for the commands the observer and the predictor look back on: those
+    """Room for the commands the Kalman filter and the predictor look back on: those
     issued from 2 periods before the sample's time on (4 x that at the
     configured period, for a loop that runs faster than it; 64 at least)."""
     return int(min(4096, max(64, 4.0 * (age + 2.0 * h) / h + 8.0)))

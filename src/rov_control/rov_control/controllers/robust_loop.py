@@ -1,5 +1,5 @@
-"""robust_ptnftsmc's step, compiled (``robust_step``): the filter and the
-disturbance observer at the sample's time, the commands already sent through
+"""robust_ptnftsmc's step, compiled (``robust_step``): the Kalman filter over
+position, velocity and disturbance at the sample's time (robust_kalman), the commands already sent through
 the thrusters' lag, the state predictor, the plan, the sliding surface and the
 bounded wrench, over the constants ``kv`` and the state ``ls`` whose slots
 robust_kernel names (its docstring says who calls this and why it is one
@@ -14,18 +14,18 @@ import numpy as np
 from rov_description.kernels import P_M, njit, nu_dot as _nu_dot
 from rov_description.thrusters import alloc_kernel
 
+from .robust_kalman import kf_init, kf_predict, kf_update
 from .robust_kernel import (H_W, K_AGE, K_BLEND, K_DBAR_F, K_DBAR_M, K_DLIM, K_ETAK, K_H, K_K,
-                            K_KPHI, K_L, K_LAM, K_LAT, K_LEAD, K_MAXIT, K_NMRR, K_NMRT, K_NMTR,
-                            K_NMTT, K_NTHR, K_PHI0, K_POLICY, K_PRED_MODEL, K_RHO, K_SW, K_TA,
-                            K_TC, K_TC_MARGIN, K_THR, K_TLIM, K_TOL, K_TV, K_WFP, K_WFV, PA_AD,
-                            PA_R, PA_SIZE, PA_V, PA_W, S_A, S_ACTED, S_APREV, S_DHAT, S_DHPREV,
-                            S_HAS_F, S_HAS_PREV, S_HAS_TLAST, S_HAS_TM, S_HAS_Z, S_HCAP, S_HIST,
-                            S_HN, S_MNUPREV, S_NBOUNDED, S_NNONFINITE, S_NPREV, S_NSTEPS,
-                            S_NULAST, S_PF, S_PHI, S_PLANNED, S_QLAST, S_REACH, S_SIGMA, S_T,
-                            S_T0, S_TAUA, S_TCMIN, S_TIME, S_TLAST, S_TM_LAST, S_TREL, S_TV_PLAN,
-                            S_V, S_VF, S_Z, SW_SAT, SW_TANH, _G_inv, _M6, _arr_slots, _m3, _mT3,
-                            _n_of, _quat_mul, _quat_R, _rotvec_quat, errors, nu_dot_cmd, profile,
-                            tc_min)
+                            K_KPHI, K_LAM, K_LAT, K_LEAD, K_MAXIT, K_NMRR, K_NMRT, K_NMTR,
+                            K_NMTT, K_NTHR, K_PHI0, K_POLICY, K_PRED_MODEL, K_QB, K_RHO, K_SV,
+                            K_SW, K_SX, K_SB0, K_TA, K_TC, K_TC_MARGIN, K_THR, K_TLIM, K_TOL,
+                            K_TV, PA_AD, PA_R, PA_SIZE, PA_V, PA_W, S_A, S_ACTED, S_APREV, S_BD,
+                            S_DHAT, S_HAS_F, S_HAS_TLAST, S_HAS_TM, S_HCAP, S_HIST, S_HN, S_KP,
+                            S_NBOUNDED, S_NNONFINITE, S_NSTEPS, S_PF, S_PHI, S_PLANNED, S_QF,
+                            S_REACH, S_SIGMA, S_T, S_T0, S_TAUA, S_TCMIN, S_TIME, S_TLAST,
+                            S_TM_LAST, S_TREL, S_TV_PLAN, S_V, S_VF, S_WF, SW_SAT, SW_TANH,
+                            _G_inv, _M6, _arr_slots, _m3, _mT3, _n_of, _quat_mul, _quat_R,
+                            _rotvec_quat, errors, nu_dot_cmd, profile, tc_min)
 
 #: s, the predictor's longest sub-step (semi-implicit Euler on the nominal model)
 PREDICT_STEP = 0.01
@@ -151,9 +151,7 @@ def _predict(ls, P, p, q, nu, a0, t0, t1, d_hat, Ta, po, qo, vo, wo):
 @njit
 def restart(ls):
     """Forget the internal state after the non-finite guard acted (the plan stays):
-    the next step starts the observer and the filter again."""
-    ls[S_HAS_Z] = 0.0
-    ls[S_HAS_PREV] = 0.0
+    the next step starts the Kalman filter again."""
     ls[S_HAS_F] = 0.0
     ls[S_HAS_TM] = 0.0
     ls[S_HN] = 0.0
@@ -161,6 +159,7 @@ def restart(ls):
         ls[S_APREV + j] = 0.0
     for j in range(6):
         ls[S_TAUA + j] = 0.0
+        ls[S_DHAT + j] = 0.0
 
 
 @njit
@@ -214,85 +213,127 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     pred_model = kv[K_PRED_MODEL] != 0.0
     pf = ls[S_PF:S_PF + 3]
     vf = ls[S_VF:S_VF + 3]
+    qf = ls[S_QF:S_QF + 4]
+    wf = ls[S_WF:S_WF + 3]
+    bd = ls[S_BD:S_BD + 6]
+    Pc = ls[S_KP:S_KP + 54]
     apv = ls[S_APREV:S_APREV + 3]
     tau_a = ls[S_TAUA:S_TAUA + 6]
     v_m = np.empty(3)
     _m3(R_m, nu_m[0:3], v_m)
-    # ---- the filter on the sample: the last estimate carried to this sample's time
-    # (the model predictor, or the last commanded acceleration), then corrected ----
+    # the odometry's noise per DOF (robust_kalman): the pose's, and the body
+    # velocity's taken to NED (the diagonal of R Sigma R^T)
+    rv = np.empty(6)
+    for i in range(3):
+        s2 = 0.0
+        for j in range(3):
+            s2 += R_m[i, j] * R_m[i, j] * kv[K_SV + j] * kv[K_SV + j]
+        rv[i] = s2
+        rv[3 + i] = kv[K_SV + 3 + i] * kv[K_SV + 3 + i]
+    # ---- the Kalman filter at the sample's time (robust_kalman): the last estimate
+    # carried to this sample by the nominal model with the commands the thrusters
+    # gave (the predictor's model) and d_hat, then corrected by the sample ----
     if ls[S_HAS_F] == 0.0 or not dt_m > 0.0:
-        for j in range(3):
-            pf[j] = pos_m[j]
-            vf[j] = v_m[j]
-        ls[S_HAS_F] = 1.0
-    else:
-        pp, vp = np.empty(3), np.empty(3)
-        if pred_model:
-            qx, wx = np.empty(4), np.empty(3)
-            _predict(ls, P, pf, ls[S_QLAST:S_QLAST + 4], ls[S_NULAST:S_NULAST + 6], tau_a,
-                     t_m - dt_m, t_m, ls[S_DHAT:S_DHAT + 6], Ta, pp, qx, vp, wx)
-        else:
-            for j in range(3):
-                pp[j] = pf[j] + dt_m * vf[j] + 0.5 * dt_m * dt_m * apv[j]
-                vp[j] = vf[j] + dt_m * apv[j]
-        gp = 1.0 - math.exp(-dt_m * kv[K_WFP])
-        gv = 1.0 - math.exp(-dt_m * kv[K_WFV])
-        ok = True
-        for j in range(3):
-            pf[j] = pp[j] + gp * (pos_m[j] - pp[j])
-            vf[j] = vp[j] + gv * (v_m[j] - vp[j])
-            ok = ok and math.isfinite(pf[j]) and math.isfinite(vf[j])
-        if not ok:   # absurd inputs: restart the filter
+        if ls[S_HAS_F] == 0.0:
             for j in range(3):
                 pf[j] = pos_m[j]
                 vf[j] = v_m[j]
-    nu = np.empty(6)
-    _mT3(R_m, vf, nu[0:3])
-    for j in range(3):
-        nu[3 + j] = nu_m[3 + j]
-    for j in range(4):
-        ls[S_QLAST + j] = q_m[j]
-    for j in range(6):
-        ls[S_NULAST + j] = nu[j]
-    n_nu = np.empty(6)
-    _n_of(P, nu, R_m, n_nu)
-    Mnu = np.empty(6)
-    _M6(P, P_M, nu, Mnu)
-    # ---- the disturbance observer at the sample's time: d_hat_dot = L (d - d_hat)
-    # with M nu_dot = tau - n(nu, q) + d (eq. 2), exact over the sample interval ----
-    z = ls[S_Z:S_Z + 6]
-    if ls[S_HAS_Z] == 0.0:
-        for j in range(6):
-            z[j] = 0.0                                          # d_hat(0) = 0
-        ls[S_HAS_Z] = 1.0
-    elif ls[S_HAS_PREV] != 0.0 and dt_m > 0.0:
+                wf[j] = nu_m[3 + j]
+            for j in range(4):
+                qf[j] = q_m[j]
+            for j in range(6):
+                bd[j] = 0.0
+                kf_init(Pc, 9 * j, kv[K_SX + j], math.sqrt(rv[j]), kv[K_SB0 + j])
+            ls[S_HAS_F] = 1.0
+    else:
+        pp, vp, qp, wp = np.empty(3), np.empty(3), np.empty(4), np.empty(3)
+        nu_f = np.empty(6)
+        R_f = np.empty((3, 3))
+        _quat_R(qf, R_f)
+        _mT3(R_f, vf, nu_f[0:3])
+        for j in range(3):
+            nu_f[3 + j] = wf[j]
+        _predict(ls, P, pf, qf, nu_f, tau_a, t_m - dt_m, t_m, ls[S_DHAT:S_DHAT + 6], Ta,
+                 pp, qp, vp, wp)
         mean = np.empty(6)
-        _applied_mean(ls, tau_a, t_m - dt_m, t_m, Ta, mean)
+        _applied_mean(ls, tau_a, t_m - dt_m, t_m, Ta, mean)   # the lag state to t_m
+        # innovations: position and NED velocity; the attitude's rotation vector
+        # from the predicted attitude to the measured one (body), the body rate
+        qc, qe = np.empty(4), np.empty(4)
+        qc[0], qc[1], qc[2], qc[3] = qp[0], -qp[1], -qp[2], -qp[3]
+        _quat_mul(qc, q_m, qe)
+        if qe[0] < 0.0:
+            for j in range(4):
+                qe[j] = -qe[j]
+        sn = math.sqrt(qe[1] * qe[1] + qe[2] * qe[2] + qe[3] * qe[3])
+        ang = 2.0 * math.atan2(sn, qe[0])
+        sc = ang / sn if sn > 1e-12 else 2.0
+        k = np.empty(3)
+        dth = np.empty(3)
+        ok = True
         for j in range(6):
-            gain = 1.0 - math.exp(-kv[K_L + j] * dt_m)
-            d_meas = (Mnu[j] - ls[S_MNUPREV + j]) / dt_m + ls[S_NPREV + j] - mean[j]
-            dh = ls[S_DHPREV + j]
-            z[j] = dh + gain * (d_meas - dh)
+            o = 9 * j
+            kf_predict(Pc, o, dt_m, kv[K_QB + j])
+            sx2 = kv[K_SX + j] * kv[K_SX + j]
+            if j < 3:
+                upd = kf_update(Pc, o, sx2, rv[j], pos_m[j] - pp[j], v_m[j] - vp[j], k)
+                if not upd:
+                    k[0], k[1], k[2] = 0.0, 0.0, 0.0
+                pf[j] = pp[j] + k[0]
+                vf[j] = vp[j] + k[1]
+                bd[j] += k[2]
+            else:
+                i = j - 3
+                upd = kf_update(Pc, o, sx2, rv[j], sc * qe[1 + i], nu_m[j] - wp[i], k)
+                if not upd:
+                    k[0], k[1], k[2] = 0.0, 0.0, 0.0
+                dth[i] = k[0]
+                wf[i] = wp[i] + k[1]
+                bd[j] += k[2]
+            ok = ok and upd
+        dq = np.empty(4)
+        _rotvec_quat(dth[0], dth[1], dth[2], dq)
+        _quat_mul(qp, dq, qf)
+        nq = math.sqrt(qf[0] * qf[0] + qf[1] * qf[1] + qf[2] * qf[2] + qf[3] * qf[3])
+        for j in range(4):
+            qf[j] = qf[j] / nq if nq > 0.0 else math.nan
+        if not (ok and _finite(pf) and _finite(vf) and _finite(qf) and _finite(wf)
+                and _finite(bd)):
+            ls[S_NNONFINITE] += 1.0
+            restart(ls)
+            return R_NON_FINITE
+    # d_hat = M [R_f^T b_NED; beta], each axis bounded by its reach
+    R_f = np.empty((3, 3))
+    _quat_R(qf, R_f)
+    acc = np.empty(6)
+    _mT3(R_f, bd[0:3], acc[0:3])
+    for j in range(3):
+        acc[3 + j] = bd[3 + j]
     d_hat = np.empty(6)
+    _M6(P, P_M, acc, d_hat)
     for j in range(6):
         lim = kv[K_DLIM + j]
-        d_hat[j] = min(max(z[j], -lim), lim)
+        d_hat[j] = min(max(d_hat[j], -lim), lim)
     ls[S_TM_LAST] = t_m
     ls[S_HAS_TM] = 1.0
+    nu = np.empty(6)
+    _mT3(R_f, vf, nu[0:3])
+    for j in range(3):
+        nu[3 + j] = wf[j]
     # ---- the state at t_step + lead, and the errors there ----
     lead = kv[K_LEAD]
     ps, qs, vs, ws = np.empty(3), np.empty(4), np.empty(3), np.empty(3)
     if pred_model:
-        _predict(ls, P, pf, q_m, nu, tau_a, t_m, t_step + lead, d_hat, Ta, ps, qs, vs, ws)
+        _predict(ls, P, pf, qf, nu, tau_a, t_m, t_step + lead, d_hat, Ta, ps, qs, vs, ws)
     else:   # kinematic: the filtered sample carried by age + lead
         lat = kv[K_LAT]
         for j in range(3):
             ps[j] = pf[j] + lat * vf[j] + 0.5 * lat * lat * apv[j]
             vs[j] = vf[j] + lat * apv[j]
-            ws[j] = nu_m[3 + j]
+            ws[j] = wf[j]
         dq = np.empty(4)
-        _rotvec_quat(lat * nu_m[3], lat * nu_m[4], lat * nu_m[5], dq)
-        _quat_mul(q_m, dq, qs)
+        _rotvec_quat(lat * wf[0], lat * wf[1], lat * wf[2], dq)
+        _quat_mul(qf, dq, qs)
     xi, xi_dot, pa = np.empty(6), np.empty(6), np.empty(PA_SIZE)
     errors(ps, qs, vs, ws, eta_d, eta_d_dot, eta_d_ddot, lead, xi, xi_dot, pa)
     # ---- the plan: T = max(Tc, tc_margin x tc_min) (tc_policy) ----
@@ -378,7 +419,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     for j in range(3):
         a_cmd[j] = pa[PA_AD + j] + xi_dd0[j] + robust[j]
     # ---- the non-finite guard: any internal value not finite -> held, restarted ----
-    if not (_finite(tau_raw) and _finite(d_hat) and _finite(z) and _finite(pf)
+    if not (_finite(tau_raw) and _finite(d_hat) and _finite(bd) and _finite(pf)
             and _finite(vf) and _finite(xi) and _finite(xi_dot) and _finite(a_cmd)):
         ls[S_NNONFINITE] += 1.0
         restart(ls)
@@ -443,11 +484,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         nh -= drop
     ls[S_HN] = nh
     for j in range(6):
-        ls[S_NPREV + j] = n_nu[j]
-        ls[S_DHPREV + j] = d_hat[j]
-        ls[S_MNUPREV + j] = Mnu[j]
         ls[S_DHAT + j] = d_hat[j]
-    ls[S_HAS_PREV] = 1.0
     ls[S_NSTEPS] += 1.0
     if acted:
         ls[S_NBOUNDED] += 1.0

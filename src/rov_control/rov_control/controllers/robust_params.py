@@ -74,14 +74,30 @@ PARAMS = {
                           "|tau_d,moment| (N m, Euclidean norm)", lo=0.0, unit="N m"),
     "robust_margin": Param(0.02, "eta_K > 0 added to the robust gain K (units of "
                            "xi_ddot: m/s^2 and 1/s^2)", lo=0.0, lo_open=True),
-    "observer_bandwidth_p": Param(9.0, "L of the disturbance observer, forces (1/s); 0 = off",
-                                  lo=0.0, unit="1/s"),
-    "observer_bandwidth_q": Param(10.0, "L of the disturbance observer, moments (1/s); "
-                                  "0 = off", lo=0.0, unit="1/s"),
+    "disturbance_rate_p": Param(10.0, "the Kalman filter's disturbance model: how fast the "
+                                "lumped force disturbance (external force and model error) "
+                                "is stated to change (N/s): its random walk's intensity is "
+                                "(rate / mass)^2 (robust_kalman)", lo=0.0, lo_open=True,
+                                unit="N/s"),
+    "disturbance_rate_q": Param(1.0, "the same for the moments (N m/s; / the inertia per "
+                                "axis)", lo=0.0, lo_open=True, unit="N m/s"),
+    "position_noise": ArrayParam([0.02, 0.02, 0.002], "the odometry's position noise std "
+                                 "[N E D] (m), the Kalman filter's measurement noise. Filled "
+                                 "from the run (sensing.position_std) unless the experiment "
+                                 "sets it", lo=0.0, unit="m", n=3),
+    "attitude_noise": ArrayParam([0.0087, 0.0087, 0.0175], "the odometry's attitude noise std "
+                                 "[roll pitch yaw] (rad), taken per body axis. Filled from "
+                                 "the run (sensing.attitude_std)", lo=0.0, unit="rad", n=3),
+    "velocity_noise": ArrayParam([0.01, 0.01, 0.01], "the odometry's body velocity noise std "
+                                 "(m/s). Filled from the run (sensing.linear_velocity_std)",
+                                 lo=0.0, unit="m/s", n=3),
+    "rate_noise": ArrayParam([0.005, 0.005, 0.005], "the odometry's body rate noise std "
+                             "(rad/s). Filled from the run (sensing.angular_velocity_std)",
+                             lo=0.0, unit="rad/s", n=3),
     "control_period": Param(0.02, "time between steps when compute() is not given t (s)",
                             lo=0.0, lo_open=True, hi=1.0, unit="s"),
     "latency": Param(0.02, "age of the odometry sample when the step runs (s): the "
-                     "observer and the filter run at the sample's time, and the "
+                     "Kalman filter runs at the sample's time, and the "
                      "predictor carries the state from there to the step's time + "
                      "control_period/2 (the hold's mean delay). Filled from the run "
                      "(gains_from_run: the experiment's sensing latency rounded up to "
@@ -89,7 +105,7 @@ PARAMS = {
                      lo=0.0, hi=1.0, unit="s"),
     "predictor": Param("model", "how the state is carried over the odometry's age: "
                        "'model' = the nominal model driven by the commands already sent "
-                       "through the thrusters' lag and the observer's d_hat (a state "
+                       "through the thrusters' lag and the Kalman filter's d_hat (a state "
                        "predictor, docs); 'kinematic' = constant velocity and the last "
                        "commanded acceleration", kind="str",
                        choices=("model", "kinematic")),
@@ -104,18 +120,8 @@ PARAMS = {
     "thruster_voltage": Param(0.0, "supply voltage of the thrusters for the envelope (V; 0 "
                               "= the vehicle file's). Filled from the run (actuators."
                               "voltage)", lo=0.0, hi=20.0, unit="V"),
-    "filter_bandwidth_p": Param(8.0, "bandwidth of the position filter (1/s; large = "
-                                "the measurement as is)", lo=0.0, lo_open=True, unit="1/s"),
-    "filter_bandwidth_v": Param(6.0, "bandwidth of the velocity filter (1/s; large = "
-                                "the measurement as is)", lo=0.0, lo_open=True, unit="1/s"),
-    "filter_reference_period": Param(0.0, "the control period the filter bandwidths are "
-                                     "tuned for (s): at a longer control_period h both are "
-                                     "scaled by sqrt(filter_reference_period / h) (20 Hz: "
-                                     "x 0.63), which keeps the wrench's noise-driven total "
-                                     "variation within a tenth of PTNFTSMC's there (docs); "
-                                     "0 = no scaling", lo=0.0, hi=1.0, unit="s"),
     "actuator_time_constant": Param(0.1, "T_a of the thrusters' first-order response (s): "
-                                    "the disturbance observer models the wrench actually "
+                                    "the Kalman filter models the wrench actually "
                                     "given (default: the T200's ~0.1 s, suite R's "
                                     "value); 0 = instantaneous",
                                     lo=0.0, hi=1.0, unit="s"),

@@ -99,11 +99,18 @@ import numpy as np
 from rov_description.contract import ROBUST_STATE_EXTRA
 from rov_description.frames import euler_to_quat
 
+from . import robust_kalman as rkf
 from . import robust_kernel as rk
 from . import robust_loop as rl
 from .base import SWITCHING, ControlOutput, Controller, ControllerConfigError, LawNonFinite, _inputs
 from .robust_params import PARAMS, ArrayParam  # noqa: F401  (ArrayParam: part of the API)
 from .robust_parts import _axis_reach, _profile_eval  # noqa: F401  (_profile_eval: the API)
+
+
+#: the Kalman filter's noise gains and the sensing fields that fill them (gains_from_run)
+NOISE_FIELDS = (("position_noise", "position_std"), ("attitude_noise", "attitude_std"),
+                ("velocity_noise", "linear_velocity_std"),
+                ("rate_noise", "angular_velocity_std"))
 
 
 class InfeasibleTcError(ControllerConfigError):
@@ -177,14 +184,19 @@ class RobustPTNFTSMC(Controller):
         kv[rk.K_AGE] = p["latency"]
         kv[rk.K_LAT] = p["latency"] + 0.5 * h
         kv[rk.K_PRED_MODEL] = 1.0 if p["predictor"] == "model" else 0.0
-        # filter bandwidths for this control period (measured rule, docs: at 20 Hz
-        # the 50 Hz bandwidths let the noise through to the wrench, TV 0.114 x
-        # PTNFTSMC's; x sqrt(0.02/0.05) = 0.63 gives 0.08); exactly 1 at or below
-        # the reference period
-        h_ref = p["filter_reference_period"]
-        scale = math.sqrt(h_ref / h) if 0.0 < h_ref < h else 1.0
-        kv[rk.K_WFP] = p["filter_bandwidth_p"] * scale
-        kv[rk.K_WFV] = p["filter_bandwidth_v"] * scale
+        # the Kalman filter (robust_kalman): the odometry's noise from the run
+        # (gains_from_run fills it from sensing), the disturbance's stated rate of
+        # change as the random walk's intensity, its stated bound as the initial std
+        Md = np.diag(M)
+        mt = float(np.mean(Md[:3]))
+        kv[rk.K_SX:rk.K_SX + 6] = [rkf.noise_floor(x) for x in
+                                   list(p["position_noise"]) + list(p["attitude_noise"])]
+        kv[rk.K_SV:rk.K_SV + 6] = [rkf.noise_floor(x) for x in
+                                   list(p["velocity_noise"]) + list(p["rate_noise"])]
+        kv[rk.K_QB:rk.K_QB + 6] = ([(p["disturbance_rate_p"] / mt) ** 2] * 3
+                                   + [(p["disturbance_rate_q"] / Md[3 + j]) ** 2 for j in range(3)])
+        kv[rk.K_SB0:rk.K_SB0 + 6] = ([max(p["force_bound"], 1.0) / mt] * 3
+                                     + [max(p["moment_bound"], 0.1) / Md[3 + j] for j in range(3)])
         kv[rk.K_BLEND] = p["profile_end_blend"]
         kv[rk.K_TV] = p["velocity_horizon"]
         kv[rk.K_CUR] = p["current_bound"]
@@ -199,7 +211,6 @@ class RobustPTNFTSMC(Controller):
         for off, val in ((rk.K_LAM, [p["lambda_p"]] * 3 + [p["lambda_q"]] * 3),
                          (rk.K_K, [p["sigma_gain_p"]] * 3 + [p["sigma_gain_q"]] * 3),
                          (rk.K_KPHI, [p["layer_gain_p"]] * 3 + [p["layer_gain_q"]] * 3),
-                         (rk.K_L, [p["observer_bandwidth_p"]] * 3 + [p["observer_bandwidth_q"]] * 3),
                          # restoring wrench bound over all attitudes: |g_t| <= |W - B|,
                          # |g_r| <= |W r_g - B r_b|
                          (rk.K_GMAX, [abs(self.model._WB)] * 3
@@ -236,6 +247,10 @@ class RobustPTNFTSMC(Controller):
                                 instant <= t_k - latency), 0 without sensing
         actuator_time_constant  actuators.time_constant for kind thrusters, else 0
         thruster_voltage        actuators.voltage (0 = the vehicle file's)
+        position_noise, attitude_noise, velocity_noise, rate_noise
+                                the Kalman filter's measurement noise: sensing's
+                                position_std, attitude_std, linear_velocity_std,
+                                angular_velocity_std (0 without sensing)
 
         A mapping without control_period (replay's: the recorded gains already
         carry them) gives nothing."""
@@ -247,25 +262,24 @@ class RobustPTNFTSMC(Controller):
         age = math.ceil(lat / h - 1e-9) * h if lat > 0.0 else 0.0
         act = run.get("actuators") or {}
         thr = act.get("kind") == "thrusters"
+        noise = {g: [float(x) for x in sens.get(f, [0.0] * 3)] if sens.get("enabled")
+                 else [0.0] * 3 for g, f in NOISE_FIELDS}
         return {"control_period": h, "latency": float(f"{age:.9g}"),
                 "actuator_time_constant": float(act.get("time_constant", 0.0)) if thr else 0.0,
-                "thruster_voltage": float(act.get("voltage") or 0.0) if thr else 0.0}
+                "thruster_voltage": float(act.get("voltage") or 0.0) if thr else 0.0,
+                **noise}
 
     def set_loop(self, period: float, latency: float) -> None:
         """The loop measured in real time (rov_control.realtime.LoopTiming: the
         odometry's period and age from its stamps against the node clock) in place
         of the control_period and latency gains: the law's period, lead, the age it
-        predicts over and the filter scaling follow; the plan, the observer and the
-        commands sent stay. Clipped to the gains' ranges (period in [1e-4, 1] s,
+        predicts over follow; the plan, the Kalman filter and the commands sent
+        stay. Clipped to the gains' ranges (period in [1e-4, 1] s,
         latency in [0, 1] s)."""
         h = min(max(float(period), 1e-4), 1.0)
         age = min(max(float(latency), 0.0), 1.0)
-        kv, p = self._kv, self.params
+        kv = self._kv
         kv[rk.K_H], kv[rk.K_LEAD], kv[rk.K_AGE], kv[rk.K_LAT] = h, 0.5 * h, age, age + 0.5 * h
-        h_ref = p["filter_reference_period"]
-        scale = math.sqrt(h_ref / h) if 0.0 < h_ref < h else 1.0
-        kv[rk.K_WFP] = p["filter_bandwidth_p"] * scale
-        kv[rk.K_WFV] = p["filter_bandwidth_v"] * scale
 
     @property
     def loop(self) -> tuple[float, float]:
@@ -331,15 +345,14 @@ class RobustPTNFTSMC(Controller):
 
     @property
     def d_hat(self) -> np.ndarray:
-        """The disturbance observer's last estimate (body wrench, N, N m)."""
+        """The Kalman filter's last disturbance estimate (body wrench, N, N m)."""
         return self.law_state[rk.S_DHAT:rk.S_DHAT + 6].copy()
 
     @property
     def restarted(self) -> bool:
-        """Whether the observer and the filter are waiting to start again (a fresh
-        run, or after the non-finite guard acted)."""
-        ls = self.law_state
-        return not (ls[rk.S_HAS_Z] or ls[rk.S_HAS_F])
+        """Whether the Kalman filter is waiting to start again (a fresh run, or
+        after the non-finite guard acted)."""
+        return not self.law_state[rk.S_HAS_F]
 
     # ---- helpers ---------------------------------------------------------------
     @staticmethod

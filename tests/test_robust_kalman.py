@@ -1,0 +1,131 @@
+"""robust_ptnftsmc's Kalman filter (controllers/robust_kalman.py) and the loop it
+serves: the covariance steps are the textbook ones, the noise comes from the
+run, the disturbance estimate finds a constant wrench on the delayed loop, and
+the 10 Hz / 150 ms realistic run converges within its Tc."""
+import math
+
+import numpy as np
+import pytest
+
+from rov_control.controllers import robust_kalman as rkf
+from rov_control.controllers import robust_kernel as rk
+from rov_control.controllers.robust_ptnftsmc import RobustPTNFTSMC
+
+NAME = "robust_ptnftsmc"
+
+
+def _spd(rng):
+    a = rng.normal(size=(3, 3))
+    return a @ a.T + 0.1 * np.eye(3)
+
+
+def test_covariance_prediction_and_update_are_the_textbook_kalman_steps():
+    """kf_predict is F P F^T + Q of the white-jerk model (Brown & Hwang), kf_update
+    the update with H = [[1,0,0],[0,1,0]]: K = P H^T (H P H^T + R)^-1, the
+    correction K y, P <- (I - K H) P, on random covariances."""
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        P0 = _spd(rng)
+        dt, qb = rng.uniform(0.01, 0.2), rng.uniform(0.1, 10.0)
+        F = np.array([[1, dt, dt * dt / 2], [0, 1, dt], [0, 0, 1]])
+        Q = qb * np.array([[dt ** 5 / 20, dt ** 4 / 8, dt ** 3 / 6],
+                           [dt ** 4 / 8, dt ** 3 / 3, dt ** 2 / 2],
+                           [dt ** 3 / 6, dt ** 2 / 2, dt]])
+        Pc = np.zeros(12)
+        Pc[3:] = P0.ravel()
+        rkf.kf_predict(Pc, 3, dt, qb)
+        Pp = F @ P0 @ F.T + Q
+        assert np.allclose(Pc[3:].reshape(3, 3), Pp, rtol=1e-12, atol=1e-12)
+        rx, rv = rng.uniform(1e-4, 1e-2, 2)
+        y = rng.normal(size=2)
+        k = np.empty(3)
+        assert rkf.kf_update(Pc, 3, rx, rv, y[0], y[1], k)
+        H = np.array([[1.0, 0, 0], [0, 1.0, 0]])
+        K = Pp @ H.T @ np.linalg.inv(H @ Pp @ H.T + np.diag([rx, rv]))
+        assert np.allclose(k, K @ y, rtol=1e-10, atol=1e-12)
+        assert np.allclose(Pc[3:].reshape(3, 3), (np.eye(3) - K @ H) @ Pp, rtol=1e-9, atol=1e-12)
+
+
+def _realistic(rate, latency, **over):
+    from rov_bringup.experiment.spec import load_experiment, with_overrides
+    exp = load_experiment("realistic")
+    sens = dict(exp["sensing"], rate_hz=rate, latency=latency)
+    return with_overrides(exp, {"controller": NAME, "sensing": sens,
+                                "control_period": round(1.0 / rate, 9), **over})
+
+
+def test_the_measurement_noise_comes_from_the_run_and_is_floored():
+    """gains_from_run fills the filter's noise from the experiment's sensing (its
+    *_std fields), zeros without sensing; the law floors each at NOISE_FLOOR."""
+    from rov_bringup.experiment.record import resolved_gains
+    exp = _realistic(10.0, 0.15)
+    g = resolved_gains(exp)
+    s = exp["sensing"]
+    assert g["position_noise"] == s["position_std"] and g["attitude_noise"] == s["attitude_std"]
+    assert g["velocity_noise"] == s["linear_velocity_std"]
+    assert g["rate_noise"] == s["angular_velocity_std"]
+    off = resolved_gains(_realistic(10.0, 0.15, sensing={"enabled": False}))
+    assert off["position_noise"] == [0.0] * 3 and off["rate_noise"] == [0.0] * 3
+    from rov_control.controllers import default_params
+    from rov_description import load_vehicle
+    from rov_description.model import VehicleModel
+    c = RobustPTNFTSMC(VehicleModel(load_vehicle()),
+                       {**default_params(NAME), **{k: off[k] for k in
+                                                    ("position_noise", "velocity_noise")}})
+    assert (c._kv[rk.K_SX:rk.K_SX + 3] == rkf.NOISE_FLOOR).all()
+    assert c._kv[rk.K_SX + 5] == pytest.approx(0.0175)   # the default yaw noise
+
+
+def _run(exp):
+    from rov_bringup.analysis.metrics import Settings, run_metrics
+    from rov_bringup.experiment.record import resolved_gains, run_record
+    from rov_bringup.step.loop import simulate
+    from rov_bringup.step.memory import MemoryRows
+    g = resolved_gains(exp)
+    mem = MemoryRows(int(math.ceil(exp["duration"] / exp["control_period"])) + 1)
+    msg, _ = simulate(exp, g, memory=mem)
+    run = mem.to_run(run_record(exp, "t", "", "batch", g, {}), "t", "")
+    return msg, run, run_metrics(run, Settings())
+
+
+def test_the_disturbance_estimate_finds_a_constant_wrench_on_the_delayed_loop():
+    """10 Hz odometry 200 ms old with the realistic noise, no model error, no waves
+    or current, a constant body wrench: the filter's d_hat (the state row's
+    d_hat.<dof>, the wrench the law compensates) averages within 0.6 N / 0.05 N m
+    of it over the last 20 s, and the true error is inside the 0.05 m / 0.05 rad
+    ball from Tc on."""
+    from rov_bringup.analysis.metrics import attitude_error_angle
+    const = [8.0, -5.0, 3.0, 0.0, 0.3, -0.2]
+    exp = _realistic(10.0, 0.15, uncertainty={"dM": 0.0, "dC": 0.0, "dD": 0.0, "dg": 0.0},
+                     disturbance={"constant": const, "amplitude": [0.0] * 6,
+                                  "current_ned": [0.0] * 3}, duration=40.0)
+    msg, run, _m = _run(exp)
+    assert msg == "duration reached"
+    late = run.t >= 20.0
+    dh = np.array([run.state[f"d_hat.{k}"][late].mean()
+                   for k in ("x", "y", "z", "roll", "pitch", "yaw")])
+    assert np.abs(dh[:3] - const[:3]).max() < 0.6, dh
+    assert np.abs(dh[3:] - const[3:]).max() < 0.05, dh
+    after = run.t >= exp["tc"]
+    assert np.linalg.norm(run.e[after, :3], axis=1).max() <= 0.05
+    assert attitude_error_angle(run.q, run.eta_d[:, 3:])[after].max() <= 0.05
+
+
+def test_realistic_at_10_hz_with_150_ms_converges_within_tc_on_the_batch_engine():
+    """The acceptance run: `realistic` (its +-20 % model error, 0.2 m/s current,
+    waves, noise, eight T200 with lag and dead band) with 10 Hz odometry and 150 ms
+    latency, robust_ptnftsmc, the batch engine: the true error is inside the 0.05 m
+    ball and 0.05 rad (geodesic) from the planned T on (T = Tc = 20 s here), and
+    the steady RMS over the last 15 s is within 4 cm / 0.03 rad."""
+    from rov_bringup.analysis.metrics import attitude_error_angle
+    exp = _realistic(10.0, 0.15)
+    msg, run, _m = _run(exp)
+    assert msg == "duration reached"
+    T = float(run.state["plan.tc"][-1])
+    assert T == exp["tc"]
+    after = run.t >= T
+    ep = np.linalg.norm(run.e[:, :3], axis=1)
+    ea = attitude_error_angle(run.q, run.eta_d[:, 3:])
+    assert ep[after].max() <= 0.05 and ea[after].max() <= 0.05, (ep[after].max(), ea[after].max())
+    last = run.t >= run.t[-1] - 15.0
+    assert np.sqrt(np.mean(ep[last] ** 2)) <= 0.04 and np.sqrt(np.mean(ea[last] ** 2)) <= 0.03
