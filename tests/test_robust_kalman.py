@@ -46,6 +46,36 @@ def test_covariance_prediction_and_update_are_the_textbook_kalman_steps():
         assert np.allclose(Pc[3:].reshape(3, 3), (np.eye(3) - K @ H) @ Pp, rtol=1e-9, atol=1e-12)
 
 
+def test_the_rotational_filter_with_its_effectiveness_state_is_the_textbook_one():
+    """kf4_predict / kf4_update over (x, v, b, gamma) with v' = (1 + gamma) u + b:
+    F = [[1, dt, dt^2/2, u dt^2/2], [0, 1, dt, u dt], [0, 0, 1, 0], [0, 0, 0, 1]],
+    Q the white-jerk block plus qg dt on gamma, the same update with H = [I 0]."""
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        a = rng.normal(size=(4, 4))
+        P0 = a @ a.T + 0.1 * np.eye(4)
+        dt, qb, qg, u = rng.uniform(0.01, 0.2), rng.uniform(0.1, 10), rng.uniform(0, 1e-3), rng.normal()
+        F = np.array([[1, dt, dt * dt / 2, u * dt * dt / 2], [0, 1, dt, u * dt],
+                      [0, 0, 1, 0], [0, 0, 0, 1.0]])
+        Q = np.zeros((4, 4))
+        Q[:3, :3] = qb * np.array([[dt ** 5 / 20, dt ** 4 / 8, dt ** 3 / 6],
+                                   [dt ** 4 / 8, dt ** 3 / 3, dt ** 2 / 2],
+                                   [dt ** 3 / 6, dt ** 2 / 2, dt]])
+        Q[3, 3] = qg * dt
+        Pc = P0.ravel().copy()
+        rkf.kf4_predict(Pc, 0, dt, qb, qg, u)
+        Pp = F @ P0 @ F.T + Q
+        assert np.allclose(Pc.reshape(4, 4), Pp, rtol=1e-10, atol=1e-12)
+        rx, rv = rng.uniform(1e-4, 1e-2, 2)
+        y = rng.normal(size=2)
+        k = np.empty(4)
+        assert rkf.kf4_update(Pc, 0, rx, rv, y[0], y[1], k)
+        H = np.hstack([np.eye(2), np.zeros((2, 2))])
+        K = Pp @ H.T @ np.linalg.inv(H @ Pp @ H.T + np.diag([rx, rv]))
+        assert np.allclose(k, K @ y, rtol=1e-9, atol=1e-12)
+        assert np.allclose(Pc.reshape(4, 4), (np.eye(4) - K @ H) @ Pp, rtol=1e-9, atol=1e-12)
+
+
 def _realistic(rate, latency, **over):
     from rov_bringup.experiment.spec import load_experiment, with_overrides
     exp = load_experiment("realistic")

@@ -113,6 +113,8 @@ robust_ptnftsmc:
     robust_margin: 0.02
     disturbance_rate_p: 10.0
     disturbance_rate_q: 1.0
+    effectiveness_std: 0.3
+    effectiveness_rate: 0.01
     position_noise: [0.02, 0.02, 0.002]
     attitude_noise: [0.0087, 0.0087, 0.0175]
     velocity_noise: [0.01, 0.01, 0.01]

@@ -45,10 +45,12 @@ ETA_MIN = 0.2
 # ---- slots of kv (float64): the gains and constants -------------------------------------
 _names = ("TC", "TC_MARGIN", "POLICY", "RHO", "DBAR_F", "DBAR_M", "ETAK", "H", "TA", "LEAD",
           "AGE", "LAT", "PRED_MODEL", "BLEND", "TV", "CUR", "RESERVE", "SW",
-          "PHI0", "THR", "NTHR", "TOL", "MAXIT", "NMTT", "NMTR", "NMRT", "NMRR")
+          "PHI0", "THR", "NTHR", "TOL", "MAXIT", "NMTT", "NMTR", "NMRT", "NMRR", "QG", "SG0",
+          "GMIN", "GMAXE")
 (K_TC, K_TC_MARGIN, K_POLICY, K_RHO, K_DBAR_F, K_DBAR_M, K_ETAK, K_H, K_TA, K_LEAD, K_AGE,
  K_LAT, K_PRED_MODEL, K_BLEND, K_TV, K_CUR, K_RESERVE, K_SW, K_PHI0, K_THR,
- K_NTHR, K_TOL, K_MAXIT, K_NMTT, K_NMTR, K_NMRT, K_NMRR) = range(len(_names))
+ K_NTHR, K_TOL, K_MAXIT, K_NMTT, K_NMTR, K_NMRT, K_NMRR, K_QG, K_SG0, K_GMIN,
+ K_GMAXE) = range(len(_names))
 _o = len(_names)
 #: per DOF (6 each), after the surface, reaching and layer gains: K_QB the Kalman
 #: filter's disturbance random-walk intensity, K_SX / K_SV the odometry's noise std
@@ -94,8 +96,12 @@ _o += 48
 #: six 3 x 3 covariances (robust_kalman)
 S_PF, S_VF, S_APREV = _o, _o + 3, _o + 6
 S_QF, S_WF, S_KP = _o + 9, _o + 13, _o + 16
+#: the rotational DOFs' control effectiveness error gamma (3) and their 4 x 4
+#: covariances over (x, v, b, gamma) (robust_kalman.kf4_*); S_KP holds the three
+#: translational 3 x 3 ones
+S_GAM, S_KP4 = _o + 43, _o + 46
 #: the commands sent, oldest first: HCAP entries of (t issued, tau (6), NED acceleration (3))
-S_HIST = _o + 70
+S_HIST = _o + 94
 H_W = 10
 
 

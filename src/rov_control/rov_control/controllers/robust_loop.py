@@ -11,16 +11,16 @@ import math
 
 import numpy as np
 
-from rov_description.kernels import P_M, njit, nu_dot as _nu_dot
+from rov_description.kernels import P_M, P_MINV, njit, nu_dot as _nu_dot
 from rov_description.thrusters import alloc_kernel
 
-from .robust_kalman import kf_init, kf_predict, kf_update
+from .robust_kalman import kf4_init, kf4_predict, kf4_update, kf_init, kf_predict, kf_update
 from .robust_kernel import (H_W, K_AGE, K_BLEND, K_DBAR_F, K_DBAR_M, K_DLIM, K_ETAK, K_H, K_K,
                             K_KPHI, K_LAM, K_LAT, K_LEAD, K_MAXIT, K_NMRR, K_NMRT, K_NMTR,
-                            K_NMTT, K_NTHR, K_PHI0, K_POLICY, K_PRED_MODEL, K_QB, K_RHO, K_SV,
+                            K_NMTT, K_NTHR, K_PHI0, K_POLICY, K_PRED_MODEL, K_QB, K_QG, K_SG0, K_GMIN, K_GMAXE, K_RHO, K_SV,
                             K_SW, K_SX, K_SB0, K_TA, K_TC, K_TC_MARGIN, K_THR, K_TLIM, K_TOL,
                             K_TV, PA_AD, PA_R, PA_SIZE, PA_V, PA_W, S_A, S_ACTED, S_APREV, S_BD,
-                            S_DHAT, S_HAS_F, S_HAS_TLAST, S_HAS_TM, S_HCAP, S_HIST, S_HN, S_KP,
+                            S_DHAT, S_GAM, S_KP4, S_HAS_F, S_HAS_TLAST, S_HAS_TM, S_HCAP, S_HIST, S_HN, S_KP,
                             S_NBOUNDED, S_NNONFINITE, S_NSTEPS, S_PF, S_PHI, S_PLANNED, S_QF,
                             S_REACH, S_SIGMA, S_T, S_T0, S_TAUA, S_TCMIN, S_TIME, S_TLAST,
                             S_TM_LAST, S_TREL, S_TV_PLAN, S_V, S_VF, S_WF, SW_SAT, SW_TANH,
@@ -36,7 +36,7 @@ R_OK, R_BAD_TIME, R_NON_FINITE, R_INFEASIBLE, R_BOUNDED = 0, 1, 2, 3, 4
 #: plan.tc_min, plan.t, d_hat.<dof>)
 N_EXTRA = 9
 
-# ---- the commands already sent: the thrusters' lag, the observer's wrench, the predictor -----
+# ---- the commands already sent: the thrusters' lag, the filter's wrench, the predictor -----
 @njit
 def _command_at(ls, t, c):
     """c = the wrench commanded at time t (the last step issued at or before t; zero
@@ -98,11 +98,14 @@ def _applied_mean(ls, a, t0, t1, Ta, mean):
 
 
 @njit
-def _predict(ls, P, p, q, nu, a0, t0, t1, d_hat, Ta, po, qo, vo, wo):
-    """The state predictor (docs): the nominal model of eq. (2) with the observer's
-    d_hat, driven by the commands already sent through the thrusters' lag, from
-    the sample's time t0 to t1 (semi-implicit Euler, sub-steps of at most
-    PREDICT_STEP s, split at each command change) -> (po, qo, vo NED, wo)."""
+def _predict(ls, P, p, q, nu, a0, t0, t1, d_hat, gam, Ta, po, qo, vo, wo, u):
+    """The state predictor (docs): the nominal model of eq. (2) with the Kalman
+    filter's d_hat and control effectiveness (the rotational accelerations
+    M^-1 (tau - n) scaled by 1 + gam), driven by the commands already sent
+    through the thrusters' lag, from the sample's time t0 to t1 (semi-implicit
+    Euler, sub-steps of at most PREDICT_STEP s, split at each command change)
+    -> (po, qo, vo NED, wo); u (3) <- the mean of the rotational M^-1 (tau - n)
+    over [t0, t1] (the filter's Jacobian in gamma)."""
     a = a0.copy()
     qq = q.copy()
     n = nu.copy()
@@ -116,6 +119,10 @@ def _predict(ls, P, p, q, nu, a0, t0, t1, d_hat, Ta, po, qo, vo, wo):
     nn = np.empty(6)
     dq, qn = np.empty(4), np.empty(4)
     vn = np.empty(3)
+    dacc = np.empty(6)
+    _M6(P, P_MINV, d_hat, dacc)
+    for j in range(3):
+        u[j] = 0.0
     t = t0
     while t < t1 - 1e-12:
         nxt = _command_at(ls, t, c)
@@ -124,10 +131,13 @@ def _predict(ls, P, p, q, nu, a0, t0, t1, d_hat, Ta, po, qo, vo, wo):
         _lag(a, c, dt, Ta, m)
         _quat_R(qq, R)
         nd = _nu_dot(P, R[2, 0], R[2, 1], R[2, 2], n[0], n[1], n[2], n[3], n[4], n[5],
-                     m[0] + d_hat[0], m[1] + d_hat[1], m[2] + d_hat[2], m[3] + d_hat[3],
-                     m[4] + d_hat[4], m[5] + d_hat[5])
+                     m[0], m[1], m[2], m[3], m[4], m[5])
         for j in range(6):
-            nn[j] = n[j] + dt * nd[j]
+            acc = nd[j]
+            if j >= 3:
+                u[j - 3] += dt * acc
+                acc = (1.0 + gam[j - 3]) * acc
+            nn[j] = n[j] + dt * (acc + dacc[j])
         _rotvec_quat(dt * 0.5 * (n[3] + nn[3]), dt * 0.5 * (n[4] + nn[4]),
                      dt * 0.5 * (n[5] + nn[5]), dq)
         _quat_mul(qq, dq, qn)
@@ -146,6 +156,8 @@ def _predict(ls, P, p, q, nu, a0, t0, t1, d_hat, Ta, po, qo, vo, wo):
     for j in range(3):
         vo[j] = vw[j]
         wo[j] = n[3 + j]
+        if t1 > t0:
+            u[j] = u[j] / (t1 - t0)
 
 
 @njit
@@ -216,7 +228,9 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     qf = ls[S_QF:S_QF + 4]
     wf = ls[S_WF:S_WF + 3]
     bd = ls[S_BD:S_BD + 6]
-    Pc = ls[S_KP:S_KP + 54]
+    gam = ls[S_GAM:S_GAM + 3]
+    Pc = ls[S_KP:S_KP + 27]
+    P4 = ls[S_KP4:S_KP4 + 48]
     apv = ls[S_APREV:S_APREV + 3]
     tau_a = ls[S_TAUA:S_TAUA + 6]
     v_m = np.empty(3)
@@ -243,7 +257,11 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
                 qf[j] = q_m[j]
             for j in range(6):
                 bd[j] = 0.0
+            for j in range(3):
+                gam[j] = 0.0
                 kf_init(Pc, 9 * j, kv[K_SX + j], math.sqrt(rv[j]), kv[K_SB0 + j])
+                kf4_init(P4, 16 * j, kv[K_SX + 3 + j], math.sqrt(rv[3 + j]), kv[K_SB0 + 3 + j],
+                         kv[K_SG0])
             ls[S_HAS_F] = 1.0
     else:
         pp, vp, qp, wp = np.empty(3), np.empty(3), np.empty(4), np.empty(3)
@@ -253,8 +271,9 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         _mT3(R_f, vf, nu_f[0:3])
         for j in range(3):
             nu_f[3 + j] = wf[j]
-        _predict(ls, P, pf, qf, nu_f, tau_a, t_m - dt_m, t_m, ls[S_DHAT:S_DHAT + 6], Ta,
-                 pp, qp, vp, wp)
+        uu = np.empty(3)
+        _predict(ls, P, pf, qf, nu_f, tau_a, t_m - dt_m, t_m, ls[S_DHAT:S_DHAT + 6], gam, Ta,
+                 pp, qp, vp, wp, uu)
         mean = np.empty(6)
         _applied_mean(ls, tau_a, t_m - dt_m, t_m, Ta, mean)   # the lag state to t_m
         # innovations: position and NED velocity; the attitude's rotation vector
@@ -268,14 +287,14 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         sn = math.sqrt(qe[1] * qe[1] + qe[2] * qe[2] + qe[3] * qe[3])
         ang = 2.0 * math.atan2(sn, qe[0])
         sc = ang / sn if sn > 1e-12 else 2.0
-        k = np.empty(3)
+        k = np.zeros(4)
         dth = np.empty(3)
         ok = True
         for j in range(6):
-            o = 9 * j
-            kf_predict(Pc, o, dt_m, kv[K_QB + j])
             sx2 = kv[K_SX + j] * kv[K_SX + j]
             if j < 3:
+                o = 9 * j
+                kf_predict(Pc, o, dt_m, kv[K_QB + j])
                 upd = kf_update(Pc, o, sx2, rv[j], pos_m[j] - pp[j], v_m[j] - vp[j], k)
                 if not upd:
                     k[0], k[1], k[2] = 0.0, 0.0, 0.0
@@ -284,12 +303,15 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
                 bd[j] += k[2]
             else:
                 i = j - 3
-                upd = kf_update(Pc, o, sx2, rv[j], sc * qe[1 + i], nu_m[j] - wp[i], k)
+                o = 16 * i
+                kf4_predict(P4, o, dt_m, kv[K_QB + j], kv[K_QG], uu[i])
+                upd = kf4_update(P4, o, sx2, rv[j], sc * qe[1 + i], nu_m[j] - wp[i], k)
                 if not upd:
-                    k[0], k[1], k[2] = 0.0, 0.0, 0.0
+                    k[0], k[1], k[2], k[3] = 0.0, 0.0, 0.0, 0.0
                 dth[i] = k[0]
                 wf[i] = wp[i] + k[1]
                 bd[j] += k[2]
+                gam[i] = min(max(gam[i] + k[3], kv[K_GMIN]), kv[K_GMAXE])
             ok = ok and upd
         dq = np.empty(4)
         _rotvec_quat(dth[0], dth[1], dth[2], dq)
@@ -298,7 +320,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         for j in range(4):
             qf[j] = qf[j] / nq if nq > 0.0 else math.nan
         if not (ok and _finite(pf) and _finite(vf) and _finite(qf) and _finite(wf)
-                and _finite(bd)):
+                and _finite(bd) and _finite(gam)):
             ls[S_NNONFINITE] += 1.0
             restart(ls)
             return R_NON_FINITE
@@ -324,7 +346,8 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     lead = kv[K_LEAD]
     ps, qs, vs, ws = np.empty(3), np.empty(4), np.empty(3), np.empty(3)
     if pred_model:
-        _predict(ls, P, pf, qf, nu, tau_a, t_m, t_step + lead, d_hat, Ta, ps, qs, vs, ws)
+        uu = np.empty(3)
+        _predict(ls, P, pf, qf, nu, tau_a, t_m, t_step + lead, d_hat, gam, Ta, ps, qs, vs, ws, uu)
     else:   # kinematic: the filtered sample carried by age + lead
         lat = kv[K_LAT]
         for j in range(3):
@@ -415,6 +438,10 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     _M6(P, P_M, ndr, Mnd)
     for j in range(6):
         tau_raw[j] = tau_nom[j] + Mnd[j]
+    # the estimated control effectiveness of the rotational DOFs: nu_dot =
+    # (1 + gam) M^-1 (tau - n) + beta, solved for tau
+    for j in range(3):
+        tau_raw[3 + j] = n_pred[3 + j] + (tau_raw[3 + j] - n_pred[3 + j]) / (1.0 + gam[j])
     a_cmd = np.empty(3)
     for j in range(3):
         a_cmd[j] = pa[PA_AD + j] + xi_dd0[j] + robust[j]
@@ -462,7 +489,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     if not pred_model:
         for j in range(3):
             apv[j] = a_cmd[j]
-    # ---- the command sent, kept for the observer and the predictor ----
+    # ---- the command sent, kept for the Kalman filter and the predictor ----
     nh = int(ls[S_HN])
     cap = int(ls[S_HCAP])
     if nh == cap:   # full (a loop much faster than control_period): drop the oldest

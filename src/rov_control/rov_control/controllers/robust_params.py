@@ -81,6 +81,13 @@ PARAMS = {
                                 unit="N/s"),
     "disturbance_rate_q": Param(1.0, "the same for the moments (N m/s; / the inertia per "
                                 "axis)", lo=0.0, lo_open=True, unit="N m/s"),
+    "effectiveness_std": Param(0.3, "the Kalman filter's initial std of gamma, the relative "
+                               "error of each rotational DOF's control effectiveness (the "
+                               "plant's M^-1 against the model's), estimated online; 0 = "
+                               "the model's inertia as is", lo=0.0, hi=1.0),
+    "effectiveness_rate": Param(0.01, "how fast gamma is stated to change (1/sqrt(s): its "
+                                "random walk's intensity is rate^2)", lo=0.0, hi=1.0,
+                                unit="1/sqrt(s)"),
     "position_noise": ArrayParam([0.02, 0.02, 0.002], "the odometry's position noise std "
                                  "[N E D] (m), the Kalman filter's measurement noise. Filled "
                                  "from the run (sensing.position_std) unless the experiment "

@@ -35,7 +35,7 @@ delta = xi - xi* on a sliding surface:
 sigma(0) = 0 by construction, and |sigma| <= phi is invariant under the
 stated bounds, so |xi(t) - xi*(t)| stays below (K - eta_K)/(lambda (k + layer_gain))
 for all t and xi*(T) = 0: the error is in that ball by T (the docs give the
-argument and its assumptions). A disturbance observer (bandwidth L) removes
+argument and its assumptions). A Kalman filter's disturbance estimate removes
 the slowly varying part of the lumped disturbance, so the ball is in
 practice much smaller than its proven radius.
 
@@ -49,7 +49,7 @@ then bounded by the vehicle's thrust envelope (``envelope`` 'thrusters':
 projected onto what the thrusters can give, B alloc(tau) of
 rov_description.thrusters; 'box': clipped to tau_limit), the common |tau|
 bound; a non-finite value anywhere inside raises LawNonFinite (held by the
-core, counted; the observer and filter restart).
+core, counted; the Kalman filter restarts).
 
 The sampled, delayed loop (docs/controllers.md, "The loop a real vehicle
 gives"; outside the proof, measured):
@@ -59,7 +59,7 @@ gives"; outside the proof, measured):
   lag and voltage from the experiment, unless it sets them.
 * State predictor (Smith 1957; for nonlinear plants Kravaris & Wright 1989,
   AIChE J. 35(9), and Krstic 2009, "Delay Compensation for Nonlinear,
-  Adaptive, and PDE Systems"): the filter and the disturbance observer run at
+  Adaptive, and PDE Systems"): the Kalman filter runs at
   the sample's time t - latency with the wrench the thrusters gave then (the
   commands sent, through their first-order lag); the state is then carried to
   t + control_period/2 by the nominal model of eq. (2) with d_hat, driven by
@@ -68,10 +68,12 @@ gives"; outside the proof, measured):
 * Discrete-time reaching (Gao, Wang & Homaifa 1995, IEEE TIE 42(2); Su,
   Drakunov & Ozguner 2000, IEEE TAC 45(3)): the boundary layer is at least
   K h / (1 - k h), the band of the discrete reaching law for period h, so the
-  in-layer gain stays below 1/h; the observer compensates the disturbance with
+  in-layer gain stays below 1/h; the filter's d_hat compensates the disturbance with
   its one-sample-old estimate (Su et al.'s O(h^2) layer rests on that).
-* Observer gain 1 - exp(-L dt) per sample interval (the exact discretisation
-  of d_hat_dot = L (d - d_hat)).
+* One Kalman filter per DOF over position, velocity and the lumped
+  disturbance (the rotations also their control effectiveness), on the
+  delayed samples at their own times, its noise from the run's sensing
+  (robust_kalman.py: the model, the discretisation and the sources).
 
 State row extras (opt-in, ``ControllerCore(extra_state=True)``): STATE_EXTRA =
 plan.tc, plan.tc_min, plan.t, d_hat.<dof> (``state_extra``).
@@ -79,7 +81,7 @@ plan.tc, plan.tc_min, plan.t, d_hat.<dof> (``state_extra``).
 The law is one compiled function (robust_loop.robust_step) over two float
 arrays: ``_kv`` (the gains and the thrusters' matrices, built by ``_apply``)
 and ``law_state`` (what the law remembers: the plan, the filter, the
-observer, the commands sent). ``compute`` calls it for a caller that has a
+Kalman filter, the commands sent). ``compute`` calls it for a caller that has a
 Measurement; ControllerCore and the batch engine's compiled loop call it
 through rov_control.step.control_step on the same arrays.
 
@@ -128,7 +130,7 @@ class RobustControlOutput(ControlOutput):
     tc_min  the smallest feasible Tc from the state at the planning step (s; inf
             if the reference alone exceeds the envelope)
     t       time since the profile was planned (s)
-    d_hat   the disturbance observer's estimate (body wrench, N, N m)
+    d_hat   the Kalman filter's disturbance estimate (body wrench, N, N m)
     phi     the boundary layer per coordinate (units of s)
     """
     tc: float = math.nan
@@ -158,7 +160,7 @@ class RobustPTNFTSMC(Controller):
         M = self.model.M
         Minv = self.model.M_inv
         # the thrust envelope (ThrusterModel: allocation and per-thruster limits),
-        # or the box; the observer's d_hat is bounded by each axis' reach alone
+        # or the box; the filter's d_hat is bounded by each axis' reach alone
         self._thr = None
         if p["envelope"] == "thrusters" and getattr(veh, "thrusters", None) is not None:
             from rov_description.thrusters import ThrusterModel
@@ -195,6 +197,9 @@ class RobustPTNFTSMC(Controller):
                                    list(p["velocity_noise"]) + list(p["rate_noise"])]
         kv[rk.K_QB:rk.K_QB + 6] = ([(p["disturbance_rate_p"] / mt) ** 2] * 3
                                    + [(p["disturbance_rate_q"] / Md[3 + j]) ** 2 for j in range(3)])
+        kv[rk.K_SG0] = p["effectiveness_std"]
+        kv[rk.K_QG] = p["effectiveness_rate"] ** 2
+        kv[rk.K_GMIN], kv[rk.K_GMAXE] = rkf.GAMMA_MIN, rkf.GAMMA_MAX
         kv[rk.K_SB0:rk.K_SB0 + 6] = ([max(p["force_bound"], 1.0) / mt] * 3
                                      + [max(p["moment_bound"], 0.1) / Md[3 + j] for j in range(3)])
         kv[rk.K_BLEND] = p["profile_end_blend"]
@@ -292,7 +297,7 @@ class RobustPTNFTSMC(Controller):
         planned T (s), the smallest feasible Tc at planning (s; -1 when the
         reference alone exceeds the envelope: RobustControlOutput.tc_min is inf
         then, and every value of a state row is finite), the time since planning
-        (s), the observer's d_hat (body wrench, N, N m). rov_control.step writes
+        (s), the Kalman filter's d_hat (body wrench, N, N m). rov_control.step writes
         the same values for the compiled step."""
         tc_min = out.tc_min if math.isfinite(out.tc_min) else -1.0
         return np.concatenate(([out.tc, tc_min, out.t], out.d_hat))
