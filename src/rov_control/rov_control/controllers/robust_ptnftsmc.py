@@ -80,7 +80,7 @@ plan.tc, plan.tc_min, plan.t, d_hat.<dof> (``state_extra``).
 
 The law is one compiled function (robust_loop.robust_step) over two float
 arrays: ``_kv`` (the gains and the thrusters' matrices, built by ``_apply``)
-and ``law_state`` (what the law remembers: the plan, the filter, the
+and ``law_state`` (what the law remembers: the plan, the
 Kalman filter, the commands sent). ``compute`` calls it for a caller that has a
 Measurement; ControllerCore and the batch engine's compiled loop call it
 through rov_control.step.control_step on the same arrays.
