@@ -1,6 +1,7 @@
-"""The ``main`` of every real-time node process of the project that is not the
-simulator: the controller, trajectory and allocator nodes (rov_control) and the
-vehicle drivers (rov_ardusub). One loop, so that every node ends the same way:
+"""The ``main`` of every node process of the project: the controller, trajectory
+and allocator nodes (rov_control), the vehicle drivers (rov_ardusub) and the
+simulator (rov_sim, which ends by itself: ``run_node(done=...)``). One loop,
+so that every node ends the same way:
 
 * rclpy's own signal handlers are not installed (they shut the context down at
   SIGINT, before a node could publish its last zero wrench or send its last
@@ -13,7 +14,8 @@ vehicle drivers (rov_ardusub). One loop, so that every node ends the same way:
   its stats (``write_stats(reason)``) and goes; exit 0.
 
 tests/test_executors.py holds the signal path; tests/test_ardusub_driver.py
-(``test_shutdown``) a driver's goodbye. rclpy is imported here only when a
+(``test_shutdown``) a driver's goodbye; tests/test_sim_node.py the simulator's
+exit codes and its stop at a signal the moment it has started. rclpy is imported here only when a
 node runs.
 """
 from __future__ import annotations
@@ -50,10 +52,21 @@ def spin(executor, context=None, period: float = 0.1, logger=None) -> int:
     return dropped
 
 
-def run_node(factory, startup_errors, name: str, argv=None, executor=None) -> int:
+def run_node(factory, startup_errors, name: str, argv=None, executor=None, done=None,
+             check_args=None) -> int:
     """``main`` of a node: init, build (``factory()``; a startup error -> one line,
     exit 2), spin on ``executor(node)`` (default a SingleThreadedExecutor) until
-    SIGINT, SIGTERM or shutdown, ``on_shutdown``, ``write_stats(reason)``, exit 0."""
+    SIGINT, SIGTERM or shutdown, ``on_shutdown``, ``write_stats(reason)``, exit 0.
+
+    A node that ends by itself (the simulator at its run's end) gives ``done``
+    (node -> an rclpy Future whose result is the exit code): the executor is
+    then polled on that future (``spin_done``), a SIGINT or SIGTERM only stops
+    the polling (it never raises: one that lands during the node's construction
+    or its stats still ends in a clean exit 0 with the stats written,
+    tests/test_sim_node.py), and when the future is done its node's
+    ``on_done()`` runs (the simulator's flush) and its result is the exit
+    code. ``check_args(argv)`` raises one of ``startup_errors`` for a command
+    line rcl would refuse with a traceback (checked before init)."""
     import signal
     import sys
 
@@ -66,16 +79,23 @@ def run_node(factory, startup_errors, name: str, argv=None, executor=None) -> in
 
     watch_parent()
     try:
+        if check_args is not None:
+            check_args(sys.argv if argv is None else argv)
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except startup_errors as exc:
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        return 2
     except RCLError as exc:  # an unparsable command line, e.g. '-p controller:='
         text = str(exc).split(", at ")[0]
         print(f"{name}: error: the command line cannot be parsed: {text} (an empty value is "
               f"written NAME:=\'\')", file=sys.stderr)
         return 2
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
+    handler = _interrupt if done is None else _note
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
     node = None
     reason = "shutdown"
+    code = 0
     try:
         try:
             node = factory()
@@ -84,7 +104,17 @@ def run_node(factory, startup_errors, name: str, argv=None, executor=None) -> in
             return 2
         ex = (executor or (lambda _n: rclpy.executors.SingleThreadedExecutor()))(node)
         ex.add_node(node)
-        spin(ex, logger=node.get_logger())
+        if done is None:
+            spin(ex, logger=node.get_logger())
+        else:
+            fut = done(node)
+            if spin_done(ex, fut):
+                reason = "done"
+                code = fut.result()
+                if hasattr(node, "on_done"):
+                    node.on_done()
+            else:
+                reason = "SIGINT" if _interrupted else "shutdown"
     except KeyboardInterrupt:
         reason = "SIGINT"
     except rclpy.executors.ExternalShutdownException:
@@ -100,7 +130,26 @@ def run_node(factory, startup_errors, name: str, argv=None, executor=None) -> in
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
-    return 0
+    return code
+
+
+def spin_done(executor, future, period: float = 0.25) -> bool:
+    """Spin until ``future`` is done (-> True), the context shuts down or a SIGINT
+    or SIGTERM came (-> False). Deviation from the obvious
+    spin_until_future_complete(future) without a timeout: rclpy 7.1.6's
+    EventsExecutor never returns from it (measured), so it is polled."""
+    import rclpy
+
+    while not future.done() and rclpy.ok() and not _interrupted:
+        executor.spin_until_future_complete(future, timeout_sec=period)
+    return future.done()
+
+
+def _note(signum, frame):
+    """SIGINT and SIGTERM for a node that ends by itself (``run_node(done=...)``):
+    remembered only; ``spin_done`` stops polling."""
+    global _interrupted
+    _interrupted = True
 
 
 def _interrupt(signum, frame):

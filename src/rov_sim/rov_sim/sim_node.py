@@ -32,7 +32,7 @@ from sensor_msgs.msg import JointState
 from rosgraph_msgs.msg import Clock
 
 from rov_description import cdr, contract, frames
-from rov_description.ros_params import (NamesUndeclared, qos_overrides, topic_qos, watch_parent,
+from rov_description.ros_params import (NamesUndeclared, qos_overrides, topic_qos,
                                         undeclared_overrides)
 from rov_description.vehicle import VehicleError, load_vehicle
 from rov_description.ros_params import StartupError
@@ -460,7 +460,15 @@ class SimNode(NamesUndeclared, Node):  # a run-time set of an unknown name is re
                 "control_steps": self.core.k, "final_time": self.plant.t,
                 "exit": self.exit_reason or "unknown"}
 
-    def write_stats(self):
+    def on_done(self):
+        """The run's end (node_main.run_node, ``done``): wait for the subscribers."""
+        self.flush()
+
+    def write_stats(self, reason: str = "done"):
+        """The stats file; a stop other than the run's end (``reason``: a signal, a
+        shutdown, node_main.run_node's) is recorded as exit 'sigint'."""
+        if reason != "done":
+            self.exit_reason = self.exit_reason or "sigint"
         path = self.cfg["stats_file"] if hasattr(self, "cfg") else ""
         if path:
             with open(path, "w") as fh:
@@ -532,60 +540,17 @@ def check_ros_args(argv) -> None:
 
 
 def main(argv=None):
-    import signal
+    """The node's process (rov_description.node_main.run_node, the loop every node
+    shares): the ROS arguments checked before rclpy.init (``check_ros_args``), the
+    executor of the ``executor`` parameter, polled until the run's end (``done``:
+    its exit code, after the subscribers have what was published) or a SIGINT or
+    SIGTERM (exit 0, the stats' exit 'sigint'); a start-up error is one line,
+    exit 2."""
+    from rov_description.node_main import run_node
 
-    from rclpy.signals import SignalHandlerOptions
-
-    watch_parent()   # started by a launcher: follow it (a kill -9 of it leaves no node)
-    try:
-        check_ros_args(sys.argv if argv is None else argv)
-        # SIGINT and SIGTERM only stop the loop below (stopped), never raise: rclpy's
-        # own handler shut the context down first and delivered the KeyboardInterrupt
-        # a moment later, so a Ctrl-C soon after the start gave an RCLError from the
-        # spin and then a KeyboardInterrupt inside write_stats (a traceback, exit 1)
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    except StartupError as exc:
-        print(f"sim_node: error: {exc}", file=sys.stderr)
-        return 2
-    except RuntimeError as exc:  # rcl refused the ROS arguments (RCLError)
-        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        print(f"sim_node: error: bad ROS arguments: {why}", file=sys.stderr)
-        return 2
-    node = None
-    code = 0
-    stopped: list[int] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda signum, frame: stopped.append(signum))
-    try:
-        try:
-            node = SimNode()
-        except StartupError as exc:
-            print(f"sim_node: error: {exc}", file=sys.stderr)
-            return 2
-        executor = make_executor(node.cfg["executor"])
-        executor.add_node(node)
-        # Deviation from the obvious spin_until_future_complete(done): rclpy 7.1.6's
-        # EventsExecutor never returns from it without a timeout (measured), so poll.
-        while not node.done.done() and rclpy.ok() and not stopped:
-            executor.spin_until_future_complete(node.done, timeout_sec=0.25)
-        if node.done.done():
-            code = node.exit_code
-            node.flush()
-        else:
-            node.exit_reason = node.exit_reason or "sigint"
-    except KeyboardInterrupt:
-        if node is not None:
-            node.exit_reason = node.exit_reason or "sigint"
-    except rclpy.executors.ExternalShutdownException:
-        if node is not None:
-            node.exit_reason = node.exit_reason or "sigint"
-    finally:
-        if node is not None:
-            node.write_stats()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return code
+    return run_node(SimNode, StartupError, "sim_node", argv,
+                    executor=lambda node: make_executor(node.cfg["executor"]),
+                    done=lambda node: node.done, check_args=check_ros_args)
 
 
 if __name__ == "__main__":
