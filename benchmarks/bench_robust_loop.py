@@ -278,8 +278,11 @@ def speed(jobs, graph=True, repeat=3, graph_s=10.0):
               f"{us_graph:.0f} us per control step of wall time, {g_cpu * 1e6:.0f} us of CPU "
               f"(all its processes, start-up included: an upper bound); the compiled robust "
               f"run: {us_c:.1f} us per step of wall time, {us_cc:.1f} us of CPU")
-        print(f"compiled robust run / lockstep graph: {us_graph / us_c:.0f}x on wall clock, "
-              f"{g_cpu * 1e6 / us_cc:.0f}x per CPU second (target >= 100x); load average "
+        print(f"compiled robust run / lockstep graph: {us_graph / us_c:.0f}x on wall clock "
+              f"(target >= 100x); the graph's wall per step / the compiled run's CPU per step "
+              f"{us_graph / us_cc:.0f}x; the graph's CPU per step with its start-up / the "
+              f"compiled CPU {g_cpu * 1e6 / us_cc:.0f}x (an overstatement: the start-up of its "
+              f"processes over {graph_s:g} s of steps); load average "
               f"{load0:.1f} before the graph run, {load1:.1f} after (1 min, 2 cores; the graph "
               f"is several processes, so on a loaded machine it gets more of the cores than "
               f"the one compiled process: the wall ratio is the quiet-machine one only at "
