@@ -121,32 +121,39 @@ def kf_predict(Pc, o, dt, qb):
 
 
 @njit
-def kf_update(Pc, o, rx, rv, yx, yv, k):
-    """The measurement update with innovation (yx, yv) and noise variances (rx,
-    rv): k (3) <- the correction of (x, v, b), P <- (I - K H) P (symmetrised).
-    False if the innovation covariance is not positive (nothing changed)."""
+def kf_update_n(Pc, o, n, rx, rv, yx, yv, k):
+    """The measurement update of an n-state DOF (x, v, b[, gamma]) from (x, v),
+    its covariance n x n at Pc[o:], with innovation (yx, yv) and noise variances
+    (rx, rv): k (n) <- the correction, P <- (I - K H) P (symmetrised), H = [I2 0].
+    False if the innovation covariance S is not positive (nothing changed)."""
     s00 = Pc[o] + rx
     s01 = Pc[o + 1]
-    s10 = Pc[o + 3]
-    s11 = Pc[o + 4] + rv
+    s10 = Pc[o + n]
+    s11 = Pc[o + n + 1] + rv
     det = s00 * s11 - s01 * s10
     if not det > 0.0:
         return False
     i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
-    K = np.empty(6)
-    for i in range(3):
-        p0, p1 = Pc[o + 3 * i], Pc[o + 3 * i + 1]
+    K = np.empty(2 * n)
+    for i in range(n):
+        p0, p1 = Pc[o + n * i], Pc[o + n * i + 1]
         K[2 * i] = p0 * i00 + p1 * i10
         K[2 * i + 1] = p0 * i01 + p1 * i11
         k[i] = K[2 * i] * yx + K[2 * i + 1] * yv
-    new = np.empty(9)
-    for i in range(3):
-        for j in range(3):
-            new[3 * i + j] = Pc[o + 3 * i + j] - K[2 * i] * Pc[o + j] - K[2 * i + 1] * Pc[o + 3 + j]
-    for i in range(3):
-        for j in range(3):
-            Pc[o + 3 * i + j] = 0.5 * (new[3 * i + j] + new[3 * j + i])
+    new = np.empty(n * n)
+    for i in range(n):
+        for j in range(n):
+            new[n * i + j] = Pc[o + n * i + j] - K[2 * i] * Pc[o + j] - K[2 * i + 1] * Pc[o + n + j]
+    for i in range(n):
+        for j in range(n):
+            Pc[o + n * i + j] = 0.5 * (new[n * i + j] + new[n * j + i])
     return True
+
+
+@njit
+def kf_update(Pc, o, rx, rv, yx, yv, k):
+    """The measurement update of a translational DOF (x, v, b): kf_update_n, n = 3."""
+    return kf_update_n(Pc, o, 3, rx, rv, yx, yv, k)
 
 
 def noise_floor(x: float) -> float:
@@ -203,27 +210,5 @@ def kf4_predict(Pc, o, dt, qb, qg, u):
 
 @njit
 def kf4_update(Pc, o, rx, rv, yx, yv, k):
-    """The measurement update of (x, v, b, gamma) from (x, v): k (4) <- the
-    correction, P <- (I - K H) P (symmetrised). False if S is not positive."""
-    s00 = Pc[o] + rx
-    s01 = Pc[o + 1]
-    s10 = Pc[o + 4]
-    s11 = Pc[o + 5] + rv
-    det = s00 * s11 - s01 * s10
-    if not det > 0.0:
-        return False
-    i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
-    K = np.empty(8)
-    for i in range(4):
-        p0, p1 = Pc[o + 4 * i], Pc[o + 4 * i + 1]
-        K[2 * i] = p0 * i00 + p1 * i10
-        K[2 * i + 1] = p0 * i01 + p1 * i11
-        k[i] = K[2 * i] * yx + K[2 * i + 1] * yv
-    new = np.empty(16)
-    for i in range(4):
-        for j in range(4):
-            new[4 * i + j] = Pc[o + 4 * i + j] - K[2 * i] * Pc[o + j] - K[2 * i + 1] * Pc[o + 4 + j]
-    for i in range(4):
-        for j in range(4):
-            Pc[o + 4 * i + j] = 0.5 * (new[4 * i + j] + new[4 * j + i])
-    return True
+    """The measurement update of a rotational DOF (x, v, b, gamma): kf_update_n, n = 4."""
+    return kf_update_n(Pc, o, 4, rx, rv, yx, yv, k)
