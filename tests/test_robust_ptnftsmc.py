@@ -15,7 +15,7 @@ from rov_description.kernels import P_DL
 from rov_description.model import VehicleModel
 from rov_control.controllers import (ControllerConfigError, Measurement, Reference,
                                      available_controllers, default_params, load_controller)
-from rov_control.controllers import robust_kernel as rk
+from rov_control.controllers import robust_plan as rp
 from rov_control.controllers import so3
 from rov_control.controllers.robust_ptnftsmc import InfeasibleTcError, RobustPTNFTSMC
 from rov_control.measurement import AttitudeUnwrapper, measurement_from_state
@@ -610,8 +610,8 @@ def test_smallest_feasible_tc_on_the_thrust_envelope():
     for d in (1.0, 3.0, 8.0):
         xi, xi_dot, parts = ctrl._errors(meas_of([d, 0.5 * d, 0.2 * d, 0.3, -0.2, 0.5],
                                                  np.zeros(6)), ref)
-        tmin = rk.tc_min(xi, xi_dot, parts, ctrl.model.P, ctrl._kv)
-        share = [rk.peak_share(T, xi, xi_dot, parts, ctrl.model.P, ctrl._kv, np.inf)
+        tmin = rp.tc_min(xi, xi_dot, parts, ctrl.model.P, ctrl._kv)
+        share = [rp.peak_share(T, xi, xi_dot, parts, ctrl.model.P, ctrl._kv, np.inf)
                  for T in (tmin, 0.9 * tmin)]
         assert cap * 0.97 <= share[0] <= cap < share[1]
         assert tmin > prev

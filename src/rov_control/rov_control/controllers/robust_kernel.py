@@ -1,6 +1,6 @@
 """robust_ptnftsmc's law, compiled: the slots of its constants and state, the
-errors on SO(3), the wrench's parts and the smallest feasible Tc (the step
-itself, over these, is robust_loop.robust_step).
+errors on SO(3) and the wrench's parts (the step itself, over these, is
+robust_loop.robust_step; the plan's smallest feasible Tc is robust_plan).
 
 The equations, their sources and the symbols are in robust_ptnftsmc.py's
 module docstring and docs/controllers.md ("robust_ptnftsmc", "The loop a real
@@ -8,7 +8,7 @@ vehicle gives"); robust_loop.robust_step writes them out on floats, so that one
 compiled call does the whole law: the Kalman filter over position, velocity and
 disturbance at the sample's time (robust_kalman), the state predictor over the commands already sent through
 the thrusters' lag, the errors on SO(3) (``errors``), the plan of the error
-profile with the smallest feasible Tc on the thrust envelope (``tc_min``), the
+profile with the smallest feasible Tc on the thrust envelope (robust_plan.tc_min), the
 sliding surface with its boundary layer, the body wrench of eq. (2)
 (``nu_dot_cmd``) and its bound onto the envelope
 (``rov_description.thrusters.alloc_kernel``, the allocation every node uses).
@@ -35,10 +35,6 @@ import numpy as np
 
 from rov_description.kernels import P_M, P_RW, P_WB, njit
 
-#: the planning grid of the smallest feasible Tc (s), log-spaced, then bisection to 1 %
-TC_GRID_LO, TC_GRID_HI, TC_GRID_N = 0.05, 2000.0, 48
-#: samples of the profile per horizon in the feasibility test
-PROFILE_SAMPLES = 129
 #: the scalar part of the error quaternion is floored at this value in G^-1 (so3.ETA_MIN)
 ETA_MIN = 0.2
 
@@ -370,114 +366,3 @@ def nu_dot_cmd(xi_dd, pa, Gi, linear_only, out):
     cx = (we1 * d2 - we2 * d1, we2 * d0 - we0 * d2, we0 * d1 - we1 * d0)
     for i in range(3):
         out[3 + i] = (Gi[i, 0] * r0 + Gi[i, 1] * r1 + Gi[i, 2] * r2) + tmp[i] - cx[i]
-
-
-# ---- the smallest feasible Tc (robust_parts.FeasibilityMixin) ---------------------------------
-@njit
-def peak_share(T, xi, xi_dot, pa, P, kv, stop):
-    """The largest share of the envelope the profile of duration T asks for: the
-    largest thruster force over the profile as a share of that thruster's limit
-    (forward or reverse; the minimum-norm allocation B^+ of the signed body wrench
-    M nu_dot + D(nu_r) nu_r + g(q) along the profile, nu the reference's body
-    velocity plus the profile's, the attitude held at the current one, nu_r the
-    linear part with current_bound added along the motion) for envelope
-    'thrusters'; for 'box' the largest per-axis demand M|nu_dot| + D(|nu|)|nu| +
-    |g|max (current_bound added on each linear axis) over tau_limit. An
-    estimate, not a bound (docs/controllers.md). Returns as soon as it exceeds
-    ``stop``."""
-    Tv = min(T, kv[K_TV])
-    w = kv[K_BLEND]
-    cur = kv[K_CUR]
-    R = pa[PA_R:PA_R + 9].reshape((3, 3))
-    thr = kv[K_THR] != 0.0
-    n = int(kv[K_NTHR])
-    _a, _b, _w, lo_o, hi_o, bp_o = _arr_slots(n)
-    peak = 0.0
-    g = np.empty(6)
-    _restoring(P, R, g)
-    xd, xdd = np.empty(6), np.empty(6)
-    vel, acc, need = np.empty(6), np.empty(6), np.empty(6)
-    tmp = np.empty(3)
-    m = PROFILE_SAMPLES - 1
-    for half in range(2):
-        hor = T if half == 0 else Tv
-        for k in range(PROFILE_SAMPLES):
-            t = hor * (k / m)
-            for j in range(6):
-                _x, xd[j], xdd[j] = profile(xi[j], xi_dot[j], T, Tv, t, w)
-            for j in range(3):
-                tmp[j] = pa[PA_VD + j] + xd[j]
-            _mT3(R, tmp, vel)
-            for j in range(3):
-                tmp[j] = pa[PA_AD + j] + xdd[j]
-            _mT3(R, tmp, acc)
-            for j in range(3):
-                vel[3 + j] = pa[PA_WD + j] + 2.0 * xd[3 + j]
-                acc[3 + j] = pa[PA_WDD + j] + 2.0 * xdd[3 + j]
-            if thr:
-                sp = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
-                sc = cur / max(sp, 1e-9)
-                for j in range(3):
-                    vel[j] = vel[j] + sc * vel[j]
-                for i in range(6):
-                    s = 0.0
-                    for j in range(6):
-                        s += P[P_M + 6 * i + j] * acc[j]
-                    need[i] = s + P[99 + i] * vel[i] + P[105 + i] * abs(vel[i]) * vel[i] + g[i]
-                for i in range(n):
-                    f = 0.0
-                    for j in range(6):
-                        f += kv[bp_o + 6 * i + j] * need[j]
-                    share = f / kv[hi_o + i] if f >= 0.0 else f / kv[lo_o + i]
-                    if not share <= peak:
-                        peak = share
-                        if not peak <= stop:
-                            return peak
-            else:
-                for j in range(6):
-                    vel[j] = abs(vel[j]) + (cur if j < 3 else 0.0)
-                    acc[j] = abs(acc[j])
-                for i in range(6):
-                    d = (kv[K_MD + i] * acc[i] + P[99 + i] * vel[i] + P[105 + i] * vel[i] ** 2
-                         + kv[K_GMAX + i])
-                    share = d / kv[K_TLIM + i]
-                    if not share <= peak:
-                        peak = share
-                        if not peak <= stop:
-                            return peak
-    return peak
-
-
-@njit
-def _fits(T, xi, xi_dot, pa, P, kv):
-    """Whether the profile of duration T fits the envelope with the feasibility
-    reserve: ``peak_share`` <= 1 - feasibility_reserve."""
-    cap = 1.0 - kv[K_RESERVE]
-    return peak_share(T, xi, xi_dot, pa, P, kv, cap) <= cap
-
-
-@njit
-def tc_min(xi, xi_dot, pa, P, kv):
-    """The smallest T (s) whose profile fits the envelope (``_fits``): on a log
-    grid of TC_GRID_N points from TC_GRID_LO to TC_GRID_HI, refined by bisection
-    to 1 %; inf if the reference alone (T -> inf) does not fit."""
-    lg0, lg1 = math.log(TC_GRID_LO), math.log(TC_GRID_HI)
-    m = TC_GRID_N - 1
-    if not _fits(TC_GRID_HI, xi, xi_dot, pa, P, kv):
-        return math.inf
-    last_bad = -1
-    for i in range(m - 1, -1, -1):   # the largest infeasible grid point
-        if not _fits(math.exp(lg0 + (lg1 - lg0) * (i / m)), xi, xi_dot, pa, P, kv):
-            last_bad = i
-            break
-    if last_bad < 0:
-        return TC_GRID_LO
-    lo = math.exp(lg0 + (lg1 - lg0) * (last_bad / m))
-    hi = TC_GRID_HI if last_bad + 1 == m else math.exp(lg0 + (lg1 - lg0) * ((last_bad + 1) / m))
-    while hi / lo > 1.01:
-        mid = math.sqrt(lo * hi)
-        if _fits(mid, xi, xi_dot, pa, P, kv):
-            hi = mid
-        else:
-            lo = mid
-    return hi

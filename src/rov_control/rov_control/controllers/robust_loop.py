@@ -25,7 +25,8 @@ from .robust_kernel import (H_W, K_AGE, K_BLEND, K_DBAR_F, K_DBAR_M, K_DLIM, K_E
                             S_REACH, S_SIGMA, S_T, S_T0, S_TAUA, S_TCMIN, S_TIME, S_TLAST,
                             S_TM_LAST, S_TREL, S_TV_PLAN, S_V, S_VF, S_WF, SW_SAT, SW_TANH,
                             _G_inv, _M6, _arr_slots, _m3, _mT3, _n_of, _quat_mul, _quat_R,
-                            _rotvec_quat, errors, nu_dot_cmd, profile, tc_min)
+                            _rotvec_quat, errors, nu_dot_cmd, profile)
+from .robust_plan import tc_min
 
 #: s, the predictor's longest sub-step (semi-implicit Euler on the nominal model)
 PREDICT_STEP = 0.01

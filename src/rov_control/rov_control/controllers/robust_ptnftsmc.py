@@ -104,6 +104,7 @@ from rov_description.frames import euler_to_quat
 from . import robust_kalman as rkf
 from . import robust_kernel as rk
 from . import robust_loop as rl
+from . import robust_plan as rp
 from .base import SWITCHING, ControlOutput, Controller, ControllerConfigError, LawNonFinite, _inputs
 from .robust_params import PARAMS, ArrayParam  # noqa: F401  (ArrayParam: part of the API)
 from .robust_parts import _axis_reach, _profile_eval  # noqa: F401  (_profile_eval: the API)
@@ -388,9 +389,9 @@ class RobustPTNFTSMC(Controller):
         'box', the per-axis demand within (1 - feasibility_reserve) tau_limit); inf
         if the reference alone (T -> inf) does not fit. Estimated on a log grid
         of T from 0.05 s to 2000 s (48 points), then refined by bisection to 1 %
-        (robust_kernel.tc_min)."""
+        (robust_plan.tc_min)."""
         xi, xi_dot, pa = self._errors(meas, ref)
-        return float(rk.tc_min(xi, xi_dot, pa, self.model.P, self._kv))
+        return float(rp.tc_min(xi, xi_dot, pa, self.model.P, self._kv))
 
     def _errors(self, meas, ref):
         """(xi, xi_dot, parts) of a sample, the pose carried kinematically by the
