@@ -34,9 +34,11 @@ thousand realistic as shipped (50 Hz / 20 ms), robust_ptnftsmc only, --runs
 speed    one robust run's CPU time by the compiled loop and by the Python
          step loop (the same compiled law), beside a paper law's compiled run;
          the compiled robust run against the lockstep graph running the same
-         experiment (control steps per second, one script); the 1,000 x 60 s
-         wall time at the measured rate on --jobs processes (extrapolated,
-         printed as such)
+         experiment (60 s, robust_ptnftsmc) in one script: CPU to CPU (the
+         graph's: every process of it, the launcher/recorder, the fork server
+         and the three nodes, from /proc/<pid>/stat over its steady state, sim
+         time 5 s to 55 s; start-up and shutdown excluded) and wall to wall per
+         control step, with the load average
 
 Printed per condition and controller: success (||e_xyz|| <= 0.05 m and the
 geodesic attitude error <= 0.05 rad from T_conv to the end, for >= 10 s:
@@ -143,6 +145,21 @@ def conditions_for(parts, rates, latencies, base):
     return out
 
 
+def warm(runs):
+    """One 0.5 s run of each controller's first run in ``runs``, as a batch worker runs
+    it (``batch.run._run_one``: the compiled loop and the metrics' kernels)."""
+    from rov_bringup.batch.run import _run_one
+    from rov_bringup.experiment.record import resolved_gains
+    from rov_bringup.experiment.spec import with_overrides
+
+    seen = set()
+    for label, exp in runs:
+        if exp["controller"] not in seen:
+            seen.add(exp["controller"])
+            short = with_overrides(exp, {"duration": 0.5})
+            _run_one(label, short, resolved_gains(short), None, "", bag=False)
+
+
 def _q(v, f=np.median):
     v = [x for x in v if x is not None and math.isfinite(x)]
     return f(v) if v else None
@@ -151,7 +168,7 @@ def _q(v, f=np.median):
 def report(results, metas, exps, f_max, verbose=False):
     from rov_bringup.analysis.montecarlo import (after_conv, peak_thrust, saturation_s, success,
                                                  t_conv_rel)
-    rows = {}
+    rows, side = {}, {}
     for res, meta in zip(results, metas):
         ctrl = res.label.split("/")[1]
         rows.setdefault((meta["condition"], ctrl), []).append(res)
@@ -160,7 +177,10 @@ def report(results, metas, exps, f_max, verbose=False):
           "(median, max) | at a limit (median s) | errors |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for (cond, ctrl), rs in rows.items():
-        rr = [{"ok": r.ok, "metrics": r.metrics, "tc": exps[r.label].get("tc")} for r in rs]
+        # the Tc of the run's gains (run_task's "tc"; None for NFTSMC and FTSMC, which
+        # have none), not the experiment's field, which every experiment carries
+        rr = [{"ok": r.ok, "metrics": r.metrics,
+               "tc": (r.info if hasattr(r, "info") else vars(r)).get("tc")} for r in rs]
         n = len(rr)
         k = sum(success(r) for r in rr)
         rel = [t_conv_rel(r) for r in rr]
@@ -186,47 +206,144 @@ def report(results, metas, exps, f_max, verbose=False):
               + (f"{att:.4f} rad" if att is not None else "—") + " | "
               + (f"{np.median(pk):.2f}, {max(pk):.2f}" if pk else "—") + " | "
               + (f"{sat:.1f}" if sat is not None else "—") + f" | {err} |")
+        side[cond, ctrl] = (f"{k}/{n}" + (f", in [0.8, 1] {inside}/{n}" if has_tc else "")
+                            + (f", {pos * 100:.2f} cm / {att:.4f} rad" if pos is not None
+                               else "")
+                            + (f", at a limit {sat:.1f} s" if sat is not None else ""))
+    ctrls = list(dict.fromkeys(c for _k, c in rows))
+    if len(ctrls) > 1:   # the same draws side by side: success, T_conv/Tc, steady RMS, limit
+        print()
+        print("| condition | " + " | ".join(ctrls) + " |")
+        print("|---|" + "---|" * len(ctrls))
+        for cond in dict.fromkeys(k for k, _c in rows):
+            print(f"| {cond} | " + " | ".join(side.get((cond, c), "—") for c in ctrls) + " |")
     sys.stdout.flush()
 
 
 _GRAPH = r"""
-import json, sys, tempfile
+import json, os, sys, tempfile, time
 from pathlib import Path
 from rov_bringup.experiment.spec import load_experiment, with_overrides
 from rov_bringup.graph.run import run_graph
-exp = with_overrides(load_experiment("realistic"), {"duration": float(sys.argv[1]),
+
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+def tree_cpu():
+    # {pid: (comm, CPU s)} of this process (the launcher and recorder) and every process
+    # below it (the fork server and the nodes it forked): /proc/<pid>/stat's utime + stime
+    kids, stat = {}, {}
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            raw = open(f"/proc/{d}/stat").read()
+        except OSError:
+            continue
+        comm = raw[raw.index("(") + 1:raw.rindex(")")]
+        f = raw[raw.rindex(")") + 2:].split()
+        kids.setdefault(int(f[1]), []).append(int(d))   # f[1]: ppid
+        stat[int(d)] = (comm, (int(f[11]) + int(f[12])) / TICK)   # utime, stime
+    out, todo = {}, [os.getpid()]
+    while todo:
+        p = todo.pop()
+        if p in stat:
+            out[p] = (name(p, stat[p][0]), stat[p][1])
+        todo.extend(kids.get(p, ()))
+    return out
+
+
+def name(pid, comm):
+    # a node's module (``python -m rov_sim.sim_node ...``: the fork server's title for it)
+    if pid == os.getpid():
+        return "launcher+recorder"
+    try:
+        argv = open(f"/proc/{pid}/cmdline").read().replace("\0", " ").split()
+    except OSError:
+        return comm
+    if "-m" in argv[:-1]:
+        return argv[argv.index("-m") + 1].rsplit(".", 1)[-1]
+    return "fork_server" if any("forkserver" in a for a in argv) else comm
+
+
+class Window:
+    # run_graph's progress object: update(sim_t) every 0.05 s of the run's polling loop
+    # with the latest recorded /clock. The CPU of the graph's processes is sampled once
+    # sim time passes ``start`` and again at the last update before ``end``: the
+    # steady state, start-up (imports, discovery, the kernels' cache load) and shutdown
+    # excluded.
+    def __init__(self, start, end):
+        self.start, self.end, self.a, self.b = start, end, None, None
+
+    def update(self, sim_t):
+        if self.a is None and sim_t >= self.start:
+            self.a = (time.monotonic(), sim_t, tree_cpu())
+        elif self.a is not None and sim_t <= self.end:
+            self.b = (time.monotonic(), sim_t, tree_cpu())
+
+    def done(self):
+        pass
+
+
+duration = float(sys.argv[1])
+exp = with_overrides(load_experiment("realistic"), {"duration": duration,
                                                     "controller": "robust_ptnftsmc"})
-res = run_graph(exp, Path(tempfile.mkdtemp(prefix="bench_robust_graph_")) / "run", "bench")
+win = Window(float(sys.argv[2]), duration - float(sys.argv[2]))
+res = run_graph(exp, Path(tempfile.mkdtemp(prefix="bench_robust_graph_")) / "run", "bench",
+                progress=win)
+w = None
+if win.a is not None and win.b is not None:
+    (wa, sa, ca), (wb, sb, cb) = win.a, win.b
+    both = sorted(set(ca) & set(cb))
+    w = {"wall_s": wb - wa, "sim_s": sb - sa,
+         "cpu_s": {f"{cb[p][0]}[{p}]": cb[p][1] - ca[p][1] for p in both},
+         "left_out": sorted(f"{c[p][0]}[{p}]" for c in (ca, cb) for p in set(c) - set(both))}
 print(json.dumps({"ok": res.ok, "message": res.message, "phases": res.phases,
-                  "control_period": exp["control_period"]}))
+                  "control_period": exp["control_period"], "window": w}))
 """
 
 
-def graph_rate(duration):
+def graph_rate(duration, skip):
     """The lockstep graph running realistic with robust_ptnftsmc (rov_bringup.graph.run,
-    as ``rov-bringup run`` starts it, in its own process) -> (control steps per second
-    of wall time between its first /clock and the simulator's end, CPU seconds of
-    that process and every node it waited for, start and end included, per control
-    step: an upper bound of the graph's CPU per step)."""
+    as ``rov-bringup run`` starts it, in its own process) -> dict: its control steps
+    per second of wall time between its first /clock and the simulator's end
+    (``sps``), and over the steady-state window from ``skip`` s of sim time to
+    ``skip`` s before the end: wall and CPU per control step (``wall_us``,
+    ``cpu_us``: the CPU of the launcher/recorder process and every process below
+    it, the fork server and the three nodes, from /proc/<pid>/stat), per process
+    (``cpu_by``); start-up and shutdown are outside the window. Also the
+    start-to-end CPU of that process tree per step (``cpu_all_us``, from
+    getrusage: start-up included, an upper bound)."""
     import json
     import resource
     import subprocess
     c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    r = subprocess.run([sys.executable, "-c", _GRAPH, str(duration)], capture_output=True,
-                       text=True, timeout=600)
+    r = subprocess.run([sys.executable, "-c", _GRAPH, str(duration), str(skip)],
+                       capture_output=True, text=True, timeout=900)
     c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    out = json.loads(r.stdout.strip().splitlines()[-1])
+    try:
+        out = json.loads(r.stdout.strip().splitlines()[-1])
+    except (IndexError, ValueError):
+        raise RuntimeError(f"graph run failed (exit {r.returncode}): {r.stderr[-800:]}") from None
     ph = out["phases"] or {}
-    if "sim_done" not in ph or "first_clock" not in ph:
+    if "sim_done" not in ph or "first_clock" not in ph or out["window"] is None:
         raise RuntimeError(f"graph run failed: {out['message']}")
     if not out["ok"]:   # e.g. the recorder lost messages on a loaded machine: the nodes ran
         print(f"note: the graph run reported: {out['message'][:160]}")
-    steps = int(round(duration / out["control_period"]))
+    cp = out["control_period"]
+    steps = int(round(duration / cp))
+    w = out["window"]
+    w_steps = w["sim_s"] / cp
     cpu = (c1.ru_utime + c1.ru_stime) - (c0.ru_utime + c0.ru_stime)
-    return steps / (ph["sim_done"] - ph["first_clock"]), cpu / steps
+    return {"sps": steps / (ph["sim_done"] - ph["first_clock"]),
+            "wall_us": w["wall_s"] / w_steps * 1e6,
+            "cpu_us": sum(w["cpu_s"].values()) / w_steps * 1e6,
+            "cpu_by": {k: v / w_steps * 1e6 for k, v in w["cpu_s"].items()},
+            "window": (w["sim_s"], w_steps, w["wall_s"]), "left_out": w["left_out"],
+            "cpu_all_us": cpu / steps * 1e6}
 
 
-def speed(jobs, graph=True, repeat=3, graph_s=10.0):
+def speed(jobs, graph=True, repeat=3, graph_s=60.0, graph_skip=5.0):
     """One 60 s robust run of realistic: CPU by the compiled loop and by the Python
     step loop (the same compiled law in both; digests compared), beside a paper
     law's compiled run; the lockstep graph's control steps per second against the
@@ -235,8 +352,9 @@ def speed(jobs, graph=True, repeat=3, graph_s=10.0):
     Every compiled figure is after a warm-up run in this process (numba's on-disk
     cache loaded, the kernels dispatched once), which is excluded and said so: it
     is paid once per process (a batch worker pays it once for all its runs), and
-    the graph's own start-up is excluded the same way (its rate is counted from
-    its first /clock). The compiled run is timed ``repeat`` times (median)."""
+    the graph's own start-up is excluded the same way (its CPU and wall per step
+    are counted over sim time ``graph_skip`` to ``graph_s - graph_skip``:
+    ``graph_rate``). The compiled run is timed ``repeat`` times (median)."""
     from rov_bringup.experiment.record import resolved_gains
     from rov_bringup.experiment.spec import with_overrides
     from rov_bringup.step import loop
@@ -269,24 +387,27 @@ def speed(jobs, graph=True, repeat=3, graph_s=10.0):
           f"(the first 1 s run in this process: {rc[4]:.2f} s wall, the JIT cache load)")
     if graph:
         load0 = os.getloadavg()[0]
-        g_sps, g_cpu = graph_rate(graph_s)
+        g = graph_rate(graph_s, graph_skip)
         load1 = os.getloadavg()[0]
-        us_graph = 1e6 / g_sps
         us_c, us_cc = rc[1] / rc[3] * 1e6, rc[0] / rc[3] * 1e6
-        print(f"lockstep graph (realistic, robust_ptnftsmc, {graph_s:g} s, run_graph, control "
-              f"steps between the first /clock and the simulator done): {g_sps:.0f} steps/s = "
-              f"{us_graph:.0f} us per control step of wall time, {g_cpu * 1e6:.0f} us of CPU "
-              f"(all its processes, start-up included: an upper bound); the compiled robust "
-              f"run: {us_c:.1f} us per step of wall time, {us_cc:.1f} us of CPU")
-        print(f"compiled robust run / lockstep graph: {us_graph / us_c:.0f}x on wall clock "
-              f"(target >= 100x); the graph's wall per step / the compiled run's CPU per step "
-              f"{us_graph / us_cc:.0f}x; the graph's CPU per step with its start-up / the "
-              f"compiled CPU {g_cpu * 1e6 / us_cc:.0f}x (an overstatement: the start-up of its "
-              f"processes over {graph_s:g} s of steps); load average "
-              f"{load0:.1f} before the graph run, {load1:.1f} after (1 min, 2 cores; the graph "
-              f"is several processes, so on a loaded machine it gets more of the cores than "
-              f"the one compiled process: the wall ratio is the quiet-machine one only at "
-              f"load < 2)")
+        sim_w, n_w, wall_w = g["window"]
+        print(f"lockstep graph (realistic, robust_ptnftsmc, a {graph_s:g} s run by run_graph in "
+              f"its own process): {g['sps']:.0f} control steps/s from its first /clock to the "
+              f"simulator's end; steady state, sim time {graph_skip:g} s to "
+              f"{graph_s - graph_skip:g} s ({n_w:.0f} steps in {wall_w:.1f} s of wall time; "
+              f"start-up and shutdown excluded): {g['wall_us']:.0f} us of wall time and "
+              f"{g['cpu_us']:.0f} us of CPU per control step, all its processes ("
+              + ", ".join(f"{k} {v:.0f}" for k, v in sorted(g["cpu_by"].items(),
+                                                          key=lambda kv: -kv[1]))
+              + " us)" + (f"; not in both samples, left out: {', '.join(g['left_out'])}"
+                          if g["left_out"] else "")
+              + f"; start to end, start-up included: {g['cpu_all_us']:.0f} us of CPU per step")
+        print(f"the compiled robust run (this process, warm-up excluded): {us_cc:.1f} us of CPU "
+              f"and {us_c:.1f} us of wall time per control step")
+        print(f"compiled robust run / lockstep graph, steady state: {g['cpu_us'] / us_cc:.0f}x "
+              f"CPU to CPU, {g['wall_us'] / us_c:.0f}x on wall clock (target >= 100x); load "
+              f"average {load0:.1f} before the graph run, {load1:.1f} after (1 min, 2 cores, "
+              f"shared)")
 
 
 def main(argv=None):
@@ -297,12 +418,17 @@ def main(argv=None):
     ap.add_argument("--parts", default="grid,current,speed")
     ap.add_argument("--rates", default="10,20,50")
     ap.add_argument("--latencies", default="0.02,0.08,0.15")
+    ap.add_argument("--only", metavar="NAMES",
+                    help="run only these conditions of --parts (comma-separated names as "
+                         "printed, e.g. 50Hz_20ms,10Hz_150ms)")
     ap.add_argument("--verbose", action="store_true", help="one line per run on stderr")
     ap.add_argument("--no-graph", action="store_true", help="speed: skip the lockstep graph run")
     ap.add_argument("--out", help="keep the runs' results here (default: a temporary folder)")
     ap.add_argument("--report-partial", metavar="DIR",
                     help="report the runs already in DIR/results.jsonl (a study cut short) "
-                         "with the same arguments, and run nothing")
+                         "with the same arguments, and run nothing; DIR,DIR,...: the runs of "
+                         "several studies together (e.g. robust_ptnftsmc's and the paper "
+                         "laws', run apart on the same draws)")
     a = ap.parse_args(argv)
     if a.runs < 1 or a.jobs < 1:
         ap.error("--runs and --jobs must be >= 1")
@@ -316,13 +442,23 @@ def main(argv=None):
                                 voltage=base["actuators"]["voltage"] or None).f_max[0])
     conds = conditions_for(parts, [float(x) for x in a.rates.split(",")],
                            [float(x) for x in a.latencies.split(",")], base)
+    if a.only:
+        names = a.only.split(",")
+        unknown = sorted(set(names) - {c[0] for c in conds})
+        if unknown:
+            ap.error(f"--only {','.join(unknown)}: not a condition of --parts {a.parts} "
+                     f"(these are: {', '.join(c[0] for c in conds)})")
+        conds = [c for c in conds if c[0] in names]
     if conds:
         runs, metas = runs_of(a.runs, a.controllers.split(","), conds)
         if a.report_partial:
             from types import SimpleNamespace
 
             from rov_bringup.batch.results import read_results
-            res = [SimpleNamespace(**d) for d in read_results(Path(a.report_partial))]
+            res = [SimpleNamespace(**d) for d in read_results(Path(a.report_partial))
+                   ] if "," not in a.report_partial else [
+                SimpleNamespace(**d) for part in a.report_partial.split(",")
+                for d in read_results(Path(part))]
             keep = {r.label for r in res}
             pairs = [(r, m) for r, m in zip(runs, metas) if r[0] in keep]
             by = {r.label: r for r in res}
@@ -332,6 +468,17 @@ def main(argv=None):
             return
         print(f"{len(runs)} runs ({len(conds)} conditions x {a.controllers} x {a.runs} draws), "
               f"{a.jobs} processes; the machine is shared", flush=True)
+        if a.jobs > 1:
+            # numba's on-disk cache is keyed by the sources: after a change, each of the
+            # workers would compile the same kernels at once (minutes of CPU each). One
+            # short run per controller here compiles or loads them once; the workers then
+            # load the cache. Printed apart, not in the batch's wall time.
+            w0 = time.monotonic()
+            warm(runs)
+            print(f"kernels compiled or loaded in this process first (one 0.5 s run per "
+                  f"controller, so the {a.jobs} workers load numba's cache instead of each "
+                  f"compiling): {time.monotonic() - w0:.1f} s, not in the figures below",
+                  flush=True)
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(a.out) if a.out else Path(tmp) / "out"
             import resource
