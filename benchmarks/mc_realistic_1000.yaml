@@ -3,9 +3,9 @@
 # suite R's tuning, 334 drawn conditions each (drawn as in mc_realistic_200.yaml, another seed), metrics
 # only, every run on the compiled step. Run on both engines, digests compared:
 #   python benchmarks/bench_montecarlo.py --sweep benchmarks/mc_realistic_1000.yaml --engines local,dask
-# robust_ptnftsmc is not in it: its law is numpy (the Python step, 0.9-1.4 s a 60 s run
-# on 16 Dec against 0.11 s compiled), and this benchmark measures the compiled step;
-# mc_realistic_200_robust.yaml is its Monte Carlo.
+# robust_ptnftsmc is not in it (its law is compiled too and runs in the compiled loop);
+# mc_realistic_200_robust.yaml and benchmarks/bench_robust_loop.py are its Monte Carlos.
+# Success is judged on the ball (docs/montecarlo.md gives the counts, beside the box's).
 name: mc_realistic_1000
 base: realistic
 mode: zip
