@@ -221,7 +221,7 @@ def report(results, metas, exps, f_max, verbose=False):
 
 
 _GRAPH = r"""
-import json, os, sys, tempfile, time
+import json, os, shutil, sys, tempfile, time
 from pathlib import Path
 from rov_bringup.experiment.spec import load_experiment, with_overrides
 from rov_bringup.graph.run import run_graph
@@ -289,8 +289,11 @@ duration = float(sys.argv[1])
 exp = with_overrides(load_experiment("realistic"), {"duration": duration,
                                                     "controller": "robust_ptnftsmc"})
 win = Window(float(sys.argv[2]), duration - float(sys.argv[2]))
-res = run_graph(exp, Path(tempfile.mkdtemp(prefix="bench_robust_graph_")) / "run", "bench",
-                progress=win)
+tmp = tempfile.mkdtemp(prefix="bench_robust_graph_")
+try:
+    res = run_graph(exp, Path(tmp) / "run", "bench", progress=win)
+finally:
+    shutil.rmtree(tmp, ignore_errors=True)   # the run's bag and logs: not kept
 w = None
 if win.a is not None and win.b is not None:
     (wa, sa, ca), (wb, sb, cb) = win.a, win.b
@@ -460,10 +463,15 @@ def main(argv=None):
                 SimpleNamespace(**d) for part in a.report_partial.split(",")
                 for d in read_results(Path(part))]
             keep = {r.label for r in res}
-            pairs = [(r, m) for r, m in zip(runs, metas) if r[0] in keep]
+            # whole draws only: draws 0..k-1, each run of every condition and controller
+            # present (the runs go in draw-major order, so a study cut short has them)
+            k = next((m["draw"] for r, m in zip(runs, metas) if r[0] not in keep), a.runs)
+            pairs = [(r, m) for r, m in zip(runs, metas) if r[0] in keep and m["draw"] < k]
             by = {r.label: r for r in res}
             res = [by[r[0]] for r, _m in pairs]
-            print(f"partial report: {len(res)} of {len(runs)} runs in {a.report_partial}")
+            print(f"partial report: draws 0-{k - 1} of every condition and controller, "
+                  f"{len(res)} of {len(runs)} runs ({len(keep) - len(res)} runs of later "
+                  f"draws in {a.report_partial} left out)")
             report(res, [m for _r, m in pairs], dict(runs), f_max, a.verbose)
             return
         print(f"{len(runs)} runs ({len(conds)} conditions x {a.controllers} x {a.runs} draws), "
