@@ -1,7 +1,10 @@
 """robust_ptnftsmc's Kalman filter (controllers/robust_kalman.py) and the loop it
-serves: the covariance steps are the textbook ones, the noise comes from the
-run, the disturbance estimate finds a constant wrench on the delayed loop, and
-the 10 Hz / 150 ms realistic run converges within its Tc."""
+serves: the covariance steps are the textbook ones (the wave oscillator's the
+exact discretisation), the noise, the wave frequency and the current come from
+the run, the disturbance estimate finds a constant wrench on the delayed loop,
+the wave oscillators and the current model hold the 0.5 m/s current with twice
+the waves at 10 Hz / 150 ms, and the 10 Hz / 150 ms realistic run converges
+within its Tc."""
 import math
 
 import numpy as np
@@ -20,8 +23,8 @@ def _spd(rng):
 
 
 def test_covariance_prediction_and_update_are_the_textbook_kalman_steps():
-    """kf_predict is F P F^T + Q of the white-jerk model (Brown & Hwang), kf_update
-    the update with H = [[1,0,0],[0,1,0]]: K = P H^T (H P H^T + R)^-1, the
+    """kf_predict_n (n = 3) is F P F^T + Q of the white-jerk model (Brown & Hwang),
+    kf_update_n the update with H = [[1,0,0],[0,1,0]]: K = P H^T (H P H^T + R)^-1, the
     correction K y, P <- (I - K H) P, on random covariances."""
     rng = np.random.default_rng(3)
     for _ in range(20):
@@ -33,13 +36,13 @@ def test_covariance_prediction_and_update_are_the_textbook_kalman_steps():
                            [dt ** 3 / 6, dt ** 2 / 2, dt]])
         Pc = np.zeros(12)
         Pc[3:] = P0.ravel()
-        rkf.kf_predict(Pc, 3, dt, qb)
+        rkf.kf_predict_n(Pc, 3, 3, dt, qb, 0.0, 0.0, 0.0, 0.0)
         Pp = F @ P0 @ F.T + Q
         assert np.allclose(Pc[3:].reshape(3, 3), Pp, rtol=1e-12, atol=1e-12)
         rx, rv = rng.uniform(1e-4, 1e-2, 2)
         y = rng.normal(size=2)
         k = np.empty(3)
-        assert rkf.kf_update(Pc, 3, rx, rv, y[0], y[1], k)
+        assert rkf.kf_update_n(Pc, 3, 3, rx, rv, y[0], y[1], k)
         H = np.array([[1.0, 0, 0], [0, 1.0, 0]])
         K = Pp @ H.T @ np.linalg.inv(H @ Pp @ H.T + np.diag([rx, rv]))
         assert np.allclose(k, K @ y, rtol=1e-10, atol=1e-12)
@@ -47,7 +50,7 @@ def test_covariance_prediction_and_update_are_the_textbook_kalman_steps():
 
 
 def test_the_rotational_filter_with_its_effectiveness_state_is_the_textbook_one():
-    """kf4_predict / kf4_update over (x, v, b, gamma) with v' = (1 + gamma) u + b:
+    """kf_predict_n / kf_update_n (n = 4) over (x, v, b, gamma) with v' = (1 + gamma) u + b:
     F = [[1, dt, dt^2/2, u dt^2/2], [0, 1, dt, u dt], [0, 0, 1, 0], [0, 0, 0, 1]],
     Q the white-jerk block plus qg dt on gamma, the same update with H = [I 0]."""
     rng = np.random.default_rng(4)
@@ -63,17 +66,91 @@ def test_the_rotational_filter_with_its_effectiveness_state_is_the_textbook_one(
                                    [dt ** 3 / 6, dt ** 2 / 2, dt]])
         Q[3, 3] = qg * dt
         Pc = P0.ravel().copy()
-        rkf.kf4_predict(Pc, 0, dt, qb, qg, u)
+        rkf.kf_predict_n(Pc, 0, 4, dt, qb, qg, u, 0.0, 0.0)
         Pp = F @ P0 @ F.T + Q
         assert np.allclose(Pc.reshape(4, 4), Pp, rtol=1e-10, atol=1e-12)
         rx, rv = rng.uniform(1e-4, 1e-2, 2)
         y = rng.normal(size=2)
         k = np.empty(4)
-        assert rkf.kf4_update(Pc, 0, rx, rv, y[0], y[1], k)
+        assert rkf.kf_update_n(Pc, 0, 4, rx, rv, y[0], y[1], k)
         H = np.hstack([np.eye(2), np.zeros((2, 2))])
         K = Pp @ H.T @ np.linalg.inv(H @ Pp @ H.T + np.diag([rx, rv]))
         assert np.allclose(k, K @ y, rtol=1e-9, atol=1e-12)
         assert np.allclose(Pc.reshape(4, 4), (np.eye(4) - K @ H) @ Pp, rtol=1e-9, atol=1e-12)
+
+
+def test_the_wave_oscillator_is_the_exact_discretisation_of_its_model():
+    """With the wave oscillator (n = 5: x, v, b, c1, c2; n = 6 with gamma before
+    it), x' = v, v' = b [+ gamma u] + c1, c1' = om c2, c2' = -om c1: kf_predict_n's
+    F is expm(A dt) of that model (scipy), Q the white-jerk block, qg dt on gamma
+    and qs dt on each oscillator state; osc_advance carries the mean by F's
+    oscillator block; om = 0 leaves the oscillator uncoupled and without noise."""
+    from scipy.linalg import expm
+    rng = np.random.default_rng(5)
+    for n in (5, 6):
+        for _ in range(10):
+            a = rng.normal(size=(n, n))
+            P0 = a @ a.T + 0.1 * np.eye(n)
+            dt, qb, qg, u = rng.uniform(0.01, 0.2), rng.uniform(0.1, 10), rng.uniform(0, 1e-3), rng.normal()
+            om, qs = rng.uniform(0.2, 3.0), rng.uniform(0.01, 1.0)
+            c = n - 2
+            A = np.zeros((n, n))
+            A[0, 1], A[1, 2], A[1, c] = 1.0, 1.0, 1.0
+            if n == 6:
+                A[1, 3] = u
+            A[c, c + 1], A[c + 1, c] = om, -om
+            F = expm(A * dt)
+            Q = np.zeros((n, n))
+            Q[:3, :3] = qb * np.array([[dt ** 5 / 20, dt ** 4 / 8, dt ** 3 / 6],
+                                       [dt ** 4 / 8, dt ** 3 / 3, dt ** 2 / 2],
+                                       [dt ** 3 / 6, dt ** 2 / 2, dt]])
+            if n == 6:
+                Q[3, 3] = qg * dt
+            Q[c, c] = Q[c + 1, c + 1] = qs * dt
+            Pc = P0.ravel().copy()
+            rkf.kf_predict_n(Pc, 0, n, dt, qb, qg, u, om, qs)
+            assert np.allclose(Pc.reshape(n, n), F @ P0 @ F.T + Q, rtol=1e-9, atol=1e-12)
+            c1, c2 = rng.normal(size=2)
+            assert np.allclose(rkf.osc_advance(c1, c2, om, dt), F[c:, c:] @ [c1, c2], rtol=1e-12)
+        # om = 0: F without the oscillator's coupling, Q without its noise
+        A0 = np.zeros((n, n))
+        A0[0, 1], A0[1, 2] = 1.0, 1.0
+        F0 = expm(A0 * 0.1)
+        Q0 = np.zeros((n, n))
+        Q0[:3, :3] = np.array([[0.1 ** 5 / 20, 0.1 ** 4 / 8, 0.1 ** 3 / 6],
+                               [0.1 ** 4 / 8, 0.1 ** 3 / 3, 0.1 ** 2 / 2],
+                               [0.1 ** 3 / 6, 0.1 ** 2 / 2, 0.1]])
+        Pc = P0.ravel().copy()
+        rkf.kf_predict_n(Pc, 0, n, 0.1, 1.0, 0.0, 0.0, 0.0, 0.5)
+        assert np.allclose(Pc.reshape(n, n), F0 @ P0 @ F0.T + Q0, rtol=1e-9, atol=1e-12)
+
+
+def test_the_wave_frequency_and_the_current_come_from_the_run():
+    """gains_from_run gives the Kalman filter's wave oscillators the run's
+    disturbance.frequency_hz where its amplitude is > 0 and the frequency below a
+    quarter of the sampling rate (the NED force DOFs that of the strongest body
+    force axis), and the model its water current (disturbance.current_ned); the
+    experiment's own gains win."""
+    from rov_bringup.experiment.record import resolved_gains
+    exp = _realistic(10.0, 0.15)
+    g = resolved_gains(exp)
+    assert g["wave_frequency"] == [0.125] * 6
+    assert g["water_current"] == exp["disturbance"]["current_ned"]
+    d = dict(exp["disturbance"], amplitude=[1.0, 4.0, 0.0, 0.0, 0.3, 0.1],
+             frequency_hz=[0.2, 0.5, 0.1, 0.1, 3.0, 1.0])
+    g = resolved_gains(_realistic(10.0, 0.15, disturbance=d))
+    # forces: the strongest (sway, 0.5 Hz); roll none (amplitude 0); pitch's 3 Hz is
+    # above a quarter of the 10 Hz sampling
+    assert g["wave_frequency"] == [0.5, 0.5, 0.5, 0.0, 0.0, 1.0]
+    own = resolved_gains(_realistic(10.0, 0.15, gains={"wave_frequency": [0.0] * 6,
+                                                      "water_current": [0.0] * 3}))
+    assert own["wave_frequency"] == [0.0] * 6 and own["water_current"] == [0.0] * 3
+    from rov_control.controllers import default_params
+    from rov_description import load_vehicle
+    from rov_description.model import VehicleModel
+    c = RobustPTNFTSMC(VehicleModel(load_vehicle()), {**default_params(NAME), **g})
+    assert np.allclose(c._kv[rk.K_OM:rk.K_OM + 6], 2 * np.pi * np.array(g["wave_frequency"]))
+    assert c._kv[rk.K_HAS_VC] == 1.0
 
 
 def _realistic(rate, latency, **over):
@@ -159,3 +236,27 @@ def test_realistic_at_10_hz_with_150_ms_converges_within_tc_on_the_batch_engine(
     assert ep[after].max() <= 0.05 and ea[after].max() <= 0.05, (ep[after].max(), ea[after].max())
     last = run.t >= run.t[-1] - 15.0
     assert np.sqrt(np.mean(ep[last] ** 2)) <= 0.04 and np.sqrt(np.mean(ea[last] ** 2)) <= 0.03
+
+
+def test_the_waves_and_the_current_predicted_over_the_delay_hold_the_strong_current():
+    """`realistic` at 10 Hz / 150 ms (a 200 ms old sample) with a 0.5 m/s current
+    and twice the waves (12 N surge at 0.125 Hz): with the wave oscillators and
+    the current model from the run the true error is inside the 0.05 m ball and
+    0.05 rad (geodesic) from Tc on; with both switched off (wave_frequency 0,
+    water_current 0: the disturbance a random walk held over the delay) the
+    same run leaves the ball after Tc."""
+    from rov_bringup.analysis.metrics import attitude_error_angle
+    base = _realistic(10.0, 0.15)
+    d = dict(base["disturbance"], amplitude=[2.0 * a for a in base["disturbance"]["amplitude"]],
+             current_ned=[0.3536, 0.3536, 0.0])
+    worst = {}
+    for name, gains in (("on", {}), ("off", {"wave_frequency": [0.0] * 6,
+                                             "water_current": [0.0] * 3})):
+        msg, run, _m = _run(_realistic(10.0, 0.15, disturbance=d, gains=gains))
+        assert msg == "duration reached"
+        after = run.t >= float(run.state["plan.tc"][-1])
+        ep = np.linalg.norm(run.e[after, :3], axis=1).max()
+        ea = attitude_error_angle(run.q, run.eta_d[:, 3:])[after].max()
+        worst[name] = (ep, ea)
+    assert worst["on"][0] <= 0.05 and worst["on"][1] <= 0.05, worst
+    assert worst["off"][0] > 0.05 or worst["off"][1] > 0.05, worst

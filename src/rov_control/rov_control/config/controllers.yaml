@@ -94,7 +94,8 @@ ptsmc:
 # robust_ptnftsmc (not a law of the paper; docs/controllers.md, section
 # "robust_ptnftsmc"): gains for 10-50 Hz odometry with 20-150 ms latency and the
 # thrusters' lag (the loop's period, latency, lag and voltage are filled from
-# the run, and the odometry's noise for its Kalman filter: RobustPTNFTSMC.gains_from_run). The output bound is the vehicle's thrust
+# the run, and the odometry's noise, the waves' frequency and the water current for its
+# Kalman filter and model: RobustPTNFTSMC.gains_from_run). The output bound is the vehicle's thrust
 # envelope (envelope: thrusters); tau_limit is the box used with envelope: box.
 robust_ptnftsmc:
   ros__parameters:
@@ -112,9 +113,13 @@ robust_ptnftsmc:
     moment_bound: 1.0
     robust_margin: 0.02
     disturbance_rate_p: 10.0
-    disturbance_rate_q: 1.0
+    disturbance_rate_q: 0.3
     effectiveness_std: 0.3
     effectiveness_rate: 0.01
+    wave_frequency: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    water_current: [0.0, 0.0, 0.0]
+    wave_rate_p: 10.0
+    wave_rate_q: 0.1
     position_noise: [0.02, 0.02, 0.002]
     attitude_noise: [0.0087, 0.0087, 0.0175]
     velocity_noise: [0.01, 0.01, 0.01]

@@ -3,7 +3,7 @@ per degree of freedom over (position, velocity, disturbance; the rotations also
 their control effectiveness), run on the delayed
 odometry at the samples' own times (robust_loop.robust_step calls it once per
 sample, then predicts the estimate over the known delay with the commands sent
-since, robust_loop._predict).
+since, robust_predict._predict).
 
 Model, per DOF j (translation: the three NED axes; rotation: the three body axes,
 the attitude part an error state, the rotation vector of the predicted attitude
@@ -13,7 +13,7 @@ to the measured one, folded into the quaternion after each update):
 
 a_j: the nominal model's acceleration of eq. (2) driven by the wrench the
 thrusters gave (the commands sent, through their lag); the mean is carried
-between samples by that model (robust_loop._predict), the covariance by the
+between samples by that model (robust_predict._predict), the covariance by the
 linear part above (the model's own velocity terms, the damping D/M of
 0.1-0.3 1/s, are left out of F: a deviation, small against the filter's gains).
 b = [b_NED (m/s^2); beta_body (rad/s^2)]: the lumped disturbance (external
@@ -57,12 +57,43 @@ with the plant's inertia 30 % below the model's and a 150-250 ms old sample,
 the predictor under-predicts the response to the commands already sent by the
 same share, and the attitude loop settled into a 1.7-2.4 Hz limit cycle of
 0.1-0.2 rad (measured, docs/controllers.md); the effectiveness state removes
-that share of the prediction error. Translation keeps three states (its
-failures were not measured to come from the mass error).
+that share of the prediction error. Translation has no
+gamma (its failures were not measured to come from the mass error).
 
-Each translational covariance is 3 x 3, row-major, 9 floats of the law's state
-(``S_KP`` slots of robust_kernel), DOF j at offset 9 j; each rotational one 4 x
-4, 16 floats (``S_KP4``), at 16 j.
+Every DOF also carries a wave oscillator (c1_j, c2_j), the waves' part of the
+disturbance as a harmonic state at the waves' frequency om_j (the internal
+model of a sinusoidal disturbance: Francis & Wonham 1976, "The internal model
+principle of control theory", Automatica 12(5); for marine craft the wave
+filter's oscillator state in the Kalman filter, Balchen, Jenssen & Saelid 1976,
+"Dynamic positioning using Kalman filtering and optimal control theory", IFAC
+Symp. on Automation in Offshore Oil Field Operation, and Fossen 2021 ch. 10 (the
+linear wave-response model, a second-order oscillator at the wave spectrum's
+peak frequency) and ch. 13 (the wave states in the Kalman filter)):
+
+    v_j' = ... + b_j + c1_j,   c1_j' = om_j c2_j,   c2_j' = -om_j c1_j + w_s
+
+om_j from the run (the gain wave_frequency, filled from disturbance.frequency_hz:
+robust_ptnftsmc.gains_from_run); om_j = 0 leaves the oscillator out (its states
+stay 0, uncoupled, without noise). The oscillator is undamped (Fossen's wave
+model has a relative damping of 0.05-0.1 for a wave spectrum; the experiment's
+waves are one sinusoid per axis) and its random walk w_s (intensity (wave_rate_j
+/ M_jj)^2, the gains wave_rate_p / _q, on c1 and c2 alike) lets its amplitude and
+phase follow a changing sea. Its transition over dt is exact: the block
+[[cos, sin], [-sin, cos]](om dt), and in the x and v rows (1 - cos)/om^2, (dt -
+sin/om)/om and sin/om, (1 - cos)/om; its Q is qs dt on c1 and c2 (the first
+order term: a deviation, its terms in x and v are O(dt^2) and smaller). Why:
+the disturbance is predicted over the delay. A random walk is held constant
+over the 200-250 ms from the sample to the step (and over the hold); at 0.125
+Hz with twice the realistic waves (12 N surge) that leaves ~2 N of the waves'
+force unpredicted at 10 Hz / 150 ms, and the attitude and position left the
+0.05 ball in 194 of 200 draws (docs/controllers.md). The predictor carries the
+oscillator over its horizon (c1(t) = c1 cos(om t) + c2 sin(om t)) and the law
+compensates the disturbance predicted at the step's time + h/2.
+
+Each translational covariance is 5 x 5 over (x, v, b, c1, c2), row-major, 25
+floats of the law's state (``S_KP`` slots of robust_kernel), DOF j at offset 25
+j; each rotational one 6 x 6 over (x, v, b, gamma, c1, c2), 36 floats
+(``S_KP6``), at 36 j. The oscillator means are at ``S_OSC`` (2 per DOF).
 """
 from __future__ import annotations
 
@@ -81,48 +112,73 @@ GAMMA_MIN, GAMMA_MAX = -0.5, 1.0
 
 
 @njit
-def kf_init(Pc, o, sx, sv, sb):
-    """The covariance of DOF at offset o before its first update: diag(sx^2, sv^2,
-    sb^2) (the first sample's x, v; the disturbance's stated size)."""
-    for i in range(9):
+def kf_init_n(Pc, o, n, d):
+    """The n x n covariance of a DOF at offset o before its first update: diag(d)
+    (d: the first sample's x, v variances, the disturbance's stated size, ...)."""
+    for i in range(n * n):
         Pc[o + i] = 0.0
-    Pc[o] = sx * sx
-    Pc[o + 4] = sv * sv
-    Pc[o + 8] = sb * sb
+    for i in range(n):
+        Pc[o + (n + 1) * i] = d[i]
 
 
 @njit
-def kf_predict(Pc, o, dt, qb):
-    """P <- F P F^T + Q over dt (module docstring), in place."""
+def kf_predict_n(Pc, o, n, dt, qb, qg, u, om, qs):
+    """P <- F P F^T + Q over dt, in place, for the n-state DOF at offset o: n = 3
+    (x, v, b), 4 (x, v, b, gamma), 5 (x, v, b, c1, c2) or 6 (x, v, b, gamma, c1,
+    c2) (module docstring): the white-jerk block on (x, v, b) with intensity qb;
+    gamma's column (u dt^2/2, u dt) and qg dt; the wave oscillator at om (rad/s)
+    by its exact transition, qs dt on each of its states (om <= 0: the oscillator
+    is left out, its states uncoupled and without noise)."""
+    F = np.zeros((n, n))
+    for i in range(n):
+        F[i, i] = 1.0
     h2 = 0.5 * dt * dt
-    # F P
-    fp = np.empty(9)
-    for j in range(3):
-        fp[j] = Pc[o + j] + dt * Pc[o + 3 + j] + h2 * Pc[o + 6 + j]
-        fp[3 + j] = Pc[o + 3 + j] + dt * Pc[o + 6 + j]
-        fp[6 + j] = Pc[o + 6 + j]
-    # (F P) F^T
-    for i in range(3):
-        a, b, c = fp[3 * i], fp[3 * i + 1], fp[3 * i + 2]
-        Pc[o + 3 * i] = a + dt * b + h2 * c
-        Pc[o + 3 * i + 1] = b + dt * c
-        Pc[o + 3 * i + 2] = c
+    F[0, 1], F[0, 2], F[1, 2] = dt, h2, dt
+    gi = 3 if (n == 4 or n == 6) else -1
+    if gi >= 0:
+        F[0, gi], F[1, gi] = u * h2, u * dt
+    c = n - 2 if n >= 5 else -1
+    if c >= 0 and om > 0.0:
+        ca, sa = math.cos(om * dt), math.sin(om * dt)
+        F[1, c], F[1, c + 1] = sa / om, (1.0 - ca) / om
+        F[0, c], F[0, c + 1] = (1.0 - ca) / (om * om), (dt - sa / om) / om
+        F[c, c], F[c, c + 1], F[c + 1, c], F[c + 1, c + 1] = ca, sa, -sa, ca
+    A = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            A[i, j] = Pc[o + n * i + j]
+    N = (F @ A) @ F.T
     d2, d3 = dt * dt, dt * dt * dt
     d4, d5 = d3 * dt, d3 * dt * dt
-    Pc[o] += qb * d5 / 20.0
-    Pc[o + 1] += qb * d4 / 8.0
-    Pc[o + 2] += qb * d3 / 6.0
-    Pc[o + 3] += qb * d4 / 8.0
-    Pc[o + 4] += qb * d3 / 3.0
-    Pc[o + 5] += qb * d2 / 2.0
-    Pc[o + 6] += qb * d3 / 6.0
-    Pc[o + 7] += qb * d2 / 2.0
-    Pc[o + 8] += qb * dt
+    N[0, 0] += qb * d5 / 20.0
+    N[0, 1] += qb * d4 / 8.0
+    N[0, 2] += qb * d3 / 6.0
+    N[1, 0] += qb * d4 / 8.0
+    N[1, 1] += qb * d3 / 3.0
+    N[1, 2] += qb * d2 / 2.0
+    N[2, 0] += qb * d3 / 6.0
+    N[2, 1] += qb * d2 / 2.0
+    N[2, 2] += qb * dt
+    if gi >= 0:
+        N[gi, gi] += qg * dt
+    if c >= 0 and om > 0.0:
+        N[c, c] += qs * dt
+        N[c + 1, c + 1] += qs * dt
+    for i in range(n):
+        for j in range(n):
+            Pc[o + n * i + j] = 0.5 * (N[i, j] + N[j, i])
+
+
+@njit
+def osc_advance(c1, c2, om, dt):
+    """The wave oscillator's mean carried over dt: (c1, c2) rotated by om dt."""
+    ca, sa = math.cos(om * dt), math.sin(om * dt)
+    return ca * c1 + sa * c2, -sa * c1 + ca * c2
 
 
 @njit
 def kf_update_n(Pc, o, n, rx, rv, yx, yv, k):
-    """The measurement update of an n-state DOF (x, v, b[, gamma]) from (x, v),
+    """The measurement update of an n-state DOF (x, v, ...) from (x, v),
     its covariance n x n at Pc[o:], with innovation (yx, yv) and noise variances
     (rx, rv): k (n) <- the correction, P <- (I - K H) P (symmetrised), H = [I2 0].
     False if the innovation covariance S is not positive (nothing changed)."""
@@ -150,65 +206,6 @@ def kf_update_n(Pc, o, n, rx, rv, yx, yv, k):
     return True
 
 
-@njit
-def kf_update(Pc, o, rx, rv, yx, yv, k):
-    """The measurement update of a translational DOF (x, v, b): kf_update_n, n = 3."""
-    return kf_update_n(Pc, o, 3, rx, rv, yx, yv, k)
-
-
 def noise_floor(x: float) -> float:
     """A measurement noise std floored at NOISE_FLOOR."""
     return max(float(x), NOISE_FLOOR) if math.isfinite(x) else NOISE_FLOOR
-
-
-# ---- the rotational DOFs with their control effectiveness: (x, v, b, gamma) ----------------
-@njit
-def kf4_init(Pc, o, sx, sv, sb, sg):
-    """The 4 x 4 covariance of a rotational DOF before its first update:
-    diag(sx^2, sv^2, sb^2, sg^2)."""
-    for i in range(16):
-        Pc[o + i] = 0.0
-    Pc[o] = sx * sx
-    Pc[o + 5] = sv * sv
-    Pc[o + 10] = sb * sb
-    Pc[o + 15] = sg * sg
-
-
-@njit
-def kf4_predict(Pc, o, dt, qb, qg, u):
-    """P <- F P F^T + Q over dt for (x, v, b, gamma) with v' = (1 + gamma) u + b + ...:
-    F = [[1, dt, dt^2/2, u dt^2/2], [0, 1, dt, u dt], [0, 0, 1, 0], [0, 0, 0, 1]],
-    Q the white-jerk block on (x, v, b) and qg dt on gamma (a random walk)."""
-    h2 = 0.5 * dt * dt
-    F = np.zeros((4, 4))
-    F[0, 0], F[0, 1], F[0, 2], F[0, 3] = 1.0, dt, h2, u * h2
-    F[1, 1], F[1, 2], F[1, 3] = 1.0, dt, u * dt
-    F[2, 2] = 1.0
-    F[3, 3] = 1.0
-    A = np.empty((4, 4))
-    for i in range(4):
-        for j in range(4):
-            A[i, j] = Pc[o + 4 * i + j]
-    FA = F @ A
-    N = FA @ F.T
-    d2, d3 = dt * dt, dt * dt * dt
-    d4, d5 = d3 * dt, d3 * dt * dt
-    N[0, 0] += qb * d5 / 20.0
-    N[0, 1] += qb * d4 / 8.0
-    N[0, 2] += qb * d3 / 6.0
-    N[1, 0] += qb * d4 / 8.0
-    N[1, 1] += qb * d3 / 3.0
-    N[1, 2] += qb * d2 / 2.0
-    N[2, 0] += qb * d3 / 6.0
-    N[2, 1] += qb * d2 / 2.0
-    N[2, 2] += qb * dt
-    N[3, 3] += qg * dt
-    for i in range(4):
-        for j in range(4):
-            Pc[o + 4 * i + j] = 0.5 * (N[i, j] + N[j, i])
-
-
-@njit
-def kf4_update(Pc, o, rx, rv, yx, yv, k):
-    """The measurement update of a rotational DOF (x, v, b, gamma): kf_update_n, n = 4."""
-    return kf_update_n(Pc, o, 4, rx, rv, yx, yv, k)

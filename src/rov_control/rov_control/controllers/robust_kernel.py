@@ -42,21 +42,24 @@ ETA_MIN = 0.2
 _names = ("TC", "TC_MARGIN", "POLICY", "RHO", "DBAR_F", "DBAR_M", "ETAK", "H", "TA", "LEAD",
           "AGE", "LAT", "PRED_MODEL", "BLEND", "TV", "CUR", "RESERVE", "SW",
           "PHI0", "THR", "NTHR", "TOL", "MAXIT", "NMTT", "NMTR", "NMRT", "NMRR", "QG", "SG0",
-          "GMIN", "GMAXE")
+          "GMIN", "GMAXE", "HAS_VC", "VC", "VC1", "VC2")
 (K_TC, K_TC_MARGIN, K_POLICY, K_RHO, K_DBAR_F, K_DBAR_M, K_ETAK, K_H, K_TA, K_LEAD, K_AGE,
  K_LAT, K_PRED_MODEL, K_BLEND, K_TV, K_CUR, K_RESERVE, K_SW, K_PHI0, K_THR,
  K_NTHR, K_TOL, K_MAXIT, K_NMTT, K_NMTR, K_NMRT, K_NMRR, K_QG, K_SG0, K_GMIN,
- K_GMAXE) = range(len(_names))
+ K_GMAXE, K_HAS_VC, K_VC, _K_VC1, _K_VC2) = range(len(_names))
+#: K_HAS_VC: whether the model has a water current, K_VC.. + 3 its NED velocity (m/s):
+#: the predictor and the feed-forward use the relative-velocity model (kernels.nu_dot_current)
 _o = len(_names)
 #: per DOF (6 each), after the surface, reaching and layer gains: K_QB the Kalman
 #: filter's disturbance random-walk intensity, K_SX / K_SV the odometry's noise std
 #: of the pose / the twist (body for the velocity), K_SB0 the disturbance's initial
-#: std (robust_kalman)
+#: std (robust_kalman), K_OM the wave oscillator's frequency (rad/s; 0: none), K_QS
+#: its states' random-walk intensity
 (K_LAM, K_K, K_KPHI, K_QB, K_GMAX, K_DLIM, K_TLIM, K_MD, K_SX, K_SV,
- K_SB0) = (_o + 6 * i for i in range(11))
+ K_SB0, K_OM, K_QS) = (_o + 6 * i for i in range(13))
 #: the first slot of the thrusters' arrays: A ((6 + n) x n), B (6 x n), weights (6),
 #: lo (n), hi (n), B^+ (n x 6), row-major (``kv_size``)
-K_ARR = _o + 66
+K_ARR = _o + 78
 #: switching functions (params 'switching')
 SW_SIGN, SW_SAT, SW_TANH = 0, 1, 2
 
@@ -89,15 +92,15 @@ _o = len(_snames)
 _o += 48
 #: the Kalman filter's estimate at the last sample's time: position, velocity (NED),
 #: the last commanded acceleration (kinematic predictor), attitude, body rate, and the
-#: six 3 x 3 covariances (robust_kalman)
+#: three translational 5 x 5 covariances over (x, v, b, c1, c2) (robust_kalman)
 S_PF, S_VF, S_APREV = _o, _o + 3, _o + 6
 S_QF, S_WF, S_KP = _o + 9, _o + 13, _o + 16
-#: the rotational DOFs' control effectiveness error gamma (3) and their 4 x 4
-#: covariances over (x, v, b, gamma) (robust_kalman.kf4_*); S_KP holds the three
-#: translational 3 x 3 ones
-S_GAM, S_KP4 = _o + 43, _o + 46
+#: the rotational DOFs' control effectiveness error gamma (3), the wave oscillator's
+#: states (c1, c2) per DOF (12: DOF j at 2 j; NED for the translation, body for the
+#: rotation), the rotational 6 x 6 covariances over (x, v, b, gamma, c1, c2)
+S_GAM, S_OSC, S_KP6 = _o + 91, _o + 94, _o + 106
 #: the commands sent, oldest first: HCAP entries of (t issued, tau (6), NED acceleration (3))
-S_HIST = _o + 94
+S_HIST = _o + 214
 H_W = 10
 
 

@@ -1,6 +1,6 @@
 """robust_ptnftsmc's step, compiled (``robust_step``): the Kalman filter over
 position, velocity and disturbance at the sample's time (robust_kalman), the commands already sent through
-the thrusters' lag, the state predictor, the plan, the sliding surface and the
+the thrusters' lag and the state predictor (robust_predict), the plan (robust_plan), the sliding surface and the
 bounded wrench, over the constants ``kv`` and the state ``ls`` whose slots
 robust_kernel names (its docstring says who calls this and why it is one
 function). The equations and their sources: robust_ptnftsmc.py and
@@ -11,155 +11,30 @@ import math
 
 import numpy as np
 
-from rov_description.kernels import P_M, P_MINV, njit, nu_dot as _nu_dot
+from rov_description.kernels import P_M, njit, nu_dot_current
 from rov_description.thrusters import alloc_kernel
 
-from .robust_kalman import kf4_init, kf4_predict, kf4_update, kf_init, kf_predict, kf_update
-from .robust_kernel import (H_W, K_AGE, K_BLEND, K_DBAR_F, K_DBAR_M, K_DLIM, K_ETAK, K_H, K_K,
-                            K_KPHI, K_LAM, K_LAT, K_LEAD, K_MAXIT, K_NMRR, K_NMRT, K_NMTR,
-                            K_NMTT, K_NTHR, K_PHI0, K_POLICY, K_PRED_MODEL, K_QB, K_QG, K_SG0, K_GMIN, K_GMAXE, K_RHO, K_SV,
-                            K_SW, K_SX, K_SB0, K_TA, K_TC, K_TC_MARGIN, K_THR, K_TLIM, K_TOL,
-                            K_TV, PA_AD, PA_R, PA_SIZE, PA_V, PA_W, S_A, S_ACTED, S_APREV, S_BD,
-                            S_DHAT, S_GAM, S_KP4, S_HAS_F, S_HAS_TLAST, S_HAS_TM, S_HCAP, S_HIST, S_HN, S_KP,
-                            S_NBOUNDED, S_NNONFINITE, S_NSTEPS, S_PF, S_PHI, S_PLANNED, S_QF,
-                            S_REACH, S_SIGMA, S_T, S_T0, S_TAUA, S_TCMIN, S_TIME, S_TLAST,
-                            S_TM_LAST, S_TREL, S_TV_PLAN, S_V, S_VF, S_WF, SW_SAT, SW_TANH,
-                            _G_inv, _M6, _arr_slots, _m3, _mT3, _n_of, _quat_mul, _quat_R,
-                            _rotvec_quat, errors, nu_dot_cmd, profile)
+from .robust_kalman import kf_init_n, kf_predict_n, kf_update_n, osc_advance
+from .robust_kernel import (H_W, K_AGE, K_BLEND, K_DBAR_F, K_DBAR_M, K_DLIM, K_ETAK, K_GMAXE,
+                            K_GMIN, K_H, K_HAS_VC, K_K, K_KPHI, K_LAM, K_LAT, K_LEAD, K_MAXIT,
+                            K_NMRR, K_NMRT, K_NMTR, K_NMTT, K_NTHR, K_OM, K_PHI0, K_POLICY,
+                            K_PRED_MODEL, K_QB, K_QG, K_QS, K_RHO, K_SB0, K_SG0, K_SV, K_SW,
+                            K_SX, K_TA, K_TC, K_TC_MARGIN, K_THR, K_TLIM, K_TOL, K_TV, K_VC,
+                            PA_AD, PA_R, PA_SIZE, PA_V, PA_W, SW_SAT, SW_TANH, S_A, S_ACTED,
+                            S_APREV, S_BD, S_DHAT, S_GAM, S_HAS_F, S_HAS_TLAST, S_HAS_TM,
+                            S_HCAP, S_HIST, S_HN, S_KP, S_KP6, S_NBOUNDED, S_NNONFINITE,
+                            S_NSTEPS, S_OSC, S_PF, S_PHI, S_PLANNED, S_QF, S_REACH, S_SIGMA,
+                            S_T, S_T0, S_TAUA, S_TCMIN, S_TIME, S_TLAST, S_TM_LAST, S_TREL,
+                            S_TV_PLAN, S_V, S_VF, S_WF, errors, nu_dot_cmd, profile, _G_inv,
+                            _M6, _arr_slots, _m3, _mT3, _n_of, _quat_R, _quat_mul, _rotvec_quat)
 from .robust_plan import tc_min
-
-#: s, the predictor's longest sub-step (semi-implicit Euler on the nominal model)
-PREDICT_STEP = 0.01
+from .robust_predict import _applied_mean, _predict
 
 # ---- what robust_step answers (and law_rows: R_BOUNDED is R_OK with the bound acting) -------
 R_OK, R_BAD_TIME, R_NON_FINITE, R_INFEASIBLE, R_BOUNDED = 0, 1, 2, 3, 4
 #: the state-row extras law_rows writes when xo has room (STATE_EXTRA: plan.tc,
 #: plan.tc_min, plan.t, d_hat.<dof>)
 N_EXTRA = 9
-
-# ---- the commands already sent: the thrusters' lag, the filter's wrench, the predictor -----
-@njit
-def _command_at(ls, t, c):
-    """c = the wrench commanded at time t (the last step issued at or before t; zero
-    before the first) -> the time of the next command after t (inf if none)."""
-    for j in range(6):
-        c[j] = 0.0
-    nh = int(ls[S_HN])
-    for i in range(nh):
-        o = S_HIST + H_W * i
-        if ls[o] <= t + 1e-12:
-            for j in range(6):
-                c[j] = ls[o + 1 + j]
-        else:
-            return ls[o]
-    return math.inf
-
-
-@njit
-def _lag(a, c, dt, Ta, mean):
-    """The thrusters' first-order lag (T_a) from wrench a towards the command c over
-    dt: a becomes its value at the end (in place), mean its mean over dt."""
-    if Ta <= 0.0:
-        for j in range(6):
-            a[j] = c[j]
-            mean[j] = c[j]
-        return
-    if dt <= 0.0:
-        for j in range(6):
-            mean[j] = a[j]
-        return
-    r = math.exp(-dt / Ta)
-    k = (Ta / dt) * (1.0 - r)
-    for j in range(6):
-        d = a[j] - c[j]
-        mean[j] = c[j] + d * k
-        a[j] = c[j] + d * r
-
-
-@njit
-def _applied_mean(ls, a, t0, t1, Ta, mean):
-    """The wrench the thrusters gave over [t0, t1] as the lag model has it, from lag
-    state a at t0 (updated in place to t1) through the commands sent -> mean."""
-    if t1 <= t0:
-        for j in range(6):
-            mean[j] = a[j]
-        return
-    total = np.zeros(6)
-    c, m = np.empty(6), np.empty(6)
-    t = t0
-    while t < t1 - 1e-12:
-        nxt = _command_at(ls, t, c)
-        te = min(t1, nxt)
-        _lag(a, c, te - t, Ta, m)
-        for j in range(6):
-            total[j] += (te - t) * m[j]
-        t = te
-    for j in range(6):
-        mean[j] = total[j] / (t1 - t0)
-
-
-@njit
-def _predict(ls, P, p, q, nu, a0, t0, t1, d_hat, gam, Ta, po, qo, vo, wo, u):
-    """The state predictor (docs): the nominal model of eq. (2) with the Kalman
-    filter's d_hat and control effectiveness (the rotational accelerations
-    M^-1 (tau - n) scaled by 1 + gam), driven by the commands already sent
-    through the thrusters' lag, from the sample's time t0 to t1 (semi-implicit
-    Euler, sub-steps of at most PREDICT_STEP s, split at each command change)
-    -> (po, qo, vo NED, wo); u (3) <- the mean of the rotational M^-1 (tau - n)
-    over [t0, t1] (the filter's Jacobian in gamma)."""
-    a = a0.copy()
-    qq = q.copy()
-    n = nu.copy()
-    for j in range(3):
-        po[j] = p[j]
-    R = np.empty((3, 3))
-    _quat_R(qq, R)
-    vw = np.empty(3)
-    _m3(R, n[0:3], vw)
-    c, m = np.empty(6), np.empty(6)
-    nn = np.empty(6)
-    dq, qn = np.empty(4), np.empty(4)
-    vn = np.empty(3)
-    dacc = np.empty(6)
-    _M6(P, P_MINV, d_hat, dacc)
-    for j in range(3):
-        u[j] = 0.0
-    t = t0
-    while t < t1 - 1e-12:
-        nxt = _command_at(ls, t, c)
-        te = min(t1, nxt, t + PREDICT_STEP)
-        dt = te - t
-        _lag(a, c, dt, Ta, m)
-        _quat_R(qq, R)
-        nd = _nu_dot(P, R[2, 0], R[2, 1], R[2, 2], n[0], n[1], n[2], n[3], n[4], n[5],
-                     m[0], m[1], m[2], m[3], m[4], m[5])
-        for j in range(6):
-            acc = nd[j]
-            if j >= 3:
-                u[j - 3] += dt * acc
-                acc = (1.0 + gam[j - 3]) * acc
-            nn[j] = n[j] + dt * (acc + dacc[j])
-        _rotvec_quat(dt * 0.5 * (n[3] + nn[3]), dt * 0.5 * (n[4] + nn[4]),
-                     dt * 0.5 * (n[5] + nn[5]), dq)
-        _quat_mul(qq, dq, qn)
-        _quat_R(qn, R)
-        _m3(R, nn[0:3], vn)
-        for j in range(3):
-            po[j] = po[j] + 0.5 * dt * (vw[j] + vn[j])
-            vw[j] = vn[j]
-        for j in range(4):
-            qq[j] = qn[j]
-        for j in range(6):
-            n[j] = nn[j]
-        t = te
-    for j in range(4):
-        qo[j] = qq[j]
-    for j in range(3):
-        vo[j] = vw[j]
-        wo[j] = n[3 + j]
-        if t1 > t0:
-            u[j] = u[j] / (t1 - t0)
-
 
 @njit
 def restart(ls):
@@ -230,8 +105,10 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     wf = ls[S_WF:S_WF + 3]
     bd = ls[S_BD:S_BD + 6]
     gam = ls[S_GAM:S_GAM + 3]
-    Pc = ls[S_KP:S_KP + 27]
-    P4 = ls[S_KP4:S_KP4 + 48]
+    Pc = ls[S_KP:S_KP + 75]
+    P6 = ls[S_KP6:S_KP6 + 108]
+    osc = ls[S_OSC:S_OSC + 12]
+    om = kv[K_OM:K_OM + 6]
     apv = ls[S_APREV:S_APREV + 3]
     tau_a = ls[S_TAUA:S_TAUA + 6]
     v_m = np.empty(3)
@@ -258,11 +135,19 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
                 qf[j] = q_m[j]
             for j in range(6):
                 bd[j] = 0.0
+            d5, d6 = np.empty(5), np.empty(6)
+            for j in range(12):
+                osc[j] = 0.0
             for j in range(3):
                 gam[j] = 0.0
-                kf_init(Pc, 9 * j, kv[K_SX + j], math.sqrt(rv[j]), kv[K_SB0 + j])
-                kf4_init(P4, 16 * j, kv[K_SX + 3 + j], math.sqrt(rv[3 + j]), kv[K_SB0 + 3 + j],
-                         kv[K_SG0])
+                so = kv[K_SB0 + j] if om[j] > 0.0 else 0.0
+                d5[0], d5[1], d5[2] = kv[K_SX + j] ** 2, rv[j], kv[K_SB0 + j] ** 2
+                d5[3], d5[4] = so * so, so * so
+                kf_init_n(Pc, 25 * j, 5, d5)
+                so = kv[K_SB0 + 3 + j] if om[3 + j] > 0.0 else 0.0
+                d6[0], d6[1], d6[2] = kv[K_SX + 3 + j] ** 2, rv[3 + j], kv[K_SB0 + 3 + j] ** 2
+                d6[3], d6[4], d6[5] = kv[K_SG0] ** 2, so * so, so * so
+                kf_init_n(P6, 36 * j, 6, d6)
             ls[S_HAS_F] = 1.0
     else:
         pp, vp, qp, wp = np.empty(3), np.empty(3), np.empty(4), np.empty(3)
@@ -273,8 +158,11 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         for j in range(3):
             nu_f[3 + j] = wf[j]
         uu = np.empty(3)
-        _predict(ls, P, pf, qf, nu_f, tau_a, t_m - dt_m, t_m, ls[S_DHAT:S_DHAT + 6], gam, Ta,
-                 pp, qp, vp, wp, uu)
+        _predict(ls, P, kv, pf, qf, nu_f, tau_a, t_m - dt_m, t_m, ls[S_DHAT:S_DHAT + 6], gam, osc,
+                 om, Ta, pp, qp, vp, wp, uu)
+        for j in range(6):   # the wave oscillators' mean to t_m
+            if om[j] > 0.0:
+                osc[2 * j], osc[2 * j + 1] = osc_advance(osc[2 * j], osc[2 * j + 1], om[j], dt_m)
         mean = np.empty(6)
         _applied_mean(ls, tau_a, t_m - dt_m, t_m, Ta, mean)   # the lag state to t_m
         # innovations: position and NED velocity; the attitude's rotation vector
@@ -288,31 +176,37 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         sn = math.sqrt(qe[1] * qe[1] + qe[2] * qe[2] + qe[3] * qe[3])
         ang = 2.0 * math.atan2(sn, qe[0])
         sc = ang / sn if sn > 1e-12 else 2.0
-        k = np.zeros(4)
+        k = np.zeros(6)
         dth = np.empty(3)
         ok = True
         for j in range(6):
             sx2 = kv[K_SX + j] * kv[K_SX + j]
             if j < 3:
-                o = 9 * j
-                kf_predict(Pc, o, dt_m, kv[K_QB + j])
-                upd = kf_update(Pc, o, sx2, rv[j], pos_m[j] - pp[j], v_m[j] - vp[j], k)
+                o = 25 * j
+                kf_predict_n(Pc, o, 5, dt_m, kv[K_QB + j], 0.0, 0.0, om[j], kv[K_QS + j])
+                upd = kf_update_n(Pc, o, 5, sx2, rv[j], pos_m[j] - pp[j], v_m[j] - vp[j], k)
                 if not upd:
-                    k[0], k[1], k[2] = 0.0, 0.0, 0.0
+                    for i in range(6):
+                        k[i] = 0.0
                 pf[j] = pp[j] + k[0]
                 vf[j] = vp[j] + k[1]
                 bd[j] += k[2]
+                osc[2 * j] += k[3]
+                osc[2 * j + 1] += k[4]
             else:
                 i = j - 3
-                o = 16 * i
-                kf4_predict(P4, o, dt_m, kv[K_QB + j], kv[K_QG], uu[i])
-                upd = kf4_update(P4, o, sx2, rv[j], sc * qe[1 + i], nu_m[j] - wp[i], k)
+                o = 36 * i
+                kf_predict_n(P6, o, 6, dt_m, kv[K_QB + j], kv[K_QG], uu[i], om[j], kv[K_QS + j])
+                upd = kf_update_n(P6, o, 6, sx2, rv[j], sc * qe[1 + i], nu_m[j] - wp[i], k)
                 if not upd:
-                    k[0], k[1], k[2], k[3] = 0.0, 0.0, 0.0, 0.0
+                    for i2 in range(6):
+                        k[i2] = 0.0
                 dth[i] = k[0]
                 wf[i] = wp[i] + k[1]
                 bd[j] += k[2]
                 gam[i] = min(max(gam[i] + k[3], kv[K_GMIN]), kv[K_GMAXE])
+                osc[2 * j] += k[4]
+                osc[2 * j + 1] += k[5]
             ok = ok and upd
         dq = np.empty(4)
         _rotvec_quat(dth[0], dth[1], dth[2], dq)
@@ -321,11 +215,14 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         for j in range(4):
             qf[j] = qf[j] / nq if nq > 0.0 else math.nan
         if not (ok and _finite(pf) and _finite(vf) and _finite(qf) and _finite(wf)
-                and _finite(bd) and _finite(gam)):
+                and _finite(bd) and _finite(gam) and _finite(osc)):
             ls[S_NNONFINITE] += 1.0
             restart(ls)
             return R_NON_FINITE
-    # d_hat = M [R_f^T b_NED; beta], each axis bounded by its reach
+    # d_hat = M [R_f^T b_NED; beta], each axis bounded by its reach: the constant
+    # part (the predictor adds the waves over its horizon); d_law: the wrench the
+    # law compensates, with the wave oscillators carried to t_step + lead (the
+    # disturbance predicted over the delay and the hold's mean delay)
     R_f = np.empty((3, 3))
     _quat_R(qf, R_f)
     acc = np.empty(6)
@@ -334,9 +231,21 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         acc[3 + j] = bd[3 + j]
     d_hat = np.empty(6)
     _M6(P, P_M, acc, d_hat)
+    tw = t_step + kv[K_LEAD] - t_m
+    wav, wb = np.zeros(6), np.empty(3)
+    for j in range(6):
+        if om[j] > 0.0:
+            wav[j] = osc[2 * j] * math.cos(om[j] * tw) + osc[2 * j + 1] * math.sin(om[j] * tw)
+    _mT3(R_f, wav[0:3], wb)
+    for j in range(3):
+        acc[j] += wb[j]
+        acc[3 + j] += wav[3 + j]
+    d_law = np.empty(6)
+    _M6(P, P_M, acc, d_law)
     for j in range(6):
         lim = kv[K_DLIM + j]
         d_hat[j] = min(max(d_hat[j], -lim), lim)
+        d_law[j] = min(max(d_law[j], -lim), lim)
     ls[S_TM_LAST] = t_m
     ls[S_HAS_TM] = 1.0
     nu = np.empty(6)
@@ -348,7 +257,8 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     ps, qs, vs, ws = np.empty(3), np.empty(4), np.empty(3), np.empty(3)
     if pred_model:
         uu = np.empty(3)
-        _predict(ls, P, pf, qf, nu, tau_a, t_m, t_step + lead, d_hat, gam, Ta, ps, qs, vs, ws, uu)
+        _predict(ls, P, kv, pf, qf, nu, tau_a, t_m, t_step + lead, d_hat, gam, osc, om, Ta, ps, qs,
+                 vs, ws, uu)
     else:   # kinematic: the filtered sample carried by age + lead
         lat = kv[K_LAT]
         for j in range(3):
@@ -393,7 +303,18 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         nu_p[j] = pa[PA_V + j]
         nu_p[3 + j] = pa[PA_W + j]
     n_pred = np.empty(6)
-    _n_of(P, nu_p, R_p, n_pred)
+    if kv[K_HAS_VC] != 0.0:   # n of the relative-velocity model: -M nu_dot at tau = 0
+        vcb = np.empty(3)
+        _mT3(R_p, kv[K_VC:K_VC + 3], vcb)
+        nd = nu_dot_current(P, R_p[2, 0], R_p[2, 1], R_p[2, 2], nu_p[0], nu_p[1], nu_p[2],
+                            nu_p[3], nu_p[4], nu_p[5], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                            vcb[0], vcb[1], vcb[2])
+        ndv = np.empty(6)
+        for j in range(6):
+            ndv[j] = -nd[j]
+        _M6(P, P_M, ndv, n_pred)
+    else:
+        _n_of(P, nu_p, R_p, n_pred)
     # ---- the nominal acceleration command, then the wrench (eq. 2 solved for tau) ----
     xi_dd0 = np.empty(6)
     for j in range(6):
@@ -406,7 +327,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     _M6(P, P_M, nd0, Mnd)
     tau_nom = np.empty(6)
     for j in range(6):
-        tau_nom[j] = Mnd[j] + n_pred[j] - d_hat[j]
+        tau_nom[j] = Mnd[j] + n_pred[j] - d_law[j]
     # the robust gain from the stated bounds, per group
     rho = kv[K_RHO]
     ut = rho * math.sqrt(tau_nom[0] ** 2 + tau_nom[1] ** 2 + tau_nom[2] ** 2) + kv[K_DBAR_F]
@@ -447,7 +368,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     for j in range(3):
         a_cmd[j] = pa[PA_AD + j] + xi_dd0[j] + robust[j]
     # ---- the non-finite guard: any internal value not finite -> held, restarted ----
-    if not (_finite(tau_raw) and _finite(d_hat) and _finite(bd) and _finite(pf)
+    if not (_finite(tau_raw) and _finite(d_law) and _finite(bd) and _finite(pf)
             and _finite(vf) and _finite(xi) and _finite(xi_dot) and _finite(a_cmd)):
         ls[S_NNONFINITE] += 1.0
         restart(ls)
@@ -523,7 +444,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         o6[2, j] = sigma[j]
         o6[3, j] = reaching[j]
         o6[4, j] = 1.0 if abs(sigma[j]) > phi[j] else 0.0
-        o6[5, j] = d_hat[j]
+        o6[5, j] = d_law[j]
     ls[S_ACTED] = 1.0 if acted else 0.0
     return R_OK
 

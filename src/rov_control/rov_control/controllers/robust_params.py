@@ -79,7 +79,7 @@ PARAMS = {
                                 "is stated to change (N/s): its random walk's intensity is "
                                 "(rate / mass)^2 (robust_kalman)", lo=0.0, lo_open=True,
                                 unit="N/s"),
-    "disturbance_rate_q": Param(1.0, "the same for the moments (N m/s; / the inertia per "
+    "disturbance_rate_q": Param(0.3, "the same for the moments (N m/s; / the inertia per "
                                 "axis)", lo=0.0, lo_open=True, unit="N m/s"),
     "effectiveness_std": Param(0.3, "the Kalman filter's initial std of gamma, the relative "
                                "error of each rotational DOF's control effectiveness (the "
@@ -88,6 +88,25 @@ PARAMS = {
     "effectiveness_rate": Param(0.01, "how fast gamma is stated to change (1/sqrt(s): its "
                                 "random walk's intensity is rate^2)", lo=0.0, hi=1.0,
                                 unit="1/sqrt(s)"),
+    "wave_frequency": ArrayParam([0.0] * 6, "the frequency of the waves' wrench per DOF (Hz; "
+                                 "[N E D] for the forces, the body axes for the moments), "
+                                 "the Kalman filter's wave oscillator on that DOF (a "
+                                 "harmonic state the predictor carries over the delay; 0 = "
+                                 "none). Filled from the run (disturbance.frequency_hz where "
+                                 "its amplitude is > 0) unless the experiment sets it",
+                                 lo=0.0, hi=10.0, unit="Hz", n=6),
+    "water_current": ArrayParam([0.0] * 3, "the water current the model has (NED, m/s): "
+                                "the predictor and the feed-forward use the relative-"
+                                "velocity model of eq. (2) (damping and added-mass Coriolis "
+                                "on nu - nu_c). Filled from the run (disturbance.current_ned) "
+                                "unless the experiment sets it; 0 = none",
+                                lo=-10.0, hi=10.0, unit="m/s", n=3),
+    "wave_rate_p": Param(10.0, "the Kalman filter's wave oscillators: how fast the waves' "
+                         "force is stated to change beyond its sinusoid (N/s): the random "
+                         "walk on each oscillator state has intensity (rate / mass)^2",
+                         lo=0.0, lo_open=True, unit="N/s"),
+    "wave_rate_q": Param(0.1, "the same for the waves' moments (N m/s; / the inertia per "
+                         "axis)", lo=0.0, lo_open=True, unit="N m/s"),
     "position_noise": ArrayParam([0.02, 0.02, 0.002], "the odometry's position noise std "
                                  "[N E D] (m), the Kalman filter's measurement noise. Filled "
                                  "from the run (sensing.position_std) unless the experiment "

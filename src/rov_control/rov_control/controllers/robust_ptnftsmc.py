@@ -56,24 +56,34 @@ gives"; outside the proof, measured):
 
 * The run gives the loop: ``gains_from_run`` fills control_period (the
   odometry period), latency (the sample's age at the step), the thrusters'
-  lag and voltage from the experiment, unless it sets them.
+  lag and voltage, the odometry's noise, the waves' frequency and the water
+  current from the experiment, unless it sets them.
 * State predictor (Smith 1957; for nonlinear plants Kravaris & Wright 1989,
   AIChE J. 35(9), and Krstic 2009, "Delay Compensation for Nonlinear,
   Adaptive, and PDE Systems"): the Kalman filter runs at
   the sample's time t - latency with the wrench the thrusters gave then (the
   commands sent, through their first-order lag); the state is then carried to
-  t + control_period/2 by the nominal model of eq. (2) with d_hat, driven by
-  the commands already sent (``_predict``); the errors are formed there and
-  the reference taken at the same time.
+  t + control_period/2 by the nominal model of eq. (2) with d_hat and its
+  wave oscillators carried over the horizon, driven by the commands already
+  sent (``robust_predict._predict``); the errors are formed there and the
+  reference taken at the same time. With a water current (gain water_current)
+  the model is the relative-velocity one, damping and added-mass Coriolis on
+  nu - nu_c (Fossen 2011 sec. 10.3, ``kernels.nu_dot_current``, the plant's
+  own form), in the predictor and in the feed-forward n(nu).
 * Discrete-time reaching (Gao, Wang & Homaifa 1995, IEEE TIE 42(2); Su,
   Drakunov & Ozguner 2000, IEEE TAC 45(3)): the boundary layer is at least
   K h / (1 - k h), the band of the discrete reaching law for period h, so the
-  in-layer gain stays below 1/h; the filter's d_hat compensates the disturbance with
-  its one-sample-old estimate (Su et al.'s O(h^2) layer rests on that).
-* One Kalman filter per DOF over position, velocity and the lumped
-  disturbance (the rotations also their control effectiveness), on the
-  delayed samples at their own times, its noise from the run's sensing
-  (robust_kalman.py: the model, the discretisation and the sources).
+  in-layer gain stays below 1/h; the law compensates the disturbance
+  predicted at the step's time + h/2 from the filter's estimate at the sample
+  (Su et al.'s O(h^2) layer rests on compensating the disturbance with its
+  estimate; prediction of the disturbance over the delay: Lechappe, Moulay,
+  Plestan, Glumineau & Chriette 2015, "New predictive scheme for the control
+  of LTI systems with input delay and unknown disturbances", Automatica 52).
+* One Kalman filter per DOF over position, velocity, the lumped
+  disturbance and the waves' oscillator (the rotations also their control
+  effectiveness), on the delayed samples at their own times, its noise from
+  the run's sensing (robust_kalman.py: the model, the discretisation and the
+  sources).
 
 State row extras (opt-in, ``ControllerCore(extra_state=True)``): STATE_EXTRA =
 plan.tc, plan.tc_min, plan.t, d_hat.<dof> (``state_extra``).
@@ -198,6 +208,12 @@ class RobustPTNFTSMC(Controller):
                                    list(p["velocity_noise"]) + list(p["rate_noise"])]
         kv[rk.K_QB:rk.K_QB + 6] = ([(p["disturbance_rate_p"] / mt) ** 2] * 3
                                    + [(p["disturbance_rate_q"] / Md[3 + j]) ** 2 for j in range(3)])
+        vc = [float(x) for x in p["water_current"]]
+        kv[rk.K_HAS_VC] = 1.0 if any(x != 0.0 for x in vc) else 0.0
+        kv[rk.K_VC:rk.K_VC + 3] = vc
+        kv[rk.K_OM:rk.K_OM + 6] = [2.0 * math.pi * f for f in p["wave_frequency"]]
+        kv[rk.K_QS:rk.K_QS + 6] = ([(p["wave_rate_p"] / mt) ** 2] * 3
+                                   + [(p["wave_rate_q"] / Md[3 + j]) ** 2 for j in range(3)])
         kv[rk.K_SG0] = p["effectiveness_std"]
         kv[rk.K_QG] = p["effectiveness_rate"] ** 2
         kv[rk.K_GMIN], kv[rk.K_GMAXE] = rkf.GAMMA_MIN, rkf.GAMMA_MAX
@@ -257,6 +273,17 @@ class RobustPTNFTSMC(Controller):
                                 the Kalman filter's measurement noise: sensing's
                                 position_std, attitude_std, linear_velocity_std,
                                 angular_velocity_std (0 without sensing)
+        water_current           the model's water current (NED, m/s):
+                                disturbance.current_ned
+        wave_frequency          the Kalman filter's wave oscillators (Hz):
+                                disturbance.frequency_hz where its amplitude is
+                                > 0 and the frequency below a quarter of the
+                                sampling rate, else 0; the three NED force DOFs take the
+                                frequency of the body force axis with the largest
+                                amplitude (the waves' wrench is in the body frame,
+                                the translational filter in NED: with one wave
+                                frequency on every axis, as in ``realistic``, this
+                                is exact up to the vehicle's turning)
 
         A mapping without control_period (replay's: the recorded gains already
         carry them) gives nothing."""
@@ -270,7 +297,17 @@ class RobustPTNFTSMC(Controller):
         thr = act.get("kind") == "thrusters"
         noise = {g: [float(x) for x in sens.get(f, [0.0] * 3)] if sens.get("enabled")
                  else [0.0] * 3 for g, f in NOISE_FIELDS}
+        dist = run.get("disturbance") or {}
+        amp = [float(x) for x in dist.get("amplitude", [0.0] * 6)]
+        frq = [float(x) for x in dist.get("frequency_hz", [0.0] * 6)]
+        # a wave above a quarter of the sampling rate is left out (0): at 4 samples
+        # a period the oscillator is barely observable, at 2 not at all (Nyquist)
+        wave = [f if a > 0.0 and f < 0.25 / h else 0.0 for a, f in zip(amp, frq)]
+        k = max(range(3), key=lambda i: amp[i])
+        wave = [wave[k]] * 3 + wave[3:6]
+        cur = [float(x) for x in dist.get("current_ned", [0.0] * 3)]
         return {"control_period": h, "latency": float(f"{age:.9g}"),
+                "wave_frequency": wave, "water_current": cur,
                 "actuator_time_constant": float(act.get("time_constant", 0.0)) if thr else 0.0,
                 "thruster_voltage": float(act.get("voltage") or 0.0) if thr else 0.0,
                 **noise}
