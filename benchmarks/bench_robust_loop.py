@@ -491,18 +491,21 @@ def main(argv=None):
             out = Path(a.out) if a.out else Path(tmp) / "out"
             import resource
             load0 = os.getloadavg()
-            c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            def cpu_now():   # this process and its workers, joined (--jobs 1: in here)
+                return sum(r.ru_utime + r.ru_stime for r in (
+                    resource.getrusage(resource.RUSAGE_SELF),
+                    resource.getrusage(resource.RUSAGE_CHILDREN)))
+            c0 = cpu_now()
             t0 = time.monotonic()
             res = run_batch(runs, out, jobs=a.jobs, bags="none",
                             stream=open("/dev/null", "w"))
             wall = time.monotonic() - t0
-            c1 = resource.getrusage(resource.RUSAGE_CHILDREN)   # the workers, joined
-            cpu = (c1.ru_utime + c1.ru_stime) - (c0.ru_utime + c0.ru_stime)
+            cpu = cpu_now() - c0
         order = {lab: i for i, (lab, _e) in enumerate(runs)}
         res = sorted(res, key=lambda r: order[r.label])
         print(f"wall {wall:.0f} s ({wall / len(runs) * 1000 / 60:.1f} min per 1,000 runs, "
-              f"metrics included); the workers' CPU {cpu:.0f} s = {cpu / a.jobs / 60:.1f} min "
-              f"on {a.jobs} free cores; load average before {load0[0]:.1f}, after "
+              f"metrics included); the CPU of this process and its workers {cpu:.0f} s = "
+              f"{cpu / a.jobs / 60:.1f} min on {a.jobs} free core(s); load average before {load0[0]:.1f}, after "
               f"{os.getloadavg()[0]:.1f} (1 min); per run (median, wall): the run "
               f"{_q([r.info.get('run_wall_s') for r in res]):.3f} s, its metrics "
               f"{_q([r.info.get('metrics_wall_s') for r in res]):.3f} s; loops: "
