@@ -23,9 +23,12 @@ grid     odometry at 10, 20 and 50 Hz x 20, 80 and 150 ms of latency (the
          per sample)
 current  50 Hz / 20 ms and 10 Hz / 150 ms with currents up to 0.5 m/s (each
          horizontal component uniform in +-0.3536 m/s) and twice the waves
-tcmin    50 Hz / 20 ms and 10 Hz / 150 ms with Tc = 0.1 s, below every
-         smallest feasible Tc, so the law plans at tc_min (150 s runs): the
-         peak thruster force there as a share of the limit (target 0.8-1.0)
+tcmin    50 Hz / 20 ms and 10 Hz / 150 ms, and both with the current part's
+         0.5 m/s current and 2x waves, with Tc = 0.1 s, below every smallest
+         feasible Tc, so the law plans at tc_min (150 s runs): the peak
+         thruster force there as a share of the limit (target 0.8-1.0) and the
+         time at a limit (target 0); --plan-reserve sets the plan's
+         feasibility_reserve
 thousand realistic as shipped (50 Hz / 20 ms), robust_ptnftsmc only, --runs
          draws (1000 for the target): the batch's wall time on --jobs local
          worker processes, their start, the runs and their metrics included,
@@ -45,8 +48,9 @@ geodesic attitude error <= 0.05 rad from T_conv to the end, for >= 10 s:
 analysis.montecarlo.success), the share of runs with T_conv/Tc in [0.8, 1.0]
 (Tc: the one the run planned with, robust_ptnftsmc's plan.tc; the configured
 one for the paper's laws), the steady RMS from convergence (median, on the
-ball criterion), the peak thruster force as a share of its forward limit
-(median, max), the time at a thruster limit (median) and the runs that ended
+ball criterion), the peak thruster force as a share of its limit on the same
+side (median, max), the time at a thruster limit (median, and the runs with
+any) and the runs that ended
 in an error (e.g. the law's non-finite guard). Targets (printed beside):
 success >= 99 %, T_conv/Tc share >= 95 %, steady RMS <= 2 cm / 0.015 rad at
 50 Hz and <= 4 cm / 0.03 rad at 10 Hz / 150 ms.
@@ -121,7 +125,7 @@ def runs_of(n, controllers, conditions):
     return runs, metas
 
 
-def conditions_for(parts, rates, latencies, base):
+def conditions_for(parts, rates, latencies, base, plan_reserve=None):
     out = []
     amp2 = [2.0 * a for a in base["disturbance"]["amplitude"]]
     if "grid" in parts:
@@ -142,6 +146,15 @@ def conditions_for(parts, rates, latencies, base):
             sens = dict(base["sensing"], rate_hz=r, latency=lat)
             out.append((f"tc_min_{r:g}Hz_{lat * 1e3:g}ms",
                         {"sensing": sens, "tc": 0.1, "duration": 150.0}, {}))
+        for r, lat in ((50.0, 0.02), (10.0, 0.15)):   # and with the strong current
+            sens = dict(base["sensing"], rate_hz=r, latency=lat)
+            dist = dict(base["disturbance"], amplitude=amp2)
+            out.append((f"tc_min_current0.5_waves2x_{r:g}Hz_{lat * 1e3:g}ms",
+                        {"sensing": sens, "disturbance": dist, "tc": 0.1, "duration": 150.0},
+                        {"current": 0.3536}))
+        if plan_reserve is not None:   # the plan's reserve other than the shipped one
+            for _name, ov, _d in out[-4:]:
+                ov["gains"] = {"feasibility_reserve": plan_reserve}
     return out
 
 
@@ -166,8 +179,8 @@ def _q(v, f=np.median):
 
 
 def report(results, metas, exps, f_max, verbose=False):
-    from rov_bringup.analysis.montecarlo import (after_conv, peak_thrust, saturation_s, success,
-                                                 t_conv_rel)
+    from rov_bringup.analysis.montecarlo import (after_conv, peak_share, peak_thrust,
+                                                 saturation_s, success, t_conv_rel)
     rows, side = {}, {}
     for res, meta in zip(results, metas):
         ctrl = res.label.split("/")[1]
@@ -188,9 +201,13 @@ def report(results, metas, exps, f_max, verbose=False):
         has_tc = any(x is not None for x in rel)
         pos = _q([after_conv(r, "position_norm") for r in rr if success(r)])
         att = _q([after_conv(r, "attitude") for r in rr if success(r)])
-        pk = [peak_thrust(r) for r in rr]
-        pk = [x / f_max for x in pk if x is not None]
-        sat = _q([saturation_s(r) for r in rr])
+        # the peak as a share of the limit on its own side (reverse 40 N, forward 50 N)
+        pk = [peak_share(r) for r in rr]
+        pk = [x for x in pk if x is not None] or [x / f_max for x in map(peak_thrust, rr)
+                                                   if x is not None]
+        sats = [saturation_s(r) for r in rr]
+        sat = _q(sats)
+        nsat = sum(1 for x in sats if x is not None and x > 0.0)
         err = sum(1 for r in rs if not r.ok)
         if verbose:
             for r, d, x in zip(rs, rr, rel):
@@ -205,7 +222,7 @@ def report(results, metas, exps, f_max, verbose=False):
               + (f"{pos * 100:.2f} cm" if pos is not None else "—") + " | "
               + (f"{att:.4f} rad" if att is not None else "—") + " | "
               + (f"{np.median(pk):.2f}, {max(pk):.2f}" if pk else "—") + " | "
-              + (f"{sat:.1f}" if sat is not None else "—") + f" | {err} |")
+              + (f"{sat:.1f} ({nsat}/{n} runs > 0)" if sat is not None else "—") + f" | {err} |")
         side[cond, ctrl] = (f"{k}/{n}" + (f", in [0.8, 1] {inside}/{n}" if has_tc else "")
                             + (f", {pos * 100:.2f} cm / {att:.4f} rad" if pos is not None
                                else "")
@@ -424,6 +441,8 @@ def main(argv=None):
     ap.add_argument("--only", metavar="NAMES",
                     help="run only these conditions of --parts (comma-separated names as "
                          "printed, e.g. 50Hz_20ms,10Hz_150ms)")
+    ap.add_argument("--plan-reserve", type=float, default=None,
+                    help="tcmin: the plan's feasibility_reserve (default: the shipped gain)")
     ap.add_argument("--verbose", action="store_true", help="one line per run on stderr")
     ap.add_argument("--no-graph", action="store_true", help="speed: skip the lockstep graph run")
     ap.add_argument("--out", help="keep the runs' results here (default: a temporary folder)")
@@ -435,6 +454,8 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if a.runs < 1 or a.jobs < 1:
         ap.error("--runs and --jobs must be >= 1")
+    if a.plan_reserve is not None and not 0.0 <= a.plan_reserve < 1.0:
+        ap.error(f"--plan-reserve = {a.plan_reserve}: must be in [0, 1)")
     from rov_bringup.batch.driver import run_batch
     from rov_description import load_vehicle
     from rov_description.thrusters import ThrusterModel
@@ -444,7 +465,7 @@ def main(argv=None):
     f_max = float(ThrusterModel(load_vehicle(base["vehicle"]),
                                 voltage=base["actuators"]["voltage"] or None).f_max[0])
     conds = conditions_for(parts, [float(x) for x in a.rates.split(",")],
-                           [float(x) for x in a.latencies.split(",")], base)
+                           [float(x) for x in a.latencies.split(",")], base, a.plan_reserve)
     if a.only:
         names = a.only.split(",")
         unknown = sorted(set(names) - {c[0] for c in conds})

@@ -220,6 +220,29 @@ def test_vehicle_output_bound_left_to_the_experiment_and_the_paper_laws():
     assert driver_output_bound(paper, resolved_gains(paper), "ardusub") == resolved_gains(paper)
 
 
+def test_on_a_vehicle_the_plan_keeps_its_shipped_current_not_the_simulators():
+    """vehicle_plan_gains: on a vehicle the plan's current and external wrench are the
+    controller's defaults (the experiment's disturbance is the simulator's water, a
+    still-water experiment would plan for none), unless the experiment sets them."""
+    from rov_bringup.experiment.record import resolved_gains
+    from rov_bringup.experiment.spec import load_experiment, with_overrides
+    from rov_bringup.graph.hardware import vehicle_plan_gains
+    from rov_control.controllers import default_params
+
+    d = default_params("robust_ptnftsmc")
+    exp = with_overrides(load_experiment("vehicle_helix"), {
+        "controller": "robust_ptnftsmc", "disturbance": {"current_ned": [0.0, 0.0, 0.0]}})
+    g = resolved_gains(exp)
+    assert g["current_bound"] == 0.0   # what the run alone would give
+    v = vehicle_plan_gains(exp, g)
+    assert v["current_bound"] == d["current_bound"] == 0.2
+    assert v["plan_wrench_bound"] == d["plan_wrench_bound"]
+    own = {**exp, "gains": {**exp["gains"], "current_bound": 0.4}}
+    assert vehicle_plan_gains(own, resolved_gains(own))["current_bound"] == 0.4
+    paper = load_experiment("vehicle_helix")
+    assert vehicle_plan_gains(paper, resolved_gains(paper)) == resolved_gains(paper)
+
+
 @pytest.mark.slow
 @pytest.mark.flaky(reruns=2)  # real time under load: tests/conftest.py, LOAD_SENSITIVE
 def test_kill9_of_every_project_process_all_motors_1500_within_bound(procs, tmp_path):

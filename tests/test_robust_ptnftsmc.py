@@ -489,7 +489,7 @@ def test_metrics_divide_t_conv_by_the_recorded_plan():
     assert c is not None and 0.8 <= c / plan["tc_planned"] <= 1.0
     assert m["convergence_over_tc"]["all"] == pytest.approx(c / plan["tc_planned"])
     assert m["tc_planned"] == {"value": plan["tc_planned"], "tc_min": plan["tc_min"],
-                               "configured": 0.1}
+                               "configured": 0.1, "envelope_exceeded": False}
     assert "tc_planned" not in plain
     assert plain["convergence_over_tc"]["all"] == pytest.approx(c / 0.1)
     assert m["after_convergence"]["rms"]["position_norm"] <= 0.02
@@ -639,3 +639,78 @@ def test_sweep_grid_sets_nested_sensing_and_actuator_fields_and_couples_the_rate
                  "  sensing.latency: {choice: [0.02, 0.08, 0.15]}\n")
     for _label, exp in expand_sweep(g):
         assert exp["control_period"] == pytest.approx(1.0 / exp["sensing"]["rate_hz"])
+
+
+# ---- the plan from the run: its current and external wrench; an unholdable one flagged ------
+def test_the_plan_takes_the_runs_current_and_wrench_and_defaults_without_a_disturbance():
+    """gains_from_run fills the plan's current (|disturbance.current_ned|) and
+    external wrench (|constant| + amplitude, per axis) from the run; a run
+    without a disturbance group leaves the gains' defaults (0.2 m/s, none)."""
+    run = {"control_period": 0.02,
+           "disturbance": {"constant": [1.0, -2.0, 0.0, 0.0, 0.0, 0.0],
+                           "amplitude": [6.0, 3.0, 5.0, 0.3, 0.6, 0.2],
+                           "current_ned": [0.3, -0.4, 0.0]}}
+    g = RobustPTNFTSMC.gains_from_run(run)
+    assert g["current_bound"] == pytest.approx(0.5)
+    assert g["plan_wrench_bound"] == pytest.approx([7.0, 5.0, 5.0, 0.3, 0.6, 0.2])
+    g0 = RobustPTNFTSMC.gains_from_run({"control_period": 0.02})
+    assert "current_bound" not in g0 and "plan_wrench_bound" not in g0
+    assert make().params["current_bound"] == 0.2
+    assert make().params["plan_wrench_bound"] == [0.0] * 6
+
+
+def test_the_plans_room_for_the_runs_wrench_and_current_lengthens_tc_min():
+    """The external wrench the plan keeps room for raises the predicted peak at
+    a given T by the worst case |B^+| w of some thruster, so tc_min grows; a
+    stronger current does too; without either the plan is the shortest."""
+    ref = Reference(np.zeros(6), np.zeros(6), np.zeros(6))
+    m = meas_of([3.0, 1.5, 0.6, 0.3, -0.2, 0.5], np.zeros(6))
+    out = {}
+    for name, gains in (("none", {"current_bound": 0.0}),
+                        ("wrench", {"current_bound": 0.0,
+                                    "plan_wrench_bound": [6.0, 3.0, 5.0, 0.3, 0.6, 0.2]}),
+                        ("current", {"current_bound": 0.3})):
+        ctrl = make(**gains)
+        xi, xi_dot, parts = ctrl._errors(m, ref)
+        out[name] = (rp.tc_min(xi, xi_dot, parts, ctrl.model.P, ctrl._kv),
+                     rp.peak_share(10.0, xi, xi_dot, parts, ctrl.model.P, ctrl._kv, np.inf))
+    thr = make()._thr
+    room = (np.abs(np.linalg.pinv(thr.B)) @ np.array([6.0, 3.0, 5.0, 0.3, 0.6, 0.2]))
+    assert out["wrench"][1] - out["none"][1] == pytest.approx(
+        room.max() / 40.0, rel=0.5)   # the worst thruster's room, within its lo/hi
+    assert out["wrench"][1] > out["none"][1] and out["current"][1] > out["none"][1]
+    assert out["none"][0] < out["wrench"][0] and out["none"][0] < out["current"][0]
+
+
+@pytest.mark.parametrize("speed, exceeded", [(2.0, True), (0.5, False)])
+def test_a_current_beyond_the_envelope_is_flagged_in_the_result(tmp_path, capfd, speed,
+                                                                 exceeded):
+    """realistic with a 2 m/s current: no Tc holds the reference (tc_min inf), the
+    run's metrics (tc_planned.envelope_exceeded), its result row and the Monte
+    Carlo summary say so, a warning line names the run, and the law's output
+    stays finite and inside the envelope; 0.5 m/s is holdable and not flagged."""
+    from rov_bringup.analysis.montecarlo import summarise
+    from rov_bringup.batch.driver import run_batch
+    from rov_bringup.batch.results import read_results
+    from rov_bringup.experiment.spec import load_experiment, with_overrides
+    base = load_experiment("realistic")
+    exp = with_overrides(base, {"duration": 4.0, "disturbance": dict(
+        base["disturbance"], current_ned=[speed, 0.0, 0.0])})
+    exp["name"] = f"cur{speed:g}"
+    res = run_batch([(exp["name"], exp)], tmp_path / "out", jobs=1, bags="none",
+                    stream=open("/dev/null", "w"))
+    r = res[0]
+    assert r.ok, r.message
+    assert r.metrics["tc_planned"]["envelope_exceeded"] is exceeded
+    assert (r.metrics["tc_planned"]["tc_min"] == -1.0) is exceeded
+    assert r.info["envelope_exceeded"] is exceeded
+    rows = read_results(tmp_path / "out")
+    assert rows[0]["envelope_exceeded"] is exceeded
+    assert summarise(rows)["robust_ptnftsmc"]["envelope_exceeded"] == int(exceeded)
+    err = capfd.readouterr().err
+    assert ("cannot be held within the thrust envelope" in err) is exceeded
+    def numbers(v):
+        return [y for x in v.values() for y in numbers(x)] if isinstance(v, dict) else [v]
+    assert all(math.isfinite(x) for x in numbers(r.metrics["peak_tau"]))
+    thr = r.metrics["actuators"]["thrusters"]
+    assert max(v["peak_N"] for v in thr.values()) <= 50.0 + 1e-6

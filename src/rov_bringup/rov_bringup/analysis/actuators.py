@@ -242,7 +242,11 @@ def actuator_metrics(run) -> dict:
     sat = saturation(act.t_thr, act.f_alloc, tm.f_min, tm.f_max)
     P = np.asarray(tm.power(fr), dtype=float).reshape(fr.shape)   # W per thruster (model)
     for j, name in enumerate(act.names):
+        f = fr[:, j]
+        # the peak as a share of the limit on its own side (forward f_max, reverse f_min)
+        sh = np.where(f >= 0.0, f / tm.f_max[j], f / tm.f_min[j]) if f.size else f
         thr[name].update({
+            "peak_share": _f(np.max(sh)) if sh.size else None,
             "saturated_s": _f(sat["time_s"][j]), "saturated_share": _f(sat["share"][j]),
             "at_max_share": _f(dt @ sat["at_max"][:, j] / span) if span else None,
             "at_min_share": _f(dt @ sat["at_min"][:, j] / span) if span else None,
@@ -303,6 +307,9 @@ ACTUATOR_DEFINITIONS = [
      "one thruster at a limit."),
     ("actuators.thrusters.*.peak_N / rms_N", "Peak and RMS of a thruster's realised mean "
      "force (effort[], N)."),
+    ("actuators.thrusters.*.peak_share", "The thruster's largest realised force as a share "
+     "of its limit on the same side (f / f_max forward, f / f_min reverse, at the run's "
+     "voltage)."),
     ("actuators.power", "Electrical power of the thrusters from the T200 curve's model, "
      "P = c |f|^k per thruster (rov_description.thrusters.ThrustCurve.power: k = 1.5 from "
      "momentum theory, c = 1.1 W/N^1.5 an ASSUMPTION, not fitted to Blue Robotics' table) "

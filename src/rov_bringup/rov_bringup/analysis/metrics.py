@@ -289,8 +289,11 @@ def _run_metrics(run, s: Settings) -> dict:
     tc, planned = run.tc, planned_tc(run)
     if planned is not None:
         tc = planned
-        out["tc_planned"] = {"value": planned, "tc_min": planned_tc(run, "plan.tc_min"),
-                             "configured": run.tc}
+        tmin = planned_tc(run, "plan.tc_min")
+        # the plan found no Tc at which the thrusters hold the reference against the
+        # run's current and external wrench (plan.tc_min -1 = inf: robust_plan.tc_min)
+        out["tc_planned"] = {"value": planned, "tc_min": tmin, "configured": run.tc,
+                             "envelope_exceeded": tmin is not None and tmin < 0.0}
     out["convergence_over_tc"] = {k: ratio(v, tc) for k, v in conv.items()} if tc else None
     coarse = {k: convergence_time(t, v, band[k] * s.coarse_factor) for k, v in series.items()}
     coarse["position"] = latest(coarse[d] for d in POS_DOFS)
@@ -431,8 +434,10 @@ DEFINITIONS = [
      "success, T_conv/Tc and the targets. Time is from the run's first odometry sample."),
     ("convergence_over_tc", "Convergence time divided by the controller's predefined time Tc: "
      "the Tc it planned the run with when the run records it (robust_ptnftsmc's state "
-     "'plan.tc'; then also 'tc_planned': value, tc_min, configured), else the configured "
-     "one (rov_run 'tc'); only for controllers that have one."),
+     "'plan.tc'; then also 'tc_planned': value, tc_min, configured, and envelope_exceeded: "
+     "true when the plan found the reference unholdable at any Tc, the current or the "
+     "external wrench beyond what the thrusters can give, tc_min then -1), else the "
+     "configured one (rov_run 'tc'); only for controllers that have one."),
     ("after_convergence", "RMS of ||e_xyz|| (position_norm, m) and of the geodesic attitude "
      "error (rad) from the convergence of every DOF ('all') to the end; none when the run "
      "never converges or converges less than 1 s before its end. 'after_convergence_ball': "

@@ -119,6 +119,16 @@ def peak_thrust(r):
     return peak_force(m)
 
 
+def peak_share(r):
+    """The largest thruster force of a run as a share of its limit on the same
+    side (actuators.thrusters.*.peak_share), None without thrusters."""
+    thr = metric(r.get("metrics"), ("actuators", "thrusters"))
+    if isinstance(thr, dict) and thr:
+        vals = [v.get("peak_share") for v in thr.values() if v.get("peak_share") is not None]
+        return max(vals) if vals else None
+    return None
+
+
 def saturation_s(r):
     """Time in saturation (s): with an actuator model, the time any actuator was
     at its limit (actuators.any_saturated_s); otherwise the time the
@@ -153,6 +163,13 @@ STAY_S = 10.0
 #: with the geodesic attitude error <= band_att (metrics.run_metrics 'pose_ball'),
 #: not the per-axis box 'all'
 CONV_KEY = "pose_ball"
+
+
+def envelope_exceeded(r) -> bool | None:
+    """Whether the run's plan found the reference unholdable at any Tc: the
+    current or external wrench beyond the thrust envelope (metrics
+    tc_planned.envelope_exceeded; None for a run without a plan)."""
+    return metric(r.get("metrics"), ("tc_planned", "envelope_exceeded"))
 
 
 def success(r) -> bool:
@@ -259,7 +276,9 @@ def summarise(rows) -> dict:
         ok = sum(bool(r.get("ok")) for r in rs)
         succ = sum(success(r) for r in rs)
         src = [tc_of(r)[1] for r in rs]
+        exceeded = sum(bool(envelope_exceeded(r)) for r in rs)
         out[ctrl] = {"runs": n, "ok": ok, "success": succ, "success_rate": succ / n if n else None,
+                     "envelope_exceeded": exceeded,
                      "tc": sorted({r.get("tc") for r in rs if r.get("tc")}),
                      "tc_source": {k: src.count(k) for k in ("planned", "configured")
                                    if src.count(k)},

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -101,6 +102,16 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag:
                             settings or Settings())
         except SkipBag as exc:
             info["metrics_error"] = str(exc)
+    plan = (m or {}).get("tc_planned") or {}
+    if "envelope_exceeded" in plan:
+        # the run's current or external wrench needs more than the thrusters can give
+        # at any Tc: said in the result (and the Monte Carlo summary), not left silent
+        info["envelope_exceeded"] = bool(plan["envelope_exceeded"])
+        if plan["envelope_exceeded"]:
+            print(f"warning: run {label}: the reference cannot be held within the thrust "
+                  "envelope against the run's current and external wrench at any Tc "
+                  "(the controller's plan: tc_min inf); the output stays bounded by the "
+                  "envelope", file=sys.stderr, flush=True)
     info["metrics_wall_s"] = time.monotonic() - t_m
     info["maxrss_kb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     res = RunResult(label, run_dir, bag_dir, ok, message, time.monotonic() - t0, t_end,

@@ -99,6 +99,26 @@ def driver_output_bound(exp: dict, gains: dict, driver: str | None) -> dict:
     return {**gains, "envelope": "box", "tau_limit": [float(x) for x in box]}
 
 
+#: the gains a controller's plan takes from the simulated disturbance (robust_ptnftsmc's
+#: gains_from_run): on a vehicle the water is not the experiment's
+PLAN_GAINS = ("current_bound", "plan_wrench_bound")
+
+
+def vehicle_plan_gains(exp: dict, gains: dict) -> dict:
+    """The gains with the plan's current and external wrench back at the
+    controller's defaults (the worst case it is shipped with), unless the
+    experiment's ``gains`` set them: the experiment's ``disturbance`` describes
+    the simulator's water, not the vehicle's."""
+    from rov_control.controllers import default_params
+
+    keep = set(exp.get("gains") or {})
+    reset = [k for k in PLAN_GAINS if k in gains and k not in keep]
+    if not reset:
+        return gains
+    d = default_params(exp["controller"])
+    return {**gains, **{k: d[k] for k in reset}}
+
+
 def vehicle_parameters(exp: dict, gains: dict, stats_dir: Path, timeout: float,
                        driver: str | None = None, connect: str | None = None) -> dict:
     """The params file of the two real-time nodes (and of the driver, if one)."""
@@ -241,7 +261,7 @@ def run_vehicle(exp: dict, out: Path, *, arm: bool = False, duration: float = 0.
     def say(text):
         print(f"[vehicle] {text}", file=stream, flush=True)
 
-    gains = driver_output_bound(exp, resolved_gains(exp), driver)
+    gains = driver_output_bound(exp, vehicle_plan_gains(exp, resolved_gains(exp)), driver)
     resolved_trajectory_params(exp)
     out = Path(out)
     repair_orphans(out.parent, stream)

@@ -95,7 +95,8 @@ ptsmc:
 # "robust_ptnftsmc"): gains for 10-50 Hz odometry with 20-150 ms latency and the
 # thrusters' lag (the loop's period, latency, lag and voltage are filled from
 # the run, and the odometry's noise, the waves' frequency and the water current for its
-# Kalman filter and model: RobustPTNFTSMC.gains_from_run). The output bound is the vehicle's thrust
+# Kalman filter and model, and the current and external wrench its plan keeps room
+# for: RobustPTNFTSMC.gains_from_run). The output bound is the vehicle's thrust
 # envelope (envelope: thrusters); tau_limit is the box used with envelope: box.
 robust_ptnftsmc:
   ros__parameters:
@@ -132,6 +133,7 @@ robust_ptnftsmc:
     profile_end_blend: 0.4
     velocity_horizon: 3.0
     current_bound: 0.2
+    plan_wrench_bound: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     predictor: model
     envelope: thrusters
     thruster_voltage: 0.0

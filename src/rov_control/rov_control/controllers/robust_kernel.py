@@ -54,12 +54,13 @@ _o = len(_names)
 #: filter's disturbance random-walk intensity, K_SX / K_SV the odometry's noise std
 #: of the pose / the twist (body for the velocity), K_SB0 the disturbance's initial
 #: std (robust_kalman), K_OM the wave oscillator's frequency (rad/s; 0: none), K_QS
-#: its states' random-walk intensity
+#: its states' random-walk intensity, K_DW the external wrench's bound the plan keeps
+#: room for (robust_plan)
 (K_LAM, K_K, K_KPHI, K_QB, K_GMAX, K_DLIM, K_TLIM, K_MD, K_SX, K_SV,
- K_SB0, K_OM, K_QS) = (_o + 6 * i for i in range(13))
+ K_SB0, K_OM, K_QS, K_DW) = (_o + 6 * i for i in range(14))
 #: the first slot of the thrusters' arrays: A ((6 + n) x n), B (6 x n), weights (6),
 #: lo (n), hi (n), B^+ (n x 6), row-major (``kv_size``)
-K_ARR = _o + 78
+K_ARR = _o + 84
 #: switching functions (params 'switching')
 SW_SIGN, SW_SAT, SW_TANH = 0, 1, 2
 

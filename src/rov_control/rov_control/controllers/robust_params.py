@@ -170,12 +170,24 @@ PARAMS = {
     "velocity_horizon": Param(3.0, "Tv: the initial velocity error is removed over "
                               "min(T, Tv) (s), the initial position error over T",
                               lo=0.0, lo_open=True, unit="s"),
-    "current_bound": Param(0.2, "water current speed assumed by min_feasible_tc (m/s)",
+    "current_bound": Param(0.2, "water current speed the plan (min_feasible_tc) "
+                           "assumes, along the motion (m/s). Filled from the run "
+                           "(|disturbance.current_ned|) unless the experiment sets it",
                            lo=0.0, unit="m/s"),
+    "plan_wrench_bound": ArrayParam([0.0] * 6, "external wrench per body axis [X Y Z K M "
+                                    "N] the plan (min_feasible_tc) keeps room for on every "
+                                    "thruster, on the side it pulls (N, N m). Filled from "
+                                    "the run (|disturbance.constant| + "
+                                    "disturbance.amplitude) unless the experiment sets it",
+                                    lo=0.0, unit="N"),
     "feasibility_reserve": Param(0.3, "share of each thruster's limit (envelope "
                                  "'thrusters'; of each tau_limit with 'box') that "
-                                 "min_feasible_tc keeps free for feedback, robust term "
-                                 "and disturbance",
+                                 "min_feasible_tc keeps free for what the plan cannot "
+                                 "know: the model error (+-30 %), the thrusters' lag, the "
+                                 "feedback. 0.3: the largest measured realised/predicted "
+                                 "peak is 1.43 (docs/controllers.md); when the run's "
+                                 "current and wrench alone take more, the plan keeps half "
+                                 "of what is left (robust_plan.tc_min)",
                                  lo=0.0, hi=1.0, hi_open=True),
     **COMMON_PARAMS,
     "switching": Param("sat", "robust term's switching function of sigma/phi: 'sat' "

@@ -222,6 +222,7 @@ class RobustPTNFTSMC(Controller):
         kv[rk.K_BLEND] = p["profile_end_blend"]
         kv[rk.K_TV] = p["velocity_horizon"]
         kv[rk.K_CUR] = p["current_bound"]
+        kv[rk.K_DW:rk.K_DW + 6] = p["plan_wrench_bound"]
         kv[rk.K_RESERVE] = p["feasibility_reserve"]
         kv[rk.K_SW] = (rk.SW_SIGN, rk.SW_SAT, rk.SW_TANH)[SWITCHING.index(p["switching"])]
         kv[rk.K_PHI0] = p["boundary_layer"]
@@ -284,6 +285,11 @@ class RobustPTNFTSMC(Controller):
                                 the translational filter in NED: with one wave
                                 frequency on every axis, as in ``realistic``, this
                                 is exact up to the vehicle's turning)
+        current_bound           the plan's current: |disturbance.current_ned|
+        plan_wrench_bound       the plan's external wrench per body axis:
+                                |disturbance.constant| + disturbance.amplitude
+                                (both only with a disturbance group: without
+                                one, the gains' defaults)
 
         A mapping without control_period (replay's: the recorded gains already
         carry them) gives nothing."""
@@ -306,11 +312,16 @@ class RobustPTNFTSMC(Controller):
         k = max(range(3), key=lambda i: amp[i])
         wave = [wave[k]] * 3 + wave[3:6]
         cur = [float(x) for x in dist.get("current_ned", [0.0] * 3)]
+        plan = {}
+        if dist:
+            const = dist.get("constant", [0.0] * 6)
+            plan = {"current_bound": float(f"{math.sqrt(sum(c * c for c in cur)):.12g}"),
+                    "plan_wrench_bound": [abs(float(c)) + a for c, a in zip(const, amp)]}
         return {"control_period": h, "latency": float(f"{age:.9g}"),
                 "wave_frequency": wave, "water_current": cur,
                 "actuator_time_constant": float(act.get("time_constant", 0.0)) if thr else 0.0,
                 "thruster_voltage": float(act.get("voltage") or 0.0) if thr else 0.0,
-                **noise}
+                **noise, **plan}
 
     def set_loop(self, period: float, latency: float) -> None:
         """The loop measured in real time (rov_control.realtime.LoopTiming: the
