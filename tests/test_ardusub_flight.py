@@ -237,6 +237,7 @@ def test_on_a_vehicle_the_plan_keeps_its_shipped_current_not_the_simulators():
     v = vehicle_plan_gains(exp, g)
     assert v["current_bound"] == d["current_bound"] == 0.2
     assert v["plan_wrench_bound"] == d["plan_wrench_bound"]
+    assert v["water_current"] == d["water_current"]
     own = {**exp, "gains": {**exp["gains"], "current_bound": 0.4}}
     assert vehicle_plan_gains(own, resolved_gains(own))["current_bound"] == 0.4
     paper = load_experiment("vehicle_helix")

@@ -99,14 +99,16 @@ def driver_output_bound(exp: dict, gains: dict, driver: str | None) -> dict:
     return {**gains, "envelope": "box", "tau_limit": [float(x) for x in box]}
 
 
-#: the gains a controller's plan takes from the simulated disturbance (robust_ptnftsmc's
-#: gains_from_run): on a vehicle the water is not the experiment's
-PLAN_GAINS = ("current_bound", "plan_wrench_bound")
+#: the gains a controller takes from the simulated disturbance (robust_ptnftsmc's
+#: gains_from_run: its plan's current and wrench, its model's water current): on a
+#: vehicle the water is not the experiment's
+PLAN_GAINS = ("current_bound", "plan_wrench_bound", "water_current")
 
 
 def vehicle_plan_gains(exp: dict, gains: dict) -> dict:
-    """The gains with the plan's current and external wrench back at the
-    controller's defaults (the worst case it is shipped with), unless the
+    """The gains with the plan's current and external wrench (and the model's
+    water current) back at the controller's defaults (the plan's worst case it
+    is shipped with; no current in the model), unless the
     experiment's ``gains`` set them: the experiment's ``disturbance`` describes
     the simulator's water, not the vehicle's."""
     from rov_control.controllers import default_params
