@@ -208,6 +208,7 @@ def report(results, metas, exps, f_max, verbose=False):
         sats = [saturation_s(r) for r in rr]
         sat = _q(sats)
         nsat = sum(1 for x in sats if x is not None and x > 0.0)
+        satmax = _q(sats, max)
         err = sum(1 for r in rs if not r.ok)
         if verbose:
             for r, d, x in zip(rs, rr, rel):
@@ -222,7 +223,7 @@ def report(results, metas, exps, f_max, verbose=False):
               + (f"{pos * 100:.2f} cm" if pos is not None else "—") + " | "
               + (f"{att:.4f} rad" if att is not None else "—") + " | "
               + (f"{np.median(pk):.2f}, {max(pk):.2f}" if pk else "—") + " | "
-              + (f"{sat:.1f} ({nsat}/{n} runs > 0)" if sat is not None else "—") + f" | {err} |")
+              + (f"{sat:.1f} ({nsat}/{n} runs > 0, max {satmax:.2f} s)" if sat is not None else "—") + f" | {err} |")
         side[cond, ctrl] = (f"{k}/{n}" + (f", in [0.8, 1] {inside}/{n}" if has_tc else "")
                             + (f", {pos * 100:.2f} cm / {att:.4f} rad" if pos is not None
                                else "")
