@@ -145,7 +145,7 @@ class AttitudeUnwrapper:
         return out
 
 
-@njit
+@njit(refcounts=False)
 def _measurement(p, q, nu, ref0, ref1, ref2, has_ref, cmin, out, q_unit):
     """eta (out[0:6]), nu (out[6:12]) and eta_dot = J(eta) nu (eq. 1; out[12:18]) from
     position p (3), quaternion q = [w x y z] (4, normalised into q_unit) and nu (6).

@@ -198,7 +198,7 @@ def state_values(out, rejected: int) -> list:
     return state_row(out, rejected).tolist()
 
 
-@njit
+@njit(refcounts=False)
 def _state_row(row, e, e_dot, s, reaching, cv, phase, tau_raw, saturated, rejected):
     """``state_row``, compiled (STATE_QUANTITIES in order, 6 values each)."""
     for j in range(6):

@@ -20,6 +20,10 @@ knows no law but through ``law``'s table. The controller node calls it once
 per odometry message (through ControllerCore.step); the batch engine's
 compiled loop calls the same function once per control step, so the two agree
 to the last bit by construction (tests/test_compiled_loop.py, tests/test_batch.py).
+The five functions below allocate nothing and are compiled without numba's
+reference counting (``njit(refcounts=False)``: numba's count of every array
+argument at each call cost the paper_base sweep about a fifth of its step,
+docs/architecture.md; the robust law they call allocates and keeps its own).
 
 The core's state lives in two arrays, so that a compiled loop carries it
 without copies: ``ci`` (int64, the ``CI_*`` slots: counters, the unwrapping
@@ -114,7 +118,7 @@ def seed_state(ci, cf, seed) -> None:
         ci[CI_HAS_REF] = 1
 
 
-@njit(inline="always")
+@njit(refcounts=False)
 def hold(ci, code):
     """Count a refused input (``code``, not OK); the last safe command stays."""
     ci[CI_NREJ] += 1
@@ -126,7 +130,7 @@ def hold(ci, code):
         ci[CI_REJ_ODOM] += 1
 
 
-@njit(inline="always")
+@njit(refcounts=False)
 def pre_law(p, q, nu, eta_d, eta_d_dot, eta_d_ddot, ci, cf, normalised, mo, q_unit, e, e_dot):
     """Odometry (NED position p, quaternion q = [w x y z], FRD twist nu) and the
     reference -> the measurement ``mo`` (eta, nu, eta_dot = J(eta) nu: eq. 1),
@@ -161,7 +165,7 @@ def pre_law(p, q, nu, eta_d, eta_d_dot, eta_d_ddot, ci, cf, normalised, mo, q_un
     return OK
 
 
-@njit(inline="always")
+@njit(refcounts=False)
 def law(lid, t, e, e_dot, eta_d, eta_d_dot, eta_d_ddot, mo, q_unit, P, kv, bound, sat_out,
         tau_max, ls, out, xo, tau_raw, tau):
     """The compiled law ``LAWS[lid]`` at time t (s), after pre_law: fills ``out``
@@ -189,7 +193,7 @@ def law(lid, t, e, e_dot, eta_d, eta_d_dot, eta_d_ddot, mo, q_unit, P, kv, bound
     return OK
 
 
-@njit(inline="always")
+@njit(refcounts=False)
 def post_law(code, lout, xo, P, mo, e, e_dot, bound, sat_out, tau_max, ci, tau_raw, tau, row,
              last_tau):
     """The law's answer ``code`` (OK, FORMED, FORMED_BOUNDED) and rows ``lout``
@@ -219,7 +223,7 @@ def post_law(code, lout, xo, P, mo, e, e_dot, bound, sat_out, tau_max, ci, tau_r
     return OK
 
 
-@njit(inline="always")
+@njit(refcounts=False)
 def control_step(lid, t, p, q, nu, eta_d, eta_d_dot, eta_d_ddot, normalised, ci, cf, P, kv,
                  bound, sat_out, tau_max, ls, mo, q_unit, e, e_dot, lout, xo, tau_raw, tau,
                  row, last_tau):

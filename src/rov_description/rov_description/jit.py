@@ -229,14 +229,28 @@ def py_func(f):
     return getattr(f, "py_func", f)
 
 
-def njit(fn=None, *, inline: str | None = None):
+def njit(fn=None, *, inline: str | None = None, refcounts: bool = True):
     """numba.njit with the on-disk cache (``setup_cache``), no fast-math, the GIL
     released; made when first used (``CompiledFunction``), a dispatcher at once
     once numba is in. ``inline="always"``: numba inlines the function's body
-    into every compiled caller (its own call stays a dispatcher)."""
+    into every compiled caller (its own call stays a dispatcher).
+
+    ``refcounts=False``: compiled without numba's reference counting (its
+    ``_nrt`` option), for a function that allocates no array (numba refuses to
+    compile one that does), returns no array, keeps no view beyond its call and
+    is called with arrays (a Python list needs the counting: numba refuses it).
+    numba counts a reference for every array argument at a call's entry and
+    exit, one atomic operation each; the one step hands 20-30 arrays through
+    its parts, and those counts cost the paper_base sweep about a fifth of its
+    step (docs/architecture.md, "Design measurements"). Every other function is
+    compiled with reference counting set explicitly: numba would otherwise
+    compile a callee with its caller's setting, and one that allocates would
+    not compile."""
     if fn is None:
-        return functools.partial(njit, inline=inline)
-    opts = {"inline": inline} if inline is not None else None
+        return functools.partial(njit, inline=inline, refcounts=refcounts)
+    opts = {"_nrt": bool(refcounts)}
+    if inline is not None:
+        opts["inline"] = inline
     with _lock:
         if _made["numba"] is not None:
             return _numba_njit(fn, opts)

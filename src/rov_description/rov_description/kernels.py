@@ -215,7 +215,7 @@ def tau_earth(P, eta, eta_dot, eta_ddot, out):
     return out
 
 
-@njit
+@njit(refcounts=False)
 def clip_box(tau, tmax, out):
     """out = tau clipped per axis to [-tmax, tmax] (6), max then min as np.clip:
     the one box clip (the plant's saturation, the box actuators, the batch
@@ -227,7 +227,7 @@ def clip_box(tau, tmax, out):
         out[j] = v if v < tmax[j] else tmax[j]
 
 
-@njit
+@njit(refcounts=False)
 def quat_norm2(q, o):
     """|q|^2 of the quaternion q[o:o+4], the plain left-to-right sum of squares:
     the one place it is computed (the controller's unit-quaternion check, the

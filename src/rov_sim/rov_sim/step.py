@@ -19,7 +19,9 @@ owns (``sim_arrays``):
     sensing         the odometry sensor at every RK4 step (``sensing.sense``:
                     sampling instants, noise, the latency's delay line)
 
-``sim_step`` is the four in one compiled call. The simulator node calls it once
+``sim_step`` is the four in one compiled call, without numba's reference
+counting (``njit(refcounts=False)``: it allocates nothing; the cost of those
+counts is measured in docs/architecture.md, "Design measurements"). The simulator node calls it once
 per command message (through ``SimCore.advance``; ``sim_step_plant`` is the
 same call for a simulator with neither actuators nor a sensor, given only the
 arrays it reads, since numba's dispatch costs per array argument); the batch
@@ -63,7 +65,7 @@ OK, REJECTED, DIVERGED, SENSING_OVERFLOW = 0, 1, 2, 3
 DV_STATE, DV_COMMAND, DV_APPLIED, DV_SIZE = 0, 13, 19, 25
 
 
-@njit
+@njit(refcounts=False)
 def _finite(a):
     """Every entry of the 1-D array ``a`` is finite."""
     ok = True
@@ -72,7 +74,7 @@ def _finite(a):
     return ok
 
 
-@njit(inline="always")
+@njit(refcounts=False)
 def sim_step(u, si, sf, P, x, tmax, dist, cur, wk, A, B, wts, lo, hi, fcmd, f, fbar, fmean,
              astate, ab, taus, Z, sb, ss, qavail, qstamp, qmeas, meas, dv):
     """One control period from sim time si[SI_T0NS] with the command ``u`` held (a

@@ -28,7 +28,7 @@ _ROW_HEAD = 13 + 18 + 6
 _ROW_WIDTH = _ROW_HEAD + len(contract.STATE_NAMES)
 
 
-@njit
+@njit(refcounts=False)
 def _put_row(row, pos, quat, twist, eta_d, eta_d_dot, eta_d_ddot, tau, state):
     """A step's doubles into ``row`` in StepBlocks.FIELDS order: position, the
     quaternion as the message has it (x y z w), linear, angular; the reference's

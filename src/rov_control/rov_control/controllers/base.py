@@ -371,7 +371,7 @@ def switch_value(s, code, phi):
     return math.tanh(s / phi)
 
 
-@njit
+@njit(refcounts=False)
 def _all_finite(a):
     """Every entry of the 1-D array ``a`` is finite (no early exit: the loop has no
     branch, ~2x faster on the 44 values of a state row, measured)."""
