@@ -164,13 +164,24 @@ def test_vehicle_command_bounds_the_controller_by_the_mixers_range(procs, tmp_pa
     inside that box and ArduSub's mixer realises it within 5 % of each axis' reach
     (PilotInverse.realised, the mixer the double runs: test_ardusub_mixer.py). Bounded
     by the thrust envelope instead, the start-up wrenches of such an error came back
-    38-47 % off."""
+    38-47 % off.
+
+    The plan is made one the box cannot hold (the experiment's current_bound of
+    1 m/s: tc_min is inf, so the law runs at the experiment's Tc of 5 s), so that
+    the start-up presses against the bound; a plan the box can hold stretches Tc
+    and stays well inside it (0.16 of the box at most on this start)."""
     import yaml
 
+    import rov_bringup
     from rov_ardusub import mixer
     from rov_description.thrusters import ThrusterModel
     from rov_description.vehicle import load_vehicle
 
+    exp = yaml.safe_load((Path(rov_bringup.__file__).parent / "experiments"
+                          / "vehicle_helix.yaml").read_text())
+    exp.update(controller="robust_ptnftsmc", gains={"current_bound": 1.0})
+    exp_file = tmp_path / "vehicle_helix_unholdable.yaml"
+    exp_file.write_text(yaml.safe_dump(exp))
     port = free_udp_port()
     truth = tmp_path / "truth.jsonl"
     dbl = procs.start([sys.executable, str(HERE / "ardusub_double.py"), "--connect",
@@ -178,9 +189,9 @@ def test_vehicle_command_bounds_the_controller_by_the_mixers_range(procs, tmp_pa
                        "0.0", "0.0", "1.0", "0.0", "0.0", "0.0"],
                       log=tmp_path / "double.log", fork=False)
     out = tmp_path / "run"
-    veh = procs.start([str(BIN / "rov-bringup"), "vehicle", "--driver", "ardusub", "--connect",
-                       f"udpin:127.0.0.1:{port}", "--controller", "robust_ptnftsmc", "--arm",
-                       "--duration", "20", "--silence", "5", "--out", str(out)],
+    veh = procs.start([str(BIN / "rov-bringup"), "vehicle", str(exp_file), "--driver", "ardusub",
+                       "--connect", f"udpin:127.0.0.1:{port}", "--controller", "robust_ptnftsmc",
+                       "--arm", "--duration", "20", "--silence", "5", "--out", str(out)],
                       log=tmp_path / "vehicle.log", fork=False)
     assert wait_for(lambda: veh.poll() is not None, 100.0)
     text = procs.output(veh)
@@ -188,6 +199,7 @@ def test_vehicle_command_bounds_the_controller_by_the_mixers_range(procs, tmp_pa
     procs.stop(dbl)
     gains = yaml.safe_load((out / "params.yaml").read_text())[
         "controller_node"]["ros__parameters"]["robust_ptnftsmc"]
+    assert gains["current_bound"] == 1.0, gains
     box = mixer.output_bound("bluerov2_heavy")
     assert gains["envelope"] == "box" and np.allclose(gains["tau_limit"], box), gains
     taus = armed_commands(out / "bag")
