@@ -7,7 +7,7 @@ What the planner assumes and why is in docs/controllers.md ("robust_ptnftsmc",
 the feasibility test); it reads its gains from ``kv`` (robust_kernel's ``K_*``
 slots: K_CUR the current it plans against, K_RESERVE the share of each
 thruster's limit it keeps free, K_THR / the thrusters' arrays the envelope).
-tests/test_robust_ptnftsmc.py holds the plan's peak within the reserve.
+tests/test_robust_plan.py holds the plan's peak within the reserve.
 """
 from __future__ import annotations
 
