@@ -250,6 +250,11 @@ def test_on_a_vehicle_the_plan_keeps_its_shipped_current_not_the_simulators():
     assert v["current_bound"] == d["current_bound"] == 0.2
     assert v["plan_wrench_bound"] == d["plan_wrench_bound"]
     assert v["water_current"] == d["water_current"]
+    waves = with_overrides(exp, {"disturbance": {"amplitude": [5.0, 0, 0, 0, 0, 0],
+                                                 "frequency_hz": [0.125] * 6}})
+    assert resolved_gains(waves)["wave_frequency"][0] == 0.125   # the simulator's waves
+    assert vehicle_plan_gains(waves, resolved_gains(waves))["wave_frequency"] == \
+        d["wave_frequency"]
     own = {**exp, "gains": {**exp["gains"], "current_bound": 0.4}}
     assert vehicle_plan_gains(own, resolved_gains(own))["current_bound"] == 0.4
     paper = load_experiment("vehicle_helix")
