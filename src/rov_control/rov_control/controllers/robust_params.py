@@ -104,9 +104,9 @@ PARAMS = {
     "wave_rate_p": Param(10.0, "the Kalman filter's wave oscillators: how fast the waves' "
                          "force is stated to change beyond its sinusoid (N/s): the random "
                          "walk on each oscillator state has intensity (rate / mass)^2",
-                         lo=0.0, lo_open=True, unit="N/s"),
+                         lo=0.0, lo_open=True, hi=1e4, unit="N/s"),
     "wave_rate_q": Param(0.1, "the same for the waves' moments (N m/s; / the inertia per "
-                         "axis)", lo=0.0, lo_open=True, unit="N m/s"),
+                         "axis)", lo=0.0, lo_open=True, hi=1e3, unit="N m/s"),
     "position_noise": ArrayParam([0.02, 0.02, 0.002], "the odometry's position noise std "
                                  "[N E D] (m), the Kalman filter's measurement noise. Filled "
                                  "from the run (sensing.position_std) unless the experiment "
@@ -173,13 +173,13 @@ PARAMS = {
     "current_bound": Param(0.2, "water current speed the plan (min_feasible_tc) "
                            "assumes, along the motion (m/s). Filled from the run "
                            "(|disturbance.current_ned|) unless the experiment sets it",
-                           lo=0.0, unit="m/s"),
+                           lo=0.0, hi=10.0, unit="m/s"),
     "plan_wrench_bound": ArrayParam([0.0] * 6, "external wrench per body axis [X Y Z K M "
                                     "N] the plan (min_feasible_tc) keeps room for on every "
                                     "thruster, on the side it pulls (N, N m). Filled from "
                                     "the run (|disturbance.constant| + "
                                     "disturbance.amplitude) unless the experiment sets it",
-                                    lo=0.0, unit="N"),
+                                    lo=0.0, hi=1e4, unit="N"),
     "feasibility_reserve": Param(0.3, "share of each thruster's limit (envelope "
                                  "'thrusters'; of each tau_limit with 'box') that "
                                  "min_feasible_tc keeps free for what the plan cannot "
