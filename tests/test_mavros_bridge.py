@@ -45,10 +45,10 @@ def rig(procs, rclpy_context, tmp_path):
 def arm(ros, procs, p):
     assert ros.arm_client.wait_for_service(timeout_sec=20.0), procs.output(p)
     r = None
-    for _ in range(10):                  # until MAVROS's odometry reached the bridge
+    for _ in range(10):                  # until MAVROS's state and odometry reached the bridge
         r = call_service(ros.arm_client, SetBool.Request(data=True), timeout=15.0,
                          resend_after=10.0)
-        if r.success or "no position source" not in r.message:
+        if r.success or not any(m in r.message for m in ("no position source", "no link")):
             break
         time.sleep(0.5)
     return r
