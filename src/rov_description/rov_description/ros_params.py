@@ -209,6 +209,6 @@ def watch_parent(parent_pid: int | None = None) -> None:
     # parent", not "does its pid exist": a launcher killed a moment earlier can
     # still be a zombie nobody has reaped (its pid answers os.kill(pid, 0)), and
     # a node that asked that way ran on after a kill -9 of rov-bringup (seen
-    # once, tests/test_vehicle_path.py); an orphan's parent is no longer it.
+    # once, tests/test_vehicle_bringup.py); an orphan's parent is no longer it.
     if os.getppid() != parent:
         os.kill(os.getpid(), signal.SIGTERM)

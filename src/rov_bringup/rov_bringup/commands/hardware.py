@@ -1,7 +1,7 @@
 """``rov-bringup vehicle``: its arguments, their checks and its exit code
 (graph/hardware.py runs the vehicle: the nodes, the driver, arming, the
 recorder). A bad value is one line naming the option and the allowed range,
-exit 2, before anything starts (tests/test_vehicle_path.py)."""
+exit 2, before anything starts (tests/test_vehicle_bringup.py)."""
 from __future__ import annotations
 
 import math

@@ -414,7 +414,7 @@ def run_vehicle(exp: dict, out: Path, *, arm: bool = False, duration: float = 0.
         # Once stopping, a further Ctrl-C must not cut the disarm, the nodes' stop or
         # the bag's finalisation short (a KeyboardInterrupt inside rclpy's shutdown
         # aborts the process): it is acknowledged and the stop goes on.
-        # tests/test_vehicle_path.py::test_two_sigints_finalise_the_vehicle_bag_and_exit_130
+        # tests/test_vehicle_bringup.py::test_two_sigints_finalise_the_vehicle_bag_and_exit_130
         signal.signal(signal.SIGINT, _stopping)
         try:
             if "controller_node" in procs and procs["controller_node"].poll() is None:
