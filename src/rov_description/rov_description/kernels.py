@@ -71,7 +71,7 @@ def model_vector(model) -> np.ndarray:
     return P
 
 
-@njit
+@njit(inline="always")
 def _M_times(P, o, u, v, w, p, q, r):
     """Rows of the 6x6 matrix at P[o:o+36] times [u v w p q r]."""
     return (P[o] * u + P[o + 1] * v + P[o + 2] * w + P[o + 3] * p + P[o + 4] * q + P[o + 5] * r,
@@ -87,7 +87,7 @@ def _M_times(P, o, u, v, w, p, q, r):
             + P[o + 35] * r)
 
 
-@njit
+@njit(inline="always")
 def nu_dot(P, e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N):
     """Eq. (2) solved for nu_dot: M^-1 (tau - C(nu) nu - D(nu) nu - g), where
     (e0, e1, e2) = R^T [0 0 1] is the last row of the rotation body -> NED and
@@ -110,7 +110,7 @@ def nu_dot(P, e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N):
     return _M_times(P, P_MINV, f0, f1, f2, f3, f4, f5)
 
 
-@njit
+@njit(inline="always")
 def nu_dot_current(P, e0, e1, e2, u, v, w, p, q, r, X, Y, Z, K, M, N, uc, vc, wc):
     """``nu_dot`` (eq. 2) with an irrotational water current of body-frame velocity
     nu_c = [uc vc wc 0 0 0] = [R^T v_c; 0] (Fossen 2011, sec. 10.3, constant

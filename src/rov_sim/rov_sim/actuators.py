@@ -132,7 +132,7 @@ def thrusters_command(A, B, wts, tau, lo, hi, db_fwd, db_rev, fcmd, state, b, to
     return it
 
 
-@njit
+@njit(refcounts=False)
 def forces_command(u, lo, hi, db_fwd, db_rev, fcmd, state):
     """Per-thruster force commands ``u`` (the allocation skipped) into ``fcmd``:
     clipped to [lo, hi] (max then min, as np.clip), then the dead band; ``state``
@@ -147,7 +147,7 @@ def forces_command(u, lo, hi, db_fwd, db_rev, fcmd, state):
         state[j] = -1 if v <= lo[j] else (1 if v >= hi[j] else 0)
 
 
-@njit
+@njit(inline="always", refcounts=False)
 def thrusters_advance(B, fcmd, f, decay, gain, lo, hi, fbar, tau):
     """Steps 3-5: f <- fcmd + (f - fcmd) decay (exact first order), fbar = the
     mean over the interval (fcmd + (f - fcmd) gain), both clipped; tau = B fbar."""
@@ -165,7 +165,7 @@ def thrusters_advance(B, fcmd, f, decay, gain, lo, hi, fbar, tau):
         tau[i] = s
 
 
-@njit
+@njit(refcounts=False)
 def thrusters_advance_steps(B, fcmd, f, decay, gain, lo, hi, n, taus, fbar, fmean):
     """``thrusters_advance`` n times (n intervals of one length): taus[k] = the
     wrench of interval k (n x 6), fmean = the mean force over all n (so

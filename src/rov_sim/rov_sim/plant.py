@@ -54,8 +54,10 @@ from . import schema
 NU_LIMIT = 1e6
 #: |p| (any component) above this counts as diverged (m).
 POSITION_LIMIT = 1e9
-#: rows of ``_rk4_steps``' scratch: four stages, the trial state, three wrenches
-RK4_WORK = 8
+#: rows of ``_rk4_steps``' scratch: four stages, the trial state, three wrenches, and
+#: the disturbance at the end of the last step (row ``RK4_DIST``: its time, then tau_d)
+RK4_WORK = 9
+RK4_DIST = 8
 
 
 class PlantDiverged(RuntimeError):
@@ -192,6 +194,7 @@ class Plant:
         self._cur = np.array(d.current_ned, dtype=float)
         self._bad = np.empty(13)  # the state that failed the divergence check
         self._wk = np.empty((RK4_WORK, 13))   # the RK4 stages' scratch (_rk4_steps)
+        self._wk[RK4_DIST, 0] = math.nan      # no disturbance value kept yet
         self.last_tau_applied = np.zeros(6)
         self.reset(np.zeros(6))
 
@@ -373,7 +376,7 @@ class ReferencePlant(Plant):
 
 
 # ---- the compiled integrator (the one that runs, in the sim node and the batch engine) ----
-@njit
+@njit(inline="always")
 def _xdot(P, x, X, Y, Z, K, M, N, cur, has_cur, out):
     """x_dot (13) into ``out`` for state x and wrench [X Y Z K M N] (saturated
     and disturbed already): eq. (1) with the quaternion, eq. (2) by
@@ -408,14 +411,20 @@ def _xdot(P, x, X, Y, Z, K, M, N, cur, has_cur, out):
     out[7], out[8], out[9], out[10], out[11], out[12] = ud, vd, wd, pd, qd, rd
 
 
-@njit
+@njit(inline="always")
+def _dist_at(dist, t, j):
+    """tau_d(t) of axis j: constant + amplitude sin(omega t + phase)."""
+    return dist[0, j] + dist[1, j] * math.sin(dist[2, j] * t + dist[3, j])
+
+
+@njit(inline="always")
 def _tau_d_plus(tau, dist, t, out):
     """out = tau + tau_d(t), tau_d = constant + amplitude sin(omega t + phase) per axis."""
     for j in range(6):
-        out[j] = tau[j] + (dist[0, j] + dist[1, j] * math.sin(dist[2, j] * t + dist[3, j]))
+        out[j] = tau[j] + _dist_at(dist, t, j)
 
 
-@njit
+@njit(refcounts=False)
 def _rk4_steps(P, x, tau, n, h, t0, k0, dist, dist_on, cur, has_cur, bad, wk):
     """n classic RK4 steps of h from x (13, updated in place) with tau held and
     the disturbance at t = t0 + k h, t + h/2, t + h; the quaternion renormalised
@@ -423,19 +432,35 @@ def _rk4_steps(P, x, tau, n, h, t0, k0, dist, dist_on, cur, has_cur, bad, wk):
     divergence check (not finite, |nu_i| >= NU_LIMIT, |p_i| >= POSITION_LIMIT,
     |q| outside (0.5, 2)); that state is left in ``bad`` and x at the last good one.
     ``wk`` (RK4_WORK x 13) is the stages' scratch, the caller's: nothing is
-    allocated per call (eight arrays a call cost ~0.3 us, measured)."""
+    allocated per call (eight arrays a call cost ~0.3 us, measured). Its row
+    RK4_DIST keeps tau_d at the last step's end, t + h, with that time: the next
+    step starts at a time t' = t0 + (k + 1) h that equals it in about 70 % of the
+    steps (not always: t + h and t0 + (k + 1) h round apart), and then its tau_d(t')
+    is that value (the same function of the same time: the same bits) instead of
+    six more sines. The row is tied to the plant's ``dist`` (``Plant`` owns both;
+    its disturbance is fixed)."""
     h2 = 0.5 * h
     h6 = h / 6.0
     k1, k2, k3, k4, xt = wk[0], wk[1], wk[2], wk[3], wk[4]
     ta, tm, tb = wk[5, 0:6], wk[6, 0:6], wk[7, 0:6]
+    de = wk[RK4_DIST]
     for j in range(6):
         ta[j] = tm[j] = tb[j] = tau[j]
     for i in range(n):
         if dist_on:
             t = t0 + (k0 + i) * h
-            _tau_d_plus(tau, dist, t, ta)
+            if t == de[0]:   # tau_d(t) kept from the step before (NaN: none)
+                for j in range(6):
+                    ta[j] = tau[j] + de[1 + j]
+            else:
+                _tau_d_plus(tau, dist, t, ta)
             _tau_d_plus(tau, dist, t + h2, tm)
-            _tau_d_plus(tau, dist, t + h, tb)
+            te = t + h
+            for j in range(6):
+                d = _dist_at(dist, te, j)
+                de[1 + j] = d
+                tb[j] = tau[j] + d
+            de[0] = te
         _xdot(P, x, ta[0], ta[1], ta[2], ta[3], ta[4], ta[5], cur, has_cur, k1)
         for j in range(13):
             xt[j] = x[j] + h2 * k1[j]

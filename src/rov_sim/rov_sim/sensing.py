@@ -270,38 +270,37 @@ class OdometrySensor:
         self.ss[S_HEAD] = 0
 
 
-@njit
+@njit(refcounts=False)
 def measure_into(x, z, std, bias, m):
     """A noisy measurement of state x (13: p, q [w x y z], nu) with the 12 standard
     normals z into m: e = bias + std z; position and twist + e, the attitude
     q (x) exp(delta) with delta = e[3:6] a rotation vector in body axes,
-    renormalised (|q|^2 by ``kernels.quat_norm2``)."""
+    renormalised (|q|^2 by ``kernels.quat_norm2``). Allocates nothing (the
+    product is formed in m[3:7]), so it runs without reference counting."""
     for j in range(13):
         m[j] = x[j]
-    e = np.empty(12)
-    for j in range(12):
-        e[j] = bias[j] + std[j] * z[j]
     for j in range(3):
-        m[j] += e[j]
+        m[j] += bias[j] + std[j] * z[j]
     for j in range(6):
-        m[7 + j] += e[6 + j]
-    dx, dy, dz = e[3], e[4], e[5]
+        m[7 + j] += bias[6 + j] + std[6 + j] * z[6 + j]
+    dx = bias[3] + std[3] * z[3]
+    dy = bias[4] + std[4] * z[4]
+    dz = bias[5] + std[5] * z[5]
     ang = math.sqrt(dx * dx + dy * dy + dz * dz)
     if ang > 0.0:
         s = math.sin(0.5 * ang) / ang
         bw, bx, by, bz = math.cos(0.5 * ang), s * dx, s * dy, s * dz
         aw, ax, ay, az = x[3], x[4], x[5], x[6]
-        q = np.empty(4)
-        q[0] = aw * bw - ax * bx - ay * by - az * bz
-        q[1] = aw * bx + ax * bw + ay * bz - az * by
-        q[2] = aw * by - ax * bz + ay * bw + az * bx
-        q[3] = aw * bz + ax * by - ay * bx + az * bw
-        n = math.sqrt(quat_norm2(q, 0))
+        m[3] = aw * bw - ax * bx - ay * by - az * bz
+        m[4] = aw * bx + ax * bw + ay * bz - az * by
+        m[5] = aw * by - ax * bz + ay * bw + az * bx
+        m[6] = aw * bz + ax * by - ay * bx + az * bw
+        n = math.sqrt(quat_norm2(m, 3))
         for j in range(4):
-            m[3 + j] = q[j] / n
+            m[3 + j] = m[3 + j] / n
 
 
-@njit
+@njit(refcounts=False)
 def sense(t, x, ss, Z, std, bias, qavail, qstamp, qmeas, meas):
     """The sensor at a plant step with the true state x at t (ns): at a sampling
     instant a measurement (``measure_into`` with the normals Z[ss[S_ZI]] when
