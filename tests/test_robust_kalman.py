@@ -260,3 +260,77 @@ def test_the_waves_and_the_current_predicted_over_the_delay_hold_the_strong_curr
         worst[name] = (ep, ea)
     assert worst["on"][0] <= 0.05 and worst["on"][1] <= 0.05, worst
     assert worst["off"][0] > 0.05 or worst["off"][1] > 0.05, worst
+
+
+def test_the_translational_gains_are_scaled_to_the_loops_delay():
+    """delay_scale: the translational slope lambda_p and in-layer gain sigma_gain_p +
+    layer_gain_p each at most 1 / theta, theta = age + h/2 + T_a, from the run's
+    period and latency (gains_from_run) and again from set_loop; unscaled at 50 Hz
+    / 20 ms (theta 0.13 s); the attitude's gains are never scaled."""
+    from rov_bringup.experiment.record import resolved_gains
+    from rov_control.controllers import default_params
+    from rov_description import load_vehicle
+    from rov_description.model import VehicleModel
+    from rov_control.controllers.robust_ptnftsmc import delay_scale
+    d = default_params(NAME)
+    model = VehicleModel(load_vehicle())
+
+    def law(rate, latency):
+        g = resolved_gains(_realistic(rate, latency))
+        return RobustPTNFTSMC(model, {**d, **{k: g[k] for k in (
+            "control_period", "latency", "actuator_time_constant")}})
+
+    def gains(c):
+        kv = c._kv
+        return [kv[o:o + 6].copy() for o in (rk.K_LAM, rk.K_K, rk.K_KPHI)]
+
+    theta = 0.2 + 0.05 + 0.1          # 10 Hz / 150 ms: a 200 ms old sample, T_a 0.1 s
+    inner = d["sigma_gain_p"] + d["layer_gain_p"]
+    s = 1.0 / (inner * theta)
+    assert s < 1.0 and d["lambda_p"] * theta < 1.0
+    assert delay_scale(0.1, 0.2, 0.1, inner) == pytest.approx(s)
+    assert delay_scale(0.1, 0.2, 0.1, d["lambda_p"]) == 1.0
+    assert delay_scale(0.02, 0.02, 0.1, inner) == 1.0
+    assert delay_scale(0.1, 0.2, 0.1, 10.0) == pytest.approx(1.0 / (10.0 * theta))
+    fast, slow = law(50.0, 0.02), law(10.0, 0.15)
+    names = (("lambda_p", "lambda_q"), ("sigma_gain_p", "sigma_gain_q"),
+             ("layer_gain_p", "layer_gain_q"))
+    for got, (p_, q_) in zip(gains(fast), names):
+        assert (got[:3] == d[p_]).all() and (got[3:] == d[q_]).all()
+    for got, (p_, q_), f in zip(gains(slow), names, (1.0, s, s)):
+        assert got[:3] == pytest.approx([f * d[p_]] * 3) and (got[3:] == d[q_]).all()
+    fast.set_loop(0.1, 0.2)     # the loop measured in real time: the same gains
+    for a, b in zip(gains(fast), gains(slow)):
+        assert a == pytest.approx(b)
+    fast.set_loop(0.02, 0.02)
+    for got, (p_, _q) in zip(gains(fast), names):
+        assert got[:3] == pytest.approx([d[p_]] * 3)
+
+
+def test_a_light_vehicle_at_10_hz_with_150_ms_needs_the_gains_scaled_to_the_delay(monkeypatch):
+    """One of the benchmark's draws at 10 Hz / 150 ms (bench_robust_loop's draw 36:
+    the plant's mass and inertia 29 % below the model's, its other model errors,
+    start, current, wave phases and noise seed): with the translational gains
+    scaled to the delay the true error is inside the 0.05 m ball and 0.05 rad
+    (geodesic) from Tc on; with delay_scale 1 (the gains as at 50 Hz) the run
+    settles into the surge/heave/pitch limit cycle and leaves the ball after Tc."""
+    from rov_bringup.analysis.metrics import attitude_error_angle
+    from rov_control.controllers import robust_ptnftsmc as mod
+    base = _realistic(10.0, 0.15)
+    dist = dict(base["disturbance"], current_ned=[-0.126, 0.047, 0.0],
+                phase=[4.4452, 4.5689, 0.7844, 2.4439, 4.8569, 3.4112])
+    exp = _realistic(10.0, 0.15, uncertainty={"dM": -0.287, "dC": 0.146, "dD": -0.133,
+                                              "dg": -0.053},
+                     initial_state=[1.195, -0.78, -4.475, 0.07, -0.535, 1.395],
+                     disturbance=dist, sensing=dict(base["sensing"], seed=935162))
+    worst = {}
+    for name in ("scaled", "unscaled"):
+        if name == "unscaled":
+            monkeypatch.setattr(mod, "delay_scale", lambda *a: 1.0)
+        msg, run, _m = _run(exp)
+        assert msg == "duration reached"
+        after = run.t >= float(run.state["plan.tc"][-1])
+        worst[name] = (np.linalg.norm(run.e[after, :3], axis=1).max(),
+                       attitude_error_angle(run.q, run.eta_d[:, 3:])[after].max())
+    assert worst["scaled"][0] <= 0.05 and worst["scaled"][1] <= 0.05, worst
+    assert worst["unscaled"][0] > 0.05 or worst["unscaled"][1] > 0.05, worst

@@ -126,6 +126,32 @@ NOISE_FIELDS = (("position_noise", "position_std"), ("attitude_noise", "attitude
                 ("rate_noise", "angular_velocity_std"))
 
 
+def delay_scale(h: float, age: float, ta: float, rate: float) -> float:
+    """The factor on a translational rate of the loop (the surface's slope lambda_p,
+    or the in-layer gain k + layer_gain, sigma_gain_p and layer_gain_p scaled
+    together) that keeps its time constant at least the loop's effective delay
+    theta = age + h/2 + ta (the sample's age, the hold's mean delay, the
+    thrusters' lag): min(1, 1 / (rate theta)).
+
+    Why (docs/controllers.md, "The translational gains scaled to the delay"): the
+    state predictor removes the delay for the nominal model only; the part of the
+    response a model error leaves unpredicted still arrives theta late. The
+    rotations estimate their control effectiveness (robust_kalman's gamma), the
+    translations do not, so a mass error of up to 30 % passes the translational
+    loop through theta: at 10 Hz / 150 ms (theta 0.35 s, (k + layer_gain) theta =
+    1.75 with the defaults) the draws with the plant 23-30 % lighter than the
+    model settled into a coupled 1.2-1.4 Hz surge/heave/pitch limit cycle, with
+    gamma held at its true value as well. The rule is Skogestad's (2003, "Simple
+    analytic rules for model reduction and PID controller tuning", J. Process
+    Control 13(4)): a closed-loop time constant equal to the effective delay,
+    tau_c = theta, as the trade-off between speed and robustness to a gain
+    error. Computed from the run's period and latency (gains_from_run, set_loop):
+    1 where theta is short (50 Hz / 20-80 ms with the T200's 0.1 s lag)."""
+    theta = max(age, 0.0) + 0.5 * max(h, 0.0) + max(ta, 0.0)
+    rt = rate * theta
+    return 1.0 if not rt > 1.0 else 1.0 / rt
+
+
 class InfeasibleTcError(ControllerConfigError):
     """Tc is shorter than the thrust envelope allows from the current error
     (tc_policy 'error'); the message gives the smallest feasible Tc."""
@@ -231,9 +257,9 @@ class RobustPTNFTSMC(Controller):
         kv[rk.K_NMTR] = np.linalg.norm(Minv[:3, 3:], 2)
         kv[rk.K_NMRT] = np.linalg.norm(Minv[3:, :3], 2)
         kv[rk.K_NMRR] = np.linalg.norm(Minv[3:, 3:], 2)
-        for off, val in ((rk.K_LAM, [p["lambda_p"]] * 3 + [p["lambda_q"]] * 3),
-                         (rk.K_K, [p["sigma_gain_p"]] * 3 + [p["sigma_gain_q"]] * 3),
-                         (rk.K_KPHI, [p["layer_gain_p"]] * 3 + [p["layer_gain_q"]] * 3),
+        for off, val in ((rk.K_LAM, [p["lambda_q"]] * 6),
+                         (rk.K_K, [p["sigma_gain_q"]] * 6),
+                         (rk.K_KPHI, [p["layer_gain_q"]] * 6),
                          # restoring wrench bound over all attitudes: |g_t| <= |W - B|,
                          # |g_r| <= |W r_g - B r_b|
                          (rk.K_GMAX, [abs(self.model._WB)] * 3
@@ -253,6 +279,7 @@ class RobustPTNFTSMC(Controller):
             kv[hi:bp] = al.upper
             kv[bp:] = np.linalg.pinv(self._thr.B).ravel()
         self._kv = kv
+        self._translation_gains(h, p["latency"])
         self._h = h
         self._cap = rk.hist_cap(p["latency"], h)
 
@@ -334,6 +361,21 @@ class RobustPTNFTSMC(Controller):
         age = min(max(float(latency), 0.0), 1.0)
         kv = self._kv
         kv[rk.K_H], kv[rk.K_LEAD], kv[rk.K_AGE], kv[rk.K_LAT] = h, 0.5 * h, age, age + 0.5 * h
+        self._translation_gains(h, age)
+
+    def _translation_gains(self, h: float, age: float) -> None:
+        """The translational surface, reaching and layer gains in kv, scaled to the
+        loop (``delay_scale``: the period h, the sample's age, the thrusters' lag):
+        lambda_p and the in-layer gain sigma_gain_p + layer_gain_p each at most
+        1 / theta."""
+        p = self.params
+        ta = p["actuator_time_constant"]
+        s_lam = delay_scale(h, age, ta, p["lambda_p"])
+        s_in = delay_scale(h, age, ta, p["sigma_gain_p"] + p["layer_gain_p"])
+        kv = self._kv
+        kv[rk.K_LAM:rk.K_LAM + 3] = s_lam * p["lambda_p"]
+        kv[rk.K_K:rk.K_K + 3] = s_in * p["sigma_gain_p"]
+        kv[rk.K_KPHI:rk.K_KPHI + 3] = s_in * p["layer_gain_p"]
 
     @property
     def loop(self) -> tuple[float, float]:
