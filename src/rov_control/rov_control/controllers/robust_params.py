@@ -51,11 +51,15 @@ PARAMS = {
                        "Tc and report it (RobustControlOutput.tc, .tc_min); 'error' = raise "
                        "InfeasibleTcError at that step", kind="str",
                        choices=("stretch", "error")),
-    "lambda_p": Param(1.3, "slope Lambda of the sliding surface, position (1/s)",
+    "lambda_p": Param(1.3, "slope Lambda of the sliding surface, position (1/s); at "
+                      "most 1 / theta, the loop's effective delay "
+                      "(robust_ptnftsmc.delay_scale)",
                       lo=0.0, lo_open=True, unit="1/s"),
     "lambda_q": Param(6.0, "slope Lambda of the sliding surface, attitude (1/s)",
                       lo=0.0, lo_open=True, unit="1/s"),
-    "sigma_gain_p": Param(1.5, "k: linear reaching gain on sigma, position (1/s)", lo=0.0,
+    "sigma_gain_p": Param(1.5, "k: linear reaching gain on sigma, position (1/s); with "
+                          "layer_gain_p scaled so that their sum is at most 1 / theta "
+                          "(robust_ptnftsmc.delay_scale)", lo=0.0,
                           unit="1/s"),
     "sigma_gain_q": Param(4.0, "k: linear reaching gain on sigma, attitude (1/s)", lo=0.0,
                           unit="1/s"),

@@ -79,6 +79,14 @@ gives"; outside the proof, measured):
   estimate; prediction of the disturbance over the delay: Lechappe, Moulay,
   Plestan, Glumineau & Chriette 2015, "New predictive scheme for the control
   of LTI systems with input delay and unknown disturbances", Automatica 52).
+* The translational gains scaled to the delay (``delay_scale``; Skogestad
+  2003's tau_c = theta): lambda_p and the in-layer gain sigma_gain_p +
+  layer_gain_p each at most 1 / theta, theta = latency + control_period/2 + the
+  thrusters' lag, from the run's loop (and set_loop's). The predictor removes
+  the delay for the nominal model only; the translations have no effectiveness
+  estimate, so their mass error passes through theta (measured: a 1.2-1.4 Hz
+  surge/heave/pitch limit cycle at 10 Hz / 150 ms with the plant 23-30 %
+  lighter than the model).
 * One Kalman filter per DOF over position, velocity, the lumped
   disturbance and the waves' oscillator (the rotations also their control
   effectiveness), on the delayed samples at their own times, its noise from
