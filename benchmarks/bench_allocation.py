@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from rov_description import load_vehicle
-from rov_description.thrusters import ThrusterModel, alloc_kernel
+from rov_description.thrusters import ThrusterModel, alloc_kernel, alloc_scratch
 from rov_sim.actuators import ActuatorConfig, Actuators
 from rov_sim.sensing import OdometrySensor, SensingConfig
 
@@ -63,6 +63,8 @@ def main(argv=None):
     b = np.empty(6 + tm.n)
     kern = (lambda t: alloc_kernel(al.A, B, al.weights, t, lo, hi, x, st, b, al.tol, al.maxit))
     kern(feas[0])  # compile / load
+    bc = alloc_scratch(tm.n)   # with room for the factorisations' cache
+    kern_c = (lambda t: alloc_kernel(al.A, B, al.weights, t, lo, hi, x, st, bc, al.tol, al.maxit))
     act = Actuators(veh, ActuatorConfig(kind="thrusters", voltage=a.voltage, time_constant=0.1))
     for name, taus in (("feasible", feas), ("infeasible", infeas)):
         its = np.array([kern(t) for t in taus])
@@ -71,6 +73,7 @@ def main(argv=None):
         fl = np.array([tm.alloc_reference(t) for t in taus])
         t_lib = (time.perf_counter() - t0) / len(taus) * 1e6
         t_k = per_call(kern, taus)
+        t_kc = per_call(kern_c, taus)
         t_w = per_call(tm.alloc, taus)
         t_a = per_call(lambda t: act.step(t, 0.001), taus)
         inside = bool(np.all(fc >= lo) and np.all(fc <= hi) and np.all(fl >= lo) and np.all(fl <= hi))
@@ -80,6 +83,8 @@ def main(argv=None):
         df = np.abs(fc - fl).max()
         print(f"\n[{name}]")
         print(f"  compiled kernel (alloc_kernel)      {t_k:8.2f} us/call   iterations mean {its.mean():.2f}, max {its.max()}")
+        print(f"  the same with its cache (alloc_scratch){t_kc:6.2f} us/call   (the call from Python "
+              f"included)")
         print(f"  ThrusterModel.alloc (Python + kernel){t_w:7.2f} us/call")
         print(f"  Actuators.step (alloc, dead band, lag, B f){t_a:6.2f} us/call")
         print(f"  scipy lsq_linear bvls + polish      {t_lib:8.1f} us/call   ({t_lib / t_k:.0f}x the kernel)")

@@ -42,7 +42,8 @@ import math
 
 import numpy as np
 
-from .kernels import njit
+from .allocation import (alloc_cache_size, alloc_kernel, alloc_rows_kernel,  # noqa: F401
+                         alloc_scratch, bvls, polish)
 from .thrust_curve import ThrustCurve  # noqa: F401  (numpy only; vehicle.py uses it)
 
 #: W of the allocation policy: [X Y Z K M N]. Heave, roll, pitch 10x above
@@ -50,246 +51,6 @@ from .thrust_curve import ThrustCurve  # noqa: F401  (numpy only; vehicle.py use
 DEFAULT_WEIGHTS = (1.0, 1.0, 10.0, 50.0, 50.0, 5.0)
 #: lam of the allocation policy (N^-2 relative to the weighted residual)
 DEFAULT_REGULARISATION = 1e-6
-
-
-# ---- thrust curve ----------------------------------------------------------------
-
-@njit
-def _qr_lsq(M, y, m, k, z):
-    """min ||M[:, :k] z - y|| by Householder QR (M and y overwritten), z[:k] out.
-    M[:, :k] must have full column rank (the regularisation rows give it)."""
-    for c in range(k):
-        s = 0.0
-        for i in range(c, m):
-            s += M[i, c] * M[i, c]
-        nrm = math.sqrt(s)
-        if nrm == 0.0:
-            continue
-        alpha = -nrm if M[c, c] > 0.0 else nrm
-        v0 = M[c, c] - alpha
-        vn2 = v0 * v0 + s - M[c, c] * M[c, c]
-        M[c, c] = alpha
-        if vn2 <= 0.0:
-            continue
-        for cc in range(c + 1, k):
-            d = v0 * M[c, cc]
-            for i in range(c + 1, m):
-                d += M[i, c] * M[i, cc]
-            f = 2.0 * d / vn2
-            M[c, cc] -= f * v0
-            for i in range(c + 1, m):
-                M[i, cc] -= f * M[i, c]
-        d = v0 * y[c]
-        for i in range(c + 1, m):
-            d += M[i, c] * y[i]
-        f = 2.0 * d / vn2
-        y[c] -= f * v0
-        for i in range(c + 1, m):
-            y[i] -= f * M[i, c]
-    for c in range(k - 1, -1, -1):
-        s = y[c]
-        for cc in range(c + 1, k):
-            s -= M[c, cc] * z[cc]
-        z[c] = s / M[c, c]
-
-
-@njit
-def bvls(A, b, lo, hi, x, state, tol, maxit):
-    """min ||A x - b||^2 subject to lo <= x <= hi (A m x n of full column rank,
-    lo <= 0 <= hi), primal active-set method: from x = 0, solve the least
-    squares on the free variables with the others at their bounds; step to the
-    first bound crossed and fix it, or, at the subproblem's optimum, free the
-    fixed variable whose multiplier (gradient A^T (A x - b)) is most wrong,
-    until none is (KKT within ``tol``). ``x``, ``state`` (0 free, -1 at lo,
-    +1 at hi) out. Returns the iterations, or -iterations if ``maxit`` ran out
-    (x is then feasible but not optimal)."""
-    m, n = A.shape
-    M = np.empty((m, n))
-    y = np.empty(m)
-    r = np.empty(m)
-    z = np.empty(n)
-    idx = np.empty(n, np.int64)
-    for j in range(n):
-        x[j] = min(max(0.0, lo[j]), hi[j])
-        state[j] = 0
-    it = 0
-    while it < maxit:
-        it += 1
-        k = 0
-        for j in range(n):
-            if state[j] == 0:
-                idx[k] = j
-                k += 1
-        for i in range(m):
-            s = b[i]
-            for j in range(n):
-                if state[j] != 0:
-                    s -= A[i, j] * x[j]
-            y[i] = s
-            for c in range(k):
-                M[i, c] = A[i, idx[c]]
-        if k > 0:
-            _qr_lsq(M, y, m, k, z)
-        alpha = 1.0
-        block = -1
-        side = 0
-        for c in range(k):
-            j = idx[c]
-            if z[c] < lo[j]:
-                a = (lo[j] - x[j]) / (z[c] - x[j])
-                if a < alpha:
-                    alpha, block, side = max(a, 0.0), j, -1
-            elif z[c] > hi[j]:
-                a = (hi[j] - x[j]) / (z[c] - x[j])
-                if a < alpha:
-                    alpha, block, side = max(a, 0.0), j, 1
-        for c in range(k):
-            j = idx[c]
-            x[j] = min(max(x[j] + alpha * (z[c] - x[j]), lo[j]), hi[j])
-        if block >= 0:
-            x[block] = lo[block] if side < 0 else hi[block]
-            state[block] = side
-            continue
-        for i in range(m):
-            s = -b[i]
-            for j in range(n):
-                s += A[i, j] * x[j]
-            r[i] = s
-        worst = -1
-        wv = tol
-        for j in range(n):
-            if state[j] == 0:
-                continue
-            g = 0.0
-            for i in range(m):
-                g += A[i, j] * r[i]
-            v = -g if state[j] < 0 else g
-            if v > wv:
-                wv, worst = v, j
-        if worst < 0:
-            return it
-        state[worst] = 0
-    return -it
-
-
-@njit
-def polish(B, tau, lo, hi, x, state):
-    """The smallest change of the free thrusters (state 0, strictly inside
-    their limits) that makes B x = tau, keeping every limit: min-norm solution
-    B_F d = tau - B x; a thruster it would push past a limit is fixed at that
-    limit and the rest solved again. x is changed only on success (True);
-    False if the free thrusters cannot span the six axes."""
-    nr, n = B.shape
-    free = np.empty(n, np.bool_)
-    xt = x.copy()
-    e = np.empty(nr)
-    G = np.empty((nr, nr))
-    L = np.empty((nr, nr))
-    w = np.empty(nr)
-    scale = 0.0
-    for j in range(n):
-        free[j] = state[j] == 0 and lo[j] < x[j] < hi[j]
-        scale = max(scale, abs(lo[j]), abs(hi[j]))
-    for _ in range(n + 1):
-        emax = 0.0
-        for i in range(nr):
-            s = tau[i]
-            for j in range(n):
-                s -= B[i, j] * xt[j]
-            e[i] = s
-            emax = max(emax, abs(s))
-        if emax == 0.0:
-            break
-        # G = B_F B_F^T, Cholesky
-        tr = 0.0
-        for i in range(nr):
-            for c in range(nr):
-                s = 0.0
-                for j in range(n):
-                    if free[j]:
-                        s += B[i, j] * B[c, j]
-                G[i, c] = s
-            tr += G[i, i]
-        ok = True
-        for i in range(nr):
-            for c in range(i + 1):
-                s = G[i, c]
-                for q in range(c):
-                    s -= L[i, q] * L[c, q]
-                if i == c:
-                    if s <= 1e-12 * tr:
-                        ok = False
-                        break
-                    L[i, i] = math.sqrt(s)
-                else:
-                    L[i, c] = s / L[c, c]
-            if not ok:
-                break
-        if not ok:
-            return False
-        for i in range(nr):            # L w = e
-            s = e[i]
-            for q in range(i):
-                s -= L[i, q] * w[q]
-            w[i] = s / L[i, i]
-        for i in range(nr - 1, -1, -1):  # L^T w = w
-            s = w[i]
-            for q in range(i + 1, nr):
-                s -= L[q, i] * w[q]
-            w[i] = s / L[i, i]
-        worst = -1
-        wv = 0.0
-        for j in range(n):
-            if not free[j]:
-                continue
-            d = 0.0
-            for i in range(nr):
-                d += B[i, j] * w[i]
-            v = xt[j] + d
-            over = max(lo[j] - v, v - hi[j])
-            if over > wv:
-                wv, worst = over, j
-        if worst < 0:
-            for j in range(n):
-                if free[j]:
-                    d = 0.0
-                    for i in range(nr):
-                        d += B[i, j] * w[i]
-                    xt[j] += d
-            for j in range(n):
-                x[j] = xt[j]
-            return True
-        d = 0.0
-        for i in range(nr):
-            d += B[i, worst] * w[i]
-        xt[worst] = lo[worst] if xt[worst] + d < lo[worst] else hi[worst]
-        free[worst] = False
-    for j in range(n):
-        x[j] = xt[j]
-    return True
-
-
-@njit
-def alloc_kernel(A, B, wts, tau, lo, hi, x, state, b, tol, maxit):
-    """The allocation policy (module docstring) into ``x``: b = [W tau; 0],
-    ``bvls`` on A = [W B; sqrt(lam) I], then ``polish``. Returns bvls's count."""
-    nr = B.shape[0]
-    for i in range(nr):
-        b[i] = wts[i] * tau[i]
-    for i in range(nr, b.shape[0]):
-        b[i] = 0.0
-    it = bvls(A, b, lo, hi, x, state, tol, maxit)
-    polish(B, tau, lo, hi, x, state)
-    return it
-
-
-@njit
-def alloc_rows_kernel(A, B, wts, taus, lo, hi, F, state, b, tol, maxit):
-    """``alloc_kernel`` for every row of ``taus`` (R, 6) into ``F`` (R, n): the
-    same allocation, row by row (each call starts from every thruster free), in
-    one compiled loop instead of R Python calls."""
-    for r in range(taus.shape[0]):
-        alloc_kernel(A, B, wts, taus[r], lo, hi, F[r], state, b, tol, maxit)
 
 
 class Allocator:
@@ -323,7 +84,7 @@ class Allocator:
         self.maxit = 10 * n + 20
         for a in (self.B, self.lower, self.upper, self.weights, self.A):
             a.setflags(write=False)
-        self._b = np.empty(6 + n)
+        self._b = alloc_scratch(n)   # [W tau; 0] and the factorisations' cache
         self._state = np.empty(n, np.int64)
         self.last_iterations = 0
 
@@ -506,5 +267,5 @@ class ThrusterModel:
         al = self.allocator
         F = np.empty((taus.shape[0], self.n))
         alloc_rows_kernel(al.A, al.B, al.weights, taus, al.lower, al.upper, F,
-                          np.empty(self.n, np.int64), np.empty(6 + self.n), al.tol, al.maxit)
+                          np.empty(self.n, np.int64), alloc_scratch(self.n), al.tol, al.maxit)
         return np.max(np.abs(F @ self.B.T - taus), axis=1, initial=0.0) <= atol

@@ -43,7 +43,7 @@ import numpy as np
 
 from rov_description.kernels import clip_box, njit
 from rov_description.thrusters import (DEFAULT_REGULARISATION, DEFAULT_WEIGHTS, ThrusterModel,
-                                       alloc_kernel)
+                                       alloc_kernel, alloc_scratch)
 
 KINDS = ("ideal", "box", "thrusters")
 #: motor and propeller lag of a T200 (order 0.1 s, docs/sim.md cites it)
@@ -215,7 +215,7 @@ class Actuators:
             self._A, self._B, self._w = al.A, m.B, al.weights
             self._lo, self._hi = m.f_min, m.f_max
             self._tol, self._maxit = al.tol, al.maxit
-            self._b = np.empty(6 + m.n)
+            self._b = alloc_scratch(m.n)   # the allocation's scratch and its cache
             self._state = np.zeros(m.n, np.int64)
             self.db_fwd, self.db_rev = m.dead_band_forces() if c.dead_band else (0.0, 0.0)
             self.f_cmd = np.zeros(m.n)   # after allocation and dead band
