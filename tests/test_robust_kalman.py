@@ -244,7 +244,10 @@ def test_the_waves_and_the_current_predicted_over_the_delay_hold_the_strong_curr
     the current model from the run the true error is inside the 0.05 m ball and
     0.05 rad (geodesic) from Tc on; with both switched off (wave_frequency 0,
     water_current 0: the disturbance a random walk held over the delay) the
-    same run leaves the ball after Tc."""
+    same run leaves the ball after Tc. 120 s: against this current (0.7 m/s
+    relative where the helix heads into it) the plan keeps the thrusters within
+    its reserve with a Tc of about 90 s (robust_plan; without the current
+    model it plans at the experiment's 20 s)."""
     from rov_bringup.analysis.metrics import attitude_error_angle
     base = _realistic(10.0, 0.15)
     d = dict(base["disturbance"], amplitude=[2.0 * a for a in base["disturbance"]["amplitude"]],
@@ -252,7 +255,7 @@ def test_the_waves_and_the_current_predicted_over_the_delay_hold_the_strong_curr
     worst = {}
     for name, gains in (("on", {}), ("off", {"wave_frequency": [0.0] * 6,
                                              "water_current": [0.0] * 3})):
-        msg, run, _m = _run(_realistic(10.0, 0.15, disturbance=d, gains=gains))
+        msg, run, _m = _run(_realistic(10.0, 0.15, disturbance=d, gains=gains, duration=120.0))
         assert msg == "duration reached"
         after = run.t >= float(run.state["plan.tc"][-1])
         ep = np.linalg.norm(run.e[after, :3], axis=1).max()

@@ -75,20 +75,99 @@ def test_smallest_feasible_tc_on_the_thrust_envelope():
 
 
 def test_the_plan_takes_the_runs_current_and_wrench_and_defaults_without_a_disturbance():
-    """gains_from_run fills the plan's current (|disturbance.current_ned|) and
-    external wrench (|constant| + amplitude, per axis) from the run; a run
-    without a disturbance group leaves the gains' defaults (0.2 m/s, none)."""
+    """gains_from_run gives the plan the run's water as it is: the current as a
+    vector (water_current, no current of unknown direction beside it:
+    current_bound 0), the constant wrench signed, the waves' amplitude, frequency
+    and phase; a run without a disturbance group leaves the gains' defaults
+    (0.2 m/s of unknown direction, no wrench)."""
     run = {"control_period": 0.02,
            "disturbance": {"constant": [1.0, -2.0, 0.0, 0.0, 0.0, 0.0],
                            "amplitude": [6.0, 3.0, 5.0, 0.3, 0.6, 0.2],
+                           "frequency_hz": [0.125] * 6,
+                           "phase": [0.0, 1.0, 1.57, 0.5, 2.0, 3.0],
                            "current_ned": [0.3, -0.4, 0.0]}}
     g = RobustPTNFTSMC.gains_from_run(run)
-    assert g["current_bound"] == pytest.approx(0.5)
-    assert g["plan_wrench_bound"] == pytest.approx([7.0, 5.0, 5.0, 0.3, 0.6, 0.2])
+    assert g["current_bound"] == 0.0 and g["water_current"] == [0.3, -0.4, 0.0]
+    assert g["plan_wrench_constant"] == [1.0, -2.0, 0.0, 0.0, 0.0, 0.0]
+    assert g["plan_wave_amplitude"] == [6.0, 3.0, 5.0, 0.3, 0.6, 0.2]
+    assert g["plan_wave_frequency"] == [0.125] * 6
+    assert g["plan_wave_phase"] == [0.0, 1.0, 1.57, 0.5, 2.0, 3.0]
+    assert "plan_wrench_bound" not in g
     g0 = RobustPTNFTSMC.gains_from_run({"control_period": 0.02})
-    assert "current_bound" not in g0 and "plan_wrench_bound" not in g0
-    assert make().params["current_bound"] == 0.2
-    assert make().params["plan_wrench_bound"] == [0.0] * 6
+    assert not {"current_bound", "plan_wrench_constant", "plan_wave_amplitude"} & set(g0)
+    d = make().params
+    assert d["current_bound"] == 0.2 and d["plan_wrench_bound"] == [0.0] * 6
+    assert d["plan_wave_amplitude"] == [0.0] * 6 and d["plan_wrench_constant"] == [0.0] * 6
+
+
+def _plan(ref, m, **gains):
+    """(hold_share, tc_min, peak share at T = 10 s) of the plan from m to ref."""
+    ctrl = make(**gains)
+    xi, xi_dot, parts = ctrl._errors(m, ref)
+    P, kv = ctrl.model.P, ctrl._kv
+    return (rp.hold_share(parts, P, kv), rp.tc_min(xi, xi_dot, parts, P, kv),
+            rp.peak_share(10.0, xi, xi_dot, parts, P, kv, np.inf))
+
+
+def test_a_current_across_the_motion_costs_the_plan_less_than_one_against_it():
+    """The plan holds the current in its own direction (water_current, NED): on a
+    straight reference at 0.2 m/s north, 0.4 m/s from the side (relative speed
+    0.45 m/s) asks less of the thrusters, in the hold and in the transient, and
+    gives a shorter tc_min than 0.4 m/s head-on (0.6 m/s), which asks what the
+    same speed of unknown direction along the motion (current_bound) asks; on
+    a reference that turns (a helix's 0.1 rad/s) the current meets every
+    heading, so the hold is the head-on one whichever way it flows."""
+    m = meas_of([-2.0, 1.0, 0.5, 0.0, 0.0, 0.0], [0.2, 0.0, 0.0, 0.0, 0.0, 0.0])
+    straight = Reference(np.zeros(6), np.array([0.2, 0, 0, 0, 0, 0.0]), np.zeros(6))
+    none = _plan(straight, m, current_bound=0.0)
+    side = _plan(straight, m, current_bound=0.0, water_current=[0.0, 0.4, 0.0])
+    head = _plan(straight, m, current_bound=0.0, water_current=[-0.4, 0.0, 0.0])
+    along = _plan(straight, m, current_bound=0.4)
+    assert none[0] < side[0] < head[0]
+    assert none[2] < side[2] < head[2]
+    assert none[1] < side[1] < head[1] < math.inf
+    assert head[0] == pytest.approx(along[0], rel=0.02)
+    # turning at 0.1 rad/s (the helix's heading rate), the vehicle heading the
+    # same way at the plan's start
+    turning = Reference(np.zeros(6), np.array([0.2, 0, 0, 0, 0, 0.1]), np.zeros(6))
+    m_t = meas_of([-2.0, 1.0, 0.5, 0.0, 0.0, 0.0], [0.2, 0.0, 0.0, 0.0, 0.0, 0.1])
+    side_t = _plan(turning, m_t, current_bound=0.0, water_current=[0.0, 0.4, 0.0])
+    head_t = _plan(turning, m_t, current_bound=0.0, water_current=[-0.4, 0.0, 0.0])
+    assert side_t[0] == pytest.approx(head_t[0], rel=0.03)
+    assert side_t[0] > side[0]
+
+
+def test_the_waves_hold_is_their_combined_amplitude_not_the_per_axis_sum():
+    """Each thruster keeps room for the amplitude the run's waves really have at
+    it: the axes of one frequency add as phasors (robust_plan.wave_amplitudes),
+    which matches the largest force of the sampled sum and is below the
+    per-axis worst case sum |B^+| a (realistic's phases), equal to it when the
+    phases line up with B^+'s signs; so the plan with the run's waves is
+    shorter than the one that keeps room for the per-axis worst case
+    (plan_wrench_bound, the wrench of unknown phase)."""
+    amp = np.array([12.0, 6.0, 10.0, 0.6, 1.2, 0.4])   # twice realistic's waves
+    phase = np.array([0.0, 1.0, 1.57, 0.5, 2.0, 3.0])
+    freq = np.full(6, 0.125)
+    Bp = np.linalg.pinv(make()._thr.B)
+    got, const = rp.wave_amplitudes(Bp, amp, freq, phase)
+    t = np.linspace(0.0, 8.0, 8001)
+    sampled = np.abs(Bp @ (amp[:, None] * np.sin(2 * np.pi * 0.125 * t + phase[:, None])))
+    assert got == pytest.approx(sampled.max(axis=1), rel=1e-3)
+    worst = np.abs(Bp) @ amp
+    assert np.all(got < 0.9 * worst) and np.all(const == 0.0)
+    lined = np.where(Bp[0] >= 0.0, 0.3, 0.3 + np.pi)   # thruster 1's signs
+    assert rp.wave_amplitudes(Bp, amp, freq, lined)[0][0] == pytest.approx(worst[0])
+    # a wave of frequency 0 is the constant a sin(phase)
+    _a, c0 = rp.wave_amplitudes(Bp, amp, np.zeros(6), phase)
+    assert np.allclose(c0, amp * np.sin(phase)) and np.allclose(_a, 0.0)
+    ref = Reference(np.zeros(6), np.zeros(6), np.zeros(6))
+    m = meas_of([3.0, 1.5, 0.6, 0.3, -0.2, 0.5], np.zeros(6))
+    waves = _plan(ref, m, current_bound=0.0, plan_wave_amplitude=list(amp),
+                  plan_wave_frequency=list(freq), plan_wave_phase=list(phase))
+    per_axis = _plan(ref, m, current_bound=0.0, plan_wrench_bound=list(amp))
+    none = _plan(ref, m, current_bound=0.0)
+    assert none[0] < waves[0] < per_axis[0]
+    assert none[1] < waves[1] < per_axis[1]
 
 
 def test_the_plans_room_for_the_runs_wrench_and_current_lengthens_tc_min():

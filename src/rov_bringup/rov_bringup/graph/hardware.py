@@ -102,7 +102,8 @@ def driver_output_bound(exp: dict, gains: dict, driver: str | None) -> dict:
 #: the gains a controller takes from the simulated disturbance (robust_ptnftsmc's
 #: gains_from_run: its plan's current and wrench, its model's water current, its
 #: filter's wave frequency): on a vehicle the water is not the experiment's
-PLAN_GAINS = ("current_bound", "plan_wrench_bound", "water_current", "wave_frequency")
+PLAN_GAINS = ("current_bound", "plan_wrench_bound", "plan_wrench_constant", "plan_wave_amplitude",
+              "plan_wave_frequency", "plan_wave_phase", "water_current", "wave_frequency")
 
 
 def vehicle_plan_gains(exp: dict, gains: dict) -> dict:

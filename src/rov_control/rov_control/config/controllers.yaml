@@ -134,6 +134,10 @@ robust_ptnftsmc:
     velocity_horizon: 3.0
     current_bound: 0.2
     plan_wrench_bound: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    plan_wrench_constant: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    plan_wave_amplitude: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    plan_wave_frequency: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    plan_wave_phase: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     predictor: model
     envelope: thrusters
     thruster_voltage: 0.0

@@ -54,20 +54,22 @@ _o = len(_names)
 #: filter's disturbance random-walk intensity, K_SX / K_SV the odometry's noise std
 #: of the pose / the twist (body for the velocity), K_SB0 the disturbance's initial
 #: std (robust_kalman), K_OM the wave oscillator's frequency (rad/s; 0: none), K_QS
-#: its states' random-walk intensity, K_DW the external wrench's bound the plan keeps
-#: room for (robust_plan)
+#: its states' random-walk intensity, K_DW the external wrench of unknown sign the plan
+#: keeps room for per body axis, K_DC the constant external wrench it holds against
+#: (signed; robust_plan)
 (K_LAM, K_K, K_KPHI, K_QB, K_GMAX, K_DLIM, K_TLIM, K_MD, K_SX, K_SV,
- K_SB0, K_OM, K_QS, K_DW) = (_o + 6 * i for i in range(14))
+ K_SB0, K_OM, K_QS, K_DW, K_DC) = (_o + 6 * i for i in range(15))
 #: the first slot of the thrusters' arrays: A ((6 + n) x n), B (6 x n), weights (6),
-#: lo (n), hi (n), B^+ (n x 6), row-major (``kv_size``)
-K_ARR = _o + 84
+#: lo (n), hi (n), B^+ (n x 6), row-major, then the plan's waves' amplitude at each
+#: thruster (n; robust_plan) (``kv_size``)
+K_ARR = _o + 90
 #: switching functions (params 'switching')
 SW_SIGN, SW_SAT, SW_TANH = 0, 1, 2
 
 
 def kv_size(n: int) -> int:
     """The length of kv for n thrusters (0: the box envelope)."""
-    return K_ARR + (6 + n) * n + 6 * n + 6 + 2 * n + 6 * n
+    return K_ARR + (6 + n) * n + 6 * n + 6 + 2 * n + 6 * n + n
 
 
 @njit

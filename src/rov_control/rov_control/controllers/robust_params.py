@@ -174,24 +174,47 @@ PARAMS = {
     "velocity_horizon": Param(3.0, "Tv: the initial velocity error is removed over "
                               "min(T, Tv) (s), the initial position error over T",
                               lo=0.0, lo_open=True, unit="s"),
-    "current_bound": Param(0.2, "water current speed the plan (min_feasible_tc) "
-                           "assumes, along the motion (m/s). Filled from the run "
-                           "(|disturbance.current_ned|) unless the experiment sets it",
+    "current_bound": Param(0.2, "speed of a water current of unknown direction the plan "
+                           "(min_feasible_tc) keeps room for, on top of water_current, "
+                           "taken along the relative motion, its worst direction (m/s). "
+                           "0 from a run with a disturbance group (its current is "
+                           "water_current, known in direction) unless the experiment "
+                           "sets it; the default 0.2 on a vehicle",
                            lo=0.0, hi=10.0, unit="m/s"),
-    "plan_wrench_bound": ArrayParam([0.0] * 6, "external wrench per body axis [X Y Z K M "
-                                    "N] the plan (min_feasible_tc) keeps room for on every "
-                                    "thruster, on the side it pulls (N, N m). Filled from "
-                                    "the run (|disturbance.constant| + "
-                                    "disturbance.amplitude) unless the experiment sets it",
-                                    lo=0.0, hi=1e4, unit="N"),
+    "plan_wrench_bound": ArrayParam([0.0] * 6, "external wrench of unknown sign and phase "
+                                    "per body axis [X Y Z K M N] the plan (min_feasible_tc) "
+                                    "keeps room for on every thruster at its worst, |B^+| "
+                                    "w (N, N m); the run's own waves and constant wrench "
+                                    "are plan_wave_* and plan_wrench_constant", lo=0.0,
+                                    hi=1e4, unit="N"),
+    "plan_wrench_constant": ArrayParam([0.0] * 6, "constant external wrench the plan holds "
+                                       "against, signed, body axes [X Y Z K M N] (N, N m). "
+                                       "Filled from the run (disturbance.constant) unless "
+                                       "the experiment sets it", lo=-1e4, hi=1e4, unit="N",
+                                       n=6),
+    "plan_wave_amplitude": ArrayParam([0.0] * 6, "the waves' wrench the plan holds against: "
+                                      "a_j of a_j sin(2 pi f_j t + phi_j) per body axis (N, "
+                                      "N m; rov_sim's disturbance model); each thruster "
+                                      "keeps room for their sum's amplitude at it "
+                                      "(robust_plan.wave_amplitudes). Filled from the run "
+                                      "(disturbance.amplitude)", lo=0.0, hi=1e4, unit="N",
+                                      n=6),
+    "plan_wave_frequency": ArrayParam([0.0] * 6, "f_j of the plan's waves (Hz; axes of one "
+                                      "frequency add as phasors, 0 = a constant a_j sin "
+                                      "phi_j). Filled from the run (disturbance."
+                                      "frequency_hz)", lo=0.0, hi=1e3, unit="Hz", n=6),
+    "plan_wave_phase": ArrayParam([0.0] * 6, "phi_j of the plan's waves (rad): the "
+                                  "direction of the waves' wrench. Filled from the run "
+                                  "(disturbance.phase)", lo=-1e4, hi=1e4, unit="rad", n=6),
     "feasibility_reserve": Param(0.3, "share of each thruster's limit (envelope "
                                  "'thrusters'; of each tau_limit with 'box') that "
                                  "min_feasible_tc keeps free for what the plan cannot "
                                  "know: the model error (+-30 %), the thrusters' lag, the "
-                                 "feedback. 0.3: the largest measured realised/predicted "
-                                 "peak is 1.43 (docs/controllers.md); when the run's "
-                                 "current and wrench alone take more, the plan keeps half "
-                                 "of what is left (robust_plan.tc_min)",
+                                 "feedback. 0.3: the realised peak over the predicted one "
+                                 "measured up to 1.43 (docs/controllers.md); where the "
+                                 "hold (the reference alone against the run's current and "
+                                 "wrench, at that time) takes more, the transient gets "
+                                 "half of what the hold leaves (robust_plan.tc_min)",
                                  lo=0.0, hi=1.0, hi_open=True),
     **COMMON_PARAMS,
     "switching": Param("sat", "robust term's switching function of sigma/phi: 'sat' "

@@ -5,9 +5,14 @@ at the planning step; RobustPTNFTSMC.min_feasible_tc calls it from Python.
 
 What the planner assumes and why is in docs/controllers.md ("robust_ptnftsmc",
 the feasibility test); it reads its gains from ``kv`` (robust_kernel's ``K_*``
-slots: K_CUR the current it plans against, K_RESERVE the share of each
-thruster's limit it keeps free, K_THR / the thrusters' arrays the envelope).
-tests/test_robust_plan.py holds the plan's peak within the reserve.
+slots: K_VC the water current of the model, a vector in NED, K_CUR the speed of
+a current of unknown direction taken along the motion, K_DC the run's constant
+wrench, the waves' amplitude at each thruster after the thrusters' arrays, K_DW a
+wrench of unknown sign per axis, K_RESERVE the share of each thruster's limit it
+keeps free, K_THR / the thrusters' arrays the envelope). The plugin fills them
+(RobustPTNFTSMC._configure_kv, ``wave_amplitudes``). tests/test_robust_plan.py
+holds the plan's peak within the reserve and the hold to the run's current and
+waves.
 """
 from __future__ import annotations
 
@@ -17,9 +22,9 @@ import numpy as np
 
 from rov_description.kernels import P_M, njit
 
-from .robust_kernel import (K_BLEND, K_CUR, K_DW, K_GMAX, K_MD, K_NTHR, K_RESERVE, K_THR, K_TLIM,
-                            K_TV, PA_AD, PA_R, PA_VD, PA_WD, PA_WDD, _arr_slots, _mT3,
-                            _n_of, _restoring, profile)
+from .robust_kernel import (K_BLEND, K_CUR, K_DC, K_DW, K_GMAX, K_HAS_VC, K_MD, K_NTHR,
+                            K_RESERVE, K_THR, K_TLIM, K_TV, K_VC, PA_AD, PA_R, PA_VD, PA_WD,
+                            PA_WDB, PA_WDD, _arr_slots, _mT3, _n_of, profile)
 
 #: the planning grid of the smallest feasible Tc (s), log-spaced, then bisection to 1 %
 TC_GRID_LO, TC_GRID_HI, TC_GRID_N = 0.05, 2000.0, 48
@@ -27,42 +32,166 @@ TC_GRID_LO, TC_GRID_HI, TC_GRID_N = 0.05, 2000.0, 48
 PROFILE_SAMPLES = 129
 
 
+def wave_amplitudes(Bp, amplitude, frequency_hz, phase):
+    """The waves' force at each thruster at its worst phase (N), for the wave model
+    tau_w,j(t) = a_j sin(2 pi f_j t + phi_j) per body axis j (rov_sim.plant's
+    disturbance): the thrusters' share of it is B^+ tau_w, and on each thruster
+    the axes of one frequency add as phasors, |sum_j B^+_ij a_j e^(i phi_j)|, the
+    exact amplitude of their sum; the groups of different frequencies add their
+    amplitudes (their worst phases meet, for incommensurate frequencies, at
+    some time). An axis of frequency 0 is the constant a_j sin phi_j: returned
+    apart, as a wrench (``(amplitudes (n), constant (6))``). Never more than the
+    per-axis worst case sum_j |B^+_ij| a_j (equal when the phases line up with
+    B^+'s signs)."""
+    Bp = np.asarray(Bp, float)
+    a = np.asarray(amplitude, float)
+    f = np.asarray(frequency_hz, float)
+    ph = np.asarray(phase, float)
+    const = np.where(f == 0.0, a * np.sin(ph), 0.0)
+    amp = np.zeros(Bp.shape[0])
+    for fk in sorted(set(float(x) for x, ak in zip(f, a) if x != 0.0 and ak != 0.0)):
+        sel = (f == fk) & (a != 0.0)
+        amp += np.abs(Bp[:, sel] @ (a[sel] * np.exp(1j * ph[sel])))
+    return amp, const
+
+
 @njit
-def peak_share(T, xi, xi_dot, pa, P, kv, stop):
-    """The largest share of the envelope the profile of duration T asks for: the
-    largest thruster force over the profile as a share of that thruster's limit
-    (forward or reverse) for envelope 'thrusters': the minimum-norm allocation
-    B^+ of the signed body wrench M nu_dot + C(nu_r) nu_r + D(nu_r) nu_r + g(q)
-    of eq. (2) along the profile (nu the reference's body velocity plus the
-    profile's, the attitude held at the current one, nu_r the linear part with
-    current_bound added along the motion), plus each thruster's worst-case room
-    |B^+| plan_wrench_bound for the external wrench, on the side it pulls. For
-    'box' the largest per-axis demand M|nu_dot| + D(|nu|)|nu| + |g|max +
-    plan_wrench_bound (current_bound added on each linear axis) over tau_limit.
-    An estimate, not a bound (docs/controllers.md). Returns as soon as it
-    exceeds ``stop``."""
-    Tv = min(T, kv[K_TV])
-    w = kv[K_BLEND]
-    cur = kv[K_CUR]
-    R = pa[PA_R:PA_R + 9].reshape((3, 3))
-    thr = kv[K_THR] != 0.0
+def _rotate(k, ang, c, out):
+    """out = c rotated by ang (rad) about the unit axis k (Rodrigues)."""
+    ca, sa = math.cos(ang), math.sin(ang)
+    kc = k[0] * c[0] + k[1] * c[1] + k[2] * c[2]
+    x0 = k[1] * c[2] - k[2] * c[1]
+    x1 = k[2] * c[0] - k[0] * c[2]
+    x2 = k[0] * c[1] - k[1] * c[0]
+    out[0] = c[0] * ca + x0 * sa + k[0] * kc * (1.0 - ca)
+    out[1] = c[1] * ca + x1 * sa + k[1] * kc * (1.0 - ca)
+    out[2] = c[2] * ca + x2 * sa + k[2] * kc * (1.0 - ca)
+
+
+@njit
+def _side(f, lim, sgn):
+    """The share f / lim of a thruster's limit lim on one side (sgn +1: forward,
+    lim > 0; -1: reverse, lim < 0) for the force f: 0 when f does not pull that
+    way, inf when that side has no thrust."""
+    if sgn * f <= 0.0:
+        return 0.0
+    if lim == 0.0:
+        return math.inf
+    return f / lim
+
+
+@njit
+def _frame(pa, kv, dw, vc, ax):
+    """The plan's fixed parts: each thruster's room beside its share of the wrench
+    (``dw``: the waves at their worst phase, per thruster, and |B^+| K_DW, a
+    wrench of unknown sign), the model's water current (``vc``, NED), the unit
+    axis the reference turns about (``ax``, NED: R_d omega_d = R PA_WDB);
+    returns the reference's turning rate (rad/s, |omega_d|)."""
     n = int(kv[K_NTHR])
-    _a, _b, _w, lo_o, hi_o, bp_o = _arr_slots(n)
-    peak = 0.0
-    # room for the external wrench (the run's waves and constant force, K_DW, per
-    # body axis): each thruster's worst case |B^+| K_DW, added on the side it pulls
-    dw = np.empty(max(n, 1))
-    if thr:
+    _a, _b, _w, _lo, _hi, bp_o = _arr_slots(n)
+    if kv[K_THR] != 0.0:
         for i in range(n):
-            s = 0.0
+            s = kv[bp_o + 6 * n + i]
             for j in range(6):
                 s += abs(kv[bp_o + 6 * i + j]) * kv[K_DW + j]
             dw[i] = s
-    g = np.empty(6)
-    _restoring(P, R, g)
+    R = pa[PA_R:PA_R + 9].reshape((3, 3))
+    for j in range(3):
+        vc[j] = kv[K_VC + j] if kv[K_HAS_VC] != 0.0 else 0.0
+        ax[j] = 0.0
+    om = math.sqrt(pa[PA_WDB] ** 2 + pa[PA_WDB + 1] ** 2 + pa[PA_WDB + 2] ** 2)
+    if om > 1e-9:
+        for j in range(3):
+            ax[j] = (R[j, 0] * pa[PA_WDB] + R[j, 1] * pa[PA_WDB + 1]
+                     + R[j, 2] * pa[PA_WDB + 2]) / om
+    else:
+        om = 0.0
+    return om
+
+
+@njit
+def _share(t, xd, xdd, pa, P, kv, dw, vc, ax, om, buf):
+    """The largest share of the envelope asked at time t of the profile, whose
+    rates are xd, xdd (6 each; zeros: the reference alone), ``peak_share``'s
+    model; buf: scratch (5 x 6)."""
+    R = pa[PA_R:PA_R + 9].reshape((3, 3))
+    vel, acc, need, nv, tmp = buf[0], buf[1], buf[2], buf[3], buf[4]
+    cur = kv[K_CUR]
+    n = int(kv[K_NTHR])
+    _a, _b, _w, lo_o, hi_o, bp_o = _arr_slots(n)
+    # in the frame that turns with the reference (the plan holds the reference's
+    # velocity, rates and the vehicle's attitude relative to it), what is fixed in
+    # NED turns the other way: the profile's NED rates and the current, by
+    # -|omega_d| t about the reference's axis; then the body at the held attitude.
+    # nu_r = nu - nu_c; the current of unknown direction is added along nu_r below
+    for j in range(3):
+        tmp[j] = xd[j] - vc[j]
+        tmp[3 + j] = xdd[j]
+    if om > 0.0:
+        _rotate(ax, -om * t, tmp[:3], need[:3])
+        _rotate(ax, -om * t, tmp[3:], need[3:])
+        for j in range(6):
+            tmp[j] = need[j]
+    for j in range(3):
+        tmp[j] += pa[PA_VD + j]
+        tmp[3 + j] += pa[PA_AD + j]
+    _mT3(R, tmp[:3], vel[:3])
+    _mT3(R, tmp[3:], acc[:3])
+    for j in range(3):
+        vel[3 + j] = pa[PA_WD + j] + 2.0 * xd[3 + j]
+        acc[3 + j] = pa[PA_WDD + j] + 2.0 * xdd[3 + j]
+    peak = 0.0
+    if kv[K_THR] != 0.0:
+        sp = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
+        sc = cur / max(sp, 1e-9)
+        for j in range(3):
+            vel[j] = vel[j] + sc * vel[j]
+        # n(nu_r) = C(nu_r) nu_r + D(nu_r) nu_r + g(q) of eq. (2), the law's own
+        # nominal terms (robust_kernel._n_of)
+        _n_of(P, vel, R, nv)
+        for i in range(6):
+            s = 0.0
+            for j in range(6):
+                s += P[P_M + 6 * i + j] * acc[j]
+            need[i] = s + nv[i] - kv[K_DC + i]
+        for i in range(n):
+            f = 0.0
+            for j in range(6):
+                f += kv[bp_o + 6 * i + j] * need[j]
+            share = max(_side(f + dw[i], kv[hi_o + i], 1.0), _side(f - dw[i], kv[lo_o + i], -1.0))
+            if not share <= peak:
+                peak = share
+    else:
+        for j in range(6):
+            vel[j] = abs(vel[j]) + (cur if j < 3 else 0.0)
+            acc[j] = abs(acc[j])
+        for i in range(6):
+            d = (kv[K_MD + i] * acc[i] + P[99 + i] * vel[i] + P[105 + i] * vel[i] ** 2
+                 + kv[K_GMAX + i] + kv[K_DW + i])
+            share = d / kv[K_TLIM + i]
+            if not share <= peak:
+                peak = share
+    return peak
+
+
+@njit
+def _scan(T, xi, xi_dot, pa, P, kv, cap, stop):
+    """Over the profile of duration T (PROFILE_SAMPLES over T and over min(T, Tv)):
+    with cap = inf the largest share asked (``peak_share``; returns as soon as it
+    exceeds ``stop``); with a finite cap, 1.0 if every sample asks at most the
+    larger of cap and (1 + hold) / 2, hold the share the reference alone asks at
+    that time (the transient gets at least half of what the hold leaves), else
+    2.0 at the first sample that asks more."""
+    Tv = min(T, kv[K_TV])
+    w = kv[K_BLEND]
+    n = int(kv[K_NTHR])
+    dw = np.zeros(max(n, 1))
+    vc, ax = np.empty(3), np.empty(3)
+    om = _frame(pa, kv, dw, vc, ax)
+    buf = np.empty((5, 6))
+    zero = np.zeros(6)
     xd, xdd = np.empty(6), np.empty(6)
-    vel, acc, need, nv = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
-    tmp = np.empty(3)
+    peak = 0.0
     m = PROFILE_SAMPLES - 1
     for half in range(2):
         hor = T if half == 0 else Tv
@@ -70,57 +199,76 @@ def peak_share(T, xi, xi_dot, pa, P, kv, stop):
             t = hor * (k / m)
             for j in range(6):
                 _x, xd[j], xdd[j] = profile(xi[j], xi_dot[j], T, Tv, t, w)
-            for j in range(3):
-                tmp[j] = pa[PA_VD + j] + xd[j]
-            _mT3(R, tmp, vel)
-            for j in range(3):
-                tmp[j] = pa[PA_AD + j] + xdd[j]
-            _mT3(R, tmp, acc)
-            for j in range(3):
-                vel[3 + j] = pa[PA_WD + j] + 2.0 * xd[3 + j]
-                acc[3 + j] = pa[PA_WDD + j] + 2.0 * xdd[3 + j]
-            if thr:
-                sp = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
-                sc = cur / max(sp, 1e-9)
-                for j in range(3):
-                    vel[j] = vel[j] + sc * vel[j]
-                # n(nu_r) = C(nu_r) nu_r + D(nu_r) nu_r + g(q) of eq. (2), the law's own
-                # nominal terms (robust_kernel._n_of)
-                _n_of(P, vel, R, nv)
-                for i in range(6):
-                    s = 0.0
-                    for j in range(6):
-                        s += P[P_M + 6 * i + j] * acc[j]
-                    need[i] = s + nv[i]
-                for i in range(n):
-                    f = 0.0
-                    for j in range(6):
-                        f += kv[bp_o + 6 * i + j] * need[j]
-                    share = (f + dw[i]) / kv[hi_o + i] if f >= 0.0 else (f - dw[i]) / kv[lo_o + i]
-                    if not share <= peak:
-                        peak = share
-                        if not peak <= stop:
-                            return peak
-            else:
-                for j in range(6):
-                    vel[j] = abs(vel[j]) + (cur if j < 3 else 0.0)
-                    acc[j] = abs(acc[j])
-                for i in range(6):
-                    d = (kv[K_MD + i] * acc[i] + P[99 + i] * vel[i] + P[105 + i] * vel[i] ** 2
-                         + kv[K_GMAX + i] + kv[K_DW + i])
-                    share = d / kv[K_TLIM + i]
-                    if not share <= peak:
-                        peak = share
-                        if not peak <= stop:
-                            return peak
+            share = _share(t, xd, xdd, pa, P, kv, dw, vc, ax, om, buf)
+            if cap == math.inf:
+                if not share <= peak:
+                    peak = share
+                    if not peak <= stop:
+                        return peak
+            elif not share <= cap:
+                hold = _share(t, zero, zero, pa, P, kv, dw, vc, ax, om, buf)
+                if not share <= 0.5 * (1.0 + hold):
+                    return 2.0
+    return peak if cap == math.inf else 1.0
+
+
+@njit
+def peak_share(T, xi, xi_dot, pa, P, kv, stop):
+    """The largest share of the envelope the profile of duration T asks for.
+
+    For envelope 'thrusters': the largest thruster force over the profile as a
+    share of that thruster's limit on the side it pulls (forward or reverse):
+    the minimum-norm allocation B^+ of the body wrench the thrusters must give,
+    M nu_dot + C(nu_r) nu_r + D(nu_r) nu_r + g(q) - tau_c of eq. (2), plus the
+    waves' force at that thruster at its worst phase and |B^+| of the wrench of
+    unknown sign, on whichever side is worse. nu is the reference's body
+    velocity plus the profile's at the held attitude; nu_r = nu - nu_c, the
+    water current in its own direction (the model's water_current, NED), then
+    current_bound (a current of unknown direction) added along nu_r. The plan
+    holds the reference's velocity, acceleration and rates and the vehicle's
+    attitude relative to it; in that frame, which turns with the reference,
+    what is fixed in NED turns the other way: the current and the profile's
+    NED rates are turned by -|omega_d| t about the reference's axis before
+    they go into the body (on a helix the current meets every heading; on a
+    straight line it keeps its direction). tau_c is the run's constant
+    wrench, signed.
+    For 'box' the largest per-axis demand M|nu_dot| + D(|nu_r|)|nu_r| + |g|max
+    + K_DW (everything external at its worst on each axis) over tau_limit.
+    An estimate, not a bound (docs/controllers.md). Returns as soon as it
+    exceeds ``stop``."""
+    return _scan(T, xi, xi_dot, pa, P, kv, math.inf, stop)
+
+
+#: headings per turn at which the hold (the reference alone) is judged
+HOLD_HEADINGS = 64
+
+
+@njit
+def hold_share(pa, P, kv):
+    """The largest share of the envelope the reference alone asks (no transient:
+    the reference held, as after Tc), at every heading the current takes
+    relative to a turning reference (HOLD_HEADINGS over one turn; the plan's
+    time 0 alone when the reference does not turn)."""
+    n = int(kv[K_NTHR])
+    dw = np.zeros(max(n, 1))
+    vc, ax = np.empty(3), np.empty(3)
+    om = _frame(pa, kv, dw, vc, ax)
+    buf = np.empty((5, 6))
+    zero = np.zeros(6)
+    peak = 0.0
+    for k in range(HOLD_HEADINGS if om > 0.0 else 1):
+        t = 2.0 * math.pi / om * (k / HOLD_HEADINGS) if om > 0.0 else 0.0
+        share = _share(t, zero, zero, pa, P, kv, dw, vc, ax, om, buf)
+        if not share <= peak:
+            peak = share
     return peak
 
 
 @njit
 def _fits(T, xi, xi_dot, pa, P, kv, cap):
-    """Whether the profile of duration T fits within ``cap`` of the envelope:
-    ``peak_share`` <= cap."""
-    return peak_share(T, xi, xi_dot, pa, P, kv, cap) <= cap
+    """Whether the profile of duration T fits: every sample asks at most the larger
+    of ``cap`` and (1 + hold) / 2 of the envelope (``_scan``)."""
+    return _scan(T, xi, xi_dot, pa, P, kv, cap, math.inf) <= 1.0
 
 
 @njit
@@ -153,17 +301,13 @@ def _tc_min_at(xi, xi_dot, pa, P, kv, cap):
 @njit
 def tc_min(xi, xi_dot, pa, P, kv):
     """The smallest T (s) whose profile keeps every thruster within (1 -
-    feasibility_reserve) of its limit (``_tc_min_at``). When the run's current
-    and external wrench alone take more than that (the reference held, T ->
-    inf, asks a share ``hold`` above 1 - feasibility_reserve), the disturbance
-    has taken the reserve: the profile gets half of what is left, T the
-    smallest within (1 + hold) / 2 of the limits. inf when the reference alone
-    asks more than the envelope (hold > 1): the current or wrench is beyond
-    what the thrusters can give (the run is flagged: metrics
+    feasibility_reserve) of its limit (``_tc_min_at``), except where the run's
+    current and external wrench alone (the reference held, ``hold_share`` at
+    that time) take more than that: there the profile gets half of what the
+    hold leaves, (1 + hold) / 2 of the limits. inf when the reference alone
+    asks more than the envelope at some heading (hold > 1): the current or
+    wrench is beyond what the thrusters can give (the run is flagged: metrics
     tc_planned.envelope_exceeded)."""
-    T = _tc_min_at(xi, xi_dot, pa, P, kv, 1.0 - kv[K_RESERVE])
-    if T == math.inf:
-        hold = peak_share(TC_GRID_HI, xi, xi_dot, pa, P, kv, math.inf)
-        if hold <= 1.0:
-            T = _tc_min_at(xi, xi_dot, pa, P, kv, 0.5 * (1.0 + hold))
-    return T
+    if not hold_share(pa, P, kv) <= 1.0:
+        return math.inf
+    return _tc_min_at(xi, xi_dot, pa, P, kv, 1.0 - kv[K_RESERVE])

@@ -256,7 +256,19 @@ class RobustPTNFTSMC(Controller):
         kv[rk.K_BLEND] = p["profile_end_blend"]
         kv[rk.K_TV] = p["velocity_horizon"]
         kv[rk.K_CUR] = p["current_bound"]
-        kv[rk.K_DW:rk.K_DW + 6] = p["plan_wrench_bound"]
+        # the plan's external wrench (robust_plan.peak_share): on the thrusters, the
+        # constant signed, the waves as their amplitude at each thruster (filled below),
+        # the unknown-sign bound per axis; on the box every part at its worst per axis
+        wamp = np.asarray(p["plan_wave_amplitude"], float)
+        still = np.asarray(p["plan_wave_frequency"], float) == 0.0   # a constant a sin(phi)
+        wconst = np.where(still, wamp * np.sin(np.asarray(p["plan_wave_phase"], float)), 0.0)
+        if self._thr is not None:
+            kv[rk.K_DW:rk.K_DW + 6] = p["plan_wrench_bound"]
+            kv[rk.K_DC:rk.K_DC + 6] = np.asarray(p["plan_wrench_constant"], float)
+        else:
+            kv[rk.K_DW:rk.K_DW + 6] = (np.asarray(p["plan_wrench_bound"], float)
+                                       + np.abs(np.asarray(p["plan_wrench_constant"], float) + wconst)
+                                       + np.where(still, 0.0, wamp))
         kv[rk.K_RESERVE] = p["feasibility_reserve"]
         kv[rk.K_SW] = (rk.SW_SIGN, rk.SW_SAT, rk.SW_TANH)[SWITCHING.index(p["switching"])]
         kv[rk.K_PHI0] = p["boundary_layer"]
@@ -285,7 +297,12 @@ class RobustPTNFTSMC(Controller):
             kv[w:lo] = al.weights
             kv[lo:hi] = al.lower
             kv[hi:bp] = al.upper
-            kv[bp:] = np.linalg.pinv(self._thr.B).ravel()
+            Bp = np.linalg.pinv(self._thr.B)
+            kv[bp:bp + 6 * n] = Bp.ravel()
+            amp, const = rp.wave_amplitudes(Bp, p["plan_wave_amplitude"],
+                                            p["plan_wave_frequency"], p["plan_wave_phase"])
+            kv[bp + 6 * n:bp + 7 * n] = amp
+            kv[rk.K_DC:rk.K_DC + 6] += const
         self._kv = kv
         self._translation_gains(h, p["latency"])
         self._h = h
@@ -320,11 +337,16 @@ class RobustPTNFTSMC(Controller):
                                 the translational filter in NED: with one wave
                                 frequency on every axis, as in ``realistic``, this
                                 is exact up to the vehicle's turning)
-        current_bound           the plan's current: |disturbance.current_ned|
-        plan_wrench_bound       the plan's external wrench per body axis:
-                                |disturbance.constant| + disturbance.amplitude
-                                (both only with a disturbance group: without
-                                one, the gains' defaults)
+        current_bound           0: the plan's current is water_current, in
+                                its own direction (no current of unknown
+                                direction beside it)
+        plan_wrench_constant    disturbance.constant (signed)
+        plan_wave_amplitude, plan_wave_frequency, plan_wave_phase
+                                disturbance.amplitude, frequency_hz, phase: the
+                                waves the plan holds against
+                                (these four only with a disturbance group:
+                                without one, the gains' defaults, 0.2 m/s of
+                                unknown direction and no wrench)
 
         A mapping without control_period (replay's: the recorded gains already
         carry them) gives nothing."""
@@ -349,9 +371,10 @@ class RobustPTNFTSMC(Controller):
         cur = [float(x) for x in dist.get("current_ned", [0.0] * 3)]
         plan = {}
         if dist:
-            const = dist.get("constant", [0.0] * 6)
-            plan = {"current_bound": float(f"{math.sqrt(sum(c * c for c in cur)):.12g}"),
-                    "plan_wrench_bound": [abs(float(c)) + a for c, a in zip(const, amp)]}
+            plan = {"current_bound": 0.0,
+                    "plan_wrench_constant": [float(c) for c in dist.get("constant", [0.0] * 6)],
+                    "plan_wave_amplitude": amp, "plan_wave_frequency": frq,
+                    "plan_wave_phase": [float(x) for x in dist.get("phase", [0.0] * 6)]}
         return {"control_period": h, "latency": float(f"{age:.9g}"),
                 "wave_frequency": wave, "water_current": cur,
                 "actuator_time_constant": float(act.get("time_constant", 0.0)) if thr else 0.0,
