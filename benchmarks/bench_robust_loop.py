@@ -28,7 +28,11 @@ tcmin    50 Hz / 20 ms and 10 Hz / 150 ms, and both with the current part's
          feasible Tc, so the law plans at tc_min (150 s runs): the peak
          thruster force there as a share of the limit (target 0.8-1.0) and the
          time at a limit (target 0); --plan-reserve sets the plan's
-         feasibility_reserve
+         feasibility_reserve. A plan table follows the main one: the peak
+         share's median and range, the runs at a limit and their time there,
+         and the realised peak over the plan's prediction at the planned T
+         (robust_plan.peak_share from the draw's initial state), the ratio
+         feasibility_reserve is sized for
 thousand realistic as shipped (50 Hz / 20 ms), robust_ptnftsmc only, --runs
          draws (1000 for the target): the batch's wall time on --jobs local
          worker processes, their start, the runs and their metrics included,
@@ -228,6 +232,7 @@ def report(results, metas, exps, f_max, verbose=False):
                             + (f", {pos * 100:.2f} cm / {att:.4f} rad" if pos is not None
                                else "")
                             + (f", at a limit {sat:.1f} s" if sat is not None else ""))
+    plan_table(rows, exps)
     ctrls = list(dict.fromkeys(c for _k, c in rows))
     if len(ctrls) > 1:   # the same draws side by side: success, T_conv/Tc, steady RMS, limit
         print()
@@ -236,6 +241,65 @@ def report(results, metas, exps, f_max, verbose=False):
         for cond in dict.fromkeys(k for k, _c in rows):
             print(f"| {cond} | " + " | ".join(side.get((cond, c), "—") for c in ctrls) + " |")
     sys.stdout.flush()
+
+
+def _predicted_peak(exp, T):
+    """The plan's predicted peak share at T for a run (robust_plan.peak_share), from
+    the draw's initial state and the reference at 0 (without the first sample's
+    noise and latency)."""
+    from rov_bringup.experiment.record import resolved_gains
+    from rov_control.controllers import Measurement, Reference, load_controller
+    from rov_control.controllers import robust_plan as rp
+    from rov_control.reference import make_trajectory
+    from rov_description import model as M
+    from rov_description.model import VehicleModel
+    from rov_description.vehicle import load_vehicle_cached
+
+    model = VehicleModel(load_vehicle_cached(exp.get("controller_vehicle") or exp["vehicle"]))
+    ctrl = load_controller(exp["controller"])(model, resolved_gains(exp))
+    s = make_trajectory(exp["trajectory"], exp["trajectory_params"]).sample(0.0)
+    ref = Reference(np.asarray(s.eta_d, float), np.asarray(s.eta_d_dot, float),
+                    np.asarray(s.eta_d_ddot, float))
+    eta = np.asarray(exp["initial_state"], float)
+    nu = np.asarray(exp["initial_velocity"], float)
+    xi, xi_dot, pa = ctrl._errors(Measurement(eta, nu, M.J(eta) @ nu), ref)
+    return float(rp.peak_share(T, xi, xi_dot, pa, model.P, ctrl._kv, math.inf))
+
+
+def plan_table(rows, exps):
+    """For the runs planned at the smallest feasible Tc (the tcmin part,
+    robust_ptnftsmc): the realised peak thruster share (median and range), the
+    runs that touch a limit and their time there, and the realised peak over
+    the plan's prediction at the planned T (``_predicted_peak``; what
+    feasibility_reserve must cover)."""
+    from rov_bringup.analysis.montecarlo import peak_share, saturation_s
+    keys = [(c, k) for c, k in rows if c.startswith("tc_min") and k == "robust_ptnftsmc"]
+    if not keys:
+        return
+    print()
+    print("| condition (planned at tc_min) | peak share median (range) | runs at a limit | "
+          "time at a limit (median of those, max s) | realised / predicted peak median "
+          "(range; > 1.43) |")
+    print("|---|---|---|---|---|")
+    for key in keys:
+        pk, sat, ratio = [], [], []
+        for r in rows[key]:
+            p = peak_share({"metrics": r.metrics})
+            if p is None:
+                continue
+            pk.append(p)
+            sat.append(saturation_s({"metrics": r.metrics}) or 0.0)
+            T = ((r.metrics or {}).get("tc_planned") or {}).get("value")
+            if T and r.label in exps:
+                pred = _predicted_peak(exps[r.label], T)
+                if pred > 0.0:
+                    ratio.append(p / pred)
+        on = [x for x in sat if x > 0.0]
+        print(f"| {key[0]} | " + (f"{np.median(pk):.2f} ({min(pk):.2f}-{max(pk):.2f})" if pk else "—")
+              + f" | {len(on)}/{len(pk)} | "
+              + (f"{np.median(on):.2f}, {max(on):.2f}" if on else "0") + " | "
+              + (f"{np.median(ratio):.2f} ({min(ratio):.2f}-{max(ratio):.2f}; "
+                 f"{sum(1 for x in ratio if x > 1.43)}/{len(ratio)})" if ratio else "—") + " |")
 
 
 _GRAPH = r"""
