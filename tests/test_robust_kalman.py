@@ -153,6 +153,30 @@ def test_the_wave_frequency_and_the_current_come_from_the_run():
     assert c._kv[rk.K_HAS_VC] == 1.0
 
 
+def test_a_set_wave_frequency_at_a_quarter_of_the_sampling_rate_is_refused():
+    """The gain's own rule beside gains_from_run's filter: at 10 Hz sampling a wave
+    of 2.5 Hz or more is one error naming the gain, the entry and the range, and
+    the controller keeps its gains; 2.4 Hz and 0 are taken."""
+    from rov_control.controllers import ControllerConfigError, default_params
+    from rov_description import load_vehicle
+    from rov_description.model import VehicleModel
+    base = {**default_params(NAME), "control_period": 0.1}
+    c = RobustPTNFTSMC(VehicleModel(load_vehicle()), {**base, "wave_frequency": [2.4] + [0.0] * 5})
+    assert np.isclose(c._kv[rk.K_OM], 2 * np.pi * 2.4)
+    for bad in (2.5, 4.0, 9.9):
+        with pytest.raises(ControllerConfigError) as e:
+            c.configure({"wave_frequency": [0.0, 0.0, 0.0, 0.0, bad, 0.0]})
+        msg = str(e.value)
+        assert "'wave_frequency'" in msg and "entry 4" in msg and "2.5 Hz" in msg, msg
+        assert "control_period 0.1 s" in msg, msg
+    assert np.isclose(c._kv[rk.K_OM], 2 * np.pi * 2.4) and c._kv[rk.K_OM + 4] == 0.0
+    # the same frequency at a faster loop is taken; slowing the loop under it is refused
+    c.configure({"control_period": 0.02, "wave_frequency": [4.0] + [0.0] * 5})
+    with pytest.raises(ControllerConfigError, match="entry 0 = 4 Hz"):
+        c.configure({"control_period": 0.1})
+    assert c.params["control_period"] == 0.02
+
+
 def _realistic(rate, latency, **over):
     from rov_bringup.experiment.spec import load_experiment, with_overrides
     exp = load_experiment("realistic")

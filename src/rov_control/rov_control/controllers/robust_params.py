@@ -96,8 +96,10 @@ PARAMS = {
                                  "[N E D] for the forces, the body axes for the moments), "
                                  "the Kalman filter's wave oscillator on that DOF (a "
                                  "harmonic state the predictor carries over the delay; 0 = "
-                                 "none). Filled from the run (disturbance.frequency_hz where "
-                                 "its amplitude is > 0) unless the experiment sets it",
+                                 "none; each below a quarter of the sampling rate, "
+                                 "1/(4 control_period)). Filled from the run "
+                                 "(disturbance.frequency_hz where its amplitude is > 0) "
+                                 "unless the experiment sets it",
                                  lo=0.0, hi=10.0, unit="Hz", n=6),
     "water_current": ArrayParam([0.0] * 3, "the water current the model has (NED, m/s): "
                                 "the predictor and the feed-forward use the relative-"

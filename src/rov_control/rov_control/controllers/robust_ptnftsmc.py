@@ -196,6 +196,24 @@ class RobustPTNFTSMC(Controller):
     COMPILED_LAW = "robust_ptnftsmc"
 
     # ---- configuration --------------------------------------------------------
+    def _check_combined(self, params: dict) -> None:
+        """A wave oscillator at or above a quarter of the sampling rate is refused,
+        naming the entry, the sampling period and the allowed range: at four samples
+        a period it is barely observable, at two not at all (Nyquist). It is the
+        rule gains_from_run applies to the run's own frequencies (it leaves such a
+        wave out); an experiment or an operator that sets the gain gets the error
+        (tests/test_robust_kalman.py). A loop measured slower in real time
+        (set_loop) does not re-check: the gains stay as configured."""
+        h = float(params["control_period"])
+        top = 0.25 / h
+        for j, f in enumerate(params["wave_frequency"]):
+            if f > 0.0 and not f < top:
+                raise ControllerConfigError(
+                    f"gain 'wave_frequency' = {list(params['wave_frequency'])!r} is "
+                    f"invalid: entry {j} = {f:g} Hz must be 0 (no oscillator) or below "
+                    f"a quarter of the sampling rate, 1/(4 control_period) = {top:g} Hz "
+                    f"with control_period {h:g} s")
+
     def _apply(self):
         p = self.params
         veh = self.model.vehicle
