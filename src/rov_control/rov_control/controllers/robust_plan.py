@@ -81,13 +81,17 @@ def _side(f, lim, sgn):
 
 
 @njit
-def _frame(pa, kv, dw, vc, ax):
+def _frame(pa, kv):
     """The plan's fixed parts: each thruster's room beside its share of the wrench
     (``dw``: the waves at their worst phase, per thruster, and |B^+| K_DW, a
     wrench of unknown sign), the model's water current (``vc``, NED), the unit
-    axis the reference turns about (``ax``, NED: R_d omega_d = R PA_WDB);
-    returns the reference's turning rate (rad/s, |omega_d|)."""
+    axis the reference turns about (``ax``, NED: R_d omega_d = R PA_WDB), the
+    reference's turning rate (``om``, rad/s, |omega_d|); returns them with
+    ``_share``'s scratch (5 x 6) and a zero profile rate (6): (dw, vc, ax, om,
+    buf, zero)."""
     n = int(kv[K_NTHR])
+    dw = np.zeros(max(n, 1))
+    vc, ax = np.empty(3), np.empty(3)
     _a, _b, _w, _lo, _hi, bp_o = _arr_slots(n)
     if kv[K_THR] != 0.0:
         for i in range(n):
@@ -106,7 +110,7 @@ def _frame(pa, kv, dw, vc, ax):
                      + R[j, 2] * pa[PA_WDB + 2]) / om
     else:
         om = 0.0
-    return om
+    return dw, vc, ax, om, np.empty((5, 6)), np.zeros(6)
 
 
 @njit
@@ -184,12 +188,7 @@ def _scan(T, xi, xi_dot, pa, P, kv, cap, stop):
     2.0 at the first sample that asks more."""
     Tv = min(T, kv[K_TV])
     w = kv[K_BLEND]
-    n = int(kv[K_NTHR])
-    dw = np.zeros(max(n, 1))
-    vc, ax = np.empty(3), np.empty(3)
-    om = _frame(pa, kv, dw, vc, ax)
-    buf = np.empty((5, 6))
-    zero = np.zeros(6)
+    dw, vc, ax, om, buf, zero = _frame(pa, kv)
     xd, xdd = np.empty(6), np.empty(6)
     peak = 0.0
     m = PROFILE_SAMPLES - 1
@@ -249,12 +248,7 @@ def hold_share(pa, P, kv):
     the reference held, as after Tc), at every heading the current takes
     relative to a turning reference (HOLD_HEADINGS over one turn; the plan's
     time 0 alone when the reference does not turn)."""
-    n = int(kv[K_NTHR])
-    dw = np.zeros(max(n, 1))
-    vc, ax = np.empty(3), np.empty(3)
-    om = _frame(pa, kv, dw, vc, ax)
-    buf = np.empty((5, 6))
-    zero = np.zeros(6)
+    dw, vc, ax, om, buf, zero = _frame(pa, kv)
     peak = 0.0
     for k in range(HOLD_HEADINGS if om > 0.0 else 1):
         t = 2.0 * math.pi / om * (k / HOLD_HEADINGS) if om > 0.0 else 0.0
