@@ -78,6 +78,12 @@ MASTER_SEED = 2027
 E0_POS, E0_ATT = 4.6, 0.577
 
 
+
+def _pct(k, n):
+    """k of n as a share, to one decimal where a whole percent would round 199/200
+    up to 100 % (or 1/200 down to 0 %)."""
+    return f"{k / n:.0%}" if (100 * k) % n == 0 else f"{k / n:.1%}"
+
 def _base():
     from rov_bringup.experiment.spec import load_experiment
     from rov_control.reference import make_trajectory
@@ -222,8 +228,8 @@ def report(results, metas, exps, f_max, verbose=False):
                 print(f"  {r.label}: {r.message[:60]}; pose_ball {c.get('pose_ball')}, "
                       f"T_conv/Tc {x}, last third max |e| {lt.get('position_norm')}, "
                       f"att {lt.get('attitude')}", file=sys.stderr)
-        print(f"| {cond} | {ctrl} | {n} | {k}/{n} = {k / n:.0%} | "
-              + (f"{inside}/{n} = {inside / n:.0%}" if has_tc else "— (no Tc)") + " | "
+        print(f"| {cond} | {ctrl} | {n} | {k}/{n} = {_pct(k, n)} | "
+              + (f"{inside}/{n} = {_pct(inside, n)}" if has_tc else "— (no Tc)") + " | "
               + (f"{pos * 100:.2f} cm" if pos is not None else "—") + " | "
               + (f"{att:.4f} rad" if att is not None else "—") + " | "
               + (f"{np.median(pk):.2f}, {max(pk):.2f}" if pk else "—") + " | "
