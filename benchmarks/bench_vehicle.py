@@ -30,19 +30,11 @@ BIN = Path(sys.executable).parent
 
 
 def _errors(bag, window=4.0):
-    from rclpy.serialization import deserialize_message
-    from sensor_msgs.msg import JointState
-
-    from rov_bringup.bag.reader import BagReader
-    rows = []
-    with BagReader(bag) as r:
-        for _t, _l, _p, data in r.messages(["/rov/controller/state"]):
-            m = deserialize_message(data, JointState)
-            i = [m.name.index(f"e.{d}") for d in "xyz"]
-            rows.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
-                         float(np.linalg.norm([m.position[j] for j in i]))))
-    t_last = rows[-1][0]
-    return max(e for t, e in rows if t > t_last - window)
+    """The largest ||e_xyz|| of the controller state over the bag's last ``window`` s."""
+    from rov_bringup.analysis.load import load_run
+    run = load_run(bag)
+    e = np.linalg.norm([run.state[f"e.{d}"] for d in "xyz"], axis=0)
+    return float(e[run.t_state > run.t_state[-1] - window].max())
 
 
 def run_once(armed_s: float):

@@ -126,19 +126,12 @@ def test_mavros_like_driver_is_tracked_through_rov_bringup_vehicle(procs, tmp_pa
 
 
 def _state_errors(bag):
-    from rclpy.serialization import deserialize_message
-    from sensor_msgs.msg import JointState
-
-    from rov_bringup.bag.reader import BagReader
-    rows = []
-    with BagReader(bag) as r:
-        for _topic, _log_ns, _pub_ns, data in r.messages(["/rov/controller/state"]):
-            m = deserialize_message(data, JointState)
-            i = [m.name.index(f"e.{d}") for d in "xyz"]
-            rows.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
-                         np.linalg.norm([m.position[j] for j in i])))
-    t_last = rows[-1][0]
-    return max(e for t, e in rows if t > t_last - 4.0)
+    """The largest ||e_xyz|| of the controller state (its recorded 'e.x', 'e.y',
+    'e.z') over the last 4 s of the bag, read by the analysis' loader."""
+    from rov_bringup.analysis.load import load_run
+    run = load_run(bag)
+    e = np.linalg.norm([run.state[f"e.{d}"] for d in "xyz"], axis=0)
+    return float(e[run.t_state > run.t_state[-1] - 4.0].max())
 
 
 def _readme_real_vehicle_commands():
