@@ -54,8 +54,20 @@ analysis.montecarlo.success), the share of runs with T_conv/Tc in [0.8, 1.0]
 one for the paper's laws), the steady RMS from convergence (median, on the
 ball criterion), the peak thruster force as a share of its limit on the same
 side (median, max), the time at a thruster limit (median, and the runs with
-any) and the runs that ended
-in an error (e.g. the law's non-finite guard). Targets (printed beside):
+any), the runs that ended
+in an error (e.g. the law's non-finite guard) and the runs re-run longer.
+
+Runs long enough to test their own promise: a run whose Tc (the one it
+planned; the configured one for a paper law with a Tc) plus the 10 s staying
+window is longer than its duration cannot succeed whatever the law does, so it
+is run again from the same experiment and seed (the same draws, the same
+plan) for ceil(Tc + 10 s + 2 s) and judged on that run: its success, T_conv/Tc,
+RMS, peaks. Every part that judges success, any condition, any controller. The
+table's last column gives how many runs of the row needed it, their longer
+duration, and the row's success as first run (e.g. at 60 s) beside, so the
+rule hides nothing; the longer runs' results are kept in OUT/longer.
+
+Targets (printed beside):
 success >= 99 %, T_conv/Tc share >= 95 %, steady RMS <= 2 cm / 0.015 rad at
 50 Hz and <= 4 cm / 0.03 rad at 10 Hz / 150 ms.
 """
@@ -183,12 +195,76 @@ def warm(runs):
             _run_one(label, short, resolved_gains(short), None, "", bag=False)
 
 
+#: s beyond the planned Tc and the staying window (STAY_S) in a re-run's duration: the
+#: plan starts at the first sample and convergence is judged on the sampled error, so
+#: a run that enters the ball exactly at its Tc still has its full staying window
+RERUN_MARGIN_S = 2.0
+
+
+def _tc_planned(r):
+    """The Tc a result's run promised: robust_ptnftsmc's planned one (metrics
+    tc_planned), else the configured one of a law with a Tc (the run's 'tc');
+    None for a law without one or a run without metrics
+    (analysis.montecarlo.tc_of)."""
+    from rov_bringup.analysis.montecarlo import tc_of
+    info = r.info if hasattr(r, "info") else vars(r)
+    tc, _src = tc_of({"metrics": r.metrics, "tc": info.get("tc")})
+    return tc
+
+
+def fitting_duration(r, duration):
+    """The duration (s) a run must have to test its own promise, when the one it
+    ran (``duration``) is too short for it, else None: a run whose Tc (planned or
+    configured, ``_tc_planned``) plus the staying window STAY_S is longer than
+    ``duration`` cannot succeed however the law does, so it is run again for
+    ceil(Tc + STAY_S + RERUN_MARGIN_S). Any condition, any controller."""
+    from rov_bringup.analysis.montecarlo import STAY_S
+    tc = _tc_planned(r)
+    if tc is None or not math.isfinite(tc) or tc + STAY_S <= duration:
+        return None
+    return float(math.ceil(tc + STAY_S + RERUN_MARGIN_S))
+
+
+def rerun_long(runs, res, out, jobs=1, stream=None):
+    """The runs of ``res`` (results of ``runs`` [(label, experiment)], in the same
+    order) whose Tc plus the staying window does not fit their duration
+    (``fitting_duration``) run again from the same experiment and seed with a
+    duration that fits (the same draws, so the same plan: the plan is made at
+    the first step and does not read the duration), into ``out``. -> (the results
+    to judge: each such run's longer result in its place, the others as they
+    were; {label: (the first result, its duration, the longer duration)})."""
+    from rov_bringup.batch.driver import run_batch
+    from rov_bringup.experiment.spec import with_overrides
+
+    again, first = [], {}
+    for (label, exp), r in zip(runs, res):
+        d = fitting_duration(r, float(exp["duration"]))
+        if d is not None:
+            again.append((label, with_overrides(exp, {"duration": d})))
+            first[label] = (r, float(exp["duration"]), d)
+    if not again:
+        return list(res), {}
+    longer = {r.label: r for r in run_batch(again, out, jobs=jobs, bags="none",
+                                            stream=stream or open(os.devnull, "w"))}
+    for label, (r0, _d0, _d) in first.items():
+        t0, t1 = _tc_planned(r0), _tc_planned(longer[label])
+        if t1 is None or abs(t1 - t0) > 1e-9 * max(1.0, abs(t0)):
+            print(f"warning: {label}: the longer run planned Tc {t1} s, the first {t0} s",
+                  file=sys.stderr)
+    return [longer.get(r.label, r) for r in res], first
+
+
 def _q(v, f=np.median):
     v = [x for x in v if x is not None and math.isfinite(x)]
     return f(v) if v else None
 
 
-def report(results, metas, exps, f_max, verbose=False):
+def report(results, metas, exps, f_max, verbose=False, first=None):
+    """The tables of the study: ``results`` are the runs as judged (a run re-run
+    longer, ``rerun_long``, by its longer run), ``first`` {label: (the first
+    result, its duration, the longer one)} the runs re-run: their count and the
+    success of the runs as first run are printed beside."""
+    first = first or {}
     from rov_bringup.analysis.montecarlo import (after_conv, peak_share, peak_thrust,
                                                  saturation_s, success, t_conv_rel)
     rows, side = {}, {}
@@ -197,8 +273,9 @@ def report(results, metas, exps, f_max, verbose=False):
         rows.setdefault((meta["condition"], ctrl), []).append(res)
     print("| condition | controller | runs | success | T_conv/Tc in [0.8, 1.0] | "
           "steady RMS pos (median) | steady RMS att (median) | peak thrust / limit "
-          "(median, max) | at a limit (median s) | errors |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "(median, max) | at a limit (median s) | errors | re-run longer (success as "
+          "first run) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for (cond, ctrl), rs in rows.items():
         # the Tc of the run's gains (run_task's "tc"; None for NFTSMC and FTSMC, which
         # have none), not the experiment's field, which every experiment carries
@@ -220,12 +297,23 @@ def report(results, metas, exps, f_max, verbose=False):
         nsat = sum(1 for x in sats if x is not None and x > 0.0)
         satmax = _q(sats, max)
         err = sum(1 for r in rs if not r.ok)
+        rer = [first[r.label] for r in rs if r.label in first]
+        k0 = sum(success({"ok": (first[r.label][0] if r.label in first else r).ok,
+                          "metrics": (first[r.label][0] if r.label in first else r).metrics})
+                 for r in rs)
+        if rer:
+            d0 = sorted({f"{x[1]:g}" for x in rer})
+            longer = (f"{len(rer)}/{n} to {min(x[2] for x in rer):g}-{max(x[2] for x in rer):g} s "
+                      f"({k0}/{n} = {_pct(k0, n)} at {', '.join(d0)} s)")
+        else:
+            longer = "0"
         if verbose:
             for r, d, x in zip(rs, rr, rel):
                 m = r.metrics or {}
                 c = m.get("convergence_s", {})
                 lt = m.get("last_third", {}).get("max", {})
-                print(f"  {r.label}: {r.message[:60]}; pose_ball {c.get('pose_ball')}, "
+                print(f"  {r.label}: {r.message[:60]}; {m.get('duration_s', 0):.0f} s run, Tc "
+                      f"{_tc_planned(r)}, pose_ball {c.get('pose_ball')}, "
                       f"T_conv/Tc {x}, last third max |e| {lt.get('position_norm')}, "
                       f"att {lt.get('attitude')}", file=sys.stderr)
         print(f"| {cond} | {ctrl} | {n} | {k}/{n} = {_pct(k, n)} | "
@@ -233,8 +321,9 @@ def report(results, metas, exps, f_max, verbose=False):
               + (f"{pos * 100:.2f} cm" if pos is not None else "—") + " | "
               + (f"{att:.4f} rad" if att is not None else "—") + " | "
               + (f"{np.median(pk):.2f}, {max(pk):.2f}" if pk else "—") + " | "
-              + (f"{sat:.1f} ({nsat}/{n} runs > 0, max {satmax:.2f} s)" if sat is not None else "—") + f" | {err} |")
-        side[cond, ctrl] = (f"{k}/{n}" + (f", in [0.8, 1] {inside}/{n}" if has_tc else "")
+              + (f"{sat:.1f} ({nsat}/{n} runs > 0, max {satmax:.2f} s)" if sat is not None else "—")
+              + f" | {err} | {longer} |")
+        side[cond, ctrl] = (f"{k}/{n}" + (f" ({k0}/{n} as first run)" if rer else "") + (f", in [0.8, 1] {inside}/{n}" if has_tc else "")
                             + (f", {pos * 100:.2f} cm / {att:.4f} rad" if pos is not None
                                else "")
                             + (f", at a limit {sat:.1f} s" if sat is not None else ""))
@@ -502,7 +591,13 @@ def speed(jobs, graph=True, repeat=3, graph_s=60.0, graph_skip=5.0):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n")[0],
+        epilog="Runs long enough to test their own promise: a run whose Tc (planned, or a "
+               "paper law's configured one) plus the 10 s staying window does not fit its "
+               "duration is run again from the same seed (the same plan) for ceil(Tc + 10 s + "
+               "2 s) and judged on that; the table's last column counts those runs and gives "
+               "the success as first run beside.")
     ap.add_argument("--runs", type=int, default=10, help="draws per condition (the issue asks >= 200)")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--controllers", default=",".join(CONTROLLERS))
@@ -527,6 +622,7 @@ def main(argv=None):
         ap.error("--runs and --jobs must be >= 1")
     if a.plan_reserve is not None and not 0.0 <= a.plan_reserve < 1.0:
         ap.error(f"--plan-reserve = {a.plan_reserve}: must be in [0, 1)")
+    from rov_bringup.analysis.montecarlo import STAY_S
     from rov_bringup.batch.driver import run_batch
     from rov_description import load_vehicle
     from rov_description.thrusters import ThrusterModel
@@ -564,7 +660,18 @@ def main(argv=None):
             print(f"partial report: draws 0-{k - 1} of every condition and controller, "
                   f"{len(res)} of {len(runs)} runs ({len(keep) - len(res)} runs of later "
                   f"draws in {a.report_partial} left out)")
-            report(res, [m for _r, m in pairs], dict(runs), f_max, a.verbose)
+            first = {}
+            for part in a.report_partial.split(","):   # the runs re-run longer (rerun_long)
+                if (Path(part) / "longer" / "results.jsonl").exists():
+                    by_l = {d["label"]: SimpleNamespace(**d)
+                            for d in read_results(Path(part) / "longer")}
+                    exp_of = dict(runs)
+                    for i, r in enumerate(res):
+                        if r.label in by_l:
+                            first[r.label] = (r, float(exp_of[r.label]["duration"]),
+                                              float(by_l[r.label].metrics["duration_s"]))
+                            res[i] = by_l[r.label]
+            report(res, [m for _r, m in pairs], dict(runs), f_max, a.verbose, first)
             return
         print(f"{len(runs)} runs ({len(conds)} conditions x {a.controllers} x {a.runs} draws), "
               f"{a.jobs} processes; the machine is shared", flush=True)
@@ -593,8 +700,11 @@ def main(argv=None):
                             stream=open("/dev/null", "w"))
             wall = time.monotonic() - t0
             cpu = cpu_now() - c0
-        order = {lab: i for i, (lab, _e) in enumerate(runs)}
-        res = sorted(res, key=lambda r: order[r.label])
+            order = {lab: i for i, (lab, _e) in enumerate(runs)}
+            res = sorted(res, key=lambda r: order[r.label])
+            t1 = time.monotonic()
+            judged, first = rerun_long(runs, res, out / "longer", jobs=a.jobs)
+            wall_l = time.monotonic() - t1
         print(f"wall {wall:.0f} s ({wall / len(runs) * 1000 / 60:.1f} min per 1,000 runs, "
               f"metrics included); the CPU of this process and its workers {cpu:.0f} s = "
               f"{cpu / a.jobs / 60:.1f} min on {a.jobs} free core(s); load average before {load0[0]:.1f}, after "
@@ -603,7 +713,9 @@ def main(argv=None):
               f"{_q([r.info.get('metrics_wall_s') for r in res]):.3f} s; loops: "
               + ", ".join(f"{k} {v}" for k, v in sorted(
                   collections.Counter(r.info.get('step') for r in res).items())))
-        report(res, metas, dict(runs), f_max, a.verbose)
+        print(f"re-run longer (Tc + {STAY_S:g} s of staying did not fit the run): {len(first)} "
+              f"of {len(runs)} runs, {wall_l:.0f} s of wall time, not in the figure above")
+        report(judged, metas, dict(runs), f_max, a.verbose, first)
     if "speed" in parts:
         speed(a.jobs, graph=not a.no_graph)
 
