@@ -189,3 +189,59 @@ def test_an_argument_error_of_rov_bringup_loads_no_numba(tmp_path):
     assert "rov_control.controllers.base" in imported and "rov_description.kernels" in imported
     assert "numba" not in imported
     assert not (tmp_path / "x").exists()
+
+
+def test_fma_rounds_once_compiled_and_interpreted():
+    """kernels.fma is a fused multiply-add: a b + c rounded once, compiled (LLVM's
+    llvm.fma.f64) and in Python (exact rationals, what NUMBA_DISABLE_JIT=1 runs);
+    a b + c written out rounds twice and differs here."""
+    from numba import njit
+
+    from rov_description import jit, kernels
+
+    jit._make_all()
+    fma = kernels.fma   # the intrinsic, once numba is in
+    f = njit(lambda a, b, c: fma(a, b, c))
+    a, b, c = 1.0 + 2.0 ** -30, 1.0 - 2.0 ** -30, -1.0
+    assert a * b + c == 0.0
+    assert f(a, b, c) == -2.0 ** -60 == kernels._fma_exact(a, b, c)
+    rng = np.random.default_rng(7)
+    x = rng.standard_normal((2000, 3)) * 10.0 ** rng.integers(-8, 8, (2000, 3))
+    got = np.array([f(*r) for r in x])
+    want = np.array([kernels._fma_exact(*r) for r in x])
+    np.testing.assert_array_equal(got, want)
+    assert (got != x[:, 0] * x[:, 1] + x[:, 2]).any()   # not the twice-rounded sum
+
+
+def test_the_robust_laws_allocation_keeps_its_factorisations_in_kv():
+    """robust_ptnftsmc's output bound allocates with the scratch at the end of its
+    kv (robust_kernel._alloc_slot): after a run its cache is filled, and it is
+    the cache a fresh allocation scratch gets from the same A and B (one call of
+    alloc_kernel), so every later step reuses factorisations of its own matrices."""
+    from rov_control.controllers import robust_kernel as rk
+    from rov_description.allocation import alloc_kernel, alloc_scratch
+
+    from rov_bringup.step.loop import make_cores
+    from rov_bringup.step.memory import MemoryRows
+
+    exp = with_overrides(load_experiment("realistic"), {"duration": 1.0})
+    m = MemoryRows(60)
+    simulate(exp, memory=m, step="compiled")
+    sim, core, traj = make_cores(exp)
+    kv = core.ctrl._kv
+    n = int(kv[rk.K_NTHR])
+    o, size = rk._alloc_slot(n)
+    assert n == 8 and o + size == kv.size and size == alloc_scratch(n).size
+    assert not kv[o:].any()   # zeros when built: no cache yet
+    # run the law through its steps (the compiled loop on these very objects)
+    from rov_bringup.step import compiled
+    compiled.run(sim, core, traj, MemoryRows(60), None)
+    kept = kv[o:o + size].copy()
+    assert kept[6 + n] == 1.0   # the QR's flag: kept
+    a, b, w, lo, hi, _bp = rk._arr_slots(n)
+    A, B = kv[a:b].reshape(6 + n, n), kv[b:w].reshape(6, n)
+    fresh = alloc_scratch(n)
+    alloc_kernel(A, B, kv[w:lo], np.array([5.0, -3.0, 2.0, 0.1, 0.0, -0.2]), kv[lo:hi],
+                 kv[hi:hi + n], np.empty(n), np.empty(n, np.int64), fresh, kv[rk.K_TOL],
+                 int(kv[rk.K_MAXIT]))
+    np.testing.assert_array_equal(kept[6 + n:], fresh[6 + n:])

@@ -207,7 +207,8 @@ def _make_all() -> None:
         pending, _pending[:] = list(_pending), []
         for f in pending:
             if f._dispatcher is None:
-                f._dispatcher = _numba_njit(f.py_func, f._opts)
+                f._dispatcher = (f._make() if isinstance(f, _Made)
+                                 else _numba_njit(f.py_func, f._opts))
         if not pending:
             return
         made = {id(f): f for f in pending}
@@ -221,6 +222,32 @@ def _make_all() -> None:
                 f = made.get(id(value))
                 if f is not None and f is value:
                     space[key] = f._dispatcher
+
+
+class _Made(CompiledFunction):
+    """A ``CompiledFunction`` whose numba object is not ``njit`` of a Python
+    function but what ``make()`` returns when numba comes in (``made_by``)."""
+
+    def __init__(self, fn, make):
+        super().__init__(fn)
+        self._make = make
+
+
+def made_by(make):
+    """Decorator: the Python function it decorates stands for the object
+    ``make()`` returns once numba is imported (a numba intrinsic, say), made
+    and put in the modules' globals with every other compiled function
+    (``_make_all``); ``make`` itself imports numba, so importing the module
+    that uses it still does not. Under NUMBA_DISABLE_JIT=1 ``make`` returns
+    the Python function."""
+    def wrap(fn):
+        with _lock:
+            if _made["numba"] is not None:
+                return make()
+            f = _Made(fn, make)
+            _pending.append(f)
+            return f
+    return wrap
 
 
 def py_func(f):

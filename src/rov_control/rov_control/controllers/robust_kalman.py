@@ -101,7 +101,7 @@ import math
 
 import numpy as np
 
-from rov_description.kernels import njit
+from rov_description.kernels import fma, njit
 
 #: smallest noise std a measurement is given (m, m/s, rad, rad/s): a noise-free
 #: run keeps the innovation covariance invertible
@@ -143,11 +143,23 @@ def kf_predict_n(Pc, o, n, dt, qb, qg, u, om, qs):
         F[1, c], F[1, c + 1] = sa / om, (1.0 - ca) / om
         F[0, c], F[0, c + 1] = (1.0 - ca) / (om * om), (dt - sa / om) / om
         F[c, c], F[c, c + 1], F[c + 1, c], F[c + 1, c + 1] = ca, sa, -sa, ca
-    A = np.empty((n, n))
+    # N = (F P) F^T, each entry a fused multiply-add chain over k in order: the bits
+    # of the BLAS product (F @ P) @ F.T (kernels.fma) without its two calls and
+    # their temporaries (6 predictions a step: ~1 us each as BLAS calls, measured)
+    T = np.empty((n, n))
     for i in range(n):
         for j in range(n):
-            A[i, j] = Pc[o + n * i + j]
-    N = (F @ A) @ F.T
+            s = 0.0
+            for k in range(n):
+                s = fma(F[i, k], Pc[o + n * k + j], s)
+            T[i, j] = s
+    N = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            s = 0.0
+            for k in range(n):
+                s = fma(T[i, k], F[j, k], s)
+            N[i, j] = s
     d2, d3 = dt * dt, dt * dt * dt
     d4, d5 = d3 * dt, d3 * dt * dt
     N[0, 0] += qb * d5 / 20.0

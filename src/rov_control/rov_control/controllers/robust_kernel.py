@@ -33,6 +33,7 @@ import math
 
 import numpy as np
 
+from rov_description.allocation import alloc_cache_size
 from rov_description.kernels import P_M, P_RW, P_WB, njit
 
 #: the scalar part of the error quaternion is floored at this value in G^-1 (so3.ETA_MIN)
@@ -68,8 +69,9 @@ SW_SIGN, SW_SAT, SW_TANH = 0, 1, 2
 
 
 def kv_size(n: int) -> int:
-    """The length of kv for n thrusters (0: the box envelope)."""
-    return K_ARR + (6 + n) * n + 6 * n + 6 + 2 * n + 6 * n + n
+    """The length of kv for n thrusters (0: the box envelope), with the
+    allocation's scratch at its end (``_alloc_slot``)."""
+    return K_ARR + (6 + n) * n + 6 * n + 6 + 2 * n + 6 * n + n + _alloc_size(n)
 
 
 @njit
@@ -81,6 +83,25 @@ def _arr_slots(n):
     hi = lo + n
     bp = hi + n
     return a, b, w, lo, hi, bp
+
+
+def _alloc_size(n: int) -> int:
+    """Floats of the output bound's allocation scratch for n thrusters (none for
+    the box): ``rov_description.allocation.alloc_scratch``'s length, [W tau; 0]
+    and the cache of the factorisations that depend on A and B only."""
+    return 6 + n + alloc_cache_size(n) if n > 0 else 0
+
+
+@njit
+def _alloc_slot(n):
+    """The first slot of the allocation scratch in kv (after the plan's wave
+    amplitudes), and its length. It is zeros when kv is built (no cache yet);
+    the law's first bounded step fills the cache, tied to the A and B in the
+    same kv, and later steps reuse it: the same allocation to the last bit
+    (tests/test_thrusters.py), about 1.8 us a step less (4.0 -> 2.2 us for a
+    feasible wrench, benchmarks/bench_allocation.py)."""
+    m = 6 + n
+    return _arr_slots(n)[5] + 7 * n, m + 1 + m * n + 3 * n + 1 + 36   # _alloc_size
 
 
 # ---- slots of ls (float64): the law's state -----------------------------------------------

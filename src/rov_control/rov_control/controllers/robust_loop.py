@@ -26,7 +26,7 @@ from .robust_kernel import (H_W, K_AGE, K_BLEND, K_DBAR_F, K_DBAR_M, K_DLIM, K_E
                             S_NSTEPS, S_OSC, S_PF, S_PHI, S_PLANNED, S_QF, S_REACH, S_SIGMA,
                             S_T, S_T0, S_TAUA, S_TCMIN, S_TIME, S_TLAST, S_TM_LAST, S_TREL,
                             S_TV_PLAN, S_V, S_VF, S_WF, errors, nu_dot_cmd, profile, _G_inv,
-                            _M6, _arr_slots, _m3, _mT3, _n_of, _quat_R, _quat_mul, _rotvec_quat)
+                            _M6, _alloc_slot, _arr_slots, _m3, _mT3, _n_of, _quat_R, _quat_mul, _rotvec_quat)
 from .robust_plan import tc_min
 from .robust_predict import _applied_mean, _predict
 
@@ -384,8 +384,9 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         A = kv[a_o:a_o + (6 + n) * n].reshape((6 + n, n))
         B = kv[b_o:b_o + 6 * n].reshape((6, n))
         f = np.empty(n)
+        sc_o, sc_n = _alloc_slot(n)   # the scratch with its kept factorisations
         alloc_kernel(A, B, kv[w_o:w_o + 6], tau, kv[lo_o:lo_o + n], kv[hi_o:hi_o + n], f,
-                     np.empty(n, np.int64), np.empty(6 + n), kv[K_TOL], int(kv[K_MAXIT]))
+                     np.empty(n, np.int64), kv[sc_o:sc_o + sc_n], kv[K_TOL], int(kv[K_MAXIT]))
         dev = 0.0
         te = np.empty(6)
         for i in range(6):
