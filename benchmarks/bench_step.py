@@ -15,9 +15,11 @@ change on a shared machine shows as a spread rather than as a ratio. Printed:
 * simulator node, per message: ``SimCore.check_command + accept + advance +
   odometry`` (what sim_node does per wrench message) for paper_base (one RK4
   step per period) and realistic (50 Hz, 20 RK4 steps, thrusters, sensing);
-* the compiled sweep: ``batch.simulate`` of paper_base 10 s and realistic 60 s
-  with ``step='compiled'`` (make_cores included), us per control step, and the
-  digest of the rows (equal digests: the same numbers to the last bit).
+* the compiled sweep: ``batch.simulate`` of paper_base 10 s, realistic 60 s
+  with PTNFTSMC and realistic 60 s as shipped (robust_ptnftsmc) with
+  ``step='compiled'`` (make_cores included), us per control step, and the
+  digest of the rows (equal digests: the same numbers to the last bit); "n/a"
+  for a baseline whose compiled loop does not run that law.
 
 Figures are the process's CPU time (``time.process_time``: the work, not the
 waits of a loaded machine), best of R; the machine is shared, so compare the
@@ -109,7 +111,8 @@ for name, base, n in (("sim_paper_base", "paper_base", N),
 # ---- the compiled sweep --------------------------------------------------------------------
 for name, e in (("sweep_paper_base_10s", with_overrides(load_experiment("paper_base"), {"duration": 10.0})),
                 ("sweep_realistic_60s", with_overrides(load_experiment("realistic"),
-                                                       {"controller": "ptnftsmc", "tc": 2.5}))):
+                                                       {"controller": "ptnftsmc", "tc": 2.5})),
+                ("sweep_realistic_robust_60s", load_experiment("realistic"))):
     steps = int(round(e["duration"] / e["control_period"]))
     digest = None
     def run(_, e=e, steps=steps):
@@ -118,7 +121,11 @@ for name, e in (("sweep_paper_base_10s", with_overrides(load_experiment("paper_b
         simulate(e, memory=m, step="compiled")
         digest = m.digest()
         return steps
-    run(None)
+    try:
+        run(None)
+    except Exception as exc:   # a baseline whose compiled loop lacks this law
+        out[name], out[name + "_digest"] = None, f"n/a ({type(exc).__name__})"
+        continue
     out[name] = best(run, repeat=max(2, R // 2))
     out[name + "_digest"] = digest
 print(json.dumps(out))
@@ -130,7 +137,9 @@ ROWS = (("ctrl_ned_frd", "controller node, per odometry message (NED/FRD), us"),
         ("sim_realistic", "simulator node, per wrench message (realistic, 20 RK4 steps, "
                           "thrusters, sensing), us"),
         ("sweep_paper_base_10s", "compiled sweep, paper_base 10 s, us per control step"),
-        ("sweep_realistic_60s", "compiled sweep, realistic 60 s, us per control step"))
+        ("sweep_realistic_60s", "compiled sweep, realistic 60 s, us per control step"),
+        ("sweep_realistic_robust_60s", "compiled sweep, realistic 60 s (robust_ptnftsmc), us "
+                                       "per control step"))
 
 
 def measure(tree: Path, messages: int, repeat: int) -> dict:
@@ -162,12 +171,19 @@ def main(argv=None) -> int:
     for _ in range(args.rounds):
         figs["base"].append(measure(args.base.resolve(), args.messages, args.repeat))
         figs["this"].append(measure(here, args.messages, args.repeat))
-    b = {k: min(f[k] for f in figs["base"]) for k, _ in ROWS}
-    t = {k: min(f[k] for f in figs["this"]) for k, _ in ROWS}
+    def least(runs, k):
+        v = [f[k] for f in runs if f.get(k) is not None]
+        return min(v) if v else None
+
+    b = {k: least(figs["base"], k) for k, _ in ROWS}
+    t = {k: least(figs["this"], k) for k, _ in ROWS}
     print(f"{'':78s} {'baseline':>9s} {'this':>9s} {'this/base':>9s}")
     for k, label in ROWS:
-        print(f"{label:78s} {b[k]:9.2f} {t[k]:9.2f} {t[k] / b[k]:9.2f}")
-    for k in ("sweep_paper_base_10s", "sweep_realistic_60s"):
+        fb = "n/a" if b[k] is None else f"{b[k]:.2f}"
+        ft = "n/a" if t[k] is None else f"{t[k]:.2f}"
+        ratio = "n/a" if b[k] is None or t[k] is None else f"{t[k] / b[k]:.2f}"
+        print(f"{label:78s} {fb:>9s} {ft:>9s} {ratio:>9s}")
+    for k in ("sweep_paper_base_10s", "sweep_realistic_60s", "sweep_realistic_robust_60s"):
         same = figs["base"][0][k + "_digest"] == figs["this"][0][k + "_digest"]
         print(f"{k}: rows {'identical to the last bit' if same else 'DIFFERENT'} "
               f"(digest {figs['this'][0][k + '_digest']})")
