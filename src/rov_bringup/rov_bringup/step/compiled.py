@@ -253,20 +253,17 @@ def run(sim, core, traj, memory, progress=None) -> tuple[str, float]:
     sim.k, plant._k = int(I[K]), int(a[A_SI][SI_PK])
     if act is not None:
         m = int(I[APP_N])
-        stamps = (np.arange(m, dtype=np.int64) * sim.cp_ns).tolist()
-        memory._app_t.extend(stamps)
+        stamps = np.arange(m, dtype=np.int64) * sim.cp_ns
         if act.kind == "thrusters":
             B = act.model.B
             # numpy's B f per row, as SimCore forms it: matmul over the stack of (n, 1)
             # columns is one BLAS gemv per row, the call B @ f makes (the same bits,
             # tests/test_compiled_loop.py; 3,000 rows 8.2 -> 0.4 ms), where F @ B.T
             # (one gemm) would round differently
-            memory._app_w.extend(np.matmul(B, thr_r[:m, :, None])[:, :, 0])
-            memory._thr_t.extend(stamps)
-            memory._thr_a.extend(thr_a[:m])
-            memory._thr_r.extend(thr_r[:m])
+            memory.add_actuation_block(stamps, np.matmul(B, thr_r[:m, :, None])[:, :, 0],
+                                       thr_a[:m], thr_r[:m])
         else:
-            memory._app_w.extend(app_w[:m])
+            memory.add_actuation_block(stamps, app_w[:m])
     t_ns = int(memory.T[n - 1])
     t_end = t_ns * 1e-9
     if status == FINISHED:

@@ -11,6 +11,39 @@ from rov_description import contract
 from rov_bringup.step.rows import _ROW_HEAD, _ROW_WIDTH, _put_row
 
 
+class _Series:
+    """A recorded series appended a row at a time (the Python step loop) or a
+    block of rows at a time (the compiled loop), kept in order: ``array()`` is
+    the rows stacked, the array ``np.array`` of the rows as a list would give
+    (the same dtype, shape and bytes); ``len`` the rows."""
+
+    __slots__ = ("blocks", "rows", "n")
+
+    def __init__(self):
+        self.blocks, self.rows, self.n = [], [], 0
+
+    def append(self, row) -> None:
+        self.rows.append(row)
+        self.n += 1
+
+    def add_block(self, block: np.ndarray) -> None:
+        if self.rows:
+            self.blocks.append(np.array(self.rows))
+            self.rows = []
+        self.blocks.append(block)
+        self.n += len(block)
+
+    def __len__(self) -> int:
+        return self.n
+
+    def array(self, dtype=None) -> np.ndarray:
+        parts = self.blocks + ([np.array(self.rows)] if self.rows else [])
+        if not parts:
+            return np.array([], dtype=dtype)
+        a = parts[0] if len(parts) == 1 else np.concatenate(parts)
+        return a if dtype is None else a.astype(dtype, copy=False)
+
+
 class MemoryRows:
     """A run's recorded numbers kept in memory instead of a bag: per control
     step its stamp and the doubles a bag row holds (``_put_row``'s layout:
@@ -43,7 +76,8 @@ class MemoryRows:
         #: for a run the compiled loop does not support, why (rov_bringup.step.compiled.unsupported)
         self.step: str | None = None
         self.step_fallback: str | None = None
-        self._app_t, self._app_w, self._thr_t, self._thr_a, self._thr_r = [], [], [], [], []
+        self._app_t, self._app_w, self._thr_t, self._thr_a, self._thr_r = (
+            _Series(), _Series(), _Series(), _Series(), _Series())
 
     @staticmethod
     def planned_bytes(exp: dict) -> int:
@@ -77,6 +111,18 @@ class MemoryRows:
             self._thr_a.append(np.array(f_alloc, dtype=float))
             self._thr_r.append(np.array(f_real, dtype=float))
 
+    def add_actuation_block(self, t_ns: np.ndarray, applied: np.ndarray, f_alloc=None,
+                            f_real=None) -> None:
+        """``add_actuation`` for m periods at once (the compiled loop's): stamps (m,),
+        the applied wrenches (m, 6) and, with thrusters, the forces (m, n) each;
+        the arrays are kept, not copied."""
+        self._app_t.add_block(np.asarray(t_ns, dtype=np.int64))
+        self._app_w.add_block(applied)
+        if f_alloc is not None:
+            self._thr_t.add_block(np.asarray(t_ns, dtype=np.int64))
+            self._thr_a.add_block(f_alloc)
+            self._thr_r.add_block(f_real)
+
     def add(self, t_ns: int, odom, ref, tau=None, state=None, truth=None) -> None:
         i = self.n
         if i >= self.T.size:  # a run past its planned end (never in a batch run): grow
@@ -105,7 +151,7 @@ class MemoryRows:
             h.update(np.ascontiguousarray(self.X[:n]).tobytes())
         for a in (self._app_t, self._app_w, self._thr_t, self._thr_a, self._thr_r):
             if a:
-                h.update(np.ascontiguousarray(np.array(a)).tobytes())
+                h.update(np.ascontiguousarray(a.array()).tobytes())
         return h.hexdigest()
 
     def to_run(self, record: dict, label: str, path: str = ""):
@@ -129,10 +175,10 @@ class MemoryRows:
         act = None
         if self.actuated:
             k = len(self.thruster_names)
-            thr = ((np.array(self._thr_a).reshape(-1, k), np.array(self._thr_r).reshape(-1, k))
+            thr = ((self._thr_a.array().reshape(-1, k), self._thr_r.array().reshape(-1, k))
                    if self._thr_t else (np.zeros((0, 0)), np.zeros((0, 0))))
-            act = (np.array(self._app_t, dtype=np.int64), np.array(self._app_w).reshape(-1, 6),
-                   np.array(self._thr_t, dtype=np.int64), self.thruster_names, *thr)
+            act = (self._app_t.array(np.int64), self._app_w.array().reshape(-1, 6),
+                   self._thr_t.array(np.int64), self.thruster_names, *thr)
         return run_from_series(
             path, label, record, T, pos, q, lin, ang,
             T, V[:, 13:19], T[s_sel], self.state_names, V[s_sel, 37:], T[w_sel],
