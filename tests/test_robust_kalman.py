@@ -361,3 +361,62 @@ def test_a_light_vehicle_at_10_hz_with_150_ms_needs_the_gains_scaled_to_the_dela
                        attitude_error_angle(run.q, run.eta_d[:, 3:])[after].max())
     assert worst["scaled"][0] <= 0.05 and worst["scaled"][1] <= 0.05, worst
     assert worst["unscaled"][0] > 0.05 or worst["unscaled"][1] > 0.05, worst
+
+
+def test_the_translations_estimate_their_mass_where_the_delay_is_long():
+    """effectiveness_on: the translations' gamma is estimated where delay_scale
+    acts (10 Hz / 150 ms, 20 Hz / 80 ms, 50 Hz / 150 ms) and left out at 50 Hz / 20
+    ms (its initial std and random walk 0: kv's K_GP), from the run and again
+    from set_loop."""
+    from rov_bringup.experiment.record import resolved_gains
+    from rov_control.controllers import default_params
+    from rov_control.controllers.robust_ptnftsmc import effectiveness_on
+    from rov_description import load_vehicle
+    from rov_description.model import VehicleModel
+    d = default_params(NAME)
+    inner = d["sigma_gain_p"] + d["layer_gain_p"]
+    assert effectiveness_on(0.1, 0.2, 0.1, inner) and effectiveness_on(0.05, 0.1, 0.1, inner)
+    assert effectiveness_on(0.02, 0.16, 0.1, inner)
+    assert not effectiveness_on(0.02, 0.02, 0.1, inner)
+    model = VehicleModel(load_vehicle())
+
+    def law(rate, latency):
+        g = resolved_gains(_realistic(rate, latency))
+        return RobustPTNFTSMC(model, {**d, **{k: g[k] for k in (
+            "control_period", "latency", "actuator_time_constant")}})
+
+    fast, slow = law(50.0, 0.02), law(10.0, 0.15)
+    assert fast._kv[rk.K_GP] == 0.0 and slow._kv[rk.K_GP] == 1.0
+    fast.set_loop(0.1, 0.2)
+    assert fast._kv[rk.K_GP] == 1.0
+
+
+def test_a_light_vehicle_with_the_strong_current_at_10_hz_needs_the_mass_estimate(monkeypatch):
+    """One of the benchmark's strong-current draws at 10 Hz / 150 ms (bench_robust_loop's
+    current0.5_waves2x_10Hz_150ms draw 56: the plant's mass and inertia 23 % below
+    the model's, its other model errors, start, current, twice the waves, their
+    phases and the noise seed): with the translations' effectiveness estimate the
+    true error is inside the 0.05 m ball and 0.05 rad (geodesic) from Tc on; with
+    it left out (effectiveness_on False: the NED gammas stay 0) heave and pitch
+    settle into the limit cycle and the attitude leaves the ball after Tc."""
+    from rov_bringup.analysis.metrics import attitude_error_angle
+    from rov_control.controllers import robust_ptnftsmc as mod
+    base = _realistic(10.0, 0.15)
+    dist = dict(base["disturbance"], amplitude=[2.0 * a for a in base["disturbance"]["amplitude"]],
+                current_ned=[-0.059, -0.1346, 0.0],
+                phase=[2.5529, 2.5596, 0.8705, 3.1831, 3.5653, 5.7065])
+    exp = _realistic(10.0, 0.15, uncertainty={"dM": -0.2295, "dC": 0.2861, "dD": -0.2214,
+                                              "dg": -0.2627},
+                     initial_state=[3.8008, 3.3966, 1.9706, 0.4183, 0.0518, 1.0237],
+                     disturbance=dist, sensing=dict(base["sensing"], seed=288572))
+    worst = {}
+    for name in ("estimated", "left out"):
+        if name == "left out":
+            monkeypatch.setattr(mod, "effectiveness_on", lambda *a: False)
+        msg, run, _m = _run(exp)
+        assert msg == "duration reached"
+        after = run.t >= float(run.state["plan.tc"][-1])
+        worst[name] = (np.linalg.norm(run.e[after, :3], axis=1).max(),
+                       attitude_error_angle(run.q, run.eta_d[:, 3:])[after].max())
+    assert worst["estimated"][0] <= 0.05 and worst["estimated"][1] <= 0.05, worst
+    assert worst["left out"][1] > 0.05, worst

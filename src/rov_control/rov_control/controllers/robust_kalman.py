@@ -57,8 +57,36 @@ with the plant's inertia 30 % below the model's and a 150-250 ms old sample,
 the predictor under-predicts the response to the commands already sent by the
 same share, and the attitude loop settled into a 1.7-2.4 Hz limit cycle of
 0.1-0.2 rad (measured, docs/controllers.md); the effectiveness state removes
-that share of the prediction error. Translation has no
-gamma (its failures were not measured to come from the mass error).
+that share of the prediction error.
+
+The translational DOFs carry the same fourth state, gamma_j per NED axis, where
+the loop's delay is long (robust_ptnftsmc.effectiveness_on: where delay_scale
+acts; elsewhere its initial std and random walk are 0 and it stays 0):
+
+    v_j' = a_j + gamma_j u_j + b_j,   u = R [M^-1 tau_given]_lin   (NED)
+
+the same estimator, its regressor the thrust's share of the model's acceleration
+(not M^-1 (tau - n): the damping, Coriolis and restoring terms of the filter's
+own noisy estimate correlate with its errors, and gamma drifted, measured with
+no model error at 10 Hz / 150 ms to 0.4; the model error in n is b's). The
+predictor adds R^T (gamma_NED u) to the body acceleration, and the law's
+inverse scales the command's share [M^-1 (tau_raw - n)]_lin by R^T diag(1 / (1
++ gamma_NED)) R (robust_loop). Why: with the plant 23-30 % lighter than the model
+at 10 Hz / 150 ms and the 0.5 m/s current the heave response to the commands
+already sent is under-predicted by that share, and heave and pitch (coupled
+through the relative flow's moments) settled into a 1.2 Hz limit cycle that
+kept the attitude out of the 0.05 rad ball (the law's inertia-error estimate
+gamma_rot held at its true value did not remove it; the law given the plant's
+heave mass did: docs/controllers.md). Its excitation: the thrust's variation
+(the transient, the waves, the feedback); a constant thrust is not told from b,
+and the random walk (effectiveness_rate) keeps it adaptable. Per NED axis, not
+per body axis: a deviation (the per-DOF filter has no cross terms; a mass error
+that differs between surge and sway turns with the heading, which the random
+walk follows slowly). Where the delay is short it is left out: there the
+in-layer gain is high, the odometry's noise fed back through it biases the joint
+estimate (with no model error at 50 Hz / 20 ms the NED gammas reached their
+bound 1.0 within 30 s; the extended Kalman filter's known parameter bias, Ljung
+1979), and the loop holds the mass error without it.
 
 Every DOF also carries a wave oscillator (c1_j, c2_j), the waves' part of the
 disturbance as a harmonic state at the waves' frequency om_j (the internal
@@ -90,10 +118,10 @@ force unpredicted at 10 Hz / 150 ms, and the attitude and position left the
 oscillator over its horizon (c1(t) = c1 cos(om t) + c2 sin(om t)) and the law
 compensates the disturbance predicted at the step's time + h/2.
 
-Each translational covariance is 5 x 5 over (x, v, b, c1, c2), row-major, 25
-floats of the law's state (``S_KP`` slots of robust_kernel), DOF j at offset 25
-j; each rotational one 6 x 6 over (x, v, b, gamma, c1, c2), 36 floats
-(``S_KP6``), at 36 j. The oscillator means are at ``S_OSC`` (2 per DOF).
+Each covariance is 6 x 6 over (x, v, b, gamma, c1, c2), row-major, 36 floats of
+the law's state: the translational ones at ``S_KP`` (robust_kernel), the
+rotational ones at ``S_KP6``, DOF j at offset 36 j. The gammas are at ``S_GAM``
+(6: NED, then body), the oscillator means at ``S_OSC`` (2 per DOF).
 """
 from __future__ import annotations
 
@@ -106,8 +134,8 @@ from rov_description.kernels import fma, njit
 #: smallest noise std a measurement is given (m, m/s, rad, rad/s): a noise-free
 #: run keeps the innovation covariance invertible
 NOISE_FLOOR = 1e-4
-#: the bounds of the rotational DOFs' estimated control effectiveness error gamma:
-#: the plant's inertia between 1/2 and 2 x the model's
+#: the bounds of every DOF's estimated control effectiveness error gamma:
+#: the plant's mass (translation) or inertia (rotation) between 1/2 and 2 x the model's
 GAMMA_MIN, GAMMA_MAX = -0.5, 1.0
 
 

@@ -43,13 +43,15 @@ ETA_MIN = 0.2
 _names = ("TC", "TC_MARGIN", "POLICY", "RHO", "DBAR_F", "DBAR_M", "ETAK", "H", "TA", "LEAD",
           "AGE", "LAT", "PRED_MODEL", "BLEND", "TV", "CUR", "RESERVE", "SW",
           "PHI0", "THR", "NTHR", "TOL", "MAXIT", "NMTT", "NMTR", "NMRT", "NMRR", "QG", "SG0",
-          "GMIN", "GMAXE", "HAS_VC", "VC", "VC1", "VC2")
+          "GMIN", "GMAXE", "HAS_VC", "VC", "VC1", "VC2", "GP")
 (K_TC, K_TC_MARGIN, K_POLICY, K_RHO, K_DBAR_F, K_DBAR_M, K_ETAK, K_H, K_TA, K_LEAD, K_AGE,
  K_LAT, K_PRED_MODEL, K_BLEND, K_TV, K_CUR, K_RESERVE, K_SW, K_PHI0, K_THR,
  K_NTHR, K_TOL, K_MAXIT, K_NMTT, K_NMTR, K_NMRT, K_NMRR, K_QG, K_SG0, K_GMIN,
- K_GMAXE, K_HAS_VC, K_VC, _K_VC1, _K_VC2) = range(len(_names))
+ K_GMAXE, K_HAS_VC, K_VC, _K_VC1, _K_VC2, K_GP) = range(len(_names))
 #: K_HAS_VC: whether the model has a water current, K_VC.. + 3 its NED velocity (m/s):
-#: the predictor and the feed-forward use the relative-velocity model (kernels.nu_dot_current)
+#: the predictor and the feed-forward use the relative-velocity model (kernels.nu_dot_current);
+#: K_GP: whether the translations estimate their control effectiveness (1) or take the
+#: model's mass as is (0; robust_ptnftsmc.effectiveness_on)
 _o = len(_names)
 #: per DOF (6 each), after the surface, reaching and layer gains: K_QB the Kalman
 #: filter's disturbance random-walk intensity, K_SX / K_SV the odometry's noise std
@@ -116,15 +118,17 @@ _o = len(_snames)
 _o += 48
 #: the Kalman filter's estimate at the last sample's time: position, velocity (NED),
 #: the last commanded acceleration (kinematic predictor), attitude, body rate, and the
-#: three translational 5 x 5 covariances over (x, v, b, c1, c2) (robust_kalman)
+#: three translational 6 x 6 covariances over (x, v, b, gamma, c1, c2) (robust_kalman)
 S_PF, S_VF, S_APREV = _o, _o + 3, _o + 6
 S_QF, S_WF, S_KP = _o + 9, _o + 13, _o + 16
-#: the rotational DOFs' control effectiveness error gamma (3), the wave oscillator's
-#: states (c1, c2) per DOF (12: DOF j at 2 j; NED for the translation, body for the
-#: rotation), the rotational 6 x 6 covariances over (x, v, b, gamma, c1, c2)
-S_GAM, S_OSC, S_KP6 = _o + 91, _o + 94, _o + 106
-#: the commands sent, oldest first: HCAP entries of (t issued, tau (6), NED acceleration (3))
-S_HIST = _o + 214
+#: every DOF's control effectiveness error gamma (6: the NED axes, then the body
+#: axes), the wave oscillator's states (c1, c2) per DOF (12: DOF j at 2 j; NED for the
+#: translation, body for the rotation), the rotational 6 x 6 covariances over (x, v,
+#: b, gamma, c1, c2)
+S_GAM, S_OSC, S_KP6 = _o + 124, _o + 130, _o + 142
+#: the commands sent, oldest first: HCAP entries of (t issued, tau (6), the commanded NED
+#: acceleration (3))
+S_HIST = _o + 250
 H_W = 10
 
 

@@ -11,11 +11,11 @@ import math
 
 import numpy as np
 
-from rov_description.kernels import P_M, njit, nu_dot_current
+from rov_description.kernels import P_M, P_MINV, njit, nu_dot_current
 from rov_description.thrusters import alloc_kernel
 
 from .robust_kalman import kf_init_n, kf_predict_n, kf_update_n, osc_advance
-from .robust_kernel import (H_W, K_AGE, K_BLEND, K_DBAR_F, K_DBAR_M, K_DLIM, K_ETAK, K_GMAXE,
+from .robust_kernel import (H_W, K_AGE, K_BLEND, K_DBAR_F, K_DBAR_M, K_DLIM, K_ETAK, K_GMAXE, K_GP,
                             K_GMIN, K_H, K_HAS_VC, K_K, K_KPHI, K_LAM, K_LAT, K_LEAD, K_MAXIT,
                             K_NMRR, K_NMRT, K_NMTR, K_NMTT, K_NTHR, K_OM, K_PHI0, K_POLICY,
                             K_PRED_MODEL, K_QB, K_QG, K_QS, K_RHO, K_SB0, K_SG0, K_SV, K_SW,
@@ -104,8 +104,8 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     qf = ls[S_QF:S_QF + 4]
     wf = ls[S_WF:S_WF + 3]
     bd = ls[S_BD:S_BD + 6]
-    gam = ls[S_GAM:S_GAM + 3]
-    Pc = ls[S_KP:S_KP + 75]
+    gam = ls[S_GAM:S_GAM + 6]
+    Pc = ls[S_KP:S_KP + 108]
     P6 = ls[S_KP6:S_KP6 + 108]
     osc = ls[S_OSC:S_OSC + 12]
     om = kv[K_OM:K_OM + 6]
@@ -135,19 +135,16 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
                 qf[j] = q_m[j]
             for j in range(6):
                 bd[j] = 0.0
-            d5, d6 = np.empty(5), np.empty(6)
+            d6 = np.empty(6)
             for j in range(12):
                 osc[j] = 0.0
-            for j in range(3):
+            for j in range(6):
                 gam[j] = 0.0
                 so = kv[K_SB0 + j] if om[j] > 0.0 else 0.0
-                d5[0], d5[1], d5[2] = kv[K_SX + j] ** 2, rv[j], kv[K_SB0 + j] ** 2
-                d5[3], d5[4] = so * so, so * so
-                kf_init_n(Pc, 25 * j, 5, d5)
-                so = kv[K_SB0 + 3 + j] if om[3 + j] > 0.0 else 0.0
-                d6[0], d6[1], d6[2] = kv[K_SX + 3 + j] ** 2, rv[3 + j], kv[K_SB0 + 3 + j] ** 2
-                d6[3], d6[4], d6[5] = kv[K_SG0] ** 2, so * so, so * so
-                kf_init_n(P6, 36 * j, 6, d6)
+                d6[0], d6[1], d6[2] = kv[K_SX + j] ** 2, rv[j], kv[K_SB0 + j] ** 2
+                sg = kv[K_SG0] * (kv[K_GP] if j < 3 else 1.0)
+                d6[3], d6[4], d6[5] = sg * sg, so * so, so * so
+                kf_init_n(Pc if j < 3 else P6, 36 * (j % 3), 6, d6)
             ls[S_HAS_F] = 1.0
     else:
         pp, vp, qp, wp = np.empty(3), np.empty(3), np.empty(4), np.empty(3)
@@ -157,7 +154,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         _mT3(R_f, vf, nu_f[0:3])
         for j in range(3):
             nu_f[3 + j] = wf[j]
-        uu = np.empty(3)
+        uu = np.empty(6)
         _predict(ls, P, kv, pf, qf, nu_f, tau_a, t_m - dt_m, t_m, ls[S_DHAT:S_DHAT + 6], gam, osc,
                  om, Ta, pp, qp, vp, wp, uu)
         for j in range(6):   # the wave oscillators' mean to t_m
@@ -181,32 +178,27 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         ok = True
         for j in range(6):
             sx2 = kv[K_SX + j] * kv[K_SX + j]
+            i = j % 3
+            Pj = Pc if j < 3 else P6
+            qg = kv[K_QG] * (kv[K_GP] if j < 3 else 1.0)
+            kf_predict_n(Pj, 36 * i, 6, dt_m, kv[K_QB + j], qg, uu[j], om[j], kv[K_QS + j])
             if j < 3:
-                o = 25 * j
-                kf_predict_n(Pc, o, 5, dt_m, kv[K_QB + j], 0.0, 0.0, om[j], kv[K_QS + j])
-                upd = kf_update_n(Pc, o, 5, sx2, rv[j], pos_m[j] - pp[j], v_m[j] - vp[j], k)
-                if not upd:
-                    for i in range(6):
-                        k[i] = 0.0
+                upd = kf_update_n(Pj, 36 * i, 6, sx2, rv[j], pos_m[j] - pp[j], v_m[j] - vp[j], k)
+            else:
+                upd = kf_update_n(Pj, 36 * i, 6, sx2, rv[j], sc * qe[1 + i], nu_m[j] - wp[i], k)
+            if not upd:
+                for i2 in range(6):
+                    k[i2] = 0.0
+            if j < 3:
                 pf[j] = pp[j] + k[0]
                 vf[j] = vp[j] + k[1]
-                bd[j] += k[2]
-                osc[2 * j] += k[3]
-                osc[2 * j + 1] += k[4]
             else:
-                i = j - 3
-                o = 36 * i
-                kf_predict_n(P6, o, 6, dt_m, kv[K_QB + j], kv[K_QG], uu[i], om[j], kv[K_QS + j])
-                upd = kf_update_n(P6, o, 6, sx2, rv[j], sc * qe[1 + i], nu_m[j] - wp[i], k)
-                if not upd:
-                    for i2 in range(6):
-                        k[i2] = 0.0
                 dth[i] = k[0]
                 wf[i] = wp[i] + k[1]
-                bd[j] += k[2]
-                gam[i] = min(max(gam[i] + k[3], kv[K_GMIN]), kv[K_GMAXE])
-                osc[2 * j] += k[4]
-                osc[2 * j + 1] += k[5]
+            bd[j] += k[2]
+            gam[j] = min(max(gam[j] + k[3], kv[K_GMIN]), kv[K_GMAXE])
+            osc[2 * j] += k[4]
+            osc[2 * j + 1] += k[5]
             ok = ok and upd
         dq = np.empty(4)
         _rotvec_quat(dth[0], dth[1], dth[2], dq)
@@ -256,7 +248,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     lead = kv[K_LEAD]
     ps, qs, vs, ws = np.empty(3), np.empty(4), np.empty(3), np.empty(3)
     if pred_model:
-        uu = np.empty(3)
+        uu = np.empty(6)
         _predict(ls, P, kv, pf, qf, nu, tau_a, t_m, t_step + lead, d_hat, gam, osc, om, Ta, ps, qs,
                  vs, ws, uu)
     else:   # kinematic: the filtered sample carried by age + lead
@@ -360,10 +352,30 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     _M6(P, P_M, ndr, Mnd)
     for j in range(6):
         tau_raw[j] = tau_nom[j] + Mnd[j]
-    # the estimated control effectiveness of the rotational DOFs: nu_dot =
-    # (1 + gam) M^-1 (tau - n) + beta, solved for tau
+    # the estimated control effectiveness (robust_kalman), the predictor's model
+    # solved for tau: the thrust's NED acceleration R [M^-1 tau]_lin is scaled by
+    # 1 + gam_NED per axis, so the command's a_lin = [M^-1 tau_raw]_lin becomes R^T
+    # diag(1 / (1 + gam_NED)) R a_lin (M [that - a_lin; 0] added to the wrench; 0
+    # when gam_NED is 0); the rotations' nu_dot = (1 + gam) M^-1 (tau - n) + beta
+    # per body axis
+    ainc = np.empty(6)
+    for j in range(6):
+        ainc[j] = tau_raw[j]
+    alin = np.empty(6)
+    _M6(P, P_MINV, ainc, alin)
+    an, cb = np.empty(3), np.empty(3)
+    _m3(R_p, alin[0:3], an)
     for j in range(3):
-        tau_raw[3 + j] = n_pred[3 + j] + (tau_raw[3 + j] - n_pred[3 + j]) / (1.0 + gam[j])
+        an[j] = an[j] * (1.0 / (1.0 + gam[j]) - 1.0)
+    _mT3(R_p, an, cb)
+    for j in range(3):
+        ainc[j] = cb[j]
+        ainc[3 + j] = 0.0
+    _M6(P, P_M, ainc, alin)
+    for j in range(6):
+        tau_raw[j] += alin[j]
+    for j in range(3):
+        tau_raw[3 + j] = n_pred[3 + j] + (tau_raw[3 + j] - n_pred[3 + j]) / (1.0 + gam[3 + j])
     a_cmd = np.empty(3)
     for j in range(3):
         a_cmd[j] = pa[PA_AD + j] + xi_dd0[j] + robust[j]

@@ -86,9 +86,12 @@ PARAMS = {
     "disturbance_rate_q": Param(0.3, "the same for the moments (N m/s; / the inertia per "
                                 "axis)", lo=0.0, lo_open=True, unit="N m/s"),
     "effectiveness_std": Param(0.3, "the Kalman filter's initial std of gamma, the relative "
-                               "error of each rotational DOF's control effectiveness (the "
-                               "plant's M^-1 against the model's), estimated online; 0 = "
-                               "the model's inertia as is", lo=0.0, hi=1.0),
+                               "error of each DOF's control effectiveness (the plant's "
+                               "M^-1 against the model's), estimated online: the "
+                               "rotations' always, the translations' (per NED axis) where "
+                               "the loop's delay scales their gains "
+                               "(robust_ptnftsmc.effectiveness_on); 0 = the model's mass "
+                               "and inertia as they are", lo=0.0, hi=1.0),
     "effectiveness_rate": Param(0.01, "how fast gamma is stated to change (1/sqrt(s): its "
                                 "random walk's intensity is rate^2)", lo=0.0, hi=1.0,
                                 unit="1/sqrt(s)"),

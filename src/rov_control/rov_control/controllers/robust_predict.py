@@ -87,12 +87,14 @@ def _predict(ls, P, kv, p, q, nu, a0, t0, t1, d_hat, gam, osc, om, Ta, po, qo, v
     filter's d_hat (its constant part), its wave oscillators carried over the
     horizon (osc: (c1, c2) per DOF at t0, frequency om (rad/s); the acceleration
     c1(t) = c1 cos(om (t - t0)) + c2 sin(om (t - t0)), NED for the translation,
-    body for the rotation) and control effectiveness (the rotational
-    accelerations M^-1 (tau - n) scaled by 1 + gam), driven by the commands
+    body for the rotation) and control effectiveness (gam (6), robust_kalman: per
+    NED axis the thrust's acceleration R [M^-1 tau]_lin scaled by 1 + gam_j, per
+    body axis the rotation's M^-1 (tau - n) by 1 + gam_j), driven by the commands
     already sent through the thrusters' lag, from the sample's time t0 to t1
     (semi-implicit Euler, sub-steps of at most PREDICT_STEP s, split at each
-    command change) -> (po, qo, vo NED, wo); u (3) <- the mean of the
-    rotational M^-1 (tau - n) over [t0, t1] (the filter's Jacobian in gamma).
+    command change) -> (po, qo, vo NED, wo); u (6) <- the mean over [t0, t1] of
+    what gam scales per DOF, R [M^-1 tau]_lin (NED) and [M^-1 (tau - n)]_rot
+    (body) (the filter's Jacobian in gamma).
     With a water current in kv (K_HAS_VC) the model is the relative-velocity one
     (kernels.nu_dot_current, Fossen 2011 sec. 10.3)."""
     a = a0.copy()
@@ -113,7 +115,8 @@ def _predict(ls, P, kv, p, q, nu, a0, t0, t1, d_hat, gam, osc, om, Ta, po, qo, v
     wav, wb = np.empty(6), np.empty(3)
     has_vc = kv[K_HAS_VC] != 0.0
     vcb = np.empty(3)
-    for j in range(3):
+    an, ab, mt = np.empty(3), np.empty(3), np.empty(6)
+    for j in range(6):
         u[j] = 0.0
     t = t0
     while t < t1 - 1e-12:
@@ -137,11 +140,21 @@ def _predict(ls, P, kv, p, q, nu, a0, t0, t1, d_hat, gam, osc, om, Ta, po, qo, v
         _mT3(R, wav[0:3], wb)
         for j in range(3):
             wav[j] = wb[j]
+        # the translation's effectiveness per NED axis: R^T (gam_NED R [M^-1 tau]_lin)
+        # added to the body acceleration; the filter's regressor u is R [M^-1 tau]_lin
+        _M6(P, P_MINV, m, mt)
+        for j in range(3):
+            an[j] = R[j, 0] * mt[0] + R[j, 1] * mt[1] + R[j, 2] * mt[2]
+            u[j] += dt * an[j]
+            an[j] = gam[j] * an[j]
+        _mT3(R, an, ab)
         for j in range(6):
             acc = nd[j]
             if j >= 3:
-                u[j - 3] += dt * acc
-                acc = (1.0 + gam[j - 3]) * acc
+                u[j] += dt * acc
+                acc = (1.0 + gam[j]) * acc
+            else:
+                acc = acc + ab[j]
             nn[j] = n[j] + dt * (acc + dacc[j] + wav[j])
         _rotvec_quat(dt * 0.5 * (n[3] + nn[3]), dt * 0.5 * (n[4] + nn[4]),
                      dt * 0.5 * (n[5] + nn[5]), dq)
@@ -161,5 +174,6 @@ def _predict(ls, P, kv, p, q, nu, a0, t0, t1, d_hat, gam, osc, om, Ta, po, qo, v
     for j in range(3):
         vo[j] = vw[j]
         wo[j] = n[3 + j]
-        if t1 > t0:
+    if t1 > t0:
+        for j in range(6):
             u[j] = u[j] / (t1 - t0)

@@ -83,15 +83,16 @@ gives"; outside the proof, measured):
   2003's tau_c = theta): lambda_p and the in-layer gain sigma_gain_p +
   layer_gain_p each at most 1 / theta, theta = latency + control_period/2 + the
   thrusters' lag, from the run's loop (and set_loop's). The predictor removes
-  the delay for the nominal model only; the translations have no effectiveness
-  estimate, so their mass error passes through theta (measured: a 1.2-1.4 Hz
-  surge/heave/pitch limit cycle at 10 Hz / 150 ms with the plant 23-30 %
-  lighter than the model).
+  the delay for the nominal model only; a model error's share of the response
+  passes through theta (measured: a 1.2-1.4 Hz surge/heave/pitch limit cycle
+  at 10 Hz / 150 ms with the plant 23-30 % lighter than the model).
 * One Kalman filter per DOF over position, velocity, the lumped
-  disturbance and the waves' oscillator (the rotations also their control
-  effectiveness), on the delayed samples at their own times, its noise from
-  the run's sensing (robust_kalman.py: the model, the discretisation and the
-  sources).
+  disturbance, the control effectiveness and the waves' oscillator, on the
+  delayed samples at their own times, its noise from the run's sensing
+  (robust_kalman.py: the model, the discretisation and the sources). The
+  translations' effectiveness (their mass error, per NED axis) is estimated
+  where the delay scales their gains (``effectiveness_on``), the rotations'
+  always (Ljung 1979; Simon 2006 ch. 13.4).
 
 State row extras (opt-in, ``ControllerCore(extra_state=True)``): STATE_EXTRA =
 plan.tc, plan.tc_min, plan.t, d_hat.<dof> (``state_extra``).
@@ -143,10 +144,10 @@ def delay_scale(h: float, age: float, ta: float, rate: float) -> float:
 
     Why (docs/controllers.md, "The translational gains scaled to the delay"): the
     state predictor removes the delay for the nominal model only; the part of the
-    response a model error leaves unpredicted still arrives theta late. The
-    rotations estimate their control effectiveness (robust_kalman's gamma), the
-    translations do not, so a mass error of up to 30 % passes the translational
-    loop through theta: at 10 Hz / 150 ms (theta 0.35 s, (k + layer_gain) theta =
+    response a model error leaves unpredicted still arrives theta late. Without
+    the translations' mass estimate (robust_kalman's gamma, ``effectiveness_on``)
+    a mass error of up to 30 % passed the translational loop through theta: at
+    10 Hz / 150 ms (theta 0.35 s, (k + layer_gain) theta =
     1.75 with the defaults) the draws with the plant 23-30 % lighter than the
     model settled into a coupled 1.2-1.4 Hz surge/heave/pitch limit cycle, with
     gamma held at its true value as well. The rule is Skogestad's (2003, "Simple
@@ -158,6 +159,23 @@ def delay_scale(h: float, age: float, ta: float, rate: float) -> float:
     theta = max(age, 0.0) + 0.5 * max(h, 0.0) + max(ta, 0.0)
     rt = rate * theta
     return 1.0 if not rt > 1.0 else 1.0 / rt
+
+
+def effectiveness_on(h: float, age: float, ta: float, rate: float) -> bool:
+    """Whether the translations estimate their control effectiveness (robust_kalman's
+    gamma on the NED axes): where the loop's delay scales their in-layer gain
+    (``delay_scale(h, age, ta, rate) < 1``, rate = sigma_gain_p + layer_gain_p).
+
+    Why (docs/controllers.md, "The translations' effectiveness estimate"): where
+    theta is long the mass error's share of the response comes back a full theta
+    late and the estimate removes it (measured at 10 Hz / 150 ms with the 0.5 m/s
+    current: the heave/pitch limit cycle of the light draws goes). Where theta is
+    short the loop holds the mass error without it (50 Hz / 20 ms: 200 of 200
+    draws before it existed), and there the joint estimate is biased by the
+    odometry's noise fed back through the high in-layer gain (measured with no
+    model error at 50 Hz / 20 ms: gamma at its bound within 30 s; the extended
+    Kalman filter's parameter bias, Ljung 1979), so it is left out."""
+    return delay_scale(h, age, ta, rate) < 1.0
 
 
 class InfeasibleTcError(ControllerConfigError):
@@ -425,6 +443,7 @@ class RobustPTNFTSMC(Controller):
         kv[rk.K_LAM:rk.K_LAM + 3] = s_lam * p["lambda_p"]
         kv[rk.K_K:rk.K_K + 3] = s_in * p["sigma_gain_p"]
         kv[rk.K_KPHI:rk.K_KPHI + 3] = s_in * p["layer_gain_p"]
+        kv[rk.K_GP] = 1.0 if effectiveness_on(h, age, ta, p["sigma_gain_p"] + p["layer_gain_p"]) else 0.0
 
     @property
     def loop(self) -> tuple[float, float]:
