@@ -114,7 +114,7 @@ robust_ptnftsmc:
     moment_bound: 1.0
     robust_margin: 0.02
     disturbance_rate_p: 10.0
-    disturbance_rate_q: 0.3
+    disturbance_rate_q: 0.6
     effectiveness_std: 0.3
     effectiveness_rate: 0.01
     wave_frequency: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]

@@ -83,7 +83,7 @@ PARAMS = {
                                 "is stated to change (N/s): its random walk's intensity is "
                                 "(rate / mass)^2 (robust_kalman)", lo=0.0, lo_open=True,
                                 unit="N/s"),
-    "disturbance_rate_q": Param(0.3, "the same for the moments (N m/s; / the inertia per "
+    "disturbance_rate_q": Param(0.6, "the same for the moments (N m/s; / the inertia per "
                                 "axis)", lo=0.0, lo_open=True, unit="N m/s"),
     "effectiveness_std": Param(0.3, "the Kalman filter's initial std of gamma, the relative "
                                "error of each DOF's control effectiveness (the plant's "
