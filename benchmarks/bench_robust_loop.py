@@ -1,13 +1,15 @@
 """robust_ptnftsmc on the loop a real vehicle gives, beside the paper's four laws.
 
-    python benchmarks/bench_robust_loop.py [--runs N] [--jobs 2]
+    python benchmarks/bench_robust_loop.py [--runs N] [--first-draw K] [--jobs 2]
         [--controllers robust_ptnftsmc,ptnftsmc,nftsmc,ftsmc,ptsmc]
         [--parts grid,current,speed] [--rates 10,20,50] [--latencies 0.02,0.08,0.15]
 
 A Monte Carlo on the ``realistic`` experiment (eight T200 at 16 V with their
 0.1 s lag and dead band, noisy odometry, waves, a current; the batch engine,
 metrics only, no bags) with, per draw (the same N draws for every controller
-and condition: ``rov_bringup.experiment.draws`` seeds, master seed 2027):
+and condition: ``rov_bringup.experiment.draws`` seeds, master seed 2027; the
+draws K .. K + N - 1 with ``--first-draw K``, 0 by default, so a block the
+design was never measured on can check it):
 
 * every model term off by up to +-30 %: uncertainty dM, dC, dD, dg uniform in
   [-0.3, 0.3];
@@ -119,9 +121,10 @@ def draws_spec(start, current=0.1414, waves=1.0, amplitude=None):
     return d
 
 
-def runs_of(n, controllers, conditions):
+def runs_of(n, controllers, conditions, first=0):
     """[(label, experiment)] and their meta for ``conditions`` [(name, overrides,
-    draws kwargs)] x controllers x n draws, through the sweep's own draws; in
+    draws kwargs)] x controllers x n draws (draws ``first`` .. ``first`` + n - 1:
+    a later block is draws nobody tuned on), through the sweep's own draws; in
     draw-major order (draw 0 of every condition first), so a study cut short
     has every condition at the same number of draws (``--report-partial``)."""
     from rov_bringup.experiment import draws as montecarlo
@@ -131,7 +134,7 @@ def runs_of(n, controllers, conditions):
     base, start = _base()
     specs = [montecarlo.parse_draws(draws_spec(start, **dkw), "<bench>") for _c, _o, dkw in conditions]
     runs, metas = [], []
-    for i in range(n):
+    for i in range(first, first + n):
         seed = montecarlo.run_seed(MASTER_SEED, i)
         for (cname, ov, _dkw), spec in zip(conditions, specs):
             values = montecarlo.draw_values(spec, seed, base, "<bench>")
@@ -599,6 +602,9 @@ def main(argv=None):
                "2 s) and judged on that; the table's last column counts those runs and gives "
                "the success as first run beside.")
     ap.add_argument("--runs", type=int, default=10, help="draws per condition (the issue asks >= 200)")
+    ap.add_argument("--first-draw", type=int, default=0, metavar="K",
+                    help="the draws K .. K + RUNS - 1 of the master seed (default 0): a block "
+                         "of draws the design was not measured on, for an independent check")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--controllers", default=",".join(CONTROLLERS))
     ap.add_argument("--parts", default="grid,current,speed")
@@ -618,6 +624,8 @@ def main(argv=None):
                          "several studies together (e.g. robust_ptnftsmc's and the paper "
                          "laws', run apart on the same draws)")
     a = ap.parse_args(argv)
+    if a.first_draw < 0:
+        ap.error(f"--first-draw = {a.first_draw}: must be >= 0")
     if a.runs < 1 or a.jobs < 1:
         ap.error("--runs and --jobs must be >= 1")
     if a.plan_reserve is not None and not 0.0 <= a.plan_reserve < 1.0:
@@ -641,7 +649,7 @@ def main(argv=None):
                      f"(these are: {', '.join(c[0] for c in conds)})")
         conds = [c for c in conds if c[0] in names]
     if conds:
-        runs, metas = runs_of(a.runs, a.controllers.split(","), conds)
+        runs, metas = runs_of(a.runs, a.controllers.split(","), conds, a.first_draw)
         if a.report_partial:
             from types import SimpleNamespace
 
@@ -653,11 +661,12 @@ def main(argv=None):
             keep = {r.label for r in res}
             # whole draws only: draws 0..k-1, each run of every condition and controller
             # present (the runs go in draw-major order, so a study cut short has them)
-            k = next((m["draw"] for r, m in zip(runs, metas) if r[0] not in keep), a.runs)
+            k = next((m["draw"] for r, m in zip(runs, metas) if r[0] not in keep),
+                     a.first_draw + a.runs)
             pairs = [(r, m) for r, m in zip(runs, metas) if r[0] in keep and m["draw"] < k]
             by = {r.label: r for r in res}
             res = [by[r[0]] for r, _m in pairs]
-            print(f"partial report: draws 0-{k - 1} of every condition and controller, "
+            print(f"partial report: draws {a.first_draw}-{k - 1} of every condition and controller, "
                   f"{len(res)} of {len(runs)} runs ({len(keep) - len(res)} runs of later "
                   f"draws in {a.report_partial} left out)")
             first = {}

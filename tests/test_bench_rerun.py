@@ -55,3 +55,16 @@ def test_a_run_planned_beyond_its_duration_is_rerun_longer_and_judged_on_its_pla
     assert long.metrics["convergence_s"]["pose_ball"] == pytest.approx(pose, abs=1e-9)
     assert judged[1] is res[1]                    # the run that fits: as it ran
     assert bench.fitting_duration(res[1], 35.0) is None
+
+
+def test_first_draw_gives_a_later_block_of_the_same_draws(bench):
+    """``--first-draw K`` (runs_of's ``first``): the draws K .. K + n - 1 of the same
+    master seed, so a block nobody measured on is the same draw whichever block
+    asks for it, and differs from draw 0's."""
+    conds = [("c", {}, {})]
+    late, late_meta = bench.runs_of(2, ["ptnftsmc"], conds, first=200)
+    long, long_meta = bench.runs_of(202, ["ptnftsmc"], conds)
+    assert [lab for lab, _e in late] == ["c/ptnftsmc/draw=0200", "c/ptnftsmc/draw=0201"]
+    assert [m["seed"] for m in late_meta] == [m["seed"] for m in long_meta[200:]]
+    assert late[0][1]["initial_state"] == long[200][1]["initial_state"]
+    assert late[0][1]["initial_state"] != long[0][1]["initial_state"]
