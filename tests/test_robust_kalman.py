@@ -334,6 +334,17 @@ def test_the_translational_gains_are_scaled_to_the_loops_delay():
         assert got[:3] == pytest.approx([d[p_]] * 3)
 
 
+def _worst_after_tc(exp):
+    """The largest true position error norm (m) and geodesic attitude error (rad)
+    from the run's planned Tc on, of ``exp`` run to its duration on the batch engine."""
+    from rov_bringup.analysis.metrics import attitude_error_angle
+    msg, run, _m = _run(exp)
+    assert msg == "duration reached"
+    after = run.t >= float(run.state["plan.tc"][-1])
+    return (np.linalg.norm(run.e[after, :3], axis=1).max(),
+            attitude_error_angle(run.q, run.eta_d[:, 3:])[after].max())
+
+
 def test_a_light_vehicle_at_10_hz_with_150_ms_needs_the_gains_scaled_to_the_delay(monkeypatch):
     """One of the benchmark's draws at 10 Hz / 150 ms (bench_robust_loop's draw 36:
     the plant's mass and inertia 29 % below the model's, its other model errors,
@@ -341,7 +352,6 @@ def test_a_light_vehicle_at_10_hz_with_150_ms_needs_the_gains_scaled_to_the_dela
     scaled to the delay the true error is inside the 0.05 m ball and 0.05 rad
     (geodesic) from Tc on; with delay_scale 1 (the gains as at 50 Hz) the run
     settles into the surge/heave/pitch limit cycle and leaves the ball after Tc."""
-    from rov_bringup.analysis.metrics import attitude_error_angle
     from rov_control.controllers import robust_ptnftsmc as mod
     base = _realistic(10.0, 0.15)
     dist = dict(base["disturbance"], current_ned=[-0.126, 0.047, 0.0],
@@ -350,15 +360,9 @@ def test_a_light_vehicle_at_10_hz_with_150_ms_needs_the_gains_scaled_to_the_dela
                                               "dg": -0.053},
                      initial_state=[1.195, -0.78, -4.475, 0.07, -0.535, 1.395],
                      disturbance=dist, sensing=dict(base["sensing"], seed=935162))
-    worst = {}
-    for name in ("scaled", "unscaled"):
-        if name == "unscaled":
-            monkeypatch.setattr(mod, "delay_scale", lambda *a: 1.0)
-        msg, run, _m = _run(exp)
-        assert msg == "duration reached"
-        after = run.t >= float(run.state["plan.tc"][-1])
-        worst[name] = (np.linalg.norm(run.e[after, :3], axis=1).max(),
-                       attitude_error_angle(run.q, run.eta_d[:, 3:])[after].max())
+    worst = {"scaled": _worst_after_tc(exp)}
+    monkeypatch.setattr(mod, "delay_scale", lambda *a: 1.0)
+    worst["unscaled"] = _worst_after_tc(exp)
     assert worst["scaled"][0] <= 0.05 and worst["scaled"][1] <= 0.05, worst
     assert worst["unscaled"][0] > 0.05 or worst["unscaled"][1] > 0.05, worst
 
@@ -399,7 +403,6 @@ def test_a_light_vehicle_with_the_strong_current_at_10_hz_needs_the_mass_estimat
     true error is inside the 0.05 m ball and 0.05 rad (geodesic) from Tc on; with
     it left out (effectiveness_on False: the NED gammas stay 0) heave and pitch
     settle into the limit cycle and the attitude leaves the ball after Tc."""
-    from rov_bringup.analysis.metrics import attitude_error_angle
     from rov_control.controllers import robust_ptnftsmc as mod
     base = _realistic(10.0, 0.15)
     dist = dict(base["disturbance"], amplitude=[2.0 * a for a in base["disturbance"]["amplitude"]],
@@ -409,14 +412,8 @@ def test_a_light_vehicle_with_the_strong_current_at_10_hz_needs_the_mass_estimat
                                               "dg": -0.2627},
                      initial_state=[3.8008, 3.3966, 1.9706, 0.4183, 0.0518, 1.0237],
                      disturbance=dist, sensing=dict(base["sensing"], seed=288572))
-    worst = {}
-    for name in ("estimated", "left out"):
-        if name == "left out":
-            monkeypatch.setattr(mod, "effectiveness_on", lambda *a: False)
-        msg, run, _m = _run(exp)
-        assert msg == "duration reached"
-        after = run.t >= float(run.state["plan.tc"][-1])
-        worst[name] = (np.linalg.norm(run.e[after, :3], axis=1).max(),
-                       attitude_error_angle(run.q, run.eta_d[:, 3:])[after].max())
+    worst = {"estimated": _worst_after_tc(exp)}
+    monkeypatch.setattr(mod, "effectiveness_on", lambda *a: False)
+    worst["left out"] = _worst_after_tc(exp)
     assert worst["estimated"][0] <= 0.05 and worst["estimated"][1] <= 0.05, worst
     assert worst["left out"][1] > 0.05, worst
