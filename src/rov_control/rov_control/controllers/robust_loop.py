@@ -356,24 +356,26 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     # solved for tau: the thrust's NED acceleration R [M^-1 tau]_lin is scaled by
     # 1 + gam_NED per axis, so the command's a_lin = [M^-1 tau_raw]_lin becomes R^T
     # diag(1 / (1 + gam_NED)) R a_lin (M [that - a_lin; 0] added to the wrench; 0
-    # when gam_NED is 0); the rotations' nu_dot = (1 + gam) M^-1 (tau - n) + beta
+    # when gam_NED is 0, so not formed where it is not estimated); the rotations'
+    # nu_dot = (1 + gam) M^-1 (tau - n) + beta
     # per body axis
-    ainc = np.empty(6)
-    for j in range(6):
-        ainc[j] = tau_raw[j]
-    alin = np.empty(6)
-    _M6(P, P_MINV, ainc, alin)
-    an, cb = np.empty(3), np.empty(3)
-    _m3(R_p, alin[0:3], an)
-    for j in range(3):
-        an[j] = an[j] * (1.0 / (1.0 + gam[j]) - 1.0)
-    _mT3(R_p, an, cb)
-    for j in range(3):
-        ainc[j] = cb[j]
-        ainc[3 + j] = 0.0
-    _M6(P, P_M, ainc, alin)
-    for j in range(6):
-        tau_raw[j] += alin[j]
+    if kv[K_GP] != 0.0:   # where the translations estimate it (gam_NED is 0 elsewhere)
+        ainc = np.empty(6)
+        for j in range(6):
+            ainc[j] = tau_raw[j]
+        alin = np.empty(6)
+        _M6(P, P_MINV, ainc, alin)
+        an, cb = np.empty(3), np.empty(3)
+        _m3(R_p, alin[0:3], an)
+        for j in range(3):
+            an[j] = an[j] * (1.0 / (1.0 + gam[j]) - 1.0)
+        _mT3(R_p, an, cb)
+        for j in range(3):
+            ainc[j] = cb[j]
+            ainc[3 + j] = 0.0
+        _M6(P, P_M, ainc, alin)
+        for j in range(6):
+            tau_raw[j] += alin[j]
     for j in range(3):
         tau_raw[3 + j] = n_pred[3 + j] + (tau_raw[3 + j] - n_pred[3 + j]) / (1.0 + gam[3 + j])
     a_cmd = np.empty(3)

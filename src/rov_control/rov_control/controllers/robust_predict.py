@@ -13,7 +13,7 @@ import numpy as np
 
 from rov_description.kernels import P_MINV, njit, nu_dot as _nu_dot, nu_dot_current
 
-from .robust_kernel import (H_W, K_HAS_VC, K_VC, S_HIST, S_HN, _M6, _m3, _mT3, _quat_mul,
+from .robust_kernel import (H_W, K_GP, K_HAS_VC, K_VC, S_HIST, S_HN, _M6, _m3, _mT3, _quat_mul,
                             _quat_R, _rotvec_quat)
 
 #: s, the predictor's longest sub-step (semi-implicit Euler on the nominal model)
@@ -114,6 +114,7 @@ def _predict(ls, P, kv, p, q, nu, a0, t0, t1, d_hat, gam, osc, om, Ta, po, qo, v
     _M6(P, P_MINV, d_hat, dacc)
     wav, wb = np.empty(6), np.empty(3)
     has_vc = kv[K_HAS_VC] != 0.0
+    gp = kv[K_GP] != 0.0
     vcb = np.empty(3)
     an, ab, mt = np.empty(3), np.empty(3), np.empty(6)
     for j in range(6):
@@ -140,20 +141,23 @@ def _predict(ls, P, kv, p, q, nu, a0, t0, t1, d_hat, gam, osc, om, Ta, po, qo, v
         _mT3(R, wav[0:3], wb)
         for j in range(3):
             wav[j] = wb[j]
-        # the translation's effectiveness per NED axis: R^T (gam_NED R [M^-1 tau]_lin)
-        # added to the body acceleration; the filter's regressor u is R [M^-1 tau]_lin
-        _M6(P, P_MINV, m, mt)
-        for j in range(3):
-            an[j] = R[j, 0] * mt[0] + R[j, 1] * mt[1] + R[j, 2] * mt[2]
-            u[j] += dt * an[j]
-            an[j] = gam[j] * an[j]
-        _mT3(R, an, ab)
+        # the translation's effectiveness per NED axis, where it is estimated (K_GP;
+        # elsewhere gam_NED stays 0 and so does its regressor): R^T (gam_NED R
+        # [M^-1 tau]_lin) added to the body acceleration; the filter's regressor u is
+        # R [M^-1 tau]_lin
+        if gp:
+            _M6(P, P_MINV, m, mt)
+            for j in range(3):
+                an[j] = R[j, 0] * mt[0] + R[j, 1] * mt[1] + R[j, 2] * mt[2]
+                u[j] += dt * an[j]
+                an[j] = gam[j] * an[j]
+            _mT3(R, an, ab)
         for j in range(6):
             acc = nd[j]
             if j >= 3:
                 u[j] += dt * acc
                 acc = (1.0 + gam[j]) * acc
-            else:
+            elif gp:
                 acc = acc + ab[j]
             nn[j] = n[j] + dt * (acc + dacc[j] + wav[j])
         _rotvec_quat(dt * 0.5 * (n[3] + nn[3]), dt * 0.5 * (n[4] + nn[4]),
