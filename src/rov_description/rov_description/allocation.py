@@ -17,11 +17,13 @@ import numpy as np
 from .kernels import njit
 
 
+@njit
 def alloc_cache_size(n: int, nr: int = 6) -> int:
     """Floats of the allocation's cache (``alloc_kernel``) for n thrusters and nr
     wrench axes: a flag, the Householder QR of A (m x n, m = nr + n) with each
     column's reflection (v0, |v|^2, applied), a flag and the Cholesky factor of
-    B B^T (nr x nr)."""
+    B B^T (nr x nr). Compiled, so the compiled callers that place the scratch
+    (robust_kernel._alloc_slot) take its length from here too."""
     m = nr + n
     return 1 + m * n + 3 * n + 1 + nr * nr
 

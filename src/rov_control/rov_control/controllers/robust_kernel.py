@@ -87,6 +87,7 @@ def _arr_slots(n):
     return a, b, w, lo, hi, bp
 
 
+@njit
 def _alloc_size(n: int) -> int:
     """Floats of the output bound's allocation scratch for n thrusters (none for
     the box): ``rov_description.allocation.alloc_scratch``'s length, [W tau; 0]
@@ -102,8 +103,7 @@ def _alloc_slot(n):
     same kv, and later steps reuse it: the same allocation to the last bit
     (tests/test_thrusters.py), about 1.8 us a step less (4.0 -> 2.2 us for a
     feasible wrench, benchmarks/bench_allocation.py)."""
-    m = 6 + n
-    return _arr_slots(n)[5] + 7 * n, m + 1 + m * n + 3 * n + 1 + 36   # _alloc_size
+    return _arr_slots(n)[5] + 7 * n, _alloc_size(n)
 
 
 # ---- slots of ls (float64): the law's state -----------------------------------------------
