@@ -37,6 +37,28 @@ def test_a_forked_child_gets_its_argv_env_session_title_and_exit_code(tmp_path):
     assert "imports" in (tmp_path / "forkserver.log").read_text()
 
 
+def _describe(pids, out: Path) -> str:
+    """What a survivor is and does (its command line, state, parent, kernel wait
+    channel) and the tails of the run's node logs: the failure says which one."""
+    lines = []
+    for q in pids:
+        proc = Path(f"/proc/{q}")
+        try:
+            cmd = (proc / "cmdline").read_text(errors="replace").replace("\0", " ")[:160]
+            status = {k: v.strip() for k, _, v in (ln.partition(":") for ln in
+                      (proc / "status").read_text().splitlines())}
+            wchan = (proc / "wchan").read_text() if (proc / "wchan").exists() else "?"
+        except OSError:
+            continue
+        lines.append(f"pid {q} state {status.get('State')} ppid {status.get('PPid')} "
+                     f"threads {status.get('Threads')} wchan {wchan} sigpnd "
+                     f"{status.get('ShdPnd')} sigblk {status.get('SigBlk')}: {cmd}")
+    for log in sorted(out.glob("**/*.log")):
+        tail = log.read_text(errors="replace").splitlines()[-4:]
+        lines.append(f"{log.name}: " + " | ".join(tail))
+    return "\n".join(lines)
+
+
 def test_kill_9_of_rov_bringup_run_leaves_no_fork_server_and_no_node(tmp_path):
     out = tmp_path / "run"
     bringup = Path(sys.executable).with_name("rov-bringup")
@@ -55,7 +77,7 @@ def test_kill_9_of_rov_bringup_run_leaves_no_fork_server_and_no_node(tmp_path):
             for q in ours() if Path(f"/proc/{q}").exists()), 30.0)
         p.send_signal(signal.SIGKILL)
         p.wait(10)
-        assert wait_for(lambda: not ours(), 15.0), f"left running: {ours()}"
+        assert wait_for(lambda: not ours(), 15.0), f"left running: {_describe(ours(), out)}"
     finally:
         if p.poll() is None:
             p.kill()

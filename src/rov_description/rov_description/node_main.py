@@ -11,7 +11,18 @@ so that every node ends the same way:
   line on stderr, exit 2;
 * at the end the node says goodbye (``on_shutdown``, if it has one: the
   controller's zero wrench, a driver's neutral overrides and disarm), writes
-  its stats (``write_stats(reason)``) and goes; exit 0.
+  its stats (``write_stats(reason)``) and goes; exit 0;
+* a stop is bounded: a node still running ``STOP_DEADLINE_S`` after its first
+  SIGINT or SIGTERM is ended by the kernel (``signal.alarm``; SIGALRM's default
+  action, exit -14). What that catches: a signal that lands while numba compiles a
+  kernel (a cold cache: a fresh clone's first runs) has its KeyboardInterrupt
+  dropped inside llvmlite's callbacks, and the node ran on until the compilation
+  ended (under load longer than the 15 s in which a ``kill -9`` of rov-bringup
+  must leave no node, tests/test_graph_forkserver.py), and a goodbye that hangs
+  (a DDS call that never returns). Every goodbye of the project takes under 2 s
+  (the controller's zero wrench waits 0.5 s for its acknowledgement, a driver's
+  neutral overrides 0.3 s and each of its link threads up to 1 s); an alarm rather than a
+  thread, as it needs neither the GIL nor the main thread to come back;
 
 tests/test_executors.py holds the signal path; tests/test_ardusub_driver.py
 (``test_shutdown``) a driver's goodbye; tests/test_sim_node.py the simulator's
@@ -22,6 +33,9 @@ from __future__ import annotations
 
 #: set by ``_interrupt``: a SIGINT or SIGTERM came
 _interrupted = False
+
+#: s from a node's first SIGINT or SIGTERM to its end by SIGALRM if it has not ended
+STOP_DEADLINE_S = 10
 
 
 def spin(executor, context=None, period: float = 0.1, logger=None) -> int:
@@ -90,7 +104,7 @@ def run_node(factory, startup_errors, name: str, argv=None, executor=None, done=
         print(f"{name}: error: the command line cannot be parsed: {text} (an empty value is "
               f"written NAME:=\'\')", file=sys.stderr)
         return 2
-    handler = _interrupt if done is None else _note
+    handler = _with_deadline(_interrupt if done is None else _note)
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
     node = None
@@ -130,6 +144,7 @@ def run_node(factory, startup_errors, name: str, argv=None, executor=None, done=
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        signal.alarm(0)   # ended in time: no deadline left behind (a node run in-process)
     return code
 
 
@@ -143,6 +158,19 @@ def spin_done(executor, future, period: float = 0.25) -> bool:
     while not future.done() and rclpy.ok() and not _interrupted:
         executor.spin_until_future_complete(future, timeout_sec=period)
     return future.done()
+
+
+def _with_deadline(handler):
+    """``handler`` for SIGINT and SIGTERM, the first of which also starts the
+    stop's deadline (``STOP_DEADLINE_S``; module doc)."""
+    import signal
+
+    def on_signal(signum, frame):
+        if not _interrupted:
+            signal.alarm(max(1, int(STOP_DEADLINE_S)))
+        handler(signum, frame)
+
+    return on_signal
 
 
 def _note(signum, frame):
