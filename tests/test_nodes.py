@@ -280,27 +280,34 @@ def test_nan_unknown_frame_and_stale_odometry(procs, driver, tmp_path):
     assert st["rejected"].get("frame_id", 0) == 2
 
 
-def test_malformed_cdr_is_rejected_and_counted(procs, driver, tmp_path):
+@pytest.mark.parametrize("lockstep", ["true", "false"])
+def test_malformed_cdr_is_rejected_and_counted(procs, driver, tmp_path, lockstep):
     """The nodes read raw CDR: bytes that do not hold the type (truncated,
-    garbage) are rejected and counted, never crash the node or reach tau."""
+    garbage) are rejected and counted, never crash the node or reach tau.
+    Lockstep's odometry subscription is reliable with a queue: all 3 samples are
+    taken. Real time's (realtime.py, its own read) is best effort and keeps only
+    the newest: a loaded CI machine took 2 of 3 sent 0.15 s apart, so there every
+    sample taken must have been rejected, and at least one taken."""
     stats = tmp_path / "ctrl.json"
-    p = procs.start(controller_args(stats=stats))
+    p = procs.start(controller_args(stats=stats, lockstep=lockstep))
     assert wait_for(driver.matched, 20.0), "controller did not connect"
     time.sleep(0.5)
     good = serialize_message(odom_msg(driver.node.get_clock().now().to_msg(), (0, 0, 0),
                                       (1, 0, 0, 0), np.zeros(6)))
     for data in (good[:60], b"\x00\x01\x00\x00" + b"\xff" * 40, b"\x00\x01"):
         driver.pub_odom.publish(data)
-        time.sleep(0.15)  # real time keeps only the newest odometry sample
+        time.sleep(0.15)
     driver.pub_ref.publish(b"\x00\x01\x00\x00\x01\x00")
     time.sleep(1.0)
     assert p.poll() is None
     rc, out = procs.stop(p)
     assert rc == 0 and "Traceback" not in out, out
     st = json.loads(stats.read_text())
-    assert st["rejected"].get("odometry", 0) == 3, st
+    taken = st["received"]["/rov/odom"]
+    assert (taken == 3) if lockstep == "true" else (1 <= taken <= 3), st
+    assert st["rejected"].get("odometry", 0) == taken, st
     assert st["rejected"].get("reference", 0) == 1, st
-    assert st["received"]["/rov/odom"] == 3
+    assert st["published"]["/rov/cmd_wrench"] == 0, st      # nothing reached tau
 
 
 # ---- a real driver in place of the simulator ------------------------------------------------
