@@ -1,7 +1,8 @@
 """A MAVROS-for-ArduSub-like vehicle driver around the project's Plant (a test helper).
 
     python tests/mavros_driver.py --log LOG.jsonl [--rate 50] [--silent-after S]
-                                  [--run-for S] [--initial-eta X Y Z PHI THETA PSI]
+                                  [--silent-after-command S] [--run-for S]
+                                  [--initial-eta X Y Z PHI THETA PSI]
 
 Behaves as the issue describes a MAVROS driver: nav_msgs/Odometry on
 /rov/odom in REP-103 frames (header.frame_id ``odom`` = ENU, child_frame_id
@@ -14,6 +15,10 @@ true plant (rov_sim.plant.Plant, 1 ms RK4 steps) in real time.
 
 ``--silent-after S``: stop publishing odometry after S s (the driver goes
 silent) but keep listening (and logging) until ``--run-for``.
+``--silent-after-command S``: go silent S s after the first non-zero command
+(however long the graph took to start and arm: a loaded machine's start-up is
+not the test's business), then listen 2 s more and end (``--run-for`` still caps
+the whole run).
 Log: one JSON line per event: {"ev": "cmd", "t": wall s, "stamp": s,
 "frame": id, "tau": [6]}, {"ev": "odom", "t", "eta": [6]}, {"ev": "silent", "t"}.
 """
@@ -33,6 +38,7 @@ def main(argv=None) -> int:
     ap.add_argument("--log", required=True)
     ap.add_argument("--rate", type=float, default=50.0)
     ap.add_argument("--silent-after", type=float, default=0.0)
+    ap.add_argument("--silent-after-command", type=float, default=0.0)
     ap.add_argument("--run-for", type=float, default=30.0)
     ap.add_argument("--initial-eta", type=float, nargs=6, default=[2.3, 0.2, 1.2, 0.0, 0.0, 1.4])
     ap.add_argument("--seed", type=int, default=1)
@@ -53,7 +59,7 @@ def main(argv=None) -> int:
     pub = node.create_publisher(Odometry, "/rov/odom", qos_profile_sensor_data)
     lock = threading.Lock()
     log = open(a.log, "w")
-    state = {"tau": np.zeros(6), "t_cmd": -1e9}
+    state = {"tau": np.zeros(6), "t_cmd": -1e9, "t_first": None}
 
     def write(rec):
         log.write(json.dumps(rec) + "\n")
@@ -69,6 +75,8 @@ def main(argv=None) -> int:
             if msg.header.frame_id == "base_link" and np.all(np.isfinite(tau)):
                 state["tau"] = frames.wrench_to_frd(np.array(tau), "flu")
                 state["t_cmd"] = time.monotonic()
+                if state["t_first"] is None and any(tau):
+                    state["t_first"] = state["t_cmd"]
 
     node.create_subscription(WrenchStamped, "/rov/cmd_wrench", on_cmd, 10)
     ex = SingleThreadedExecutor()
@@ -84,18 +92,25 @@ def main(argv=None) -> int:
     t_start = time.monotonic()
     next_t = t_start
     silent = False
+    t_silent = None
     try:
         while time.monotonic() - t_start < a.run_for:
             with lock:
                 fresh = time.monotonic() - state["t_cmd"] < 0.5
                 tau = state["tau"] if fresh else np.zeros(6)
+                t_first = state["t_first"]
             plant.step(tau, n_sub)
             x = plant.state_array
-            elapsed = time.monotonic() - t_start
-            if a.silent_after > 0 and elapsed >= a.silent_after and not silent:
-                silent = True
+            now = time.monotonic()
+            due = (a.silent_after > 0 and now - t_start >= a.silent_after) or (
+                a.silent_after_command > 0 and t_first is not None
+                and now - t_first >= a.silent_after_command)
+            if due and not silent:
+                silent, t_silent = True, now
                 with lock:
                     write({"ev": "silent", "t": time.time()})
+            if a.silent_after_command > 0 and silent and now - t_silent >= 2.0:
+                break
             if not silent:
                 eta = frames.quat_to_euler(x[3:7])
                 p = x[0:3] + rng.normal(0.0, 0.01, 3)

@@ -87,11 +87,13 @@ def test_mavros_like_driver_is_tracked_through_rov_bringup_vehicle(procs, tmp_pa
 
     log = tmp_path / "driver.jsonl"
     out = tmp_path / "run"
+    # silent 5 s after the first command, however long the start took (a loaded CI
+    # machine's graph had not armed before a driver silent 8 s after its own start)
     drv = procs.start([sys.executable, str(HERE / "mavros_driver.py"), "--log", str(log),
-                       "--silent-after", "8", "--run-for", "10"])
+                       "--silent-after-command", "5", "--run-for", "60"])
     veh = procs.start([str(BIN / "rov-bringup"), "vehicle", "--arm", "--out", str(out),
                        "--silence", "1.5"])
-    text, _ = veh.communicate(timeout=60)
+    text, _ = veh.communicate(timeout=90)
     procs.stop(drv)
     assert veh.returncode == 0, text
     assert "armed: armed at" in text and "driver went silent" in text, text
@@ -152,7 +154,7 @@ def test_readme_ros2_run_commands_track_a_mavros_like_driver(procs, tmp_path, dr
     nodes = [procs.start([str(BIN / cmd[0]), *cmd[1:]], fork=False)  # the scripts themselves
              for cmd in _readme_real_vehicle_commands()]
     drv = procs.start([sys.executable, str(HERE / "mavros_driver.py"), "--log", str(log),
-                       "--run-for", "9", "--silent-after", "7",
+                       "--run-for", "60", "--silent-after-command", "4",
                        "--initial-eta", "10.3", "5.2", "0.2", "0.0", "0.0", "1.4"])
     c = driver.node.create_client(SetBool, "/controller_node/arm")
     assert c.wait_for_service(timeout_sec=20.0)
@@ -164,7 +166,7 @@ def test_readme_ros2_run_commands_track_a_mavros_like_driver(procs, tmp_path, dr
         time.sleep(0.1)
     assert r.success, r.message
     t_arm = time.time()
-    drv.wait(timeout=30)
+    drv.wait(timeout=70)
     ev = [json.loads(line) for line in log.read_text().splitlines()]
     cmds = [e for e in ev if e["ev"] == "cmd"]
     silent = next(e["t"] for e in ev if e["ev"] == "silent")
