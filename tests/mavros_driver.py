@@ -2,6 +2,7 @@
 
     python tests/mavros_driver.py --log LOG.jsonl [--rate 50] [--silent-after S]
                                   [--silent-after-command S] [--run-for S]
+                                  [--wait-for-subscribers N]
                                   [--initial-eta X Y Z PHI THETA PSI]
 
 Behaves as the issue describes a MAVROS driver: nav_msgs/Odometry on
@@ -19,6 +20,10 @@ silent) but keep listening (and logging) until ``--run-for``.
 (however long the graph took to start and arm: a loaded machine's start-up is
 not the test's business), then listen 2 s more and end (``--run-for`` still caps
 the whole run).
+``--wait-for-subscribers N``: publish no odometry (and hold the plant) until
+/rov/odom has N subscribers (a vehicle run's recorder and its controller: 2), so
+that what follows the first odometry does not depend on how long the
+controller took to start.
 Log: one JSON line per event: {"ev": "cmd", "t": wall s, "stamp": s,
 "frame": id, "tau": [6]}, {"ev": "odom", "t", "eta": [6]}, {"ev": "silent", "t"}.
 """
@@ -40,6 +45,7 @@ def main(argv=None) -> int:
     ap.add_argument("--silent-after", type=float, default=0.0)
     ap.add_argument("--silent-after-command", type=float, default=0.0)
     ap.add_argument("--run-for", type=float, default=30.0)
+    ap.add_argument("--wait-for-subscribers", type=int, default=0)
     ap.add_argument("--initial-eta", type=float, nargs=6, default=[2.3, 0.2, 1.2, 0.0, 0.0, 1.4])
     ap.add_argument("--seed", type=int, default=1)
     a = ap.parse_args(argv)
@@ -90,7 +96,10 @@ def main(argv=None) -> int:
     period = 1.0 / a.rate
     n_sub = max(1, int(round(period / 0.001)))
     t_start = time.monotonic()
-    next_t = t_start
+    while pub.get_subscription_count() < a.wait_for_subscribers \
+            and time.monotonic() - t_start < a.run_for:
+        time.sleep(0.02)
+    next_t = time.monotonic()
     silent = False
     t_silent = None
     try:

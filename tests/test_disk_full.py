@@ -101,8 +101,10 @@ def test_a_vehicle_run_whose_bag_cannot_be_written_disarms_and_says_so(procs, tm
     here = Path(__file__).parent
     log = tmp_path / "driver.jsonl"
     out = tmp_path / "run"
+    # its odometry only once the recorder and the controller subscribe: the bag then
+    # fills ~3 s after a controller that is up, however long its start took
     drv = procs.start([sys.executable, str(here / "mavros_driver.py"), "--log", str(log),
-                       "--run-for", "20"])
+                       "--run-for", "40", "--wait-for-subscribers", "2"])
     veh = procs.start([str(BIN / "rov-bringup"), "vehicle", "--arm", "--out", str(out)],
                       preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE,
                                                             (60_000, 60_000)))
