@@ -398,6 +398,21 @@ def wait_for(pred, timeout=10.0, period=0.02):
         time.sleep(period)
 
 
+def signal_and_time(p, sig, timeout=60.0):
+    """Send ``sig`` to the process ``p`` and wait for its end -> (stdout, stderr,
+    seconds from the signal to the end); a process still running at ``timeout``
+    (TimeoutExpired) or at an assertion is killed on the way out."""
+    try:
+        t0 = time.monotonic()
+        p.send_signal(sig)
+        out, err = p.communicate(timeout=timeout)
+        return out, err, time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -13,6 +13,7 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 
 from rov_control import executors
+from conftest import signal_and_time
 from rov_description import node_main
 
 
@@ -141,10 +142,7 @@ def test_a_node_whose_stop_hangs_is_ended_by_the_deadline(tmp_path, sig):
             time.sleep(0.02)
         assert flag.exists(), p.communicate(timeout=5)[0]
         time.sleep(0.2)                         # inside the callback
-        t0 = time.monotonic()
-        p.send_signal(sig)
-        out, _ = p.communicate(timeout=30)
-        took = time.monotonic() - t0
+        out, _, took = signal_and_time(p, sig, timeout=30)
     finally:
         if p.poll() is None:
             p.kill()

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from rcl_interfaces.msg import ParameterType
 
-from conftest import wait_for
+from conftest import signal_and_time, wait_for
 from test_nodes import BIN, controller_args, driver, wrench  # noqa: F401 (fixture)
 from test_vehicle_path import GAP, arm, armed, sender, set_param, stats_of  # noqa: F401
 
@@ -411,10 +411,7 @@ def test_sigint_stops_a_sweep_waiting_on_a_silent_scheduler_at_once(silent_sched
         assert wait_for(lambda: p.poll() is not None or len(_open_conns(p.pid)) > 0, 60.0)
         assert p.poll() is None, p.communicate()
         time.sleep(after)
-        t0 = time.monotonic()
-        p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=60)
-        took = time.monotonic() - t0
+        out, err, took = signal_and_time(p, signal.SIGINT)
     finally:
         if p.poll() is None:
             p.kill()
