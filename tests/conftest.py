@@ -398,6 +398,19 @@ def wait_for(pred, timeout=10.0, period=0.02):
         time.sleep(period)
 
 
+def stop_spinning(executor, threads, node, timeout=5.0):
+    """Shut ``executor`` down, wait for the ``threads`` that spin it (or publish
+    from its node), then destroy ``node``. Destroyed while a thread is still in
+    the executor or in a publish, rclpy raises InvalidHandle in that thread (seen
+    on a loaded machine as a PytestUnhandledThreadExceptionWarning): a test's
+    rclpy helper ends through this."""
+    executor.shutdown(timeout_sec=timeout)
+    for th in threads:
+        if th is not None:
+            th.join(timeout)
+    node.destroy_node()
+
+
 def signal_and_time(p, sig, timeout=60.0):
     """Send ``sig`` to the process ``p`` and wait for its end -> (stdout, stderr,
     seconds from the signal to the end); a process still running at ``timeout``

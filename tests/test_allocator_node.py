@@ -13,7 +13,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from conftest import wait_for
+from conftest import stop_spinning, wait_for
 from rov_control.messages import wrench_to_msg
 from rov_description import frames, load_vehicle
 from rov_description.thrusters import ThrusterModel
@@ -53,8 +53,7 @@ class Peer:
             return stamp in self.forces and stamp in self.pwms
 
     def close(self):
-        self.ex.shutdown(timeout_sec=2.0)
-        self.node.destroy_node()
+        stop_spinning(self.ex, [self.thread], self.node)
 
 
 def test_forces_and_pwm_for_known_wrenches(procs, rclpy_context, tmp_path):

@@ -18,7 +18,7 @@ from rclpy.qos import qos_profile_sensor_data
 from std_msgs.msg import Header
 from std_srvs.srv import SetBool
 
-from conftest import call_service, wait_for
+from conftest import call_service, stop_spinning, wait_for
 from rov_description.ros_params import armed_qos, topic_qos
 
 sys.path.insert(0, os.path.dirname(__file__))
@@ -45,23 +45,29 @@ class Ros:
         self.th = threading.Thread(target=self.ex.spin, daemon=True)
         self.th.start()
         self._feeding = None
+        self._feeders: list[threading.Thread] = []
 
     def feed(self, fx):
         self._feeding = threading.Event()
+        feeding = self._feeding
 
         def run():
-            while not self._feeding.is_set():
+            while not feeding.is_set():
                 m = WrenchStamped()
                 m.header.stamp = self.node.get_clock().now().to_msg()
                 m.header.frame_id = "base_link_frd"
                 m.wrench.force.x = fx
                 self.cmd.publish(m)
                 time.sleep(0.02)
-        threading.Thread(target=run, daemon=True).start()
+        self._feeders.append(threading.Thread(target=run, daemon=True))
+        self._feeders[-1].start()
 
     def stop_feed(self):
         if self._feeding is not None:
             self._feeding.set()
+        for th in self._feeders:
+            th.join(5.0)
+        self._feeders = []
 
     def arm(self, data=True):
         assert self.arm_client.wait_for_service(timeout_sec=10.0)
@@ -74,8 +80,7 @@ class Ros:
 
     def close(self):
         self.stop_feed()
-        self.ex.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
+        stop_spinning(self.ex, [self.th], self.node)
 
 
 @pytest.fixture

@@ -163,11 +163,12 @@ def test_a_wrench_with_a_stale_future_or_no_stamp_never_drives_and_fails_safe(
                      "-p", f"connect:=udpin:127.0.0.1:{port}"], log=tmp_path / "driver.log",
                     fork=False)
     ros = Ros(rclpy_context)
+    stop = threading.Event()
+    feeder = None
     try:
         assert wait_for(lambda: len(ros.odom) > 10, 20.0), procs.output(p)
         r = ros.arm(True)
         assert r.success, r.message
-        stop = threading.Event()
 
         def feed():
             while not stop.is_set():
@@ -180,14 +181,17 @@ def test_a_wrench_with_a_stale_future_or_no_stamp_never_drives_and_fails_safe(
                 m.wrench.force.x = 40.0
                 ros.cmd.publish(m)
                 time.sleep(0.02)
-        threading.Thread(target=feed, daemon=True).start()
+        feeder = threading.Thread(target=feed, daemon=True)
+        feeder.start()
         t_end = time.monotonic() + 4.0
         while time.monotonic() < t_end:
             assert d.all_motors_neutral(), (d.servo[:8], procs.output(p))
             time.sleep(0.02)
         assert wait_for(lambda: not d.armed, 3.0), procs.output(p)   # first-command failsafe
-        stop.set()
     finally:
+        stop.set()
+        if feeder is not None:   # before the publisher goes (it published into a destroyed one)
+            feeder.join(timeout=5.0)
         ros.close()
         procs.stop(p)
         d.stop()

@@ -27,7 +27,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory
 
-from conftest import call_service, wait_for
+from conftest import call_service, stop_spinning, wait_for
 from rov_control.messages import reference_to_msg
 from rov_control.reference import make_trajectory
 from rov_description import frames
@@ -65,8 +65,7 @@ class Driver:
                 and self.node.count_publishers("/rov/cmd_wrench") >= 1)
 
     def close(self):
-        self.ex.shutdown(timeout_sec=2.0)
-        self.node.destroy_node()
+        stop_spinning(self.ex, [self.thread], self.node)
 
 
 def odom_msg(stamp, pos, quat_wxyz, nu, world="odom_ned", body="base_link_frd"):
@@ -447,6 +446,5 @@ def test_trajectory_lockstep_one_tick_ahead_and_no_double_answers(procs, rclpy_c
             assert np.array_equal(eta_d, r.eta_d) and np.array_equal(eta_d_ddot, r.eta_d_ddot)
     finally:
         rc, out = procs.stop(p)
-        ex.shutdown(timeout_sec=2.0)
-        node.destroy_node()
+        stop_spinning(ex, [th], node)
     assert rc == 0, out
