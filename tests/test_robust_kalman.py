@@ -417,3 +417,27 @@ def test_a_light_vehicle_with_the_strong_current_at_10_hz_needs_the_mass_estimat
     worst["left out"] = _worst_after_tc(exp)
     assert worst["estimated"][0] <= 0.05 and worst["estimated"][1] <= 0.05, worst
     assert worst["left out"][1] > 0.05, worst
+
+
+def test_the_damping_at_the_plans_velocity_holds_a_less_damped_vehicle_in_the_strong_current():
+    """One of the benchmark's strong-current draws at 10 Hz / 150 ms
+    (bench_robust_loop's current0.5_waves2x_10Hz_150ms draw 232: the plant's
+    damping 21 % below the model's, its other model errors, start, 0.44 m/s of
+    current, twice the waves, their phases and the noise seed): with the
+    feed-forward's damping at the plan's velocity (damping_feedforward 'planned')
+    the true error is inside the 0.05 m ball and 0.05 rad (geodesic) from Tc on;
+    with it at the predicted estimate ('estimated': the model's damping cancelled,
+    the plant's deficit left as negative damping) the pitch leaves the ball after Tc
+    where the helix heads into the current."""
+    base = _realistic(10.0, 0.15)
+    dist = dict(base["disturbance"], amplitude=[2.0 * a for a in base["disturbance"]["amplitude"]],
+                current_ned=[-0.320964, -0.306506, 0.0],
+                phase=[0.037448, 3.586262, 3.566442, 5.474750, 3.182005, 4.077357])
+    exp = _realistic(10.0, 0.15, uncertainty={"dM": -0.074398, "dC": 0.014939, "dD": -0.210460,
+                                              "dg": -0.246952},
+                     initial_state=[6.492084, -3.280837, 2.759253, -0.515087, 0.010045, 1.789620],
+                     disturbance=dist, sensing=dict(base["sensing"], seed=277280))
+    worst = {"planned": _worst_after_tc(exp)}
+    worst["estimated"] = _worst_after_tc(dict(exp, gains={"damping_feedforward": "estimated"}))
+    assert worst["planned"][0] <= 0.05 and worst["planned"][1] <= 0.05, worst
+    assert worst["estimated"][1] > 0.05, worst

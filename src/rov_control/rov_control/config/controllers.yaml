@@ -139,6 +139,7 @@ robust_ptnftsmc:
     plan_wave_frequency: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     plan_wave_phase: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     predictor: model
+    damping_feedforward: planned
     envelope: thrusters
     thruster_voltage: 0.0
     feasibility_reserve: 0.3

@@ -43,15 +43,17 @@ ETA_MIN = 0.2
 _names = ("TC", "TC_MARGIN", "POLICY", "RHO", "DBAR_F", "DBAR_M", "ETAK", "H", "TA", "LEAD",
           "AGE", "LAT", "PRED_MODEL", "BLEND", "TV", "CUR", "RESERVE", "SW",
           "PHI0", "THR", "NTHR", "TOL", "MAXIT", "NMTT", "NMTR", "NMRT", "NMRR", "QG", "SG0",
-          "GMIN", "GMAXE", "HAS_VC", "VC", "VC1", "VC2", "GP")
+          "GMIN", "GMAXE", "HAS_VC", "VC", "VC1", "VC2", "GP", "DPLAN")
 (K_TC, K_TC_MARGIN, K_POLICY, K_RHO, K_DBAR_F, K_DBAR_M, K_ETAK, K_H, K_TA, K_LEAD, K_AGE,
  K_LAT, K_PRED_MODEL, K_BLEND, K_TV, K_CUR, K_RESERVE, K_SW, K_PHI0, K_THR,
  K_NTHR, K_TOL, K_MAXIT, K_NMTT, K_NMTR, K_NMRT, K_NMRR, K_QG, K_SG0, K_GMIN,
- K_GMAXE, K_HAS_VC, K_VC, _K_VC1, _K_VC2, K_GP) = range(len(_names))
+ K_GMAXE, K_HAS_VC, K_VC, _K_VC1, _K_VC2, K_GP, K_DPLAN) = range(len(_names))
 #: K_HAS_VC: whether the model has a water current, K_VC.. + 3 its NED velocity (m/s):
 #: the predictor and the feed-forward use the relative-velocity model (kernels.nu_dot_current);
 #: K_GP: whether the translations estimate their control effectiveness (1) or take the
-#: model's mass as is (0; robust_ptnftsmc.effectiveness_on)
+#: model's mass as is (0; robust_ptnftsmc.effectiveness_on); K_DPLAN: whether the law's
+#: feed-forward takes the damping at the plan's velocity (1) or at the predicted one (0;
+#: the gain damping_feedforward, robust_loop)
 _o = len(_names)
 #: per DOF (6 each), after the surface, reaching and layer gains: K_QB the Kalman
 #: filter's disturbance random-walk intensity, K_SX / K_SV the odometry's noise std

@@ -11,11 +11,12 @@ import math
 
 import numpy as np
 
-from rov_description.kernels import P_M, P_MINV, njit, nu_dot_current
+from rov_description.kernels import P_DL, P_DQ, P_M, P_MINV, njit, nu_dot_current
 from rov_description.thrusters import alloc_kernel
 
 from .robust_kalman import kf_init_n, kf_predict_n, kf_update_n, osc_advance
-from .robust_kernel import (H_W, K_AGE, K_BLEND, K_DBAR_F, K_DBAR_M, K_DLIM, K_ETAK, K_GMAXE, K_GP,
+from .robust_kernel import (H_W, K_AGE, K_BLEND, K_DBAR_F, K_DBAR_M, K_DLIM, K_DPLAN, K_ETAK,
+                            K_GMAXE, K_GP,
                             K_GMIN, K_H, K_HAS_VC, K_K, K_KPHI, K_LAM, K_LAT, K_LEAD, K_MAXIT,
                             K_NMRR, K_NMRT, K_NMTR, K_NMTT, K_NTHR, K_OM, K_PHI0, K_POLICY,
                             K_PRED_MODEL, K_QB, K_QG, K_QS, K_RHO, K_SB0, K_SG0, K_SV, K_SW,
@@ -65,6 +66,43 @@ def _finite(a):
         if not math.isfinite(a[j]):
             return False
     return True
+
+
+@njit
+def _damping_at_plan(P, kv, R_p, nu_p, delta_dot, Gi, n):
+    """The feed-forward's damping taken at the plan's velocity instead of the
+    predicted one (the gain damping_feedforward 'planned'; desired compensation:
+    Sadegh & Horowitz 1990, "Stability and robustness analysis of a class of
+    adaptive controllers for robotic manipulators", Int. J. Robotics Research 9(3),
+    the model's terms on the desired trajectory, not the measured one; a
+    dissipative term left to act: Sepulchre, Jankovic & Kokotovic 1997,
+    "Constructive Nonlinear Control", Springer): n <- n - D(nu_r) nu_r + D(nu*_r) nu*_r, per DOF
+    (D diagonal, linear + quadratic: VehicleModel's damping, kernels.P_DL / P_DQ),
+    nu_r = nu - [R^T v_c; 0] relative to the model's water current. The plan's
+    body velocity is the one whose errors' rates are the profile's: e_p_dot = R v -
+    p_d_dot and eps_dot = G omega_e, so v* = v - R^T delta_dot_p and omega* = omega -
+    G^-1 delta_dot_eps (the same R and R_e). The plant's own damping then acts on the
+    deviation nu - nu* (dissipative whatever its error), where the predicted one
+    cancelled it with the model's: a plant with less damping than the model then had
+    the difference as negative damping, and the estimate's noise passed the damping's
+    slope into the wrench (docs/controllers.md, "The feed-forward's damping at the
+    plan's velocity"). The predictor and the Kalman filter keep the model at the
+    estimate: they predict the plant."""
+    dvb = np.empty(3)
+    _mT3(R_p, delta_dot[0:3], dvb)
+    vcb = np.zeros(3)
+    if kv[K_HAS_VC] != 0.0:
+        _mT3(R_p, kv[K_VC:K_VC + 3], vcb)
+    for j in range(6):
+        if j < 3:
+            a = nu_p[j] - vcb[j]
+            b = a - dvb[j]
+        else:
+            i = j - 3
+            a = nu_p[j]
+            b = a - (Gi[i, 0] * delta_dot[3] + Gi[i, 1] * delta_dot[4] + Gi[i, 2] * delta_dot[5])
+        dl, dq = P[P_DL + j], P[P_DQ + j]
+        n[j] += (dl + dq * abs(b)) * b - (dl + dq * abs(a)) * a
 
 
 # ---- the step --------------------------------------------------------------------------------
@@ -313,6 +351,8 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         xi_dd0[j] = xs_dd[j] - kv[K_LAM + j] * delta_dot[j] - kv[K_K + j] * sigma[j]
     Gi = np.empty((3, 3))
     _G_inv(pa, Gi)
+    if kv[K_DPLAN] != 0.0:
+        _damping_at_plan(P, kv, R_p, nu_p, delta_dot, Gi, n_pred)
     nd0 = np.empty(6)
     nu_dot_cmd(xi_dd0, pa, Gi, False, nd0)
     Mnd = np.empty(6)

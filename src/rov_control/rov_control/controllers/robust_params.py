@@ -144,6 +144,13 @@ PARAMS = {
                        "predictor, docs); 'kinematic' = constant velocity and the last "
                        "commanded acceleration", kind="str",
                        choices=("model", "kinematic")),
+    "damping_feedforward": Param("planned", "where the law's feed-forward n(nu) takes the "
+                                 "damping D(nu_r) nu_r: 'planned' = at the plan's velocity "
+                                 "(the reference's carried by the error profile; the "
+                                 "plant's own damping acts on the deviation from it), "
+                                 "'estimated' = at the predicted estimate's (cancelled "
+                                 "with the model's; docs)", kind="str",
+                                 choices=("planned", "estimated")),
     "envelope": Param("thrusters", "the output bound and the feasibility test: "
                       "'thrusters' = the vehicle's thrust envelope (the wrench is "
                       "projected onto what the eight thrusters can give, through "

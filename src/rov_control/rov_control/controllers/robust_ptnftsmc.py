@@ -58,18 +58,18 @@ gives"; outside the proof, measured):
   odometry period), latency (the sample's age at the step), the thrusters'
   lag and voltage, the odometry's noise, the waves' frequency and the water
   current from the experiment, unless it sets them.
-* State predictor (Smith 1957; for nonlinear plants Kravaris & Wright 1989,
-  AIChE J. 35(9), and Krstic 2009, "Delay Compensation for Nonlinear,
-  Adaptive, and PDE Systems"): the Kalman filter runs at
-  the sample's time t - latency with the wrench the thrusters gave then (the
-  commands sent, through their first-order lag); the state is then carried to
-  t + control_period/2 by the nominal model of eq. (2) with d_hat and its
-  wave oscillators carried over the horizon, driven by the commands already
-  sent (``robust_predict._predict``); the errors are formed there and the
-  reference taken at the same time. With a water current (gain water_current)
-  the model is the relative-velocity one, damping and added-mass Coriolis on
-  nu - nu_c (Fossen 2011 sec. 10.3, ``kernels.nu_dot_current``, the plant's
-  own form), in the predictor and in the feed-forward n(nu).
+* State predictor (Smith 1957; for nonlinear plants Kravaris & Wright 1989, AIChE J.
+  35(9), and Krstic 2009, "Delay Compensation for Nonlinear, Adaptive, and PDE
+  Systems"): the Kalman filter runs at the sample's time t - latency with the wrench
+  the thrusters gave then (the commands sent, through their first-order lag); the
+  state is then carried to t + control_period/2 by the nominal model of eq. (2) with
+  d_hat and its wave oscillators carried over the horizon, driven by the commands
+  already sent (``robust_predict._predict``); the errors are formed there and the
+  reference taken at the same time. With a water current (gain water_current) the
+  model is the relative-velocity one, damping and added-mass Coriolis on nu - nu_c
+  (Fossen 2011 sec. 10.3, ``kernels.nu_dot_current``, the plant's own form), in the
+  predictor and in the feed-forward n(nu).
+* The feed-forward's damping at the plan's velocity (robust_loop._damping_at_plan).
 * Discrete-time reaching (Gao, Wang & Homaifa 1995, IEEE TIE 42(2); Su,
   Drakunov & Ozguner 2000, IEEE TAC 45(3)): the boundary layer is at least
   K h / (1 - k h), the band of the discrete reaching law for period h, so the
@@ -267,6 +267,7 @@ class RobustPTNFTSMC(Controller):
         kv[rk.K_AGE] = p["latency"]
         kv[rk.K_LAT] = p["latency"] + 0.5 * h
         kv[rk.K_PRED_MODEL] = 1.0 if p["predictor"] == "model" else 0.0
+        kv[rk.K_DPLAN] = 1.0 if p["damping_feedforward"] == "planned" else 0.0
         # the Kalman filter (robust_kalman): the odometry's noise from the run
         # (gains_from_run fills it from sensing), the disturbance's stated rate of
         # change as the random walk's intensity, its stated bound as the initial std
