@@ -93,8 +93,20 @@ def stats_of(procs, p, path):
 @pytest.fixture
 def armed(procs, driver, tmp_path):
     """A real-time controller, armed, fed by the in-process driver."""
+    return _armed(procs, driver, tmp_path)
+
+
+@pytest.fixture
+def armed_patient(procs, driver, tmp_path):
+    """``armed`` with a 3 s timeout: a good sample is stale only if it is taken
+    over 3 s after its stamp (with 0.4 s, a loaded CI machine took one of them
+    late and counted it stale)."""
+    return _armed(procs, driver, tmp_path, "-p", "timeout:=3.0")
+
+
+def _armed(procs, driver, tmp_path, *extra):
     stats = tmp_path / "ctrl.json"
-    p = procs.start(controller_args(stats=stats))
+    p = procs.start(controller_args(*extra, stats=stats))
     assert wait_for(driver.matched, 20.0), "controller did not connect"
     send = sender(driver)
     r = arm(driver, send=send)
@@ -173,11 +185,14 @@ def test_reference_starts_at_arming_not_the_epoch(procs, rclpy_context):
         t_arm = node.get_clock().now().nanoseconds
         pub.publish(Header(stamp=_time(t_arm), frame_id="armed"))
         n0 = len(got)
-        end = time.monotonic() + 5
-        while len(got) < n0 + 30 and time.monotonic() < end:
+        end = time.monotonic() + 10
+
+        def later():   # the queue (depth 100) can still hold a second of pre-arm samples
+            return [g for g in got[n0:] if g[0] > t_arm + 100_000_000]
+        while len(later()) < 10 and time.monotonic() < end:
             spin_once()
-        later = [g for g in got[n0:] if g[0] > t_arm + 100_000_000]
-        assert later
+        later = later()
+        assert len(later) >= 10, [(g[0] - t_arm) * 1e-9 for g in got[n0:]][-5:]
         for stamp, eta_d, *_ in later:
             assert np.allclose(eta_d, spiral.sample((stamp - t_arm) * 1e-9).eta_d)
             assert abs(eta_d[2]) < 10.0 and abs(eta_d[3]) < 100.0
@@ -248,24 +263,26 @@ def test_reference_for_the_odometry_stamp(procs, driver, armed, tmp_path):
 
 
 # ---- 3. stamps ----------------------------------------------------------------------------
-def test_stale_future_backwards_odometry_refused_and_counted_per_reason(procs, driver, armed):
-    p, send, stats = armed
+def test_stale_future_backwards_odometry_refused_and_counted_per_reason(procs, driver,
+                                                                        armed_patient):
+    p, send, stats = armed_patient
     now = driver.node.get_clock().now().nanoseconds
     for _ in range(3):
         send()
         time.sleep(0.03)
-    # (spaced: the subscription keeps only the newest sample)
+    # (spaced: the subscription keeps only the newest sample; 0.5 s, not GAP: under
+    # load a sample not yet taken when the next comes is lost and its count with it)
     send(stamp_ns=0)                               # 1970
-    time.sleep(GAP)
+    time.sleep(0.5)
     send(stamp_ns=now - 3600 * NS)                 # 1 h old
-    time.sleep(GAP)
+    time.sleep(0.5)
     send(stamp_ns=driver.node.get_clock().now().nanoseconds + 3600 * NS)  # 1 h ahead
-    time.sleep(GAP)
+    time.sleep(0.5)
     good = driver.node.get_clock().now().nanoseconds
     send(stamp_ns=good)
-    time.sleep(GAP)
+    time.sleep(0.5)
     send(stamp_ns=good - 50_000_000)               # backwards
-    time.sleep(GAP)
+    time.sleep(0.5)
     send(ref_stamp_ns=driver.node.get_clock().now().nanoseconds + 3600 * NS)  # reference 1 h ahead
     time.sleep(0.5)
     st, out = stats_of(procs, p, stats)
