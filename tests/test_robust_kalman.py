@@ -395,6 +395,17 @@ def test_the_translations_estimate_their_mass_where_the_delay_is_long():
     assert fast._kv[rk.K_GP] == 1.0
 
 
+def _strong_current_draw(current_ned, phase, uncertainty, initial_state, seed):
+    """One draw of bench_robust_loop's current0.5_waves2x_10Hz_150ms condition as an
+    experiment: `realistic` at 10 Hz / 150 ms, twice its waves, the draw's current,
+    wave phases, model errors, start and noise seed."""
+    base = _realistic(10.0, 0.15)
+    dist = dict(base["disturbance"], amplitude=[2.0 * a for a in base["disturbance"]["amplitude"]],
+                current_ned=current_ned, phase=phase)
+    return _realistic(10.0, 0.15, uncertainty=uncertainty, initial_state=initial_state,
+                      disturbance=dist, sensing=dict(base["sensing"], seed=seed))
+
+
 def test_a_light_vehicle_with_the_strong_current_at_10_hz_needs_the_mass_estimate(monkeypatch):
     """One of the benchmark's strong-current draws at 10 Hz / 150 ms (bench_robust_loop's
     current0.5_waves2x_10Hz_150ms draw 56: the plant's mass and inertia 23 % below
@@ -404,14 +415,11 @@ def test_a_light_vehicle_with_the_strong_current_at_10_hz_needs_the_mass_estimat
     it left out (effectiveness_on False: the NED gammas stay 0) heave and pitch
     settle into the limit cycle and the attitude leaves the ball after Tc."""
     from rov_control.controllers import robust_ptnftsmc as mod
-    base = _realistic(10.0, 0.15)
-    dist = dict(base["disturbance"], amplitude=[2.0 * a for a in base["disturbance"]["amplitude"]],
-                current_ned=[-0.059, -0.1346, 0.0],
-                phase=[2.5529, 2.5596, 0.8705, 3.1831, 3.5653, 5.7065])
-    exp = _realistic(10.0, 0.15, uncertainty={"dM": -0.2295, "dC": 0.2861, "dD": -0.2214,
-                                              "dg": -0.2627},
-                     initial_state=[3.8008, 3.3966, 1.9706, 0.4183, 0.0518, 1.0237],
-                     disturbance=dist, sensing=dict(base["sensing"], seed=288572))
+    exp = _strong_current_draw(
+        current_ned=[-0.059, -0.1346, 0.0],
+        phase=[2.5529, 2.5596, 0.8705, 3.1831, 3.5653, 5.7065],
+        uncertainty={"dM": -0.2295, "dC": 0.2861, "dD": -0.2214, "dg": -0.2627},
+        initial_state=[3.8008, 3.3966, 1.9706, 0.4183, 0.0518, 1.0237], seed=288572)
     worst = {"estimated": _worst_after_tc(exp)}
     monkeypatch.setattr(mod, "effectiveness_on", lambda *a: False)
     worst["left out"] = _worst_after_tc(exp)
@@ -429,14 +437,12 @@ def test_the_damping_at_the_plans_velocity_holds_a_less_damped_vehicle_in_the_st
     with it at the predicted estimate ('estimated': the model's damping cancelled,
     the plant's deficit left as negative damping) the pitch leaves the ball after Tc
     where the helix heads into the current."""
-    base = _realistic(10.0, 0.15)
-    dist = dict(base["disturbance"], amplitude=[2.0 * a for a in base["disturbance"]["amplitude"]],
-                current_ned=[-0.320964, -0.306506, 0.0],
-                phase=[0.037448, 3.586262, 3.566442, 5.474750, 3.182005, 4.077357])
-    exp = _realistic(10.0, 0.15, uncertainty={"dM": -0.074398, "dC": 0.014939, "dD": -0.210460,
-                                              "dg": -0.246952},
-                     initial_state=[6.492084, -3.280837, 2.759253, -0.515087, 0.010045, 1.789620],
-                     disturbance=dist, sensing=dict(base["sensing"], seed=277280))
+    exp = _strong_current_draw(
+        current_ned=[-0.320964, -0.306506, 0.0],
+        phase=[0.037448, 3.586262, 3.566442, 5.474750, 3.182005, 4.077357],
+        uncertainty={"dM": -0.074398, "dC": 0.014939, "dD": -0.210460, "dg": -0.246952},
+        initial_state=[6.492084, -3.280837, 2.759253, -0.515087, 0.010045, 1.789620],
+        seed=277280)
     worst = {"planned": _worst_after_tc(exp)}
     worst["estimated"] = _worst_after_tc(dict(exp, gains={"damping_feedforward": "estimated"}))
     assert worst["planned"][0] <= 0.05 and worst["planned"][1] <= 0.05, worst
