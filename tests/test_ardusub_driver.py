@@ -131,6 +131,33 @@ def test_arm_service_drives_then_shutdown_stops_and_disarms(rig, procs):
     assert wait_for(lambda: not d.armed and d.all_motors_neutral(), 1.0)
 
 
+def test_a_wrench_from_before_arming_never_drives(rig, procs):
+    """A wrench that reached the driver before the arming is no command: armed, every
+    motor stays at 1500 until a command comes after the arming, and with none the
+    first-command rule (3 s) disarms (rules.Rules.driving)."""
+    d, p, ros = rig()
+    assert wait_for(lambda: len(ros.odom) > 10, 15.0), procs.output(p)
+    ros.feed(40.0)
+    time.sleep(1.0)
+    ros.stop_feed()
+    time.sleep(0.3)
+    assert ros.arm(True).success
+    assert _neutral_while_armed(d, 0.5), d.servo[:8]
+    assert wait_for(lambda: not d.armed and d.all_motors_neutral(), 5.0), procs.output(p)
+    assert "no command within" in procs.output(p)
+
+
+def _neutral_while_armed(d, seconds):
+    """Every motor at 1500 at each sample over ``seconds`` (and armed at the first)."""
+    end, first = time.monotonic() + seconds, True
+    while time.monotonic() < end:
+        if (first and not d.armed) or not d.all_motors_neutral():
+            return False
+        first = False
+        time.sleep(0.01)
+    return True
+
+
 def test_kill9_of_the_driver_leaves_all_motors_1500_within_bound(rig, procs):
     """No neutral and no disarm come from a killed driver: ArduSub's pilot-input failsafe
     (FS_PILOT_TIMEOUT 3 s, ArduSub/failsafe.cpp) disarms it; motors at 1500 within 3.5 s."""

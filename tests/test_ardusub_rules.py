@@ -15,7 +15,7 @@ def armed_rules(t=0.0):
     r.heartbeat(t, MANUAL, False)
     assert r.request_arm(t) is None
     r.heartbeat(t + 0.1, MANUAL, True)
-    assert r.state == "armed" and r.driving
+    assert r.state == "armed" and not r.driving     # neutral until the first command
     return r
 
 
@@ -32,11 +32,14 @@ def test_arming_waits_for_the_heartbeat_in_manual():
     r.heartbeat(0.5, STABILIZE, True)
     assert r.state == "arming" and not r.driving
     r.heartbeat(1.0, MANUAL, True)
+    assert r.state == "armed" and not r.driving
+    r.command(1.05)
     assert r.driving
 
 
 def test_disarm_request():
     r = armed_rules()
+    r.command(0.5)
     r.request_disarm(1.0)
     assert not r.driving and r.disarm_pending and r.disarm_due(1.0)
     assert not r.disarm_due(1.1)          # repeated every disarm_repeat s, not every tick
@@ -47,6 +50,7 @@ def test_disarm_request():
 
 def test_shutdown():
     r = armed_rules()
+    r.command(0.5)
     r.shutdown(1.0)
     assert not r.driving and r.disarm_pending and r.reason == "shutdown"
 
@@ -55,9 +59,30 @@ def test_no_command_after_arming():
     r = armed_rules()                      # armed at 0.1 s, no command since
     r.heartbeat(2.0, MANUAL, True)
     r.tick(3.0)
-    assert r.driving
+    assert r.state == "armed" and not r.driving      # neutral meanwhile
     r.tick(3.2)
     assert r.state == "failsafe" and "no command within" in r.reason
+
+
+def test_a_command_from_before_arming_never_drives():
+    """A wrench that came before the arming (the controller's last one before a
+    disarm, a test publisher's, one from minutes ago) is no command: armed, the
+    thrusters stay neutral until a command arrives after the arming."""
+    r = Rules(cmd_timeout=0.5, link_timeout=2.5)
+    r.heartbeat(0.0, MANUAL, False)
+    r.command(0.05)                        # before the arm request
+    assert r.request_arm(1.0) is None
+    r.command(1.05)                        # between the request and the confirmation
+    r.heartbeat(1.1, MANUAL, True)
+    assert r.state == "armed" and not r.driving
+    r.tick(1.5)
+    assert r.state == "armed" and not r.driving
+    r.command(1.6)
+    assert r.driving
+    r.tick(2.0)
+    assert r.driving
+    r.tick(2.15)                           # and the stale rule counts from that one
+    assert r.state == "failsafe" and "stale command" in r.reason and not r.driving
 
 
 def test_stale_command():
@@ -105,6 +130,8 @@ def test_failsafe_latches_until_the_next_arm():
     assert not r.driving
     assert r.request_arm(2.0) is None
     r.heartbeat(2.1, MANUAL, True)
+    assert not r.driving
+    r.command(2.15)
     assert r.driving
 
 

@@ -17,7 +17,7 @@ from conftest import call_service, wait_for
 sys.path.insert(0, os.path.dirname(__file__))
 from ardusub_double import STABILIZE, ArduSubDouble  # noqa: E402
 from mavros_double import MavrosDouble  # noqa: E402
-from test_ardusub_driver import Ros  # noqa: E402
+from test_ardusub_driver import Ros, _neutral_while_armed  # noqa: E402
 from test_ardusub_link import free_udp_port  # noqa: E402
 
 
@@ -93,12 +93,11 @@ def test_mavros_bridge_publishes_diagnostics(rig, procs):
         "last_refusal", ""), 3.0), bridge_diag()
 
 
-@pytest.mark.flaky(reruns=2)  # real time under load: tests/conftest.py, LOAD_SENSITIVE
 def test_mavros_bridge_stale_command(rig, procs):
     """Armed and driven, then no command: the bridge's stale-command rule (0.5 s)
-    disarms with every motor neutral within 2 s. A wall-clock deadline: a fresh
-    clone's CI saw no fail-safe within the 2 s once, the same test passing 5 of 5
-    alone afterwards."""
+    disarms with every motor neutral within 2 s. The motors move only on a command
+    taken after the arming (rules.Rules.driving), so the 0.5 s rule, not the 3 s
+    first-command rule, is the one that ends this run."""
     d, mav, p, ros = rig()
     ros.feed(20.0)
     assert arm(ros, procs, p).success
@@ -106,6 +105,31 @@ def test_mavros_bridge_stale_command(rig, procs):
     ros.stop_feed()
     assert wait_for(lambda: not d.armed and d.all_motors_neutral(), 2.0), procs.output(p)
     assert "stale command" in procs.output(p)
+
+
+def test_mavros_bridge_a_wrench_from_before_arming_never_drives(rig, procs):
+    """The driver's rule through MAVROS: a wrench that reached the bridge before the
+    arming is no command, so every motor stays at 1500 after it, and with no command
+    the first-command rule (3 s) disarms."""
+    import json
+
+    d, mav, p, ros = rig()
+    assert ros.arm_client.wait_for_service(timeout_sec=20.0), procs.output(p)
+
+    def commands_taken():
+        for m in reversed(ros.diag):
+            for kv in m.status[0].values:
+                if m.status[0].name == "mavros_bridge: vehicle" and kv.key == "counts":
+                    return json.loads(kv.value)["command"]
+        return 0
+    ros.feed(40.0)
+    assert wait_for(lambda: commands_taken() > 10, 10.0), procs.output(p)
+    ros.stop_feed()
+    time.sleep(0.3)
+    assert arm(ros, procs, p).success
+    assert _neutral_while_armed(d, 0.5), d.servo[:8]
+    assert wait_for(lambda: not d.armed and d.all_motors_neutral(), 5.0), procs.output(p)
+    assert "no command within" in procs.output(p)
 
 
 @pytest.mark.parametrize("age", [3600.0, -86400.0, None])

@@ -239,8 +239,12 @@ class Rules:
     # -- outputs
     @property
     def driving(self) -> bool:
-        """Whether a command may reach the thrusters (else: neutral overrides)."""
-        return self.state == "armed"
+        """Whether a command may reach the thrusters (else: neutral overrides): armed,
+        and a command has arrived since the arming. A wrench received before the arming
+        is no command (it may be minutes old): neutral until the first one after it, for
+        at most ``first_command_timeout`` (tests/test_ardusub_rules.py::
+        test_a_command_from_before_arming_never_drives)."""
+        return self.state == "armed" and self.last_command is not None
 
     def disarm_due(self, t: float) -> bool:
         """Whether to send a disarm now (pending, not sent in the last disarm_repeat s)."""
