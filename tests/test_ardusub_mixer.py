@@ -84,6 +84,36 @@ def test_pilot_inverse_zero_is_neutral_and_nan_refused(tm):
         inv.solve([np.nan, 0, 0, 0, 0, 0])
 
 
+@pytest.mark.parametrize("tau", [[1e5, 0, 0, 0, 0, 0], [1e300, 0, 0, 0, 0, 0],
+                                 [-1e308, 0, 0, 0, 0, 0], [0, 0, 1e200, 0, 0, 0]])
+def test_an_absurd_finite_command_is_the_saturated_one(tm, tau):
+    """A finite but absurd wrench is scaled, its direction kept, to REACH_SCALE times
+    the reach before the inverse: it realises what a just-saturating command does on
+    its own axis (within 1 N or 1 N m on every other one), never an exception. Before,
+    1e5 N of surge realised 80 N of heave, and 1e308 raised a LinAlgError."""
+    inv = mixer.PilotInverse(tm)
+    tau = np.array(tau, dtype=float)
+    axis = int(np.argmax(np.abs(tau)))
+    ch, _, real = inv.solve(tau)
+    sat = np.zeros(6)
+    sat[axis] = np.sign(tau[axis]) * mixer.REACH_SCALE * inv.axis_reach()[axis]
+    ch_sat, _, real_sat = inv.solve(sat)
+    assert ch == ch_sat and all(1100 <= c <= 1900 for c in ch), (ch, ch_sat)
+    assert np.allclose(real, real_sat)
+    others = np.delete(real, axis)
+    assert np.max(np.abs(others)) < 1.0, real
+    assert abs(real[axis]) > 0.9 * inv.axis_reach()[axis], real
+    assert inv.solve_reference(tau)[0] == ch
+
+
+def test_a_command_within_the_reach_scale_is_solved_as_given(tm):
+    inv = mixer.PilotInverse(tm)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        tau = rng.uniform(-1, 1, 6) * inv.axis_reach() * mixer.REACH_SCALE
+        assert np.array_equal(inv.within_reach(tau), tau)
+
+
 def test_passthrough_realises_the_allocation(tm):
     pairs = mixer.motor_map(tm.B)
     box = tm.inscribed_box()

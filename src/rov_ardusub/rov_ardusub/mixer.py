@@ -93,6 +93,9 @@ PASSTHROUGH_FIRST = 9
 #: ``PilotInverse.reachable_box``: the realised-vs-commanded error (share of each
 #: axis' reach) every checked point of the box must keep, and the scale kept free
 #: below the largest box that does (the channel quantisation alone is 0.1-0.4 %)
+#: a command beyond this many times an axis' reach (``PilotInverse.axis_reach``) is
+#: scaled down to it, its direction kept, before the inverse (``PilotInverse.within_reach``)
+REACH_SCALE = 3.0
 BOX_TOL = 0.01
 BOX_MARGIN = 0.02
 #: the supply voltage both drivers model the T200s at by default (their ``voltage``
@@ -246,6 +249,7 @@ class PilotInverse:
         self._lm = np.array([self.F, self.R, self.e, self.db])
         self._idx = np.ascontiguousarray(self.idx, dtype=np.int64)
         self._sign = np.ascontiguousarray(self.sign, dtype=float)
+        self._reach = self.axis_reach()
 
     # -- forward model
     def motor_forces(self, pwm) -> np.ndarray:
@@ -282,10 +286,21 @@ class PilotInverse:
         u = (pwm - PWM_TRIM) / 400.0                       # the mixer's output u = A p
         return self._feasible(self.A_pinv @ u)
 
+    def within_reach(self, tau) -> np.ndarray:
+        """``tau`` scaled down, its direction kept, so that no axis asks more than
+        ``REACH_SCALE`` times its reach; unchanged inside that (every command a
+        bounded controller sends). Beyond it the least squares is one axis'
+        alone: a finite but absurd surge of 1e5 N came out as the 127 N surge with
+        80 N of heave the weights then buy, and 1e308 as a LinAlgError; scaled,
+        either is the saturated surge of a 3x command, with no heave
+        (tests/test_ardusub_mixer.py::test_an_absurd_finite_command_is_the_saturated_one)."""
+        over = float(np.max(np.abs(tau) / self._reach)) / REACH_SCALE
+        return tau / over if over > 1.0 else tau
+
     def solve_reference(self, tau):
         """``solve`` step by step in Python (``start``, ``_lm``, ``pilot_to_channels``,
         ``realised_reference``): what the compiled solve is held to."""
-        tau = np.asarray(tau, dtype=float)
+        tau = self.within_reach(np.asarray(tau, dtype=float))
         if not np.any(tau):
             return [PWM_TRIM] * 6, np.zeros(6), np.zeros(6)
         p = self.start(tau)
@@ -300,6 +315,7 @@ class PilotInverse:
             raise ValueError(f"tau: must be 6 finite numbers, got {tau!r}")
         if not np.any(tau):
             return [PWM_TRIM] * 6, np.zeros(6), np.zeros(6)
+        tau = self.within_reach(tau)
         # one compiled call past the allocation (each numpy step of the start, the
         # channel rounding and the realised wrench cost 10-300 us in Python: the
         # driver pays this per command, benchmarks/bench_ardusub.py)
