@@ -159,6 +159,9 @@ class MavrosDouble:
                 self.odom_pub.publish(o)
 
     def close(self):
+        """Stop like a killed MAVROS: no heartbeat, no state, nothing forwarded (twice: no-op)."""
+        if self._stop.is_set():
+            return
         self._stop.set()
         self.ex.shutdown(timeout_sec=1.0)
         for th in self._threads:

@@ -213,6 +213,22 @@ def test_kill9_of_the_bridge_all_motors_1500_while_mavros_heartbeats(rig, procs)
     assert time.monotonic() - t0 < 3.5 and not d.armed
 
 
+def test_mavros_gone_all_motors_1500_and_the_bridge_says_lost_link(rig, procs):
+    """MAVROS itself dies while the bridge drives: no override reaches the vehicle any
+    more, so ArduSub's pilot-input failsafe stops the motors 3 s after the last one,
+    and the bridge, with no /mavros/state, goes to no link (2.5 s) and stays neutral."""
+    d, mav, p, ros = rig()
+    ros.feed(20.0)
+    assert arm(ros, procs, p).success
+    assert wait_for(lambda: d.servo[:4] != [1500] * 4, 2.0)
+    mav.close()
+    t0 = time.monotonic()
+    assert wait_for(d.all_motors_neutral, 5.0)
+    assert time.monotonic() - t0 < 3.5 and not d.armed
+    assert wait_for(lambda: "lost link" in procs.output(p), 5.0), procs.output(p)
+    assert d.all_motors_neutral() and not d.armed
+
+
 @pytest.mark.slow
 def test_rov_bringup_vehicle_driver_mavros_arms_and_drives(procs, rclpy_context, tmp_path):
     """`rov-bringup vehicle --driver mavros --arm`: the bridge beside the nodes, the
