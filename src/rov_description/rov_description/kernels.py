@@ -264,6 +264,61 @@ def fma(a, b, c):
     return _fma_exact(a, b, c)
 
 
+def _scratch_intrinsic(zero):
+    """``scratch`` (``zero`` False) or ``scratch_zeros`` compiled: a float64 array
+    of n (a literal) in the calling function's stack frame (LLVM's alloca, in the
+    function's entry block), filled with zeros at each call for ``scratch_zeros``;
+    under NUMBA_DISABLE_JIT=1 np.empty / np.zeros."""
+    from numba import config
+    if config.DISABLE_JIT:
+        return (lambda n: np.zeros(n)) if zero else (lambda n: np.empty(n))
+    from llvmlite import ir
+    from numba import types
+    from numba.core import cgutils
+    from numba.extending import intrinsic
+    from numba.np.arrayobj import make_array, populate_array
+
+    @intrinsic
+    def scratch(typingctx, n):
+        if not isinstance(n, types.IntegerLiteral) or n.literal_value < 1:
+            return None   # a size known when compiling, or np.empty
+        size = n.literal_value
+        aryty = types.Array(types.float64, 1, "C")
+
+        def codegen(context, builder, signature, args):
+            ptr = cgutils.alloca_once(builder, ir.DoubleType(), size=size)
+            if zero:
+                cgutils.memset(builder, ptr, ir.Constant(ir.IntType(64), 8 * size), 0)
+            ary = make_array(aryty)(context, builder)
+            ip = types.intp
+            populate_array(ary, data=ptr, shape=[context.get_constant(ip, size)],
+                           strides=[context.get_constant(ip, 8)],
+                           itemsize=context.get_constant(ip, 8), meminfo=None)
+            return ary._getvalue()
+        return aryty(n), codegen
+    return scratch
+
+
+@made_by(lambda: _scratch_intrinsic(False))
+def scratch(n):
+    """An uninitialised float64 array of ``n`` (a literal: a number or a module
+    constant) for a compiled function's temporaries: ``np.empty(n)`` without the
+    heap. It lives in the calling function's stack frame, so it must not be
+    returned nor kept beyond the call (nor held from one pass of a loop to the
+    next: every pass gets the same memory). np.empty of a small array costs
+    ~34 ns of allocation and release (measured, numba 0.68); robust_ptnftsmc's
+    step made ~140 of them. The values written are the same, so the results are
+    the same to the last bit (tests/test_compiled_loop.py's digests)."""
+    return np.empty(n)
+
+
+@made_by(lambda: _scratch_intrinsic(True))
+def scratch_zeros(n):
+    """``scratch`` filled with zeros: ``np.zeros(n)`` without the heap (the same
+    rules)."""
+    return np.zeros(n)
+
+
 @njit(refcounts=False)
 def clip_box(tau, tmax, out):
     """out = tau clipped per axis to [-tmax, tmax] (6), max then min as np.clip:

@@ -129,7 +129,7 @@ import math
 
 import numpy as np
 
-from rov_description.kernels import fma, njit
+from rov_description.kernels import fma, njit, scratch, scratch_zeros
 
 #: smallest noise std a measurement is given (m, m/s, rad, rad/s): a noise-free
 #: run keeps the innovation covariance invertible
@@ -157,7 +157,8 @@ def kf_predict_n(Pc, o, n, dt, qb, qg, u, om, qs):
     gamma's column (u dt^2/2, u dt) and qg dt; the wave oscillator at om (rad/s)
     by its exact transition, qs dt on each of its states (om <= 0: the oscillator
     is left out, its states uncoupled and without noise)."""
-    F = np.zeros((n, n))
+    # the matrices in the frame's scratch for n <= 6 (kernels.scratch), on the heap beyond
+    F = scratch_zeros(36)[:n * n].reshape((n, n)) if n <= 6 else np.zeros((n, n))
     for i in range(n):
         F[i, i] = 1.0
     h2 = 0.5 * dt * dt
@@ -174,14 +175,14 @@ def kf_predict_n(Pc, o, n, dt, qb, qg, u, om, qs):
     # N = (F P) F^T, each entry a fused multiply-add chain over k in order: the bits
     # of the BLAS product (F @ P) @ F.T (kernels.fma) without its two calls and
     # their temporaries (6 predictions a step: ~1 us each as BLAS calls, measured)
-    T = np.empty((n, n))
+    T = scratch(36)[:n * n].reshape((n, n)) if n <= 6 else np.empty((n, n))
     for i in range(n):
         for j in range(n):
             s = 0.0
             for k in range(n):
                 s = fma(F[i, k], Pc[o + n * k + j], s)
             T[i, j] = s
-    N = np.empty((n, n))
+    N = scratch(36)[:n * n].reshape((n, n)) if n <= 6 else np.empty((n, n))
     for i in range(n):
         for j in range(n):
             s = 0.0
@@ -230,13 +231,13 @@ def kf_update_n(Pc, o, n, rx, rv, yx, yv, k):
     if not det > 0.0:
         return False
     i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
-    K = np.empty(2 * n)
+    K = scratch(12) if n <= 6 else np.empty(2 * n)   # kernels.scratch
     for i in range(n):
         p0, p1 = Pc[o + n * i], Pc[o + n * i + 1]
         K[2 * i] = p0 * i00 + p1 * i10
         K[2 * i + 1] = p0 * i01 + p1 * i11
         k[i] = K[2 * i] * yx + K[2 * i + 1] * yv
-    new = np.empty(n * n)
+    new = scratch(36) if n <= 6 else np.empty(n * n)
     for i in range(n):
         for j in range(n):
             new[n * i + j] = Pc[o + n * i + j] - K[2 * i] * Pc[o + j] - K[2 * i + 1] * Pc[o + n + j]

@@ -34,7 +34,7 @@ import math
 import numpy as np
 
 from rov_description.allocation import alloc_cache_size
-from rov_description.kernels import P_M, P_RW, P_WB, njit
+from rov_description.kernels import P_M, P_RW, P_WB, njit, scratch
 
 #: the scalar part of the error quaternion is floored at this value in G^-1 (so3.ETA_MIN)
 ETA_MIN = 0.2
@@ -225,7 +225,7 @@ def _M6(P, o, x, out):
 def _n_of(P, nu, R, out):
     """C(nu) nu + D(nu) nu + g(q) of eq. (2), nominal model (VehicleModel's coriolis,
     damping, restoring; kernels.P slots)."""
-    a = np.empty(6)
+    a = scratch(6)
     _M6(P, P_M, nu, a)
     a0, a1, a2, b0, b1, b2 = a[0], a[1], a[2], a[3], a[4], a[5]
     u, v, w, p, q, r = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
@@ -282,7 +282,7 @@ def errors(pos, q, v_w, w, eta_d, eta_d_dot, eta_d_ddot, lead, xi, xi_dot, pa):
     and the reference carried to t + lead (robust_ptnftsmc.py, "Errors")."""
     R = pa[PA_R:PA_R + 9].reshape((3, 3))
     _quat_R(q, R)
-    ed, edd = np.empty(6), np.empty(6)
+    ed, edd = scratch(6), scratch(6)
     for j in range(6):
         ed[j] = eta_d[j]
         edd[j] = eta_d_dot[j]
@@ -299,7 +299,7 @@ def errors(pos, q, v_w, w, eta_d, eta_d_dot, eta_d_ddot, lead, xi, xi_dot, pa):
     # desired attitude (so3.desired_attitude): q_d, omega_d = T^-1 Theta_dot,
     # omega_d_dot = T^-1 Theta_ddot + dT^-1/dt Theta_dot (bounded at every attitude)
     phi, theta = ed[3], ed[4]
-    qd = np.empty(4)
+    qd = scratch(4)
     _euler_quat(phi, theta, ed[5], qd)
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(theta), math.sin(theta)
@@ -317,9 +317,9 @@ def errors(pos, q, v_w, w, eta_d, eta_d_dot, eta_d_ddot, lead, xi, xi_dot, pa):
         xi[j] = pos[j] - ed[j]
         xi_dot[j] = v_w[j] - edd[j]
     # q_e = q_d^* (x) q, eta >= 0 (so3.attitude_error)
-    qc = np.empty(4)
+    qc = scratch(4)
     qc[0], qc[1], qc[2], qc[3] = qd[0], -qd[1], -qd[2], -qd[3]
-    qe = np.empty(4)
+    qe = scratch(4)
     _quat_mul(qc, q, qe)
     n = math.sqrt(qe[0] * qe[0] + qe[1] * qe[1] + qe[2] * qe[2] + qe[3] * qe[3])
     sgn = 1.0 / n if n > 0.0 else math.nan
@@ -369,14 +369,14 @@ def nu_dot_cmd(xi_dd, pa, Gi, linear_only, out):
     """nu_dot that gives xi_ddot = xi_dd (robust_ptnftsmc.py): with linear_only, the
     part linear in xi_dd alone (for adding the robust term)."""
     R = pa[PA_R:PA_R + 9].reshape((3, 3))
-    tmp = np.empty(3)
+    tmp = scratch(3)
     if linear_only:
         _mT3(R, xi_dd[0:3], tmp)
         for i in range(3):
             out[i] = tmp[i]
             out[3 + i] = Gi[i, 0] * xi_dd[3] + Gi[i, 1] * xi_dd[4] + Gi[i, 2] * xi_dd[5]
         return
-    a = np.empty(3)
+    a = scratch(3)
     for i in range(3):
         a[i] = pa[PA_AD + i] + xi_dd[i]
     _mT3(R, a, tmp)

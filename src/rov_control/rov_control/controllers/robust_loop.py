@@ -11,7 +11,8 @@ import math
 
 import numpy as np
 
-from rov_description.kernels import P_DL, P_DQ, P_M, P_MINV, njit, nu_dot_current
+from rov_description.kernels import (P_DL, P_DQ, P_M, P_MINV, njit, nu_dot_current, scratch,
+                                     scratch_zeros)
 from rov_description.thrusters import alloc_kernel
 
 from .robust_kalman import kf_init_n, kf_predict_n, kf_update_n, osc_advance
@@ -88,9 +89,9 @@ def _damping_at_plan(P, kv, R_p, nu_p, delta_dot, Gi, n):
     slope into the wrench (docs/controllers.md, "The feed-forward's damping at the
     plan's velocity"). The predictor and the Kalman filter keep the model at the
     estimate: they predict the plant."""
-    dvb = np.empty(3)
+    dvb = scratch(3)
     _mT3(R_p, delta_dot[0:3], dvb)
-    vcb = np.zeros(3)
+    vcb = scratch_zeros(3)
     if kv[K_HAS_VC] != 0.0:
         _mT3(R_p, kv[K_VC:K_VC + 3], vcb)
     for j in range(6):
@@ -132,7 +133,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     ls[S_TIME] += dt
     t_step = ls[S_TIME]
     Ta = kv[K_TA]
-    R_m = np.empty((3, 3))
+    R_m = scratch(9).reshape((3, 3))   # temporaries in the frame: kernels.scratch
     _quat_R(q_m, R_m)
     t_m = t_step - kv[K_AGE]
     dt_m = t_m - ls[S_TM_LAST] if ls[S_HAS_TM] != 0.0 else 0.0
@@ -149,11 +150,11 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     om = kv[K_OM:K_OM + 6]
     apv = ls[S_APREV:S_APREV + 3]
     tau_a = ls[S_TAUA:S_TAUA + 6]
-    v_m = np.empty(3)
+    v_m = scratch(3)
     _m3(R_m, nu_m[0:3], v_m)
     # the odometry's noise per DOF (robust_kalman): the pose's, and the body
     # velocity's taken to NED (the diagonal of R Sigma R^T)
-    rv = np.empty(6)
+    rv = scratch(6)
     for i in range(3):
         s2 = 0.0
         for j in range(3):
@@ -173,7 +174,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
                 qf[j] = q_m[j]
             for j in range(6):
                 bd[j] = 0.0
-            d6 = np.empty(6)
+            d6 = scratch(6)
             for j in range(12):
                 osc[j] = 0.0
             for j in range(6):
@@ -185,24 +186,24 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
                 kf_init_n(Pc if j < 3 else P6, 36 * (j % 3), 6, d6)
             ls[S_HAS_F] = 1.0
     else:
-        pp, vp, qp, wp = np.empty(3), np.empty(3), np.empty(4), np.empty(3)
-        nu_f = np.empty(6)
-        R_f = np.empty((3, 3))
+        pp, vp, qp, wp = scratch(3), scratch(3), scratch(4), scratch(3)
+        nu_f = scratch(6)
+        R_f = scratch(9).reshape((3, 3))
         _quat_R(qf, R_f)
         _mT3(R_f, vf, nu_f[0:3])
         for j in range(3):
             nu_f[3 + j] = wf[j]
-        uu = np.empty(6)
+        uu = scratch(6)
         _predict(ls, P, kv, pf, qf, nu_f, tau_a, t_m - dt_m, t_m, ls[S_DHAT:S_DHAT + 6], gam, osc,
                  om, Ta, pp, qp, vp, wp, uu)
         for j in range(6):   # the wave oscillators' mean to t_m
             if om[j] > 0.0:
                 osc[2 * j], osc[2 * j + 1] = osc_advance(osc[2 * j], osc[2 * j + 1], om[j], dt_m)
-        mean = np.empty(6)
+        mean = scratch(6)
         _applied_mean(ls, tau_a, t_m - dt_m, t_m, Ta, mean)   # the lag state to t_m
         # innovations: position and NED velocity; the attitude's rotation vector
         # from the predicted attitude to the measured one (body), the body rate
-        qc, qe = np.empty(4), np.empty(4)
+        qc, qe = scratch(4), scratch(4)
         qc[0], qc[1], qc[2], qc[3] = qp[0], -qp[1], -qp[2], -qp[3]
         _quat_mul(qc, q_m, qe)
         if qe[0] < 0.0:
@@ -211,8 +212,8 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         sn = math.sqrt(qe[1] * qe[1] + qe[2] * qe[2] + qe[3] * qe[3])
         ang = 2.0 * math.atan2(sn, qe[0])
         sc = ang / sn if sn > 1e-12 else 2.0
-        k = np.zeros(6)
-        dth = np.empty(3)
+        k = scratch_zeros(6)
+        dth = scratch(3)
         ok = True
         for j in range(6):
             sx2 = kv[K_SX + j] * kv[K_SX + j]
@@ -238,7 +239,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
             osc[2 * j] += k[4]
             osc[2 * j + 1] += k[5]
             ok = ok and upd
-        dq = np.empty(4)
+        dq = scratch(4)
         _rotvec_quat(dth[0], dth[1], dth[2], dq)
         _quat_mul(qp, dq, qf)
         nq = math.sqrt(qf[0] * qf[0] + qf[1] * qf[1] + qf[2] * qf[2] + qf[3] * qf[3])
@@ -253,16 +254,16 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     # part (the predictor adds the waves over its horizon); d_law: the wrench the
     # law compensates, with the wave oscillators carried to t_step + lead (the
     # disturbance predicted over the delay and the hold's mean delay)
-    R_f = np.empty((3, 3))
+    R_f = scratch(9).reshape((3, 3))
     _quat_R(qf, R_f)
-    acc = np.empty(6)
+    acc = scratch(6)
     _mT3(R_f, bd[0:3], acc[0:3])
     for j in range(3):
         acc[3 + j] = bd[3 + j]
-    d_hat = np.empty(6)
+    d_hat = scratch(6)
     _M6(P, P_M, acc, d_hat)
     tw = t_step + kv[K_LEAD] - t_m
-    wav, wb = np.zeros(6), np.empty(3)
+    wav, wb = scratch_zeros(6), scratch(3)
     for j in range(6):
         if om[j] > 0.0:
             wav[j] = osc[2 * j] * math.cos(om[j] * tw) + osc[2 * j + 1] * math.sin(om[j] * tw)
@@ -270,7 +271,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     for j in range(3):
         acc[j] += wb[j]
         acc[3 + j] += wav[3 + j]
-    d_law = np.empty(6)
+    d_law = scratch(6)
     _M6(P, P_M, acc, d_law)
     for j in range(6):
         lim = kv[K_DLIM + j]
@@ -278,15 +279,15 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         d_law[j] = min(max(d_law[j], -lim), lim)
     ls[S_TM_LAST] = t_m
     ls[S_HAS_TM] = 1.0
-    nu = np.empty(6)
+    nu = scratch(6)
     _mT3(R_f, vf, nu[0:3])
     for j in range(3):
         nu[3 + j] = wf[j]
     # ---- the state at t_step + lead, and the errors there ----
     lead = kv[K_LEAD]
-    ps, qs, vs, ws = np.empty(3), np.empty(4), np.empty(3), np.empty(3)
+    ps, qs, vs, ws = scratch(3), scratch(4), scratch(3), scratch(3)
     if pred_model:
-        uu = np.empty(6)
+        uu = scratch(6)
         _predict(ls, P, kv, pf, qf, nu, tau_a, t_m, t_step + lead, d_hat, gam, osc, om, Ta, ps, qs,
                  vs, ws, uu)
     else:   # kinematic: the filtered sample carried by age + lead
@@ -295,10 +296,10 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
             ps[j] = pf[j] + lat * vf[j] + 0.5 * lat * lat * apv[j]
             vs[j] = vf[j] + lat * apv[j]
             ws[j] = wf[j]
-        dq = np.empty(4)
+        dq = scratch(4)
         _rotvec_quat(lat * wf[0], lat * wf[1], lat * wf[2], dq)
         _quat_mul(qf, dq, qs)
-    xi, xi_dot, pa = np.empty(6), np.empty(6), np.empty(PA_SIZE)
+    xi, xi_dot, pa = scratch(6), scratch(6), scratch(PA_SIZE)
     errors(ps, qs, vs, ws, eta_d, eta_d_dot, eta_d_ddot, lead, xi, xi_dot, pa)
     # ---- the plan: T = max(Tc, tc_margin x tc_min) (tc_policy) ----
     if ls[S_PLANNED] == 0.0:
@@ -328,36 +329,36 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         delta_dot[j] = xi_dot[j] - xs_d
         sigma[j] = delta_dot[j] + kv[K_LAM + j] * delta[j]
     R_p = pa[PA_R:PA_R + 9].reshape((3, 3))
-    nu_p = np.empty(6)
+    nu_p = scratch(6)
     for j in range(3):
         nu_p[j] = pa[PA_V + j]
         nu_p[3 + j] = pa[PA_W + j]
-    n_pred = np.empty(6)
+    n_pred = scratch(6)
     if kv[K_HAS_VC] != 0.0:   # n of the relative-velocity model: -M nu_dot at tau = 0
-        vcb = np.empty(3)
+        vcb = scratch(3)
         _mT3(R_p, kv[K_VC:K_VC + 3], vcb)
         nd = nu_dot_current(P, R_p[2, 0], R_p[2, 1], R_p[2, 2], nu_p[0], nu_p[1], nu_p[2],
                             nu_p[3], nu_p[4], nu_p[5], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
                             vcb[0], vcb[1], vcb[2])
-        ndv = np.empty(6)
+        ndv = scratch(6)
         for j in range(6):
             ndv[j] = -nd[j]
         _M6(P, P_M, ndv, n_pred)
     else:
         _n_of(P, nu_p, R_p, n_pred)
     # ---- the nominal acceleration command, then the wrench (eq. 2 solved for tau) ----
-    xi_dd0 = np.empty(6)
+    xi_dd0 = scratch(6)
     for j in range(6):
         xi_dd0[j] = xs_dd[j] - kv[K_LAM + j] * delta_dot[j] - kv[K_K + j] * sigma[j]
-    Gi = np.empty((3, 3))
+    Gi = scratch(9).reshape((3, 3))
     _G_inv(pa, Gi)
     if kv[K_DPLAN] != 0.0:
         _damping_at_plan(P, kv, R_p, nu_p, delta_dot, Gi, n_pred)
-    nd0 = np.empty(6)
+    nd0 = scratch(6)
     nu_dot_cmd(xi_dd0, pa, Gi, False, nd0)
-    Mnd = np.empty(6)
+    Mnd = scratch(6)
     _M6(P, P_M, nd0, Mnd)
-    tau_nom = np.empty(6)
+    tau_nom = scratch(6)
     for j in range(6):
         tau_nom[j] = Mnd[j] + n_pred[j] - d_law[j]
     # the robust gain from the stated bounds, per group
@@ -369,7 +370,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     # the boundary layer: the stated one, K / layer_gain, and the sampled-data band of
     # the discrete reaching law (Gao, Wang & Homaifa 1995): phi >= K h / (1 - k h)
     phi = ls[S_PHI:S_PHI + 6]
-    robust = np.empty(6)
+    robust = scratch(6)
     reaching = ls[S_REACH:S_REACH + 6]
     sw = kv[K_SW]
     for j in range(6):
@@ -387,7 +388,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         robust[j] = -K * g
         reaching[j] = -kv[K_K + j] * sigma[j] + robust[j]
         ls[S_SIGMA + j] = sigma[j]
-    ndr = np.empty(6)
+    ndr = scratch(6)
     nu_dot_cmd(robust, pa, Gi, True, ndr)
     _M6(P, P_M, ndr, Mnd)
     for j in range(6):
@@ -400,12 +401,12 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     # nu_dot = (1 + gam) M^-1 (tau - n) + beta
     # per body axis
     if kv[K_GP] != 0.0:   # where the translations estimate it (gam_NED is 0 elsewhere)
-        ainc = np.empty(6)
+        ainc = scratch(6)
         for j in range(6):
             ainc[j] = tau_raw[j]
-        alin = np.empty(6)
+        alin = scratch(6)
         _M6(P, P_MINV, ainc, alin)
-        an, cb = np.empty(3), np.empty(3)
+        an, cb = scratch(3), scratch(3)
         _m3(R_p, alin[0:3], an)
         for j in range(3):
             an[j] = an[j] * (1.0 / (1.0 + gam[j]) - 1.0)
@@ -418,7 +419,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
             tau_raw[j] += alin[j]
     for j in range(3):
         tau_raw[3 + j] = n_pred[3 + j] + (tau_raw[3 + j] - n_pred[3 + j]) / (1.0 + gam[3 + j])
-    a_cmd = np.empty(3)
+    a_cmd = scratch(3)
     for j in range(3):
         a_cmd[j] = pa[PA_AD + j] + xi_dd0[j] + robust[j]
     # ---- the non-finite guard: any internal value not finite -> held, restarted ----
@@ -442,7 +443,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         alloc_kernel(A, B, kv[w_o:w_o + 6], tau, kv[lo_o:lo_o + n], kv[hi_o:hi_o + n], f,
                      np.empty(n, np.int64), kv[sc_o:sc_o + sc_n], kv[K_TOL], int(kv[K_MAXIT]))
         dev = 0.0
-        te = np.empty(6)
+        te = scratch(6)
         for i in range(6):
             s = 0.0
             for j in range(n):
@@ -470,7 +471,8 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     nh = int(ls[S_HN])
     cap = int(ls[S_HCAP])
     if nh == cap:   # full (a loop much faster than control_period): drop the oldest
-        ls[S_HIST:S_HIST + H_W * (cap - 1)] = ls[S_HIST + H_W:S_HIST + H_W * cap].copy()
+        for i in range(S_HIST, S_HIST + H_W * (cap - 1)):   # forwards: no copy needed
+            ls[i] = ls[i + H_W]
         nh -= 1
     o = S_HIST + H_W * nh
     ls[o] = t_step
@@ -484,7 +486,8 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     while nh - drop > 1 and ls[S_HIST + H_W * (drop + 1)] <= keep:
         drop += 1
     if drop > 0:
-        ls[S_HIST:S_HIST + H_W * (nh - drop)] = ls[S_HIST + H_W * drop:S_HIST + H_W * nh].copy()
+        for i in range(S_HIST, S_HIST + H_W * (nh - drop)):   # forwards: no copy needed
+            ls[i] = ls[i + H_W * drop]
         nh -= drop
     ls[S_HN] = nh
     for j in range(6):
@@ -517,7 +520,7 @@ def law_rows(t, mo, q_unit, eta_d, eta_d_dot, eta_d_ddot, P, kv, ls, bound, sat_
     -> R_OK or R_BOUNDED (the bound changed the wrench), R_BAD_TIME (t went
     back), R_NON_FINITE (held, its state restarted) or R_INFEASIBLE
     (tc_policy 'error')."""
-    o6 = np.empty((6, 6))
+    o6 = scratch(36).reshape((6, 6))
     r = robust_step(t, True, mo[0:3], q_unit, mo[6:12], eta_d, eta_d_dot, eta_d_ddot, P, kv, ls,
                     bound, sat_out, tau_max, tau_raw, tau, o6)
     if r != R_OK:

@@ -11,7 +11,8 @@ import math
 
 import numpy as np
 
-from rov_description.kernels import P_MINV, njit, nu_dot as _nu_dot, nu_dot_current
+from rov_description.kernels import (P_MINV, njit, nu_dot as _nu_dot, nu_dot_current, scratch,
+                                     scratch_zeros)
 
 from .robust_kernel import (H_W, K_GP, K_HAS_VC, K_VC, S_HIST, S_HN, _M6, _m3, _mT3, _quat_mul,
                             _quat_R, _rotvec_quat)
@@ -67,8 +68,8 @@ def _applied_mean(ls, a, t0, t1, Ta, mean):
         for j in range(6):
             mean[j] = a[j]
         return
-    total = np.zeros(6)
-    c, m = np.empty(6), np.empty(6)
+    total = scratch_zeros(6)
+    c, m = scratch(6), scratch(6)
     t = t0
     while t < t1 - 1e-12:
         nxt = _command_at(ls, t, c)
@@ -97,26 +98,29 @@ def _predict(ls, P, kv, p, q, nu, a0, t0, t1, d_hat, gam, osc, om, Ta, po, qo, v
     (body) (the filter's Jacobian in gamma).
     With a water current in kv (K_HAS_VC) the model is the relative-velocity one
     (kernels.nu_dot_current, Fossen 2011 sec. 10.3)."""
-    a = a0.copy()
-    qq = q.copy()
-    n = nu.copy()
+    a, qq, n = scratch(6), scratch(4), scratch(6)   # copies of a0, q, nu
+    for j in range(6):
+        a[j] = a0[j]
+        n[j] = nu[j]
+    for j in range(4):
+        qq[j] = q[j]
     for j in range(3):
         po[j] = p[j]
-    R = np.empty((3, 3))
+    R = scratch(9).reshape((3, 3))
     _quat_R(qq, R)
-    vw = np.empty(3)
+    vw = scratch(3)
     _m3(R, n[0:3], vw)
-    c, m = np.empty(6), np.empty(6)
-    nn = np.empty(6)
-    dq, qn = np.empty(4), np.empty(4)
-    vn = np.empty(3)
-    dacc = np.empty(6)
+    c, m = scratch(6), scratch(6)
+    nn = scratch(6)
+    dq, qn = scratch(4), scratch(4)
+    vn = scratch(3)
+    dacc = scratch(6)
     _M6(P, P_MINV, d_hat, dacc)
-    wav, wb = np.empty(6), np.empty(3)
+    wav, wb = scratch(6), scratch(3)
     has_vc = kv[K_HAS_VC] != 0.0
     gp = kv[K_GP] != 0.0
-    vcb = np.empty(3)
-    an, ab, mt = np.empty(3), np.empty(3), np.empty(6)
+    vcb = scratch(3)
+    an, ab, mt = scratch(3), scratch(3), scratch(6)
     for j in range(6):
         u[j] = 0.0
     t = t0
