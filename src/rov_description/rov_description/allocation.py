@@ -14,7 +14,12 @@ import math
 
 import numpy as np
 
-from .kernels import njit
+from .kernels import njit, scratch, scratch_bool, scratch_int
+
+#: the thrusters and wrench rows whose temporaries fit the frame's scratch
+#: (kernels.scratch); beyond, the heap
+_NMAX, _MMAX = 16, 22
+_MN, _HV, _RR = _MMAX * _NMAX, 3 * _NMAX, _MMAX * _MMAX   # (literals for scratch)
 
 
 @njit
@@ -123,12 +128,13 @@ def _bvls(A, b, lo, hi, x, state, tol, maxit, fac):
     the reflections are applied to y = b: the same numbers as factoring again
     (``_qr_lsq``), as the factorisation does not depend on b."""
     m, n = A.shape
-    M = np.empty((m, n))
-    y = np.empty(m)
-    r = np.empty(m)
-    z = np.empty(n)
-    hv = np.empty(3 * n)
-    idx = np.empty(n, np.int64)
+    fits = n <= _NMAX and m <= _MMAX
+    M = scratch(_MN)[:m * n].reshape((m, n)) if fits else np.empty((m, n))
+    y = scratch(_MMAX)[:m] if fits else np.empty(m)
+    r = scratch(_MMAX)[:m] if fits else np.empty(m)
+    z = scratch(_NMAX)[:n] if fits else np.empty(n)
+    hv = scratch(_HV)[:3 * n] if fits else np.empty(3 * n)
+    idx = scratch_int(_NMAX)[:n] if fits else np.empty(n, np.int64)
     for j in range(n):
         x[j] = min(max(0.0, lo[j]), hi[j])
         state[j] = 0
@@ -267,12 +273,15 @@ def _polish(B, tau, lo, hi, x, state, fac):
     B B^T, the system whenever every thruster is free (fac[0]: 1 kept, -1 not
     positive definite): the same numbers as forming it again."""
     nr, n = B.shape
-    free = np.empty(n, np.bool_)
-    xt = x.copy()
-    e = np.empty(nr)
-    G = np.empty((nr, nr))
-    L = np.empty((nr, nr))
-    w = np.empty(nr)
+    fits = n <= _NMAX and nr <= _MMAX
+    free = scratch_bool(_NMAX)[:n] if fits else np.empty(n, np.bool_)
+    xt = scratch(_NMAX)[:n] if fits else np.empty(n)
+    for j in range(n):
+        xt[j] = x[j]
+    e = scratch(_MMAX)[:nr] if fits else np.empty(nr)
+    G = scratch(_RR)[:nr * nr].reshape((nr, nr)) if fits else np.empty((nr, nr))
+    L = scratch(_RR)[:nr * nr].reshape((nr, nr)) if fits else np.empty((nr, nr))
+    w = scratch(_MMAX)[:nr] if fits else np.empty(nr)
     scale = 0.0
     for j in range(n):
         free[j] = state[j] == 0 and lo[j] < x[j] < hi[j]

@@ -264,36 +264,40 @@ def fma(a, b, c):
     return _fma_exact(a, b, c)
 
 
-def _scratch_intrinsic(zero):
-    """``scratch`` (``zero`` False) or ``scratch_zeros`` compiled: a float64 array
-    of n (a literal) in the calling function's stack frame (LLVM's alloca, in the
-    function's entry block), filled with zeros at each call for ``scratch_zeros``;
-    under NUMBA_DISABLE_JIT=1 np.empty / np.zeros."""
+def _scratch_intrinsic(zero, kind="f8"):
+    """``scratch`` (``zero`` False) or ``scratch_zeros`` compiled: an array of n (a
+    literal) of float64 (``kind`` f8), int64 (i8) or bool (b1) in the calling
+    function's stack frame (LLVM's alloca, in the function's entry block), filled
+    with zeros at each call for ``scratch_zeros``; under NUMBA_DISABLE_JIT=1
+    np.empty / np.zeros."""
+    dt = {"f8": np.float64, "i8": np.int64, "b1": np.bool_}[kind]
     from numba import config
     if config.DISABLE_JIT:
-        return (lambda n: np.zeros(n)) if zero else (lambda n: np.empty(n))
+        return (lambda n: np.zeros(n, dt)) if zero else (lambda n: np.empty(n, dt))
     from llvmlite import ir
     from numba import types
     from numba.core import cgutils
     from numba.extending import intrinsic
     from numba.np.arrayobj import make_array, populate_array
 
+    nbt, item = {"f8": (types.float64, 8), "i8": (types.int64, 8), "b1": (types.boolean, 1)}[kind]
+
     @intrinsic
     def scratch(typingctx, n):
         if not isinstance(n, types.IntegerLiteral) or n.literal_value < 1:
             return None   # a size known when compiling, or np.empty
         size = n.literal_value
-        aryty = types.Array(types.float64, 1, "C")
+        aryty = types.Array(nbt, 1, "C")
 
         def codegen(context, builder, signature, args):
-            ptr = cgutils.alloca_once(builder, ir.DoubleType(), size=size)
+            ptr = cgutils.alloca_once(builder, context.get_data_type(nbt), size=size)
             if zero:
-                cgutils.memset(builder, ptr, ir.Constant(ir.IntType(64), 8 * size), 0)
+                cgutils.memset(builder, ptr, ir.Constant(ir.IntType(64), item * size), 0)
             ary = make_array(aryty)(context, builder)
             ip = types.intp
             populate_array(ary, data=ptr, shape=[context.get_constant(ip, size)],
-                           strides=[context.get_constant(ip, 8)],
-                           itemsize=context.get_constant(ip, 8), meminfo=None)
+                           strides=[context.get_constant(ip, item)],
+                           itemsize=context.get_constant(ip, item), meminfo=None)
             return ary._getvalue()
         return aryty(n), codegen
     return scratch
@@ -308,7 +312,8 @@ def scratch(n):
     next: every pass gets the same memory). np.empty of a small array costs
     ~34 ns of allocation and release (measured, numba 0.68); robust_ptnftsmc's
     step made ~140 of them. The values written are the same, so the results are
-    the same to the last bit (tests/test_compiled_loop.py's digests)."""
+    the same to the last bit (tests/test_compiled_loop.py's digests). A size known
+    only when running takes ``scratch(MAX)[:n] if n <= MAX else np.empty(n)``."""
     return np.empty(n)
 
 
@@ -317,6 +322,18 @@ def scratch_zeros(n):
     """``scratch`` filled with zeros: ``np.zeros(n)`` without the heap (the same
     rules)."""
     return np.zeros(n)
+
+
+@made_by(lambda: _scratch_intrinsic(False, "i8"))
+def scratch_int(n):
+    """``scratch`` of int64: ``np.empty(n, np.int64)`` (the same rules)."""
+    return np.empty(n, np.int64)
+
+
+@made_by(lambda: _scratch_intrinsic(False, "b1"))
+def scratch_bool(n):
+    """``scratch`` of bool: ``np.empty(n, np.bool_)`` (the same rules)."""
+    return np.empty(n, np.bool_)
 
 
 @njit(refcounts=False)
