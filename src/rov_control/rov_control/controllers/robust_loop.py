@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from rov_description.kernels import (P_DL, P_DQ, P_M, P_MINV, njit, nu_dot_current, scratch,
-                                     scratch_zeros)
+                                     scratch_int, scratch_zeros)
 from rov_description.thrusters import alloc_kernel
 
 from .robust_kalman import kf_init_n, kf_predict_n, kf_update_n, osc_advance
@@ -438,10 +438,11 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         a_o, b_o, w_o, lo_o, hi_o, _bp = _arr_slots(n)
         A = kv[a_o:a_o + (6 + n) * n].reshape((6 + n, n))
         B = kv[b_o:b_o + 6 * n].reshape((6, n))
-        f = np.empty(n)
+        f = scratch(16)[:n] if n <= 16 else np.empty(n)
+        st = scratch_int(16)[:n] if n <= 16 else np.empty(n, np.int64)
         sc_o, sc_n = _alloc_slot(n)   # the scratch with its kept factorisations
         alloc_kernel(A, B, kv[w_o:w_o + 6], tau, kv[lo_o:lo_o + n], kv[hi_o:hi_o + n], f,
-                     np.empty(n, np.int64), kv[sc_o:sc_o + sc_n], kv[K_TOL], int(kv[K_MAXIT]))
+                     st, kv[sc_o:sc_o + sc_n], kv[K_TOL], int(kv[K_MAXIT]))
         dev = 0.0
         te = scratch(6)
         for i in range(6):
