@@ -47,7 +47,13 @@ speed    one robust run's CPU time by the compiled loop and by the Python
          graph's: every process of it, the launcher/recorder, the fork server
          and the three nodes, from /proc/<pid>/stat over its steady state, sim
          time 5 s to 55 s; start-up and shutdown excluded) and wall to wall per
-         control step, with the load average
+         control step, with the load average; the compiled run's CPU both as
+         the whole ``simulate`` and as its compiled loop alone (the graph's
+         steady state has no start-up either); then where the compiled step's
+         time goes (benchmarks/step_split.py: the reference, the controller
+         and the law's parts, the recording, the actuators, the RK4
+         sub-steps, the sensing) and the bound: the ratio with the law at
+         zero cost
 
 Printed per condition and controller: success (||e_xyz|| <= 0.05 m and the
 geodesic attitude error <= 0.05 rad from T_conv to the end, for >= 10 s:
@@ -540,10 +546,16 @@ def speed(jobs, graph=True, repeat=3, graph_s=60.0, graph_skip=5.0):
     ``graph_rate``). The compiled run is timed ``repeat`` times (median)."""
     from rov_bringup.experiment.record import resolved_gains
     from rov_bringup.experiment.spec import with_overrides
-    from rov_bringup.step import loop
+    from rov_bringup.step import compiled, loop
     from rov_bringup.step.memory import MemoryRows
 
+    here = str(Path(__file__).resolve().parent)
+    if here not in sys.path:
+        sys.path.insert(0, here)
+    import step_split
+
     base, _ = _base()
+    shipped = compiled._run_steps
     out = {}
     for ctrl, step, n in (("robust_ptnftsmc", "compiled", repeat), ("robust_ptnftsmc", "python", 1),
                           ("ptnftsmc", "compiled", repeat)):
@@ -552,15 +564,22 @@ def speed(jobs, graph=True, repeat=3, graph_s=60.0, graph_skip=5.0):
         w0 = time.perf_counter()
         loop.simulate(with_overrides(exp, {"duration": 1.0}), g, step=step)   # warm
         warm = time.perf_counter() - w0
-        cpu, wall = [], []
+        cpu, wall, lcpu = [], [], []
         for _ in range(n):
             mem = MemoryRows(int(exp["duration"] / exp["control_period"]) + 2)
-            t0, w0 = time.process_time(), time.perf_counter()
-            loop.simulate(exp, g, memory=mem, step=step)
-            cpu.append(time.process_time() - t0)
-            wall.append(time.perf_counter() - w0)
+            box = [0.0]   # the CPU inside the compiled loop's calls (step_split.loop_cpu)
+            compiled._run_steps = step_split.loop_cpu(shipped, box)
+            try:
+                t0, w0 = time.process_time(), time.perf_counter()
+                loop.simulate(exp, g, memory=mem, step=step)
+                cpu.append(time.process_time() - t0)
+                wall.append(time.perf_counter() - w0)
+            finally:
+                compiled._run_steps = shipped
+            lcpu.append(box[0])
         out[ctrl, step] = (statistics.median(cpu), statistics.median(wall), mem.digest(),
-                           int(round(exp["duration"] / exp["control_period"])), warm)
+                           int(round(exp["duration"] / exp["control_period"])), warm,
+                           statistics.median(lcpu))
     rc, rp, pc = (out["robust_ptnftsmc", "compiled"], out["robust_ptnftsmc", "python"],
                   out["ptnftsmc", "compiled"])
     print(f"one 60 s run of realistic, CPU: robust_ptnftsmc {rc[0]:.3f} s (compiled loop, "
@@ -585,12 +604,27 @@ def speed(jobs, graph=True, repeat=3, graph_s=60.0, graph_skip=5.0):
               + " us)" + (f"; not in both samples, left out: {', '.join(g['left_out'])}"
                           if g["left_out"] else "")
               + f"; start to end, start-up included: {g['cpu_all_us']:.0f} us of CPU per step")
+        us_cl = rc[5] / rc[3] * 1e6
         print(f"the compiled robust run (this process, warm-up excluded): {us_cc:.1f} us of CPU "
-              f"and {us_c:.1f} us of wall time per control step")
+              f"and {us_c:.1f} us of wall time per control step, the whole simulate "
+              f"(make_cores, the plan, the loop, the rows kept); the loop alone (its calls, "
+              f"the plan in the first step included) {us_cl:.1f} us of CPU")
         print(f"compiled robust run / lockstep graph, steady state: {g['cpu_us'] / us_cc:.0f}x "
-              f"CPU to CPU, {g['wall_us'] / us_c:.0f}x on wall clock (target >= 100x); load "
-              f"average {load0:.1f} before the graph run, {load1:.1f} after (1 min, 2 cores, "
-              f"shared)")
+              f"CPU to CPU ({g['cpu_us'] / us_cl:.0f}x with the compiled loop alone, its "
+              f"steady state as the graph's), {g['wall_us'] / us_c:.0f}x on wall clock "
+              f"(target >= 100x); load average {load0:.1f} before the graph run, {load1:.1f} "
+              f"after (1 min, 2 cores, shared)")
+    # where the compiled step's time goes (benchmarks/step_split.py), and the bound
+    sp = step_split.split("realistic", "robust_ptnftsmc", repeat=repeat, quiet=True)
+    step_split.report(sp, "realistic", "robust_ptnftsmc")
+    if graph:
+        tot = sum(sp["top"].values())
+        zero = tot - sp["top"]["law"]
+        print(f"the bound: with the law at zero cost the compiled loop would take "
+              f"{zero / tot:.0%} of its time, {zero / tot * us_cl:.1f} us of CPU per step: "
+              f"{g['cpu_us'] / (zero / tot * us_cl):.0f}x the lockstep graph CPU to CPU "
+              f"(against {g['cpu_us'] / us_cl:.0f}x with the law); the paper law's compiled "
+              f"run, the whole simulate: {g['cpu_us'] / (pc[0] / pc[3] * 1e6):.0f}x")
 
 
 def main(argv=None):
