@@ -156,7 +156,7 @@ def runs_of(n, controllers, conditions, first=0):
     return runs, metas
 
 
-def conditions_for(parts, rates, latencies, base, plan_reserve=None):
+def conditions_for(parts, rates, latencies, base, plan_reserve=None, gains=None):
     out = []
     amp2 = [2.0 * a for a in base["disturbance"]["amplitude"]]
     if "grid" in parts:
@@ -185,7 +185,11 @@ def conditions_for(parts, rates, latencies, base, plan_reserve=None):
                         {"current": 0.3536}))
         if plan_reserve is not None:   # the plan's reserve other than the shipped one
             for _name, ov, _d in out[-4:]:
-                ov["gains"] = {"feasibility_reserve": plan_reserve}
+                ov["gains"] = {"feasibility_reserve": plan_reserve,
+                               "time_scaling_reserve": plan_reserve}
+    if gains:   # robust_ptnftsmc's gains other than the shipped ones, in every condition
+        for _name, ov, _d in out:
+            ov["gains"] = dict(ov.get("gains", {}), **gains)
     return out
 
 
@@ -648,7 +652,12 @@ def main(argv=None):
                     help="run only these conditions of --parts (comma-separated names as "
                          "printed, e.g. 50Hz_20ms,10Hz_150ms)")
     ap.add_argument("--plan-reserve", type=float, default=None,
-                    help="tcmin: the plan's feasibility_reserve (default: the shipped gain)")
+                    help="tcmin: the plan's reserve, feasibility_reserve and "
+                         "time_scaling_reserve (default: the shipped gains)")
+    ap.add_argument("--gains", metavar="NAME=VALUE,...",
+                    help="robust_ptnftsmc's gains other than the shipped ones, in every "
+                         "condition (with --controllers robust_ptnftsmc; values as YAML, "
+                         "e.g. time_scaling=none,time_scaling_share=0.8)")
     ap.add_argument("--verbose", action="store_true", help="one line per run on stderr")
     ap.add_argument("--no-graph", action="store_true", help="speed: skip the lockstep graph run")
     ap.add_argument("--out", help="keep the runs' results here (default: a temporary folder)")
@@ -664,6 +673,15 @@ def main(argv=None):
         ap.error("--runs and --jobs must be >= 1")
     if a.plan_reserve is not None and not 0.0 <= a.plan_reserve < 1.0:
         ap.error(f"--plan-reserve = {a.plan_reserve}: must be in [0, 1)")
+    gains = {}
+    for item in (a.gains.split(",") if a.gains else []):
+        k, eq, v = item.partition("=")
+        if not eq or not k:
+            ap.error(f"--gains: '{item}' must be NAME=VALUE")
+        import yaml
+        gains[k.strip()] = yaml.safe_load(v)
+    if gains and set(a.controllers.split(",")) != {"robust_ptnftsmc"}:
+        ap.error("--gains: robust_ptnftsmc's gains: use it with --controllers robust_ptnftsmc")
     from rov_bringup.analysis.montecarlo import STAY_S
     from rov_bringup.batch.driver import run_batch
     from rov_description import load_vehicle
@@ -674,7 +692,8 @@ def main(argv=None):
     f_max = float(ThrusterModel(load_vehicle(base["vehicle"]),
                                 voltage=base["actuators"]["voltage"] or None).f_max[0])
     conds = conditions_for(parts, [float(x) for x in a.rates.split(",")],
-                           [float(x) for x in a.latencies.split(",")], base, a.plan_reserve)
+                           [float(x) for x in a.latencies.split(",")], base, a.plan_reserve,
+                           gains)
     if a.only:
         names = a.only.split(",")
         unknown = sorted(set(names) - {c[0] for c in conds})

@@ -55,13 +55,18 @@ def test_tc_margin_plans_at_a_multiple_of_the_smallest_feasible_tc():
 
 
 def test_smallest_feasible_tc_on_the_thrust_envelope():
-    """With envelope 'thrusters' the smallest feasible Tc is the one whose profile
-    asks at most (1 - feasibility_reserve) of a thruster's limit: at tc_min the
+    """With envelope 'thrusters' the smallest feasible profile is the one that
+    asks at most (1 - the reserve) of a thruster's limit (time_scaling_reserve with
+    the profile's clock on, feasibility_reserve with it off): at tc_min the
     estimated peak share is within 3 % below that, and 10 % shorter exceeds it;
     it grows with the error."""
-    ctrl = make()
+    for scaling, reserve in (("envelope", "time_scaling_reserve"), ("none", "feasibility_reserve")):
+        ctrl = make(time_scaling=scaling)
+        _check_the_cap(ctrl, 1.0 - ctrl.params[reserve])
+
+
+def _check_the_cap(ctrl, cap):
     ref = Reference(np.zeros(6), np.zeros(6), np.zeros(6))
-    cap = 1.0 - ctrl.params["feasibility_reserve"]
     prev = 0.0
     for d in (1.0, 3.0, 8.0):
         xi, xi_dot, parts = ctrl._errors(meas_of([d, 0.5 * d, 0.2 * d, 0.3, -0.2, 0.5],

@@ -140,6 +140,10 @@ robust_ptnftsmc:
     plan_wave_phase: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     predictor: model
     damping_feedforward: planned
+    time_scaling: envelope
+    time_scaling_share: 0.8
+    time_scaling_budget: 0.1
+    time_scaling_reserve: 0.15
     envelope: thrusters
     thruster_voltage: 0.0
     feasibility_reserve: 0.3

@@ -43,17 +43,22 @@ ETA_MIN = 0.2
 _names = ("TC", "TC_MARGIN", "POLICY", "RHO", "DBAR_F", "DBAR_M", "ETAK", "H", "TA", "LEAD",
           "AGE", "LAT", "PRED_MODEL", "BLEND", "TV", "CUR", "RESERVE", "SW",
           "PHI0", "THR", "NTHR", "TOL", "MAXIT", "NMTT", "NMTR", "NMRT", "NMRR", "QG", "SG0",
-          "GMIN", "GMAXE", "HAS_VC", "VC", "VC1", "VC2", "GP", "DPLAN")
+          "GMIN", "GMAXE", "HAS_VC", "VC", "VC1", "VC2", "GP", "DPLAN", "TS", "TS_SHARE",
+          "TS_BUDGET")
 (K_TC, K_TC_MARGIN, K_POLICY, K_RHO, K_DBAR_F, K_DBAR_M, K_ETAK, K_H, K_TA, K_LEAD, K_AGE,
  K_LAT, K_PRED_MODEL, K_BLEND, K_TV, K_CUR, K_RESERVE, K_SW, K_PHI0, K_THR,
  K_NTHR, K_TOL, K_MAXIT, K_NMTT, K_NMTR, K_NMRT, K_NMRR, K_QG, K_SG0, K_GMIN,
- K_GMAXE, K_HAS_VC, K_VC, _K_VC1, _K_VC2, K_GP, K_DPLAN) = range(len(_names))
+ K_GMAXE, K_HAS_VC, K_VC, _K_VC1, _K_VC2, K_GP, K_DPLAN, K_TS, K_TS_SHARE,
+ K_TS_BUDGET) = range(len(_names))
 #: K_HAS_VC: whether the model has a water current, K_VC.. + 3 its NED velocity (m/s):
 #: the predictor and the feed-forward use the relative-velocity model (kernels.nu_dot_current);
 #: K_GP: whether the translations estimate their control effectiveness (1) or take the
 #: model's mass as is (0; robust_ptnftsmc.effectiveness_on); K_DPLAN: whether the law's
 #: feed-forward takes the damping at the plan's velocity (1) or at the predicted one (0;
-#: the gain damping_feedforward, robust_loop)
+#: the gain damping_feedforward, robust_loop); K_TS: whether the profile runs on its own
+#: clock, slowed near the envelope (1; the gain time_scaling, robust_clock._clock) or on
+#: the run's time (0), K_TS_SHARE the share of a thruster's limit above which it slows,
+#: K_TS_BUDGET the time it may lose, as a share of the profile's duration
 _o = len(_names)
 #: per DOF (6 each), after the surface, reaching and layer gains: K_QB the Kalman
 #: filter's disturbance random-walk intensity, K_SX / K_SV the odometry's noise std
@@ -110,9 +115,16 @@ def _alloc_slot(n):
 
 # ---- slots of ls (float64): the law's state -----------------------------------------------
 _snames = ("PLANNED", "T0", "T", "TV_PLAN", "TCMIN", "TIME", "HAS_TLAST", "TLAST", "NSTEPS",
-           "NBOUNDED", "NNONFINITE", "HAS_F", "HAS_TM", "TM_LAST", "TREL", "HN", "HCAP", "ACTED")
+           "NBOUNDED", "NNONFINITE", "HAS_F", "HAS_TM", "TM_LAST", "TREL", "HN", "HCAP", "ACTED",
+           "TP", "TAU", "SD", "SDD", "TAU_T", "USHARE", "LOST")
 (S_PLANNED, S_T0, S_T, S_TV_PLAN, S_TCMIN, S_TIME, S_HAS_TLAST, S_TLAST, S_NSTEPS, S_NBOUNDED,
- S_NNONFINITE, S_HAS_F, S_HAS_TM, S_TM_LAST, S_TREL, S_HN, S_HCAP, S_ACTED) = range(len(_snames))
+ S_NNONFINITE, S_HAS_F, S_HAS_TM, S_TM_LAST, S_TREL, S_HN, S_HCAP, S_ACTED,
+ S_TP, S_TAU, S_SD, S_SDD, S_TAU_T, S_USHARE, S_LOST) = range(len(_snames))
+#: S_T the predefined time the plan promises (plan.tc), S_TP the profile's duration on
+#: its own clock (S_T without time scaling), S_TAU that clock, S_SD / S_SDD its rate and
+#: acceleration, S_TAU_T the run's time at its last update, S_USHARE the largest share of
+#: a thruster's limit the last command asked, S_LOST the time the clock may lose
+#: (robust_clock._clock)
 _o = len(_snames)
 #: S_BD the Kalman filter's disturbance b = [NED (m/s^2); body (rad/s^2)], S_DHAT
 #: the wrench it gives (M [R^T b_NED; beta], bounded), S_TAUA the thrusters' lag state

@@ -27,9 +27,11 @@ from .robust_kernel import (H_W, K_AGE, K_BLEND, K_DBAR_F, K_DBAR_M, K_DLIM, K_D
                             S_HCAP, S_HIST, S_HN, S_KP, S_KP6, S_NBOUNDED, S_NNONFINITE,
                             S_NSTEPS, S_OSC, S_PF, S_PHI, S_PLANNED, S_QF, S_REACH, S_SIGMA,
                             S_T, S_T0, S_TAUA, S_TCMIN, S_TIME, S_TLAST, S_TM_LAST, S_TREL,
-                            S_TV_PLAN, S_V, S_VF, S_WF, errors, nu_dot_cmd, profile, _G_inv,
+                            S_TV_PLAN, S_V, S_VF, S_WF, K_TS, K_TS_BUDGET, S_LOST,
+                            S_SD, S_SDD, S_TAU, S_TAU_T, S_TP, S_USHARE, errors, nu_dot_cmd, profile, _G_inv,
                             _M6, _alloc_slot, _arr_slots, _m3, _mT3, _n_of, _quat_R, _quat_mul, _rotvec_quat)
-from .robust_plan import tc_min
+from .robust_clock import U_DECAY, _clock, _profile_duration
+from .robust_plan import _side, tc_min
 from .robust_predict import _applied_mean, _predict
 
 # ---- what robust_step answers (and law_rows: R_BOUNDED is R_OK with the bound acting) -------
@@ -305,6 +307,8 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     if ls[S_PLANNED] == 0.0:
         tc = kv[K_TC]
         tcm = tc_min(xi, xi_dot, pa, P, kv)
+        if kv[K_TS] != 0.0:   # the smallest feasible promise: the profile's, and the loss
+            tcm *= 1.0 + kv[K_TS_BUDGET]
         ls[S_TCMIN] = tcm
         want = kv[K_TC_MARGIN] * tcm
         if tc < want:
@@ -316,15 +320,28 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         ls[S_PLANNED] = 1.0
         ls[S_T0] = ls[S_TIME]
         ls[S_T] = T
-        ls[S_TV_PLAN] = min(T, kv[K_TV])
+        Tp = T
+        if kv[K_TS] != 0.0:   # the profile ends early enough that its clock may lose
+            Tp = _profile_duration(tc, T, kv[K_TC_MARGIN] * ls[S_TCMIN] / (1.0 + kv[K_TS_BUDGET]))
+            ls[S_LOST] = T - Tp
+            ls[S_TAU], ls[S_SD], ls[S_SDD], ls[S_TAU_T], ls[S_USHARE] = 0.0, 1.0, 0.0, 0.0, 0.0
+        ls[S_TP] = Tp
+        ls[S_TV_PLAN] = min(Tp, kv[K_TV])
         for j in range(6):
             ls[S_A + j] = xi[j]
             ls[S_V + j] = xi_dot[j]
     t_rel = ls[S_TIME] - ls[S_T0]
-    T, Tv, w = ls[S_T], ls[S_TV_PLAN], kv[K_BLEND]
+    T, Tv, w = ls[S_TP], ls[S_TV_PLAN], kv[K_BLEND]
+    scaled = kv[K_TS] != 0.0
+    tau_p, sd, sdd = t_rel, 1.0, 0.0
+    if scaled:
+        tau_p, sd, sdd = _clock(ls, kv, t_rel, h, T)
     delta, delta_dot, sigma, xs_dd = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
     for j in range(6):
-        xs, xs_d, xs_dd[j] = profile(ls[S_A + j], ls[S_V + j], T, Tv, t_rel, w)
+        xs, xs_d, xs_dd[j] = profile(ls[S_A + j], ls[S_V + j], T, Tv, tau_p, w)
+        if scaled:   # xi*(tau(t)): d/dt = xi*' s_dot, d2/dt2 = xi*'' s_dot^2 + xi*' s_ddot
+            xs_dd[j] = xs_dd[j] * sd * sd + xs_d * sdd
+            xs_d = xs_d * sd
         delta[j] = xi[j] - xs
         delta_dot[j] = xi_dot[j] - xs_d
         sigma[j] = delta_dot[j] + kv[K_LAM + j] * delta[j]
@@ -458,6 +475,11 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
             acted = True
             for i in range(6):
                 tau[i] = te[i]
+        if kv[K_TS] != 0.0:   # the largest share of a limit asked, for the clock
+            u = 1.0 if acted else 0.0
+            for i in range(n):
+                u = max(u, _side(f[i], kv[hi_o + i], 1.0), _side(f[i], kv[lo_o + i], -1.0))
+            ls[S_USHARE] = max(u, ls[S_USHARE] - U_DECAY * dt)
     else:
         for j in range(6):
             lim = kv[K_TLIM + j]
@@ -465,6 +487,12 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
             if v != tau_raw[j]:
                 acted = True
             tau[j] = v
+        if kv[K_TS] != 0.0:
+            u = 1.0 if acted else 0.0
+            for j in range(6):
+                if kv[K_TLIM + j] > 0.0:
+                    u = max(u, abs(tau[j]) / kv[K_TLIM + j])
+            ls[S_USHARE] = max(u, ls[S_USHARE] - U_DECAY * dt)
     if not pred_model:
         for j in range(3):
             apv[j] = a_cmd[j]

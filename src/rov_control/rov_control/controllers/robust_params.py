@@ -151,6 +151,28 @@ PARAMS = {
                                  "'estimated' = at the predicted estimate's (cancelled "
                                  "with the model's; docs)", kind="str",
                                  choices=("planned", "estimated")),
+    "time_scaling": Param("envelope", "the profile's clock: 'envelope' = its own clock, "
+                          "slowed when the law's allocation asks more than "
+                          "time_scaling_share of a thruster's limit and made up when there "
+                          "is room, the loss bounded by time_scaling_budget so the profile "
+                          "still ends by the planned Tc (online time scaling, Hollerbach "
+                          "1984, Dahl & Nielsen 1990; robust_clock._clock), the plan sized "
+                          "with time_scaling_reserve; 'none' = the run's time, the plan "
+                          "with feasibility_reserve", kind="str", choices=("envelope", "none")),
+    "time_scaling_share": Param(0.8, "the share of a thruster's limit (of tau_limit with "
+                                "envelope 'box') above which the profile's clock slows: "
+                                "the commands' peak, held (robust_clock.U_DECAY), so it "
+                                "leaves room for a step's spike on the odometry's noise "
+                                "(0.1-0.2 of a limit at 10 Hz / 150 ms; 0.8, 0.85 and 0.9 "
+                                "measured, docs)",
+                                lo=0.0, lo_open=True, hi=1.0),
+    "time_scaling_budget": Param(0.1, "b: the time the profile's clock may lose, as a share "
+                                 "of the smallest profile that fits: planned at the smallest "
+                                 "feasible Tc the profile lasts Tc / (1 + b)", lo=0.0, hi=1.0),
+    "time_scaling_reserve": Param(0.15, "feasibility_reserve with time_scaling 'envelope': "
+                                  "the share of each thruster's limit the plan keeps free "
+                                  "when the clock can slow the profile", lo=0.0, hi=1.0,
+                                  hi_open=True),
     "envelope": Param("thrusters", "the output bound and the feasibility test: "
                       "'thrusters' = the vehicle's thrust envelope (the wrench is "
                       "projected onto what the eight thrusters can give, through "

@@ -15,17 +15,15 @@ converted once per step with the bounded map T^-1, so3.py):
     omega_e = omega - R_e^T omega_d,  e_q_dot = G(q_e) omega_e
     xi = [e_p; e_q],  xi_dot = [e_p_dot; e_q_dot]
 
-Predefined time with bounded inputs (instead of the paper's reaching law on
-s(e, e_dot), whose time bound needs unbounded inputs): at the first step
-(after ``reset``) an error profile xi*(t) is planned per coordinate from the
-measured (xi, xi_dot, xi_ddot = 0) to (0, 0, 0) at t = T (``_profile_eval``:
-the velocity error decays monotonically over min(T, velocity_horizon), the
-position error follows a quintic blended with a quartic over T,
-``profile_end_blend``), T = max(Tc, tc_margin x tc_min), tc_min the
-smallest T the thrust envelope allows (``min_feasible_tc``) (``tc_policy``:
-'stretch' uses it and reports it, 'error' raises InfeasibleTcError at that
-first step when Tc < tc_min). The law then keeps the deviation
-delta = xi - xi* on a sliding surface:
+Predefined time with bounded inputs (instead of the paper's reaching law on s(e, e_dot),
+whose time bound needs unbounded inputs): at the first step (after ``reset``) an error
+profile xi*(t) is planned per coordinate from the measured (xi, xi_dot, xi_ddot = 0) to
+(0, 0, 0) at t = T (``_profile_eval``: the velocity error decays monotonically over min(T,
+velocity_horizon), the position error follows a quintic blended with a quartic over T,
+``profile_end_blend``), T = max(Tc, tc_margin x tc_min), tc_min the smallest T the thrust
+envelope allows (``min_feasible_tc``) (``tc_policy``: 'stretch' uses it and reports it,
+'error' raises InfeasibleTcError at that first step when Tc < tc_min). The law then keeps
+the deviation delta = xi - xi* on a sliding surface:
 
     sigma = delta_dot + Lambda delta                                  (sliding variable)
     xi_ddot_cmd = xi*_ddot - Lambda delta_dot - k sigma - K sat(sigma / phi)
@@ -54,54 +52,53 @@ core, counted; the Kalman filter restarts).
 The sampled, delayed loop (docs/controllers.md, "The loop a real vehicle
 gives"; outside the proof, measured):
 
-* The run gives the loop: ``gains_from_run`` fills control_period (the
-  odometry period), latency (the sample's age at the step), the thrusters'
-  lag and voltage, the odometry's noise, the waves' frequency and the water
-  current from the experiment, unless it sets them.
+* The run gives the loop: ``gains_from_run`` fills control_period (the odometry period),
+  latency (the sample's age at the step), the thrusters' lag and voltage, the odometry's
+  noise, the waves' frequency and the water current from the experiment, unless it sets
+  them.
 * State predictor (Smith 1957; for nonlinear plants Kravaris & Wright 1989, AIChE J.
-  35(9), and Krstic 2009, "Delay Compensation for Nonlinear, Adaptive, and PDE
-  Systems"): the Kalman filter runs at the sample's time t - latency with the wrench
-  the thrusters gave then (the commands sent, through their first-order lag); the
-  state is then carried to t + control_period/2 by the nominal model of eq. (2) with
-  d_hat and its wave oscillators carried over the horizon, driven by the commands
-  already sent (``robust_predict._predict``); the errors are formed there and the
-  reference taken at the same time. With a water current (gain water_current) the
-  model is the relative-velocity one, damping and added-mass Coriolis on nu - nu_c
-  (Fossen 2011 sec. 10.3, ``kernels.nu_dot_current``, the plant's own form), in the
-  predictor and in the feed-forward n(nu).
+  35(9), and Krstic 2009, "Delay Compensation for Nonlinear, Adaptive, and PDE Systems"):
+  the Kalman filter runs at the sample's time t - latency with the wrench the thrusters
+  gave then (the commands sent, through their first-order lag); the state is then carried
+  to t + control_period/2 by the nominal model of eq. (2) with d_hat and its wave
+  oscillators carried over the horizon, driven by the commands already sent
+  (``robust_predict._predict``); the errors are formed there and the reference taken at
+  the same time. With a water current (gain water_current) the model is the relative-
+  velocity one, damping and added-mass Coriolis on nu - nu_c (Fossen 2011 sec. 10.3,
+  ``kernels.nu_dot_current``, the plant's own form), in the predictor and in the feed-
+  forward n(nu).
 * The feed-forward's damping at the plan's velocity (robust_loop._damping_at_plan).
-* Discrete-time reaching (Gao, Wang & Homaifa 1995, IEEE TIE 42(2); Su,
-  Drakunov & Ozguner 2000, IEEE TAC 45(3)): the boundary layer is at least
-  K h / (1 - k h), the band of the discrete reaching law for period h, so the
-  in-layer gain stays below 1/h; the law compensates the disturbance
-  predicted at the step's time + h/2 from the filter's estimate at the sample
-  (Su et al.'s O(h^2) layer rests on compensating the disturbance with its
-  estimate; prediction of the disturbance over the delay: Lechappe, Moulay,
-  Plestan, Glumineau & Chriette 2015, "New predictive scheme for the control
-  of LTI systems with input delay and unknown disturbances", Automatica 52).
-* The translational gains scaled to the delay (``delay_scale``; Skogestad
-  2003's tau_c = theta): lambda_p and the in-layer gain sigma_gain_p +
-  layer_gain_p each at most 1 / theta, theta = latency + control_period/2 + the
-  thrusters' lag, from the run's loop (and set_loop's). The predictor removes
-  the delay for the nominal model only; a model error's share of the response
-  passes through theta (measured: a 1.2-1.4 Hz surge/heave/pitch limit cycle
-  at 10 Hz / 150 ms with the plant 23-30 % lighter than the model).
-* One Kalman filter per DOF over position, velocity, the lumped
-  disturbance, the control effectiveness and the waves' oscillator, on the
-  delayed samples at their own times, its noise from the run's sensing
-  (robust_kalman.py: the model, the discretisation and the sources). The
-  translations' effectiveness (their mass error, per NED axis) is estimated
-  where the delay scales their gains (``effectiveness_on``), the rotations'
-  always (Ljung 1979; Simon 2006 ch. 13.4).
+* The profile on its own clock (``time_scaling``; online time scaling, Hollerbach 1984,
+  Dahl & Nielsen 1990; robust_clock._clock): slowed near the thrusters' limits, its
+  loss bounded so the profile ends by the promised Tc (docs: what "predefined" means).
+* Discrete-time reaching (Gao, Wang & Homaifa 1995, IEEE TIE 42(2); Su, Drakunov & Ozguner
+  2000, IEEE TAC 45(3)): the boundary layer is at least K h / (1 - k h), the band of the
+  discrete reaching law for period h, so the in-layer gain stays below 1/h; the law
+  compensates the disturbance predicted at the step's time + h/2 from the filter's
+  estimate at the sample (Su et al.'s O(h^2) layer rests on compensating the disturbance
+  with its estimate; prediction of the disturbance over the delay: Lechappe, Moulay,
+  Plestan, Glumineau & Chriette 2015, "New predictive scheme for the control of LTI
+  systems with input delay and unknown disturbances", Automatica 52).
+* The translational gains scaled to the delay (``delay_scale``; Skogestad 2003's tau_c =
+  theta): lambda_p and the in-layer gain sigma_gain_p + layer_gain_p each at most 1 /
+  theta, theta = latency + control_period/2 + the thrusters' lag, from the run's loop (and
+  set_loop's). The predictor removes the delay for the nominal model only; a model error's
+  share of the response passes through theta (measured: a 1.2-1.4 Hz surge/heave/pitch
+  limit cycle at 10 Hz / 150 ms with the plant 23-30 % lighter than the model).
+* One Kalman filter per DOF over position, velocity, the lumped disturbance, the control
+  effectiveness and the waves' oscillator, on the delayed samples at their own times, its
+  noise from the run's sensing (robust_kalman.py: the model, the discretisation and the
+  sources). The translations' effectiveness (their mass error, per NED axis) is estimated
+  where the delay scales their gains (``effectiveness_on``), the rotations' always (Ljung
+  1979; Simon 2006 ch. 13.4).
 
 State row extras (opt-in, ``ControllerCore(extra_state=True)``): STATE_EXTRA =
 plan.tc, plan.tc_min, plan.t, d_hat.<dof> (``state_extra``).
 
-The law is one compiled function (robust_loop.robust_step) over two float
-arrays: ``_kv`` (the gains and the thrusters' matrices, built by ``_apply``)
-and ``law_state`` (what the law remembers: the plan, the
-Kalman filter, the commands sent). ``compute`` calls it for a caller that has a
-Measurement; ControllerCore and the batch engine's compiled loop call it
+The law is one compiled function (robust_loop.robust_step) over two float arrays: ``_kv``
+(the gains and the thrusters' matrices, built by ``_apply``) and ``law_state`` (what the
+law remembers: the plan, the Kalman filter, the commands sent). ``compute`` calls it for a
+caller that has a Measurement; ControllerCore and the batch engine's compiled loop call it
 through rov_control.step.control_step on the same arrays.
 
 Interface notes (for the core): the plugin needs the time between steps; it
@@ -306,7 +303,10 @@ class RobustPTNFTSMC(Controller):
             kv[rk.K_DW:rk.K_DW + 6] = (np.asarray(p["plan_wrench_bound"], float)
                                        + np.abs(np.asarray(p["plan_wrench_constant"], float) + wconst)
                                        + np.where(still, 0.0, wamp))
-        kv[rk.K_RESERVE] = p["feasibility_reserve"]
+        on = p["time_scaling"] == "envelope"   # the profile's clock (robust_clock)
+        kv[rk.K_TS], kv[rk.K_TS_SHARE] = float(on), p["time_scaling_share"]
+        kv[rk.K_TS_BUDGET] = p["time_scaling_budget"] if on else 0.0
+        kv[rk.K_RESERVE] = p["time_scaling_reserve"] if on else p["feasibility_reserve"]
         kv[rk.K_SW] = (rk.SW_SIGN, rk.SW_SAT, rk.SW_TANH)[SWITCHING.index(p["switching"])]
         kv[rk.K_PHI0] = p["boundary_layer"]
         # ||M^-1|| blocks (spectral norms) for the robust gain
@@ -542,15 +542,15 @@ class RobustPTNFTSMC(Controller):
                    "the reference alone exceeds the thrust envelope"))
 
     def min_feasible_tc(self, meas, ref) -> float:
-        """The smallest T (s) for which the error profile planned from this
-        measured error fits the envelope with the feasibility reserve (every
-        thruster within (1 - feasibility_reserve) of its limit; with envelope
-        'box', the per-axis demand within (1 - feasibility_reserve) tau_limit); inf
-        if the reference alone (T -> inf) does not fit. Estimated on a log grid
-        of T from 0.05 s to 2000 s (48 points), then refined by bisection to 1 %
-        (robust_plan.tc_min)."""
-        xi, xi_dot, pa = self._errors(meas, ref)
-        return float(rp.tc_min(xi, xi_dot, pa, self.model.P, self._kv))
+        """The smallest Tc (s) the plan would promise from this measured error: the
+        smallest profile within the reserve (every thruster within 1 - the reserve of
+        its limit, time_scaling_reserve with the profile's clock, else
+        feasibility_reserve; with envelope 'box' the per-axis demand within that share
+        of tau_limit), times 1 + time_scaling_budget with the clock; inf if the
+        reference alone (T -> inf) does not fit (robust_plan.tc_min: a log grid of T
+        from 0.05 s to 2000 s, then bisection to 1 %)."""
+        (xi, xi_dot, pa), kv = self._errors(meas, ref), self._kv
+        return float(rp.tc_min(xi, xi_dot, pa, self.model.P, kv) * (1.0 + kv[rk.K_TS_BUDGET]))
 
     def _errors(self, meas, ref):
         """(xi, xi_dot, parts) of a sample, the pose carried kinematically by the
