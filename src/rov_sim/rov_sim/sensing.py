@@ -237,7 +237,7 @@ class OdometrySensor:
         that is available now, (stamp_ns, x_measured), or None (``sense``)."""
         t_ns = int(t_ns)
         ss = self.ss
-        if t_ns < ss[S_NEXT] and (ss[S_COUNT] == 0 or self.qavail[ss[S_HEAD]] > t_ns):
+        if not _due(t_ns, ss, self.qavail):
             return None   # no sampling instant, nothing due: what sense would answer
         z = _NO_NORMALS
         if t_ns == ss[S_NEXT]:
@@ -298,6 +298,20 @@ def measure_into(x, z, std, bias, m):
         n = math.sqrt(quat_norm2(m, 3))
         for j in range(4):
             m[3 + j] = m[3 + j] / n
+
+
+@njit(inline="always")
+def due(t, ss, qavail):
+    """Whether ``sense`` at t (ns) has anything to do: a sampling instant reached, or a
+    measurement in the delay line available by t. Otherwise it changes nothing and
+    delivers nothing, so its callers skip it (rov_sim.step.sim_step, compiled;
+    OdometrySensor.sample, through ``_due``, the same definition in Python)."""
+    return t >= ss[S_NEXT] or (ss[S_COUNT] > 0 and qavail[ss[S_HEAD]] <= t)
+
+
+#: ``due`` as plain Python for OdometrySensor.sample (a dispatcher call would cost more
+#: than the test; with NUMBA_DISABLE_JIT ``due`` is the function itself)
+_due = getattr(due, "py_func", due)
 
 
 @njit(refcounts=False)

@@ -48,7 +48,7 @@ from rov_description.kernels import clip_box, njit
 
 from .actuators import forces_command, thrusters_advance_steps, thrusters_command
 from .plant import _rk4_steps
-from .sensing import S_COUNT, S_HEAD, S_NEXT, S_OVER, sense
+from .sensing import S_OVER, due, sense
 
 # ---- slots of si (int64) ---------------------------------------------------------------
 (SI_T0NS, SI_FORCES, SI_NSUB, SI_STEPNS, SI_ACT, SI_SENSOR, SI_SUBSTEP, SI_SAT, SI_DIST_ON,
@@ -130,9 +130,7 @@ def sim_step(u, si, sf, P, x, tmax, dist, cur, wk, A, B, wts, lo, hi, fcmd, f, f
             return DIVERGED
         if si[SI_SENSOR] != 0:
             ts = si[SI_T0NS] + (i + 1) * si[SI_STEPNS]
-            # no sampling instant and nothing due at ts: sense would change nothing and
-            # answer no measurement (OdometrySensor.sample's test), so it is not called
-            if ts >= ss[S_NEXT] or (ss[S_COUNT] > 0 and qavail[ss[S_HEAD]] <= ts):
+            if due(ts, ss, qavail):   # else sense would change nothing
                 sense(ts, x, ss, Z, sb[0], sb[1], qavail, qstamp, qmeas, meas)
                 if ss[S_OVER] != 0:
                     return SENSING_OVERFLOW
