@@ -294,7 +294,9 @@ class PilotInverse:
         80 N of heave the weights then buy, and 1e308 as a LinAlgError; scaled,
         either is the saturated surge of a 3x command, with no heave
         (tests/test_ardusub_mixer.py::test_an_absurd_finite_command_is_the_saturated_one)."""
-        over = float(np.max(np.abs(tau) / self._reach)) / REACH_SCALE
+        r = self._reach
+        # an axis with no reach (none on this frame) cannot scale the command: left out
+        over = float(np.max(np.abs(tau[r > 0.0]) / r[r > 0.0], initial=0.0)) / REACH_SCALE
         return tau / over if over > 1.0 else tau
 
     def solve_reference(self, tau):
