@@ -7,6 +7,7 @@ connect_problem); the failure table of docs/interfaces.md lists each case."""
 from __future__ import annotations
 
 import os
+import socket
 import subprocess
 import sys
 import threading
@@ -115,6 +116,165 @@ def test_time_boot_ms_jumping_a_day_forward_then_back_fails_safe_to_neutral(pair
     assert wait_for(lambda: p.link.rules.state == "failsafe", 2.0), p.link.rules.events[-5:]
     assert wait_for(lambda: p.link.status()["override"][:6] == [1500] * 6, 0.5)
     assert wait_for(lambda: not p.double.armed, 2.0)
+
+
+# ---- the UDP link: other senders on the driver's port ------------------------------------
+
+
+def _datagrams():
+    """Malformed and foreign datagrams: random bytes, a truncated heartbeat, a bad CRC,
+    a MAVLink 1 frame, a 60 kB datagram of start markers, bad incompat flags, a wrong
+    length, and a valid heartbeat of another system (a ground station)."""
+    import random
+
+    from pymavlink.dialects.v20 import ardupilotmega as mav
+
+    enc = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    hb = bytes(enc.heartbeat_encode(12, 3, 0x81, 19, 4).pack(enc))
+    gcs = mav.MAVLink(None, srcSystem=200, srcComponent=190)
+    other = bytes(gcs.heartbeat_encode(6, 8, 0, 0, 4).pack(gcs))
+    rng = random.Random(7)
+    out = []
+    for i in range(400):
+        k = i % 8
+        if k == 0:
+            b = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 300)))
+        elif k == 1:
+            b = hb[:rng.randrange(1, len(hb))]
+        elif k == 2:
+            b = hb[:-1] + bytes([hb[-1] ^ 0xFF])
+        elif k == 3:
+            b = bytes([0xFE, 9, 0, 1, 1, 0]) + bytes(9) + b"\x00\x00"
+        elif k == 4:
+            b = bytes([0xFD]) * 60000
+        elif k == 5:
+            b = hb[:2] + b"\xff" + hb[3:]
+        elif k == 6:
+            b = hb[:1] + b"\xff" + hb[2:]
+        else:
+            b = other
+        out.append(b)
+    return out
+
+
+def _link_port(p):
+    return p.link.conn.port.getsockname()[1]
+
+
+def test_datagrams_from_many_new_addresses_never_stop_the_link(pair):
+    """Armed and driving, 400 malformed or foreign datagrams, each from a new address:
+    pymavlink's UDP server added each address to the set its sending thread was
+    iterating, and the send raised "Set changed size during iteration" out of
+    set_wrench (in the driver: the ROS callback, which stopped the node) or the send
+    thread. Now the link drives on: both threads alive, still armed, every command
+    taken, nothing of it parsed as the vehicle's."""
+    p = pair().armed()
+    errors = []
+    stop = threading.Event()
+
+    def feed():
+        while not stop.is_set():
+            try:
+                p.link.set_wrench([10.0, 0, 0, 0, 0, 0])
+            except Exception as exc:  # noqa: BLE001
+                errors.append(repr(exc))
+            time.sleep(0.005)
+    th = threading.Thread(target=feed, daemon=True)
+    th.start()
+    port = _link_port(p)
+    try:
+        for b in _datagrams():
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.sendto(b, ("127.0.0.1", port))
+            s.close()
+            time.sleep(0.002)
+        time.sleep(0.5)
+    finally:
+        stop.set()
+        th.join(timeout=5.0)
+    assert not errors, errors[:3]
+    assert all(t.is_alive() for t in p.link._threads), p.link.counts
+    assert p.link.rules.state == "armed", p.link.rules.events[-5:]
+    assert p.double.armed
+    assert p.link.counts["bad_data"] > 0, p.link.counts
+    assert p.link.counts.get("send_exception", 0) == 0, p.link.counts
+
+
+def test_a_stray_sender_on_the_drivers_port_gets_no_override(pair):
+    """One datagram from another address (a ground station, a second vehicle, anything
+    sending to 14550) and pymavlink's UDP server sent it every override, heartbeat and
+    command after it: 51 overrides in a second. Now the driver sends only to the
+    address the vehicle speaks from."""
+    from pymavlink.dialects.v20 import ardupilotmega as mav
+
+    p = pair().armed().feed([10.0, 0, 0, 0, 0, 0])
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    s.settimeout(0.1)
+    try:
+        s.sendto(b"hello", ("127.0.0.1", _link_port(p)))
+        parser = mav.MAVLink(None)
+        got = []
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:
+            try:
+                data = s.recv(65535)
+            except socket.timeout:
+                continue
+            got += [m.get_type() for m in parser.parse_buffer(data) or ()]
+    finally:
+        s.close()
+    assert got == [], got[:10]
+    assert p.link.rules.state == "armed", p.link.rules.events[-5:]
+    assert p.double.overrides_taken > 0
+
+
+def test_a_second_vehicle_with_the_same_sysid_fails_safe_and_arming_is_refused(pair):
+    """A second vehicle at ArduSub's default sysid 1 sending to the driver's port (two
+    BlueROV2s on one network): both were sent every override and the arm command, and
+    their two streams were taken as one vehicle. Now two addresses speaking as the
+    vehicle fail safe (neutral and disarm to both) and arming is refused, naming them."""
+    from ardusub_double import ArduSubDouble
+
+    p = pair().armed().feed([10.0, 0, 0, 0, 0, 0])
+    port = _link_port(p)
+    d2 = ArduSubDouble(f"udpout:127.0.0.1:{port}", boot_time=5000.0).start()
+    try:
+        assert wait_for(lambda: p.link.rules.state == "failsafe", 4.0), p.link.rules.events[-5:]
+        assert "addresses" in p.link.rules.reason, p.link.rules.reason
+        assert wait_for(lambda: not p.double.armed and p.double.all_motors_neutral(), 3.0)
+        assert not d2.armed and d2.all_motors_neutral()
+        ok, text = p.link.arm(timeout=1.0)
+        assert not ok
+        assert "2 addresses" in text and "arming refused" in text, text
+        assert not p.double.armed and not d2.armed
+    finally:
+        d2.stop()
+
+
+def test_an_error_in_the_send_thread_fails_safe_and_the_keepalive_goes_on(pair, monkeypatch):
+    """Any exception in the send thread (there: a pymavlink RuntimeError) ended the
+    thread: no more timeouts, keep-alive or disarm, while set_wrench kept driving from
+    the ROS thread, and when the commands stopped nothing went neutral (in pass-through
+    the thrusters would have run on). Now the thread fails safe and goes on."""
+    p = pair(method="passthrough", double_kw={"passthrough": True}).armed().feed(
+        [10.0, 0, 0, 0, 0, 0])
+    assert wait_for(lambda: p.double.servo[:8] != [1500] * 8, 3.0), p.double.servo
+    calls = []
+
+    def broken(now):
+        calls.append(now)
+        raise RuntimeError("Set changed size during iteration")
+    monkeypatch.setattr(p.link, "_request_streams", broken)
+    p.link.last_stream_request = -1e9
+    assert wait_for(lambda: calls, 3.0)
+    assert wait_for(lambda: p.link.rules.state == "failsafe", 2.0), p.link.rules.events[-5:]
+    p._feeding.set()
+    assert wait_for(lambda: p.double.servo[:8] == [1500] * 8 and not p.double.armed, 3.0), \
+        p.double.servo
+    assert all(t.is_alive() for t in p.link._threads)
+    n = p.link.counts["override"]
+    assert wait_for(lambda: p.link.counts["override"] > n + 10, 3.0), p.link.counts
 
 
 # ---- the rules, ROS-free ---------------------------------------------------------------

@@ -20,12 +20,26 @@ then two threads:
 
 MAVLink 2 (``MAVLINK20=1`` before pymavlink is imported): channels 9-18 of
 RC_CHANNELS_OVERRIDE, needed by pass-through, exist only in MAVLink 2.
+
+``udpin`` (the default: BlueOS sends to the topside's port) is received here,
+not by pymavlink's ``recv_match``: pymavlink's UDP server sends every message to
+every address a datagram ever came from (a ground station that sent one
+packet, a second vehicle) and adds those addresses from the receiving thread
+while the sending one iterates them ("Set changed size during iteration",
+which stopped the thread that sent). Here each datagram is parsed on its
+own (one parser per sender, so two senders never interleave into one frame),
+and the driver sends only to the addresses the vehicle (``target_system``,
+``target_component``) spoke from within ``link_timeout``: normally one. Two
+at once (two vehicles with one sysid on the network) fail safe and refuse
+arming, the neutral overrides and disarms going to both
+(tests/test_ardusub_hostile.py).
 """
 from __future__ import annotations
 
 import collections
 import math
 import os
+import select
 import threading
 import time
 
@@ -98,6 +112,14 @@ class ArduSubLink:
         self.last_stream_request = -1e9
         self.ts_pending: dict[int, float] = {}
         self.counts = collections.Counter()
+        # udpin: received by _rx_udp, sent to the vehicle's address(es) only (module doc)
+        self._udp_server = bool(isinstance(self.conn, mavutil.mavudp) and self.conn.udp_server)
+        self.link_timeout = float(link_timeout)
+        self.vehicle_addrs: dict = {}     # udpin: address -> monotonic time of its last message
+        self._parsers: collections.OrderedDict = collections.OrderedDict()
+        if self._udp_server:
+            self.conn.clients = set()
+            self.conn.clients_last_alive = {}
         # the first allocation imports numba and loads the compiled kernels (seconds):
         # here, before the threads, not in the override loop (seen: the send thread
         # stalled for good importing numba while the ROS executor spun)
@@ -174,6 +196,9 @@ class ArduSubLink:
         if not self.position_ok():
             refusal = ("no position source: ArduSub sends no LOCAL_POSITION_NED (a DVL or "
                        "USBL is needed); odometry is not published and arming is refused")
+        two = self.vehicle_conflict(t)
+        if two:
+            refusal = two
         with self.lock:
             refusal = self.rules.request_arm(t, refusal)
             n_text = len(self.statustexts)
@@ -225,8 +250,11 @@ class ArduSubLink:
         with self.send_lock:
             try:
                 fn(*args)
-            except (OSError, ConnectionError):
+            except Exception as exc:  # noqa: BLE001 - OSError, and whatever pymavlink raises:
+                # a send that fails must not stop the thread that sends the keep-alive
                 self.counts["send_error"] += 1
+                if not isinstance(exc, OSError):
+                    self.counts["send_exception"] += 1
 
     def _send_override(self, ch):
         self._send(self.conn.mav.rc_channels_override_send, *self.target, *ch)
@@ -249,58 +277,78 @@ class ArduSubLink:
 
     def _tx_loop(self):
         period = 1.0 / self.rate
-        nxt = time.monotonic()
-        next_hb = 0.0
+        self._nxt = time.monotonic()
+        self._next_hb = 0.0
         while not self._stop.is_set():
-            now = time.monotonic()
-            with self.lock:
-                before = self.rules.state
-                self.rules.tick(now)
-                if self.rules.state != before:
-                    self.log("warn", f"{before} -> {self.rules.state}: {self.rules.reason}")
-                driving = self.rules.driving
-                tau = self.tau.copy()
-                tau_stamp = self.tau_stamp
-                disarm = self.rules.disarm_due(now)
-                # a command sent by set_wrench within the period is the keep-alive
-                fresh = driving and now - self.last_driving_sent < 0.9 * period
-            if fresh:
-                pass
-            elif driving:
-                try:
-                    ch, real = self.channels_for(tau)
-                except (ValueError, FloatingPointError):
-                    ch, real = mixer.neutral_override(self.method == "passthrough"), np.zeros(6)
-            else:
-                ch, real = mixer.neutral_override(self.method == "passthrough"), np.zeros(6)
-            if not fresh:
+            try:
+                self._tx_tick(period)
+            except Exception as exc:  # noqa: BLE001 - the keep-alive thread never stops:
+                # an error in a tick fails safe (neutral, disarm) and the next tick runs
+                self.counts["tx_error"] += 1
+                now = time.monotonic()
                 with self.lock:
-                    if self.rules.driving == driving:   # else: the next tick sends it
-                        self._send_override(ch)
-                        self.last_channels, self.realised = ch, real
-                        if driving and tau_stamp is not None:
-                            self.ages.append(self.clock() - tau_stamp)
-            if disarm:
-                self._send_disarm()
-            if now >= next_hb:
-                next_hb = now + 1.0
-                self._send(self.conn.mav.heartbeat_send, self.m.MAV_TYPE_GCS,
-                           self.m.MAV_AUTOPILOT_INVALID, 0, 0, self.m.MAV_STATE_ACTIVE)
-                ts = time.monotonic_ns()
-                self.ts_pending[ts] = time.monotonic()
-                while len(self.ts_pending) > 10:
-                    self.ts_pending.pop(next(iter(self.ts_pending)))
-                self._send(self.conn.mav.timesync_send, 0, ts)
-            if now - self.last_stream_request >= 2.0 and self.rules.state != "no_link":
-                self.last_stream_request = now
-                self._request_streams(now)
-            nxt += period
-            delay = nxt - time.monotonic()
-            if delay < -0.2:
-                nxt = time.monotonic()
-            # every period: the keep-alive ArduSub's pilot-input failsafe needs (a new
-            # command goes out at once from set_wrench)
-            self._stop.wait(max(0.0, delay))
+                    self.rules.fault(now, f"error in the send thread: {exc!r}")
+                    disarm = self.rules.disarm_due(now)
+                try:
+                    self._send_override(mixer.neutral_override(self.method == "passthrough"))
+                    if disarm:
+                        self._send_disarm()
+                    self.log("warn", f"send thread: {exc!r}; fail safe (neutral, disarm)")
+                except Exception:  # noqa: BLE001
+                    pass
+                self._nxt = time.monotonic() + period
+                self._stop.wait(period)
+
+    def _tx_tick(self, period):
+        now = time.monotonic()
+        with self.lock:
+            before = self.rules.state
+            self.rules.tick(now)
+            if self.rules.state != before:
+                self.log("warn", f"{before} -> {self.rules.state}: {self.rules.reason}")
+            driving = self.rules.driving
+            tau = self.tau.copy()
+            tau_stamp = self.tau_stamp
+            disarm = self.rules.disarm_due(now)
+            # a command sent by set_wrench within the period is the keep-alive
+            fresh = driving and now - self.last_driving_sent < 0.9 * period
+        if fresh:
+            pass
+        elif driving:
+            try:
+                ch, real = self.channels_for(tau)
+            except (ValueError, FloatingPointError):
+                ch, real = mixer.neutral_override(self.method == "passthrough"), np.zeros(6)
+        else:
+            ch, real = mixer.neutral_override(self.method == "passthrough"), np.zeros(6)
+        if not fresh:
+            with self.lock:
+                if self.rules.driving == driving:   # else: the next tick sends it
+                    self._send_override(ch)
+                    self.last_channels, self.realised = ch, real
+                    if driving and tau_stamp is not None:
+                        self.ages.append(self.clock() - tau_stamp)
+        if disarm:
+            self._send_disarm()
+        if now >= self._next_hb:
+            self._next_hb = now + 1.0
+            self._send(self.conn.mav.heartbeat_send, self.m.MAV_TYPE_GCS,
+                       self.m.MAV_AUTOPILOT_INVALID, 0, 0, self.m.MAV_STATE_ACTIVE)
+            ts = time.monotonic_ns()
+            self.ts_pending[ts] = time.monotonic()
+            while len(self.ts_pending) > 10:
+                self.ts_pending.pop(next(iter(self.ts_pending)))
+            self._send(self.conn.mav.timesync_send, 0, ts)
+        if now - self.last_stream_request >= 2.0 and self.rules.state != "no_link":
+            self.last_stream_request = now
+            self._request_streams(now)
+        self._nxt += period
+        delay = self._nxt - time.monotonic()
+        if delay < -0.2:
+            self._nxt = time.monotonic()
+        # every period: the keep-alive ArduSub's pilot-input failsafe needs (a new
+        # command goes out at once from set_wrench)
+        self._stop.wait(max(0.0, delay))
 
     def stream_rates(self, now=None) -> dict:
         now = time.monotonic() if now is None else now
@@ -325,36 +373,119 @@ class ArduSubLink:
     # -- receiving
     def _rx_loop(self):
         while not self._stop.is_set():
-            try:
-                msg = self.conn.recv_match(blocking=True, timeout=0.05)
-            except (OSError, ConnectionError):
-                time.sleep(0.05)
-                continue
-            if msg is None:
-                continue
-            try:
-                self._handle(msg)
-            except Exception as exc:  # noqa: BLE001 - a bad message must not stop the link
-                self.counts["bad_message"] += 1
+            if self._udp_server:
                 try:
-                    self.log("warn", f"MAVLink message {msg.get_type()} not handled: {exc}")
-                except Exception:  # noqa: BLE001
-                    pass
+                    got = self._rx_udp()
+                except Exception as exc:  # noqa: BLE001 - never stop receiving
+                    self.counts["receive_error"] += 1
+                    got = ()
+                    if not isinstance(exc, OSError):
+                        self.log("warn", f"MAVLink receive: {exc!r}")
+                    time.sleep(0.05)
+            else:
+                try:
+                    msg = self.conn.recv_match(blocking=True, timeout=0.05)
+                except Exception as exc:  # noqa: BLE001 - OSError, and pymavlink's own
+                    self.counts["receive_error"] += 1
+                    if not isinstance(exc, OSError):
+                        self.log("warn", f"MAVLink receive: {exc!r}")
+                    time.sleep(0.05)
+                    continue
+                got = () if msg is None else ((msg, None),)
+            for msg, addr in got:
+                try:
+                    self._handle(msg, addr)
+                except Exception as exc:  # noqa: BLE001 - a bad message must not stop the link
+                    self.counts["bad_message"] += 1
+                    try:
+                        self.log("warn", f"MAVLink message {msg.get_type()} not handled: {exc}")
+                    except Exception:  # noqa: BLE001
+                        pass
 
-    def _handle(self, msg):
+    def _rx_udp(self):
+        """udpin: the datagrams waiting (up to 0.05 s for the first) -> [(message,
+        sender address)], each sender's bytes through its own parser."""
+        port = self.conn.port
+        ready, _, _ = select.select([port], [], [], 0.05)
+        out = []
+        while ready:
+            try:
+                data, addr = port.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except ConnectionRefusedError:   # an ICMP answer to a send: not a datagram
+                continue
+            parser = self._parsers.pop(addr, None)
+            if parser is None:
+                parser = type(self.conn.mav)(None)
+                parser.robust_parsing = True
+                while len(self._parsers) >= 16:     # a sprayer of new addresses: bounded
+                    self._parsers.popitem(last=False)
+            self._parsers[addr] = parser
+            for msg in parser.parse_buffer(data) or ():
+                if msg.get_type() == "BAD_DATA":
+                    self.counts["bad_data"] += 1
+                    continue
+                out.append((msg, addr))
+            if len(out) >= 64:
+                break
+            ready, _, _ = select.select([port], [], [], 0.0)
+        return out
+
+    def _vehicle_address(self, addr, now):
+        """udpin: the vehicle spoke from ``addr``: sends go to the addresses it spoke
+        from within link_timeout; a second one at once fails safe (module doc)."""
+        known = addr in self.vehicle_addrs
+        self.vehicle_addrs[addr] = now
+        for a, t in list(self.vehicle_addrs.items()):
+            if now - t > self.link_timeout:
+                del self.vehicle_addrs[a]
+        if not known:
+            with self.send_lock:
+                self.conn.clients = set(self.vehicle_addrs)
+                self.conn.clients_last_alive = {a: time.time() for a in self.vehicle_addrs}
+            two = self.vehicle_conflict(now)
+            if two:
+                self.counts["vehicle_address_conflict"] += 1
+                with self.lock:
+                    self.rules.fault(now, two)
+                self.log("warn", two)
+        elif len(self.conn.clients) != len(self.vehicle_addrs):
+            with self.send_lock:
+                self.conn.clients = set(self.vehicle_addrs)
+                self.conn.clients_last_alive = {a: time.time() for a in self.vehicle_addrs}
+
+    def vehicle_conflict(self, now=None) -> str | None:
+        """udpin: why the vehicle is not one (it spoke from two addresses within
+        link_timeout), or None."""
+        now = time.monotonic() if now is None else now
+        alive = sorted(f"{a[0]}:{a[1]}" for a, t in list(self.vehicle_addrs.items())
+                       if now - t <= self.link_timeout)
+        if len(alive) < 2:
+            return None
+        return (f"system {self.target[0]} component {self.target[1]} speaks from "
+                f"{len(alive)} addresses ({', '.join(alive)}) within {self.link_timeout:g} s: "
+                "two vehicles with one sysid, or a second route; fail safe, arming refused")
+
+    def _handle(self, msg, addr=None):
         t = msg.get_type()
         # the autopilot only: another component of system 1 (a camera's or the companion's
         # heartbeat, a gimbal's attitude) is not the vehicle's state
         if (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
             return
         now = time.monotonic()
+        if addr is not None:
+            self._vehicle_address(addr, now)
         if t == "HEARTBEAT":
             if msg.type == self.m.MAV_TYPE_GCS:
                 return
             armed = bool(msg.base_mode & self.m.MAV_MODE_FLAG_SAFETY_ARMED)
+            two = addr is not None and self.vehicle_conflict(now)
             with self.lock:
                 before = self.rules.state
                 self.rules.heartbeat(now, int(msg.custom_mode), armed)
+                if two:   # one vehicle's 'disarmed' says nothing of the other: disarm both
+                    self.rules.disarm_pending = True
                 if self.rules.state != before:
                     self.log("info" if self.rules.state in ("armed", "disarmed") else "warn",
                              f"{before} -> {self.rules.state}: {self.rules.reason}")
@@ -458,6 +589,8 @@ class ArduSubLink:
                 "command.age_at_arrival_median_ms": _median_ms(self.arrival_ages),
                 "command.odom_age_median_ms": _median_ms(self.ages),
                 "counts": dict(self.counts),
+                **({"vehicle_addresses": sorted(f"{a[0]}:{a[1]}" for a in self.vehicle_addrs)}
+                   if self._udp_server else {}),
             }
 
 

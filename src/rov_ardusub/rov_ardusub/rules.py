@@ -21,6 +21,7 @@ each fault below leaves ``armed`` with a disarm to send and its reason:
 | the vehicle's mode is not MANUAL (a pilot switched it) | ``failsafe``, neutral, disarm |
 | the vehicle disarmed itself (its own failsafe) | ``failsafe``, neutral, disarm |
 | the autopilot rebooted (its boot clock went back) | ``failsafe``, neutral, disarm |
+| a fault the driver saw (``fault``: its send thread failed, two vehicles) | ``failsafe``, neutral, disarm |
 
 ``disarm_pending`` stays true until a heartbeat says disarmed: the driver
 repeats the disarm command until then (``disarm_due``).
@@ -193,6 +194,15 @@ class Rules:
             self._fault("the autopilot rebooted")
         else:
             self._note("the autopilot rebooted")
+
+    def fault(self, t: float, reason: str) -> None:
+        """A fault the driver saw itself (an error in its send thread; the vehicle
+        speaking from two addresses): armed or arming -> ``failsafe``, neutral,
+        disarm; otherwise noted."""
+        if self.state in ("armed", "arming"):
+            self._fault(reason)
+        else:
+            self._note(reason)
 
     def request_arm(self, t: float, refusal: str | None = None) -> str | None:
         """An operator asks to arm; -> the refusal (None: go on and arm). ``refusal``:
