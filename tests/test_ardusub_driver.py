@@ -193,3 +193,53 @@ def test_arming_refused_without_position_reported_by_the_service(rig, procs):
     assert not r.success and "no position source" in r.message
     assert ros.odom == [] and not d.armed
     assert wait_for(lambda: "no position source" in ros.last_diag()[0].message, 3.0)
+
+
+def _second_controller(ros, fx):
+    """A second publisher on /rov/cmd_wrench (a second controller, a 'ros2 topic pub'),
+    fresh wrenches of its own at 50 Hz; -> (publisher, stop event)."""
+    pub = ros.node.create_publisher(WrenchStamped, "/rov/cmd_wrench", topic_qos())
+    stop = threading.Event()
+
+    def run():
+        while not stop.is_set():
+            m = WrenchStamped()
+            m.header.stamp = ros.node.get_clock().now().to_msg()
+            m.header.frame_id = "base_link_frd"
+            m.wrench.force.x = fx
+            pub.publish(m)
+            time.sleep(0.02)
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    return pub, stop, th
+
+
+def test_a_second_publisher_of_the_command_fails_safe_and_arming_is_refused(rig, procs):
+    """Armed and driven by one publisher, a second starts commanding the opposite
+    surge: the driver took the newest of each, the thrusters following two
+    controllers in turn. Now it fails safe (neutral, disarm) and refuses to arm,
+    naming the count, until one publisher is left."""
+    d, p, ros = rig()
+    assert wait_for(lambda: len(ros.odom) > 10, 15.0), procs.output(p)
+    ros.feed(20.0)
+    r = ros.arm(True)
+    assert r.success, r.message
+    assert wait_for(lambda: d.servo[:4] != [1500] * 4, 2.0), procs.output(p)
+    pub, stop, th = _second_controller(ros, -20.0)
+    try:
+        assert wait_for(lambda: not d.armed and d.all_motors_neutral(), 5.0), procs.output(p)
+        r = ros.arm(True)
+        assert not r.success and "2 publishers on /rov/cmd_wrench" in r.message, r.message
+        assert not d.armed
+    finally:
+        stop.set()
+        th.join(5.0)
+        ros.node.destroy_publisher(pub)
+    assert wait_for(lambda: ros.node.count_publishers("/rov/cmd_wrench") == 1, 10.0)
+    for _ in range(5):          # once the driver's graph, too, has one publisher left
+        r = ros.arm(True)
+        if r.success:
+            break
+        time.sleep(1.0)
+    assert r.success, r.message
+    assert "2 publishers" in procs.output(p)

@@ -17,7 +17,7 @@ from conftest import call_service, wait_for
 sys.path.insert(0, os.path.dirname(__file__))
 from ardusub_double import STABILIZE, ArduSubDouble  # noqa: E402
 from mavros_double import MavrosDouble  # noqa: E402
-from test_ardusub_driver import Ros, _neutral_while_armed  # noqa: E402
+from test_ardusub_driver import Ros, _neutral_while_armed, _second_controller  # noqa: E402
 from test_ardusub_link import free_udp_port  # noqa: E402
 
 
@@ -170,6 +170,25 @@ def test_mavros_bridge_a_wrench_with_a_stale_future_or_no_stamp_ends_in_the_stal
     finally:
         stop.set()
         th.join(1.0)
+
+
+def test_mavros_bridge_a_second_publisher_of_the_command_fails_safe_and_arming_is_refused(
+        rig, procs):
+    """The driver's rule in the bridge: a second publisher on /rov/cmd_wrench while
+    armed drove the thrusters in turn with the first; now fail safe, arming refused."""
+    d, mav, p, ros = rig()
+    ros.feed(20.0)
+    assert arm(ros, procs, p).success
+    assert wait_for(lambda: d.servo[:4] != [1500] * 4, 2.0), procs.output(p)
+    pub, stop, th = _second_controller(ros, -20.0)
+    try:
+        assert wait_for(lambda: not d.armed and d.all_motors_neutral(), 5.0), procs.output(p)
+        r = call_service(ros.arm_client, SetBool.Request(data=True), timeout=15.0)
+        assert not r.success and "2 publishers on /rov/cmd_wrench" in r.message, r.message
+    finally:
+        stop.set()
+        th.join(5.0)
+        ros.node.destroy_publisher(pub)
 
 
 def test_mavros_bridge_mode_changed_by_pilot(rig, procs):

@@ -21,7 +21,8 @@
 * fails safe (rov_ardusub.rules): neutral overrides and a disarm on a disarm
   request, SIGINT / SIGTERM / its launcher's death, a command older than
   ``cmd_timeout``, no heartbeat of the vehicle for ``link_timeout``, a mode
-  changed by someone else, the vehicle disarming itself, a reboot;
+  changed by someone else, the vehicle disarming itself, a reboot, a second
+  publisher on ``cmd_topic`` (checked at 10 Hz; arming refused while there are two);
 * publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz and at
   every change of state: link, mode, armed, stream rates, time offset and
   jitter, the last STATUSTEXT, the override channels sent, SERVO_OUTPUT_RAW.
@@ -138,7 +139,10 @@ def make_node(argv=None):
             self.controller_armed = armed
 
         def _arm(self, req, resp):
-            if req.data:
+            bad = self._command_publishers() if req.data else None
+            if bad:
+                ok, text = False, bad
+            elif req.data:
                 ok, text = self.link.arm()
             else:
                 ok, text = self.link.disarm("disarm requested")
@@ -161,7 +165,16 @@ def make_node(argv=None):
             self.odom_pub.publish(m)
             self.odom_count += 1
 
+        def _command_publishers(self):
+            """Why the command topic has too many publishers, or None (rules)."""
+            return rules.publishers_problem(self.p["cmd_topic"],
+                                            self.count_publishers(self.p["cmd_topic"]))
+
         def _watch_state(self):
+            if self.link.rules.state in ("armed", "arming"):
+                bad = self._command_publishers()
+                if bad:
+                    self.link.fault(bad)
             s = (self.link.rules.state, self.link.rules.reason)
             if s != self._last_state:
                 self._last_state = s

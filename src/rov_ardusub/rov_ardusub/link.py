@@ -238,6 +238,18 @@ class ArduSubLink:
             self.rules.arm_failed(time.monotonic(), reason)
         return False, reason
 
+    def fault(self, reason: str) -> None:
+        """A fault the driver saw outside the link (two publishers of the command):
+        armed or arming -> failsafe, neutral overrides and a disarm at once."""
+        with self.lock:
+            was = self.rules.state
+            self.rules.fault(time.monotonic(), reason)
+            failed = self.rules.state == "failsafe" and was != "failsafe"
+        if failed:
+            self.log("warn", f"{was} -> failsafe: {reason}")
+            self._send_override(mixer.neutral_override(self.method == "passthrough"))
+            self._send_disarm()
+
     def disarm(self, reason: str = "disarm requested") -> tuple[bool, str]:
         with self.lock:
             self.rules.request_disarm(time.monotonic(), reason)

@@ -24,6 +24,7 @@ the mixer inverse (rov_ardusub.mixer) and the failure rules (rov_ardusub.rules) 
 * watches ``/mavros/state`` (reliable, transient local; one per vehicle heartbeat):
   not connected or silent for ``link_timeout`` -> lost link; a mode that is not MANUAL
   or a disarm by someone else -> fail safe; ``/rov/armed`` going to disarmed disarms;
+  a second publisher on ``cmd_topic`` -> fail safe, arming refused (the driver's rule);
 * every fault: neutral overrides and ``/mavros/cmd/arming`` false, as the driver;
 * ``/diagnostics`` at 1 Hz and at every change of state, as the driver's
   (rov_ardusub.diagnostics): link, state and reason, mode, armed, whether MAVROS
@@ -46,7 +47,8 @@ from rov_description.node_main import run_node
 from . import mixer
 from .diagnostics import DIAGNOSTICS, diagnostic_array
 from .params import StartupError, check_shared, check_topics, declare_all
-from .rules import MANUAL, Rules, command_problem, command_wrench, mode_name
+from .rules import (MANUAL, Rules, command_problem, command_wrench, mode_name,
+                    publishers_problem)
 
 DEFAULTS = {"method": "pilot", "vehicle": "bluerov2_heavy",
             "voltage": mixer.DRIVER_VOLTAGE, "directions": [1, 1, 1, 1, 1, 1, 1, 1],
@@ -179,10 +181,21 @@ def make_node(argv=None):
                 self.get_logger().error(f"diagnostics not published: {exc}",
                                         throttle_duration_sec=5.0)
 
+        def _command_publishers(self):
+            """Why the command topic has too many publishers, or None (rules)."""
+            return publishers_problem(self.p["cmd_topic"],
+                                      self.count_publishers(self.p["cmd_topic"]))
+
         def _tick(self):
             now = time.monotonic()
+            self._n_ticks = getattr(self, "_n_ticks", 0) + 1
+            bad = None
+            if self._n_ticks % 5 == 0 and self.rules.state in ("armed", "arming"):
+                bad = self._command_publishers()      # a second controller: fail safe (the driver's rule)
             with self.lock:
                 before = self.rules.state
+                if bad:
+                    self.rules.fault(now, bad)
                 self.rules.tick(now)
                 if self.rules.state != before:
                     self.get_logger().warning(f"{before} -> {self.rules.state}: "
@@ -250,6 +263,7 @@ def make_node(argv=None):
             if self.last_odom is None or now - self.last_odom > 1.0:
                 refusal = (f"no position source: no odometry on {self.p['odom_topic']} "
                            "(a DVL or USBL is needed); arming refused")
+            refusal = self._command_publishers() or refusal
             with self.lock:
                 refusal = self.rules.request_arm(now, refusal)
             n_text = len(self.statustexts)

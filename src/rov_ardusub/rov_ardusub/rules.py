@@ -32,7 +32,8 @@ unit quaternion within 10 %, or beyond what a BlueROV2 can be or do: never
 published as odometry), ``command_problem`` (a wrench whose stamp, the
 odometry's it answers, is unset, older than ``COMMAND_STALE`` or ahead of the
 clock: not taken as a command, so a stream of them ends in the stale-command
-failsafe) and ``connect_problem`` (a connection string pymavlink would fail on
+failsafe), ``publishers_problem`` (more than one publisher on the command topic:
+fail safe, arming refused) and ``connect_problem`` (a connection string pymavlink would fail on
 with a traceback, or that points at nothing).
 """
 from __future__ import annotations
@@ -83,6 +84,17 @@ def command_problem(stamp: float, now: float) -> str | None:
         return f"stamped {now - stamp:.3f} s ago (more than {COMMAND_STALE:g} s)"
     if stamp - now > COMMAND_FUTURE:
         return f"stamped {stamp - now:.3f} s ahead of the clock"
+    return None
+
+
+def publishers_problem(topic: str, n: int) -> str | None:
+    """Why the command topic cannot be trusted with ``n`` publishers on it, or None:
+    more than one (a second controller, a ``ros2 topic pub`` by hand, a bag played on
+    it) and the newest of each would drive the thrusters in turn."""
+    if n > 1:
+        return (f"{n} publishers on {topic}: one controller must command the vehicle "
+                "(a second controller, a 'ros2 topic pub', a bag played on it?); fail "
+                "safe, arming refused until one is left")
     return None
 
 
