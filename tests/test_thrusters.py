@@ -273,3 +273,16 @@ def test_feasible_agrees_with_lp(tm):
         assert tm.feasible(tau) == (s > 1)
         agree += 1
     assert agree > 150
+
+
+@pytest.mark.parametrize("n", [16, 20])
+def test_alloc_past_the_frame_scratch_equals_the_oracle(n):
+    # 16 thrusters: the temporaries in the frame (kernels.scratch); 20: beyond its room,
+    # the heap path of _bvls and _polish (allocation._bvls_heap, _polish_heap). Both
+    # give the oracle's allocation, inside the limits
+    rng = np.random.default_rng(n)
+    al = Allocator(rng.normal(size=(6, n)), -rng.uniform(20.0, 40.0, n), rng.uniform(20.0, 40.0, n))
+    for tau in rng.normal(scale=60.0, size=(40, 6)):
+        f, g = al.alloc(tau), al.alloc_reference(tau)
+        assert np.all(f >= al.lower) and np.all(f <= al.upper)
+        np.testing.assert_allclose(f, g, rtol=0, atol=1e-5)

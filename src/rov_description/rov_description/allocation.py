@@ -105,13 +105,13 @@ def _qr_lsq(M, y, m, k, z, hv):
     _qr_solve(M, y, m, k, hv, z)
 
 
-@njit
+@njit(refcounts=False)
 def bvls(A, b, lo, hi, x, state, tol, maxit):
     """``_bvls`` without a cache."""
     return _bvls(A, b, lo, hi, x, state, tol, maxit, x[:0])
 
 
-@njit
+@njit(refcounts=False)
 def _bvls(A, b, lo, hi, x, state, tol, maxit, fac):
     """min ||A x - b||^2 subject to lo <= x <= hi (A m x n of full column rank,
     lo <= 0 <= hi), primal active-set method: from x = 0, solve the least
@@ -128,13 +128,27 @@ def _bvls(A, b, lo, hi, x, state, tol, maxit, fac):
     the reflections are applied to y = b: the same numbers as factoring again
     (``_qr_lsq``), as the factorisation does not depend on b."""
     m, n = A.shape
-    fits = n <= _NMAX and m <= _MMAX
-    M = scratch(_MN)[:m * n].reshape((m, n)) if fits else np.empty((m, n))
-    y = scratch(_MMAX)[:m] if fits else np.empty(m)
-    r = scratch(_MMAX)[:m] if fits else np.empty(m)
-    z = scratch(_NMAX)[:n] if fits else np.empty(n)
-    hv = scratch(_HV)[:3 * n] if fits else np.empty(3 * n)
-    idx = scratch_int(_NMAX)[:n] if fits else np.empty(n, np.int64)
+    if n <= _NMAX and m <= _MMAX:   # the temporaries in the frame (kernels.scratch)
+        return _bvls_in(A, b, lo, hi, x, state, tol, maxit, fac,
+                        scratch(_MN)[:m * n].reshape((m, n)), scratch(_MMAX)[:m],
+                        scratch(_MMAX)[:m], scratch(_NMAX)[:n], scratch(_HV)[:3 * n],
+                        scratch_int(_NMAX)[:n])
+    return _bvls_heap(A, b, lo, hi, x, state, tol, maxit, fac)
+
+
+@njit
+def _bvls_heap(A, b, lo, hi, x, state, tol, maxit, fac):
+    """``_bvls`` with its temporaries on the heap (more than 16 thrusters or 22 rows)."""
+    m, n = A.shape
+    return _bvls_in(A, b, lo, hi, x, state, tol, maxit, fac, np.empty((m, n)), np.empty(m),
+                    np.empty(m), np.empty(n), np.empty(3 * n), np.empty(n, np.int64))
+
+
+@njit(refcounts=False)
+def _bvls_in(A, b, lo, hi, x, state, tol, maxit, fac, M, y, r, z, hv, idx):
+    """``_bvls``'s method on the temporaries it is given: M (m x n), y, r (m), z (n),
+    hv (3 n), idx (n, int64)."""
+    m, n = A.shape
     for j in range(n):
         x[j] = min(max(0.0, lo[j]), hi[j])
         state[j] = 0
@@ -255,13 +269,13 @@ def _chol_solve(L, e, w):
         w[i] = s / L[i, i]
 
 
-@njit
+@njit(refcounts=False)
 def polish(B, tau, lo, hi, x, state):
     """``_polish`` without a cache."""
     return _polish(B, tau, lo, hi, x, state, x[:0])
 
 
-@njit
+@njit(refcounts=False)
 def _polish(B, tau, lo, hi, x, state, fac):
     """The smallest change of the free thrusters (state 0, strictly inside
     their limits) that makes B x = tau, keeping every limit: min-norm solution
@@ -273,15 +287,29 @@ def _polish(B, tau, lo, hi, x, state, fac):
     B B^T, the system whenever every thruster is free (fac[0]: 1 kept, -1 not
     positive definite): the same numbers as forming it again."""
     nr, n = B.shape
-    fits = n <= _NMAX and nr <= _MMAX
-    free = scratch_bool(_NMAX)[:n] if fits else np.empty(n, np.bool_)
-    xt = scratch(_NMAX)[:n] if fits else np.empty(n)
+    if n <= _NMAX and nr <= _MMAX:   # the temporaries in the frame (kernels.scratch)
+        return _polish_in(B, tau, lo, hi, x, state, fac, scratch_bool(_NMAX)[:n],
+                          scratch(_NMAX)[:n], scratch(_MMAX)[:nr],
+                          scratch(_RR)[:nr * nr].reshape((nr, nr)),
+                          scratch(_RR)[:nr * nr].reshape((nr, nr)), scratch(_MMAX)[:nr])
+    return _polish_heap(B, tau, lo, hi, x, state, fac)
+
+
+@njit
+def _polish_heap(B, tau, lo, hi, x, state, fac):
+    """``_polish`` with its temporaries on the heap (more than 16 thrusters or 22 rows)."""
+    nr, n = B.shape
+    return _polish_in(B, tau, lo, hi, x, state, fac, np.empty(n, np.bool_), np.empty(n),
+                      np.empty(nr), np.empty((nr, nr)), np.empty((nr, nr)), np.empty(nr))
+
+
+@njit(refcounts=False)
+def _polish_in(B, tau, lo, hi, x, state, fac, free, xt, e, G, L, w):
+    """``_polish``'s method on the temporaries it is given: free (n, bool), xt (n),
+    e (nr), G, L (nr x nr), w (nr)."""
+    nr, n = B.shape
     for j in range(n):
         xt[j] = x[j]
-    e = scratch(_MMAX)[:nr] if fits else np.empty(nr)
-    G = scratch(_RR)[:nr * nr].reshape((nr, nr)) if fits else np.empty((nr, nr))
-    L = scratch(_RR)[:nr * nr].reshape((nr, nr)) if fits else np.empty((nr, nr))
-    w = scratch(_MMAX)[:nr] if fits else np.empty(nr)
     scale = 0.0
     for j in range(n):
         free[j] = state[j] == 0 and lo[j] < x[j] < hi[j]
@@ -343,7 +371,7 @@ def _polish(B, tau, lo, hi, x, state, fac):
     return True
 
 
-@njit
+@njit(refcounts=False)
 def alloc_kernel(A, B, wts, tau, lo, hi, x, state, b, tol, maxit):
     """The allocation policy (module docstring) into ``x``: b = [W tau; 0],
     ``bvls`` on A = [W B; sqrt(lam) I], then ``polish``. Returns bvls's count.
@@ -372,7 +400,7 @@ def alloc_kernel(A, B, wts, tau, lo, hi, x, state, b, tol, maxit):
     return it
 
 
-@njit
+@njit(refcounts=False)
 def alloc_rows_kernel(A, B, wts, taus, lo, hi, F, state, b, tol, maxit):
     """``alloc_kernel`` for every row of ``taus`` (R, 6) into ``F`` (R, n): the
     same allocation, row by row (each call starts from every thruster free), in

@@ -121,7 +121,7 @@ class ActuatorConfig:
         return {k: (list(getattr(self, k)) if k == "weights" else getattr(self, k)) for k in self.FIELDS}
 
 
-@njit
+@njit(refcounts=False)
 def thrusters_command(A, B, wts, tau, lo, hi, db_fwd, db_rev, fcmd, state, b, tol, maxit):
     """Steps 1-2 (module docstring): allocation into ``fcmd``, then the dead band
     (db_fwd = db_rev = 0 for none). Returns the allocation's iteration count."""
