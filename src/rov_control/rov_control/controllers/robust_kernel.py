@@ -83,7 +83,7 @@ def kv_size(n: int) -> int:
     return K_ARR + (6 + n) * n + 6 * n + 6 + 2 * n + 6 * n + n + _alloc_size(n)
 
 
-@njit
+@njit(refcounts=False)
 def _arr_slots(n):
     a = K_ARR
     b = a + (6 + n) * n
@@ -94,7 +94,7 @@ def _arr_slots(n):
     return a, b, w, lo, hi, bp
 
 
-@njit
+@njit(refcounts=False)
 def _alloc_size(n: int) -> int:
     """Floats of the output bound's allocation scratch for n thrusters (none for
     the box): ``rov_description.allocation.alloc_scratch``'s length, [W tau; 0]
@@ -102,7 +102,7 @@ def _alloc_size(n: int) -> int:
     return 6 + n + alloc_cache_size(n) if n > 0 else 0
 
 
-@njit
+@njit(refcounts=False)
 def _alloc_slot(n):
     """The first slot of the allocation scratch in kv (after the plan's wave
     amplitudes), and its length. It is zeros when kv is built (no cache yet);
@@ -158,7 +158,7 @@ def hist_cap(age: float, h: float) -> int:
 
 
 # ---- small vector helpers ----------------------------------------------------------------------
-@njit
+@njit(refcounts=False)
 def _quat_mul(a, b, out):
     aw, ax, ay, az = a[0], a[1], a[2], a[3]
     bw, bx, by, bz = b[0], b[1], b[2], b[3]
@@ -168,7 +168,7 @@ def _quat_mul(a, b, out):
     out[3] = aw * bz + ax * by - ay * bx + az * bw
 
 
-@njit
+@njit(refcounts=False)
 def _quat_R(q, R):
     """Rotation matrix (body -> world) of a unit quaternion [w x y z] (frames.quat_to_R)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -183,7 +183,7 @@ def _quat_R(q, R):
     R[2, 2] = 1 - 2 * (x * x + y * y)
 
 
-@njit
+@njit(refcounts=False)
 def _euler_quat(phi, theta, psi, q):
     """Quaternion of R = Rz(psi) Ry(theta) Rx(phi) (frames.euler_to_quat)."""
     cr, sr = math.cos(phi / 2), math.sin(phi / 2)
@@ -195,7 +195,7 @@ def _euler_quat(phi, theta, psi, q):
     q[3] = cr * cp * sy - sr * sp * cy
 
 
-@njit
+@njit(refcounts=False)
 def _rotvec_quat(r0, r1, r2, q):
     """Unit quaternion of the rotation vector r (axis * angle) (so3.rotvec_quat)."""
     a = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
@@ -209,21 +209,21 @@ def _rotvec_quat(r0, r1, r2, q):
         q[0], q[1], q[2], q[3] = math.cos(0.5 * a), k * r0, k * r1, k * r2
 
 
-@njit
+@njit(refcounts=False)
 def _mT3(R, x, out):
     """out = R^T x (3 x 3)."""
     for i in range(3):
         out[i] = R[0, i] * x[0] + R[1, i] * x[1] + R[2, i] * x[2]
 
 
-@njit
+@njit(refcounts=False)
 def _m3(R, x, out):
     """out = R x (3 x 3)."""
     for i in range(3):
         out[i] = R[i, 0] * x[0] + R[i, 1] * x[1] + R[i, 2] * x[2]
 
 
-@njit
+@njit(refcounts=False)
 def _M6(P, o, x, out):
     """out = the 6 x 6 matrix at P[o:o+36] (row-major) times x."""
     for i in range(6):
@@ -233,7 +233,7 @@ def _M6(P, o, x, out):
         out[i] = s
 
 
-@njit
+@njit(refcounts=False)
 def _n_of(P, nu, R, out):
     """C(nu) nu + D(nu) nu + g(q) of eq. (2), nominal model (VehicleModel's coriolis,
     damping, restoring; kernels.P slots)."""
@@ -253,7 +253,7 @@ def _n_of(P, nu, R, out):
         out[j] = cs * c[j] + (P[99 + j] + P[105 + j] * abs(nu[j])) * nu[j] + g[j]
 
 
-@njit
+@njit(refcounts=False)
 def _restoring(P, R, out):
     e0, e1, e2 = R[2, 0], R[2, 1], R[2, 2]
     k = P[P_WB]
@@ -263,7 +263,7 @@ def _restoring(P, R, out):
 
 
 # ---- the error profile (robust_parts._profile_eval, per coordinate) -------------------------
-@njit
+@njit(refcounts=False)
 def profile(A, V, T, Tv, t, w):
     """xi*(t), xi*_dot, xi*_ddot of one coordinate (robust_parts._profile_eval:
     the velocity part over Tv, the quintic blended with the quartic by w over T)."""
@@ -288,7 +288,7 @@ PA_R, PA_V, PA_W, PA_AD, PA_VD, PA_H, PA_EPS, PA_RE, PA_WDB, PA_WDD, PA_WD, PA_W
     PA_SIZE = 0, 9, 12, 15, 18, 21, 22, 25, 34, 37, 40, 43, 46, 49
 
 
-@njit
+@njit(refcounts=False)
 def errors(pos, q, v_w, w, eta_d, eta_d_dot, eta_d_ddot, lead, xi, xi_dot, pa):
     """(xi, xi_dot) and the parts (``PA_*``) at the state (pos, q, v NED, omega)
     and the reference carried to t + lead (robust_ptnftsmc.py, "Errors")."""
@@ -360,7 +360,7 @@ def errors(pos, q, v_w, w, eta_d, eta_d_dot, eta_d_ddot, lead, xi, xi_dot, pa):
     xi_dot[3], xi_dot[4], xi_dot[5] = g0, g1, g2
 
 
-@njit
+@njit(refcounts=False)
 def _G_inv(pa, Gi):
     """G^-1 = 2 (eta I + eps eps^T / eta - S(eps)), eta floored at ETA_MIN (so3.G_inv)."""
     h = max(pa[PA_H], ETA_MIN)
@@ -376,7 +376,7 @@ def _G_inv(pa, Gi):
     Gi[2, 1] -= 2.0 * e[0]
 
 
-@njit
+@njit(refcounts=False)
 def nu_dot_cmd(xi_dd, pa, Gi, linear_only, out):
     """nu_dot that gives xi_ddot = xi_dd (robust_ptnftsmc.py): with linear_only, the
     part linear in xi_dd alone (for adding the robust term)."""

@@ -40,7 +40,7 @@ R_OK, R_BAD_TIME, R_NON_FINITE, R_INFEASIBLE, R_BOUNDED = 0, 1, 2, 3, 4
 #: plan.tc_min, plan.t, d_hat.<dof>)
 N_EXTRA = 9
 
-@njit
+@njit(refcounts=False)
 def restart(ls):
     """Forget the internal state after the non-finite guard acted (the plan stays):
     the next step starts the Kalman filter again."""
@@ -54,7 +54,7 @@ def restart(ls):
         ls[S_DHAT + j] = 0.0
 
 
-@njit
+@njit(refcounts=False)
 def reset(ls, cap):
     """A fresh state (no plan, no history) with room for ``cap`` commands."""
     ls[:] = 0.0
@@ -63,7 +63,7 @@ def reset(ls, cap):
     ls[S_T] = math.nan
 
 
-@njit
+@njit(refcounts=False)
 def _finite(a):
     for j in range(a.shape[0]):
         if not math.isfinite(a[j]):
@@ -71,7 +71,7 @@ def _finite(a):
     return True
 
 
-@njit
+@njit(refcounts=False)
 def _damping_at_plan(P, kv, R_p, nu_p, delta_dot, Gi, n):
     """The feed-forward's damping taken at the plan's velocity instead of the
     predicted one (the gain damping_feedforward 'planned'; desired compensation:
@@ -108,8 +108,53 @@ def _damping_at_plan(P, kv, R_p, nu_p, delta_dot, Gi, n):
         n[j] += (dl + dq * abs(b)) * b - (dl + dq * abs(a)) * a
 
 
-# ---- the step --------------------------------------------------------------------------------
+@njit(refcounts=False)
+def _onto_envelope(kv, ls, dt, tau, tau_raw, f, st):
+    """The output bound on the thrust envelope: tau (the wrench clipped to the |tau|
+    bound) allocated onto the thrusters (alloc_kernel, its cache kept in kv) and, where
+    that changes the wrench by more than 1e-9, the wrench the forces f give; tau_raw
+    where it is inside. With time scaling (K_TS), the largest share of a limit asked
+    into ls[S_USHARE]. ``f`` and ``st`` (n): the forces' and the limit states' room.
+    -> whether the bound acted."""
+    n = f.shape[0]
+    acted = False
+    a_o, b_o, w_o, lo_o, hi_o, _bp = _arr_slots(n)
+    A = kv[a_o:a_o + (6 + n) * n].reshape((6 + n, n))
+    B = kv[b_o:b_o + 6 * n].reshape((6, n))
+    sc_o, sc_n = _alloc_slot(n)   # the scratch with its kept factorisations
+    alloc_kernel(A, B, kv[w_o:w_o + 6], tau, kv[lo_o:lo_o + n], kv[hi_o:hi_o + n], f,
+                 st, kv[sc_o:sc_o + sc_n], kv[K_TOL], int(kv[K_MAXIT]))
+    dev = 0.0
+    te = scratch(6)
+    for i in range(6):
+        s = 0.0
+        for j in range(n):
+            s += B[i, j] * f[j]
+        te[i] = s
+        dev = max(dev, abs(s - tau_raw[i]))
+    if dev <= 1e-9:   # inside the envelope: as the law gave it
+        for i in range(6):
+            tau[i] = tau_raw[i]
+    else:
+        acted = True
+        for i in range(6):
+            tau[i] = te[i]
+    if kv[K_TS] != 0.0:   # the largest share of a limit asked, for the clock
+        u = 1.0 if acted else 0.0
+        for i in range(n):
+            u = max(u, _side(f[i], kv[hi_o + i], 1.0), _side(f[i], kv[lo_o + i], -1.0))
+        ls[S_USHARE] = max(u, ls[S_USHARE] - U_DECAY * dt)
+    return acted
+
+
 @njit
+def _onto_envelope_heap(kv, ls, dt, tau, tau_raw, n):
+    """``_onto_envelope`` for more than 16 thrusters: the forces' room on the heap."""
+    return _onto_envelope(kv, ls, dt, tau, tau_raw, np.empty(n), np.empty(n, np.int64))
+
+
+# ---- the step --------------------------------------------------------------------------------
+@njit(refcounts=False)
 def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv, ls, bound,
                 sat_out, tau_max, tau_raw, tau, o6):
     """One step of robust_ptnftsmc at time t (s; ``use_t`` False: steps of
@@ -336,7 +381,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     tau_p, sd, sdd = t_rel, 1.0, 0.0
     if scaled:
         tau_p, sd, sdd = _clock(ls, kv, t_rel, h, T)
-    delta, delta_dot, sigma, xs_dd = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
+    delta, delta_dot, sigma, xs_dd = scratch(6), scratch(6), scratch(6), scratch(6)
     for j in range(6):
         xs, xs_d, xs_dd[j] = profile(ls[S_A + j], ls[S_V + j], T, Tv, tau_p, w)
         if scaled:   # xi*(tau(t)): d/dt = xi*' s_dot, d2/dt2 = xi*'' s_dot^2 + xi*' s_ddot
@@ -452,34 +497,10 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         tau[j] = min(max(tau_raw[j], -b), b)
     if kv[K_THR] != 0.0:
         n = int(kv[K_NTHR])
-        a_o, b_o, w_o, lo_o, hi_o, _bp = _arr_slots(n)
-        A = kv[a_o:a_o + (6 + n) * n].reshape((6 + n, n))
-        B = kv[b_o:b_o + 6 * n].reshape((6, n))
-        f = scratch(16)[:n] if n <= 16 else np.empty(n)
-        st = scratch_int(16)[:n] if n <= 16 else np.empty(n, np.int64)
-        sc_o, sc_n = _alloc_slot(n)   # the scratch with its kept factorisations
-        alloc_kernel(A, B, kv[w_o:w_o + 6], tau, kv[lo_o:lo_o + n], kv[hi_o:hi_o + n], f,
-                     st, kv[sc_o:sc_o + sc_n], kv[K_TOL], int(kv[K_MAXIT]))
-        dev = 0.0
-        te = scratch(6)
-        for i in range(6):
-            s = 0.0
-            for j in range(n):
-                s += B[i, j] * f[j]
-            te[i] = s
-            dev = max(dev, abs(s - tau_raw[i]))
-        if dev <= 1e-9:   # inside the envelope: as the law gave it
-            for i in range(6):
-                tau[i] = tau_raw[i]
+        if n <= 16:   # the forces and limit states in the frame (kernels.scratch)
+            acted = _onto_envelope(kv, ls, dt, tau, tau_raw, scratch(16)[:n], scratch_int(16)[:n])
         else:
-            acted = True
-            for i in range(6):
-                tau[i] = te[i]
-        if kv[K_TS] != 0.0:   # the largest share of a limit asked, for the clock
-            u = 1.0 if acted else 0.0
-            for i in range(n):
-                u = max(u, _side(f[i], kv[hi_o + i], 1.0), _side(f[i], kv[lo_o + i], -1.0))
-            ls[S_USHARE] = max(u, ls[S_USHARE] - U_DECAY * dt)
+            acted = _onto_envelope_heap(kv, ls, dt, tau, tau_raw, n)
     else:
         for j in range(6):
             lim = kv[K_TLIM + j]
@@ -536,7 +557,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     return R_OK
 
 
-@njit
+@njit(refcounts=False)
 def law_rows(t, mo, q_unit, eta_d, eta_d_dot, eta_d_ddot, P, kv, ls, bound, sat_out, tau_max,
              e, e_dot, out, xo, tau_raw, tau):
     """``robust_step`` as a law of rov_control.step (its ``law``, after pre_law):

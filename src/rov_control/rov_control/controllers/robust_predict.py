@@ -22,7 +22,7 @@ PREDICT_STEP = 0.01
 
 
 # ---- the commands already sent: the thrusters' lag, the filter's wrench, the predictor -----
-@njit
+@njit(refcounts=False)
 def _command_at(ls, t, c):
     """c = the wrench commanded at time t (the last step issued at or before t; zero
     before the first) -> the time of the next command after t (inf if none)."""
@@ -39,7 +39,7 @@ def _command_at(ls, t, c):
     return math.inf
 
 
-@njit
+@njit(refcounts=False)
 def _lag(a, c, dt, Ta, mean):
     """The thrusters' first-order lag (T_a) from wrench a towards the command c over
     dt: a becomes its value at the end (in place), mean its mean over dt."""
@@ -60,7 +60,7 @@ def _lag(a, c, dt, Ta, mean):
         a[j] = c[j] + d * r
 
 
-@njit
+@njit(refcounts=False)
 def _applied_mean(ls, a, t0, t1, Ta, mean):
     """The wrench the thrusters gave over [t0, t1] as the lag model has it, from lag
     state a at t0 (updated in place to t1) through the commands sent -> mean."""
@@ -82,7 +82,7 @@ def _applied_mean(ls, a, t0, t1, Ta, mean):
         mean[j] = total[j] / (t1 - t0)
 
 
-@njit
+@njit(refcounts=False)
 def _predict(ls, P, kv, p, q, nu, a0, t0, t1, d_hat, gam, osc, om, Ta, po, qo, vo, wo, u):
     """The state predictor (docs): the nominal model of eq. (2) with the Kalman
     filter's d_hat (its constant part), its wave oscillators carried over the
