@@ -151,6 +151,9 @@ def test_readme_ros2_run_commands_track_a_mavros_like_driver(procs, tmp_path, dr
     """The README's commands verbatim (console scripts for `ros2 run <pkg>`, a
     SetBool client for `ros2 service call`) beside the MAVROS-like driver."""
     log = tmp_path / "driver.jsonl"
+    # the fixture is only the arm service's client here: its idle /rov/odom publisher
+    # beside the MAVROS-like driver's would be a second one, which the controller refuses
+    driver.node.destroy_publisher(driver.pub_odom)
     nodes = [procs.start([str(BIN / cmd[0]), *cmd[1:]], fork=False)  # the scripts themselves
              for cmd in _readme_real_vehicle_commands()]
     drv = procs.start([sys.executable, str(HERE / "mavros_driver.py"), "--log", str(log),

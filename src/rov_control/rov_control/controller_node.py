@@ -204,6 +204,7 @@ class ControllerNode(NamesUndeclared, Node):
         # a command is computed only for odometry and reference of the same stamp,
         # and a missing one stops the simulator (its command_timeout).
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._publishers_checked_ns = 0
         self._watchdog_timer = None
         if not self.lockstep:
             self._start_watchdog()
@@ -264,8 +265,24 @@ class ControllerNode(NamesUndeclared, Node):
         return SetParametersResult(successful=True)
 
     # ---- arming (real time) ---------------------------------------------------------
+    def _odometry_publishers(self) -> str | None:
+        """Real time: why the odometry cannot be trusted (more than one publisher on it:
+        a simulator left running beside the vehicle's driver, a bag played on the
+        topic; the two states in turn would each be answered), or None."""
+        n = self.count_publishers(self.topics["odom"])
+        if n > 1:
+            return (f"{n} publishers on {self.topics['odom']}: one vehicle must be measured "
+                    "(a simulator left running, a bag played on it?); disarmed, arming "
+                    "refused until one is left")
+        return None
+
     def _on_arm(self, request, response):
         now = self._now_ns()
+        if request.data:
+            bad = self._odometry_publishers()
+            if bad:
+                response.success, response.message = False, f"not armed: {bad}"
+                return response
         if not request.data:
             was = self._disarm("disarm requested")
             if not was:   # on /rov/armed too: a launcher retrying its arm sees the operator's no
@@ -409,6 +426,15 @@ class ControllerNode(NamesUndeclared, Node):
                                                  self._watchdog, clock=self._steady)
 
     def _watchdog(self):
+        if self.rt.armed:   # a second odometry publisher: disarm (at most every 0.1 s)
+            t = self._steady.now().nanoseconds
+            if t - self._publishers_checked_ns >= 100_000_000:
+                self._publishers_checked_ns = t
+                bad = self._odometry_publishers()
+                if bad:
+                    self.get_logger().warn(bad)
+                    self._disarm(bad)
+                    return
         was = self.rt.zeroed
         out = self.rt.watchdog(self._now_ns())
         if out is None:
