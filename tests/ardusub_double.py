@@ -142,6 +142,12 @@ class ArduSubDouble:
         self.overrides_dropped = 0
         self.overrides_taken = 0
         self.link_paused = False
+        #: a degraded link: the odometry messages no more often than this (s), 0 = as asked
+        self.odometry_interval_floor = 0.0
+        #: degrade the link this long (s) after the first arming (None = never)
+        self.degrade_after_arm: float | None = None
+        self.degrade_interval = 0.0
+        self._armed_at: float | None = None
         #: a failing pre-arm check (AP_Arming's "PreArm: ..." STATUSTEXT), None = all pass
         self.prearm_failure = None
         self._truth_file = open(truth_file, "w") if truth_file else None
@@ -171,6 +177,12 @@ class ArduSubDouble:
             self.last_pilot_input = 0.0
             self.fs_pilot = False
             self.gcs_last_seen = None
+
+    def degrade_link(self, interval: float) -> None:
+        """The odometry (ATTITUDE, ATTITUDE_QUATERNION, LOCAL_POSITION_NED) at most
+        every ``interval`` s whatever was asked (a link that slows, e.g. a tether's
+        bandwidth shared with video); 0 = back to the intervals asked."""
+        self.odometry_interval_floor = float(interval)
 
     def pause_link(self, paused: bool = True) -> None:
         """Drop everything both ways (a cut tether)."""
@@ -213,7 +225,17 @@ class ArduSubDouble:
     def _streams(self, now_b):
         x = self.plant.state_array
         bms = int(round(now_b * 1000.0)) & 0xFFFFFFFF
+        if self.armed and self._armed_at is None:
+            self._armed_at = now_b
+        if (self.degrade_after_arm is not None and self._armed_at is not None
+                and now_b >= self._armed_at + self.degrade_after_arm):
+            self.degrade_after_arm = None
+            self.degrade_link(self.degrade_interval)
+            print(f"link degraded: odometry every {self.degrade_interval:g} s "
+                  f"at {time.time():.3f}", flush=True)
         for msg, iv in list(self.intervals.items()):
+            if iv > 0 and msg in (MSG_ATTITUDE, MSG_ATT_Q, MSG_LPOS):
+                iv = max(iv, self.odometry_interval_floor)
             if iv <= 0 or now_b < self.next_due.get(msg, 0.0):
                 continue
             self.next_due[msg] = max(self.next_due.get(msg, now_b) + iv, now_b)
@@ -402,13 +424,19 @@ def main(argv=None) -> int:
     ap.add_argument("--passthrough", action="store_true")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--initial-eta", type=float, nargs=6)
+    ap.add_argument("--degrade-after-arm", type=float, metavar="S",
+                    help="S s after the first arming, send the odometry at most every "
+                         "--degrade-interval s (a slowed link)")
+    ap.add_argument("--degrade-interval", type=float, default=0.25, metavar="I")
     a = ap.parse_args(argv)
     import signal
 
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     d = ArduSubDouble(a.connect, boot_time=a.boot_time, position=not a.no_position,
                       passthrough=a.passthrough, seed=a.seed, truth_file=a.truth,
-                      initial_eta=a.initial_eta).start()
+                      initial_eta=a.initial_eta)
+    d.degrade_after_arm, d.degrade_interval = a.degrade_after_arm, a.degrade_interval
+    d.start()
     print(f"ardusub double on {a.connect}, boot time {d.boot_s():.1f} s", flush=True)
     t0 = time.monotonic()
     try:

@@ -358,3 +358,52 @@ def test_vehicle_driver_options_refused_in_one_line(tmp_path, args, text):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and text in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "r").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.flaky(reruns=2)  # real time under load: tests/conftest.py, LOAD_SENSITIVE
+def test_a_link_slowed_below_the_laws_loop_stops_the_thrusters_while_armed(procs, tmp_path):
+    """The tether's link slows while robust_ptnftsmc drives: the odometry comes every
+    0.25 s (4 Hz), slower than loop_max_period (0.125 s; at 5 Hz the law was measured
+    pinning the thrusters at their limits, docs/controllers.md "Where the loop stops").
+    The controller answers the zero wrench (counted loop_envelope, logged naming the
+    gain) and every motor is at 1500 while the vehicle is still armed."""
+    port = free_udp_port()
+    truth = tmp_path / "truth.jsonl"
+    dbl = procs.start([sys.executable, str(HERE / "ardusub_double.py"), "--connect",
+                       f"udpout:127.0.0.1:{port}", "--truth", str(truth), "--initial-eta",
+                       "0.0", "0.0", "1.0", "0.0", "0.0", "0.0", "--degrade-after-arm", "6",
+                       "--degrade-interval", "0.25"], log=tmp_path / "double.log", fork=False)
+    out = tmp_path / "run"
+    veh = procs.start([str(BIN / "rov-bringup"), "vehicle", "--driver", "ardusub", "--connect",
+                       f"udpin:127.0.0.1:{port}", "--controller", "robust_ptnftsmc", "--arm",
+                       "--duration", "30", "--out", str(out)], log=tmp_path / "vehicle.log",
+                      fork=False)
+    assert procs.wait_output(veh, "armed: armed at", 60.0), procs.output(veh)
+    assert procs.wait_output(dbl, "link degraded", 30.0), procs.output(dbl)
+    t_slow = float(procs.output(dbl).split("link degraded")[1].split(" at ")[1].split()[0])
+    rows = [json.loads(x) for x in truth.read_text().splitlines()]
+    assert any(r["armed"] and any(p != 1500 for p in r["pwm"]) for r in rows
+               if r["t"] < t_slow), "the thrusters never ran before the link slowed"
+
+    def stopped_at():
+        for line in truth.read_text().splitlines():
+            r = json.loads(line)
+            if r["t"] > t_slow and r["armed"] and all(p == 1500 for p in r["pwm"]):
+                return r["t"]
+        return None
+    # the median of the last 5 periods moves after 3 slow samples (0.75 s at 4 Hz)
+    assert wait_for(lambda: stopped_at() is not None, 15.0), procs.output(veh)
+    dt = stopped_at() - t_slow
+    assert wait_for(lambda: veh.poll() is not None, 60.0)
+    print(f"odometry slowed to 4 Hz -> all motors 1500, armed, after {dt:.2f} s")
+    assert dt < 4.0
+    log = (out / "logs" / "controller_node.log").read_text()
+    assert "rejected input (loop_envelope)" in log and "loop_max_period" in log, log[-2000:]
+    stats = json.loads((out / "stats" / "controller_node.json").read_text())
+    assert stats["rejected"]["loop_envelope"] > 20, stats
+    # stopped from then on while armed: no motor moves again on the slow loop
+    later = [json.loads(x) for x in truth.read_text().splitlines()]
+    t_stop = stopped_at()
+    assert all(all(p == 1500 for p in r["pwm"]) for r in later if r["t"] > t_stop + 0.5)
+    procs.stop(dbl)

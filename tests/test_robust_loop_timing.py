@@ -79,3 +79,72 @@ def test_a_delayed_odometry_stream_sets_the_robust_loop_from_its_stamps(rate, la
     pc = ControllerCore(load_controller("ptnftsmc")(MODEL, default_params("ptnftsmc")))
     assert RealtimeController(pc, 0.5, 0.05)._law_time(stamp) == stamp
     assert STATE_NAMES == state_names(())
+
+
+def _stream(rt, enc, ref, stamp, period_ns, age_ns, n):
+    """n odometry samples period_ns apart, each arriving age_ns after its stamp, with
+    a fresh reference; -> (the answers, the last stamp)."""
+    out = []
+    for _ in range(n):
+        stamp += period_ns
+        now = stamp + age_ns
+        rt.on_reference(enc.reference(now, ref), now)
+        out.append(rt.on_odometry(enc.odometry(stamp, [0.6, -0.3, 0.4], [1.0, 0, 0, 0],
+                                               [0.0] * 6), now))
+    return out, stamp
+
+
+@pytest.mark.parametrize("slow_period_ms, slow_age_ms, words", [
+    (200, 150, "loop_max_period"),     # 5 Hz: the law pins the thrusters (0 % measured)
+    (100, 450, "loop_max_age"),        # 10 Hz, 450 ms old
+])
+def test_a_loop_slower_or_older_than_the_envelope_stops_the_thrusters_until_it_is_back(
+        slow_period_ms, slow_age_ms, words):
+    """robust_ptnftsmc is run on odometry no slower than loop_max_period and no older
+    than loop_max_age (the medians LoopTiming measures). A link that degrades beyond
+    them (the law measured at 0-84 % success there, the thrusters at a limit) gets
+    the zero wrench, counted as loop_envelope and naming the gain, until the loop
+    is back; arming is refused while it is outside."""
+    ctrl = load_controller("robust_ptnftsmc")(MODEL, default_params("robust_ptnftsmc"))
+    assert (ctrl.params["loop_max_period"], ctrl.params["loop_max_age"]) == (0.125, 0.3)
+    core = ControllerCore(ctrl, extra_state=True)
+    rt = RealtimeController(core, 0.8, 0.05)
+    enc = Encoder("odom_ned", "base_link_frd", DOFS, state_names(ROBUST_STATE_EXTRA))
+    ref = Reference(np.array([1.0, 0.5, 0.5, 0.0, 0.0, 0.3]), np.zeros(6), np.zeros(6))
+    good_p, good_a = 100 * MS, 150 * MS
+    _, stamp = _stream(rt, enc, ref, T0, good_p, good_a, 10)
+    assert rt.arm(stamp + good_a)[0]
+    inside, stamp = _stream(rt, enc, ref, stamp, good_p, good_a, 10)
+    assert all(a.reason is None and a.state is not None and np.abs(a.tau_out).max() > 0.1 for a in inside)
+    # one dropped sample (a 0.2 s gap) and one 0.5 s late: the law runs on
+    drop, stamp = _stream(rt, enc, ref, stamp, 2 * good_p, good_a, 1)
+    late, stamp = _stream(rt, enc, ref, stamp, good_p, 500 * MS, 1)
+    more, stamp = _stream(rt, enc, ref, stamp, good_p, good_a, 5)
+    assert all(a.reason is None and a.state is not None for a in drop + late + more)
+    slow, stamp = _stream(rt, enc, ref, stamp, slow_period_ms * MS, slow_age_ms * MS, 25)
+    # the median of the last 5 moves on the 3rd slow sample, then every answer is zero
+    first = next(i for i, a in enumerate(slow) if a.reason == "loop_envelope")
+    assert first == 2
+    assert all(a.reason is None for a in slow[:first])
+    for a in slow[first:]:
+        assert a.reason == "loop_envelope" and words in a.detail
+        assert np.array_equal(a.tau_out, np.zeros(6)) and a.state is None
+    assert core.rejected["loop_envelope"] == len(slow) - first
+    # disarmed meanwhile, it cannot be armed again on that loop, and says why
+    rt.disarm(stamp + slow_age_ms * MS)
+    ok, msg = rt.arm(stamp + slow_age_ms * MS)
+    assert not ok and words in msg
+    back, stamp = _stream(rt, enc, ref, stamp, good_p, good_a, 25)
+    assert back[-1].reason is None
+    assert rt.arm(stamp + good_a)[0]
+    after, _ = _stream(rt, enc, ref, stamp, good_p, good_a, 5)
+    assert all(a.reason is None and a.state is not None and np.abs(a.tau_out).max() > 0.1 for a in after)
+
+
+def test_a_paper_law_has_no_loop_envelope():
+    """The paper's laws are stepped whatever the loop (they have no envelope gains)."""
+    pc = ControllerCore(load_controller("ptnftsmc")(MODEL, default_params("ptnftsmc")))
+    rt = RealtimeController(pc, 0.5, 0.05)
+    for k in range(30):
+        rt.timing.add(T0 + k * 300 * MS, T0 + k * 300 * MS + 500 * MS)
+    assert rt.loop_outside() is None

@@ -61,6 +61,16 @@ class LoopTiming:
         self.min_samples = min_samples
         self.last_ns: int | None = None
 
+    def recent(self) -> tuple[float | None, float | None]:
+        """(period, latency) over the last ``min_samples`` only (medians; None until
+        then): what a loop that has just slowed gives, within 3 of 5 samples (the
+        21-sample medians take 11), while one dropped or late sample moves neither."""
+        k = self.min_samples
+        if len(self.gaps) < k or len(self.ages) < k:
+            return None, None
+        return (statistics.median(list(self.gaps)[-k:]) * 1e-9,
+                statistics.median(list(self.ages)[-k:]) * 1e-9)
+
     def add(self, stamp_ns: int, now_ns: int) -> None:
         self.ages.append(max(0, now_ns - stamp_ns))
         if self.last_ns is not None and stamp_ns > self.last_ns:
@@ -174,6 +184,15 @@ class RealtimeController:
                 return self._hold(now_ns, child, "odometry", why)
             self._good(stamp, child)
             return Answer(stamp, _ZERO, child)
+        outside = self.loop_outside()
+        if outside is not None:        # a loop the law was not run on: stop the thrusters
+            why = odometry_refusal(pos, quat, nu, world, body, self.core.unwrapper)
+            if why is not None:
+                return self._hold(now_ns, child, "odometry", why)
+            self._good(stamp, child)
+            self.core.zero()
+            self.core.count("loop_envelope")
+            return Answer(stamp, _ZERO, child, None, "loop_envelope", outside)
         t_law = self._law_time(stamp)
         ref = self.track.at(t_law, self.timeout_ns)   # the reference for that time
         if ref is None:
@@ -190,6 +209,27 @@ class RealtimeController:
         self._good(stamp, child)
         self.zeroed = False
         return Answer(stamp, step.tau_out, child, step.state)
+
+    def loop_outside(self) -> str | None:
+        """Why the loop measured now (``LoopTiming.recent``: the medians of the last 5
+        periods and ages of the odometry) is outside the plugin's gains ``loop_max_period`` and
+        ``loop_max_age`` (robust_ptnftsmc: the slowest period and the oldest age it
+        is run on), or None: inside it, not
+        measured yet (the first samples), or a plugin without these gains (the
+        paper's laws)."""
+        params = getattr(self.core.ctrl, "params", None) or {}
+        if "loop_max_period" not in params or "loop_max_age" not in params:
+            return None
+        max_period, max_age = float(params["loop_max_period"]), float(params["loop_max_age"])
+        period, age = self.timing.recent()
+        if period is not None and period > max_period:
+            return (f"odometry period {period:.3f} s ({1.0 / period:.3g} Hz) is slower than "
+                    f"loop_max_period = {max_period:g} s ({1.0 / max_period:.3g} Hz), the "
+                    f"slowest the law is run on: zero wrench until the loop is back")
+        if age is not None and age > max_age:
+            return (f"odometry age {age:.3f} s is older than loop_max_age = {max_age:g} s, "
+                    f"the oldest the law is run on: zero wrench until the loop is back")
+        return None
 
     def _law_time(self, stamp_ns: int) -> int:
         """The time the law is stepped at: the stamp; for a plugin with set_loop,
@@ -251,6 +291,9 @@ class RealtimeController:
         if not self.reference_fresh(now_ns):
             return False, (f"not armed: no reference on {reference_topic} within timeout = "
                            f"{self.timeout_s} s")
+        outside = self.loop_outside()
+        if outside is not None:
+            return False, f"not armed: {outside.split(': zero wrench')[0]}"
         self.armed, self.arm_ns = True, now_ns
         self._t_law_ns = None
         self.track.clear()      # references from before arming are the trajectory's t = 0 hold

@@ -127,6 +127,8 @@ robust_ptnftsmc:
     rate_noise: [0.005, 0.005, 0.005]
     control_period: 0.02
     latency: 0.02
+    loop_max_period: 0.125
+    loop_max_age: 0.3
     actuator_time_constant: 0.1
     tau_limit: [62.0, 62.0, 87.0, 8.9, 5.7, 6.0]
     tau_limit_fraction: 0.3

@@ -138,6 +138,18 @@ PARAMS = {
                      "(gains_from_run: the experiment's sensing latency rounded up to "
                      "whole odometry periods) unless the experiment sets it",
                      lo=0.0, hi=1.0, unit="s"),
+    "loop_max_period": Param(0.125, "on a vehicle (real time): the slowest odometry period "
+                             "the law is run at (s; the median of the measured stamps' "
+                             "differences, rov_control.realtime.LoopTiming). Slower, the "
+                             "controller commands the zero wrench until the loop is back "
+                             "(docs/controllers.md, 'Where the loop stops'; 8 Hz: 94 % "
+                             "success measured, 5 Hz: 0 %, the thrusters at a limit)",
+                             lo=0.0, lo_open=True, hi=1.0, unit="s"),
+    "loop_max_age": Param(0.3, "on a vehicle (real time): the oldest odometry, at its "
+                          "arrival, the law is run on (s; the median of the measured ages). "
+                          "Older, the zero wrench until the loop is back (0.3 s: 96 % "
+                          "success measured at 10 Hz, 0.4 s: 84 %)",
+                          lo=0.0, lo_open=True, hi=1.0, unit="s"),
     "predictor": Param("model", "how the state is carried over the odometry's age: "
                        "'model' = the nominal model driven by the commands already sent "
                        "through the thrusters' lag and the Kalman filter's d_hat (a state "
