@@ -64,7 +64,8 @@ LAW = ("predictor (_predict)", "filter (kf_*, osc_advance)", "lag mean (_applied
 LAW_CALLS = {"_predict": 0, "kf_predict_n": 1, "kf_update_n": 1, "kf_init_n": 1,
              "osc_advance": 1, "_applied_mean": 2, "errors": 3, "tc_min": 4, "profile": 4,
              "_G_inv": 5, "_n_of": 5, "nu_dot_current": 5, "_damping_at_plan": 5,
-             "nu_dot_cmd": 5, "alloc_kernel": 6}
+             "nu_dot_cmd": 5, "alloc_kernel": 6, "_onto_envelope": 6,
+             "_onto_envelope_heap": 6}
 NB = 32
 ACC = np.zeros(NB, np.int64)   # cycles per bucket (TOP, then LAW at 16..)
 CNT = np.zeros(NB, np.int64)   # calls per bucket
@@ -114,8 +115,10 @@ def _build():
 
     tick, acc_ptr, cnt_ptr = _intrinsics()
     jit = numba.njit(cache=False, nogil=True)
+    jit_nrt0 = numba.njit(cache=False, nogil=True, _nrt=False)   # as refcounts=False
 
     # ---- the robust law, again from its source, each named call timed ----------------
+    # (compiled as the shipped ones are: without reference counts)
     ns = dict(vars(robust_loop))
     for name, k in LAW_CALLS.items():
         f = ns[name]
@@ -128,12 +131,12 @@ def _build():
                f"    _w_n[{_LAW0 + 1 + k}] += 1\n    return _w_r\n")
         g = {"tick": tick, "carray": carray, "acc_ptr": acc_ptr, "cnt_ptr": cnt_ptr, "_f": f}
         exec(src, g)
-        ns[name] = jit(g["_w"])
+        ns[name] = jit_nrt0(g["_w"])
     for fn in (robust_loop.robust_step, robust_loop.law_rows):
         src = textwrap.dedent(inspect.getsource(fn.py_func))
         src = "\n".join(line for line in src.splitlines() if not line.startswith("@"))
         exec(src, ns)
-        ns[fn.py_func.__name__] = jit(ns[fn.py_func.__name__])
+        ns[fn.py_func.__name__] = jit_nrt0(ns[fn.py_func.__name__])
     law_rows_t = ns["law_rows"]
     robust_answer = cstep._ROBUST_ANSWER
     pre_law, post_law, hold, law = cstep.pre_law, cstep.post_law, cstep.hold, cstep.law
@@ -230,21 +233,26 @@ def _build():
                     has_state, X, app_w, thr_a, thr_r, si, sf, P, x, tmax, dist, cur, wk, A, B,
                     wts, lo, hi, fcmd, f, fbar, fmean, astate, ab, taus, Z, sb, ss, qavail,
                     qstamp, qmeas, meas, dv):
-        """rov_bringup.step.compiled._run_steps, the same calls, each part timed."""
+        """rov_bringup.step.compiled._run_steps, the same calls, each part timed: its
+        temporaries, then the loop (``steps_t``, as ``_steps``)."""
+        st = np.empty(V.shape[1] - 37)
+        return steps_t(k_stop, I, F, Pc, kv, tmax_c, traj_p, ci, cf, ls, last_tau, T, V,
+                       has_tau, has_state, X, app_w, thr_a, thr_r, si, sf, P, x, tmax, dist,
+                       cur, wk, A, B, wts, lo, hi, fcmd, f, fbar, fmean, astate, ab, taus, Z,
+                       sb, ss, qavail, qstamp, qmeas, meas, dv, np.empty((3, 6)), np.empty(13),
+                       np.empty(18), np.empty(4), np.empty(6), np.empty(6), np.empty((5, 6)),
+                       np.empty(6), np.empty(6), st, np.empty(st.shape[0] - N_STATE),
+                       np.full(V.shape[1] - 37, np.nan))
+
+    @jit_nrt0
+    def steps_t(k_stop, I, F, Pc, kv, tmax_c, traj_p, ci, cf, ls, last_tau, T, V, has_tau,
+                has_state, X, app_w, thr_a, thr_r, si, sf, P, x, tmax, dist, cur, wk, A, B,
+                wts, lo, hi, fcmd, f, fbar, fmean, astate, ab, taus, Z, sb, ss, qavail,
+                qstamp, qmeas, meas, dv, rd, o, mo, q_unit, e, ed, lout, tau_raw, tau, st, xo,
+                nan_st):
+        """rov_bringup.step.compiled._steps, the same calls, each part timed."""
         acc = carray(acc_ptr(), NB)
         cnt = carray(cnt_ptr(), NB)
-        rd = np.empty((3, 6))
-        o = np.empty(13)
-        mo = np.empty(18)
-        q_unit = np.empty(4)
-        e = np.empty(6)
-        ed = np.empty(6)
-        lout = np.empty((5, 6))
-        tau_raw = np.empty(6)
-        tau = np.empty(6)
-        st = np.empty(V.shape[1] - 37)
-        xo = np.empty(st.shape[0] - N_STATE)
-        nan_st = np.full(V.shape[1] - 37, np.nan)
         sensor = I[SENSOR] != 0
         act = I[ACT]
         while True:

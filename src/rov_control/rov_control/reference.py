@@ -27,7 +27,7 @@ from .controllers.base import ControllerConfigError, Param, Reference, validate_
 SPIRAL36, SPIRAL36_SLOWED, HELIX, SETPOINT = range(4)
 
 
-@njit
+@njit(refcounts=False)
 def reference_into(kind, p, t, rd):
     """The reference of trajectory ``kind`` with constants ``p``
     (``Trajectory.kernel_params``) at t into rd (3 x 6: eta_d, eta_d_dot,

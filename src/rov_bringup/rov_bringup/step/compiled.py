@@ -95,18 +95,25 @@ def _run_steps(k_stop, I, F, Pc, kv, tmax_c, traj_p, ci, cf, ls, last_tau, T, V,
     k_stop is reached (RUNNING). Everything a step changes is in the arrays:
     the controller's (``ci``, ``cf``, ``ls``, ``last_tau``), the simulator's
     (``si`` to ``dv``, SimCore's: rov_sim.step.sim_arrays) and the rows'."""
-    rd = np.empty((3, 6))
-    o = np.empty(13)
-    mo = np.empty(18)
-    q_unit = np.empty(4)
-    e = np.empty(6)
-    ed = np.empty(6)
-    lout = np.empty((5, 6))
-    tau_raw = np.empty(6)
-    tau = np.empty(6)
     st = np.empty(V.shape[1] - 37)
-    xo = np.empty(st.shape[0] - N_STATE)   # the law's row extras the rows record
-    nan_st = np.full(V.shape[1] - 37, np.nan)
+    return _steps(k_stop, I, F, Pc, kv, tmax_c, traj_p, ci, cf, ls, last_tau, T, V, has_tau,
+                  has_state, X, app_w, thr_a, thr_r, si, sf, P, x, tmax, dist, cur, wk, A, B,
+                  wts, lo, hi, fcmd, f, fbar, fmean, astate, ab, taus, Z, sb, ss, qavail, qstamp,
+                  qmeas, meas, dv, np.empty((3, 6)), np.empty(13), np.empty(18), np.empty(4),
+                  np.empty(6), np.empty(6), np.empty((5, 6)), np.empty(6), np.empty(6), st,
+                  np.empty(st.shape[0] - N_STATE), np.full(V.shape[1] - 37, np.nan))
+
+
+@njit(refcounts=False)
+def _steps(k_stop, I, F, Pc, kv, tmax_c, traj_p, ci, cf, ls, last_tau, T, V, has_tau,
+           has_state, X, app_w, thr_a, thr_r, si, sf, P, x, tmax, dist, cur, wk, A, B, wts, lo,
+           hi, fcmd, f, fbar, fmean, astate, ab, taus, Z, sb, ss, qavail, qstamp, qmeas, meas,
+           dv, rd, o, mo, q_unit, e, ed, lout, tau_raw, tau, st, xo, nan_st):
+    """``_run_steps``' loop, compiled without reference counts (no atomic count for
+    each view a step takes of the rows and its temporaries), on the temporaries
+    ``_run_steps`` makes once per call: rd (3 x 6), o (13), mo (18), q_unit (4), e,
+    ed (6), lout (5 x 6), tau_raw, tau (6), st (the state row), xo (the law's row
+    extras the rows record), nan_st (the state row of a held step: NaN)."""
     sensor = I[SENSOR] != 0
     act = I[ACT]
     while True:

@@ -139,7 +139,7 @@ NOISE_FLOOR = 1e-4
 GAMMA_MIN, GAMMA_MAX = -0.5, 1.0
 
 
-@njit
+@njit(refcounts=False)
 def kf_init_n(Pc, o, n, d):
     """The n x n covariance of a DOF at offset o before its first update: diag(d)
     (d: the first sample's x, v variances, the disturbance's stated size, ...)."""
@@ -149,7 +149,7 @@ def kf_init_n(Pc, o, n, d):
         Pc[o + (n + 1) * i] = d[i]
 
 
-@njit
+@njit(refcounts=False)
 def kf_predict_n(Pc, o, n, dt, qb, qg, u, om, qs):
     """P <- F P F^T + Q over dt, in place, for the n-state DOF at offset o: n = 3
     (x, v, b), 4 (x, v, b, gamma), 5 (x, v, b, c1, c2) or 6 (x, v, b, gamma, c1,
@@ -158,7 +158,23 @@ def kf_predict_n(Pc, o, n, dt, qb, qg, u, om, qs):
     by its exact transition, qs dt on each of its states (om <= 0: the oscillator
     is left out, its states uncoupled and without noise)."""
     # the matrices in the frame's scratch for n <= 6 (kernels.scratch), on the heap beyond
-    F = scratch_zeros(36)[:n * n].reshape((n, n)) if n <= 6 else np.zeros((n, n))
+    if n <= 6:
+        _kf_predict_in(Pc, o, n, dt, qb, qg, u, om, qs, scratch_zeros(36)[:n * n].reshape((n, n)),
+                       scratch(36)[:n * n].reshape((n, n)), scratch(36)[:n * n].reshape((n, n)))
+    else:
+        _kf_predict_heap(Pc, o, n, dt, qb, qg, u, om, qs)
+
+
+@njit
+def _kf_predict_heap(Pc, o, n, dt, qb, qg, u, om, qs):
+    """``kf_predict_n`` with its matrices on the heap (n > 6)."""
+    _kf_predict_in(Pc, o, n, dt, qb, qg, u, om, qs, np.zeros((n, n)), np.empty((n, n)),
+                   np.empty((n, n)))
+
+
+@njit(refcounts=False)
+def _kf_predict_in(Pc, o, n, dt, qb, qg, u, om, qs, F, T, N):
+    """``kf_predict_n`` on the matrices it is given (n x n each; F zeros)."""
     for i in range(n):
         F[i, i] = 1.0
     h2 = 0.5 * dt * dt
@@ -175,14 +191,12 @@ def kf_predict_n(Pc, o, n, dt, qb, qg, u, om, qs):
     # N = (F P) F^T, each entry a fused multiply-add chain over k in order: the bits
     # of the BLAS product (F @ P) @ F.T (kernels.fma) without its two calls and
     # their temporaries (6 predictions a step: ~1 us each as BLAS calls, measured)
-    T = scratch(36)[:n * n].reshape((n, n)) if n <= 6 else np.empty((n, n))
     for i in range(n):
         for j in range(n):
             s = 0.0
             for k in range(n):
                 s = fma(F[i, k], Pc[o + n * k + j], s)
             T[i, j] = s
-    N = scratch(36)[:n * n].reshape((n, n)) if n <= 6 else np.empty((n, n))
     for i in range(n):
         for j in range(n):
             s = 0.0
@@ -210,19 +224,33 @@ def kf_predict_n(Pc, o, n, dt, qb, qg, u, om, qs):
             Pc[o + n * i + j] = 0.5 * (N[i, j] + N[j, i])
 
 
-@njit
+@njit(refcounts=False)
 def osc_advance(c1, c2, om, dt):
     """The wave oscillator's mean carried over dt: (c1, c2) rotated by om dt."""
     ca, sa = math.cos(om * dt), math.sin(om * dt)
     return ca * c1 + sa * c2, -sa * c1 + ca * c2
 
 
-@njit
+@njit(refcounts=False)
 def kf_update_n(Pc, o, n, rx, rv, yx, yv, k):
     """The measurement update of an n-state DOF (x, v, ...) from (x, v),
     its covariance n x n at Pc[o:], with innovation (yx, yv) and noise variances
     (rx, rv): k (n) <- the correction, P <- (I - K H) P (symmetrised), H = [I2 0].
     False if the innovation covariance S is not positive (nothing changed)."""
+    if n <= 6:   # the gain and the new covariance in the frame (kernels.scratch)
+        return _kf_update_in(Pc, o, n, rx, rv, yx, yv, k, scratch(12), scratch(36))
+    return _kf_update_heap(Pc, o, n, rx, rv, yx, yv, k)
+
+
+@njit
+def _kf_update_heap(Pc, o, n, rx, rv, yx, yv, k):
+    """``kf_update_n`` with its temporaries on the heap (n > 6)."""
+    return _kf_update_in(Pc, o, n, rx, rv, yx, yv, k, np.empty(2 * n), np.empty(n * n))
+
+
+@njit(refcounts=False)
+def _kf_update_in(Pc, o, n, rx, rv, yx, yv, k, K, new):
+    """``kf_update_n`` on the temporaries it is given: K (2 n), new (n^2)."""
     s00 = Pc[o] + rx
     s01 = Pc[o + 1]
     s10 = Pc[o + n]
@@ -231,13 +259,11 @@ def kf_update_n(Pc, o, n, rx, rv, yx, yv, k):
     if not det > 0.0:
         return False
     i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
-    K = scratch(12) if n <= 6 else np.empty(2 * n)   # kernels.scratch
     for i in range(n):
         p0, p1 = Pc[o + n * i], Pc[o + n * i + 1]
         K[2 * i] = p0 * i00 + p1 * i10
         K[2 * i + 1] = p0 * i01 + p1 * i11
         k[i] = K[2 * i] * yx + K[2 * i + 1] * yv
-    new = scratch(36) if n <= 6 else np.empty(n * n)
     for i in range(n):
         for j in range(n):
             new[n * i + j] = Pc[o + n * i + j] - K[2 * i] * Pc[o + j] - K[2 * i + 1] * Pc[o + n + j]
