@@ -94,7 +94,21 @@ def _intrinsics():
                                         ir.PointerType(ir.IntType(64)))
             return types.CPointer(types.int64)(), codegen
         return ptr
-    return tick, ptr_of(ACC), ptr_of(CNT)
+
+    def add_of(arr):
+        # arr[i] += v in compiled code by the array's address: no array object, so
+        # callable from a function compiled without reference counts
+        @intrinsic
+        def add(typingctx, i, v):
+            def codegen(context, builder, signature, args):
+                base = builder.inttoptr(ir.Constant(ir.IntType(64), arr.ctypes.data),
+                                        ir.PointerType(ir.IntType(64)))
+                p = builder.gep(base, [args[0]])
+                builder.store(builder.add(builder.load(p), args[1]), p)
+                return context.get_dummy_value()
+            return types.none(types.int64, types.int64), codegen
+        return add
+    return tick, ptr_of(ACC), ptr_of(CNT), add_of(ACC), add_of(CNT)
 
 
 def _build():
@@ -113,7 +127,7 @@ def _build():
     from rov_bringup.step.rows import _put_row
     from rov_description.kernels import clip_box
 
-    tick, acc_ptr, cnt_ptr = _intrinsics()
+    tick, acc_ptr, cnt_ptr, acc_add, cnt_add = _intrinsics()
     jit = numba.njit(cache=False, nogil=True)
     jit_nrt0 = numba.njit(cache=False, nogil=True, _nrt=False)   # as refcounts=False
 
@@ -126,10 +140,9 @@ def _build():
         a = ", ".join(params)
         assert not any(p_.startswith("_w_") for p_ in params)
         src = (f"def _w({a}):\n    _w_t = tick()\n    _w_r = _f({a})\n"
-               f"    _w_c = tick() - _w_t\n    _w_a = carray(acc_ptr(), {NB})\n"
-               f"    _w_n = carray(cnt_ptr(), {NB})\n    _w_a[{_LAW0 + 1 + k}] += _w_c\n"
-               f"    _w_n[{_LAW0 + 1 + k}] += 1\n    return _w_r\n")
-        g = {"tick": tick, "carray": carray, "acc_ptr": acc_ptr, "cnt_ptr": cnt_ptr, "_f": f}
+               f"    acc_add({_LAW0 + 1 + k}, tick() - _w_t)\n"
+               f"    cnt_add({_LAW0 + 1 + k}, 1)\n    return _w_r\n")
+        g = {"tick": tick, "acc_add": acc_add, "cnt_add": cnt_add, "_f": f}
         exec(src, g)
         ns[name] = jit_nrt0(g["_w"])
     for fn in (robust_loop.robust_step, robust_loop.law_rows):
@@ -242,17 +255,17 @@ def _build():
                        sb, ss, qavail, qstamp, qmeas, meas, dv, np.empty((3, 6)), np.empty(13),
                        np.empty(18), np.empty(4), np.empty(6), np.empty(6), np.empty((5, 6)),
                        np.empty(6), np.empty(6), st, np.empty(st.shape[0] - N_STATE),
-                       np.full(V.shape[1] - 37, np.nan))
+                       np.full(V.shape[1] - 37, np.nan), carray(acc_ptr(), NB),
+                       carray(cnt_ptr(), NB))
 
     @jit_nrt0
     def steps_t(k_stop, I, F, Pc, kv, tmax_c, traj_p, ci, cf, ls, last_tau, T, V, has_tau,
                 has_state, X, app_w, thr_a, thr_r, si, sf, P, x, tmax, dist, cur, wk, A, B,
                 wts, lo, hi, fcmd, f, fbar, fmean, astate, ab, taus, Z, sb, ss, qavail,
                 qstamp, qmeas, meas, dv, rd, o, mo, q_unit, e, ed, lout, tau_raw, tau, st, xo,
-                nan_st):
-        """rov_bringup.step.compiled._steps, the same calls, each part timed."""
-        acc = carray(acc_ptr(), NB)
-        cnt = carray(cnt_ptr(), NB)
+                nan_st, acc, cnt):
+        """rov_bringup.step.compiled._steps, the same calls, each part timed (into
+        acc, cnt: the counters' arrays)."""
         sensor = I[SENSOR] != 0
         act = I[ACT]
         while True:
