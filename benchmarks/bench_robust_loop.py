@@ -35,6 +35,13 @@ tcmin    50 Hz / 20 ms and 10 Hz / 150 ms, and both with the current part's
          and the realised peak over the plan's prediction at the planned T
          (robust_plan.peak_share from the draw's initial state), the ratio
          feasibility_reserve is sized for
+corners  the stated ranges at their edges, where uniform draws seldom go: each model
+         term's error one of -30 % and +30 % (choice), each initial position
+         axis and Euler angle at +-4.6 m / +-0.577 rad (choice: 7.97 m,
+         1 rad), each horizontal current component +-0.3536 m/s (0.5 m/s in
+         one of the four diagonal directions), twice the waves; at 50 Hz /
+         20 ms and 10 Hz / 150 ms; --corners model,initial,current names the
+         groups drawn at their ends (the others uniform, as in current)
 thousand realistic as shipped (50 Hz / 20 ms), robust_ptnftsmc only, --runs
          draws (1000 for the target): the batch's wall time on --jobs local
          worker processes, their start, the runs and their metrics included,
@@ -113,15 +120,22 @@ def _base():
     return exp, np.asarray(start, float)
 
 
-def draws_spec(start, current=0.1414, waves=1.0, amplitude=None):
-    """The sweep-file ``draws`` mapping of the benchmark (module docstring)."""
-    d = {f"uncertainty.{k}": {"uniform": [-0.3, 0.3]} for k in ("dM", "dC", "dD", "dg")}
+CORNERS = ("model", "initial", "current")
+
+
+def draws_spec(start, current=0.1414, waves=1.0, amplitude=None, corners=()):
+    """The sweep-file ``draws`` mapping of the benchmark (module docstring); the
+    groups named in ``corners`` (of CORNERS: the model terms, the initial pose, the
+    current) drawn at one of their two ends (``choice``) instead of between."""
+    def dist(group):
+        return "choice" if group in corners else "uniform"
+    d = {f"uncertainty.{k}": {dist("model"): [-0.3, 0.3]} for k in ("dM", "dC", "dD", "dg")}
     for i in range(3):
-        d[f"initial_state[{i}]"] = {"uniform": [start[i] - E0_POS, start[i] + E0_POS]}
+        d[f"initial_state[{i}]"] = {dist("initial"): [start[i] - E0_POS, start[i] + E0_POS]}
     for i in range(3, 6):
-        d[f"initial_state[{i}]"] = {"uniform": [start[i] - E0_ATT, start[i] + E0_ATT]}
-    d["disturbance.current_ned[0]"] = {"uniform": [-current, current]}
-    d["disturbance.current_ned[1]"] = {"uniform": [-current, current]}
+        d[f"initial_state[{i}]"] = {dist("initial"): [start[i] - E0_ATT, start[i] + E0_ATT]}
+    d["disturbance.current_ned[0]"] = {dist("current"): [-current, current]}
+    d["disturbance.current_ned[1]"] = {dist("current"): [-current, current]}
     d["disturbance.phase"] = {"uniform": [0.0, 2.0 * math.pi]}
     d["sensing.seed"] = {"integers": [1, 1_000_000]}
     return d
@@ -156,7 +170,8 @@ def runs_of(n, controllers, conditions, first=0):
     return runs, metas
 
 
-def conditions_for(parts, rates, latencies, base, plan_reserve=None, gains=None):
+def conditions_for(parts, rates, latencies, base, plan_reserve=None, gains=None,
+                   corners=CORNERS):
     out = []
     amp2 = [2.0 * a for a in base["disturbance"]["amplitude"]]
     if "grid" in parts:
@@ -170,6 +185,13 @@ def conditions_for(parts, rates, latencies, base, plan_reserve=None, gains=None)
             dist = dict(base["disturbance"], amplitude=amp2)
             out.append((f"current0.5_waves2x_{r:g}Hz_{lat * 1e3:g}ms",
                         {"sensing": sens, "disturbance": dist}, {"current": 0.3536}))
+    if "corners" in parts:    # the stated ranges' edges (module docstring)
+        for r, lat in ((50.0, 0.02), (10.0, 0.15)):
+            sens = dict(base["sensing"], rate_hz=r, latency=lat)
+            dist = dict(base["disturbance"], amplitude=amp2)
+            out.append((f"corners_{r:g}Hz_{lat * 1e3:g}ms",
+                        {"sensing": sens, "disturbance": dist},
+                        {"current": 0.3536, "corners": tuple(corners)}))
     if "thousand" in parts:   # the 1,000-run timing: realistic as shipped (50 Hz, 20 ms)
         out.append(("realistic_50Hz_20ms", {}, {}))
     if "tcmin" in parts:   # planned at the smallest feasible Tc (Tc 0.1 s is below every tc_min)
@@ -658,6 +680,9 @@ def main(argv=None):
                     help="robust_ptnftsmc's gains other than the shipped ones, in every "
                          "condition (with --controllers robust_ptnftsmc; values as YAML, "
                          "e.g. time_scaling=none,time_scaling_share=0.8)")
+    ap.add_argument("--corners", default=",".join(CORNERS), metavar="GROUPS",
+                    help="corners: the groups drawn at their ends, of "
+                         f"{','.join(CORNERS)} (default: all; the others uniform between)")
     ap.add_argument("--verbose", action="store_true", help="one line per run on stderr")
     ap.add_argument("--no-graph", action="store_true", help="speed: skip the lockstep graph run")
     ap.add_argument("--out", help="keep the runs' results here (default: a temporary folder)")
@@ -691,9 +716,12 @@ def main(argv=None):
     base, _ = _base()
     f_max = float(ThrusterModel(load_vehicle(base["vehicle"]),
                                 voltage=base["actuators"]["voltage"] or None).f_max[0])
+    corners = tuple(g for g in a.corners.split(",") if g)
+    if set(corners) - set(CORNERS):
+        ap.error(f"--corners {a.corners}: groups of {','.join(CORNERS)} (comma-separated)")
     conds = conditions_for(parts, [float(x) for x in a.rates.split(",")],
                            [float(x) for x in a.latencies.split(",")], base, a.plan_reserve,
-                           gains)
+                           gains, corners)
     if a.only:
         names = a.only.split(",")
         unknown = sorted(set(names) - {c[0] for c in conds})
