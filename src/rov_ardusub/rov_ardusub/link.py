@@ -27,7 +27,8 @@ every address a datagram ever came from (a ground station that sent one
 packet, a second vehicle) and adds those addresses from the receiving thread
 while the sending one iterates them ("Set changed size during iteration",
 which stopped the thread that sent). Here each datagram is parsed on its
-own (one parser per sender, so two senders never interleave into one frame),
+own (one parser per sender, so two senders never interleave into one frame;
+udpin.py),
 and the driver sends only to the addresses the vehicle (``target_system``,
 ``target_component``) spoke from within ``link_timeout``: normally one. Two
 at once (two vehicles with one sysid on the network) fail safe and refuse
@@ -39,7 +40,6 @@ from __future__ import annotations
 import collections
 import math
 import os
-import select
 import threading
 import time
 
@@ -50,6 +50,7 @@ import numpy as np  # noqa: E402
 from . import mixer  # noqa: E402
 from .clock import BootClock  # noqa: E402
 from .rules import MANUAL, Rules, mode_name, sample_problem  # noqa: E402
+from .udpin import Datagrams  # noqa: E402
 from rov_description.frames import quat_to_R  # noqa: E402
 
 MSG_ATT_Q, MSG_LPOS, MSG_SERVO = 31, 32, 36
@@ -112,11 +113,12 @@ class ArduSubLink:
         self.last_stream_request = -1e9
         self.ts_pending: dict[int, float] = {}
         self.counts = collections.Counter()
-        # udpin: received by _rx_udp, sent to the vehicle's address(es) only (module doc)
+        # udpin: received by udpin.Datagrams, sent to the vehicle's address(es) only
+        # (module doc)
         self._udp_server = bool(isinstance(self.conn, mavutil.mavudp) and self.conn.udp_server)
         self.link_timeout = float(link_timeout)
         self.vehicle_addrs: dict = {}     # udpin: address -> monotonic time of its last message
-        self._parsers: collections.OrderedDict = collections.OrderedDict()
+        self._datagrams = Datagrams(lambda: type(self.conn.mav)(None), self.counts)
         if self._udp_server:
             self.conn.clients = set()
             self.conn.clients_last_alive = {}
@@ -387,7 +389,7 @@ class ArduSubLink:
         while not self._stop.is_set():
             if self._udp_server:
                 try:
-                    got = self._rx_udp()
+                    got = self._datagrams.read(self.conn.port)
                 except Exception as exc:  # noqa: BLE001 - never stop receiving
                     self.counts["receive_error"] += 1
                     got = ()
@@ -413,36 +415,6 @@ class ArduSubLink:
                         self.log("warn", f"MAVLink message {msg.get_type()} not handled: {exc}")
                     except Exception:  # noqa: BLE001
                         pass
-
-    def _rx_udp(self):
-        """udpin: the datagrams waiting (up to 0.05 s for the first) -> [(message,
-        sender address)], each sender's bytes through its own parser."""
-        port = self.conn.port
-        ready, _, _ = select.select([port], [], [], 0.05)
-        out = []
-        while ready:
-            try:
-                data, addr = port.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                break
-            except ConnectionRefusedError:   # an ICMP answer to a send: not a datagram
-                continue
-            parser = self._parsers.pop(addr, None)
-            if parser is None:
-                parser = type(self.conn.mav)(None)
-                parser.robust_parsing = True
-                while len(self._parsers) >= 16:     # a sprayer of new addresses: bounded
-                    self._parsers.popitem(last=False)
-            self._parsers[addr] = parser
-            for msg in parser.parse_buffer(data) or ():
-                if msg.get_type() == "BAD_DATA":
-                    self.counts["bad_data"] += 1
-                    continue
-                out.append((msg, addr))
-            if len(out) >= 64:
-                break
-            ready, _, _ = select.select([port], [], [], 0.0)
-        return out
 
     def _vehicle_address(self, addr, now):
         """udpin: the vehicle spoke from ``addr``: sends go to the addresses it spoke

@@ -592,26 +592,3 @@ def law_rows(t, mo, q_unit, eta_d, eta_d_dot, eta_d_ddot, P, kv, ls, bound, sat_
             xo[3 + j] = o6[5, j]
     return R_BOUNDED if ls[S_ACTED] != 0.0 else R_OK
 
-
-@njit
-def robust_errors(pos, q, nu, eta_d, eta_d_dot, eta_d_ddot, kv, ls, xi, xi_dot, pa):
-    """The errors of a sample without stepping the law (min_feasible_tc): the
-    measured pose carried forward kinematically by age + lead with the measured
-    velocity and the last commanded acceleration ('kinematic' predictor's carry)."""
-    R = np.empty((3, 3))
-    _quat_R(q, R)
-    v_w = np.empty(3)
-    _m3(R, nu[0:3], v_w)
-    lat = kv[K_LAT]
-    ps, vs, qs, dq = np.empty(3), np.empty(3), np.empty(4), np.empty(4)
-    for j in range(3):
-        a = ls[S_APREV + j]
-        ps[j] = pos[j] + lat * v_w[j] + 0.5 * lat * lat * a
-        vs[j] = v_w[j] + lat * a
-    if lat > 0.0:
-        _rotvec_quat(lat * nu[3], lat * nu[4], lat * nu[5], dq)
-        _quat_mul(q, dq, qs)
-    else:
-        for j in range(4):
-            qs[j] = q[j]
-    errors(ps, qs, vs, nu[3:6], eta_d, eta_d_dot, eta_d_ddot, kv[K_LEAD], xi, xi_dot, pa)

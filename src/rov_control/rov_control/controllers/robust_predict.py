@@ -14,8 +14,8 @@ import numpy as np
 from rov_description.kernels import (P_MINV, njit, nu_dot as _nu_dot, nu_dot_current, scratch,
                                      scratch_zeros)
 
-from .robust_kernel import (H_W, K_GP, K_HAS_VC, K_VC, S_HIST, S_HN, _M6, _m3, _mT3, _quat_mul,
-                            _quat_R, _rotvec_quat)
+from .robust_kernel import (H_W, K_GP, K_HAS_VC, K_LAT, K_LEAD, K_VC, S_APREV, S_HIST, S_HN, _M6,
+                            _m3, _mT3, _quat_mul, _quat_R, _rotvec_quat, errors)
 
 #: s, the predictor's longest sub-step (semi-implicit Euler on the nominal model)
 PREDICT_STEP = 0.01
@@ -185,3 +185,27 @@ def _predict(ls, P, kv, p, q, nu, a0, t0, t1, d_hat, gam, osc, om, Ta, po, qo, v
     if t1 > t0:
         for j in range(6):
             u[j] = u[j] / (t1 - t0)
+
+
+@njit
+def robust_errors(pos, q, nu, eta_d, eta_d_dot, eta_d_ddot, kv, ls, xi, xi_dot, pa):
+    """The errors of a sample without stepping the law (min_feasible_tc): the
+    measured pose carried forward kinematically by age + lead with the measured
+    velocity and the last commanded acceleration ('kinematic' predictor's carry)."""
+    R = np.empty((3, 3))
+    _quat_R(q, R)
+    v_w = np.empty(3)
+    _m3(R, nu[0:3], v_w)
+    lat = kv[K_LAT]
+    ps, vs, qs, dq = np.empty(3), np.empty(3), np.empty(4), np.empty(4)
+    for j in range(3):
+        a = ls[S_APREV + j]
+        ps[j] = pos[j] + lat * v_w[j] + 0.5 * lat * lat * a
+        vs[j] = v_w[j] + lat * a
+    if lat > 0.0:
+        _rotvec_quat(lat * nu[3], lat * nu[4], lat * nu[5], dq)
+        _quat_mul(q, dq, qs)
+    else:
+        for j in range(4):
+            qs[j] = q[j]
+    errors(ps, qs, vs, nu[3:6], eta_d, eta_d_dot, eta_d_ddot, kv[K_LEAD], xi, xi_dot, pa)

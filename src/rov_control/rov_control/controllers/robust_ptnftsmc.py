@@ -117,10 +117,8 @@ import numpy as np
 from rov_description.contract import ROBUST_STATE_EXTRA
 from rov_description.frames import euler_to_quat
 
-from . import robust_kalman as rkf
-from . import robust_kernel as rk
-from . import robust_loop as rl
-from . import robust_plan as rp
+from . import robust_kalman as rkf, robust_kernel as rk, robust_loop as rl
+from . import robust_plan as rp, robust_predict as rpred
 from .base import SWITCHING, ControlOutput, Controller, ControllerConfigError, LawNonFinite, _inputs
 from .robust_params import PARAMS, ArrayParam  # noqa: F401  (ArrayParam: part of the API)
 from .robust_parts import _axis_reach, _profile_eval  # noqa: F401  (_profile_eval: the API)
@@ -554,11 +552,11 @@ class RobustPTNFTSMC(Controller):
 
     def _errors(self, meas, ref):
         """(xi, xi_dot, parts) of a sample, the pose carried kinematically by the
-        odometry's age + lead (robust_loop.robust_errors)."""
+        odometry's age + lead (robust_predict.robust_errors)."""
         eta, nu, _ed, eta_d, eta_d_dot, eta_d_ddot = _inputs(meas, ref)
         q = self._measured_quaternion(meas, eta)
         xi, xi_dot, pa = np.empty(6), np.empty(6), np.empty(rk.PA_SIZE)
-        rl.robust_errors(eta[:3].copy(), q, nu.copy(), eta_d, eta_d_dot, eta_d_ddot, self._kv,
+        rpred.robust_errors(eta[:3].copy(), q, nu.copy(), eta_d, eta_d_dot, eta_d_ddot, self._kv,
                          self.law_state, xi, xi_dot, pa)
         return xi, xi_dot, pa
 
