@@ -189,11 +189,19 @@ class ControllerCore:
         tau = np.empty(6)
         if self.law_id != cstep.NO_LAW:   # the whole step compiled
             row = np.empty(len(self.state_names))
-            code = cstep.control_step(
-                self.law_id, t, p, q, nu, eta_d, eta_d_dot, eta_d_ddot, normalised, ci, self.cf,
-                ctrl.model.P, ctrl._kv, ctrl._bound, ctrl._sat_out, ctrl.tau_max,
-                self.law_state, mo, q_unit, e, e_dot, lout, self._xo, tau_raw, tau, row,
-                self.last_tau)
+            try:
+                code = cstep.control_step(
+                    self.law_id, t, p, q, nu, eta_d, eta_d_dot, eta_d_ddot, normalised, ci,
+                    self.cf, ctrl.model.P, ctrl._kv, ctrl._bound, ctrl._sat_out, ctrl.tau_max,
+                    self.law_state, mo, q_unit, e, e_dot, lout, self._xo, tau_raw, tau, row,
+                    self.last_tau)
+            except ArithmeticError as exc:
+                # a compiled law that divides by zero at a gain inside its range
+                # (robust_ptnftsmc Tc = 1e-308): it escaped the node's callback and
+                # stopped the controller; now a non-finite law, held, then zero
+                cstep.hold(ci, cstep.LAW_NON_FINITE)
+                return self._answer_held(stamp_ns, body, "law_non_finite",
+                                         f"the law raised {type(exc).__name__}: {exc}")
             if code != cstep.OK:
                 return self._held(stamp_ns, body, code, (p, q, nu, eta_d, eta_d_dot, eta_d_ddot))
         else:
@@ -204,10 +212,13 @@ class ControllerCore:
                 return self._held(stamp_ns, body, code, (p, q, nu, eta_d, eta_d_dot, eta_d_ddot))
             try:
                 row = self._python_law(t, mo, q_unit, e, e_dot, eta_d, eta_d_dot, eta_d_ddot, tau)
-            except ValueError as exc:
+            except (ValueError, ArithmeticError) as exc:
                 # a law that overflows (LawNonFinite) or a plugin that refuses the
-                # step names its own reason (exc.reason)
-                reason = getattr(exc, "reason", None) or "odometry"
+                # step names its own reason (exc.reason); an arithmetic error of the law
+                # itself (a ZeroDivisionError at robust_ptnftsmc Tc = 1e-308, which
+                # escaped the node's callback) is a non-finite law: held, then zero
+                reason = getattr(exc, "reason", None) or (
+                    "law_non_finite" if isinstance(exc, ArithmeticError) else "odometry")
                 if reason == "law_non_finite":
                     cstep.hold(ci, cstep.LAW_NON_FINITE)
                     return self._answer_held(stamp_ns, body, reason, str(exc))

@@ -228,10 +228,22 @@ class Controller:
         self.params = merged
         try:
             self._apply()
-        except Exception:
+        except Exception as exc:
             self.params = old
             self._apply()
-            raise
+            if isinstance(exc, ControllerConfigError) or not isinstance(
+                    exc, (ArithmeticError, ValueError)):
+                raise
+            # a value inside its range whose derived constants overflow or divide by
+            # zero (ftsmc p = 1e15, ptnftsmc q2 = 1e-308): refused, naming it, as a
+            # range is (it escaped as an OverflowError: a traceback at start, and out
+            # of the node's parameter callback at run time)
+            names = "; ".join(f"'{k}' = {params[k]!r} (must be {self.PARAMS[k].rule()})"
+                              for k in sorted(params) if k in self.PARAMS)
+            raise ControllerConfigError(
+                f"gain {names or 'values'} is invalid: the law's constants cannot be "
+                f"computed from it ({type(exc).__name__}: {exc}); a smaller magnitude "
+                "is needed") from None
         p = self.params
         self._bound = p["tau_bound"]
         self._sat_out = p["output_saturation"]
