@@ -163,7 +163,7 @@ def vehicle_path(name_or_path: str | Path) -> Path:
     from .yaml12 import resolve_file
 
     return resolve_file(name_or_path, resources.files("rov_description") / "vehicles",
-                        "vehicle", shipped_vehicles(), VehicleError)
+                        "vehicle", shipped_vehicles, VehicleError)
 
 
 def load_vehicle(name_or_path: str | Path = "bluerov2_heavy") -> Vehicle:

@@ -103,7 +103,9 @@ def resolve_file(name_or_path, shipped_dir, kind: str, shipped: list, error=Valu
     ``error`` with one line otherwise: the path is a folder, is not found, or
     the name is not shipped (the shipped names listed). The one rule for
     vehicle, experiment and suite files (tests/test_vehicle.py,
-    tests/test_experiment.py)."""
+    tests/test_experiment.py). ``shipped``: the names, or a function giving
+    them, called only for that message (listing the folder costs a directory
+    read each time a name is resolved)."""
     p = Path(str(name_or_path))
     if p.suffix in (".yaml", ".yml") or p.exists():
         if p.is_dir():
@@ -113,6 +115,7 @@ def resolve_file(name_or_path, shipped_dir, kind: str, shipped: list, error=Valu
         return p
     cand = shipped_dir / f"{prefix}{name_or_path}.yaml"
     if not cand.is_file():
+        names = shipped() if callable(shipped) else shipped
         raise error(f"{kind} {name_or_path!r}: not a file and not a shipped {kind} "
-                    f"(shipped: {', '.join(shipped)})")
+                    f"(shipped: {', '.join(names)})")
     return Path(str(cand))

@@ -124,7 +124,7 @@ def _resolve(name_or_path, prefix="") -> Path:
     shipped name (``yaml12.resolve_file``; ExperimentError)."""
     kind = "suite" if prefix else "experiment"
     return resolve_file(name_or_path, _shipped_dir(), kind,
-                        shipped_suites() if prefix else shipped_experiments(), ExperimentError,
+                        shipped_suites if prefix else shipped_experiments, ExperimentError,
                         prefix)
 
 

@@ -22,17 +22,18 @@ class ArrayParam(Param):
         return f"a list of {self.n} floats, {one}"
 
     def check(self, name, value, what="gain"):
-        bad = ControllerConfigError(
-            f"{what} '{name}' = {value!r} is invalid: must be {self.rule()}")
+        def bad():   # the message only when it is raised (a list's repr costs ~30 us)
+            return ControllerConfigError(
+                f"{what} '{name}' = {value!r} is invalid: must be {self.rule()}")
         if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != self.n:
-            raise bad
+            raise bad()
         one = Param(0.0, "", lo=self.lo, hi=self.hi, lo_open=self.lo_open, hi_open=self.hi_open)
         out = []
         for v in value:
             try:
                 out.append(one.check(name, v, what))
             except ControllerConfigError:
-                raise bad from None
+                raise bad() from None
         return out
 
 
