@@ -230,3 +230,38 @@ def test_a_current_beyond_the_envelope_is_flagged_in_the_result(tmp_path, capfd,
     assert all(math.isfinite(x) for x in numbers(r.metrics["peak_tau"]))
     thr = r.metrics["actuators"]["thrusters"]
     assert max(v["peak_N"] for v in thr.values()) <= 50.0 + 1e-6
+
+
+def test_a_profile_that_fits_only_between_short_and_long_gives_a_finite_tc_min():
+    """Fitting is not monotonic in T (robust_plan._tc_min_at): bench_robust_loop's
+    corner draw 1349 (model errors +-30 %, roll 0.577 / pitch -0.577 rad off, a
+    0.5 m/s current that takes 0.99 of the envelope to hold, twice the waves, 10 Hz
+    / 150 ms) fits at T = 40 s but neither at 30 s nor at 60 s and longer (the
+    tilted start held against g(q) while the turning reference brings the current
+    to every heading). Before, TC_GRID_HI (2000 s) not fitting gave tc_min = inf:
+    the run was flagged 'the reference cannot be held at any Tc' and ran the
+    configured Tc 20 s, whose profile asks 1.8 of the envelope."""
+    from rov_bringup.experiment.spec import load_experiment, with_overrides
+    from rov_bringup.step.loop import make_cores
+
+    base = load_experiment("realistic")
+    dist = dict(base["disturbance"], amplitude=[2 * a for a in base["disturbance"]["amplitude"]],
+                phase=[5.5686, 1.2290, 6.2730, 0.7313, 0.2827, 4.2032],
+                current_ned=[-0.3536, -0.3536, 0.0])
+    exp = with_overrides(base, {
+        "uncertainty": {"dM": 0.3, "dC": -0.3, "dD": 0.3, "dg": -0.3},
+        "initial_state": [-2.6, -4.6, 4.6, 0.577, -0.577, 2.1478], "disturbance": dist,
+        "sensing": dict(base["sensing"], rate_hz=10.0, latency=0.15), "control_period": 0.1})
+    _sim, core, traj = make_cores(exp)
+    ctrl, r = core.ctrl, traj.sample(0.0)
+    xi, xi_dot, pa = ctrl._errors(meas_of(exp["initial_state"], np.zeros(6)),
+                                  Reference(r.eta_d, r.eta_d_dot, r.eta_d_ddot))
+    P, kv = ctrl.model.P, ctrl._kv
+    cap = 1.0 - kv[rp.K_RESERVE]
+    assert rp.hold_share(pa, P, kv) <= 1.0
+    fits = {T: rp._fits(T, xi, xi_dot, pa, P, kv, cap) for T in (30.0, 40.0, 60.0, rp.TC_GRID_HI)}
+    assert fits == {30.0: False, 40.0: True, 60.0: False, rp.TC_GRID_HI: False}, fits
+    tcm = rp.tc_min(xi, xi_dot, pa, P, kv)
+    assert 30.0 < tcm <= 40.0 and rp._fits(tcm, xi, xi_dot, pa, P, kv, cap), tcm
+    assert math.isfinite(ctrl.min_feasible_tc(meas_of(exp["initial_state"], np.zeros(6)),
+                                              Reference(r.eta_d, r.eta_d_dot, r.eta_d_ddot)))

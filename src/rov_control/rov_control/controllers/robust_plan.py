@@ -269,11 +269,20 @@ def _fits(T, xi, xi_dot, pa, P, kv, cap):
 def _tc_min_at(xi, xi_dot, pa, P, kv, cap):
     """The smallest T (s) whose profile fits within ``cap`` (``_fits``): on a log
     grid of TC_GRID_N points from TC_GRID_LO to TC_GRID_HI, refined by bisection
-    to 1 %; inf if the reference alone (T -> inf) does not fit."""
+    to 1 %: above the largest grid point that does not fit when TC_GRID_HI fits
+    (every grid point above it fits); else the smallest grid point that fits
+    (``_first_fit``); inf if none does.
+
+    Fitting is not monotonic in T: a long profile holds a large initial roll or
+    pitch error against the restoring moment g(q) while the turning reference
+    brings the current to every heading, where a short one is past it in a few
+    seconds. Before, TC_GRID_HI not fitting gave inf ("the reference cannot be
+    held at any Tc"; 27 of the 200 corner draws 1200-1399, while 25 of them
+    converged at 50 Hz on the configured Tc): a false envelope_exceeded."""
     lg0, lg1 = math.log(TC_GRID_LO), math.log(TC_GRID_HI)
     m = TC_GRID_N - 1
     if not _fits(TC_GRID_HI, xi, xi_dot, pa, P, kv, cap):
-        return math.inf
+        return _first_fit(xi, xi_dot, pa, P, kv, cap)
     last_bad = -1
     for i in range(m - 1, -1, -1):   # the largest infeasible grid point
         if not _fits(math.exp(lg0 + (lg1 - lg0) * (i / m)), xi, xi_dot, pa, P, kv, cap):
@@ -293,6 +302,28 @@ def _tc_min_at(xi, xi_dot, pa, P, kv, cap):
 
 
 @njit
+def _first_fit(xi, xi_dot, pa, P, kv, cap):
+    """The smallest grid point of ``_tc_min_at``'s grid whose profile fits, refined
+    by bisection to 1 % against the grid point below it; inf if none fits."""
+    lg0, lg1 = math.log(TC_GRID_LO), math.log(TC_GRID_HI)
+    m = TC_GRID_N - 1
+    for i in range(m):
+        hi = math.exp(lg0 + (lg1 - lg0) * (i / m))
+        if _fits(hi, xi, xi_dot, pa, P, kv, cap):
+            if i == 0:
+                return TC_GRID_LO
+            lo = math.exp(lg0 + (lg1 - lg0) * ((i - 1) / m))
+            while hi / lo > 1.01:
+                mid = math.sqrt(lo * hi)
+                if _fits(mid, xi, xi_dot, pa, P, kv, cap):
+                    hi = mid
+                else:
+                    lo = mid
+            return hi
+    return math.inf
+
+
+@njit
 def tc_min(xi, xi_dot, pa, P, kv):
     """The smallest T (s) whose profile keeps every thruster within (1 -
     feasibility_reserve) of its limit (``_tc_min_at``), except where the run's
@@ -301,7 +332,9 @@ def tc_min(xi, xi_dot, pa, P, kv):
     hold leaves, (1 + hold) / 2 of the limits. inf when the reference alone
     asks more than the envelope at some heading (hold > 1): the current or
     wrench is beyond what the thrusters can give (the run is flagged: metrics
-    tc_planned.envelope_exceeded)."""
+    tc_planned.envelope_exceeded); inf too when no profile from this start fits
+    at any T of the grid (``_tc_min_at``), flagged the same (docs/controllers.md,
+    "Where the loop stops: rates and ages between and beyond the grid")."""
     if not hold_share(pa, P, kv) <= 1.0:
         return math.inf
     return _tc_min_at(xi, xi_dot, pa, P, kv, 1.0 - kv[K_RESERVE])

@@ -544,9 +544,9 @@ class RobustPTNFTSMC(Controller):
         smallest profile within the reserve (every thruster within 1 - the reserve of
         its limit, time_scaling_reserve with the profile's clock, else
         feasibility_reserve; with envelope 'box' the per-axis demand within that share
-        of tau_limit), times 1 + time_scaling_budget with the clock; inf if the
-        reference alone (T -> inf) does not fit (robust_plan.tc_min: a log grid of T
-        from 0.05 s to 2000 s, then bisection to 1 %)."""
+        of tau_limit), times 1 + time_scaling_budget with the clock; inf if no T
+        fits (robust_plan.tc_min: a log grid of T from 0.05 s to 2000 s, then
+        bisection to 1 %)."""
         (xi, xi_dot, pa), kv = self._errors(meas, ref), self._kv
         return float(rp.tc_min(xi, xi_dot, pa, self.model.P, kv) * (1.0 + kv[rk.K_TS_BUDGET]))
 
