@@ -51,15 +51,8 @@ class Ros:
         self._feeding = threading.Event()
         feeding = self._feeding
 
-        def run():
-            while not feeding.is_set():
-                m = WrenchStamped()
-                m.header.stamp = self.node.get_clock().now().to_msg()
-                m.header.frame_id = "base_link_frd"
-                m.wrench.force.x = fx
-                self.cmd.publish(m)
-                time.sleep(0.02)
-        self._feeders.append(threading.Thread(target=run, daemon=True))
+        self._feeders.append(threading.Thread(
+            target=_publish_wrenches, args=(self.node, self.cmd, fx, feeding), daemon=True))
         self._feeders[-1].start()
 
     def stop_feed(self):
@@ -119,13 +112,20 @@ def test_driver_publishes_odometry_on_the_contract_and_diagnostics(rig, procs):
     assert "servo_output_raw" in kv and "override" in kv
 
 
-def test_arm_service_drives_then_shutdown_stops_and_disarms(rig, procs):
+def _armed_and_driven(rig, procs):
+    """The rig with odometry flowing, fed a 20 N surge at 50 Hz and armed through the
+    service, the motors off neutral; -> (double, driver process, Ros)."""
     d, p, ros = rig()
     assert wait_for(lambda: len(ros.odom) > 10, 15.0), procs.output(p)
     ros.feed(20.0)
     r = ros.arm(True)
     assert r.success, r.message
     assert wait_for(lambda: d.servo[:4] != [1500] * 4, 2.0), procs.output(p)
+    return d, p, ros
+
+
+def test_arm_service_drives_then_shutdown_stops_and_disarms(rig, procs):
+    d, p, ros = _armed_and_driven(rig, procs)
     rc, out = procs.stop(p, signal.SIGTERM)
     assert rc == 0, out
     assert wait_for(lambda: not d.armed and d.all_motors_neutral(), 1.0)
@@ -161,11 +161,7 @@ def _neutral_while_armed(d, seconds):
 def test_kill9_of_the_driver_leaves_all_motors_1500_within_bound(rig, procs):
     """No neutral and no disarm come from a killed driver: ArduSub's pilot-input failsafe
     (FS_PILOT_TIMEOUT 3 s, ArduSub/failsafe.cpp) disarms it; motors at 1500 within 3.5 s."""
-    d, p, ros = rig()
-    assert wait_for(lambda: len(ros.odom) > 10, 15.0), procs.output(p)
-    ros.feed(20.0)
-    assert ros.arm(True).success
-    assert wait_for(lambda: d.servo[:4] != [1500] * 4, 2.0), procs.output(p)
+    d, p, ros = _armed_and_driven(rig, procs)
     os.killpg(p.pid, signal.SIGKILL)
     t0 = time.monotonic()
     assert wait_for(d.all_motors_neutral, 5.0)
@@ -195,21 +191,23 @@ def test_arming_refused_without_position_reported_by_the_service(rig, procs):
     assert wait_for(lambda: "no position source" in ros.last_diag()[0].message, 3.0)
 
 
+def _publish_wrenches(node, pub, fx, stop):
+    """Fresh wrenches (surge fx, FRD, stamped now) on ``pub`` at 50 Hz until ``stop``."""
+    while not stop.is_set():
+        m = WrenchStamped()
+        m.header.stamp = node.get_clock().now().to_msg()
+        m.header.frame_id = "base_link_frd"
+        m.wrench.force.x = fx
+        pub.publish(m)
+        time.sleep(0.02)
+
+
 def _second_controller(ros, fx):
     """A second publisher on /rov/cmd_wrench (a second controller, a 'ros2 topic pub'),
     fresh wrenches of its own at 50 Hz; -> (publisher, stop event)."""
     pub = ros.node.create_publisher(WrenchStamped, "/rov/cmd_wrench", topic_qos())
     stop = threading.Event()
-
-    def run():
-        while not stop.is_set():
-            m = WrenchStamped()
-            m.header.stamp = ros.node.get_clock().now().to_msg()
-            m.header.frame_id = "base_link_frd"
-            m.wrench.force.x = fx
-            pub.publish(m)
-            time.sleep(0.02)
-    th = threading.Thread(target=run, daemon=True)
+    th = threading.Thread(target=_publish_wrenches, args=(ros.node, pub, fx, stop), daemon=True)
     th.start()
     return pub, stop, th
 
@@ -219,12 +217,7 @@ def test_a_second_publisher_of_the_command_fails_safe_and_arming_is_refused(rig,
     surge: the driver took the newest of each, the thrusters following two
     controllers in turn. Now it fails safe (neutral, disarm) and refuses to arm,
     naming the count, until one publisher is left."""
-    d, p, ros = rig()
-    assert wait_for(lambda: len(ros.odom) > 10, 15.0), procs.output(p)
-    ros.feed(20.0)
-    r = ros.arm(True)
-    assert r.success, r.message
-    assert wait_for(lambda: d.servo[:4] != [1500] * 4, 2.0), procs.output(p)
+    d, p, ros = _armed_and_driven(rig, procs)
     pub, stop, th = _second_controller(ros, -20.0)
     try:
         assert wait_for(lambda: not d.armed and d.all_motors_neutral(), 5.0), procs.output(p)

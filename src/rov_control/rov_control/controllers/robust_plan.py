@@ -279,19 +279,44 @@ def _tc_min_at(xi, xi_dot, pa, P, kv, cap):
     seconds. Before, TC_GRID_HI not fitting gave inf ("the reference cannot be
     held at any Tc"; 27 of the 200 corner draws 1200-1399, while 25 of them
     converged at 50 Hz on the configured Tc): a false envelope_exceeded."""
-    lg0, lg1 = math.log(TC_GRID_LO), math.log(TC_GRID_HI)
     m = TC_GRID_N - 1
     if not _fits(TC_GRID_HI, xi, xi_dot, pa, P, kv, cap):
         return _first_fit(xi, xi_dot, pa, P, kv, cap)
     last_bad = -1
     for i in range(m - 1, -1, -1):   # the largest infeasible grid point
-        if not _fits(math.exp(lg0 + (lg1 - lg0) * (i / m)), xi, xi_dot, pa, P, kv, cap):
+        if not _fits(_grid_t(i), xi, xi_dot, pa, P, kv, cap):
             last_bad = i
             break
     if last_bad < 0:
         return TC_GRID_LO
-    lo = math.exp(lg0 + (lg1 - lg0) * (last_bad / m))
-    hi = TC_GRID_HI if last_bad + 1 == m else math.exp(lg0 + (lg1 - lg0) * ((last_bad + 1) / m))
+    hi = TC_GRID_HI if last_bad + 1 == m else _grid_t(last_bad + 1)
+    return _bisect(_grid_t(last_bad), hi, xi, xi_dot, pa, P, kv, cap)
+
+
+@njit
+def _first_fit(xi, xi_dot, pa, P, kv, cap):
+    """The smallest grid point of ``_tc_min_at``'s grid whose profile fits, refined
+    by bisection to 1 % against the grid point below it; inf if none fits."""
+    for i in range(TC_GRID_N - 1):
+        hi = _grid_t(i)
+        if _fits(hi, xi, xi_dot, pa, P, kv, cap):
+            if i == 0:
+                return TC_GRID_LO
+            return _bisect(_grid_t(i - 1), hi, xi, xi_dot, pa, P, kv, cap)
+    return math.inf
+
+
+@njit
+def _grid_t(i):
+    """Point i of the log grid of T: TC_GRID_N points from TC_GRID_LO to TC_GRID_HI."""
+    lg0, lg1 = math.log(TC_GRID_LO), math.log(TC_GRID_HI)
+    return math.exp(lg0 + (lg1 - lg0) * (i / (TC_GRID_N - 1)))
+
+
+@njit
+def _bisect(lo, hi, xi, xi_dot, pa, P, kv, cap):
+    """The T in (lo, hi] whose profile fits, lo not fitting and hi fitting, to 1 %
+    (geometric bisection)."""
     while hi / lo > 1.01:
         mid = math.sqrt(lo * hi)
         if _fits(mid, xi, xi_dot, pa, P, kv, cap):
@@ -299,28 +324,6 @@ def _tc_min_at(xi, xi_dot, pa, P, kv, cap):
         else:
             lo = mid
     return hi
-
-
-@njit
-def _first_fit(xi, xi_dot, pa, P, kv, cap):
-    """The smallest grid point of ``_tc_min_at``'s grid whose profile fits, refined
-    by bisection to 1 % against the grid point below it; inf if none fits."""
-    lg0, lg1 = math.log(TC_GRID_LO), math.log(TC_GRID_HI)
-    m = TC_GRID_N - 1
-    for i in range(m):
-        hi = math.exp(lg0 + (lg1 - lg0) * (i / m))
-        if _fits(hi, xi, xi_dot, pa, P, kv, cap):
-            if i == 0:
-                return TC_GRID_LO
-            lo = math.exp(lg0 + (lg1 - lg0) * ((i - 1) / m))
-            while hi / lo > 1.01:
-                mid = math.sqrt(lo * hi)
-                if _fits(mid, xi, xi_dot, pa, P, kv, cap):
-                    hi = mid
-                else:
-                    lo = mid
-            return hi
-    return math.inf
 
 
 @njit
