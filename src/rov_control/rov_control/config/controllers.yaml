@@ -103,7 +103,7 @@ robust_ptnftsmc:
     Tc: 20.0
     tc_margin: 1.0
     tc_policy: stretch
-    lambda_p: 1.3
+    lambda_p: 2.2
     lambda_q: 6.0
     sigma_gain_p: 1.5
     sigma_gain_q: 4.0

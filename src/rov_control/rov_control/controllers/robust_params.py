@@ -52,7 +52,7 @@ PARAMS = {
                        "Tc and report it (RobustControlOutput.tc, .tc_min); 'error' = raise "
                        "InfeasibleTcError at that step", kind="str",
                        choices=("stretch", "error")),
-    "lambda_p": Param(1.3, "slope Lambda of the sliding surface, position (1/s); at "
+    "lambda_p": Param(2.2, "slope Lambda of the sliding surface, position (1/s); at "
                       "most 1 / theta, the loop's effective delay "
                       "(robust_ptnftsmc.delay_scale)",
                       lo=0.0, lo_open=True, unit="1/s"),
