@@ -108,6 +108,11 @@ STATE_NAMES = tuple(f"{q}.{d}" for q in STATE_QUANTITIES for d in DOFS) + STATE_
 #: step, the time since planning (s), and the disturbance observer's estimate
 #: d_hat (body wrench, N and N m, DOFS order)
 PLAN_STATE_SCALARS = ("plan.tc", "plan.tc_min", "plan.t")
+#: plan.tc_min where the plan found no Tc (tc_min inf; a state row is finite):
+#: TC_MIN_ENVELOPE the reference alone, held, asks more than the thrust envelope
+#: against the run's current and external wrench; TC_MIN_NO_START the reference is
+#: holdable but no profile from the start fits within the plan's reserve at any T
+TC_MIN_ENVELOPE, TC_MIN_NO_START = -1.0, -2.0
 ROBUST_STATE_EXTRA = PLAN_STATE_SCALARS + tuple(f"d_hat.{d}" for d in DOFS)
 
 

@@ -116,15 +116,18 @@ def _alloc_slot(n):
 # ---- slots of ls (float64): the law's state -----------------------------------------------
 _snames = ("PLANNED", "T0", "T", "TV_PLAN", "TCMIN", "TIME", "HAS_TLAST", "TLAST", "NSTEPS",
            "NBOUNDED", "NNONFINITE", "HAS_F", "HAS_TM", "TM_LAST", "TREL", "HN", "HCAP", "ACTED",
-           "TP", "TAU", "SD", "SDD", "TAU_T", "USHARE", "LOST")
+           "TP", "TAU", "SD", "SDD", "TAU_T", "USHARE", "LOST", "HOLD")
 (S_PLANNED, S_T0, S_T, S_TV_PLAN, S_TCMIN, S_TIME, S_HAS_TLAST, S_TLAST, S_NSTEPS, S_NBOUNDED,
  S_NNONFINITE, S_HAS_F, S_HAS_TM, S_TM_LAST, S_TREL, S_HN, S_HCAP, S_ACTED,
- S_TP, S_TAU, S_SD, S_SDD, S_TAU_T, S_USHARE, S_LOST) = range(len(_snames))
+ S_TP, S_TAU, S_SD, S_SDD, S_TAU_T, S_USHARE, S_LOST, S_HOLD) = range(len(_snames))
 #: S_T the predefined time the plan promises (plan.tc), S_TP the profile's duration on
 #: its own clock (S_T without time scaling), S_TAU that clock, S_SD / S_SDD its rate and
 #: acceleration, S_TAU_T the run's time at its last update, S_USHARE the largest share of
 #: a thruster's limit the last command asked, S_LOST the time the clock may lose
-#: (robust_clock._clock)
+#: (robust_clock._clock), S_HOLD the share of the envelope the hold asked at planning
+#: (robust_plan.hold_share: the reference held at the vehicle's attitude then; which
+#: of its two reasons S_TCMIN is inf for, robust_plan.reported_tc_min; the law does
+#: not read it)
 _o = len(_snames)
 #: S_BD the Kalman filter's disturbance b = [NED (m/s^2); body (rad/s^2)], S_DHAT
 #: the wrench it gives (M [R^T b_NED; beta], bounded), S_TAUA the thrusters' lag state

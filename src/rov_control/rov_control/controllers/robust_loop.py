@@ -27,11 +27,11 @@ from .robust_kernel import (H_W, K_AGE, K_BLEND, K_DBAR_F, K_DBAR_M, K_DLIM, K_D
                             S_HCAP, S_HIST, S_HN, S_KP, S_KP6, S_NBOUNDED, S_NNONFINITE,
                             S_NSTEPS, S_OSC, S_PF, S_PHI, S_PLANNED, S_QF, S_REACH, S_SIGMA,
                             S_T, S_T0, S_TAUA, S_TCMIN, S_TIME, S_TLAST, S_TM_LAST, S_TREL,
-                            S_TV_PLAN, S_V, S_VF, S_WF, K_TS, K_TS_BUDGET, S_LOST,
+                            S_TV_PLAN, S_V, S_VF, S_WF, K_TS, K_TS_BUDGET, S_LOST, S_HOLD,
                             S_SD, S_SDD, S_TAU, S_TAU_T, S_TP, S_USHARE, errors, nu_dot_cmd, profile, _G_inv,
                             _M6, _alloc_slot, _arr_slots, _m3, _mT3, _n_of, _quat_R, _quat_mul, _rotvec_quat)
 from .robust_clock import U_DECAY, _clock, _profile_duration
-from .robust_plan import _side, tc_min
+from .robust_plan import _side, plan_tc, reported_tc_min
 from .robust_predict import _applied_mean, _predict
 
 # ---- what robust_step answers (and law_rows: R_BOUNDED is R_OK with the bound acting) -------
@@ -59,7 +59,7 @@ def reset(ls, cap):
     """A fresh state (no plan, no history) with room for ``cap`` commands."""
     ls[:] = 0.0
     ls[S_HCAP] = cap
-    ls[S_TCMIN] = math.nan
+    ls[S_TCMIN] = ls[S_HOLD] = math.nan
     ls[S_T] = math.nan
 
 
@@ -351,7 +351,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
     # ---- the plan: T = max(Tc, tc_margin x tc_min) (tc_policy) ----
     if ls[S_PLANNED] == 0.0:
         tc = kv[K_TC]
-        tcm = tc_min(xi, xi_dot, pa, P, kv)
+        tcm, ls[S_HOLD] = plan_tc(xi, xi_dot, pa, P, kv)   # the hold: why tcm is inf
         if kv[K_TS] != 0.0:   # the smallest feasible promise: the profile's, and the loss
             tcm *= 1.0 + kv[K_TS_BUDGET]
         ls[S_TCMIN] = tcm
@@ -566,7 +566,8 @@ def law_rows(t, mo, q_unit, eta_d, eta_d_dot, eta_d_ddot, P, kv, ls, bound, sat_
     wrench itself (tau_raw, tau) and writes what the state row reports: the
     errors at the predicted state (e, e_dot), ``out`` (5 x 6: no acceleration
     command (0), sigma, reaching, cv (0), phase) and, when ``xo`` has room for
-    them, its STATE_EXTRA (plan.tc, plan.tc_min (-1 for inf), plan.t, d_hat).
+    them, its STATE_EXTRA (plan.tc, plan.tc_min (robust_plan.reported_tc_min: -1
+    or -2 for inf), plan.t, d_hat).
     -> R_OK or R_BOUNDED (the bound changed the wrench), R_BAD_TIME (t went
     back), R_NON_FINITE (held, its state restarted) or R_INFEASIBLE
     (tc_policy 'error')."""
@@ -584,9 +585,8 @@ def law_rows(t, mo, q_unit, eta_d, eta_d_dot, eta_d_ddot, P, kv, ls, bound, sat_
         out[3, j] = 0.0
         out[4, j] = o6[4, j]
     if xo.shape[0] >= N_EXTRA:
-        tcm = ls[S_TCMIN]
         xo[0] = ls[S_T]
-        xo[1] = tcm if math.isfinite(tcm) else -1.0
+        xo[1] = reported_tc_min(ls[S_TCMIN], ls[S_HOLD])
         xo[2] = ls[S_TREL]
         for j in range(6):
             xo[3 + j] = o6[5, j]

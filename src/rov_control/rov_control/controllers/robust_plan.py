@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from rov_description.contract import TC_MIN_ENVELOPE, TC_MIN_NO_START
 from rov_description.kernels import P_M, njit
 
 from .robust_kernel import (K_BLEND, K_CUR, K_DC, K_DW, K_GMAX, K_HAS_VC, K_MD, K_NTHR,
@@ -327,17 +328,38 @@ def _bisect(lo, hi, xi, xi_dot, pa, P, kv, cap):
 
 
 @njit
+def plan_tc(xi, xi_dot, pa, P, kv):
+    """(``tc_min``, ``hold_share``) of one plan: the smallest feasible T and the
+    share of the envelope the reference alone asks, which tells apart the two
+    reasons tc_min is inf (``reported_tc_min``). robust_loop plans with it."""
+    hold = hold_share(pa, P, kv)
+    if not hold <= 1.0:
+        return math.inf, hold
+    return _tc_min_at(xi, xi_dot, pa, P, kv, 1.0 - kv[K_RESERVE]), hold
+
+
+@njit
 def tc_min(xi, xi_dot, pa, P, kv):
     """The smallest T (s) whose profile keeps every thruster within (1 -
     feasibility_reserve) of its limit (``_tc_min_at``), except where the run's
     current and external wrench alone (the reference held, ``hold_share`` at
     that time) take more than that: there the profile gets half of what the
-    hold leaves, (1 + hold) / 2 of the limits. inf when the reference alone
-    asks more than the envelope at some heading (hold > 1): the current or
-    wrench is beyond what the thrusters can give (the run is flagged: metrics
-    tc_planned.envelope_exceeded); inf too when no profile from this start fits
-    at any T of the grid (``_tc_min_at``), flagged the same (docs/controllers.md,
-    "Where the loop stops: rates and ages between and beyond the grid")."""
-    if not hold_share(pa, P, kv) <= 1.0:
-        return math.inf
-    return _tc_min_at(xi, xi_dot, pa, P, kv, 1.0 - kv[K_RESERVE])
+    hold leaves, (1 + hold) / 2 of the limits. inf in two cases, which the run
+    reports apart (``reported_tc_min``): the reference alone asks more than the
+    envelope at some heading (hold > 1): the current or wrench is beyond what
+    the thrusters can give (metrics tc_planned.envelope_exceeded); or the hold
+    fits but no profile from this start fits within the reserve at any T of the
+    grid (``_tc_min_at``; metrics tc_planned.no_feasible_start;
+    docs/controllers.md, "Where the loop stops: rates and ages between and
+    beyond the grid"). Either way the law plans at the configured Tc."""
+    return plan_tc(xi, xi_dot, pa, P, kv)[0]
+
+
+@njit
+def reported_tc_min(tcm, hold):
+    """plan.tc_min of the state row: tcm (s) when finite, else (contract's codes)
+    TC_MIN_NO_START when the hold fits (hold <= 1: the start, not the reference,
+    is beyond the reserve), else TC_MIN_ENVELOPE (hold > 1, or not known: nan)."""
+    if math.isfinite(tcm):
+        return tcm
+    return TC_MIN_NO_START if hold <= 1.0 else TC_MIN_ENVELOPE

@@ -186,13 +186,15 @@ class RobustControlOutput(ControlOutput):
 
     tc      the time T the running profile was planned with (s)
     tc_min  the smallest feasible Tc from the state at the planning step (s; inf
-            if the reference alone exceeds the envelope)
+            if none: ``hold`` > 1, or no profile from the start within the reserve)
+    hold    the share of the envelope the reference alone asked at planning (held)
     t       time since the profile was planned (s)
     d_hat   the Kalman filter's disturbance estimate (body wrench, N, N m)
     phi     the boundary layer per coordinate (units of s)
     """
     tc: float = math.nan
     tc_min: float = math.nan
+    hold: float = math.nan
     t: float = 0.0
     d_hat: np.ndarray = field(default_factory=lambda: np.zeros(6))
     phi: np.ndarray = field(default_factory=lambda: np.zeros(6))
@@ -452,12 +454,11 @@ class RobustPTNFTSMC(Controller):
     @staticmethod
     def state_extra(out) -> np.ndarray:
         """The STATE_EXTRA values of one RobustControlOutput, in that order: the
-        planned T (s), the smallest feasible Tc at planning (s; -1 when the
-        reference alone exceeds the envelope: RobustControlOutput.tc_min is inf
-        then, and every value of a state row is finite), the time since planning
-        (s), the Kalman filter's d_hat (body wrench, N, N m). rov_control.step writes
-        the same values for the compiled step."""
-        tc_min = out.tc_min if math.isfinite(out.tc_min) else -1.0
+        planned T (s), the smallest feasible Tc at planning (s; -1 or -2 where
+        RobustControlOutput.tc_min is inf: robust_plan.reported_tc_min; a state row
+        is finite), the time since planning (s), the Kalman filter's d_hat (body
+        wrench, N, N m). rov_control.step writes the same values for the compiled step."""
+        tc_min = rp.reported_tc_min(out.tc_min, out.hold)
         return np.concatenate(([out.tc, tc_min, out.t], out.d_hat))
 
     def _after_configure(self):
@@ -537,7 +538,8 @@ class RobustPTNFTSMC(Controller):
         return (f"gain 'Tc' = {tc:g} s is infeasible from the current error: "
                 + (f"must be >= {tc_min:.3g} s (the smallest feasible Tc for the thrust "
                    f"envelope)" if math.isfinite(tc_min) else
-                   "the reference alone exceeds the thrust envelope"))
+                   "the reference alone exceeds the thrust envelope" if not self.law_state[
+                       rk.S_HOLD] <= 1.0 else "no profile from this start fits at any Tc"))
 
     def min_feasible_tc(self, meas, ref) -> float:
         """The smallest Tc (s) the plan would promise from this measured error: the
@@ -594,5 +596,5 @@ class RobustPTNFTSMC(Controller):
         return RobustControlOutput(tau, tau_raw, o6[0].copy(), o6[1].copy(), o6[2].copy(),
                                    o6[3].copy(), np.zeros(6), o6[4].copy(),
                                    bool(ls[rk.S_ACTED]), tc=self.tc, tc_min=self.tc_min,
-                                   t=float(ls[rk.S_TREL]), d_hat=o6[5].copy(),
-                                   phi=ls[rk.S_PHI:rk.S_PHI + 6].copy())
+                                   hold=float(ls[rk.S_HOLD]), t=float(ls[rk.S_TREL]),
+                                   d_hat=o6[5].copy(), phi=ls[rk.S_PHI:rk.S_PHI + 6].copy())
