@@ -1,7 +1,7 @@
 """robust_ptnftsmc's planner (controllers/robust_plan.py): the smallest feasible Tc
 on the thrust envelope, the tc_margin / tc_policy rules, the plan taken from the
 run's current and external wrench, and an unholdable current flagged in the
-result."""
+result apart from a start no profile fits."""
 import math
 
 import numpy as np
@@ -218,13 +218,16 @@ def test_a_current_beyond_the_envelope_is_flagged_in_the_result(tmp_path, capfd,
     r = res[0]
     assert r.ok, r.message
     assert r.metrics["tc_planned"]["envelope_exceeded"] is exceeded
+    assert r.metrics["tc_planned"]["no_feasible_start"] is False
     assert (r.metrics["tc_planned"]["tc_min"] == -1.0) is exceeded
-    assert r.info["envelope_exceeded"] is exceeded
+    assert r.info["envelope_exceeded"] is exceeded and r.info["no_feasible_start"] is False
     rows = read_results(tmp_path / "out")
-    assert rows[0]["envelope_exceeded"] is exceeded
-    assert summarise(rows)["robust_ptnftsmc"]["envelope_exceeded"] == int(exceeded)
+    assert rows[0]["envelope_exceeded"] is exceeded and rows[0]["no_feasible_start"] is False
+    summary = summarise(rows)["robust_ptnftsmc"]
+    assert summary["envelope_exceeded"] == int(exceeded) and summary["no_feasible_start"] == 0
     err = capfd.readouterr().err
     assert ("cannot be held within the thrust envelope" in err) is exceeded
+    assert "the start, not the reference" not in err
     def numbers(v):
         return [y for x in v.values() for y in numbers(x)] if isinstance(v, dict) else [v]
     assert all(math.isfinite(x) for x in numbers(r.metrics["peak_tau"]))
@@ -265,3 +268,77 @@ def test_a_profile_that_fits_only_between_short_and_long_gives_a_finite_tc_min()
     assert 30.0 < tcm <= 40.0 and rp._fits(tcm, xi, xi_dot, pa, P, kv, cap), tcm
     assert math.isfinite(ctrl.min_feasible_tc(meas_of(exp["initial_state"], np.zeros(6)),
                                               Reference(r.eta_d, r.eta_d_dot, r.eta_d_ddot)))
+
+
+def _corner_1396():
+    """bench_robust_loop's corner draw 1396 at 10 Hz / 150 ms (draws 1200-1399 of
+    --parts corners): model errors +-30 %, roll 0.577 / pitch -0.577 rad off, a
+    0.5 m/s current, twice the waves; its numbers, literally."""
+    from rov_bringup.experiment.spec import load_experiment, with_overrides
+    base = load_experiment("realistic")
+    dist = dict(base["disturbance"], amplitude=[2 * a for a in base["disturbance"]["amplitude"]],
+                phase=[4.0113452059756876, 1.7594835954458907, 0.18556579293061304,
+                       4.416924265278256, 1.573476915975686, 1.3738008428986088],
+                current_ned=[0.3536, -0.3536, 0.0])
+    exp = with_overrides(base, {
+        "uncertainty": {"dM": 0.3, "dC": -0.3, "dD": 0.3, "dg": 0.3},
+        "initial_state": [6.6, -4.6, 4.6, 0.577, -0.577, 2.1477963267948965],
+        "disturbance": dist, "control_period": 0.1, "duration": 4.0,
+        "sensing": dict(base["sensing"], rate_hz=10.0, latency=0.15, seed=987274)})
+    exp["name"] = "corner1396"
+    return exp
+
+
+@pytest.mark.parametrize("step", ["compiled", "python"])
+def test_a_start_no_profile_fits_is_flagged_apart_from_an_unholdable_reference(tmp_path, capfd,
+                                                                               step):
+    """tc_min is inf for two reasons (robust_plan.tc_min): the reference alone asks
+    more than the envelope (hold_share > 1: tc_planned.envelope_exceeded, above), or
+    it is holdable but no profile from this start fits within the reserve at any T
+    of the grid. Corner draw 1396 is the second at its first sample (hold 0.991):
+    the tilted start against g(q) with the current takes more than the reserve
+    leaves at every T. Its run plans the configured Tc (the same plan as before) and
+    reports plan.tc_min -2 (the compiled loop's law_rows and the plugin's
+    state_extra alike), tc_planned.no_feasible_start (not envelope_exceeded), in the
+    result row and the Monte Carlo summary, with a warning that says the start, not
+    the reference, is beyond the reserve. Before, it was flagged envelope_exceeded
+    ('the reference cannot be held ... at any Tc')."""
+    from rov_bringup.analysis.montecarlo import summarise
+    from rov_bringup.batch.driver import run_batch
+    from rov_bringup.batch.results import read_results
+
+    exp = _corner_1396()
+    res = run_batch([(exp["name"], exp)], tmp_path / "out", jobs=1, bags="none",
+                    stream=open("/dev/null", "w"), step=step)
+    r = res[0]
+    assert r.ok, r.message
+    assert r.info["step"] == step
+    plan = r.metrics["tc_planned"]
+    assert plan["value"] == 20.0 and plan["tc_min"] == -2.0
+    assert plan["no_feasible_start"] is True and plan["envelope_exceeded"] is False
+    assert r.info["no_feasible_start"] is True and r.info["envelope_exceeded"] is False
+    rows = read_results(tmp_path / "out")
+    assert rows[0]["no_feasible_start"] is True and rows[0]["envelope_exceeded"] is False
+    summary = summarise(rows)["robust_ptnftsmc"]
+    assert summary["no_feasible_start"] == 1 and summary["envelope_exceeded"] == 0
+    err = capfd.readouterr().err
+    assert "the start, not the reference, is beyond the plan's reserve" in err
+    assert "configured Tc" in err and "cannot be held" not in err
+
+
+def test_the_reported_tc_min_codes():
+    """plan.tc_min of the state row (robust_plan.reported_tc_min): tc_min when
+    finite; for inf, -1 when the hold exceeds the envelope (or is not known), -2
+    when it fits."""
+    assert rp.reported_tc_min(12.5, 2.0) == 12.5
+    assert rp.reported_tc_min(math.inf, 1.01) == -1.0
+    assert rp.reported_tc_min(math.inf, math.nan) == -1.0
+    assert rp.reported_tc_min(math.inf, 1.0) == -2.0
+    assert rp.reported_tc_min(math.inf, 0.5) == -2.0
+    # tc_policy 'error' names the reason too
+    from rov_control.controllers import robust_kernel as rk
+    ctrl = make()
+    ctrl.law_state[rk.S_TCMIN], ctrl.law_state[rk.S_HOLD] = math.inf, 1.01
+    assert "the reference alone exceeds the thrust envelope" in ctrl.infeasible_message()
+    ctrl.law_state[rk.S_HOLD] = 0.99
+    assert "no profile from this start fits at any Tc" in ctrl.infeasible_message()

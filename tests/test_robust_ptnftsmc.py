@@ -447,7 +447,8 @@ def test_metrics_divide_t_conv_by_the_recorded_plan():
     assert c is not None and 0.8 <= c / plan["tc_planned"] <= 1.0
     assert m["convergence_over_tc"]["all"] == pytest.approx(c / plan["tc_planned"])
     assert m["tc_planned"] == {"value": plan["tc_planned"], "tc_min": plan["tc_min"],
-                               "configured": 0.1, "envelope_exceeded": False}
+                               "configured": 0.1, "envelope_exceeded": False,
+                               "no_feasible_start": False}
     assert "tc_planned" not in plain
     assert plain["convergence_over_tc"]["all"] == pytest.approx(c / 0.1)
     assert m["after_convergence"]["rms"]["position_norm"] <= 0.02

@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 from rov_description.contract import ATT_DOFS, DOFS, POS_DOFS  # noqa: F401
+from rov_description.contract import TC_MIN_ENVELOPE, TC_MIN_NO_START
 
 from .angles import (attitude_error_angle, euler_nearest, euler_to_quat_v,  # noqa: F401
                      quat_angle_between_v, quat_mul_v, quat_to_euler_v, wrap_angle)
@@ -290,10 +291,12 @@ def _run_metrics(run, s: Settings) -> dict:
     if planned is not None:
         tc = planned
         tmin = planned_tc(run, "plan.tc_min")
-        # the plan found no Tc at which the thrusters hold the reference against the
-        # run's current and external wrench (plan.tc_min -1 = inf: robust_plan.tc_min)
+        # the plan found no Tc (tc_min inf: robust_plan.tc_min, reported_tc_min), -1:
+        # the thrusters cannot hold the reference against the run's current and
+        # external wrench; -2: they can, but the start is beyond the plan's reserve
         out["tc_planned"] = {"value": planned, "tc_min": tmin, "configured": run.tc,
-                             "envelope_exceeded": tmin is not None and tmin < 0.0}
+                             "envelope_exceeded": tmin == TC_MIN_ENVELOPE,
+                             "no_feasible_start": tmin == TC_MIN_NO_START}
     out["convergence_over_tc"] = {k: ratio(v, tc) for k, v in conv.items()} if tc else None
     coarse = {k: convergence_time(t, v, band[k] * s.coarse_factor) for k, v in series.items()}
     coarse["position"] = latest(coarse[d] for d in POS_DOFS)
@@ -434,10 +437,13 @@ DEFINITIONS = [
      "success, T_conv/Tc and the targets. Time is from the run's first odometry sample."),
     ("convergence_over_tc", "Convergence time divided by the controller's predefined time Tc: "
      "the Tc it planned the run with when the run records it (robust_ptnftsmc's state "
-     "'plan.tc'; then also 'tc_planned': value, tc_min, configured, and envelope_exceeded: "
+     "'plan.tc'; then also 'tc_planned': value, tc_min, configured, envelope_exceeded: "
      "true when the plan found the reference unholdable at any Tc, the current or the "
-     "external wrench beyond what the thrusters can give, tc_min then -1), else the "
-     "configured one (rov_run 'tc'); only for controllers that have one."),
+     "external wrench beyond what the thrusters can give, tc_min then -1, and "
+     "no_feasible_start: true when the reference is holdable but no profile from the "
+     "start fits within the plan's reserve at any Tc, tc_min then -2; either way "
+     "tc_policy 'stretch' runs the configured Tc), else the configured one (rov_run 'tc'); only "
+     "for controllers that have one."),
     ("after_convergence", "RMS of ||e_xyz|| (position_norm, m) and of the geodesic attitude "
      "error (rad) from the convergence of every DOF ('all') to the end; none when the run "
      "never converges or converges less than 1 s before its end. 'after_convergence_ball': "

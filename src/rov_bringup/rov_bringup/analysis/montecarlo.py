@@ -172,6 +172,13 @@ def envelope_exceeded(r) -> bool | None:
     return metric(r.get("metrics"), ("tc_planned", "envelope_exceeded"))
 
 
+def no_feasible_start(r) -> bool | None:
+    """Whether the run's plan found no Tc although the reference is holdable: no
+    profile from the start fits within the plan's reserve at any T (metrics
+    tc_planned.no_feasible_start; None for a run without a plan)."""
+    return metric(r.get("metrics"), ("tc_planned", "no_feasible_start"))
+
+
 def success(r) -> bool:
     """Ended without an error, and the pose converged into the ball (CONV_KEY:
     ||e_xyz|| <= band_pos, geodesic attitude error <= band_att) and stayed there
@@ -277,8 +284,9 @@ def summarise(rows) -> dict:
         succ = sum(success(r) for r in rs)
         src = [tc_of(r)[1] for r in rs]
         exceeded = sum(bool(envelope_exceeded(r)) for r in rs)
+        no_start = sum(bool(no_feasible_start(r)) for r in rs)
         out[ctrl] = {"runs": n, "ok": ok, "success": succ, "success_rate": succ / n if n else None,
-                     "envelope_exceeded": exceeded,
+                     "envelope_exceeded": exceeded, "no_feasible_start": no_start,
                      "tc": sorted({r.get("tc") for r in rs if r.get("tc")}),
                      "tc_source": {k: src.count(k) for k in ("planned", "configured")
                                    if src.count(k)},

@@ -104,14 +104,23 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag:
             info["metrics_error"] = str(exc)
     plan = (m or {}).get("tc_planned") or {}
     if "envelope_exceeded" in plan:
-        # the run's current or external wrench needs more than the thrusters can give
-        # at any Tc: said in the result (and the Monte Carlo summary), not left silent
+        # the plan found no Tc (tc_min inf), said in the result (and the Monte Carlo
+        # summary), not left silent, and which of its two reasons: the run's current
+        # or external wrench needs more than the thrusters can give, or the start is
+        # beyond the plan's reserve (metrics tc_planned)
         info["envelope_exceeded"] = bool(plan["envelope_exceeded"])
+        info["no_feasible_start"] = bool(plan.get("no_feasible_start"))
         if plan["envelope_exceeded"]:
             print(f"warning: run {label}: the reference cannot be held within the thrust "
                   "envelope against the run's current and external wrench at any Tc "
-                  "(the controller's plan: tc_min inf); the output stays bounded by the "
-                  "envelope", file=sys.stderr, flush=True)
+                  "(the controller's plan: tc_min inf, tc_planned.envelope_exceeded); the "
+                  "output stays bounded by the envelope", file=sys.stderr, flush=True)
+        elif info["no_feasible_start"]:
+            print(f"warning: run {label}: the start, not the reference, is beyond the "
+                  "plan's reserve: no profile from it fits within the reserve at any Tc "
+                  "(the controller's plan: tc_min inf, tc_planned.no_feasible_start; the "
+                  "reference alone is held within the thrust envelope); the run goes on "
+                  "at the configured Tc", file=sys.stderr, flush=True)
     info["metrics_wall_s"] = time.monotonic() - t_m
     info["maxrss_kb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     res = RunResult(label, run_dir, bag_dir, ok, message, time.monotonic() - t0, t_end,
