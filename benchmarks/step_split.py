@@ -25,7 +25,7 @@ the same computation. Its parts:
 For robust_ptnftsmc the law is split too: its ``robust_step`` is compiled
 again from its own source with each call of a named part timed (the
 predictor ``_predict``, the filter ``kf_*`` and ``osc_advance``, the lag mean
-``_applied_mean``, the errors on SO(3), the plan ``tc_min`` and ``profile``,
+``_applied_mean``, the errors on SO(3), the plan ``plan_tc`` and ``profile``,
 the wrench's parts, the allocation onto the envelope ``alloc_kernel``); what is
 left is the law's own code between them (its temporaries, the guards, the
 history of commands). The RK4 step's disturbance and current are split from
@@ -58,11 +58,11 @@ import numpy as np
 TOP = ("reference", "pre_law", "law", "post_law", "recording", "actuators: allocation",
        "actuators: lag", "plant: RK4 sub-steps", "sensing", "loop")
 LAW = ("predictor (_predict)", "filter (kf_*, osc_advance)", "lag mean (_applied_mean)",
-       "errors on SO(3)", "plan (tc_min, profile)", "wrench parts (G^-1, n, nu_dot_cmd)",
+       "errors on SO(3)", "plan (plan_tc, profile)", "wrench parts (G^-1, n, nu_dot_cmd)",
        "allocation onto the envelope", "the law's own code")
 #: the robust law's named calls, by bucket (index in LAW)
 LAW_CALLS = {"_predict": 0, "kf_predict_n": 1, "kf_update_n": 1, "kf_init_n": 1,
-             "osc_advance": 1, "_applied_mean": 2, "errors": 3, "tc_min": 4, "profile": 4,
+             "osc_advance": 1, "_applied_mean": 2, "errors": 3, "plan_tc": 4, "profile": 4,
              "_G_inv": 5, "_n_of": 5, "nu_dot_current": 5, "_damping_at_plan": 5,
              "nu_dot_cmd": 5, "alloc_kernel": 6, "_onto_envelope": 6,
              "_onto_envelope_heap": 6}
