@@ -28,6 +28,8 @@ import numpy as np  # noqa: E402
 
 from rov_ardusub.rules import MODES  # noqa: E402
 
+from conftest import stop_spinning  # noqa: E402
+
 MODE_NUMBERS = {v: k for k, v in MODES.items()}
 
 
@@ -163,8 +165,8 @@ class MavrosDouble:
         if self._stop.is_set():
             return
         self._stop.set()
-        self.ex.shutdown(timeout_sec=1.0)
-        for th in self._threads:
-            th.join(timeout=2.0)
-        self.node.destroy_node()
+        # the executor shut down and its threads joined before the node goes (an
+        # arming call can hold a callback for 3 s; shut down with 1 s, the guard
+        # condition went while a spin thread was still in it: AttributeError there)
+        stop_spinning(self.ex, self._threads, self.node)
         self.conn.close()
