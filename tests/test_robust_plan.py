@@ -270,8 +270,33 @@ def test_a_profile_that_fits_only_between_short_and_long_gives_a_finite_tc_min()
                                               Reference(r.eta_d, r.eta_d_dot, r.eta_d_ddot)))
 
 
+def test_the_plan_turns_the_vehicle_to_the_reference_along_the_profile():
+    """The plan's attitude at profile time t is the reference's start attitude
+    turned by the profile's attitude error eps(t) (robust_plan._attitude): the
+    hold, the reference alone with no error, is the same from a start tilted in
+    roll and pitch as from a level one; the tilt is charged where the profile
+    has it (t = 0) and is gone where eps is. Before, the plan held the start's
+    tilt throughout, so the hold from a tilted start was that of the tilt (here
+    4-16 % off the level one's)."""
+    ctrl = make(current_bound=0.0)
+    ref = Reference(np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.3]), np.array([0.2, 0.0, 0.0, 0.0, 0.0, 0.0]),
+                    np.zeros(6))
+    P, kv = ctrl.model.P, ctrl._kv
+    level = ctrl._errors(meas_of([1.0, 0.5, 1.5, 0.0, 0.0, 0.3], np.zeros(6)), ref)
+    h_level = rp.hold_share(level[2], P, kv)
+    assert h_level > 0.0
+    for tilt in ([0.5, -0.5], [0.8, 0.0], [0.0, 0.8], [0.5, 0.5]):
+        xi, _xi_dot, pa = ctrl._errors(meas_of([1.0, 0.5, 1.5, *tilt, 0.3], np.zeros(6)), ref)
+        assert rp.hold_share(pa, P, kv) == pytest.approx(h_level, rel=1e-9), tilt
+        dw, vc, ax, om, buf, att, zero = rp._frame(pa, kv)
+        at_tilt = rp._share(0.0, xi, zero, zero, pa, P, kv, dw, vc, ax, om, buf, att)
+        assert abs(at_tilt / h_level - 1.0) > 0.03, tilt     # the tilt is charged at t = 0
+        gone = rp._share(0.0, 1e-9 * xi, zero, zero, pa, P, kv, dw, vc, ax, om, buf, att)
+        assert gone == pytest.approx(h_level, rel=1e-6), tilt
+
+
 def _corner_1396():
-    """bench_robust_loop's corner draw 1396 at 10 Hz / 150 ms (draws 1200-1399 of
+    """bench_robust_loop's corner draw 1396 at 50 Hz / 20 ms (draws 1200-1399 of
     --parts corners): model errors +-30 %, roll 0.577 / pitch -0.577 rad off, a
     0.5 m/s current, twice the waves; its numbers, literally."""
     from rov_bringup.experiment.spec import load_experiment, with_overrides
@@ -283,8 +308,8 @@ def _corner_1396():
     exp = with_overrides(base, {
         "uncertainty": {"dM": 0.3, "dC": -0.3, "dD": 0.3, "dg": 0.3},
         "initial_state": [6.6, -4.6, 4.6, 0.577, -0.577, 2.1477963267948965],
-        "disturbance": dist, "control_period": 0.1, "duration": 4.0,
-        "sensing": dict(base["sensing"], rate_hz=10.0, latency=0.15, seed=987274)})
+        "disturbance": dist, "control_period": 0.02, "duration": 4.0,
+        "sensing": dict(base["sensing"], rate_hz=50.0, latency=0.02, seed=987274)})
     exp["name"] = "corner1396"
     return exp
 
@@ -295,9 +320,13 @@ def test_a_start_no_profile_fits_is_flagged_apart_from_an_unholdable_reference(t
     """tc_min is inf for two reasons (robust_plan.tc_min): the reference alone asks
     more than the envelope (hold_share > 1: tc_planned.envelope_exceeded, above), or
     it is holdable but no profile from this start fits within the reserve at any T
-    of the grid. Corner draw 1396 is the second at its first sample (hold 0.991):
-    the tilted start against g(q) with the current takes more than the reserve
-    leaves at every T. Its run plans the configured Tc (the same plan as before) and
+    of the grid. Corner draw 1396 at 50 Hz / 20 ms is the second at its first
+    sample (hold 0.81 of the envelope, the reserve leaving 0.85): the tilted start,
+    held against g(q) while the turning reference brings the current to every
+    heading, asks 0.94-1.07 of the envelope from T = 80 s to 2000 s, and more
+    below. (At 10 Hz / 150 ms the same draw now plans 435 s: the planner turns
+    the vehicle's attitude towards the reference's along the profile, where it
+    held the start's tilt throughout and so saw a hold of 0.99.) Its run plans the configured Tc (the same plan as before) and
     reports plan.tc_min -2 (the compiled loop's law_rows and the plugin's
     state_extra alike), tc_planned.no_feasible_start (not envelope_exceeded), in the
     result row and the Monte Carlo summary, with a warning that says the start, not

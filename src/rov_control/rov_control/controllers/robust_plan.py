@@ -25,7 +25,7 @@ from rov_description.kernels import P_M, njit
 
 from .robust_kernel import (K_BLEND, K_CUR, K_DC, K_DW, K_GMAX, K_HAS_VC, K_MD, K_NTHR,
                             K_RESERVE, K_THR, K_TLIM, K_TV, K_VC, PA_AD, PA_R, PA_VD, PA_WD,
-                            PA_WDB, PA_WDD, _arr_slots, _mT3, _n_of, profile)
+                            PA_RE, PA_WDB, PA_WDD, _arr_slots, _mT3, _n_of, _quat_R, profile)
 
 #: the planning grid of the smallest feasible Tc (s), log-spaced, then bisection to 1 %
 TC_GRID_LO, TC_GRID_HI, TC_GRID_N = 0.05, 2000.0, 48
@@ -88,8 +88,9 @@ def _frame(pa, kv):
     wrench of unknown sign), the model's water current (``vc``, NED), the unit
     axis the reference turns about (``ax``, NED: R_d omega_d = R PA_WDB), the
     reference's turning rate (``om``, rad/s, |omega_d|); returns them with
-    ``_share``'s scratch (5 x 6) and a zero profile rate (6): (dw, vc, ax, om,
-    buf, zero)."""
+    ``_share``'s scratch (5 x 6; att: 4 x 3 x 3, its first the reference's
+    attitude at the plan's start, R_d0 = R R_e^T, from R = R_d R_e of q_e = q_d^*
+    (x) q) and a zero profile (6): (dw, vc, ax, om, buf, att, zero)."""
     n = int(kv[K_NTHR])
     dw = np.zeros(max(n, 1))
     vc, ax = np.empty(3), np.empty(3)
@@ -104,6 +105,11 @@ def _frame(pa, kv):
     for j in range(3):
         vc[j] = kv[K_VC + j] if kv[K_HAS_VC] != 0.0 else 0.0
         ax[j] = 0.0
+    att = np.empty((4, 3, 3))
+    Re = pa[PA_RE:PA_RE + 9].reshape((3, 3))
+    for i in range(3):
+        for k in range(3):
+            att[0, i, k] = R[i, 0] * Re[k, 0] + R[i, 1] * Re[k, 1] + R[i, 2] * Re[k, 2]
     om = math.sqrt(pa[PA_WDB] ** 2 + pa[PA_WDB + 1] ** 2 + pa[PA_WDB + 2] ** 2)
     if om > 1e-9:
         for j in range(3):
@@ -111,23 +117,58 @@ def _frame(pa, kv):
                      + R[j, 2] * pa[PA_WDB + 2]) / om
     else:
         om = 0.0
-    return dw, vc, ax, om, np.empty((5, 6)), np.zeros(6)
+    return dw, vc, ax, om, np.empty((5, 6)), att, np.zeros(6)
 
 
 @njit
-def _share(t, xd, xdd, pa, P, kv, dw, vc, ax, om, buf):
+def _attitude(t, eps, ax, om, att):
+    """The vehicle's attitude at time t of the profile whose attitude error is
+    eps (the vector part of q_e, 3): att[1] = R_d0 R(q_e), q_e = (sqrt(1 -
+    |eps|^2), eps), what takes body vectors into the frame that turns with the
+    reference; att[2]: the same in NED, Rot(ax, |omega_d| t) att[1] (its third
+    row gives g(q)). att[0]: R_d0 (``_frame``), att[3] scratch."""
+    e2 = eps[0] * eps[0] + eps[1] * eps[1] + eps[2] * eps[2]
+    qe = np.empty(4)
+    if e2 >= 1.0:   # |eps| <= 1 on the profile from a unit q_e; a half turn past it
+        s = 1.0 / math.sqrt(e2)
+        qe[0], qe[1], qe[2], qe[3] = 0.0, eps[0] * s, eps[1] * s, eps[2] * s
+    else:
+        qe[0], qe[1], qe[2], qe[3] = math.sqrt(1.0 - e2), eps[0], eps[1], eps[2]
+    Rq = att[3]
+    _quat_R(qe, Rq)
+    Rd0, Rt, Rn = att[0], att[1], att[2]
+    for i in range(3):
+        for k in range(3):
+            Rt[i, k] = Rd0[i, 0] * Rq[0, k] + Rd0[i, 1] * Rq[1, k] + Rd0[i, 2] * Rq[2, k]
+    for i in range(3):
+        for k in range(3):
+            Rn[i, k] = Rt[i, k]
+    if om > 0.0:
+        col, out = np.empty(3), np.empty(3)
+        for k in range(3):
+            for i in range(3):
+                col[i] = Rt[i, k]
+            _rotate(ax, om * t, col, out)
+            for i in range(3):
+                Rn[i, k] = out[i]
+
+
+@njit
+def _share(t, x, xd, xdd, pa, P, kv, dw, vc, ax, om, buf, att):
     """The largest share of the envelope asked at time t of the profile, whose
-    rates are xd, xdd (6 each; zeros: the reference alone), ``peak_share``'s
-    model; buf: scratch (5 x 6)."""
-    R = pa[PA_R:PA_R + 9].reshape((3, 3))
+    errors are x and rates xd, xdd (6 each; zeros: the reference alone),
+    ``peak_share``'s model; buf, att: scratch (``_frame``)."""
+    _attitude(t, x[3:], ax, om, att)
+    R, Rn = att[1], att[2]
     vel, acc, need, nv, tmp = buf[0], buf[1], buf[2], buf[3], buf[4]
     cur = kv[K_CUR]
     n = int(kv[K_NTHR])
     _a, _b, _w, lo_o, hi_o, bp_o = _arr_slots(n)
     # in the frame that turns with the reference (the plan holds the reference's
-    # velocity, rates and the vehicle's attitude relative to it), what is fixed in
-    # NED turns the other way: the profile's NED rates and the current, by
-    # -|omega_d| t about the reference's axis; then the body at the held attitude.
+    # velocity and rates), what is fixed in NED turns the other way: the profile's
+    # NED rates and the current, by -|omega_d| t about the reference's axis; then
+    # the body at the profile's attitude, the reference's start attitude turned by
+    # the profile's attitude error (``_attitude``).
     # nu_r = nu - nu_c; the current of unknown direction is added along nu_r below
     for j in range(3):
         tmp[j] = xd[j] - vc[j]
@@ -153,7 +194,7 @@ def _share(t, xd, xdd, pa, P, kv, dw, vc, ax, om, buf):
             vel[j] = vel[j] + sc * vel[j]
         # n(nu_r) = C(nu_r) nu_r + D(nu_r) nu_r + g(q) of eq. (2), the law's own
         # nominal terms (robust_kernel._n_of)
-        _n_of(P, vel, R, nv)
+        _n_of(P, vel, Rn, nv)
         for i in range(6):
             s = 0.0
             for j in range(6):
@@ -189,8 +230,8 @@ def _scan(T, xi, xi_dot, pa, P, kv, cap, stop):
     2.0 at the first sample that asks more."""
     Tv = min(T, kv[K_TV])
     w = kv[K_BLEND]
-    dw, vc, ax, om, buf, zero = _frame(pa, kv)
-    xd, xdd = np.empty(6), np.empty(6)
+    dw, vc, ax, om, buf, att, zero = _frame(pa, kv)
+    x, xd, xdd = np.empty(6), np.empty(6), np.empty(6)
     peak = 0.0
     m = PROFILE_SAMPLES - 1
     for half in range(2):
@@ -198,15 +239,15 @@ def _scan(T, xi, xi_dot, pa, P, kv, cap, stop):
         for k in range(PROFILE_SAMPLES):
             t = hor * (k / m)
             for j in range(6):
-                _x, xd[j], xdd[j] = profile(xi[j], xi_dot[j], T, Tv, t, w)
-            share = _share(t, xd, xdd, pa, P, kv, dw, vc, ax, om, buf)
+                x[j], xd[j], xdd[j] = profile(xi[j], xi_dot[j], T, Tv, t, w)
+            share = _share(t, x, xd, xdd, pa, P, kv, dw, vc, ax, om, buf, att)
             if cap == math.inf:
                 if not share <= peak:
                     peak = share
                     if not peak <= stop:
                         return peak
             elif not share <= cap:
-                hold = _share(t, zero, zero, pa, P, kv, dw, vc, ax, om, buf)
+                hold = _share(t, zero, zero, zero, pa, P, kv, dw, vc, ax, om, buf, att)
                 if not share <= 0.5 * (1.0 + hold):
                     return 2.0
     return peak if cap == math.inf else 1.0
@@ -249,11 +290,11 @@ def hold_share(pa, P, kv):
     the reference held, as after Tc), at every heading the current takes
     relative to a turning reference (HOLD_HEADINGS over one turn; the plan's
     time 0 alone when the reference does not turn)."""
-    dw, vc, ax, om, buf, zero = _frame(pa, kv)
+    dw, vc, ax, om, buf, att, zero = _frame(pa, kv)
     peak = 0.0
     for k in range(HOLD_HEADINGS if om > 0.0 else 1):
         t = 2.0 * math.pi / om * (k / HOLD_HEADINGS) if om > 0.0 else 0.0
-        share = _share(t, zero, zero, pa, P, kv, dw, vc, ax, om, buf)
+        share = _share(t, zero, zero, zero, pa, P, kv, dw, vc, ax, om, buf, att)
         if not share <= peak:
             peak = share
     return peak
