@@ -374,9 +374,13 @@ def report(results, metas, exps, f_max, verbose=False, first=None):
 
 
 def _predicted_peak(exp, T):
-    """The plan's predicted peak share at T for a run (robust_plan.peak_share), from
-    the draw's initial state and the reference at 0 (without the first sample's
-    noise and latency)."""
+    """The plan's predicted peak share for a run planned at T (robust_plan.peak_share),
+    from the draw's initial state and the reference at 0 (without the first
+    sample's noise and latency), at the profile's own duration: T / (1 + b) with
+    the profile's clock on (time_scaling 'envelope', b = time_scaling_budget;
+    robust_clock._profile_duration, the run's Tc below it), T without it. Before,
+    it was taken at the promise T, which with the clock on is 1.1 x the profile:
+    its prediction was low by about 1.1^2 and the ratio high by as much."""
     from rov_bringup.experiment.record import resolved_gains
     from rov_control.controllers import Measurement, Reference, load_controller
     from rov_control.controllers import robust_plan as rp
@@ -393,6 +397,9 @@ def _predicted_peak(exp, T):
     eta = np.asarray(exp["initial_state"], float)
     nu = np.asarray(exp["initial_velocity"], float)
     xi, xi_dot, pa = ctrl._errors(Measurement(eta, nu, M.J(eta) @ nu), ref)
+    if ctrl.params["time_scaling"] == "envelope":
+        from rov_control.controllers.robust_clock import _profile_duration
+        T = _profile_duration(float(exp["tc"]), T, T / (1.0 + ctrl.params["time_scaling_budget"]))
     return float(rp.peak_share(T, xi, xi_dot, pa, model.P, ctrl._kv, math.inf))
 
 

@@ -125,7 +125,7 @@ _snames = ("PLANNED", "T0", "T", "TV_PLAN", "TCMIN", "TIME", "HAS_TLAST", "TLAST
 #: acceleration, S_TAU_T the run's time at its last update, S_USHARE the largest share of
 #: a thruster's limit the last command asked, S_LOST the time the clock may lose
 #: (robust_clock._clock), S_HOLD the share of the envelope the hold asked at planning
-#: (robust_plan.hold_share: the reference held at the vehicle's attitude then; which
+#: (robust_plan.hold_share: the reference held at its own attitude then; which
 #: of its two reasons S_TCMIN is inf for, robust_plan.reported_tc_min; the law does
 #: not read it)
 _o = len(_snames)

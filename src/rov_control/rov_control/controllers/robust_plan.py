@@ -263,11 +263,13 @@ def peak_share(T, xi, xi_dot, pa, P, kv, stop):
     M nu_dot + C(nu_r) nu_r + D(nu_r) nu_r + g(q) - tau_c of eq. (2), plus the
     waves' force at that thruster at its worst phase and |B^+| of the wrench of
     unknown sign, on whichever side is worse. nu is the reference's body
-    velocity plus the profile's at the held attitude; nu_r = nu - nu_c, the
-    water current in its own direction (the model's water_current, NED), then
-    current_bound (a current of unknown direction) added along nu_r. The plan
-    holds the reference's velocity, acceleration and rates and the vehicle's
-    attitude relative to it; in that frame, which turns with the reference,
+    velocity plus the profile's, in the body at the profile's attitude (the
+    reference's at the plan's start turned by the profile's attitude error,
+    ``_attitude``; g(q) at it too); nu_r = nu - nu_c, the water current in its
+    own direction (the model's water_current, NED), then current_bound (a
+    current of unknown direction) added along nu_r. The plan holds the
+    reference's velocity, acceleration and rates; in that frame, which turns
+    with the reference,
     what is fixed in NED turns the other way: the current and the profile's
     NED rates are turned by -|omega_d| t about the reference's axis before
     they go into the body (on a helix the current meets every heading; on a
