@@ -3,6 +3,7 @@
     python benchmarks/bench_robust_loop.py [--runs N] [--first-draw K] [--jobs 2]
         [--controllers robust_ptnftsmc,ptnftsmc,nftsmc,ftsmc,ptsmc]
         [--parts grid,current,speed] [--rates 10,20,50] [--latencies 0.02,0.08,0.15]
+        [--only CONDITIONS] [--draws K,K,...] [--set PATH=VALUE ...] [--gains NAME=VALUE,...]
 
 A Monte Carlo on the ``realistic`` experiment (eight T200 at 16 V with their
 0.1 s lag and dead band, noisy odometry, waves, a current; the batch engine,
@@ -82,6 +83,12 @@ table's last column gives how many runs of the row needed it, their longer
 duration, and the row's success as first run (e.g. at 60 s) beside, so the
 rule hides nothing; the longer runs' results are kept in OUT/longer.
 
+One cause at a time (``--draws``, ``--set``): the draws a report named, run
+again with one experiment field changed in every run (e.g. ``--set
+uncertainty.dM=0``: the plant's mass as the law's model, the rest of each
+draw as drawn), the field paths and checks a sweep file's. docs/controllers.md,
+"The corners across the grid", is made this way.
+
 Targets (printed beside):
 success >= 99 %, T_conv/Tc share >= 95 %, steady RMS <= 2 cm / 0.015 rad at
 50 Hz and <= 4 cm / 0.03 rad at 10 Hz / 150 ms.
@@ -141,12 +148,17 @@ def draws_spec(start, current=0.1414, waves=1.0, amplitude=None, corners=()):
     return d
 
 
-def runs_of(n, controllers, conditions, first=0):
+def runs_of(n, controllers, conditions, first=0, only=None, sets=None):
     """[(label, experiment)] and their meta for ``conditions`` [(name, overrides,
     draws kwargs)] x controllers x n draws (draws ``first`` .. ``first`` + n - 1:
-    a later block is draws nobody tuned on), through the sweep's own draws; in
+    a later block is draws nobody tuned on; ``only``, draw indices, in place of
+    that block), through the sweep's own draws; in
     draw-major order (draw 0 of every condition first), so a study cut short
-    has every condition at the same number of draws (``--report-partial``)."""
+    has every condition at the same number of draws (``--report-partial``).
+    ``sets`` {field path: value} (``--set``: a sweep file's paths, e.g.
+    ``uncertainty.dM``, ``sensing.latency``) replaces the drawn or the
+    condition's value in every run, checked by the schema like any field: one
+    cause at a time on the same draws."""
     from rov_bringup.experiment import draws as montecarlo
     from rov_bringup.experiment.spec import with_overrides
     from rov_bringup.experiment.sweep import couple_rate
@@ -154,12 +166,14 @@ def runs_of(n, controllers, conditions, first=0):
     base, start = _base()
     specs = [montecarlo.parse_draws(draws_spec(start, **dkw), "<bench>") for _c, _o, dkw in conditions]
     runs, metas = [], []
-    for i in range(first, first + n):
+    for i in (sorted(only) if only is not None else range(first, first + n)):
         seed = montecarlo.run_seed(MASTER_SEED, i)
         for (cname, ov, _dkw), spec in zip(conditions, specs):
             values = montecarlo.draw_values(spec, seed, base, "<bench>")
             for ctrl in controllers:
                 run_ov = montecarlo.overrides_of(values, base, "<bench>", dict(ov))
+                if sets:
+                    run_ov = montecarlo.overrides_of(sets, base, "<bench> --set", run_ov)
                 run_ov["controller"] = ctrl
                 run_ov = couple_rate(run_ov, base)
                 label = f"{cname}/{ctrl}/draw={i:04d}"
@@ -687,6 +701,14 @@ def main(argv=None):
                     help="robust_ptnftsmc's gains other than the shipped ones, in every "
                          "condition (with --controllers robust_ptnftsmc; values as YAML, "
                          "e.g. time_scaling=none,time_scaling_share=0.8)")
+    ap.add_argument("--draws", metavar="K,K,...",
+                    help="only these draws (indices of the master seed's draws, e.g. the "
+                         "failing ones a report named), in place of --runs / --first-draw")
+    ap.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                    help="an experiment field set in every run after the draws (a sweep "
+                         "file's path, the value as YAML, e.g. uncertainty.dM=0, "
+                         "sensing.latency=0.05, 'disturbance.amplitude=[0,0,0,0.6,1.2,0.4]'); "
+                         "repeatable: one cause at a time on the same draws")
     ap.add_argument("--corners", default=",".join(CORNERS), metavar="GROUPS",
                     help="corners: the groups drawn at their ends, of "
                          f"{','.join(CORNERS)} (default: all; the others uniform between)")
@@ -712,6 +734,21 @@ def main(argv=None):
             ap.error(f"--gains: '{item}' must be NAME=VALUE")
         import yaml
         gains[k.strip()] = yaml.safe_load(v)
+    only = None
+    if a.draws:
+        try:
+            only = sorted({int(x) for x in a.draws.split(",") if x.strip()})
+        except ValueError:
+            ap.error(f"--draws {a.draws}: draw indices >= 0, comma-separated")
+        if not only or only[0] < 0:
+            ap.error(f"--draws {a.draws}: draw indices >= 0, comma-separated")
+    sets = {}
+    for item in a.set:
+        k, eq, v = item.partition("=")
+        if not eq or not k.strip():
+            ap.error(f"--set: '{item}' must be PATH=VALUE")
+        import yaml
+        sets[k.strip()] = yaml.safe_load(v)
     if gains and set(a.controllers.split(",")) != {"robust_ptnftsmc"}:
         ap.error("--gains: robust_ptnftsmc's gains: use it with --controllers robust_ptnftsmc")
     from rov_bringup.analysis.montecarlo import STAY_S
@@ -737,7 +774,18 @@ def main(argv=None):
                      f"(these are: {', '.join(c[0] for c in conds)})")
         conds = [c for c in conds if c[0] in names]
     if conds:
-        runs, metas = runs_of(a.runs, a.controllers.split(","), conds, a.first_draw)
+        from rov_bringup.experiment.spec import ExperimentError
+        try:
+            runs, metas = runs_of(a.runs, a.controllers.split(","), conds, a.first_draw,
+                                  only, sets)
+        except ExperimentError as exc:   # a --set path or value the schema refuses
+            ap.error(f"--set: {exc}")
+        if only is not None:
+            print(f"draws {','.join(map(str, only))} only" + (
+                f"; set in every run: {', '.join(f'{k}={v}' for k, v in sets.items())}"
+                if sets else ""))
+        elif sets:
+            print(f"set in every run: {', '.join(f'{k}={v}' for k, v in sets.items())}")
         if a.report_partial:
             from types import SimpleNamespace
 

@@ -68,3 +68,27 @@ def test_first_draw_gives_a_later_block_of_the_same_draws(bench):
     assert [m["seed"] for m in late_meta] == [m["seed"] for m in long_meta[200:]]
     assert late[0][1]["initial_state"] == long[200][1]["initial_state"]
     assert late[0][1]["initial_state"] != long[0][1]["initial_state"]
+
+
+def test_draws_and_set_change_one_field_on_the_same_draws(bench):
+    """``--draws`` (runs_of's ``only``) gives those draws as the block gives them, and
+    ``--set`` (``sets``) replaces one field in every run, leaving the rest of each
+    draw as drawn; a path the schema does not have is refused, naming it."""
+    from rov_bringup.experiment.spec import ExperimentError
+    base, _start = bench._base()
+    conds = [c for c in bench.conditions_for({"corners"}, [10.0], [0.15], base)
+             if c[0] == "corners_10Hz_150ms"]
+    block, _m = bench.runs_of(13, ["robust_ptnftsmc"], conds)
+    only, meta = bench.runs_of(1, ["robust_ptnftsmc"], conds, only=[12, 3])
+    assert [m["draw"] for m in meta] == [3, 12]
+    assert only[1] == block[12] and only[0] == block[3]
+    got, _m = bench.runs_of(1, ["robust_ptnftsmc"], conds, only=[12],
+                            sets={"uncertainty.dM": 0.0, "sensing.latency": 0.05})
+    e, e0 = got[0][1], block[12][1]
+    assert e0["uncertainty"]["dM"] in (-0.3, 0.3) and e["uncertainty"]["dM"] == 0.0
+    assert e["uncertainty"]["dD"] == e0["uncertainty"]["dD"]
+    assert e["initial_state"] == e0["initial_state"]
+    assert e["sensing"]["latency"] == 0.05 and e["sensing"]["rate_hz"] == 10.0
+    assert e["disturbance"] == e0["disturbance"]
+    with pytest.raises(ExperimentError, match="uncertainty.*dX"):
+        bench.runs_of(1, ["robust_ptnftsmc"], conds, only=[12], sets={"uncertainty.dX": 0.0})
