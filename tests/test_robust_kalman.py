@@ -345,13 +345,19 @@ def _worst_after_tc(exp):
             attitude_error_angle(run.q, run.eta_d[:, 3:])[after].max())
 
 
-def test_a_light_vehicle_at_10_hz_with_150_ms_needs_the_gains_scaled_to_the_delay(monkeypatch):
+def test_a_light_vehicle_at_10_hz_with_150_ms_needs_the_mass_estimate_not_the_scaled_gains(
+        monkeypatch):
     """One of the benchmark's draws at 10 Hz / 150 ms (bench_robust_loop's draw 36:
     the plant's mass and inertia 29 % below the model's, its other model errors,
-    start, current, wave phases and noise seed): with the translational gains
-    scaled to the delay the true error is inside the 0.05 m ball and 0.05 rad
-    (geodesic) from Tc on; with delay_scale 1 (the gains as at 50 Hz) the run
-    settles into the surge/heave/pitch limit cycle and leaves the ball after Tc."""
+    start, current, wave phases and noise seed). With the translations' mass
+    estimate the true error is inside the 0.05 m ball and 0.05 rad (geodesic) from
+    Tc on, with the translational gains scaled to the delay and without
+    (delay_scale 1: the gains as at 50 Hz). Without the estimate the attitude
+    leaves the ball after Tc in the surge/heave/pitch mode, scaled or not.
+
+    This test was "..._needs_the_gains_scaled_to_the_delay": its delay_scale 1 also
+    turned the estimate off while effectiveness_on was delay_scale < 1, so what it
+    showed was the estimate (docs/controllers.md, "The corners across the grid")."""
     from rov_control.controllers import robust_ptnftsmc as mod
     base = _realistic(10.0, 0.15)
     dist = dict(base["disturbance"], current_ned=[-0.126, 0.047, 0.0],
@@ -360,28 +366,42 @@ def test_a_light_vehicle_at_10_hz_with_150_ms_needs_the_gains_scaled_to_the_dela
                                               "dg": -0.053},
                      initial_state=[1.195, -0.78, -4.475, 0.07, -0.535, 1.395],
                      disturbance=dist, sensing=dict(base["sensing"], seed=935162))
-    worst = {"scaled": _worst_after_tc(exp)}
+    worst = {"scaled, estimated": _worst_after_tc(exp)}
     monkeypatch.setattr(mod, "delay_scale", lambda *a: 1.0)
-    worst["unscaled"] = _worst_after_tc(exp)
-    assert worst["scaled"][0] <= 0.05 and worst["scaled"][1] <= 0.05, worst
-    assert worst["unscaled"][0] > 0.05 or worst["unscaled"][1] > 0.05, worst
+    worst["unscaled, estimated"] = _worst_after_tc(exp)
+    monkeypatch.setattr(mod, "effectiveness_on", lambda *a: False)
+    worst["unscaled, left out"] = _worst_after_tc(exp)
+    monkeypatch.undo()
+    monkeypatch.setattr(mod, "effectiveness_on", lambda *a: False)
+    worst["scaled, left out"] = _worst_after_tc(exp)
+    for k in ("scaled, estimated", "unscaled, estimated"):
+        assert worst[k][0] <= 0.05 and worst[k][1] <= 0.05, worst
+    for k in ("scaled, left out", "unscaled, left out"):
+        assert worst[k][1] > 0.05, worst
 
 
 def test_the_translations_estimate_their_mass_where_the_delay_is_long():
-    """effectiveness_on: the translations' gamma is estimated where delay_scale
-    acts (10 Hz / 150 ms, 20 Hz / 80 ms, 50 Hz / 150 ms) and left out at 50 Hz / 20
-    ms (its initial std and random walk 0: kv's K_GP), from the run and again
-    from set_loop."""
+    """effectiveness_on: the translations' gamma is estimated where the loop's delay
+    is at least EFFECTIVENESS_AT (0.8) of the in-layer time constant (10 Hz / 150 ms,
+    20 Hz / 80 ms, 50 Hz / 150 ms, where delay_scale acts, and 50 Hz / 80 ms and
+    20 Hz / 20 ms, where it does not) and left out at 50 Hz / 20 and 40 ms (its
+    initial std and random walk 0: kv's K_GP), from the run and again from
+    set_loop."""
     from rov_bringup.experiment.record import resolved_gains
     from rov_control.controllers import default_params
-    from rov_control.controllers.robust_ptnftsmc import effectiveness_on
+    from rov_control.controllers.robust_ptnftsmc import delay_scale, effectiveness_on
     from rov_description import load_vehicle
     from rov_description.model import VehicleModel
     d = default_params(NAME)
     inner = d["sigma_gain_p"] + d["layer_gain_p"]
     assert effectiveness_on(0.1, 0.2, 0.1, inner) and effectiveness_on(0.05, 0.1, 0.1, inner)
     assert effectiveness_on(0.02, 0.16, 0.1, inner)
+    # 50 Hz / 80 ms and 20 Hz / 20 ms (the age rounded up to a period: 50 ms): the
+    # gains are not scaled there (rate theta 0.95 and 0.875), the mass is estimated
+    assert effectiveness_on(0.02, 0.08, 0.1, inner) and effectiveness_on(0.05, 0.05, 0.1, inner)
+    assert delay_scale(0.02, 0.08, 0.1, inner) == 1.0 and delay_scale(0.05, 0.05, 0.1, inner) == 1.0
     assert not effectiveness_on(0.02, 0.02, 0.1, inner)
+    assert not effectiveness_on(0.02, 0.04, 0.1, inner)
     model = VehicleModel(load_vehicle())
 
     def law(rate, latency):
@@ -391,18 +411,21 @@ def test_the_translations_estimate_their_mass_where_the_delay_is_long():
 
     fast, slow = law(50.0, 0.02), law(10.0, 0.15)
     assert fast._kv[rk.K_GP] == 0.0 and slow._kv[rk.K_GP] == 1.0
+    assert law(50.0, 0.08)._kv[rk.K_GP] == 1.0 and law(20.0, 0.02)._kv[rk.K_GP] == 1.0
     fast.set_loop(0.1, 0.2)
     assert fast._kv[rk.K_GP] == 1.0
 
 
-def _strong_current_draw(current_ned, phase, uncertainty, initial_state, seed):
-    """One draw of bench_robust_loop's current0.5_waves2x_10Hz_150ms condition as an
-    experiment: `realistic` at 10 Hz / 150 ms, twice its waves, the draw's current,
-    wave phases, model errors, start and noise seed."""
-    base = _realistic(10.0, 0.15)
+def _strong_current_draw(current_ned, phase, uncertainty, initial_state, seed, rate=10.0,
+                         latency=0.15):
+    """One draw of bench_robust_loop's current0.5_waves2x_10Hz_150ms condition (its
+    corners' too) as an experiment: `realistic` at ``rate`` / ``latency`` (10 Hz /
+    150 ms), twice its waves, the draw's current, wave phases, model errors, start
+    and noise seed."""
+    base = _realistic(rate, latency)
     dist = dict(base["disturbance"], amplitude=[2.0 * a for a in base["disturbance"]["amplitude"]],
                 current_ned=current_ned, phase=phase)
-    return _realistic(10.0, 0.15, uncertainty=uncertainty, initial_state=initial_state,
+    return _realistic(rate, latency, uncertainty=uncertainty, initial_state=initial_state,
                       disturbance=dist, sensing=dict(base["sensing"], seed=seed))
 
 
@@ -420,6 +443,29 @@ def test_a_light_vehicle_with_the_strong_current_at_10_hz_needs_the_mass_estimat
         phase=[2.5529, 2.5596, 0.8705, 3.1831, 3.5653, 5.7065],
         uncertainty={"dM": -0.2295, "dC": 0.2861, "dD": -0.2214, "dg": -0.2627},
         initial_state=[3.8008, 3.3966, 1.9706, 0.4183, 0.0518, 1.0237], seed=288572)
+    worst = {"estimated": _worst_after_tc(exp)}
+    monkeypatch.setattr(mod, "effectiveness_on", lambda *a: False)
+    worst["left out"] = _worst_after_tc(exp)
+    assert worst["estimated"][0] <= 0.05 and worst["estimated"][1] <= 0.05, worst
+    assert worst["left out"][1] > 0.05, worst
+
+
+def test_a_light_vehicle_at_the_corners_at_50_hz_with_80_ms_needs_the_mass_estimate(monkeypatch):
+    """A corner draw at 50 Hz / 80 ms (bench_robust_loop's corners_50Hz_20ms draw 64
+    with --set sensing.latency=0.08: the plant's mass and inertia and its damping 30 %
+    below the model's, its Coriolis 30 % above, its restoring 30 % below, 8 m and
+    1 rad off the start, 0.5 m/s of current, twice the waves): the loop's delay
+    (rate theta 0.95) does not scale the gains; with the translations' mass estimate
+    (on from rate theta 0.8) the true error is inside the 0.05 m ball and 0.05 rad
+    (geodesic) from Tc on; with it left out (as it was below rate theta 1) the
+    coupled surge/heave/pitch mode takes the attitude out of the ball after Tc."""
+    from rov_control.controllers import robust_ptnftsmc as mod
+    exp = _strong_current_draw(
+        current_ned=[-0.3536, 0.3536, 0.0],
+        phase=[4.487780, 4.002617, 2.207500, 5.093110, 4.075647, 5.691669],
+        uncertainty={"dM": -0.3, "dC": 0.3, "dD": -0.3, "dg": -0.3},
+        initial_state=[6.6, -4.6, -4.6, 0.577, 0.577, 2.147796], seed=149428,
+        rate=50.0, latency=0.08)
     worst = {"estimated": _worst_after_tc(exp)}
     monkeypatch.setattr(mod, "effectiveness_on", lambda *a: False)
     worst["left out"] = _worst_after_tc(exp)

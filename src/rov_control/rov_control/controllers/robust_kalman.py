@@ -60,8 +60,9 @@ same share, and the attitude loop settled into a 1.7-2.4 Hz limit cycle of
 that share of the prediction error.
 
 The translational DOFs carry the same fourth state, gamma_j per NED axis, where
-the loop's delay is long (robust_ptnftsmc.effectiveness_on: where delay_scale
-acts; elsewhere its initial std and random walk are 0 and it stays 0):
+the loop's delay is long (robust_ptnftsmc.effectiveness_on: the delay at least
+0.8 of the in-layer time constant; elsewhere its initial std and random walk are
+0 and it stays 0):
 
     v_j' = a_j + gamma_j u_j + b_j,   u = R [M^-1 tau_given]_lin   (NED)
 

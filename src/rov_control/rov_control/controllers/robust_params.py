@@ -90,7 +90,7 @@ PARAMS = {
                                "error of each DOF's control effectiveness (the plant's "
                                "M^-1 against the model's), estimated online: the "
                                "rotations' always, the translations' (per NED axis) where "
-                               "the loop's delay scales their gains "
+                               "the loop's delay is long against their in-layer gain "
                                "(robust_ptnftsmc.effectiveness_on); 0 = the model's mass "
                                "and inertia as they are", lo=0.0, hi=1.0),
     "effectiveness_rate": Param(0.01, "how fast gamma is stated to change (1/sqrt(s): its "

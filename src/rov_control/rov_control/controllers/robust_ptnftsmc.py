@@ -89,8 +89,8 @@ gives"; outside the proof, measured):
   effectiveness and the waves' oscillator, on the delayed samples at their own times, its
   noise from the run's sensing (robust_kalman.py: the model, the discretisation and the
   sources). The translations' effectiveness (their mass error, per NED axis) is estimated
-  where the delay scales their gains (``effectiveness_on``), the rotations' always (Ljung
-  1979; Simon 2006 ch. 13.4).
+  where the loop's delay is at least EFFECTIVENESS_AT of their in-layer time constant
+  (``effectiveness_on``), the rotations' always (Ljung 1979; Simon 2006 ch. 13.4).
 
 State row extras (opt-in, ``ControllerCore(extra_state=True)``): STATE_EXTRA =
 plan.tc, plan.tc_min, plan.t, d_hat.<dof> (``state_extra``).
@@ -156,21 +156,36 @@ def delay_scale(h: float, age: float, ta: float, rate: float) -> float:
     return 1.0 if not rt > 1.0 else 1.0 / rt
 
 
+#: (k_p + layer_gain_p) theta above which the translations estimate their mass
+#: (``effectiveness_on``): 0.8, between 50 Hz / 20 ms (0.65, where the estimate is
+#: biased by the noise: left out) and 50 Hz / 80 ms (0.95, where the lighter plants'
+#: coupled surge/heave/pitch mode takes the attitude out of the ball without it)
+EFFECTIVENESS_AT = 0.8
+
+
 def effectiveness_on(h: float, age: float, ta: float, rate: float) -> bool:
     """Whether the translations estimate their control effectiveness (robust_kalman's
-    gamma on the NED axes): where the loop's delay scales their in-layer gain
-    (``delay_scale(h, age, ta, rate) < 1``, rate = sigma_gain_p + layer_gain_p).
+    gamma on the NED axes): where the loop's effective delay theta = age + h/2 + ta
+    (``delay_scale``'s) is at least EFFECTIVENESS_AT of the in-layer time constant,
+    rate theta > EFFECTIVENESS_AT (rate = sigma_gain_p + layer_gain_p; the gains
+    are scaled to the delay only from rate theta > 1).
 
-    Why (docs/controllers.md, "The translations' effectiveness estimate"): where
-    theta is long the mass error's share of the response comes back a full theta
-    late and the estimate removes it (measured at 10 Hz / 150 ms with the 0.5 m/s
-    current: the heave/pitch limit cycle of the light draws goes). Where theta is
-    short the loop holds the mass error without it (50 Hz / 20 ms: 200 of 200
-    draws before it existed), and there the joint estimate is biased by the
-    odometry's noise fed back through the high in-layer gain (measured with no
-    model error at 50 Hz / 20 ms: gamma at its bound within 30 s; the extended
-    Kalman filter's parameter bias, Ljung 1979), so it is left out."""
-    return delay_scale(h, age, ta, rate) < 1.0
+    Why (docs/controllers.md, "The translations' effectiveness estimate" and "The
+    corners across the grid"): where theta is long the mass error's share of the
+    response comes back a full theta late and the estimate removes it (measured at
+    10 Hz / 150 ms with the 0.5 m/s current: the heave/pitch limit cycle of the
+    light draws goes). It was on where delay_scale acts (rate theta > 1); at the
+    stated ranges' corners at 50 Hz / 80 ms (rate theta 0.95, the gains unscaled)
+    16 of 200 draws failed, 14 of them on the attitude: the plants 30 % lighter
+    than the model in the coupled surge/heave/pitch mode (the largest attitude
+    error after Tc 0.08-0.11 rad, with the estimate 0.015-0.017). Where theta is
+    short the loop holds the mass error without it (50 Hz / 20 ms, rate theta
+    0.65: 200 of 200 draws, and at the corners), and there the joint estimate is
+    biased by the odometry's noise fed back through the high in-layer gain
+    (measured with no model error at 50 Hz / 20 ms: gamma at its bound within 30 s;
+    the extended Kalman filter's parameter bias, Ljung 1979), so it is left out."""
+    theta = max(age, 0.0) + 0.5 * max(h, 0.0) + max(ta, 0.0)
+    return rate * theta > EFFECTIVENESS_AT
 
 
 class InfeasibleTcError(ControllerConfigError):
