@@ -40,9 +40,11 @@ corners  the stated ranges at their edges, where uniform draws seldom go: each m
          term's error one of -30 % and +30 % (choice), each initial position
          axis and Euler angle at +-4.6 m / +-0.577 rad (choice: 7.97 m,
          1 rad), each horizontal current component +-0.3536 m/s (0.5 m/s in
-         one of the four diagonal directions), twice the waves; at 50 Hz /
-         20 ms and 10 Hz / 150 ms; --corners model,initial,current names the
-         groups drawn at their ends (the others uniform, as in current)
+         one of the four diagonal directions), twice the waves; at every
+         loop of the grid (--rates x --latencies; at 10 Hz, 20 and 80 ms are
+         the same loop: the sample's age is rounded up to a period);
+         --corners model,initial,current names the groups drawn at their ends
+         (the others uniform, as in current)
 thousand realistic as shipped (50 Hz / 20 ms), robust_ptnftsmc only, --runs
          draws (1000 for the target): the batch's wall time on --jobs local
          worker processes, their start, the runs and their metrics included,
@@ -199,8 +201,8 @@ def conditions_for(parts, rates, latencies, base, plan_reserve=None, gains=None,
             dist = dict(base["disturbance"], amplitude=amp2)
             out.append((f"current0.5_waves2x_{r:g}Hz_{lat * 1e3:g}ms",
                         {"sensing": sens, "disturbance": dist}, {"current": 0.3536}))
-    if "corners" in parts:    # the stated ranges' edges (module docstring)
-        for r, lat in ((50.0, 0.02), (10.0, 0.15)):
+    if "corners" in parts:    # the stated ranges' edges (module docstring), at every loop
+        for r, lat in ((r, lat) for r in rates for lat in latencies):
             sens = dict(base["sensing"], rate_hz=r, latency=lat)
             dist = dict(base["disturbance"], amplitude=amp2)
             out.append((f"corners_{r:g}Hz_{lat * 1e3:g}ms",

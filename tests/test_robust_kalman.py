@@ -451,8 +451,8 @@ def test_a_light_vehicle_with_the_strong_current_at_10_hz_needs_the_mass_estimat
 
 
 def test_a_light_vehicle_at_the_corners_at_50_hz_with_80_ms_needs_the_mass_estimate(monkeypatch):
-    """A corner draw at 50 Hz / 80 ms (bench_robust_loop's corners_50Hz_20ms draw 64
-    with --set sensing.latency=0.08: the plant's mass and inertia and its damping 30 %
+    """A corner draw at 50 Hz / 80 ms (bench_robust_loop's corners_50Hz_80ms draw 64:
+    the plant's mass and inertia and its damping 30 %
     below the model's, its Coriolis 30 % above, its restoring 30 % below, 8 m and
     1 rad off the start, 0.5 m/s of current, twice the waves): the loop's delay
     (rate theta 0.95) does not scale the gains; with the translations' mass estimate
