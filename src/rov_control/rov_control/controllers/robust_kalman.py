@@ -60,7 +60,7 @@ same share, and the attitude loop settled into a 1.7-2.4 Hz limit cycle of
 that share of the prediction error.
 
 The translational DOFs carry the same fourth state, gamma_j per NED axis, where
-the loop's delay is long (robust_ptnftsmc.effectiveness_on: the delay at least
+the loop's delay is long (robust_delay.effectiveness_on: the delay at least
 0.8 of the in-layer time constant; elsewhere its initial std and random walk are
 0 and it stays 0):
 

@@ -53,7 +53,7 @@ _names = ("TC", "TC_MARGIN", "POLICY", "RHO", "DBAR_F", "DBAR_M", "ETAK", "H", "
 #: K_HAS_VC: whether the model has a water current, K_VC.. + 3 its NED velocity (m/s):
 #: the predictor and the feed-forward use the relative-velocity model (kernels.nu_dot_current);
 #: K_GP: whether the translations estimate their control effectiveness (1) or take the
-#: model's mass as is (0; robust_ptnftsmc.effectiveness_on); K_DPLAN: whether the law's
+#: model's mass as is (0; robust_delay.effectiveness_on); K_DPLAN: whether the law's
 #: feed-forward takes the damping at the plan's velocity (1) or at the predicted one (0;
 #: the gain damping_feedforward, robust_loop); K_TS: whether the profile runs on its own
 #: clock, slowed near the envelope (1; the gain time_scaling, robust_clock._clock) or on

@@ -54,13 +54,13 @@ PARAMS = {
                        choices=("stretch", "error")),
     "lambda_p": Param(2.2, "slope Lambda of the sliding surface, position (1/s); at "
                       "most 1 / theta, the loop's effective delay "
-                      "(robust_ptnftsmc.delay_scale)",
+                      "(robust_delay.delay_scale)",
                       lo=0.0, lo_open=True, unit="1/s"),
     "lambda_q": Param(6.0, "slope Lambda of the sliding surface, attitude (1/s)",
                       lo=0.0, lo_open=True, unit="1/s"),
     "sigma_gain_p": Param(1.5, "k: linear reaching gain on sigma, position (1/s); with "
                           "layer_gain_p scaled so that their sum is at most 1 / theta "
-                          "(robust_ptnftsmc.delay_scale)", lo=0.0,
+                          "(robust_delay.delay_scale)", lo=0.0,
                           unit="1/s"),
     "sigma_gain_q": Param(4.0, "k: linear reaching gain on sigma, attitude (1/s)", lo=0.0,
                           unit="1/s"),
@@ -91,7 +91,7 @@ PARAMS = {
                                "M^-1 against the model's), estimated online: the "
                                "rotations' always, the translations' (per NED axis) where "
                                "the loop's delay is long against their in-layer gain "
-                               "(robust_ptnftsmc.effectiveness_on); 0 = the model's mass "
+                               "(robust_delay.effectiveness_on); 0 = the model's mass "
                                "and inertia as they are", lo=0.0, hi=1.0),
     "effectiveness_rate": Param(0.01, "how fast gamma is stated to change (1/sqrt(s): its "
                                 "random walk's intensity is rate^2)", lo=0.0, hi=1.0,
