@@ -326,8 +326,10 @@ def test_a_start_no_profile_fits_is_flagged_apart_from_an_unholdable_reference(t
     heading, asks 0.94-1.07 of the envelope from T = 80 s to 2000 s, and more
     below. (At 10 Hz / 150 ms the same draw now plans 435 s: the planner turns
     the vehicle's attitude towards the reference's along the profile, where it
-    held the start's tilt throughout and so saw a hold of 0.99.) Its run plans the configured Tc (the same plan as before) and
-    reports plan.tc_min -2 (the compiled loop's law_rows and the plugin's
+    held the start's tilt throughout and so saw a hold of 0.99.) Its run plans at the
+    profile that asks the least of the thrusters (robust_plan.least_demanding_t: a
+    point of the plan's grid, with the time-scaling budget; no longer the configured
+    20 s) and reports plan.tc_min -2 (the compiled loop's law_rows and the plugin's
     state_extra alike), tc_planned.no_feasible_start (not envelope_exceeded), in the
     result row and the Monte Carlo summary, with a warning that says the start, not
     the reference, is beyond the reserve. Before, it was flagged envelope_exceeded
@@ -343,7 +345,9 @@ def test_a_start_no_profile_fits_is_flagged_apart_from_an_unholdable_reference(t
     assert r.ok, r.message
     assert r.info["step"] == step
     plan = r.metrics["tc_planned"]
-    assert plan["value"] == 20.0 and plan["tc_min"] == -2.0
+    assert plan["tc_min"] == -2.0 and plan["value"] > 20.0
+    grid = [rp._grid_t(i) * 1.1 for i in range(rp.TC_GRID_N)]   # time_scaling_budget 0.1
+    assert min(abs(plan["value"] / g - 1.0) for g in grid) < 1e-9, plan
     assert plan["no_feasible_start"] is True and plan["envelope_exceeded"] is False
     assert r.info["no_feasible_start"] is True and r.info["envelope_exceeded"] is False
     rows = read_results(tmp_path / "out")
@@ -352,7 +356,31 @@ def test_a_start_no_profile_fits_is_flagged_apart_from_an_unholdable_reference(t
     assert summary["no_feasible_start"] == 1 and summary["envelope_exceeded"] == 0
     err = capfd.readouterr().err
     assert "the start, not the reference, is beyond the plan's reserve" in err
-    assert "configured Tc" in err and "cannot be held" not in err
+    assert "asks the least of the thrusters" in err and "cannot be held" not in err
+
+
+def test_a_start_no_profile_fits_plans_the_shortest_profile_within_the_least_share():
+    """robust_plan.least_demanding_t on corner draw 1396's first sample (no profile
+    fits within the reserve at any T: plan_tc inf with the hold inside the envelope):
+    a point of the plan's grid whose peak share is within LEAST_TOL of the least
+    any grid point asks, and no shorter grid point is; longer than the configured
+    20 s, whose profile asks more than that."""
+    from rov_bringup.step.loop import make_cores
+    exp = _corner_1396()
+    _sim, core, traj = make_cores(exp)
+    ctrl, r = core.ctrl, traj.sample(0.0)
+    xi, xi_dot, pa = ctrl._errors(meas_of(exp["initial_state"], np.zeros(6)),
+                                  Reference(r.eta_d, r.eta_d_dot, r.eta_d_ddot))
+    P, kv = ctrl.model.P, ctrl._kv
+    tcm, hold = rp.plan_tc(xi, xi_dot, pa, P, kv)
+    assert tcm == math.inf and hold <= 1.0
+    grid = [rp._grid_t(i) for i in range(rp.TC_GRID_N)]
+    share = [rp.peak_share(T, xi, xi_dot, pa, P, kv, np.inf) for T in grid]
+    T = rp.least_demanding_t(xi, xi_dot, pa, P, kv)
+    k = grid.index(T)
+    assert share[k] <= min(share) + rp.LEAST_TOL
+    assert all(sh > min(share) + rp.LEAST_TOL for sh in share[:k])
+    assert T > 20.0 and rp.peak_share(20.0, xi, xi_dot, pa, P, kv, np.inf) > share[k]
 
 
 def test_the_reported_tc_min_codes():

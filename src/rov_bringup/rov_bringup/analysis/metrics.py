@@ -441,8 +441,9 @@ DEFINITIONS = [
      "true when the plan found the reference unholdable at any Tc, the current or the "
      "external wrench beyond what the thrusters can give, tc_min then -1, and "
      "no_feasible_start: true when the reference is holdable but no profile from the "
-     "start fits within the plan's reserve at any Tc, tc_min then -2; either way "
-     "tc_policy 'stretch' runs the configured Tc), else the configured one (rov_run 'tc'); only "
+     "start fits within the plan's reserve at any Tc, tc_min then -2; tc_policy "
+     "'stretch' runs the configured Tc for the first, the least demanding profile's T "
+     "for the second), else the configured one (rov_run 'tc'); only "
      "for controllers that have one."),
     ("after_convergence", "RMS of ||e_xyz|| (position_norm, m) and of the geodesic attitude "
      "error (rad) from the convergence of every DOF ('all') to the end; none when the run "

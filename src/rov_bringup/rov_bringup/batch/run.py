@@ -120,7 +120,8 @@ def _run_one(label, exp, gains, run_dir, suite, counter=None, tick=None, *, bag:
                   "plan's reserve: no profile from it fits within the reserve at any Tc "
                   "(the controller's plan: tc_min inf, tc_planned.no_feasible_start; the "
                   "reference alone is held within the thrust envelope); the run goes on "
-                  "at the configured Tc", file=sys.stderr, flush=True)
+                  "at the profile that asks the least of the thrusters (tc_planned.value)",
+                  file=sys.stderr, flush=True)
     info["metrics_wall_s"] = time.monotonic() - t_m
     info["maxrss_kb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     res = RunResult(label, run_dir, bag_dir, ok, message, time.monotonic() - t0, t_end,

@@ -31,7 +31,7 @@ from .robust_kernel import (H_W, K_AGE, K_BLEND, K_DBAR_F, K_DBAR_M, K_DLIM, K_D
                             S_SD, S_SDD, S_TAU, S_TAU_T, S_TP, S_USHARE, errors, nu_dot_cmd, profile, _G_inv,
                             _M6, _alloc_slot, _arr_slots, _m3, _mT3, _n_of, _quat_R, _quat_mul, _rotvec_quat)
 from .robust_clock import U_DECAY, _clock, _profile_duration
-from .robust_plan import _side, plan_tc, reported_tc_min
+from .robust_plan import _side, least_demanding_t, plan_tc, reported_tc_min
 from .robust_predict import _applied_mean, _predict
 
 # ---- what robust_step answers (and law_rows: R_BOUNDED is R_OK with the bound acting) -------
@@ -355,7 +355,13 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         if kv[K_TS] != 0.0:   # the smallest feasible promise: the profile's, and the loss
             tcm *= 1.0 + kv[K_TS_BUDGET]
         ls[S_TCMIN] = tcm
-        want = kv[K_TC_MARGIN] * tcm
+        # no_feasible_start (still reported): plan at the least demanding profile
+        tplan = tcm
+        if not math.isfinite(tcm) and ls[S_HOLD] <= 1.0:
+            tplan = least_demanding_t(xi, xi_dot, pa, P, kv)
+            if kv[K_TS] != 0.0:
+                tplan *= 1.0 + kv[K_TS_BUDGET]
+        want = kv[K_TC_MARGIN] * tplan
         if tc < want:
             if kv[K_POLICY] != 0.0 and tc < tcm:
                 return R_INFEASIBLE
@@ -367,7 +373,7 @@ def robust_step(t, use_t, pos_m, q_m, nu_m, eta_d, eta_d_dot, eta_d_ddot, P, kv,
         ls[S_T] = T
         Tp = T
         if kv[K_TS] != 0.0:   # the profile ends early enough that its clock may lose
-            Tp = _profile_duration(tc, T, kv[K_TC_MARGIN] * ls[S_TCMIN] / (1.0 + kv[K_TS_BUDGET]))
+            Tp = _profile_duration(tc, T, kv[K_TC_MARGIN] * tplan / (1.0 + kv[K_TS_BUDGET]))
             ls[S_LOST] = T - Tp
             ls[S_TAU], ls[S_SD], ls[S_SDD], ls[S_TAU_T], ls[S_USHARE] = 0.0, 1.0, 0.0, 0.0, 0.0
         ls[S_TP] = Tp

@@ -370,6 +370,31 @@ def _bisect(lo, hi, xi, xi_dot, pa, P, kv, cap):
     return hi
 
 
+#: how much more of the envelope than the least one the plan of a start no profile
+#: fits may ask (``least_demanding_t``): 0.02, the shortest T within it
+LEAST_TOL = 0.02
+
+
+@njit
+def least_demanding_t(xi, xi_dot, pa, P, kv):
+    """The shortest grid T (``_grid_t``) whose profile asks at most LEAST_TOL more of
+    the envelope than the least any grid T asks (the peak share, ``_scan`` with
+    cap inf). Where the hold fits but no profile fits within the reserve at any T
+    (tc_min inf, no_feasible_start) the law plans at it, not at the configured
+    Tc, which the thrusters cannot give from that start (docs/controllers.md,
+    "The corners across the grid")."""
+    best = math.inf
+    for i in range(TC_GRID_N):
+        share = _scan(_grid_t(i), xi, xi_dot, pa, P, kv, math.inf, best)   # stops above best
+        if share < best:
+            best = share
+    for i in range(TC_GRID_N):   # the shortest within LEAST_TOL of it: the share is flat
+        T = _grid_t(i)           # over long T, where the least alone picks the longest
+        if _scan(T, xi, xi_dot, pa, P, kv, math.inf, best + LEAST_TOL) <= best + LEAST_TOL:
+            return T
+    return TC_GRID_HI
+
+
 @njit
 def plan_tc(xi, xi_dot, pa, P, kv):
     """(``tc_min``, ``hold_share``) of one plan: the smallest feasible T and the
@@ -394,7 +419,9 @@ def tc_min(xi, xi_dot, pa, P, kv):
     fits but no profile from this start fits within the reserve at any T of the
     grid (``_tc_min_at``; metrics tc_planned.no_feasible_start;
     docs/controllers.md, "Where the loop stops: rates and ages between and
-    beyond the grid"). Either way the law plans at the configured Tc."""
+    beyond the grid"). In the first case the law plans at the configured Tc, in
+    the second at the profile that asks the least of the thrusters
+    (``least_demanding_t``)."""
     return plan_tc(xi, xi_dot, pa, P, kv)[0]
 
 
