@@ -85,16 +85,18 @@ def test_compiled_loop_equals_the_python_loop_for_every_suite_run(label, exp):
     _assert_same(exp)
 
 
-@pytest.mark.parametrize("rate, latency", [(10.0, 0.15), (20.0, 0.08), (50.0, 0.02)])
-def test_robust_on_the_delayed_loop_is_the_same_in_both_loops(rate, latency):
+@pytest.mark.parametrize("rate, latency, timing", [(10.0, 0.15, "grid"), (20.0, 0.08, "grid"),
+                                                   (50.0, 0.02, "grid"), (10.0, 0.15, "arrival")])
+def test_robust_on_the_delayed_loop_is_the_same_in_both_loops(rate, latency, timing):
     """robust_ptnftsmc on realistic with slow, late odometry (its predictor over
-    the commands sent, the observer at the sample's time, the plan): both loops
-    record the same numbers for 3 s, and the compiled loop ran."""
+    the commands sent, the observer at the sample's time, the plan), on either
+    sensing timing: both loops record the same numbers for 3 s, and the compiled
+    loop ran."""
     base = load_experiment("realistic")
     exp = with_overrides(base, {"controller": "robust_ptnftsmc", "duration": 3.0,
                                 "control_period": 1.0 / rate,
                                 "sensing": dict(base["sensing"], rate_hz=rate,
-                                                latency=latency)})
+                                                latency=latency, timing=timing)})
     _r, m_py, m_c = _assert_same(exp)
     assert m_py.step == "python" and m_c.step == "compiled"
     assert "plan.tc" in m_c.state_names and m_c.has_state[:m_c.n].all()

@@ -480,6 +480,33 @@ def test_period_latency_and_lag_come_from_the_run_unless_the_experiment_sets_the
     assert resolved_gains(_realistic(10.0, 0.15, sensing={"enabled": False}))["latency"] == 0.0
 
 
+def test_arrival_timing_gives_the_law_the_latency_and_the_nominal_delayed_loop_is_exact():
+    """sensing.timing 'arrival' at 10 Hz / 150 ms: each sample arrives at a control
+    step, 150 ms old, and gains_from_run tells the law 0.15 s (grid timing: 0.2 s).
+    With no noise, model error or disturbance the model predictor makes the loop
+    exact on both timings (1.4 and 1.6 mm from 20 s on, measured); the law told
+    the other timing's age is not (15 cm / 0.52 rad and 4.9 m measured)."""
+    from rov_bringup.analysis.metrics import attitude_error_angle
+    from rov_bringup.experiment.record import resolved_gains
+    from rov_bringup.experiment.spec import with_overrides
+    calm = {"uncertainty": {"dM": 0.0, "dC": 0.0, "dD": 0.0, "dg": 0.0},
+            "disturbance": {"amplitude": [0.0] * 6, "current_ned": [0.0] * 3},
+            "duration": 40.0}
+    sens = _realistic(10.0, 0.15, noise=False)["sensing"]
+    for timing, age, told in (("arrival", 0.15, 0.2), ("grid", 0.2, 0.15)):
+        exp = _realistic(10.0, 0.15, noise=False, sensing=dict(sens, timing=timing), **calm)
+        assert resolved_gains(exp)["latency"] == pytest.approx(age)
+        for gains, good in (({}, True), ({"latency": told}, False)):
+            msg, run, _m = _run(with_overrides(exp, {"gains": gains}))
+            late = run.t >= 20.0
+            ep = np.linalg.norm(run.e[late, :3], axis=1).max()
+            ea = attitude_error_angle(run.q, run.eta_d[:, 3:])[late].max()
+            if good:
+                assert msg == "duration reached" and ep < 3e-3 and ea < 1e-3, (timing, ep, ea)
+            else:
+                assert ep > 0.05 or ea > 0.05, (timing, told, ep, ea)
+
+
 def _run(exp):
     from rov_bringup.analysis.metrics import Settings, run_metrics
     from rov_bringup.step.loop import simulate

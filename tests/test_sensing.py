@@ -53,6 +53,31 @@ def test_rate_and_latency_exact():
     assert [a - st for a, st, _ in out2] == [25 * MS] * len(out2)
 
 
+def test_arrival_timing_samples_so_each_sample_arrives_at_a_control_instant():
+    """timing 'arrival' (10 Hz, 150 ms): taken at 50 + 100 k ms, so each one is
+    available at a control instant (a multiple of the 100 ms period), 150 ms old;
+    'grid' takes them at 100 k ms, so the newest at a control instant is 200 ms
+    old (sample_age). A latency of whole periods gives the same stream both
+    ways; an unknown timing is refused naming the field and what it allows."""
+    import dataclasses
+    grid = SensingConfig.perfect(rate_hz=10.0, latency=0.15)
+    arrival = dataclasses.replace(grid, timing="arrival")
+    out = run(OdometrySensor(arrival, plant_dt=0.001), 1001)
+    assert [st for _, st, _ in out] == [(50 + 100 * k) * MS for k in range(len(out))]
+    assert all(a % (100 * MS) == 0 and a - st == 150 * MS for a, st, _ in out)
+    assert len(out) == 9   # 50..850 ms taken, due at 200..1000 ms
+    out_g = run(OdometrySensor(grid, plant_dt=0.001), 1001)
+    assert [st for _, st, _ in out_g] == [100 * k * MS for k in range(len(out_g))]
+    assert (grid.sample_age(0.1), arrival.sample_age(0.1)) == (pytest.approx(0.2), 0.15)
+    whole = SensingConfig.perfect(rate_hz=50.0, latency=0.04)
+    a = run(OdometrySensor(whole, plant_dt=0.001), 200)
+    b = run(OdometrySensor(dataclasses.replace(whole, timing="arrival"), plant_dt=0.001), 200)
+    assert [(x, y) for x, y, _ in a] == [(x, y) for x, y, _ in b]
+    assert whole.sample_age(0.02) == pytest.approx(0.04)
+    with pytest.raises(SensingConfigError, match=r"sensing\.timing: must be one of grid, arrival"):
+        SensingConfig(timing="late")
+
+
 def test_called_only_at_control_instants():
     # the core may call only every 20 ms: each measurement still comes out once,
     # at the first call at or after it is due

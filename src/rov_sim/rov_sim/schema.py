@@ -264,8 +264,8 @@ class SensingSpec(Spec):
     control step, the paper's runs) or at ``rate_hz`` = 1 / control_period with
     latency, seeded white noise and constant bias (docs/sim.md gives the
     BlueROV2 figures)."""
-    ALLOWED: ClassVar[str] = ("a mapping of enabled, rate_hz, latency, seed and the *_std / "
-                              "*_bias triples")
+    ALLOWED: ClassVar[str] = ("a mapping of enabled, rate_hz, latency, timing, seed and the "
+                              "*_std / *_bias triples")
     enabled: FLAG = Field(False, description="false: odometry is the exact state")
     rate_hz: real(gt=0.0, le=1000.0, unit="Hz") = Field(
         50.0, description="odometry rate, Hz (= 1 / control_period)")
@@ -282,6 +282,11 @@ class SensingSpec(Spec):
     attitude_bias: _BIAS3_ATT = Field([0.0] * 3, description="rad")
     linear_velocity_bias: _BIAS3_LIN = Field([0.0] * 3, description="m/s")
     angular_velocity_bias: _BIAS3_ANG = Field([0.0] * 3, description="rad/s")
+    timing: choice("grid", "arrival") = Field(
+        "grid", description="grid: sampled at the control instants, a latency of part of "
+        "a period rounded up to whole periods at the step; arrival: sampled so that each "
+        "sample arrives at a control instant and is used latency old, as the controller "
+        "node steps on each odometry message on a vehicle (rov_sim.sensing)")
 
     def config(self):
         """The rov_sim.sensing.SensingConfig of these fields (None when disabled)."""

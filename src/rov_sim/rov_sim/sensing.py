@@ -6,11 +6,22 @@ at plant time t_ns. It returns None, or ``(stamp_ns, x_measured)``: the
 measurement that becomes available at t_ns, stamped with the time it was
 taken (t_ns - latency).
 
-* Rate: a measurement is taken at t0 + k * period, period = 1 / rate_hz, which
-  must be a whole number of plant steps (and whole ns); otherwise the
+* Rate: a measurement is taken at t0 + offset + k * period, period = 1 / rate_hz,
+  which must be a whole number of plant steps (and whole ns); otherwise the
   constructor refuses with an error naming ``sensing.rate_hz`` and the nearest
   rates that fit (no silent rounding: 30 Hz on a 1 ms plant would alternate
   33 and 34 ms). Measured at t_k, available at t_k + latency.
+* Timing (``timing``): where the sampling instants sit against the control
+  instants t0 + m * period (the controller steps at the odometry's rate):
+    grid     offset 0: sampled at the control instants. A latency that is not a
+             whole number of periods is then rounded up at the step: the newest
+             sample at t_m was taken at the last instant <= t_m - latency
+             (10 Hz, 150 ms: a 200 ms old sample).
+    arrival  offset = (-latency) mod period: each sample arrives at a control
+             instant, so the controller that steps on it uses it latency old,
+             as the controller node does on a vehicle, where it steps on each
+             odometry message (10 Hz, 150 ms: sampled at 0.05 + 0.1 k s, used
+             150 ms old). With a latency of whole periods both are the same.
 * Latency: a delay line of measurements, ``latency`` s, a whole number of plant
   steps (else refused likewise); 0 = available in the same call. ``sample``
   returns the newest measurement available at or before t_ns not yet returned
@@ -91,10 +102,13 @@ class SensingConfig:
     attitude_bias: tuple = _ZERO3
     linear_velocity_bias: tuple = _ZERO3
     angular_velocity_bias: tuple = _ZERO3
+    timing: str = "grid"
 
     FIELDS = ("rate_hz", "latency", "position_std", "attitude_std", "linear_velocity_std",
               "angular_velocity_std", "position_bias", "attitude_bias", "linear_velocity_bias",
-              "angular_velocity_bias")
+              "angular_velocity_bias", "timing")
+    #: where the sampling instants sit against the control instants (module docstring)
+    TIMINGS = ("grid", "arrival")
 
     def __post_init__(self):
         r = self.rate_hz
@@ -105,8 +119,21 @@ class SensingConfig:
         if isinstance(L, bool) or not isinstance(L, (int, float)) or not (math.isfinite(L) and 0 <= L <= 1):
             raise SensingConfigError(f"sensing.latency: must be in [0, 1] s, got {L!r}")
         object.__setattr__(self, "latency", float(L))
-        for f in self.FIELDS[2:]:
+        for f in self.FIELDS[2:-1]:
             object.__setattr__(self, f, _triple(f, getattr(self, f), f.endswith("_std")))
+        if self.timing not in self.TIMINGS:
+            raise SensingConfigError(f"sensing.timing: must be one of {', '.join(self.TIMINGS)}, "
+                                     f"got {self.timing!r}")
+
+    def sample_age(self, period: float) -> float:
+        """The age (s) of the newest sample at a control instant of a loop of this
+        period (the odometry's: the controller steps at its rate): the latency
+        with ``timing`` 'arrival' (or of whole periods), else rounded up to whole
+        periods (module docstring)."""
+        L, h = self.latency, float(period)
+        if L <= 0.0 or self.timing == "arrival":
+            return L
+        return math.ceil(L / h - 1e-9) * h
 
     @classmethod
     def perfect(cls, rate_hz=DEFAULT_RATE_HZ, latency=0.0) -> "SensingConfig":
@@ -174,6 +201,8 @@ class OdometrySensor:
         self.period_ns = k * self.step_ns
         self.latency_steps = _whole_steps("latency", c.latency, self.step_ns, "the latency")
         self.latency_ns = self.latency_steps * self.step_ns
+        #: the first sampling instant after t0 (ns; ``timing``, module docstring)
+        self.offset_ns = (-self.latency_ns) % self.period_ns if c.timing == "arrival" else 0
         #: the standard deviations (row 0) and biases (row 1) of the 12 error terms
         self._sb = np.array([c.position_std + c.attitude_std + c.linear_velocity_std
                              + c.angular_velocity_std,
@@ -185,7 +214,7 @@ class OdometrySensor:
 
     def reset(self, seed: int, t0_ns: int = 0) -> None:
         """Start a run: generator seeded with ``seed`` (int >= 0), the first
-        measurement at t0_ns, empty delay line."""
+        measurement at t0_ns + the timing's offset, empty delay line."""
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise SensingConfigError(f"seed: must be an integer >= 0, got {seed!r}")
         self.rng = np.random.Generator(np.random.PCG64(int(seed)))
@@ -194,7 +223,8 @@ class OdometrySensor:
         #: measurement becomes available, its stamp, the measurement): what
         #: ``sense`` steps, here and in the batch engine's compiled loop
         self.ss = np.zeros(S_SIZE, np.int64)
-        self.ss[S_NEXT], self.ss[S_PERIOD], self.ss[S_LAT] = self.t0_ns, self.period_ns, self.latency_ns
+        self.ss[S_NEXT], self.ss[S_PERIOD] = self.t0_ns + self.offset_ns, self.period_ns
+        self.ss[S_LAT] = self.latency_ns
         self.ss[S_NOISY] = self._noisy
         cap = self.latency_ns // self.period_ns + 4
         self.qavail, self.qstamp = np.zeros(cap, np.int64), np.zeros(cap, np.int64)

@@ -137,7 +137,8 @@ PARAMS = {
                      "predictor carries the state from there to the step's time + "
                      "control_period/2 (the hold's mean delay). Filled from the run "
                      "(gains_from_run: the experiment's sensing latency rounded up to "
-                     "whole odometry periods) unless the experiment sets it",
+                     "whole odometry periods, or as it is with sensing.timing 'arrival') "
+                     "unless the experiment sets it",
                      lo=0.0, hi=1.0, unit="s"),
     "loop_max_period": Param(0.125, "on a vehicle (real time): the slowest odometry period "
                              "the law is run at (s; the median of the measured stamps' "

@@ -315,7 +315,8 @@ class RobustPTNFTSMC(Controller):
         latency                 the sample's age at the step: sensing.latency
                                 rounded up to whole odometry periods (the newest
                                 sample at t_k was taken at the last sampling
-                                instant <= t_k - latency), 0 without sensing
+                                instant <= t_k - latency), sensing.latency itself
+                                with sensing.timing 'arrival'; 0 without sensing
         actuator_time_constant  actuators.time_constant for kind thrusters, else 0
         thruster_voltage        actuators.voltage (0 = the vehicle file's)
         position_noise, attitude_noise, velocity_noise, rate_noise
@@ -351,7 +352,10 @@ class RobustPTNFTSMC(Controller):
         h = float(run["control_period"])
         sens = run.get("sensing") or {}
         lat = float(sens.get("latency", 0.0)) if sens.get("enabled") else 0.0
-        age = math.ceil(lat / h - 1e-9) * h if lat > 0.0 else 0.0
+        # the sample's age at the step (rov_sim.sensing, timing): the latency when each
+        # sample arrives at a control instant, else rounded up to whole periods
+        arrival = sens.get("timing", "grid") == "arrival"
+        age = lat if arrival else math.ceil(lat / h - 1e-9) * h if lat > 0.0 else 0.0
         act = run.get("actuators") or {}
         thr = act.get("kind") == "thrusters"
         noise = {g: [float(x) for x in sens.get(f, [0.0] * 3)] if sens.get("enabled")

@@ -38,6 +38,7 @@
       attitude_bias: [0.0, 0.0, 0.0]
       linear_velocity_bias: [0.0, 0.0, 0.0]
       angular_velocity_bias: [0.0, 0.0, 0.0]
+      timing: grid                   # grid: sampled at the control steps; arrival: used latency old
     lockstep: true                   # sim time + /clock; false = real time (wall clock)
     duration: 0.0                    # sim s; 0 = run until stopped
     command_timeout: 5.0             # wall s
