@@ -12,8 +12,25 @@ and accepted otherwise. The controller's odometry (rov_control.core.StampCheck)
 and the simulator's commands (rov_sim.core.SimCore) both call ``clock_check``;
 each adds its own order rule (not newer than the last accepted stamp). Held by
 tests/test_core_realtime.py.
+
+``sample_age`` is the simulated odometry's age at a control step, one rule for
+the sensor (rov_sim.sensing.SensingConfig.sample_age) and the law told it
+(rov_control's robust_ptnftsmc.gains_from_run).
 """
 from __future__ import annotations
+
+import math
+
+
+def sample_age(latency: float, period: float, timing: str = "grid") -> float:
+    """The age (s) of the newest odometry sample at a control step of a loop of
+    ``period`` s stepping at the odometry's rate (rov_sim.sensing, ``timing``):
+    the latency with 'arrival' (each sample arrives at a step) or when it is a
+    whole number of periods, else ('grid': sampled at the steps) the latency
+    rounded up to whole periods (10 Hz, 150 ms: 0.2 s); 0 for no latency."""
+    if latency <= 0.0 or timing == "arrival":
+        return max(float(latency), 0.0)
+    return math.ceil(latency / period - 1e-9) * period
 
 
 def clock_check(stamp_ns: int, now_ns: int | None, timeout_ns: int | None,

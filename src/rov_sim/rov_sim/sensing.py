@@ -60,6 +60,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rov_description.kernels import njit, quat_norm2
+from rov_description.stamps import sample_age
 
 #: the BlueROV2 defaults (module docstring)
 DEFAULT_RATE_HZ = 50.0
@@ -130,10 +131,7 @@ class SensingConfig:
         period (the odometry's: the controller steps at its rate): the latency
         with ``timing`` 'arrival' (or of whole periods), else rounded up to whole
         periods (module docstring)."""
-        L, h = self.latency, float(period)
-        if L <= 0.0 or self.timing == "arrival":
-            return L
-        return math.ceil(L / h - 1e-9) * h
+        return sample_age(self.latency, float(period), self.timing)
 
     @classmethod
     def perfect(cls, rate_hz=DEFAULT_RATE_HZ, latency=0.0) -> "SensingConfig":

@@ -116,6 +116,7 @@ import numpy as np
 
 from rov_description.contract import ROBUST_STATE_EXTRA
 from rov_description.frames import euler_to_quat
+from rov_description.stamps import sample_age
 
 from . import robust_kalman as rkf, robust_kernel as rk, robust_loop as rl
 from . import robust_plan as rp, robust_predict as rpred
@@ -352,10 +353,7 @@ class RobustPTNFTSMC(Controller):
         h = float(run["control_period"])
         sens = run.get("sensing") or {}
         lat = float(sens.get("latency", 0.0)) if sens.get("enabled") else 0.0
-        # the sample's age at the step (rov_sim.sensing, timing): the latency when each
-        # sample arrives at a control instant, else rounded up to whole periods
-        arrival = sens.get("timing", "grid") == "arrival"
-        age = lat if arrival else math.ceil(lat / h - 1e-9) * h if lat > 0.0 else 0.0
+        age = sample_age(lat, h, sens.get("timing", "grid"))   # the sensor's own rule
         act = run.get("actuators") or {}
         thr = act.get("kind") == "thrusters"
         noise = {g: [float(x) for x in sens.get(f, [0.0] * 3)] if sens.get("enabled")
