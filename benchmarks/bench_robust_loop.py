@@ -89,7 +89,10 @@ One cause at a time (``--draws``, ``--set``): the draws a report named, run
 again with one experiment field changed in every run (e.g. ``--set
 uncertainty.dM=0``: the plant's mass as the law's model, the rest of each
 draw as drawn), the field paths and checks a sweep file's. docs/controllers.md,
-"The corners across the grid", is made this way.
+"The corners across the grid", is made this way. ``--set sensing.timing=arrival``
+runs every part on the controller node's loop on a vehicle, each sample used
+latency old; the default (grid) rounds a latency of part of a period up to
+whole periods (rov_sim.sensing; docs/controllers.md, "The sample's timing").
 
 Targets (printed beside):
 success >= 99 %, T_conv/Tc share >= 95 %, steady RMS <= 2 cm / 0.015 rad at

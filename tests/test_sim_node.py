@@ -289,6 +289,7 @@ def defaults():
     ("body_frame", "odom", "'body_frame'"),
     ("vehicle", "no_such_vehicle", "'vehicle'"),
     ("cmd_topic", "relative", "'cmd_topic'"),
+    ("sensing.timing", "on_arrival", "'sensing.timing': must be one of grid, arrival"),
 ])
 def test_build_config_rejects(key, value, fragment):
     v = defaults()
