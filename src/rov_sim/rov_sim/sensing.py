@@ -26,8 +26,10 @@ taken (t_ns - latency).
   steps (else refused likewise); 0 = available in the same call. ``sample``
   returns the newest measurement available at or before t_ns not yet returned
   (older ones still queued are dropped, counted in ``dropped``), so calling it
-  only at control instants still works; called at every plant step, each
-  measurement comes out exactly at t_k + latency.
+  only at control instants still works with timing 'grid' ('arrival' samples
+  between the control instants: it needs every plant step, as the simulator
+  core calls it); called at every plant step, each measurement comes out
+  exactly at t_k + latency.
 * Noise (numpy Generator PCG64, seeded in ``reset``; 12 standard normals per
   measurement, drawn in the order position, attitude, linear velocity,
   angular velocity: bit-reproducible for a seed):
