@@ -309,6 +309,38 @@ def test_graph_and_batch_agree_with_thrusters_and_sensing(tmp_path):
     assert np.std(np.diff(z)) > 1e-4
 
 
+@pytest.mark.slow
+def test_graph_and_batch_agree_on_the_arrival_timing(tmp_path):
+    """realistic at 10 Hz / 150 ms with sensing.timing 'arrival' (each sample taken
+    so that it arrives at a control step) from a YAML file: the graph's
+    simulator node and the batch engine publish the same odometry and commands
+    at every stamp (1e-9), and that odometry is not the grid timing's (the node
+    took the field: a sample 150 ms old, not 200 ms)."""
+    import yaml
+    base = load_experiment("realistic")
+    runs = {}
+    for engine, timing in (("graph", "arrival"), ("batch", "arrival"), ("batch", "grid")):
+        exp = dict(base, name=f"r10_{timing}", control_period=0.1, duration=1.0,
+                   sensing=dict(base["sensing"], rate_hz=10.0, latency=0.15, timing=timing))
+        f = tmp_path / f"{engine}_{timing}.yaml"
+        f.write_text(yaml.safe_dump(exp, sort_keys=False))
+        out = tmp_path / f"{engine}_{timing}"
+        r = subprocess.run([sys.executable, "-m", "rov_bringup.commands.main", "run", str(f),
+                            "--engine", engine, "--out", str(out)],
+                           capture_output=True, text=True, timeout=240)
+        assert r.returncode == 0, r.stdout + r.stderr
+        runs[engine, timing] = out / "bag"
+    for topic, vec in (("/rov/odom", _odom_vec), ("/rov/cmd_wrench", _wrench_vec),
+                       ("/rov/ground_truth", _odom_vec)):
+        g, b = _series(runs["graph", "arrival"], topic), _series(runs["batch", "arrival"], topic)
+        assert len(b) == 11 and set(b) <= set(g), (topic, len(g), len(b))
+        worst = max(np.max(np.abs(vec(g[k]) - vec(b[k]))) for k in b)
+        assert worst <= 1e-9, (topic, worst)
+    a, gr = _series(runs["batch", "arrival"], "/rov/odom"), _series(runs["batch", "grid"], "/rov/odom")
+    late = [k for k in a if k in gr][3:]   # from 0.3 s: both past their first sample
+    assert late and all(np.max(np.abs(_odom_vec(a[k]) - _odom_vec(gr[k]))) > 1e-6 for k in late)
+
+
 def test_a_run_too_long_for_memory_is_refused_before_anything_starts(tmp_path):
     """A valid but absurd duration (1e6 s at 1 kHz: a billion steps, whose rows
     for the metrics would need ~610 GiB) ended in numpy's MemoryError
