@@ -383,15 +383,17 @@ def least_demanding_t(xi, xi_dot, pa, P, kv):
     (tc_min inf, no_feasible_start) the law plans at it, not at the configured
     Tc, which the thrusters cannot give from that start (docs/controllers.md,
     "The corners across the grid")."""
+    # one pass: each scan stops above the least so far + LEAST_TOL, so a share kept
+    # is exact wherever it can be within LEAST_TOL of the final least (which only falls)
     best = math.inf
+    shares = np.empty(TC_GRID_N)
     for i in range(TC_GRID_N):
-        share = _scan(_grid_t(i), xi, xi_dot, pa, P, kv, math.inf, best)   # stops above best
-        if share < best:
-            best = share
+        shares[i] = _scan(_grid_t(i), xi, xi_dot, pa, P, kv, math.inf, best + LEAST_TOL)
+        if shares[i] < best:
+            best = shares[i]
     for i in range(TC_GRID_N):   # the shortest within LEAST_TOL of it: the share is flat
-        T = _grid_t(i)           # over long T, where the least alone picks the longest
-        if _scan(T, xi, xi_dot, pa, P, kv, math.inf, best + LEAST_TOL) <= best + LEAST_TOL:
-            return T
+        if shares[i] <= best + LEAST_TOL:   # over long T, where the least alone picks
+            return _grid_t(i)               # the longest
     return TC_GRID_HI
 
 
