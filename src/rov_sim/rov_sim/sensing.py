@@ -122,8 +122,9 @@ class SensingConfig:
         if isinstance(L, bool) or not isinstance(L, (int, float)) or not (math.isfinite(L) and 0 <= L <= 1):
             raise SensingConfigError(f"sensing.latency: must be in [0, 1] s, got {L!r}")
         object.__setattr__(self, "latency", float(L))
-        for f in self.FIELDS[2:-1]:
-            object.__setattr__(self, f, _triple(f, getattr(self, f), f.endswith("_std")))
+        for f in self.FIELDS:
+            if f.endswith(("_std", "_bias")):
+                object.__setattr__(self, f, _triple(f, getattr(self, f), f.endswith("_std")))
         if self.timing not in self.TIMINGS:
             raise SensingConfigError(f"sensing.timing: must be one of {', '.join(self.TIMINGS)}, "
                                      f"got {self.timing!r}")
